@@ -1,0 +1,306 @@
+"""The ``xval`` command line and run orchestration.
+
+The only module allowed to import every package: it loads the scene, hands it
+to an engine (which writes ``trajectory.h5``), asks ``compare`` for the
+observables, and writes ``summary.json`` last, by an atomic rename.
+
+Exit codes (interfaces.md): 0 success; 1 comparison outside tolerance or a
+physically failed run; 2 bad input; 3 not available yet; 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .engine_api import EngineError, PhysicalFailure, RunOptions, atomic_write_text
+from .scene import DEFAULT_SCENE_PATH, SceneError, load_scene
+
+ENGINES = {
+    "nscd": "nscd.simulation",
+    "lammps": "md_reference.lammps",
+    "liggghts": "md_reference.liggghts",
+}
+
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_NOT_AVAILABLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+class BadInput(Exception):
+    """Bad command-line input: one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        raise BadInput(message)
+
+
+def _engine_module(name: str):
+    if name not in ENGINES:
+        raise BadInput(f"--engine: unknown engine {name!r} (known: {', '.join(ENGINES)})")
+    try:
+        return importlib.import_module(ENGINES[name])
+    except ModuleNotFoundError as e:
+        if e.name and (e.name == ENGINES[name] or ENGINES[name].startswith(e.name + ".")):
+            return None
+        raise
+
+
+def _prepare_out(out: Path, resume: bool, force: bool) -> None:
+    if resume and force:
+        raise BadInput("--resume and --force exclude each other")
+    if out.exists():
+        if not out.is_dir():
+            raise BadInput(f"--out {out}: exists and is not a directory")
+        if (out / "summary.json").exists() and resume:
+            raise BadInput(f"--out {out}: the run is already complete (summary.json exists); "
+                           "use --force to start over")
+        if not resume and not force:
+            raise BadInput(f"--out {out}: directory exists; use --resume to continue or --force to start over")
+        if force:
+            shutil.rmtree(out)
+    elif resume:
+        raise BadInput(f"--out {out}: nothing to resume (directory does not exist)")
+
+
+def _json_default(o):
+    import numpy as np
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(repr(o))
+
+
+def _clean_nan(obj):
+    """JSON has no NaN: write NaN/inf as null."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean_nan(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean_nan(v) for v in obj]
+    return obj
+
+
+def check_engine(scene, engine: str, options: RunOptions):
+    """The engine module, after its input checks (before anything is written)."""
+    mod = _engine_module(engine)
+    if mod is None:
+        raise NotAvailable(f"engine {engine!r} is not available yet")
+    if engine != "nscd" and options.export_fclib:
+        raise BadInput("--export-fclib: only for --engine nscd")
+    if engine == "nscd" and options.mpi != 1:
+        raise BadInput("--mpi: only for the MD engines")
+    if hasattr(mod, "check"):
+        mod.check(scene, options)  # engine-specific input checks (raise SceneError)
+    return mod
+
+
+def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
+    """Run one scene with one engine into ``out`` and return the summary.
+
+    The caller has validated ``out`` (:func:`_prepare_out`).
+    """
+    mod = check_engine(scene, engine, options)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scene.toml").write_text(scene.to_toml())
+    result = mod.run(scene, out, options)
+    from compare.analysis import summarize
+    summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
+    text = json.dumps(_clean_nan(summary), indent=2, default=_json_default, allow_nan=False)
+    atomic_write_text(out / "summary.json", text + "\n")
+    return summary
+
+
+class NotAvailable(Exception):
+    """A subcommand or engine not there yet: one line, exit 3."""
+
+
+# --------------------------------------------------------------------------
+# subcommands
+# --------------------------------------------------------------------------
+
+def cmd_run(args) -> int:
+    scene = load_scene(args.scene, args.set or [])
+    out = Path(args.out)
+    if args.mpi < 1:
+        raise BadInput("--mpi: must be >= 1")
+    fclib = _parse_steps(args.export_fclib) if args.export_fclib else ()
+    opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet)
+    check_engine(scene, args.engine, opts)  # bad input -> exit 2 before touching DIR
+    _prepare_out(out, args.resume, args.force)
+    summary = run_scene(scene, args.engine, out, opts)
+    if not args.quiet:
+        print(_summary_line(summary))
+    return EXIT_OK
+
+
+def _parse_steps(text: str) -> tuple[int, ...]:
+    steps = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                a, b = part.split("-")
+                steps.extend(range(int(a), int(b) + 1))
+            else:
+                steps.append(int(part))
+        except ValueError:
+            raise BadInput(f"--export-fclib: expected steps like 100,200 or 100-105, got {text!r}") from None
+    if any(s < 0 for s in steps):
+        raise BadInput("--export-fclib: steps must be >= 0")
+    return tuple(sorted(set(steps)))
+
+
+def _fmt(v, err=None, digits=4):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "nan"
+    if err is None or not isinstance(err, (int, float)) or not math.isfinite(err):
+        return f"{v:.{digits}g}"
+    return f"{v:.{digits}g} +- {err:.2g}"
+
+
+def _summary_line(s: dict) -> str:
+    return (f"{s['engine']}: mu = {_fmt(s.get('mu'), s.get('mu_err'))}, "
+            f"phi = {_fmt(s.get('phi'), s.get('phi_err'))}, z = {_fmt(s.get('z'), s.get('z_err'))}, "
+            f"I* = {_fmt(s.get('I_center'))}, wall time {s.get('wall_time_s', 0):.1f} s")
+
+
+DEMO_KEYS = [("mu", "mu_err"), ("mu_wall", "mu_wall_err"), ("phi", "phi_err"), ("z", "z_err"),
+             ("z_raw", None), ("rattler_fraction", None), ("I_nominal", None), ("I_center", None),
+             ("h_mean", None), ("sigma_yy", None), ("max_overlap", None), ("wall_time_s", None)]
+
+
+def cmd_demo(args) -> int:
+    from .engine_api import Progress  # noqa: F401  (engines show their own progress)
+    scene = load_scene(DEFAULT_SCENE_PATH, args.set or [])
+    out = Path(args.out)
+    _prepare_out(out, args.resume, args.force)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = {}
+    for engine in ENGINES:
+        mod = _engine_module(engine)
+        if mod is None or (hasattr(mod, "available") and not mod.available()):
+            print(f"demo: engine {engine} not available, skipped", file=sys.stderr)
+            continue
+        sub = out / engine
+        if sub.exists() and (sub / "summary.json").exists():
+            summaries[engine] = json.loads((sub / "summary.json").read_text())
+            continue
+        resume = sub.exists()
+        t0 = time.perf_counter()
+        print(f"demo: running {engine} ...", file=sys.stderr)
+        try:
+            summaries[engine] = run_scene(scene, engine, sub, RunOptions(resume=resume, quiet=args.quiet))
+        except EngineError as e:
+            print(f"demo: {engine} failed: {e}", file=sys.stderr)
+            continue
+        print(f"demo: {engine} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    if not summaries:
+        raise NotAvailable("demo: no engine is available yet")
+    table = _side_by_side(summaries)
+    print(table)
+    atomic_write_text(out / "demo.txt", table + "\n")
+    return EXIT_OK
+
+
+def _side_by_side(summaries: dict[str, dict]) -> str:
+    names = list(summaries)
+    w = 22
+    lines = ["quantity".ljust(18) + "".join(n.ljust(w) for n in names)]
+    for key, err in DEMO_KEYS:
+        row = key.ljust(18)
+        for n in names:
+            s = summaries[n]
+            row += _fmt(s.get(key), s.get(err) if err else None).ljust(w)
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def cmd_not_yet(name: str):
+    def f(args) -> int:
+        raise NotAvailable(f"xval {name}: not available yet")
+    return f
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="xval", description="Cross-validate NSCD against soft-contact MD on plane shear.")
+    p.add_argument("--version", action="version", version=f"xval {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="{run,sweep,compare,bench,demo}", parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run one scene with one engine")
+    r.add_argument("scene", help="scene file (TOML)")
+    r.add_argument("--engine", required=True, help="nscd | lammps | liggghts")
+    r.add_argument("--out", required=True, help="run directory")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key (dotted path)")
+    r.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    r.add_argument("--force", action="store_true", help="start over in an existing directory")
+    r.add_argument("--mpi", type=int, default=1, help="MPI ranks (MD engines)")
+    r.add_argument("--export-fclib", metavar="STEPS", help="NSCD: export these steps as FCLIB problems")
+    r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("sweep", help="run a family of scenes on several engines (resumable)")
+    s.add_argument("sweep")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_not_yet("sweep"))
+
+    c = sub.add_parser("compare", help="compare run directories against tolerances")
+    c.add_argument("dirs", nargs="+")
+    c.add_argument("--tolerances")
+    c.add_argument("--out", required=True)
+    c.set_defaults(func=cmd_not_yet("compare"))
+
+    b = sub.add_parser("bench", help="run time against error (work-precision)")
+    b.add_argument("scene")
+    b.add_argument("--out", required=True)
+    b.add_argument("--quick", action="store_true")
+    b.set_defaults(func=cmd_not_yet("bench"))
+
+    d = sub.add_parser("demo", help="the main job on the small embedded default scene")
+    d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
+    d.add_argument("--set", action="append", metavar="KEY=VALUE")
+    d.add_argument("--resume", action="store_true")
+    d.add_argument("--force", action="store_true")
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            parser.print_help()
+            return EXIT_BAD_INPUT
+        return args.func(args)
+    except (BadInput, SceneError) as e:
+        print(f"xval: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except NotAvailable as e:
+        print(f"xval: {e}", file=sys.stderr)
+        return EXIT_NOT_AVAILABLE
+    except PhysicalFailure as e:
+        print(f"xval: run failed: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    except EngineError as e:
+        print(f"xval: engine error: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    except KeyboardInterrupt:
+        print("\nxval: interrupted; the run directory can be continued with --resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

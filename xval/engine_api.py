@@ -1,0 +1,143 @@
+"""What an engine hands back to the orchestrator (xval.cli), and shared helpers.
+
+An engine package exposes ``run(scene, out_dir, options) -> EngineResult``.
+It writes ``out_dir/trajectory.h5`` with :class:`xval.trajectory.TrajectoryWriter`
+(frames with contacts at ``run.output_every``, series at ``run.series_every``),
+marks it complete, and returns an :class:`EngineResult`. The orchestrator then
+calls ``compare`` on the trajectory and writes ``summary.json`` last.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class EngineError(RuntimeError):
+    """A run that failed (engine error, blow-up, lost atoms): one-line message."""
+
+
+class PhysicalFailure(EngineError):
+    """A run that failed physically (NaN, runaway, interpenetration): exit code 1."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Options of one ``xval run`` beyond the scene.
+
+    Attributes:
+        resume (bool): continue an interrupted run from its checkpoint.
+        mpi (int): MPI ranks for MD engines.
+        export_fclib (tuple[int, ...]): NSCD steps to export as FCLIB problems.
+        quiet (bool): no progress output.
+    """
+    resume: bool = False
+    mpi: int = 1
+    export_fclib: tuple[int, ...] = ()
+    quiet: bool = False
+
+
+@dataclass
+class EngineResult:
+    """Engine-side facts for summary.json (observables come from compare).
+
+    Attributes:
+        steps (int): steps of the shear stage.
+        strain (float): strain reached in the shear stage.
+        wall_time_s (float): wall time of the shear stage [s].
+        compression_time_s (float): wall time of the compression stage [s].
+        h0 (float): h at the end of compression [m].
+        wall_speed (float): top-wall speed v of the shear stage [m/s].
+        max_overlap (float): largest overlap seen [d].
+        mean_overlap (float): mean overlap of touching pairs [d].
+        overlap_sampling (str): where overlaps were sampled ("every step", "every 100 steps").
+        solver (dict): NSCD: sweeps mean/max, cap fraction, residual; MD: dt, kappa, e.
+        versions (dict): engine name/version and libraries.
+    """
+    steps: int
+    strain: float
+    wall_time_s: float
+    compression_time_s: float
+    h0: float
+    wall_speed: float
+    max_overlap: float
+    mean_overlap: float
+    overlap_sampling: str
+    solver: dict[str, Any] = field(default_factory=dict)
+    versions: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def base_versions() -> dict[str, str]:
+    """Versions of xval, Python and the numeric libraries."""
+    import h5py
+    import numpy
+    from . import __version__
+    v = {"xval": __version__, "python": sys.version.split()[0], "numpy": numpy.__version__,
+         "h5py": h5py.__version__, "platform": platform.platform()}
+    try:
+        import numba
+        v["numba"] = numba.__version__
+    except ImportError:
+        pass
+    try:
+        import scipy
+        v["scipy"] = scipy.__version__
+    except ImportError:
+        pass
+    return v
+
+
+class Progress:
+    """Progress line on stderr: stage, strain, steps/s, ETA (throttled)."""
+
+    def __init__(self, quiet: bool = False, every_s: float = 2.0):
+        self.quiet = quiet
+        self.every_s = every_s
+        self._last = 0.0
+        self._t0 = time.perf_counter()
+
+    def update(self, stage: str, done: float, total: float, steps: int, extra: str = "",
+               force: bool = False) -> None:
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last < self.every_s:
+            return
+        self._last = now
+        el = now - self._t0
+        rate = steps / el if el > 0 else 0.0
+        frac = done / total if total > 0 else 0.0
+        eta = el * (1 - frac) / frac if frac > 0 else math.inf
+        eta_s = f"{eta:6.0f}s" if math.isfinite(eta) else "     ?"
+        sys.stderr.write(f"\r[{stage}] {done:8.4f}/{total:g}  {rate:9.0f} steps/s  "
+                         f"ETA {eta_s}  {extra}   ")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if not self.quiet:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    def reset(self) -> None:
+        self._t0 = time.perf_counter()
+        self._last = 0.0
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write text to ``path`` via a temporary file and an atomic rename."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        import os
+        os.fsync(fh.fileno())
+    tmp.replace(path)

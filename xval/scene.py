@@ -1,0 +1,735 @@
+"""Scene model: TOML scene files -> frozen, validated dataclasses.
+
+All quantities are SI per metre of thickness (method.md §0) except the keys
+documented "in units of d", which use the nominal diameter
+``d = (d_min + d_max) / 2``. Every derived quantity (nominal diameter, wall
+geometry, roughness angle, shear rate / inertial number, wall speed, top-wall
+mass) is computed here and nowhere else.
+
+Bad input raises :class:`SceneError` whose message is one line naming the
+dotted key and the reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+__all__ = [
+    "SceneError", "Scene", "load_scene", "scene_from_dict", "scene_from_toml",
+    "apply_overrides", "DEFAULT_SCENE_PATH", "PHYSICAL_SECTIONS",
+]
+
+
+class SceneError(ValueError):
+    """A scene that cannot be used; ``str(err)`` is one line naming the key."""
+
+
+_MISSING = object()
+
+#: sections that must be identical across engines (hashed into scene_hash)
+PHYSICAL_SECTIONS = ("scene", "particles", "walls", "geometry", "compression", "loading", "run")
+
+DEFAULT_SCENE_PATH = Path(__file__).with_name("data") / "default.toml"
+
+
+def _req(doc: str):
+    return field(default=_MISSING, metadata={"doc": doc})
+
+
+def _opt(default, doc: str):
+    return field(default=default, metadata={"doc": doc})
+
+
+# --------------------------------------------------------------------------
+# sections
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """``[scene]``.
+
+    Attributes:
+        name (str): scene name, used in outputs.
+        seed (int): seed of the sample generator; fixes the run.
+    """
+    name: str = _opt("scene", "scene name")
+    seed: int = _opt(0, "seed of the sample generator [-]")
+
+    def validate(self):
+        if self.seed < 0:
+            raise SceneError("scene.seed: must be >= 0")
+
+
+@dataclass(frozen=True)
+class Particles:
+    """``[particles]``: the free grains (disks).
+
+    Attributes:
+        n (int): number of disks [-].
+        d_min (float): smallest diameter [m].
+        d_max (float): largest diameter [m].
+        density (float): material density rho_s [kg/m^3].
+        friction (float): grain-grain Coulomb coefficient mu_s [-].
+        restitution (float): normal restitution e (Newton, NSCD) [-].
+    """
+    n: int = _req("number of disks [-]")
+    d_min: float = _req("smallest diameter [m]")
+    d_max: float = _req("largest diameter [m]")
+    density: float = _opt(2900.0, "density [kg/m^3]")
+    friction: float = _opt(0.29, "Coulomb friction coefficient [-]")
+    restitution: float = _opt(0.0, "normal restitution coefficient [-]")
+
+    def validate(self):
+        if self.n < 1:
+            raise SceneError("particles.n: must be >= 1")
+        if self.d_min <= 0:
+            raise SceneError("particles.d_min: must be > 0")
+        if self.d_min >= self.d_max:
+            raise SceneError("particles.d_min: must be < particles.d_max")
+        if self.density <= 0:
+            raise SceneError("particles.density: must be > 0")
+        if self.friction < 0:
+            raise SceneError("particles.friction: must be >= 0")
+        if not 0.0 <= self.restitution <= 1.0:
+            raise SceneError("particles.restitution: must be in [0, 1]")
+
+
+@dataclass(frozen=True)
+class Walls:
+    """``[walls]``: two rough walls, each a rigid row (or two) of glued disks.
+
+    Attributes:
+        roughness_ratio (float | None): R = d_w / d [-].
+        roughness_angle (float | None): delta_w [rad]; needs spacing_factor.
+        spacing_factor (float): k = l_w / d_w > 1 [-].
+        rows (int): 1 or 2 rows per wall [-].
+        friction (float | None): grain-wall Coulomb coefficient [-];
+            default particles.friction.
+        bottom (str): "fixed" (v_x = 0) or "counter" (v_x = -v).
+        top_mass (float | None): mass of the top wall M_w [kg/m]; default the
+            mass of its disks.
+    """
+    spacing_factor: float = _req("k = l_w / d_w [-]")
+    roughness_ratio: float | None = _opt(None, "R = d_w / d [-]")
+    roughness_angle: float | None = _opt(None, "roughness angle delta_w [rad]")
+    rows: int = _opt(1, "rows of disks per wall [-]")
+    friction: float | None = _opt(None, "grain-wall friction [-] (default particles.friction)")
+    bottom: str = _opt("counter", '"fixed" or "counter"')
+    top_mass: float | None = _opt(None, "top wall mass M_w [kg/m] (default: its disks' mass)")
+
+    def validate(self):
+        k = self.spacing_factor
+        if k <= 1:
+            raise SceneError("walls.spacing_factor: must be > 1")
+        if self.roughness_ratio is not None and self.roughness_angle is not None:
+            raise SceneError("walls.roughness_angle: give roughness_ratio or roughness_angle, not both")
+        if self.roughness_ratio is None and self.roughness_angle is None:
+            raise SceneError("walls.roughness_ratio: missing (give roughness_ratio or roughness_angle)")
+        if self.roughness_ratio is not None and self.roughness_ratio <= 0:
+            raise SceneError("walls.roughness_ratio: must be > 0")
+        if self.roughness_angle is not None:
+            s = math.sin(self.roughness_angle)
+            if not (0 < self.roughness_angle < math.pi / 2) or s >= k:
+                raise SceneError(
+                    f"walls.roughness_angle: no valid R for delta_w={self.roughness_angle} at k={k} "
+                    "(need 0 < delta_w < pi/2 and sin(delta_w) < k)")
+        if self.rows not in (1, 2):
+            raise SceneError("walls.rows: must be 1 or 2")
+        if self.friction is not None and self.friction < 0:
+            raise SceneError("walls.friction: must be >= 0")
+        if self.bottom not in ("fixed", "counter"):
+            raise SceneError(f'walls.bottom: must be "fixed" or "counter", got "{self.bottom}"')
+        if self.top_mass is not None and self.top_mass <= 0:
+            raise SceneError("walls.top_mass: must be > 0")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """``[geometry]``.
+
+    Attributes:
+        length (float): requested cell length L [d]; L is then rounded to
+            n_w l_w exactly.
+        height (float): height of the loose initial box (distance between the
+            wall rows' centre lines before compression) [d].
+    """
+    length: float = _req("cell length L [d]")
+    height: float = _req("loose box height [d]")
+
+    def validate(self):
+        if self.length <= 0:
+            raise SceneError("geometry.length: must be > 0")
+        if self.height <= 0:
+            raise SceneError("geometry.height: must be > 0")
+
+
+@dataclass(frozen=True)
+class Compression:
+    """``[compression]``: uniaxial compaction before shear.
+
+    Attributes:
+        pressure (float | None): compaction stress [Pa]; default loading.pressure.
+        max_wall_speed (float | None): cap on the top wall's approach speed
+            [m/s]; default 0.05 sqrt(Sigma / rho_s).
+        settle_tolerance (float): compression ends when |dh/dt| / h and the
+            kinetic energy per grain over Sigma d^2 both stay below it [1/s, -].
+        max_time (float): longest compression [s].
+    """
+    pressure: float | None = _opt(None, "compaction stress [Pa]")
+    max_wall_speed: float | None = _opt(None, "cap on the top wall speed [m/s]")
+    settle_tolerance: float = _opt(1e-3, "relative change of h per unit time [1/s] and KE/(N Sigma d^2)")
+    max_time: float = _opt(5.0, "longest compression [s]")
+
+    def validate(self):
+        if self.pressure is not None and self.pressure <= 0:
+            raise SceneError("compression.pressure: must be > 0")
+        if self.max_wall_speed is not None and self.max_wall_speed <= 0:
+            raise SceneError("compression.max_wall_speed: must be > 0")
+        if self.settle_tolerance <= 0:
+            raise SceneError("compression.settle_tolerance: must be > 0")
+        if self.max_time <= 0:
+            raise SceneError("compression.max_time: must be > 0")
+
+
+@dataclass(frozen=True)
+class Loading:
+    """``[loading]``: the shear stage.
+
+    Attributes:
+        pressure (float): confining stress Sigma [Pa].
+        shear_rate (float | None): nominal shear rate gamma_e [1/s].
+        inertial_number (float | None): nominal I_e [-] (instead of shear_rate).
+        gravity (float): gravity along -y [m/s^2] (0 for the shear cell).
+    """
+    pressure: float = _req("confining stress Sigma [Pa]")
+    shear_rate: float | None = _opt(None, "nominal shear rate gamma_e [1/s]")
+    inertial_number: float | None = _opt(None, "nominal inertial number I_e [-]")
+    gravity: float = _opt(0.0, "gravity along -y [m/s^2]")
+
+    def validate(self):
+        if self.pressure <= 0:
+            raise SceneError("loading.pressure: must be > 0")
+        if self.shear_rate is not None and self.inertial_number is not None:
+            raise SceneError("loading.inertial_number: give shear_rate or inertial_number, not both")
+        if self.shear_rate is None and self.inertial_number is None:
+            raise SceneError("loading.shear_rate: missing (give shear_rate or inertial_number)")
+        if self.shear_rate is not None and self.shear_rate <= 0:
+            raise SceneError("loading.shear_rate: must be > 0")
+        if self.inertial_number is not None and self.inertial_number <= 0:
+            raise SceneError("loading.inertial_number: must be > 0")
+        if self.gravity < 0:
+            raise SceneError("loading.gravity: must be >= 0 (it points along -y)")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """``[run]``.
+
+    Attributes:
+        strain (float): strain of the shear stage [-].
+        steady_from (str | float): "auto" or the strain where averaging starts.
+        output_every (float): strain between stored frames [-].
+        series_every (int): steps between time-series samples [-].
+    """
+    strain: float = _req("strain of the shear stage [-]")
+    steady_from: str | float = _opt("auto", '"auto" or a strain [-]')
+    output_every: float = _opt(0.01, "strain between frames [-]")
+    series_every: int = _opt(10, "steps between time-series samples [-]")
+
+    def validate(self):
+        if self.strain <= 0:
+            raise SceneError("run.strain: must be > 0")
+        if isinstance(self.steady_from, str):
+            if self.steady_from != "auto":
+                raise SceneError('run.steady_from: must be "auto" or a strain')
+        elif not 0 <= self.steady_from < self.strain:
+            raise SceneError("run.steady_from: must be in [0, run.strain)")
+        if self.output_every <= 0:
+            raise SceneError("run.output_every: must be > 0")
+        if self.series_every < 1:
+            raise SceneError("run.series_every: must be >= 1")
+
+
+@dataclass(frozen=True)
+class NSCDSettings:
+    """``[nscd]``: contact-dynamics engine settings.
+
+    Attributes:
+        dt (float): time step [s].
+        tolerance (float): NLGS convergence threshold on the relative impulse change [-].
+        iter_min (int): minimum sweeps per step [-].
+        iter_max (int): maximum sweeps per step [-].
+        theta (float): theta of the Moreau-Jean scheme, in [1/2, 1] [-].
+        verlet_distance (float): detection distance d_ver [d].
+        activation (str): "gap" (gap-aware, default) or "closed" (source rule).
+        list_rebuild (str): "adaptive" or "fixed" (every n_ver steps).
+        n_ver (int): steps between list rebuilds in "fixed" mode [-].
+        checkpoint_every (float): strain between checkpoints [-].
+    """
+    dt: float = _opt(1e-4, "time step [s]")
+    tolerance: float = _opt(1e-3, "relative impulse change [-]")
+    iter_min: int = _opt(1, "minimum sweeps [-]")
+    iter_max: int = _opt(200, "maximum sweeps [-]")
+    theta: float = _opt(0.5, "theta of the scheme [-]")
+    verlet_distance: float = _opt(0.1, "detection distance d_ver [d]")
+    activation: str = _opt("gap", '"gap" or "closed"')
+    list_rebuild: str = _opt("adaptive", '"adaptive" or "fixed"')
+    n_ver: int = _opt(10, "steps between rebuilds, fixed mode [-]")
+    checkpoint_every: float = _opt(0.1, "strain between checkpoints [-]")
+
+    def validate(self):
+        if self.dt <= 0:
+            raise SceneError("nscd.dt: must be > 0")
+        if self.tolerance <= 0:
+            raise SceneError("nscd.tolerance: must be > 0")
+        if self.iter_min < 1:
+            raise SceneError("nscd.iter_min: must be >= 1")
+        if self.iter_max < self.iter_min:
+            raise SceneError("nscd.iter_max: must be >= nscd.iter_min")
+        if not 0.5 <= self.theta <= 1.0:
+            raise SceneError("nscd.theta: must be in [0.5, 1]")
+        if self.verlet_distance <= 0:
+            raise SceneError("nscd.verlet_distance: must be > 0")
+        if self.activation not in ("gap", "closed"):
+            raise SceneError('nscd.activation: must be "gap" or "closed"')
+        if self.list_rebuild not in ("adaptive", "fixed"):
+            raise SceneError('nscd.list_rebuild: must be "adaptive" or "fixed"')
+        if self.n_ver < 1:
+            raise SceneError("nscd.n_ver: must be >= 1")
+        if self.checkpoint_every <= 0:
+            raise SceneError("nscd.checkpoint_every: must be > 0")
+
+
+#: largest dt / t_c accepted for MD (explicit Velocity-Verlet on a linear spring)
+MD_MAX_DT_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class MDSettings:
+    """``[md]``: soft-contact MD settings (LAMMPS and LIGGGHTS).
+
+    Attributes:
+        stiffness (float): kappa = k_n / Sigma [-].
+        restitution (float | None): target restitution [-]; default
+            particles.restitution if > 0, else 0.1.
+        dt_fraction (float): dt / t_c of the smallest pair [-].
+        tangential_stiffness_ratio (float): k_t / k_n [-].
+        inertia (str): "disc" (m r^2/2) or "sphere" (2/5 m r^2, LIGGGHTS-like).
+        damping (str): "restitution" (size-independent e) or "mass_velocity".
+        model (str): "hooke" (linear, default) or "hertz".
+        thermo_every (int): steps between thermo / overlap samples [-].
+    """
+    stiffness: float = _opt(1e4, "kappa = k_n / Sigma [-]")
+    restitution: float | None = _opt(None, "target restitution [-]")
+    dt_fraction: float = _opt(0.02, "dt / t_c [-]")
+    tangential_stiffness_ratio: float = _opt(0.5, "k_t / k_n [-]")
+    inertia: str = _opt("disc", '"disc" or "sphere"')
+    damping: str = _opt("restitution", '"restitution" or "mass_velocity"')
+    model: str = _opt("hooke", '"hooke" or "hertz"')
+    thermo_every: int = _opt(100, "steps between thermo samples [-]")
+
+    def validate(self):
+        if self.stiffness <= 0:
+            raise SceneError("md.stiffness: must be > 0")
+        if self.restitution is not None and not 0.0 < self.restitution <= 1.0:
+            raise SceneError("md.restitution: must be in (0, 1] (MD needs e > 0)")
+        if self.dt_fraction <= 0:
+            raise SceneError("md.dt_fraction: must be > 0")
+        if self.dt_fraction > MD_MAX_DT_FRACTION:
+            raise SceneError(f"md.dt_fraction: {self.dt_fraction} exceeds the stability bound "
+                             f"{MD_MAX_DT_FRACTION} of t_c")
+        if self.tangential_stiffness_ratio < 0:
+            raise SceneError("md.tangential_stiffness_ratio: must be >= 0")
+        if self.inertia not in ("disc", "sphere"):
+            raise SceneError('md.inertia: must be "disc" or "sphere"')
+        if self.damping not in ("restitution", "mass_velocity"):
+            raise SceneError('md.damping: must be "restitution" or "mass_velocity"')
+        if self.model not in ("hooke", "hertz"):
+            raise SceneError('md.model: must be "hooke" or "hertz"')
+        if self.thermo_every < 1:
+            raise SceneError("md.thermo_every: must be >= 1")
+
+
+_SECTIONS: dict[str, type] = {
+    "scene": SceneInfo,
+    "particles": Particles,
+    "walls": Walls,
+    "geometry": Geometry,
+    "compression": Compression,
+    "loading": Loading,
+    "run": RunSettings,
+    "nscd": NSCDSettings,
+    "md": MDSettings,
+}
+
+
+# --------------------------------------------------------------------------
+# the scene
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Scene:
+    """A resolved, validated scene. Derived quantities are properties."""
+    scene: SceneInfo
+    particles: Particles
+    walls: Walls
+    geometry: Geometry
+    compression: Compression
+    loading: Loading
+    run: RunSettings
+    nscd: NSCDSettings
+    md: MDSettings
+
+    # ---- grains -------------------------------------------------------
+    @property
+    def d(self) -> float:
+        """Nominal diameter d = (d_min + d_max) / 2 [m]."""
+        return 0.5 * (self.particles.d_min + self.particles.d_max)
+
+    @property
+    def name(self) -> str:
+        return self.scene.name
+
+    # ---- walls --------------------------------------------------------
+    @property
+    def roughness_ratio(self) -> float:
+        """R = d_w / d [-] (from roughness_angle if that was given)."""
+        w = self.walls
+        if w.roughness_ratio is not None:
+            return float(w.roughness_ratio)
+        s = math.sin(w.roughness_angle)
+        return s / (w.spacing_factor - s)
+
+    @property
+    def roughness_angle(self) -> float:
+        """delta_w [rad]: sin(delta_w) = k R / (1 + R) (method.md §2, erratum applied).
+
+        NaN when k R / (1 + R) > 1 (grains cannot rest on two wall disks).
+        """
+        R = self.roughness_ratio
+        s = self.walls.spacing_factor * R / (1.0 + R)
+        return math.asin(s) if s <= 1.0 else math.nan
+
+    @property
+    def d_wall(self) -> float:
+        """Wall-disk diameter d_w = R d [m]."""
+        return self.roughness_ratio * self.d
+
+    @property
+    def n_wall(self) -> int:
+        """Wall disks per row n_w = round(L_requested / l_w) [-]."""
+        lw = self.walls.spacing_factor * self.d_wall
+        return max(1, int(round(self.geometry.length * self.d / lw)))
+
+    @property
+    def wall_spacing(self) -> float:
+        """Centre spacing of wall disks l_w = k d_w [m]."""
+        return self.walls.spacing_factor * self.d_wall
+
+    @property
+    def length(self) -> float:
+        """Periodic cell length L = n_w l_w [m] (exactly)."""
+        return self.n_wall * self.wall_spacing
+
+    @property
+    def height0(self) -> float:
+        """Loose initial box height (wall rows' centre lines) [m]."""
+        return self.geometry.height * self.d
+
+    @property
+    def wall_friction(self) -> float:
+        f = self.walls.friction
+        return self.particles.friction if f is None else float(f)
+
+    @property
+    def wall_disk_mass(self) -> float:
+        return self.particles.density * math.pi * self.d_wall ** 2 / 4.0
+
+    @property
+    def top_mass(self) -> float:
+        """Top-wall mass M_w [kg/m]; default: all its disks' mass."""
+        if self.walls.top_mass is not None:
+            return float(self.walls.top_mass)
+        return self.n_wall * self.walls.rows * self.wall_disk_mass
+
+    # ---- loading ------------------------------------------------------
+    @property
+    def pressure(self) -> float:
+        return self.loading.pressure
+
+    @property
+    def compression_pressure(self) -> float:
+        p = self.compression.pressure
+        return self.loading.pressure if p is None else float(p)
+
+    @property
+    def max_wall_speed(self) -> float:
+        """Cap on the top wall's approach speed in compression [m/s]."""
+        v = self.compression.max_wall_speed
+        if v is not None:
+            return float(v)
+        return 0.05 * math.sqrt(self.compression_pressure / self.particles.density)
+
+    @property
+    def shear_rate(self) -> float:
+        """Nominal shear rate gamma_e [1/s]."""
+        if self.loading.shear_rate is not None:
+            return float(self.loading.shear_rate)
+        return shear_rate_from_inertial(self.loading.inertial_number, self.d,
+                                        self.particles.density, self.pressure)
+
+    @property
+    def inertial_number(self) -> float:
+        """Nominal inertial number I_e = gamma_e d sqrt(rho_s / Sigma) [-]."""
+        return inertial_number(self.shear_rate, self.d, self.particles.density, self.pressure)
+
+    def wall_speed(self, h0: float) -> float:
+        """Top-wall speed v [m/s] from the height h0 at the end of compression.
+
+        v = gamma_e h0 / 2 (counter-moving bottom) or gamma_e h0 (fixed bottom).
+        """
+        if self.walls.bottom == "counter":
+            return 0.5 * self.shear_rate * h0
+        return self.shear_rate * h0
+
+    def strain_increment(self, v: float, dt: float, h: float) -> float:
+        """Strain added in one step: 2 v dt / h (counter) or v dt / h (fixed)."""
+        f = 2.0 if self.walls.bottom == "counter" else 1.0
+        return f * v * dt / h
+
+    # ---- serialisation ------------------------------------------------
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Every key, defaults resolved as given (None where a default is derived)."""
+        return {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
+
+    def to_toml(self) -> str:
+        """The scene as TOML text (None-valued keys omitted); round-trips."""
+        lines = []
+        for sec, values in self.to_dict().items():
+            lines.append(f"[{sec}]")
+            for k, v in values.items():
+                if v is None:
+                    continue
+                lines.append(f"{k} = {_toml_value(v)}")
+            lines.append("")
+        return "\n".join(lines)
+
+    def derived(self) -> dict[str, float]:
+        """Derived quantities, for outputs and logs."""
+        return {
+            "d_nominal": self.d, "roughness_ratio": self.roughness_ratio,
+            "roughness_angle": self.roughness_angle, "d_wall": self.d_wall,
+            "wall_spacing": self.wall_spacing, "n_wall": self.n_wall,
+            "length": self.length, "height0": self.height0,
+            "top_mass": self.top_mass, "shear_rate": self.shear_rate,
+            "inertial_number": self.inertial_number,
+            "wall_friction": self.wall_friction,
+        }
+
+    def scene_hash(self) -> str:
+        """Hash of the physical scene (identical across engines)."""
+        d = self.to_dict()
+        return _hash({k: d[k] for k in PHYSICAL_SECTIONS})
+
+    def engine_hash(self, engine: str) -> str:
+        """Hash of the engine settings ([nscd] for nscd, [md] + engine name for MD)."""
+        d = self.to_dict()
+        section = "nscd" if engine == "nscd" else "md"
+        return _hash({"engine": engine, section: d[section]})
+
+    def replace(self, **overrides: Any) -> "Scene":
+        """A copy with dotted-key overrides applied (validated)."""
+        return apply_overrides(self, [f"{k}={_toml_value(v)}" for k, v in overrides.items()])
+
+
+def inertial_number(gamma_dot: float, d: float, rho: float, pressure: float) -> float:
+    """I = gamma_dot d sqrt(rho / P) [-]."""
+    return gamma_dot * d * math.sqrt(rho / pressure)
+
+
+def shear_rate_from_inertial(I: float, d: float, rho: float, pressure: float) -> float:
+    """gamma_dot = I / (d sqrt(rho / P)) [1/s]."""
+    return I / (d * math.sqrt(rho / pressure))
+
+
+def _hash(obj: Any) -> str:
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+# --------------------------------------------------------------------------
+# construction and validation
+# --------------------------------------------------------------------------
+
+def _coerce(key: str, tp: Any, value: Any) -> Any:
+    """Check the TOML value against the field's annotated type."""
+    t = str(tp)
+    allow_none = "None" in t
+    if value is None and allow_none:
+        return None
+    if "str | float" in t:
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise SceneError(f"{key}: expected a string or a number, got {type(value).__name__}")
+        return float(value) if isinstance(value, int) else value
+    if t.startswith("float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{key}: expected a number, got {type(value).__name__} {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise SceneError(f"{key}: must be finite, got {value!r}")
+        return v
+    if t.startswith("int"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise SceneError(f"{key}: expected an integer, got {type(value).__name__} {value!r}")
+        return value
+    if t.startswith("str"):
+        if not isinstance(value, str):
+            raise SceneError(f"{key}: expected a string, got {type(value).__name__} {value!r}")
+        return value
+    raise AssertionError(t)
+
+
+def scene_from_dict(data: Mapping[str, Any]) -> Scene:
+    """Build and validate a scene from a nested dict (as read from TOML)."""
+    if not isinstance(data, Mapping):
+        raise SceneError("scene: expected a table")
+    for sec in data:
+        if sec not in _SECTIONS:
+            raise SceneError(f"{sec}: unknown section (known: {', '.join(_SECTIONS)})")
+    built = {}
+    for sec, cls in _SECTIONS.items():
+        raw = data.get(sec, {})
+        if not isinstance(raw, Mapping):
+            raise SceneError(f"{sec}: expected a table, got {type(raw).__name__}")
+        names = {f.name: f for f in fields(cls)}
+        for k in raw:
+            if k not in names:
+                raise SceneError(f"{sec}.{k}: unknown key")
+        kwargs = {}
+        for name, f in names.items():
+            key = f"{sec}.{name}"
+            if name in raw:
+                kwargs[name] = _coerce(key, f.type, raw[name])
+            elif f.default is _MISSING:
+                raise SceneError(f"{key}: missing required key")
+        obj = cls(**kwargs)
+        obj.validate()
+        built[sec] = obj
+    scene = Scene(**built)
+    _validate_cross(scene)
+    return scene
+
+
+def _validate_cross(s: Scene) -> None:
+    """Checks that need several sections."""
+    p = s.particles
+    gap = s.wall_spacing - s.d_wall
+    if s.walls.rows == 1 and gap >= p.d_min:
+        raise SceneError(
+            f"walls.spacing_factor: single-row wall gap l_w - d_w = {gap / s.d:.4g} d lets the "
+            f"smallest disk (d_min = {p.d_min / s.d:.4g} d) through; use rows = 2 or a smaller k")
+    if isinstance(s.run.steady_from, float) and s.run.steady_from >= s.run.strain:
+        raise SceneError("run.steady_from: must be below run.strain")
+    # placement-grid capacity (sample.py defines the grid)
+    from .sample import grid_capacity
+    cap, ncol, nrow = grid_capacity(s)
+    if p.n > cap:
+        raise SceneError(
+            f"geometry.height: the loose box holds {cap} disks on the placement grid "
+            f"({ncol} x {nrow}), fewer than particles.n = {p.n}; raise geometry.height or geometry.length")
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SceneError(f"{path}: scene file not found") from None
+    except OSError as e:
+        raise SceneError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: malformed TOML: {e}") from None
+
+
+def _parse_override(item: str) -> tuple[list[str], Any]:
+    if "=" not in item:
+        raise SceneError(f"--set {item}: expected KEY=VALUE")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    parts = key.split(".")
+    if len(parts) != 2 or not all(parts):
+        raise SceneError(f"--set {key}: expected a dotted key section.name")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # bare word: a string
+    return parts, value
+
+
+def _merge_overrides(data: dict, overrides: list[str]) -> dict:
+    data = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+    for item in overrides:
+        (sec, name), value = _parse_override(item)
+        if sec not in _SECTIONS:
+            raise SceneError(f"--set {sec}.{name}: unknown section {sec}")
+        data.setdefault(sec, {})
+        if not isinstance(data[sec], dict):
+            raise SceneError(f"{sec}: expected a table")
+        data[sec][name] = value
+        # keep the either/or pairs consistent: setting one clears the other
+        for a, b in (("roughness_ratio", "roughness_angle"), ("shear_rate", "inertial_number")):
+            if name == a:
+                data[sec].pop(b, None)
+            elif name == b:
+                data[sec].pop(a, None)
+    return data
+
+
+def scene_from_toml(text: str, overrides: list[str] = ()) -> Scene:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"scene: malformed TOML: {e}") from None
+    return scene_from_dict(_merge_overrides(data, list(overrides)))
+
+
+def load_scene(path: str | Path, overrides: list[str] = ()) -> Scene:
+    """Read a scene file, apply ``--set`` overrides, validate."""
+    data = _read_toml(Path(path))
+    return scene_from_dict(_merge_overrides(data, list(overrides)))
+
+
+def apply_overrides(scene: Scene, overrides: list[str]) -> Scene:
+    data = {sec: {k: v for k, v in vals.items() if v is not None}
+            for sec, vals in scene.to_dict().items()}
+    return scene_from_dict(_merge_overrides(data, list(overrides)))
+
+
+def parameter_docs() -> dict[str, str]:
+    """``{"section.key": "description [unit]"}`` for every scene key."""
+    return {f"{sec}.{f.name}": f.metadata.get("doc", "")
+            for sec, cls in _SECTIONS.items() for f in fields(cls)}

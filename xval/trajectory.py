@@ -1,0 +1,452 @@
+"""The trajectory of record: one float64 HDF5 layout (H5MD-style) for every engine.
+
+Layout (schema ``SCHEMA_VERSION``)::
+
+    /h5md                       attrs: version [1, 1]; /h5md/creator attrs name, version
+    /xval                       attrs: schema_version, complete (bool), engine,
+                                scene_hash, engine_hash, scene_toml, versions (JSON),
+                                derived (JSON), n_frames, n_series, n_bodies
+    /sample                     radius (n_bodies,) of every body, kind (n_bodies,) int8
+                                (0 grain, 1 bottom wall disk, 2 top wall disk),
+                                wall_reference (n_b + n_t, 2) wall-disk centres at
+                                zero wall shift; attrs length, n_grains, n_bottom, n_top
+    /particles/grains/box       attrs dimension = 2, boundary = [periodic, none], edges [L, nan]
+    /particles/grains/{position,velocity}/{step,time,value}    (F,), (F,), (F, N, 2)
+    /particles/grains/angular_velocity/{step,time,value}      (F, N)
+    /particles/grains/radius    (N,)
+    /frames/{step,time,strain,stage}   (F,) per frame; stage 0 compression, 1 shear
+    /walls/{bottom_shift,top_shift,bottom_velocity,top_velocity}   (F, 2)
+                                wall disk k's centre = wall_reference[k] + shift
+    /contacts/offset            (F + 1,) int64: frame f's contacts are [offset[f], offset[f+1])
+    /contacts/{i,j}             (C,) int64 body indices (grains 0..N-1, bottom wall
+                                disks N..N+n_b-1, top wall disks N+n_b..)
+    /contacts/force             (C, 2) force on body i [N/m] (NSCD: impulse / dt)
+    /contacts/normal_force      (C,) f . n, n = branch / |branch| (repulsive > 0) [N/m]
+    /contacts/tangential_force  (C,) f . t, t = (-n_y, n_x) [N/m]
+    /contacts/branch            (C, 2) x_i - x_j, minimum image in x [m]
+    /contacts/active            (C,) int8 the engine's own flag: the contact carried force
+    /observables/step,time      (S,) time-series sampling instants
+    /observables/<name>         (S,) or (S, k) series (strain, stage, h, wall forces, energies, ...)
+    /profiles/<name>            steady-state profiles, written by compare
+
+Writes are incremental: each frame (or series chunk) is written, then the
+counters ``n_frames`` / ``n_series`` are bumped and the file flushed, so an
+interrupted run keeps every complete frame. ``complete`` is set only by
+:meth:`TrajectoryWriter.finish`; :func:`open_trajectory` refuses a file that
+is not complete unless ``allow_incomplete=True``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+KIND_GRAIN, KIND_BOTTOM, KIND_TOP = 0, 1, 2
+STAGE_COMPRESSION, STAGE_SHEAR = 0, 1
+
+
+class TrajectoryError(RuntimeError):
+    """A trajectory file that cannot be read as asked."""
+
+
+def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
+    n = ds.shape[0]
+    values = np.asarray(values, dtype=ds.dtype)
+    ds.resize(n + values.shape[0], axis=0)
+    ds[n:] = values
+
+
+def _extendable(group: h5py.Group, name: str, tail: tuple[int, ...], dtype=np.float64,
+                unit: str | None = None, chunk_rows: int = 64) -> h5py.Dataset:
+    ds = group.create_dataset(name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
+                              chunks=(chunk_rows, *tail) if tail else (max(chunk_rows, 1024),))
+    if unit is not None:
+        ds.attrs["unit"] = unit
+    return ds
+
+
+class TrajectoryWriter:
+    """Write one run's trajectory incrementally.
+
+    Create with :meth:`create` (new file) or :meth:`reopen` (resume: keeps the
+    first ``n_frames`` frames and ``n_series`` series rows, drops the rest).
+    """
+
+    def __init__(self, f: h5py.File):
+        self.f = f
+        self._series_names: list[str] | None = None
+
+    # ---- construction -------------------------------------------------
+    @classmethod
+    def create(cls, path: str | Path, scene, sample, *, engine: str,
+               versions: dict[str, Any]) -> "TrajectoryWriter":
+        """New file for ``scene`` run by ``engine``, with the sample geometry."""
+        f = h5py.File(path, "w")
+        h = f.create_group("h5md")
+        h.attrs["version"] = np.array([1, 1])
+        c = h.create_group("creator")
+        c.attrs["name"] = "xval"
+        c.attrs["version"] = str(versions.get("xval", "?"))
+        x = f.create_group("xval")
+        x.attrs["schema_version"] = SCHEMA_VERSION
+        x.attrs["complete"] = False
+        x.attrs["engine"] = engine
+        x.attrs["scene_hash"] = scene.scene_hash()
+        x.attrs["engine_hash"] = scene.engine_hash(engine)
+        x.attrs["scene_toml"] = scene.to_toml()
+        x.attrs["versions"] = json.dumps(versions, sort_keys=True)
+        x.attrs["derived"] = json.dumps(scene.derived(), sort_keys=True)
+        x.attrs["n_frames"] = 0
+        x.attrs["n_series"] = 0
+
+        n, nb, nt = sample.n, len(sample.bottom_wall), len(sample.top_wall)
+        x.attrs["n_bodies"] = n + nb + nt
+        s = f.create_group("sample")
+        s.attrs["length"] = sample.length
+        s.attrs["height"] = sample.height
+        s.attrs["wall_radius"] = sample.wall_radius
+        s.attrs["n_grains"], s.attrs["n_bottom"], s.attrs["n_top"] = n, nb, nt
+        s.attrs["body_index"] = "grains 0..N-1, bottom wall disks N..N+n_bottom-1, top wall disks after"
+        radius = np.concatenate([sample.radius, np.full(nb + nt, sample.wall_radius)])
+        s.create_dataset("radius", data=radius).attrs["unit"] = "m"
+        kind = np.concatenate([np.full(n, KIND_GRAIN), np.full(nb, KIND_BOTTOM), np.full(nt, KIND_TOP)])
+        s.create_dataset("kind", data=kind.astype(np.int8))
+        s.create_dataset("wall_reference", data=np.vstack([sample.bottom_wall, sample.top_wall])
+                         ).attrs["unit"] = "m"
+        s.create_dataset("initial_position", data=sample.position).attrs["unit"] = "m"
+
+        g = f.create_group("particles/grains")
+        box = g.create_group("box")
+        box.attrs["dimension"] = 2
+        box.attrs["boundary"] = np.array([b"periodic", b"none"])
+        box.attrs["edges"] = np.array([sample.length, np.nan])
+        g.create_dataset("radius", data=sample.radius).attrs["unit"] = "m"
+        for name, tail, unit in (("position", (n, 2), "m"), ("velocity", (n, 2), "m/s"),
+                                 ("angular_velocity", (n,), "rad/s")):
+            e = g.create_group(name)
+            _extendable(e, "step", (), np.int64)
+            _extendable(e, "time", (), unit="s")
+            _extendable(e, "value", tail, unit=unit, chunk_rows=1)
+        fr = f.create_group("frames")
+        _extendable(fr, "step", (), np.int64)
+        _extendable(fr, "time", (), unit="s")
+        _extendable(fr, "strain", ())
+        _extendable(fr, "stage", (), np.int8)
+        w = f.create_group("walls")
+        for name, unit in (("bottom_shift", "m"), ("top_shift", "m"),
+                           ("bottom_velocity", "m/s"), ("top_velocity", "m/s")):
+            _extendable(w, name, (2,), unit=unit)
+        ct = f.create_group("contacts")
+        ct.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        _extendable(ct, "i", (), np.int64)
+        _extendable(ct, "j", (), np.int64)
+        _extendable(ct, "force", (2,), unit="N/m", chunk_rows=4096)
+        _extendable(ct, "normal_force", (), unit="N/m")
+        _extendable(ct, "tangential_force", (), unit="N/m")
+        _extendable(ct, "branch", (2,), unit="m", chunk_rows=4096)
+        _extendable(ct, "active", (), np.int8)
+        ob = f.create_group("observables")
+        _extendable(ob, "step", (), np.int64)
+        _extendable(ob, "time", (), unit="s")
+        f.create_group("profiles")
+        f.flush()
+        return cls(f)
+
+    @classmethod
+    def reopen(cls, path: str | Path, n_frames: int, n_series: int) -> "TrajectoryWriter":
+        """Reopen for appending after a checkpoint: keep ``n_frames`` frames and
+        ``n_series`` series rows (those the checkpoint saw), drop anything later."""
+        f = h5py.File(path, "r+")
+        x = f["xval"]
+        if n_frames > x.attrs["n_frames"] or n_series > x.attrs["n_series"]:
+            f.close()
+            raise TrajectoryError(f"{path}: holds fewer frames/series than the checkpoint")
+        x.attrs["complete"] = False
+        off = f["contacts/offset"]
+        nc = int(off[n_frames])
+        for name in ("position", "velocity", "angular_velocity"):
+            for k in ("step", "time", "value"):
+                f[f"particles/grains/{name}/{k}"].resize(n_frames, axis=0)
+        for ds in list(f["frames"].values()) + list(f["walls"].values()):
+            ds.resize(n_frames, axis=0)
+        off.resize(n_frames + 1, axis=0)
+        for k in ("i", "j", "force", "normal_force", "tangential_force", "branch", "active"):
+            f[f"contacts/{k}"].resize(nc, axis=0)
+        for ds in f["observables"].values():
+            ds.resize(n_series, axis=0)
+        for k in list(f["profiles"].keys()):
+            del f[f"profiles/{k}"]
+        x.attrs["n_frames"] = n_frames
+        x.attrs["n_series"] = n_series
+        f.flush()
+        w = cls(f)
+        names = [k for k in f["observables"].keys() if k not in ("step", "time")]
+        w._series_names = names or None
+        return w
+
+    # ---- counters -----------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return int(self.f["xval"].attrs["n_frames"])
+
+    @property
+    def n_series(self) -> int:
+        return int(self.f["xval"].attrs["n_series"])
+
+    # ---- frames -------------------------------------------------------
+    def write_frame(self, *, step: int, time: float, strain: float, stage: int,
+                    position: np.ndarray, velocity: np.ndarray, angular_velocity: np.ndarray,
+                    bottom_shift, top_shift, bottom_velocity, top_velocity,
+                    contacts: dict[str, np.ndarray]) -> None:
+        """Append one frame. ``contacts`` has keys i, j, force (C,2), branch (C,2),
+        active; normal_force and tangential_force are computed here from force and
+        branch unless given."""
+        f = self.f
+        g = f["particles/grains"]
+        for name, val in (("position", position), ("velocity", velocity),
+                          ("angular_velocity", angular_velocity)):
+            _append(g[f"{name}/step"], [step])
+            _append(g[f"{name}/time"], [time])
+            _append(g[f"{name}/value"], np.asarray(val, np.float64)[None])
+        fr = f["frames"]
+        _append(fr["step"], [step])
+        _append(fr["time"], [time])
+        _append(fr["strain"], [strain])
+        _append(fr["stage"], [stage])
+        w = f["walls"]
+        for name, val in (("bottom_shift", bottom_shift), ("top_shift", top_shift),
+                          ("bottom_velocity", bottom_velocity), ("top_velocity", top_velocity)):
+            _append(w[name], np.asarray(val, np.float64).reshape(1, 2))
+        c = contact_arrays(**contacts)
+        ct = f["contacts"]
+        for k, v in c.items():
+            _append(ct[k], v)
+        off = ct["offset"]
+        _append(off, [int(off[-1]) + len(c["i"])])
+        f["xval"].attrs["n_frames"] = self.n_frames + 1
+        f.flush()
+
+    # ---- time series --------------------------------------------------
+    def write_series(self, step: np.ndarray, time: np.ndarray, **columns: np.ndarray) -> None:
+        """Append rows of time series (all columns the same length; the set of
+        names is fixed by the first call)."""
+        step = np.atleast_1d(np.asarray(step, np.int64))
+        ob = self.f["observables"]
+        if self._series_names is None:
+            for k, v in columns.items():
+                v = np.asarray(v, np.float64)
+                _extendable(ob, k, v.shape[1:])
+            self._series_names = sorted(columns)
+        if sorted(columns) != self._series_names:
+            raise ValueError(f"series columns {sorted(columns)} != {self._series_names}")
+        if len(step) == 0:
+            return
+        _append(ob["step"], step)
+        _append(ob["time"], np.atleast_1d(time))
+        for k, v in columns.items():
+            v = np.asarray(v, np.float64)
+            if v.shape[0] != len(step):
+                raise ValueError(f"series column {k}: {v.shape[0]} rows for {len(step)} steps")
+            _append(ob[k], v)
+        self.f["xval"].attrs["n_series"] = self.n_series + len(step)
+        self.f.flush()
+
+    def set_attrs(self, **attrs: Any) -> None:
+        """Extra run information stored as JSON under /xval (e.g. h0, wall speed)."""
+        for k, v in attrs.items():
+            self.f["xval"].attrs[k] = json.dumps(v)
+        self.f.flush()
+
+    def finish(self) -> None:
+        """Mark the file complete and close it."""
+        self.f["xval"].attrs["complete"] = True
+        self.f.flush()
+        self.f.close()
+
+    def close(self) -> None:
+        """Close without marking complete (interrupted run)."""
+        if self.f.id.valid:
+            self.f.flush()
+            self.f.close()
+
+
+def contact_arrays(i, j, force, branch, active, normal_force=None,
+                   tangential_force=None) -> dict[str, np.ndarray]:
+    """Normalise a frame's contact arrays (computing f_n, f_t from force and branch)."""
+    i = np.asarray(i, np.int64).reshape(-1)
+    j = np.asarray(j, np.int64).reshape(-1)
+    force = np.asarray(force, np.float64).reshape(-1, 2)
+    branch = np.asarray(branch, np.float64).reshape(-1, 2)
+    active = np.asarray(active).astype(np.int8).reshape(-1)
+    if normal_force is None or tangential_force is None:
+        lb = np.hypot(branch[:, 0], branch[:, 1])
+        lb = np.where(lb > 0, lb, 1.0)
+        n = branch / lb[:, None]
+        normal_force = force[:, 0] * n[:, 0] + force[:, 1] * n[:, 1]
+        tangential_force = -force[:, 0] * n[:, 1] + force[:, 1] * n[:, 0]
+    return {"i": i, "j": j, "force": force, "branch": branch, "active": active,
+            "normal_force": np.asarray(normal_force, np.float64).reshape(-1),
+            "tangential_force": np.asarray(tangential_force, np.float64).reshape(-1)}
+
+
+# --------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Frame:
+    """One stored frame. Body positions cover grains then wall disks."""
+    index: int
+    step: int
+    time: float
+    strain: float
+    stage: int
+    position: np.ndarray          # (N, 2) grains
+    velocity: np.ndarray          # (N, 2)
+    angular_velocity: np.ndarray  # (N,)
+    bottom_shift: np.ndarray      # (2,)
+    top_shift: np.ndarray         # (2,)
+    bottom_velocity: np.ndarray   # (2,)
+    top_velocity: np.ndarray      # (2,)
+    wall_position: np.ndarray     # (n_b + n_t, 2) wall-disk centres
+    contacts: dict[str, np.ndarray]
+
+    @property
+    def h(self) -> float:
+        """Distance between the first rows' centre lines [m]."""
+        return float(self._h)
+
+    _h: float = 0.0
+
+
+class Trajectory:
+    """Read access to a trajectory file (use :func:`open_trajectory`)."""
+
+    def __init__(self, path: str | Path, allow_incomplete: bool = False):
+        self.path = Path(path)
+        try:
+            self.f = h5py.File(self.path, "r")
+        except (OSError, FileNotFoundError) as e:
+            raise TrajectoryError(f"{self.path}: cannot open as HDF5 ({e})") from None
+        if "xval" not in self.f:
+            self.f.close()
+            raise TrajectoryError(f"{self.path}: not an xval trajectory (no /xval group)")
+        x = self.f["xval"].attrs
+        if int(x["schema_version"]) != SCHEMA_VERSION:
+            self.f.close()
+            raise TrajectoryError(f"{self.path}: schema version {x['schema_version']}, "
+                                  f"this reader knows {SCHEMA_VERSION}")
+        self.complete = bool(x["complete"])
+        if not self.complete and not allow_incomplete:
+            self.f.close()
+            raise TrajectoryError(f"{self.path}: trajectory is marked incomplete (interrupted run); "
+                                  "pass allow_incomplete=True to read its complete frames")
+        s = self.f["sample"]
+        self.length = float(s.attrs["length"])
+        self.n_grains = int(s.attrs["n_grains"])
+        self.n_bottom = int(s.attrs["n_bottom"])
+        self.n_top = int(s.attrs["n_top"])
+        self.wall_radius = float(s.attrs["wall_radius"])
+        self.radius = s["radius"][()]            # every body
+        self.kind = s["kind"][()]
+        self.wall_reference = s["wall_reference"][()]
+        self.n_frames = int(x["n_frames"])
+        self.n_series = int(x["n_series"])
+        self.engine = str(x["engine"])
+        self.scene_hash = str(x["scene_hash"])
+        self.engine_hash = str(x["engine_hash"])
+        self.versions = json.loads(x["versions"])
+        self.derived = json.loads(x["derived"])
+        fr = self.f["frames"]
+        self.step = fr["step"][: self.n_frames]
+        self.time = fr["time"][: self.n_frames]
+        self.strain = fr["strain"][: self.n_frames]
+        self.stage = fr["stage"][: self.n_frames]
+        self._offset = self.f["contacts/offset"][: self.n_frames + 1]
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if self.f.id.valid:
+            self.f.close()
+
+    def __len__(self):
+        return self.n_frames
+
+    @property
+    def scene_toml(self) -> str:
+        return str(self.f["xval"].attrs["scene_toml"])
+
+    def scene(self):
+        from .scene import scene_from_toml
+        return scene_from_toml(self.scene_toml)
+
+    def attr(self, name: str, default=None):
+        a = self.f["xval"].attrs
+        return json.loads(a[name]) if name in a else default
+
+    def frame(self, k: int) -> Frame:
+        if not -self.n_frames <= k < self.n_frames:
+            raise IndexError(k)
+        k %= self.n_frames
+        g = self.f["particles/grains"]
+        w = self.f["walls"]
+        bs, ts = w["bottom_shift"][k], w["top_shift"][k]
+        nb = self.n_bottom
+        wall = self.wall_reference.copy()
+        wall[:nb] += bs
+        wall[nb:] += ts
+        lo, hi = int(self._offset[k]), int(self._offset[k + 1])
+        ct = self.f["contacts"]
+        contacts = {name: ct[name][lo:hi] for name in
+                    ("i", "j", "force", "normal_force", "tangential_force", "branch", "active")}
+        h0 = float(self.wall_reference[nb, 1] - self.wall_reference[0, 1]) if self.n_top else 0.0
+        return Frame(index=k, step=int(self.step[k]), time=float(self.time[k]),
+                     strain=float(self.strain[k]), stage=int(self.stage[k]),
+                     position=g["position/value"][k], velocity=g["velocity/value"][k],
+                     angular_velocity=g["angular_velocity/value"][k],
+                     bottom_shift=bs, top_shift=ts,
+                     bottom_velocity=w["bottom_velocity"][k], top_velocity=w["top_velocity"][k],
+                     wall_position=wall, contacts=contacts,
+                     _h=h0 + float(ts[1] - bs[1]))
+
+    def frames(self, stage: int | None = None):
+        for k in range(self.n_frames):
+            if stage is None or self.stage[k] == stage:
+                yield self.frame(k)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """All time series, trimmed to the complete rows."""
+        ob = self.f["observables"]
+        return {k: ob[k][: self.n_series] for k in ob.keys()}
+
+    def profiles(self) -> dict[str, np.ndarray]:
+        return {k: self.f["profiles"][k][()] for k in self.f["profiles"].keys()}
+
+
+def open_trajectory(path: str | Path, allow_incomplete: bool = False) -> Trajectory:
+    """Open a trajectory for reading; refuses an incomplete file unless asked."""
+    return Trajectory(path, allow_incomplete=allow_incomplete)
+
+
+def write_profiles(path: str | Path, profiles: dict[str, np.ndarray],
+                   attrs: dict[str, Any] | None = None) -> None:
+    """Store steady-state profiles under /profiles (replacing any there)."""
+    with h5py.File(path, "r+") as f:
+        p = f["profiles"]
+        for k in list(p.keys()):
+            del p[k]
+        for k, v in profiles.items():
+            p.create_dataset(k, data=np.asarray(v, np.float64))
+        for k, v in (attrs or {}).items():
+            p.attrs[k] = json.dumps(v)
