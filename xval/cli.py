@@ -51,7 +51,8 @@ def _engine_module(name: str):
         raise
 
 
-def _prepare_out(out: Path, resume: bool, force: bool) -> None:
+def _prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None:
+    """Check the run directory against --resume/--force; with ``dry`` only check."""
     if resume and force:
         raise BadInput("--resume and --force exclude each other")
     if out.exists():
@@ -62,7 +63,7 @@ def _prepare_out(out: Path, resume: bool, force: bool) -> None:
                            "use --force to start over")
         if not resume and not force:
             raise BadInput(f"--out {out}: directory exists; use --resume to continue or --force to start over")
-        if force:
+        if force and not dry:
             shutil.rmtree(out)
     elif resume:
         raise BadInput(f"--out {out}: nothing to resume (directory does not exist)")
@@ -137,6 +138,7 @@ def cmd_run(args) -> int:
         raise BadInput("--mpi: must be >= 1")
     fclib = _parse_steps(args.export_fclib) if args.export_fclib else ()
     opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet)
+    _prepare_out(out, args.resume, args.force, dry=True)
     check_engine(scene, args.engine, opts)  # bad input -> exit 2 before touching DIR
     _prepare_out(out, args.resume, args.force)
     summary = run_scene(scene, args.engine, out, opts)

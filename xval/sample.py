@@ -80,12 +80,18 @@ def diameters(n: int, d_min: float, d_max: float, rng: np.random.Generator) -> n
     return d_max * d_min / (d_max + u * (d_min - d_max))
 
 
-def area_weighted_cdf(d: np.ndarray, d_min: float, d_max: float) -> np.ndarray:
-    """CDF of the law: P(D <= d) = (1/d_min - 1/d) / (1/d_min - 1/d_max).
+def number_cdf(d, d_min: float, d_max: float):
+    """Number CDF of the law: P(D <= d) = (1/d_min - 1/d) / (1/d_min - 1/d_max).
 
-    Inverse of :func:`diameters` (u = 1 - that); used by the KS test.
+    1/D is uniform, so the number density is proportional to 1/d^2 and the
+    area-weighted density (d^2 times it) is uniform: "uniform by area".
     """
-    return (1.0 / d_min - 1.0 / d) / (1.0 / d_min - 1.0 / d_max)
+    return (1.0 / d_min - 1.0 / np.asarray(d)) / (1.0 / d_min - 1.0 / d_max)
+
+
+def area_cdf(d, d_min: float, d_max: float):
+    """Area-weighted CDF of the law: the area fraction in disks <= d, (d - d_min)/(d_max - d_min)."""
+    return (np.asarray(d) - d_min) / (d_max - d_min)
 
 
 def _grid(scene) -> tuple[float, float, int, int, float]:

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Set up everything xval needs on a fresh Debian machine (idempotent):
+#   - Debian packages: liggghts (LIGGGHTS-PUBLIC 3.8.0), without its recommends
+#   - a project venv .venv with the pinned Python packages of requirements.txt
+#     (numpy, numba, h5py, scipy, matplotlib, pytest, MDAnalysis, PyPI lammps + mpich)
+#   - xval itself, editable
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! command -v liggghts >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
+  echo "setup: installing Debian package liggghts" >&2
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends liggghts >/dev/null
+fi
+
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  echo "setup: creating .venv" >&2
+  "$PY" -m venv .venv
+fi
+stamp=.venv/.xval-installed
+want="$(cat requirements.txt pyproject.toml | sha256sum | cut -c1-16)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  echo "setup: installing Python packages (pinned, requirements.txt)" >&2
+  .venv/bin/python -m pip install -q --upgrade pip
+  .venv/bin/python -m pip install -q -r requirements.txt
+  .venv/bin/python -m pip install -q --no-deps -e .
+  echo "$want" > "$stamp"
+fi

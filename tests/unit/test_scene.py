@@ -1,0 +1,225 @@
+"""Scene model: loading, derived quantities, hashes, and every bad input."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from xval import cli
+from xval.scene import SceneError, load_scene, parameter_docs, scene_from_toml
+from tests.conftest import BASE_SCENE, INPUTS
+
+
+def test_all_inputs_load_and_default_is_embedded():
+    files = sorted(INPUTS.glob("*.toml"))
+    assert len(files) >= 14
+    for f in files:
+        s = load_scene(f)
+        assert s.particles.n >= 1
+    from xval.scene import DEFAULT_SCENE_PATH
+    assert load_scene(DEFAULT_SCENE_PATH).particles.n == 300
+
+
+def test_derived_quantities(make_scene):
+    s = make_scene()
+    assert s.d == pytest.approx(0.015)
+    # L = n_w l_w exactly, l_w = k d_w, d_w = R d
+    assert s.d_wall == pytest.approx(0.5 * 0.015)
+    assert s.wall_spacing == pytest.approx(1.7 * s.d_wall)
+    assert s.length == s.n_wall * s.wall_spacing
+    assert s.n_wall == round(12 * 0.015 / s.wall_spacing)
+    # roughness angle (erratum applied): sin = k R / (1 + R)
+    assert math.sin(s.roughness_angle) == pytest.approx(1.7 * 0.5 / 1.5)
+    # I_e = gamma_e d sqrt(rho / Sigma)
+    assert s.inertial_number == pytest.approx(0.01)
+    assert s.shear_rate == pytest.approx(0.01 / (0.015 * math.sqrt(2900 / 1e4)))
+    assert s.wall_speed(0.2) == pytest.approx(0.5 * s.shear_rate * 0.2)  # counter
+    sf = make_scene('walls.bottom="fixed"')
+    assert sf.wall_speed(0.2) == pytest.approx(sf.shear_rate * 0.2)
+    assert s.strain_increment(1.0, 1e-4, 0.2) == pytest.approx(2 * 1e-4 / 0.2)
+    assert sf.strain_increment(1.0, 1e-4, 0.2) == pytest.approx(1e-4 / 0.2)
+    # default top-wall mass: its disks' mass
+    assert s.top_mass == pytest.approx(s.n_wall * 2900 * math.pi * s.d_wall ** 2 / 4)
+    assert make_scene("walls.top_mass=2.5").top_mass == 2.5
+
+
+def test_source_numbers_for_roughness_angle(make_scene):
+    # method.md §2: delta_w from 0.35 to 0.73 rad for R in [0.25, 0.65] at k = 1.7
+    lo = make_scene("walls.roughness_ratio=0.25").roughness_angle
+    hi = make_scene("walls.roughness_ratio=0.65").roughness_angle
+    assert lo == pytest.approx(0.35, abs=0.01)
+    assert hi == pytest.approx(0.73, abs=0.01)
+
+
+def test_roughness_angle_inverse(make_scene):
+    s = make_scene("walls.roughness_angle=0.4")
+    assert s.roughness_ratio == pytest.approx(0.30, abs=0.005)  # method.md §7
+    assert s.roughness_angle == pytest.approx(0.4, rel=1e-12)
+    assert make_scene("walls.roughness_angle=0.44").roughness_ratio == pytest.approx(0.33, abs=0.005)
+
+
+def test_inertial_number_and_shear_rate_are_exchangeable(make_scene):
+    a = make_scene("loading.shear_rate=3.0", "loading.pressure=6e4")
+    assert a.inertial_number == pytest.approx(0.0081 * 3 * math.sqrt(1e4 / 6e4), rel=0.01)
+    b = make_scene(f"loading.inertial_number={a.inertial_number!r}", "loading.pressure=6e4")
+    assert b.shear_rate == pytest.approx(3.0, rel=1e-12)
+
+
+def test_hashes(make_scene):
+    s = make_scene()
+    assert s.scene_hash() == make_scene().scene_hash()
+    # engine settings do not change the physical scene hash
+    t = make_scene("nscd.dt=2e-4", "md.stiffness=1e3")
+    assert t.scene_hash() == s.scene_hash()
+    assert t.engine_hash("nscd") != s.engine_hash("nscd")
+    assert t.engine_hash("lammps") != s.engine_hash("lammps")
+    assert s.engine_hash("lammps") != s.engine_hash("liggghts")
+    assert make_scene("loading.pressure=2e4").scene_hash() != s.scene_hash()
+
+
+def test_toml_round_trip(make_scene):
+    s = make_scene("walls.roughness_angle=0.44", "md.inertia=\"sphere\"")
+    again = scene_from_toml(s.to_toml())
+    assert again == s
+    assert again.scene_hash() == s.scene_hash()
+
+
+def test_every_key_documented():
+    docs = parameter_docs()
+    assert "loading.pressure" in docs and "[Pa]" in docs["loading.pressure"]
+    assert all(docs.values())
+
+
+def test_override_types(make_scene):
+    s = make_scene("particles.n=50", "scene.name=abc", "run.steady_from=0.1")
+    assert s.particles.n == 50 and s.scene.name == "abc" and s.run.steady_from == 0.1
+
+
+# ---------------------------------------------------------------------------
+# bad input: one line naming the key, exit code 2, nothing written
+# ---------------------------------------------------------------------------
+
+BAD = [
+    ("particles.colour=1", "particles.colour: unknown key"),
+    ("particles.n=\"many\"", "particles.n: expected an integer"),
+    ("particles.d_min=0", "particles.d_min: must be > 0"),
+    ("particles.d_min=-0.01", "particles.d_min: must be > 0"),
+    ("particles.d_min=0.02", "particles.d_min: must be < particles.d_max"),
+    ("particles.d_min=0.03", "particles.d_min: must be < particles.d_max"),
+    ("particles.n=0", "particles.n: must be >= 1"),
+    ("particles.density=0", "particles.density: must be > 0"),
+    ("particles.density=-5", "particles.density: must be > 0"),
+    ("loading.pressure=0", "loading.pressure: must be > 0"),
+    ("loading.shear_rate=-1", "loading.shear_rate: must be > 0"),
+    ("loading.inertial_number=0", "loading.inertial_number: must be > 0"),
+    ("particles.friction=-0.1", "particles.friction: must be >= 0"),
+    ("walls.friction=-0.1", "walls.friction: must be >= 0"),
+    ("particles.restitution=1.5", "particles.restitution: must be in [0, 1]"),
+    ("particles.restitution=-0.1", "particles.restitution: must be in [0, 1]"),
+    ("walls.spacing_factor=1.0", "walls.spacing_factor: must be > 1"),
+    ("walls.spacing_factor=0.5", "walls.spacing_factor: must be > 1"),
+    ("walls.roughness_angle=1.6", "walls.roughness_angle: no valid R"),
+    ("walls.spacing_factor=3.5", "single-row wall gap"),
+    ("walls.bottom=\"sliding\"", "walls.bottom: must be"),
+    ("particles.n=5000", "geometry.height: the loose box holds"),
+    ("bogus.key=1", "unknown section"),
+    ("run.strain=0", "run.strain: must be > 0"),
+    ("nscd.theta=0.3", "nscd.theta: must be in [0.5, 1]"),
+    ("md.dt_fraction=0.5", "md.dt_fraction"),
+    ("md.restitution=0", "md.restitution"),
+    ("md.inertia=\"cube\"", "md.inertia"),
+]
+
+
+def _run_cli(capsys, argv):
+    rc = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    return rc, err
+
+
+@pytest.mark.parametrize("override,message", BAD)
+def test_bad_override_exit_2(tmp_path, capsys, override, message):
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE)
+    out = tmp_path / "out"
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(out),
+                                "--set", override])
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert message in err
+    assert not out.exists()
+
+
+def _scene_without(key_line: str) -> str:
+    return "\n".join(l for l in BASE_SCENE.splitlines() if l.strip() != key_line)
+
+
+@pytest.mark.parametrize("text,message", [
+    (_scene_without("n = 60"), "particles.n: missing required key"),
+    (_scene_without("pressure = 1e4"), "loading.pressure: missing required key"),
+    (_scene_without("spacing_factor = 1.7").replace("roughness_ratio = 0.5", "roughness_angle = 0.4"),
+     "walls.spacing_factor: missing required key"),
+    (_scene_without("roughness_ratio = 0.5"), "walls.roughness_ratio: missing"),
+    (_scene_without("inertial_number = 0.01"), "loading.shear_rate: missing"),
+    (BASE_SCENE.replace("length = 12", "length = \"long\""), "geometry.length: expected a number"),
+    (BASE_SCENE.replace("n = 60", "n = 60.5"), "particles.n: expected an integer"),
+    (BASE_SCENE.replace("seed = 3", "seed = 3\nseed = 4"), "malformed TOML"),
+    (BASE_SCENE.replace("[walls]", "[walls"), "line"),
+    (BASE_SCENE.replace("[walls]", "[walls]\nrows = 2\nrows2 = 1"), "walls.rows2: unknown key"),
+    (BASE_SCENE + "\n[walls.extra]\na = 1\n", "walls.extra: unknown key"),
+])
+def test_bad_file_exit_2(tmp_path, capsys, text, message):
+    scene = tmp_path / "s.toml"
+    scene.write_text(text)
+    out = tmp_path / "out"
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(out)])
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert message in err
+    assert not out.exists()
+
+
+def test_malformed_toml_names_the_line(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE.replace("[walls]", "[walls"))
+    with pytest.raises(SceneError, match=r"line 9"):
+        load_scene(scene)
+
+
+def test_missing_file_unknown_engine_existing_dir(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, err = _run_cli(capsys, ["run", str(tmp_path / "nope.toml"), "--engine", "nscd", "--out", str(out)])
+    assert rc == 2 and "not found" in err and len(err.splitlines()) == 1
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE)
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "gromacs", "--out", str(out)])
+    assert rc == 2 and "unknown engine" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+    out.mkdir()
+    (out / "keep").write_text("x")
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(out)])
+    assert rc == 2 and "--resume" in err and "--force" in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["keep"]
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(tmp_path / "new"),
+                                "--resume"])
+    assert rc == 2 and "nothing to resume" in err
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(out),
+                                "--set", "noequals"])
+    assert rc == 2 and "KEY=VALUE" in err
+
+
+def test_not_yet_subcommands_exit_3(tmp_path, capsys):
+    for argv in (["sweep", "x.toml", "--out", str(tmp_path / "a")],
+                 ["bench", "x.toml", "--out", str(tmp_path / "b")]):
+        rc, err = _run_cli(capsys, argv)
+        assert rc == 3 and "not available yet" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "a").exists()
+
+
+def test_console_script_help_lists_subcommands():
+    exe = [sys.executable, "-m", "xval.cli", "--help"]
+    out = subprocess.run(exe, capture_output=True, text=True, check=True).stdout
+    for sub in ("run", "sweep", "compare", "bench", "demo"):
+        assert sub in out
