@@ -1,0 +1,510 @@
+"""The trajectory-analysis driver: one run's trajectory -> summary dict + profiles.
+
+``summarize(traj_path, scene, result, engine)`` is what ``xval.cli`` calls
+after every run. The driver follows MDAnalysis' ``AnalysisBase``:
+:meth:`ShearAnalysis._prepare` fixes the geometry and the profile grids,
+:meth:`ShearAnalysis._single_frame` computes the per-frame observables of one
+shear frame (pure functions of ``compare.observables`` / ``compare.coarse``),
+and :meth:`ShearAnalysis._conclude` finds the steady window and averages.
+
+Choices (README-ready):
+
+* Frames (stage 1) give mu, phi, z, the stresses and the profiles; the time
+  series (stage 1 rows) give mu_wall, h_mean and, with the per-frame mu and
+  gammadot*, the start of the steady state.
+* Whole-sample stress: every contact (wall contacts included) over V = L h,
+  plus the kinetic part about the coarse-grained velocity profile of the
+  frame; mu = -<sigma_xy> / <sigma_yy>, the ratio of window means, its error
+  by the delta method with block averaging.
+* Central band: between the wall rows' centre lines, minus ``band_margin`` d
+  (2 d) next to each. phi, z, z_raw, rattler fraction, fabric and T are
+  computed there.
+* gammadot*: per frame, slope of the grains' v_x against y over the central
+  half of the gap; its window mean and block error.
+* Steady start "auto": the latest MSER start of mu (series: contact stress;
+  frames: total stress), gammadot* (frames), h and the kinetic energy
+  (series). ``steady = False`` (averages NaN) when a series never becomes
+  stationary or fewer than ``min_frames`` frames remain.
+* Profiles: window averages of the per-frame 1D coarse-grained fields
+  (Gaussian l = 1.5 d, grid l / 4) and of layer bins (d / 2); velocity is
+  <momentum> / <mass>, mu(y) = -sigma_xy / sigma_yy of the averaged stress,
+  T = <kinetic stress> / <mass>, z(y) = <z_num> / <z_den> (particle-weighted).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from xval.trajectory import STAGE_SHEAR, open_trajectory, write_profiles
+
+from . import coarse, observables as obs, stats
+
+__all__ = ["AnalysisSettings", "ShearAnalysis", "SteadySummary", "summarize", "SUMMARY_KEYS"]
+
+#: every key interfaces.md requires in summary.json
+SUMMARY_KEYS = (
+    "engine", "scene", "scene_hash", "engine_hash", "version", "n_particles", "d_nominal",
+    "strain", "steps", "wall_time_s", "compression_time_s", "h0", "steady_from",
+    "steady_detected", "steady", "mu", "mu_err", "mu_wall", "mu_wall_err", "phi", "phi_err",
+    "z", "z_err", "z_raw", "rattler_fraction", "I_nominal", "I_center", "gamma_dot_nominal",
+    "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "h_mean", "max_overlap",
+    "mean_overlap", "solver",
+)
+
+_NAN = math.nan
+
+
+@dataclass(frozen=True)
+class AnalysisSettings:
+    """Knobs of the analysis (defaults are the documented choices).
+
+    Attributes:
+        width_factor (float): coarse-graining Gaussian l [d].
+        grid_per_width (int): profile points per l [-].
+        layer_width (float): layer-bin width [d].
+        band_margin (float): excluded width next to each wall row [d].
+        force_fraction (float): force-bearing threshold (observables.FORCE_BEARING_FRACTION) [-].
+        min_frames (int): fewest frames in the steady window [-].
+        min_blocks (int): fewest blocks of a blocking level [-].
+    """
+    width_factor: float = coarse.DEFAULT_WIDTH_FACTOR
+    grid_per_width: int = 4
+    layer_width: float = 0.5
+    band_margin: float = 2.0
+    force_fraction: float = obs.FORCE_BEARING_FRACTION
+    min_frames: int = 5
+    min_blocks: int = 16
+
+
+# per-frame scalar series the driver records
+_FRAME_KEYS = ("strain", "time", "h", "sxx", "syy", "sxy", "syx", "cxx", "cyy", "cxy", "kxx", "kyy",
+               "kxy", "phi", "z", "z_raw", "rattler_fraction", "a_c", "theta_c", "a_f", "theta_f",
+               "T_xx", "T_yy", "T_xy", "gamma_dot_center", "wall_fx", "wall_fy", "n_contacts",
+               "n_bearing", "fn_threshold")
+
+# columns of the per-frame CG accumulator (see _single_frame)
+_CG_COLS = ("mass", "px", "py", "phi", "cxx", "cxy", "cyx", "cyy", "kxx", "kxy", "kyx", "kyy",
+            "z_num", "z_den", "zr_num", "zr_den", "fxx", "fxy", "fyx", "fyy", "f_den")
+_LAYER_COLS = ("phi", "m", "px", "z_num", "z_den")
+
+
+@dataclass(frozen=True)
+class SteadySummary:
+    """Observables of the steady window (NaN where not steady).
+
+    Attributes mirror the summary keys; see :meth:`to_dict`.
+    """
+    steady_from: float
+    steady_detected: str
+    steady: bool
+    n_frames_used: int
+    n_series_used: int
+    values: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "values"}
+        d.update(self.values)
+        return d
+
+
+class ShearAnalysis:
+    """Analysis of the shear stage of one trajectory (AnalysisBase-like).
+
+    Args:
+        traj: an open :class:`xval.trajectory.Trajectory`.
+        scene: the :class:`xval.scene.Scene` of the run.
+        settings (AnalysisSettings): knobs.
+
+    Call :meth:`run`; results are in :attr:`summary` (a :class:`SteadySummary`),
+    :attr:`frame_series` (per-frame scalars) and :attr:`profiles`.
+    """
+
+    def __init__(self, traj, scene, settings: AnalysisSettings | None = None):
+        self.traj = traj
+        self.scene = scene
+        self.settings = settings or AnalysisSettings()
+        self._done = False
+
+    # ---- results guarded until run() ------------------------------------
+    def _need(self):
+        if not self._done:
+            raise RuntimeError("ShearAnalysis: call run() first")
+
+    @property
+    def summary(self) -> SteadySummary:
+        self._need()
+        return self._summary
+
+    @property
+    def profiles(self) -> dict[str, np.ndarray]:
+        self._need()
+        return self._profiles
+
+    @property
+    def frame_series(self) -> dict[str, np.ndarray]:
+        self._need()
+        return self._fs
+
+    # ---- driver ---------------------------------------------------------
+    def run(self) -> "ShearAnalysis":
+        self._prepare()
+        for k in self._frame_index:
+            self._single_frame(self.traj.frame(int(k)))
+        self._conclude()
+        self._done = True
+        return self
+
+    def _prepare(self) -> None:
+        t, sc, st = self.traj, self.scene, self.settings
+        self.d = sc.d
+        self.L = t.length
+        self.N = t.n_grains
+        self.nb = t.n_bottom
+        self.radius = np.asarray(t.radius[: self.N], np.float64)
+        self.body_radius = np.asarray(t.radius, np.float64)
+        self.mass = obs.grain_mass(self.radius, sc.particles.density)
+        self.width = st.width_factor * self.d
+        self._frame_index = np.nonzero(np.asarray(t.stage) == STAGE_SHEAR)[0]
+        # y range of the grid: wall rows' centre lines over the shear frames
+        wr = t.wall_reference
+        y_b_ref = float(wr[0, 1]) if self.nb else 0.0
+        y_t_ref = float(wr[self.nb, 1]) if t.n_top else y_b_ref + sc.height0
+        if len(self._frame_index):
+            w = t.f["walls"]
+            bs = w["bottom_shift"][: t.n_frames][self._frame_index, 1]
+            ts = w["top_shift"][: t.n_frames][self._frame_index, 1]
+            lo, hi = y_b_ref + float(bs.min()), y_t_ref + float(ts.max())
+        else:
+            lo, hi = y_b_ref, y_t_ref
+        self.y_lo, self.y_hi = lo, hi
+        self.grid = coarse.profile_grid(lo, hi, self.width, st.grid_per_width)
+        self.edges = coarse.layer_edges(lo, hi, st.layer_width * self.d)
+        self._rows: dict[str, list] = {k: [] for k in _FRAME_KEYS}
+        self._cg: list[np.ndarray] = []
+        self._layers: list[np.ndarray] = []
+
+    def _single_frame(self, fr) -> None:
+        st = self.settings
+        N, L = self.N, self.L
+        pos = np.asarray(fr.position, np.float64)
+        vel = np.asarray(fr.velocity, np.float64)
+        bodies = np.vstack([pos, np.asarray(fr.wall_position, np.float64).reshape(-1, 2)])
+        h = fr.h
+        y_b = (float(self.traj.wall_reference[0, 1]) + float(fr.bottom_shift[1])) if self.nb else self.y_lo
+        y_t = y_b + h
+        c = fr.contacts
+        ci = np.asarray(c["i"], np.int64)
+        cj = np.asarray(c["j"], np.int64)
+        f = np.asarray(c["force"], np.float64).reshape(-1, 2)
+        l = np.asarray(c["branch"], np.float64).reshape(-1, 2)
+        fn = np.asarray(c["normal_force"], np.float64)
+        act = np.asarray(c["active"])
+        bearing = obs.force_bearing(fn, act, st.force_fraction)
+        pos_act = act.astype(bool) & (fn > 0)
+        thr = st.force_fraction * float(fn[pos_act].mean()) if pos_act.any() else _NAN
+        counts = obs.coordination(ci, cj, bearing, N)
+        ratt = obs.rattlers(ci, cj, bearing, N)
+        r_body = np.concatenate([ratt, np.zeros(len(bodies) - N, bool)])
+        bear_free = bearing & ~r_body[ci] & ~r_body[cj]
+        counts_free = obs.coordination(ci, cj, bear_free, N)
+
+        prof = coarse.coarse_grain_profile(
+            self.grid, L, self.width, position=pos, velocity=vel, radius=self.radius,
+            mass=self.mass, body_position=bodies, ci=ci, force=f, branch=l, bearing=bearing,
+            counts=counts, counts_free=counts_free, rattler=ratt)
+        vfill = np.where(np.isfinite(prof.velocity), prof.velocity, 0.0)
+        v_mean = coarse.interpolate(self.grid, vfill, pos[:, 1])
+        V = L * h
+        s_c = obs.contact_stress(f, l, V)
+        s_k = obs.kinetic_stress(self.mass, vel, v_mean, V)
+        s = s_c + s_k
+        y0, y1 = obs.central_band(y_b, y_t, self.d, st.band_margin)
+        in_band = (pos[:, 1] >= y0) & (pos[:, 1] < y1)
+        phi = obs.packing_fraction(pos[:, 1], self.radius, y0, y1, L)
+        z_raw, z, rf = obs.coordination_stats(counts, ratt, in_band, counts_free)
+        nrm = obs.contact_normals(l)
+        mid_y = bodies[ci, 1] - 0.5 * l[:, 1]
+        sel = bearing & (mid_y >= y0) & (mid_y < y1)
+        a_c, th_c = obs.anisotropy(obs.fabric(nrm[sel]))
+        a_f, th_f = obs.anisotropy(obs.force_fabric(nrm[sel], fn[sel]))
+        T = obs.granular_temperature(vel - v_mean, in_band)
+        gd = stats.central_shear_rate(pos[:, 1], vel[:, 0], y_b, y_t).slope
+        # grains' force on the top wall from the stored contacts
+        top0 = N + self.nb
+        on_top_j = (cj >= top0) & (ci < N)
+        on_top_i = (ci >= top0) & (cj < N)
+        wf = -f[on_top_j].sum(axis=0) + f[on_top_i].sum(axis=0)
+
+        row = dict(strain=fr.strain, time=fr.time, h=h, sxx=s[0, 0], syy=s[1, 1], sxy=s[0, 1],
+                   syx=s[1, 0], cxx=s_c[0, 0], cyy=s_c[1, 1], cxy=s_c[0, 1], kxx=s_k[0, 0],
+                   kyy=s_k[1, 1], kxy=s_k[0, 1], phi=phi, z=z, z_raw=z_raw, rattler_fraction=rf,
+                   a_c=a_c, theta_c=th_c, a_f=a_f, theta_f=th_f, T_xx=T[0, 0], T_yy=T[1, 1],
+                   T_xy=T[0, 1], gamma_dot_center=gd, wall_fx=wf[0], wall_fy=wf[1],
+                   n_contacts=len(ci), n_bearing=int(bearing.sum()), fn_threshold=thr)
+        for k in _FRAME_KEYS:
+            self._rows[k].append(float(row[k]))
+        ny = len(self.grid)
+        self._cg.append(np.column_stack([
+            prof.mass, prof.momentum, prof.phi, prof.stress_contact.reshape(ny, 4),
+            prof.stress_kinetic.reshape(ny, 4), prof.z_num, prof.z_den, prof.zraw_num,
+            prof.zraw_den, prof.fabric_num.reshape(ny, 4), prof.fabric_den]))
+        e = self.edges
+        lphi = coarse.layer_packing_fraction(e, pos[:, 1], self.radius, L)
+        _, lm = coarse.layer_mean(e, pos[:, 1], np.zeros(N), self.mass)
+        lpx, _ = coarse.layer_mean(e, pos[:, 1], vel[:, 0], self.mass)
+        keep = ~ratt
+        lz, lzd = coarse.layer_mean(e, pos[keep, 1], counts_free[keep].astype(np.float64))
+        self._layers.append(np.column_stack([lphi, lm, np.nan_to_num(lpx) * lm,
+                                             np.nan_to_num(lz) * lzd, lzd]))
+
+    # ---- conclusion -------------------------------------------------------
+    def _series(self) -> dict[str, np.ndarray]:
+        try:
+            s = self.traj.series()
+        except Exception:  # a file without series columns
+            return {}
+        if not s or "strain" not in s or len(s["strain"]) == 0:
+            return {}
+        if "stage" in s:
+            sel = np.asarray(s["stage"]) == STAGE_SHEAR
+            s = {k: np.asarray(v)[sel] for k, v in s.items()}
+        return s
+
+    def _conclude(self) -> None:
+        st, sc = self.settings, self.scene
+        fs = {k: np.asarray(v, np.float64) for k, v in self._rows.items()}
+        fs["mu"] = np.divide(-fs["sxy"], fs["syy"], out=np.full(len(fs["sxy"]), np.nan),
+                             where=fs["syy"] != 0)
+        self._fs = fs
+        ser = self._series()
+        self._ser = ser
+        n_f = len(fs["strain"])
+
+        # -- steady start
+        if isinstance(sc.run.steady_from, str):
+            detected = "auto"
+            axes, series = {}, {}
+            if n_f:
+                axes["mu_frames"] = fs["strain"]
+                series["mu_frames"] = fs["mu"]
+                axes["gamma_dot_center"] = fs["strain"]
+                series["gamma_dot_center"] = fs["gamma_dot_center"]
+            if ser:
+                sx = np.asarray(ser["strain"], np.float64)
+                if "stress_contact" in ser:
+                    scs = np.asarray(ser["stress_contact"], np.float64).reshape(len(sx), -1)
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        axes["mu_series"], series["mu_series"] = sx, -scs[:, 2] / scs[:, 1]
+                for name in ("h", "kinetic_energy"):
+                    if name in ser:
+                        axes[name], series[name] = sx, np.asarray(ser[name], np.float64)
+            start, starts = stats.steady_start(axes, series) if series else (_NAN, {})
+        else:
+            detected = "user"
+            start, starts = float(sc.run.steady_from), {}
+        win = fs["strain"] >= start if math.isfinite(start) else np.zeros(n_f, bool)
+        steady = bool(math.isfinite(start) and win.sum() >= st.min_frames)
+        if ser and math.isfinite(start):
+            swin = np.asarray(ser["strain"], np.float64) >= start
+        else:
+            swin = np.zeros(len(ser.get("strain", [])), bool)
+        self._win = win
+        vals = self._averages(fs, ser, win, swin, steady)
+        vals["steady_start_by_series"] = starts
+        self._summary = SteadySummary(steady_from=start, steady_detected=detected, steady=steady,
+                                      n_frames_used=int(win.sum()) if steady else 0,
+                                      n_series_used=int(swin.sum()) if steady else 0,
+                                      values=vals)
+        # profiles: the steady window, or every shear frame when not steady
+        pw = win if steady else np.ones(n_f, bool)
+        self._profiles, self._profile_attrs = self._average_profiles(pw)
+        self._profile_attrs.update(steady=steady, steady_from=start if math.isfinite(start) else None)
+
+    def _averages(self, fs, ser, win, swin, steady) -> dict[str, Any]:
+        st, sc = self.settings, self.scene
+        mb = st.min_blocks
+        out: dict[str, Any] = {}
+        rho, sigma = sc.particles.density, sc.pressure
+        keys_err = ("mu", "mu_wall", "phi", "z", "gamma_dot_center", "h_mean", "mu_contact_series",
+                    "a_c", "I_center")
+        nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "I_center",
+                    "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_yx",
+                    "sigma_kinetic_xx", "sigma_kinetic_yy", "sigma_kinetic_xy", "h_mean",
+                    "mu_contact_series", "mu_wall_frames", "a_c", "theta_c", "a_f", "theta_f",
+                    "T_xx", "T_yy", "T_xy", "fn_threshold_mean")
+        for k in nan_keys:
+            out[k] = _NAN
+        for k in keys_err:
+            out[k + "_err"] = _NAN
+        out["blocking_plateau"] = {}
+        out["gamma_dot_nominal"] = sc.shear_rate
+        out["I_nominal"] = sc.inertial_number
+        if not steady:
+            return out
+        w = {k: v[win] for k, v in fs.items()}
+        plateau = {}
+        mu, mu_err, b = stats.ratio_mean(-w["sxy"], w["syy"], mb)
+        out["mu"], out["mu_err"] = mu, mu_err
+        plateau["mu"] = b.plateau
+        for key, col in (("sigma_xx", "sxx"), ("sigma_yy", "syy"), ("sigma_xy", "sxy"),
+                         ("sigma_yx", "syx"), ("sigma_kinetic_xx", "kxx"),
+                         ("sigma_kinetic_yy", "kyy"), ("sigma_kinetic_xy", "kxy"),
+                         ("z_raw", "z_raw"), ("rattler_fraction", "rattler_fraction"),
+                         ("theta_c", "theta_c"), ("a_f", "a_f"), ("theta_f", "theta_f"),
+                         ("T_xx", "T_xx"), ("T_yy", "T_yy"), ("T_xy", "T_xy"),
+                         ("fn_threshold_mean", "fn_threshold")):
+            x = w[col]
+            x = x[np.isfinite(x)]
+            out[key] = float(x.mean()) if len(x) else _NAN
+        for key in ("phi", "z", "gamma_dot_center", "a_c"):
+            b = stats.blocking(w[key], mb)
+            out[key], out[key + "_err"] = b.mean, b.se
+            plateau[key] = b.plateau
+        fac = sc.d * math.sqrt(rho / sigma)
+        out["I_center"] = out["gamma_dot_center"] * fac
+        out["I_center_err"] = out["gamma_dot_center_err"] * fac
+        mwf, _, _ = stats.ratio_mean(-w["wall_fx"], w["wall_fy"], mb)
+        out["mu_wall_frames"] = mwf
+        # series: mu_wall, h_mean, contact-stress mu
+        if ser and swin.sum() >= 2:
+            s = {k: np.asarray(v)[swin] for k, v in ser.items()}
+            if "wall_force_top" in s:
+                wft = np.asarray(s["wall_force_top"], np.float64).reshape(-1, 2)
+                r, e, b = stats.ratio_mean(-wft[:, 0], wft[:, 1], mb)
+                out["mu_wall"], out["mu_wall_err"] = r, e
+                plateau["mu_wall"] = b.plateau
+            if "h" in s:
+                b = stats.blocking(s["h"], mb)
+                out["h_mean"], out["h_mean_err"] = b.mean, b.se
+            if "stress_contact" in s:
+                scs = np.asarray(s["stress_contact"], np.float64).reshape(len(s["strain"]), -1)
+                r, e, _ = stats.ratio_mean(-scs[:, 2], scs[:, 1], mb)
+                out["mu_contact_series"], out["mu_contact_series_err"] = r, e
+        if not math.isfinite(out["mu_wall"]):
+            r, e, b = stats.ratio_mean(-w["wall_fx"], w["wall_fy"], mb)
+            out["mu_wall"], out["mu_wall_err"] = r, e
+            out["mu_wall_source"] = "frames"
+        else:
+            out["mu_wall_source"] = "series"
+        if not math.isfinite(out["h_mean"]):
+            b = stats.blocking(w["h"], mb)
+            out["h_mean"], out["h_mean_err"] = b.mean, b.se
+        out["blocking_plateau"] = plateau
+        return out
+
+    def _average_profiles(self, sel) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        attrs = {"width": self.width, "grid_spacing": float(self.grid[1] - self.grid[0]),
+                 "layer_width": float(self.edges[1] - self.edges[0]),
+                 "n_frames": int(np.sum(sel)), "kernel": "gaussian",
+                 "z_weighting": "particle"}
+        if not len(self._cg) or not np.any(sel):
+            return {}, attrs
+        a = np.mean(np.asarray(self._cg)[sel], axis=0)
+        col = {k: a[:, q] for q, k in enumerate(_CG_COLS)}
+        y = self.grid
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m = col["mass"]
+            good = m > 1e-9 * m.max() if m.max() > 0 else np.zeros(len(m), bool)
+            vx = np.where(good, col["px"] / m, np.nan)
+            vy = np.where(good, col["py"] / m, np.nan)
+            sxx = col["cxx"] + col["kxx"]
+            syy = col["cyy"] + col["kyy"]
+            sxy = col["cxy"] + col["kxy"]
+            syx = col["cyx"] + col["kyx"]
+            mu = -sxy / syy
+            Txx = np.where(good, col["kxx"] / m, np.nan)
+            Tyy = np.where(good, col["kyy"] / m, np.nan)
+            Txy = np.where(good, col["kxy"] / m, np.nan)
+            z = col["z_num"] / col["z_den"]
+            z_raw = col["zr_num"] / col["zr_den"]
+            fd = col["f_den"]
+            fxx, fxy, fyy = col["fxx"] / fd, col["fxy"] / fd, col["fyy"] / fd
+        dy = float(y[1] - y[0])
+        rate = coarse.centred_gradient(vx, dy)
+        la = np.mean(np.asarray(self._layers)[sel], axis=0)
+        e = self.edges
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lvx = la[:, 2] / la[:, 1]
+            lz = la[:, 3] / la[:, 4]
+        prof = {"y": y, "v_x": vx, "v_y": vy, "phi": col["phi"], "rho": m, "z": z, "z_raw": z_raw,
+                "mu": mu, "T": 0.5 * (Txx + Tyy), "T_xx": Txx, "T_yy": Tyy, "T_xy": Txy,
+                "strain_rate": rate, "sigma_xx": sxx, "sigma_yy": syy, "sigma_xy": sxy,
+                "sigma_yx": syx, "sigma_contact_xx": col["cxx"], "sigma_contact_yy": col["cyy"],
+                "sigma_contact_xy": col["cxy"], "sigma_kinetic_xx": col["kxx"],
+                "sigma_kinetic_yy": col["kyy"], "sigma_kinetic_xy": col["kxy"],
+                "fabric_xx": fxx, "fabric_xy": fxy, "fabric_yy": fyy,
+                "layer_y": 0.5 * (e[1:] + e[:-1]), "layer_phi": la[:, 0], "layer_v_x": lvx,
+                "layer_z": lz}
+        return prof, attrs
+
+
+def _result_get(result, name, default=None):
+    if result is None:
+        return default
+    if isinstance(result, dict):
+        return result.get(name, default)
+    return getattr(result, name, default)
+
+
+def summarize(traj_path: str | Path, scene, result, engine: str,
+              settings: AnalysisSettings | None = None) -> dict[str, Any]:
+    """Analyse the shear stage of a trajectory and return the summary dict.
+
+    Writes the steady-state profiles into ``/profiles`` of the trajectory.
+
+    Args:
+        traj_path (str | Path): ``trajectory.h5`` of the run.
+        scene: the run's :class:`xval.scene.Scene`.
+        result: the engine's :class:`xval.engine_api.EngineResult` (or a dict of its fields).
+        engine (str): engine name.
+        settings (AnalysisSettings | None): analysis knobs.
+
+    Returns:
+        dict: every key of interfaces.md's summary table plus extras
+        (errors, a_c, frame counts, the force-bearing threshold, ...).
+    """
+    traj_path = Path(traj_path)
+    with open_trajectory(traj_path, allow_incomplete=True) as traj:
+        complete = traj.complete
+        file_hash = traj.scene_hash
+        an = ShearAnalysis(traj, scene, settings).run()
+        n_frames_total = len(an._frame_index)
+    s = an.summary
+    write_profiles(traj_path, an.profiles, an._profile_attrs)
+    out: dict[str, Any] = {
+        "engine": engine,
+        "scene": scene.name,
+        "scene_hash": scene.scene_hash(),
+        "engine_hash": scene.engine_hash(engine),
+        "version": dict(_result_get(result, "versions", {}) or {}),
+        "n_particles": int(scene.particles.n),
+        "d_nominal": scene.d,
+        "strain": _result_get(result, "strain", _NAN),
+        "steps": _result_get(result, "steps", 0),
+        "wall_time_s": _result_get(result, "wall_time_s", _NAN),
+        "compression_time_s": _result_get(result, "compression_time_s", _NAN),
+        "h0": _result_get(result, "h0", _NAN),
+        "wall_speed": _result_get(result, "wall_speed", _NAN),
+        "max_overlap": _result_get(result, "max_overlap", _NAN),
+        "mean_overlap": _result_get(result, "mean_overlap", _NAN),
+        "overlap_sampling": _result_get(result, "overlap_sampling", ""),
+        "solver": dict(_result_get(result, "solver", {}) or {}),
+    }
+    sd = s.to_dict()
+    out.update(sd)
+    out["steady_from"] = s.steady_from if math.isfinite(s.steady_from) else _NAN
+    out["n_frames_shear"] = n_frames_total
+    out["trajectory_complete"] = complete
+    out["trajectory_scene_hash_match"] = file_hash == out["scene_hash"]
+    out["force_bearing_rule"] = (f"active and f_n > {an.settings.force_fraction:g} * mean f_n "
+                                 "of the frame's active contacts with f_n > 0")
+    out["central_band_margin_d"] = an.settings.band_margin
+    out["cg_width"] = an.width
+    missing = [k for k in SUMMARY_KEYS if k not in out]
+    if missing:  # programming error, never expected
+        raise RuntimeError(f"summarize: keys missing {missing}")
+    return out

@@ -1,0 +1,199 @@
+"""Synthetic packings and trajectories with known answers (tests, benchmarks).
+
+* :func:`hex_lattice`, :func:`square_lattice`: touching disks, periodic in x.
+* :func:`neighbour_contacts`: touching pairs (minimum image in x).
+* :func:`square_shear_packing`: a square lattice between two rows of wall
+  disks (one disk above / below each column) carrying the contact forces of a
+  uniform symmetric stress ``sigma`` (compression-positive): on grain i from
+  the neighbour at ``x_i + a e_b``, ``f = -a sigma e_b``; every grain is in
+  force and torque balance, the contact stress over V = L h has
+  ``sigma[:, 1] = sigma[:, 1]`` exactly and the grains' force on the top wall
+  is ``(sigma_xy, sigma_yy) L``.
+* :func:`write_square_shear_trajectory`: a trajectory of such frames with an
+  affine velocity field, for the driver.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from xval.sample import Sample
+from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+
+__all__ = ["hex_lattice", "square_lattice", "neighbour_contacts", "square_shear_packing",
+           "write_square_shear_trajectory"]
+
+
+def hex_lattice(n_col: int, n_row: int, radius: float, y0: float = 0.0) -> tuple[np.ndarray, float]:
+    """Touching disks on a triangular lattice (rows along x, even n_row for periodicity).
+
+    Args:
+        n_col (int): disks per row.
+        n_row (int): rows.
+        radius (float): disk radius [m].
+        y0 (float): first row height [m].
+
+    Returns:
+        tuple: (positions (n_col n_row, 2) [m], periodic length L [m]).
+    """
+    a = 2.0 * radius
+    L = n_col * a
+    rows = []
+    for r in range(n_row):
+        x = (np.arange(n_col) + 0.5 * (r % 2)) * a
+        rows.append(np.column_stack([x, np.full(n_col, y0 + r * a * math.sqrt(3.0) / 2.0)]))
+    return np.vstack(rows), L
+
+
+def square_lattice(n_col: int, n_row: int, radius: float, y0: float = 0.0) -> tuple[np.ndarray, float]:
+    """Touching disks on a square lattice; returns (positions, L)."""
+    a = 2.0 * radius
+    x, y = np.meshgrid(np.arange(n_col) * a, y0 + np.arange(n_row) * a)
+    return np.column_stack([x.ravel(), y.ravel()]), n_col * a
+
+
+def neighbour_contacts(pos: np.ndarray, radius: np.ndarray, length: float,
+                       tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs within r_i + r_j (1 + tol): (i, j, branch = x_i - x_j minimum image)."""
+    pos = np.asarray(pos, np.float64)
+    radius = np.broadcast_to(np.asarray(radius, np.float64), (len(pos),))
+    d = pos[:, None, :] - pos[None, :, :]
+    d[..., 0] -= length * np.round(d[..., 0] / length)
+    dist = np.hypot(d[..., 0], d[..., 1])
+    touch = dist <= (radius[:, None] + radius[None, :]) * (1.0 + tol)
+    i, j = np.nonzero(np.triu(touch, 1))
+    return i.astype(np.int64), j.astype(np.int64), d[i, j]
+
+
+def square_shear_packing(n_col: int, n_row: int, radius: float, wall_radius: float,
+                         sigma: np.ndarray) -> dict:
+    """Square lattice between wall rows with the forces of a uniform stress (module docstring).
+
+    Args:
+        n_col (int): columns (the periodic length is n_col 2 radius).
+        n_row (int): grain rows.
+        radius (float): grain radius [m].
+        wall_radius (float): wall-disk radius [m].
+        sigma ((2, 2) float64): symmetric stress, compression-positive [Pa].
+
+    Returns:
+        dict: position (N, 2), radius (N,), bottom_wall (n_col, 2), top_wall
+        (n_col, 2), length, h, contacts {i, j, force, branch, active}.
+    """
+    sigma = np.asarray(sigma, np.float64)
+    a = 2.0 * radius
+    aw = radius + wall_radius
+    pos, L = square_lattice(n_col, n_row, radius, y0=aw)
+    N = len(pos)
+    h = (n_row - 1) * a + 2.0 * aw
+    xs = np.arange(n_col) * a
+    bottom = np.column_stack([xs, np.zeros(n_col)])
+    top = np.column_stack([xs, np.full(n_col, h)])
+    ci, cj, fo, br = [], [], [], []
+    ex, ey = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    for r in range(n_row):
+        for c in range(n_col):
+            g = r * n_col + c
+            ci.append(g)
+            cj.append(r * n_col + (c + 1) % n_col)
+            fo.append(-a * sigma @ ex)
+            br.append(-a * ex)
+            if r + 1 < n_row:
+                ci.append(g)
+                cj.append(g + n_col)
+                fo.append(-a * sigma @ ey)
+                br.append(-a * ey)
+    for c in range(n_col):
+        ci.append(c)                       # bottom row grain on bottom wall disk c
+        cj.append(N + c)
+        fo.append(a * sigma @ ey)
+        br.append(aw * ey)
+        g = (n_row - 1) * n_col + c        # top row grain under top wall disk c
+        ci.append(g)
+        cj.append(N + n_col + c)
+        fo.append(-a * sigma @ ey)
+        br.append(-aw * ey)
+    contacts = {"i": np.array(ci), "j": np.array(cj), "force": np.array(fo),
+                "branch": np.array(br), "active": np.ones(len(ci), np.int8)}
+    return {"position": pos, "radius": np.full(N, radius), "bottom_wall": bottom, "top_wall": top,
+            "length": L, "h": h, "contacts": contacts}
+
+
+def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_frames: int,
+                                  mu: float = 0.3, shear_rate: float = 1.0,
+                                  noise: float = 0.02, velocity_noise: float = 0.0,
+                                  series_per_frame: int = 5, seed: int = 0,
+                                  compression_frames: int = 1) -> dict:
+    """Write a trajectory of a statically stressed square lattice with an affine shear flow.
+
+    Each frame's stress is ``sigma_yy = scene.pressure``, ``sigma_xy = -mu
+    sigma_yy (1 + noise xi)``, ``sigma_xx = sigma_yy``; velocities
+    ``v_x = shear_rate (y - h/2) + velocity_noise eta``. The series carry the
+    matching wall forces, h and contact stress.
+
+    Args:
+        path: output file.
+        scene: the scene stamped into the file (its d should be 2 radius).
+        n_col (int): columns.
+        n_row (int): rows.
+        n_frames (int): shear frames.
+        mu (float): imposed friction [-].
+        shear_rate (float): affine rate [1/s].
+        noise (float): relative frame-to-frame noise on sigma_xy [-].
+        velocity_noise (float): velocity noise [m/s].
+        series_per_frame (int): series rows per frame.
+        seed (int): random seed.
+        compression_frames (int): stage-0 frames written first (ignored by the analysis).
+
+    Returns:
+        dict: the truth (mu, phi, z, h, length, sigma_yy, shear_rate, n).
+    """
+    rng = np.random.default_rng(seed)
+    R = 0.5 * scene.d
+    Rw = 0.5 * scene.d_wall
+    syy = scene.pressure
+    base = square_shear_packing(n_col, n_row, R, Rw, np.diag([syy, syy]))
+    L, h = base["length"], base["h"]
+    sample = Sample(position=base["position"], radius=base["radius"], bottom_wall=base["bottom_wall"],
+                    top_wall=base["top_wall"], wall_radius=Rw, length=L, height=h)
+    w = TrajectoryWriter.create(path, scene, sample, engine="synthetic", versions={"xval": "test"})
+    v_top = 0.5 * shear_rate * h
+    de = scene.run.output_every
+    y = base["position"][:, 1]
+    N = len(y)
+    step = 0
+    t = 0.0
+    dt_frame = de / shear_rate
+    for k in range(compression_frames + n_frames):
+        stage = STAGE_COMPRESSION if k < compression_frames else STAGE_SHEAR
+        kk = k - compression_frames
+        strain = 0.0 if stage == STAGE_COMPRESSION else kk * de
+        sxy = -mu * syy * (1.0 + noise * rng.standard_normal())
+        sig = np.array([[syy, sxy], [sxy, syy]])
+        pk = square_shear_packing(n_col, n_row, R, Rw, sig)
+        vel = np.zeros((N, 2))
+        if stage == STAGE_SHEAR:
+            vel[:, 0] = shear_rate * (y - 0.5 * h)
+        vel += velocity_noise * rng.standard_normal((N, 2))
+        w.write_frame(step=step, time=t, strain=strain, stage=stage, position=base["position"],
+                      velocity=vel, angular_velocity=np.zeros(N), bottom_shift=[0.0, 0.0],
+                      top_shift=[0.0, 0.0], bottom_velocity=[-v_top, 0.0], top_velocity=[v_top, 0.0],
+                      contacts=pk["contacts"])
+        m = series_per_frame
+        ss = step + np.arange(m)
+        tt = t + np.arange(m) * dt_frame / m
+        st = strain + np.arange(m) * (de / m if stage == STAGE_SHEAR else 0.0)
+        sxy_rows = -mu * syy * (1.0 + noise * rng.standard_normal(m))
+        ke = 0.5 * scene.particles.density * math.pi * R * R * float((vel ** 2).sum()) * np.ones(m)
+        w.write_series(ss, tt, stage=np.full(m, stage, float), strain=st, h=np.full(m, h),
+                       top_y=np.full(m, h), top_vy=np.zeros(m),
+                       wall_force_top=np.column_stack([sxy_rows * L, np.full(m, syy * L)]),
+                       wall_force_bottom=np.column_stack([-sxy_rows * L, np.full(m, -syy * L)]),
+                       kinetic_energy=ke,
+                       stress_contact=np.column_stack([np.full(m, syy), np.full(m, syy), sxy_rows]))
+        step += m
+        t += dt_frame
+    w.finish()
+    return {"mu": mu, "phi": math.pi / 4.0, "z": 4.0, "h": h, "length": L, "sigma_yy": syy,
+            "shear_rate": shear_rate, "n": N}

@@ -1,0 +1,464 @@
+"""The LAMMPS pipeline: the identical scene run with soft contacts in LAMMPS (PyPI ``lammps``).
+
+Engine contract (``xval.engine_api``): :func:`run`, :func:`check`, :func:`available`.
+
+How a run goes
+--------------
+1. :func:`run` builds the sample (``xval.sample.make_sample``), maps the scene
+   (:func:`md_reference.mapping.soft_contact_parameters`), writes into DIR the
+   data file ``data.lammps`` (:func:`md_reference.mapping.data_file_text`), the
+   input script ``in.lammps`` (:func:`input_script`: every command the run
+   issues, in order) and ``job.json``, then starts the driver
+   (:mod:`md_reference.lammps_driver`) in a subprocess: ``python -m
+   md_reference.lammps_driver DIR``, or under ``mpiexec -n N`` (the mpich
+   package's) for ``--mpi N``. LAMMPS writes ``log.lammps`` into DIR.
+2. The driver issues the commands through the LAMMPS Python module in chunks:
+   compression (windows of ``settle_window`` steps, until |dh/dt| / h and KE /
+   (N Sigma d^2) stay below compression.settle_tolerance for two windows, or
+   compression.max_time), then shear at v = scene.wall_speed(h0) until
+   run.strain. Time series come from two ``fix ave/time`` files (instantaneous
+   values every series_every steps; the exact per-step mean of 1/h over each
+   block, which gives the strain sum(f v dt / h) exactly); frames are written
+   when the strain passes each multiple of run.output_every (at the first
+   series_every boundary past it; the frame's own strain is recorded).
+3. It writes ``DIR/trajectory.h5`` (rank 0) and ``DIR/result.json``; on a LAMMPS
+   error, lost atoms or a blow-up it writes ``DIR/error.txt`` (one line) and
+   exits non-zero; :func:`run` raises :class:`xval.engine_api.EngineError`
+   (:class:`~xval.engine_api.PhysicalFailure` for blow-ups) with that line. The
+   trajectory then stays marked incomplete.
+4. Checkpoints: ``restart.lmp`` (LAMMPS ``write_restart``) plus
+   ``checkpoint.json`` about every :data:`CHECKPOINT_EVERY_S` seconds;
+   ``--resume`` restarts from them (``read_restart``, the same fixes again,
+   trajectory reopened at the checkpoint's frame and series counts).
+
+LAMMPS recipe (facts from shared/spec/md_engines.md, verified by the tests)
+----------------------------------------------------------------------------
+``dimension 2``, ``atom_style sphere``, ``boundary p f p``; masses reset with
+``set type T density/disc`` (read_data gives 3D sphere masses); grains
+``fix nve/sphere disc`` (or plain nve/sphere for md.inertia = "sphere");
+``pair_style granular`` ``hooke k_n e ... damping coeff_restitution
+limit_damping`` (or ``hooke k_n eta_n0 ... damping mass_velocity``); top wall
+``fix rigid single force * off on off torque * off off off`` with ``fix
+addforce`` (its global vector: the grains' force on the wall); compression speed
+cap: ``fix viscous`` on the top wall (terminal speed = max_wall_speed, removed
+for the shear); bottom wall: no integrator, mass x BOTTOM_MASS_FACTOR (+ ``fix move linear -v 0 0`` when
+counter-moving); wall-wall pairs excluded. Contacts per frame: ``compute
+property/local patom1 patom2`` + ``compute pair/local fx fy p1 p2 p10 p11 force``
+with ``cutoff radius``, written with ``write_dump local``. Contact stress in
+the series: the pair virial (``compute pressure NULL pair``) times area / (L h).
+Overlaps: sampled from the positions every ``sample_every`` steps (md.thermo_every
+rounded to a multiple of series_every).
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from xval.engine_api import EngineError, EngineResult, PhysicalFailure, RunOptions, base_versions
+from xval.scene import SceneError
+
+from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftContactParameters,
+                      data_file_text, protocol_timings, soft_contact_parameters)
+
+__all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
+           "pair_commands", "setup_script", "compression_script", "shear_script", "input_script",
+           "mpiexec_path", "lmp_executable", "CHECKPOINT_EVERY_S"]
+
+ENGINE = "lammps"
+
+#: bottom wall disks get this many times their disk mass: effectively infinite
+#: (m_eff = grain mass to 1e-9), and, unlike ``fix freeze``, their force and
+#: torque arrays stay readable (the grains' force on the bottom wall; the contact
+#: torques that turn the pair virial's xy = sum l_x f_y into sum f_x l_y)
+BOTTOM_MASS_FACTOR = 1e9
+
+#: wall-clock seconds between checkpoints (restart file + checkpoint.json)
+CHECKPOINT_EVERY_S = 60.0
+
+#: file names inside DIR
+DATA_FILE, INPUT_FILE, LOG_FILE = "data.lammps", "in.lammps", "log.lammps"
+JOB_FILE, RESULT_FILE, ERROR_FILE = "job.json", "result.json", "error.txt"
+RESTART_FILE, CHECKPOINT_FILE = "restart.lmp", "checkpoint.json"
+
+_MPI_LOADED: ctypes.CDLL | None = None
+
+
+# --------------------------------------------------------------------------
+# the LAMMPS library
+# --------------------------------------------------------------------------
+
+def _mpi_library_candidates() -> list[Path]:
+    """Where libmpi.so.12 of the PyPI mpich package may be."""
+    cands: list[Path] = []
+    try:
+        from importlib import metadata
+        files = metadata.files("mpich") or []
+        for f in files:
+            if f.name.startswith("libmpi.so.12"):
+                cands.append(Path(f.locate()).resolve())
+    except Exception:  # noqa: BLE001 - no mpich distribution metadata
+        pass
+    for prefix in {sys.prefix, sys.base_prefix, os.path.dirname(os.path.dirname(sys.executable))}:
+        cands.append(Path(prefix) / "lib" / "libmpi.so.12")
+    for d in os.environ.get("LD_LIBRARY_PATH", "").split(":"):
+        if d:
+            cands.append(Path(d) / "libmpi.so.12")
+    seen, out = set(), []
+    for c in cands:
+        if c not in seen and c.exists():
+            seen.add(c)
+            out.append(c)
+    return out
+
+
+def load_mpi_library() -> None:
+    """Load libmpi.so.12 (mpich package) with RTLD_GLOBAL so ``import lammps`` finds it.
+
+    Idempotent. Falls back to the system loader (``libmpi.so.12`` by name).
+
+    Raises:
+        OSError: no loadable libmpi.so.12.
+    """
+    global _MPI_LOADED
+    if _MPI_LOADED is not None:
+        return
+    errors = []
+    for path in _mpi_library_candidates() + [Path("libmpi.so.12")]:
+        try:
+            _MPI_LOADED = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+            return
+        except OSError as e:
+            errors.append(f"{path}: {e}")
+    raise OSError("libmpi.so.12 not found (install the mpich package): " + "; ".join(errors))
+
+
+def _import_lammps():
+    load_mpi_library()
+    import lammps  # noqa: F401
+    return lammps
+
+
+def available() -> bool:
+    """True when the PyPI ``lammps`` module imports with its MPI library."""
+    try:
+        _import_lammps()
+        return True
+    except Exception:  # noqa: BLE001 - any import failure means not available
+        return False
+
+
+def open_lammps(log_file: str | Path | None = None, screen: bool = False):
+    """A LAMMPS instance (this process, MPI_COMM_WORLD) with exceptions on errors.
+
+    Args:
+        log_file: LAMMPS log file, or None for no log.
+        screen: echo LAMMPS output to stdout.
+    """
+    lmp_mod = _import_lammps()
+    args = ["-nocite", "-log", str(log_file) if log_file else "none"]
+    if not screen:
+        args += ["-screen", "none"]
+    return lmp_mod.lammps(cmdargs=args)
+
+
+def lammps_version() -> str:
+    """The LAMMPS version string, e.g. '22 Jul 2025 - Update 4' ('' if unavailable)."""
+    try:
+        lmp = open_lammps()
+        try:
+            v = str(lmp.version())
+            try:
+                info = lmp.get_os_info()  # noqa: F841
+            except Exception:  # noqa: BLE001
+                pass
+            return v
+        finally:
+            lmp.close()
+    except Exception:  # noqa: BLE001
+        return ""
+
+
+def mpiexec_path() -> Path:
+    """The mpiexec of the mpich package (next to this Python)."""
+    for d in (Path(sys.executable).parent, Path(sys.prefix) / "bin"):
+        p = d / "mpiexec"
+        if p.exists():
+            return p
+    raise EngineError("mpiexec of the mpich package not found (pip install mpich)")
+
+
+def lmp_executable() -> Path:
+    """The ``lmp`` executable shipped in the lammps package folder."""
+    lmp_mod = _import_lammps()
+    return Path(lmp_mod.__file__).parent / "lmp"
+
+
+# --------------------------------------------------------------------------
+# pure functions: scene -> input text
+# --------------------------------------------------------------------------
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def pair_commands(params: SoftContactParameters) -> str:
+    """``pair_style granular`` and the per-type ``pair_coeff`` lines (grain-grain,
+    grain-wall with wall friction; wall-wall pairs carry the grain law but are
+    excluded from the neighbour list)."""
+    if params.damping == "restitution":
+        damp_arg, damp_kw = params.restitution, "coeff_restitution"
+    else:
+        damp_arg, damp_kw = params.eta_n0, "mass_velocity"
+    lim = " limit_damping" if params.limit_damping else ""
+
+    def coeff(types: str, mu: float) -> str:
+        return (f"pair_coeff {types} hooke {_f(params.k_n)} {_f(damp_arg)} "
+                f"tangential linear_history {_f(params.k_t)} {_f(params.tangential_damping_ratio)} "
+                f"{_f(mu)} damping {damp_kw}{lim}")
+
+    return "\n".join([
+        "pair_style granular",
+        coeff("* *", params.friction),
+        coeff(f"{TYPE_GRAIN} {TYPE_BOTTOM}", params.wall_friction),
+        coeff(f"{TYPE_GRAIN} {TYPE_TOP}", params.wall_friction),
+        f"neigh_modify exclude type {TYPE_BOTTOM} {TYPE_BOTTOM} exclude type {TYPE_TOP} {TYPE_TOP} "
+        f"exclude type {TYPE_BOTTOM} {TYPE_TOP}",
+    ])
+
+
+def _top_offset(sample) -> float:
+    """ycm of the top wall minus the y of its first row [m]."""
+    ys = sample.top_wall[:, 1]
+    return float(ys.mean() - sample.height)
+
+
+def setup_script(scene, sample, params: SoftContactParameters, timings: ProtocolTimings, *,
+                 data_file: str = DATA_FILE, restart_file: str | None = None,
+                 series_file: str = "series.txt", strain_file: str = "invh.txt") -> str:
+    """Commands that build the system (from the data file, or a restart file).
+
+    Defines groups grains / bottom / top, 2D masses, the contact law, the
+    integrators and wall fixes (``wall`` rigid top, ``load`` addforce; bottom
+    force sum ``fb``), the variables h, vy, ke, sxx, syy, sxy and the two ``fix
+    ave/time`` series files.
+    """
+    g = params.inertia_factor
+    lines = [
+        "units si", "dimension 2", "boundary p f p", "atom_style sphere",
+        "atom_modify map array", "comm_modify vel yes",
+    ]
+    if restart_file:
+        lines.append(f"read_restart {restart_file}")
+    else:
+        lines.append(f"read_data {data_file}")
+    lines += [
+        f"group grains type {TYPE_GRAIN}", f"group bottom type {TYPE_BOTTOM}",
+        f"group top type {TYPE_TOP}",
+        f"set type {TYPE_GRAIN} density/disc {_f(params.density)}",
+        f"set type {TYPE_BOTTOM} density/disc {_f(params.density * BOTTOM_MASS_FACTOR)}",
+        f"set type {TYPE_TOP} density/disc {_f(params.top_density)}",
+        pair_commands(params),
+        f"neighbor {_f(0.2 * scene.particles.d_min)} bin",
+        "neigh_modify delay 0 every 1 check yes",
+        f"timestep {_f(params.dt)}",
+        "thermo_modify lost error",
+        "fix integ grains nve/sphere" + (" disc" if params.inertia == "disc" else ""),
+        "fix wall top rigid single force * off on off torque * off off off",
+        f"variable fload equal {_f(-timings.compression_force_per_atom)}",
+        "fix load top addforce 0.0 v_fload 0.0",
+        "compute fb bottom reduce sum fx fy",
+        "compute tq all property/atom tqz",
+        "compute tqs all reduce sum c_tq",
+        f"variable h equal f_wall[1][2]-{_f(_top_offset(sample))}",
+        "variable vy equal f_wall[1][5]",
+        "compute ket grains ke",
+        "compute om grains property/atom omegaz",
+        f"variable erot_a atom {_f(0.5 * g)}*mass*radius*radius*c_om*c_om",
+        "compute erot grains reduce sum v_erot_a",
+        "variable ke equal c_ket+c_erot",
+        "compute pv all pressure NULL pair",
+        "variable sxx equal c_pv[1]*vol/(lx*v_h)",
+        "variable syy equal c_pv[2]*vol/(lx*v_h)",
+        "variable sxy equal (c_pv[4]*vol+c_tqs)/(lx*v_h)",
+        "variable invh equal 1.0/v_h",
+        "compute pid all property/local patom1 patom2 cutoff radius",
+        "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius",
+        "compute img all property/atom ix",
+    ]
+    s = timings.series_every
+    lines += [
+        f"fix ser all ave/time {s} 1 {s} v_h v_vy f_load[1] f_load[2] c_fb[1] c_fb[2] v_ke "
+        f"v_sxx v_syy v_sxy file {series_file}",
+        f"fix inv all ave/time 1 {s} {s} v_invh file {strain_file}",
+        "thermo_style custom step atoms ke v_h v_syy",
+        f"thermo {max(timings.sample_every, 1000)}",
+        "thermo_modify norm no flush yes",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def compression_script(timings: ProtocolTimings) -> str:
+    """Commands of the compression stage: the viscous speed cap on the top wall,
+    then 2D enforcement (last, after the rigid fix)."""
+    return (f"fix drag top viscous {_f(timings.top_drag_per_atom)}\n"
+            "fix e2d all enforce2d\n")
+
+
+def shear_script(scene, v: float, timings: ProtocolTimings, resumed: bool = False) -> str:
+    """Commands that start the shear stage at wall speed v [m/s]: drop the speed
+    cap, load with Sigma, set the top wall's v_x = +v (fix rigid keeps it), and
+    move the bottom wall at -v (counter) or keep it fixed."""
+    lines = []
+    if not resumed:
+        lines += ["unfix drag", "unfix e2d"]
+    lines.append(f"variable fload equal {_f(-timings.shear_force_per_atom)}")
+    if not resumed:
+        lines.append(f"velocity top set {_f(v)} NULL 0.0 units box")
+    if scene.walls.bottom == "counter":
+        if not resumed:
+            lines.append(f"velocity bottom set {_f(-v)} 0.0 0.0 units box")
+        lines.append(f"fix mv bottom move linear {_f(-v)} 0.0 0.0")
+    lines.append("fix e2d all enforce2d")
+    return "\n".join(lines) + "\n"
+
+
+def input_script(scene, sample, params: SoftContactParameters, timings: ProtocolTimings,
+                 v_placeholder: str = "${v}") -> str:
+    """The whole run as one readable script (kept in DIR as in.lammps): setup,
+    compression, shear. The driver issues the same commands in chunks; the
+    run lengths and v are decided at run time (shown as comments/placeholders)."""
+    shear = shear_script(scene, 1.0, timings).replace(_f(1.0), v_placeholder).replace(
+        _f(-1.0), "-" + v_placeholder)
+    return ("# xval LAMMPS pipeline: commands issued by md_reference.lammps_driver, in order\n"
+            f"# scene {scene.name} scene_hash {scene.scene_hash()} engine_hash {scene.engine_hash(ENGINE)}\n"
+            + setup_script(scene, sample, params, timings)
+            + "# ---- compression: run in windows of "
+            f"{timings.settle_window} steps until h and KE settle\n"
+            + compression_script(timings)
+            + "# run <window> ... (repeated)\n"
+            + "# ---- shear: v = wall_speed(h0)\n"
+            + shear
+            + "# run <chunk> ... until run.strain; write_dump local per frame\n")
+
+
+# --------------------------------------------------------------------------
+# engine contract
+# --------------------------------------------------------------------------
+
+def check(scene, options: RunOptions) -> None:
+    """Engine-specific input checks (before anything is written).
+
+    Raises:
+        SceneError: an unsupported md setting, or dt_fraction above the bound.
+    """
+    from xval.scene import MD_MAX_DT_FRACTION
+    if scene.md.dt_fraction > MD_MAX_DT_FRACTION:
+        raise SceneError(f"md.dt_fraction: {scene.md.dt_fraction} exceeds the stability bound "
+                         f"{MD_MAX_DT_FRACTION} of t_c")
+    if scene.loading.gravity != 0.0:
+        raise SceneError("loading.gravity: the LAMMPS pipeline runs the shear cell without gravity")
+    params = soft_contact_parameters(scene, ENGINE)  # raises for md.model = hertz
+    if not math.isfinite(params.dt) or params.dt <= 0:
+        raise SceneError("md.dt_fraction: gives no finite time step")
+    if options.mpi < 1:
+        raise SceneError("--mpi: must be >= 1")
+
+
+def _engine_versions() -> dict:
+    v = base_versions()
+    v["engine"] = ENGINE
+    v["engine_version"] = lammps_version()
+    try:
+        from importlib import metadata
+        v["lammps_python"] = metadata.version("lammps")
+        v["mpich"] = metadata.version("mpich")
+    except Exception:  # noqa: BLE001
+        pass
+    return v
+
+
+def driver_command(out_dir: Path, mpi: int) -> list[str]:
+    """The subprocess command line of the driver (1 rank, or mpiexec -n N)."""
+    cmd = [sys.executable, "-m", "md_reference.lammps_driver", str(out_dir)]
+    if mpi > 1:
+        cmd = [str(mpiexec_path()), "-n", str(mpi)] + cmd
+    return cmd
+
+
+def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
+    """Run the scene in LAMMPS into ``out_dir`` (see the module docstring).
+
+    Returns:
+        EngineResult: the engine facts for summary.json.
+
+    Raises:
+        EngineError: LAMMPS error or lost atoms (the LAMMPS message).
+        PhysicalFailure: a blow-up (overlap or kinetic energy runaway).
+    """
+    from xval.sample import make_sample
+    check(scene, options)
+    if not available():
+        raise EngineError("LAMMPS is not available (pip install lammps mpich)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (RESULT_FILE, ERROR_FILE):
+        (out / name).unlink(missing_ok=True)
+    params = soft_contact_parameters(scene, ENGINE)
+    timings = protocol_timings(scene, params)
+    sample = make_sample(scene)
+    resume = bool(options.resume) and (out / CHECKPOINT_FILE).exists() and (out / RESTART_FILE).exists()
+    if options.resume and not resume and (out / "trajectory.h5").exists():
+        pass  # nothing checkpointed yet: start over
+    if not resume:
+        (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
+        (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
+    versions = _engine_versions()
+    job = {"scene_toml": scene.to_toml(), "resume": resume, "quiet": bool(options.quiet),
+           "mpi": int(options.mpi), "versions": versions}
+    (out / JOB_FILE).write_text(json.dumps(job, indent=1))
+    cmd = driver_command(out, options.mpi)
+    env = dict(os.environ)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    src_root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = src_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, cwd=str(out), env=env, stdout=subprocess.PIPE,
+                              stderr=None if not options.quiet else subprocess.DEVNULL)
+    except KeyboardInterrupt:
+        raise
+    wall = time.perf_counter() - t0
+    err_path = out / ERROR_FILE
+    if proc.returncode != 0 or not (out / RESULT_FILE).exists():
+        msg = err_path.read_text().strip() if err_path.exists() else ""
+        if not msg:
+            tail = proc.stdout.decode(errors="replace").strip().splitlines()[-3:] if proc.stdout else []
+            msg = " | ".join(tail) or f"driver exited with code {proc.returncode}"
+        msg = msg.splitlines()[0]
+        if msg.startswith("physical:"):
+            raise PhysicalFailure("LAMMPS run " + msg[len("physical:"):].strip())
+        raise EngineError(f"LAMMPS: {msg}")
+    res = json.loads((out / RESULT_FILE).read_text())
+    solver = {"dt": params.dt, "t_c": params.t_c, "dt_fraction": params.dt_fraction,
+              "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
+              "e_target": params.restitution, "damping": params.damping,
+              "eta_n0": params.eta_n0 if params.damping == "mass_velocity" else None,
+              "inertia": params.inertia, "limit_damping": params.limit_damping,
+              "tangential_damping_ratio": params.tangential_damping_ratio,
+              "mpi_ranks": int(options.mpi), "compression_steps": res["compression_steps"],
+              "compression_settled": res["compression_settled"],
+              "driver_wall_time_s": wall}
+    return EngineResult(steps=int(res["steps"]), strain=float(res["strain"]),
+                        wall_time_s=float(res["wall_time_s"]),
+                        compression_time_s=float(res["compression_time_s"]),
+                        h0=float(res["h0"]), wall_speed=float(res["wall_speed"]),
+                        max_overlap=float(res["max_overlap"]),
+                        mean_overlap=float(res["mean_overlap"]),
+                        overlap_sampling=f"every {timings.sample_every} steps (positions)",
+                        solver=solver, versions=versions)

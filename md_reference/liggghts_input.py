@@ -1,0 +1,337 @@
+"""Scene -> LIGGGHTS-PUBLIC 3.8.0 input text (pure functions returning text).
+
+Everything LIGGGHTS-specific that is not a process or a file reader lives here;
+the physics comes from :mod:`md_reference.mapping` (the one scene -> soft-contact
+mapping shared with LAMMPS). What differs from LAMMPS, and why:
+
+* **Contact law.** ``pair_style gran model hooke/stiffness tangential history
+  limitForce on``: ``k_n`` and ``k_t`` are given directly (the same for every
+  pair, ``k_n = kappa Sigma``), the normal dashpot is ``gamman m_eff v_n``
+  with ``gamman`` per *atom-type pair* (``fix property/global gamman
+  peratomtypepair``), tangential dashpot ``gammat = TANGENTIAL_DAMPING_RATIO
+  gamman`` (mapping), attractive normal forces clipped (``limitForce on``).
+* **Size-independent restitution** (``md.damping = "restitution"``). LIGGGHTS
+  has no per-pair restitution dashpot for a fixed ``k_n`` (its material
+  ``model hooke`` keeps ``e`` but makes ``k_n`` depend on the pair). Here the
+  grains are binned into mass classes, one atom type per class, and each
+  class pair gets the ``gamman`` that gives the mapping's dashpot
+  ``eta = damping_factor sqrt(m_eff k_n)`` at the class-representative
+  ``m_eff``. ``k_n`` is then exact and ``e`` deviates from the target only by
+  the spread of ``m_eff`` inside a class pair; the class count is the smallest
+  that bounds that deviation by :data:`CLASS_RESTITUTION_TOLERANCE` (relative),
+  at most :data:`MAX_GRAIN_CLASSES`. ``md.damping = "mass_velocity"`` is the
+  LIGGGHTS-native law: one class, ``gamman = eta_n0`` for every pair.
+* **Atom types.** Walls keep the mapping's types (bottom :data:`TYPE_BOTTOM`,
+  top :data:`TYPE_TOP`); grain class 0 is :data:`TYPE_GRAIN`, class c >= 1 is
+  type ``c + 3`` (:func:`grain_type_of_class`).
+* **Inertia.** LIGGGHTS integrates spheres' rotation (``2/5 m r^2``) whatever
+  ``md.inertia`` says; masses are disk masses (2D ``read_data``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mapping import TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, disk_mass
+
+__all__ = [
+    "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "ContactTables",
+    "grain_type_of_class", "contact_tables", "linear_restitution", "retype_data_text",
+    "setup_text", "compression_text", "shear_text", "frame_dump_text", "restart_text",
+    "PAIR_LOCAL_COLUMNS",
+]
+
+#: largest relative deviation of e from the target allowed by the mass binning [-]
+CLASS_RESTITUTION_TOLERANCE = 0.01
+#: most grain mass classes (atom types) used [-]
+MAX_GRAIN_CLASSES = 48
+#: the LIGGGHTS contact model line
+CONTACT_MODEL = "gran model hooke/stiffness tangential history limitForce on"
+
+#: columns of ``compute pair/gran/local pos id force delta`` (1-based in LIGGGHTS)
+PAIR_LOCAL_COLUMNS = {"x1": 1, "y1": 2, "x2": 4, "y2": 5, "id1": 7, "id2": 8,
+                      "fx": 10, "fy": 11, "delta": 13}
+
+
+def grain_type_of_class(c):
+    """Atom type of grain mass class ``c`` (0-based): 1, then 4, 5, ... [-]."""
+    c = np.asarray(c, np.int64)
+    return np.where(c == 0, TYPE_GRAIN, c + 3)
+
+
+def linear_restitution(zeta):
+    """Restitution of the linear spring-dashpot at damping ratio zeta < 1 [-]
+    (no force clip): exp(-pi zeta / sqrt(1 - zeta^2))."""
+    zeta = np.asarray(zeta, np.float64)
+    return np.exp(-math.pi * zeta / np.sqrt(1.0 - zeta ** 2))
+
+
+@dataclass(frozen=True)
+class ContactTables:
+    """Per-atom-type-pair contact tables of one scene.
+
+    Attributes:
+        n_types (int): atom types [-].
+        n_classes (int): grain mass classes [-].
+        grain_type ((N,) int64): atom type of every grain [-].
+        class_mass ((n_classes,) float64): representative (geometric-mean) mass
+            of each class [kg/m].
+        k_n ((T, T) float64): normal stiffness [Pa].
+        k_t ((T, T) float64): tangential stiffness [Pa].
+        gamman ((T, T) float64): normal damping per unit m_eff [1/s].
+        gammat ((T, T) float64): tangential damping per unit m_eff [1/s].
+        friction ((T, T) float64): Coulomb coefficients [-].
+        e_bound (float): bound on |e / e_target - 1| from the binning
+            ("restitution" mode; for "mass_velocity" NaN: e varies by design) [-].
+    """
+    n_types: int
+    n_classes: int
+    grain_type: np.ndarray
+    class_mass: np.ndarray
+    k_n: np.ndarray
+    k_t: np.ndarray
+    gamman: np.ndarray
+    gammat: np.ndarray
+    friction: np.ndarray
+    e_bound: float
+
+
+def _binning_bound(q: float, damping_factor: float, e_target: float) -> float:
+    """Worst |e/e_t - 1| when m_eff is off its class value by a factor q^{+-1/2}."""
+    zeta_t = 0.5 * damping_factor  # eta = 2 zeta sqrt(m k)  ->  zeta = damping_factor / 2
+    worst = 0.0
+    for s in (q ** 0.25, q ** -0.25):  # zeta scales as sqrt(m_eff)
+        z = min(zeta_t * s, 0.999999)
+        worst = max(worst, abs(float(linear_restitution(z)) / e_target - 1.0))
+    return worst
+
+
+def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_TOLERANCE,
+                   max_classes: int = MAX_GRAIN_CLASSES) -> ContactTables:
+    """The LIGGGHTS per-type-pair tables for a scene (see the module docstring).
+
+    Args:
+        scene (xval.scene.Scene): the scene.
+        sample (xval.sample.Sample): its sample (the grain masses set the classes).
+        params (md_reference.mapping.SoftContactParameters): the mapping.
+        tolerance (float): allowed relative deviation of e from the binning [-].
+        max_classes (int): cap on the class count [-].
+
+    Returns:
+        ContactTables: the tables.
+    """
+    m = disk_mass(sample.radius, params.density)
+    m_lo, m_hi = float(m.min()), float(m.max())
+    if params.damping == "mass_velocity" or m_hi <= m_lo * (1 + 1e-12):
+        nc = 1
+    else:
+        nc = 1
+        while nc < max_classes and _binning_bound((m_hi / m_lo) ** (1.0 / nc),
+                                                  params.damping_factor,
+                                                  params.restitution) > tolerance:
+            nc += 1
+    edges = m_lo * (m_hi / m_lo) ** (np.arange(nc + 1) / nc) if nc > 1 else np.array([m_lo, m_hi])
+    cls = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, nc - 1)
+    class_mass = np.sqrt(edges[:-1] * edges[1:])
+    grain_type = grain_type_of_class(cls)
+    T = max(3, nc + 2)
+    kn = np.full((T, T), params.k_n)
+    kt = np.full((T, T), params.k_t)
+    mu = np.full((T, T), params.friction)
+    gn = np.zeros((T, T))
+    types = grain_type_of_class(np.arange(nc)) - 1  # 0-based table index of each class
+    b, t = TYPE_BOTTOM - 1, TYPE_TOP - 1
+    M_w = params.top_mass
+
+    def g(meff: float) -> float:
+        if params.damping == "mass_velocity":
+            return params.eta_n0
+        return params.damping_coefficient(meff) / meff
+
+    for a, ma in zip(types, class_mass):
+        for c, mc in zip(types, class_mass):
+            gn[a, c] = g(ma * mc / (ma + mc))
+        gn[a, b] = gn[b, a] = g(ma)                       # frozen bottom wall: m_eff = m
+        gn[a, t] = gn[t, a] = g(ma * M_w / (ma + M_w))     # rigid top wall: M_w enters
+        mu[a, b] = mu[b, a] = mu[a, t] = mu[t, a] = params.wall_friction
+    # wall-wall pairs are excluded from the neighbour lists; give them a finite value
+    for a in (b, t):
+        for c in (b, t):
+            gn[a, c] = gn[types[0], types[0]]
+    gt = params.tangential_damping_ratio * gn
+    if params.damping == "mass_velocity":
+        bound = math.nan
+    else:
+        bound = _binning_bound((m_hi / m_lo) ** (1.0 / nc), params.damping_factor,
+                               params.restitution) if nc > 1 or m_hi > m_lo else 0.0
+        # walls: bottom m_eff = m spreads by the full class width (included above);
+    return ContactTables(n_types=T, n_classes=nc, grain_type=grain_type.astype(np.int64),
+                         class_mass=class_mass, k_n=kn, k_t=kt, gamman=gn, gammat=gt,
+                         friction=mu, e_bound=float(bound))
+
+
+def retype_data_text(text: str, grain_type: np.ndarray, n_types: int) -> str:
+    """The mapping's data file (:func:`md_reference.mapping.data_file_text`) with
+    the grains' atom types replaced by their class types and the type count set.
+
+    Only the ``N atom types`` header line and the type column of the grain lines
+    change; positions, diameters and densities stay byte-identical.
+    """
+    lines = text.split("\n")
+    out = []
+    in_atoms = False
+    n = len(grain_type)
+    for line in lines:
+        s = line.strip()
+        if s.endswith("atom types"):
+            out.append(f"{n_types} atom types")
+            continue
+        if s.startswith("Atoms"):
+            in_atoms = True
+            out.append(line)
+            continue
+        if in_atoms and s and s[0].isdigit():
+            parts = line.split(" ")
+            aid = int(parts[0])
+            if aid <= n:
+                if int(parts[1]) != TYPE_GRAIN:
+                    raise ValueError(f"data file: atom {aid} is not a grain")
+                parts[1] = str(int(grain_type[aid - 1]))
+            out.append(" ".join(parts))
+            continue
+        if in_atoms and s and s[0].isalpha():
+            in_atoms = False
+        out.append(line)
+    return "\n".join(out)
+
+
+def _table(name: str, a: np.ndarray) -> str:
+    T = a.shape[0]
+    vals = " ".join(repr(float(v)) for v in a.reshape(-1))
+    return f"fix m_{name} all property/global {name} peratomtypepair {T} {vals}"
+
+
+def _grain_types(tables: ContactTables) -> str:
+    return "1" if tables.n_classes == 1 else f"1 4*{tables.n_classes + 2}"
+
+
+def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
+               series_file: str, overlap_file: str, skin: float | None = None) -> str:
+    """Everything up to the stage-specific wall fixes.
+
+    Args:
+        scene, params, timings: the scene, its mapping and protocol timings.
+        tables (ContactTables): the per-type tables.
+        source (str): ``read_data FILE`` or ``read_restart FILE`` line.
+        series_file (str): where ``fix print`` writes the time-series rows.
+        overlap_file (str): where ``fix print`` writes the overlap samples.
+        skin (float | None): neighbour skin [m]; default 0.1 d.
+    """
+    skin = 0.1 * scene.d if skin is None else skin
+    B, Tt = TYPE_BOTTOM, TYPE_TOP
+    n = scene.particles.n
+    rw = 0.5 * scene.d_wall
+    y_off = 0.5 * (scene.walls.rows - 1) * 2.0 * rw  # top rows' mean y minus first row y
+    s = timings.series_every
+    L = [
+        "# xval LIGGGHTS pipeline: " + scene.name + " scene_hash " + scene.scene_hash(),
+        "units si", "dimension 2", "atom_style granular", "atom_modify map array",
+        "boundary p f p", "newton off", "communicate single vel yes", "processors * * 1",
+        source,
+        f"neighbor {skin!r} bin",
+        f"neigh_modify delay 0 exclude type {B} {B} exclude type {Tt} {Tt} exclude type {B} {Tt}",
+        _table("kn", tables.k_n), _table("kt", tables.k_t), _table("gamman", tables.gamman),
+        _table("gammat", tables.gammat), _table("coefficientFriction", tables.friction),
+        f"pair_style {CONTACT_MODEL}", "pair_coeff * *",
+        f"timestep {params.dt!r}",
+        f"group grains type {_grain_types(tables)}", f"group bottom type {B}", f"group top type {Tt}",
+        "fix integr grains nve/sphere",
+        "fix bfreeze bottom freeze",
+    ]
+    if scene.loading.gravity > 0:
+        L.append(f"fix grav grains gravity {scene.loading.gravity!r} vector 0 -1 0")
+    L += [
+        "compute cpl all pair/gran/local pos id force delta",
+        "compute ovmax all reduce max c_cpl[13]", "compute ovave all reduce ave c_cpl[13]",
+        "compute ke grains ke", "compute erot grains erotate/sphere",
+        "compute tt all temp", "compute pv all pressure tt pair",
+        f"variable h equal xcm(top,y)-{y_off!r}", "variable topvy equal vcm(top,y)",
+        "variable ekin equal c_ke+c_erot",
+        "variable stage equal 0", "variable dgam equal 0",
+        f"fix sgam all ave/time 1 {s} {s} v_dgam",
+        f"thermo {int(scene.md.thermo_every)}",
+        "thermo_style custom step atoms ke v_h v_topvy",
+        "thermo_modify lost error norm no",
+    ]
+    return "\n".join(L) + "\n"
+
+
+def _wall_fixes(scene, timings, *, compression: bool) -> list[str]:
+    F = timings.compression_force_per_atom if compression else timings.shear_force_per_atom
+    L = ["fix twall top rigid single force * off on off torque * off off off",
+         f"fix load top addforce 0.0 {-F!r} 0.0"]
+    if compression:
+        L.append(f"fix drag top viscous {timings.top_drag_per_atom!r}")
+    L.append("fix e2d all enforce2d")
+    return L
+
+
+def _print_fixes(timings, series_file: str, overlap_file: str) -> list[str]:
+    s = timings.series_every
+    row = ("XS $(step) $(v_stage) $(v_h) $(v_topvy) $(f_load[1]) $(f_load[2]) $(f_bfreeze[1]) "
+           "$(f_bfreeze[2]) $(v_ekin) $(c_pv[1]*vol) $(c_pv[2]*vol) $(c_pv[4]*vol) $(f_sgam)")
+    ov = "XO $(step) $(c_ovmax) $(c_ovave)"
+    return [f'fix pseries all print {s} "{row}" file {series_file} screen no title none',
+            f'fix poverlap all print {timings.sample_every} "{ov}" file {overlap_file} screen no title none']
+
+
+def compression_text(scene, timings, *, series_file: str, overlap_file: str) -> str:
+    """Compression stage: top wall under -Sigma_c L with the speed-capping drag,
+    bottom at rest, vx of the top wall 0."""
+    L = ["velocity top set 0.0 0.0 0.0", "variable stage equal 0", "variable dgam equal 0"]
+    L += _wall_fixes(scene, timings, compression=True)
+    L += _print_fixes(timings, series_file, overlap_file)
+    return "\n".join(L) + "\n"
+
+
+def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
+               first: bool = True) -> str:
+    """Shear stage: drag off, top wall vx = v (kept by fix rigid), bottom still or
+    at -v, strain increments f v dt / h averaged per series row.
+
+    Args:
+        first (bool): True at the switch from compression (removes its fixes);
+            False after a restart (nothing to remove).
+    """
+    L = []
+    if first:
+        L += ["unfix pseries", "unfix poverlap", "unfix e2d", "unfix drag", "unfix load",
+              "unfix twall"]
+    L.append(f"velocity top set {v!r} NULL 0.0")
+    if scene.walls.bottom == "counter":
+        L.append(f"fix bmove bottom move linear {-v!r} 0.0 0.0")
+    f = 2.0 if scene.walls.bottom == "counter" else 1.0
+    L += ["variable stage equal 1", f"variable dgam equal {f * v * timings.dt!r}/v_h"]
+    L += _wall_fixes(scene, timings, compression=False)
+    L += _print_fixes(timings, series_file, overlap_file)
+    return "\n".join(L) + "\n"
+
+
+def frame_dump_text(atoms_file: str, contacts_file: str) -> str:
+    """Write one frame: every atom (full precision) and every touching pair."""
+    c = PAIR_LOCAL_COLUMNS
+    cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy", "delta"))
+    fmt = " ".join(["%.17g"] * 9)
+    return (f'write_dump all custom {atoms_file} id x y vx vy omegaz ix '
+            f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d"\n'
+            f"dump dcon all local 1 {contacts_file} {cols}\n"
+            f'dump_modify dcon format "{fmt}"\n'
+            "run 0\nundump dcon\n")
+
+
+def restart_text(path: str) -> str:
+    return f"write_restart {path}\n"
+
+

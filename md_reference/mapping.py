@@ -1,0 +1,347 @@
+"""The one documented mapping from a scene to soft-contact MD (LAMMPS and LIGGGHTS).
+
+Everything an MD pipeline needs to turn an :class:`xval.scene.Scene` into an
+engine run is derived here, so "identical scene" can be audited in one place.
+Both pipelines (``md_reference.lammps``, ``md_reference.liggghts``) import it.
+
+Public API (stable):
+
+* :func:`soft_contact_parameters` ``(scene, engine) -> SoftContactParameters``:
+  the contact law (k_n, k_t, damping, friction), dt, t_c, inertia.
+* :func:`data_file_text` ``(scene, sample, params) -> str``: the ``Atoms # sphere``
+  data file (full float64 precision, ``repr``), atom types
+  :data:`TYPE_GRAIN` / :data:`TYPE_BOTTOM` / :data:`TYPE_TOP`, atom id = body
+  index + 1 (ARCHITECTURE.md).
+* :func:`box_bounds` ``(scene, sample) -> (xlo, xhi, ylo, yhi, zlo, zhi)``.
+* :func:`protocol_timings` ``(scene, params) -> ProtocolTimings``: step counts
+  and sampling intervals of the compression and shear stages.
+* :func:`body_masses` ``(scene, sample, params) -> (mass, inertia)``: the masses
+  and moments of inertia every body must have in the engine (for tests).
+
+The mapping (method.md §4; 2D, per metre of thickness)
+--------------------------------------------------------
+* Linear (Hooke) normal spring ``k_n = kappa * Sigma`` [Pa = N/m per m], the
+  same for every pair; tangential spring ``k_t = (k_t/k_n) * k_n`` with a
+  Coulomb cap ``|f_t| <= mu f_n`` (``mu`` = particles.friction grain-grain,
+  walls.friction grain-wall).
+* Damping ``md.damping``:
+
+  - ``"restitution"`` (default): a dashpot ``eta = 2 |ln e| sqrt(m_eff k_n) /
+    sqrt(pi^2 + ln^2 e)`` per pair, i.e. the same restitution ``e`` for every
+    size pair (LAMMPS ``damping coeff_restitution``);
+  - ``"mass_velocity"`` (LIGGGHTS-like): ``f_damp = eta_n0 m_eff v_n`` with one
+    ``eta_n0`` [1/s] calibrated so the *nominal* pair (two disks of diameter d)
+    has the target ``e``; e then depends on the pair (documented, measured).
+
+  The target ``e`` is ``md.restitution``, default particles.restitution if > 0
+  else 0.1 (:func:`target_restitution`). Tangential damping: a fraction
+  :data:`TANGENTIAL_DAMPING_RATIO` of the normal one (LAMMPS's own default
+  for gran styles, gamma_t = gamma_n / 2).
+* No attractive normal force: the total normal force is clipped at 0
+  (``limit_damping`` in LAMMPS, ``limitForce on`` in LIGGGHTS); such pairs carry
+  no force and are written with ``active = 0``.
+* m_eff = m_i m_j / (m_i + m_j); against the frozen bottom wall m_eff = m_i;
+  against the top wall the rigid body's mass M_w enters (engines do this).
+* Contact time ``t_c = pi / sqrt(k_n / m_eff - (eta / 2 m_eff)^2)`` of the
+  stiffest pair, two d_min disks; ``dt = md.dt_fraction * t_c``.
+* Disk masses ``m = rho_s pi r^2``; inertia ``m r^2 / 2`` (``md.inertia =
+  "disc"``) or ``2/5 m r^2`` (``"sphere"``, what LIGGGHTS does).
+* Top wall: a rigid body of total mass M_w = ``scene.top_mass`` (the NSCD
+  value): every top wall disk gets mass M_w / n_t (density column
+  :attr:`SoftContactParameters.top_density`, 2D). Loaded by ``-Sigma L``
+  spread evenly over its disks (:attr:`ProtocolTimings`), v_x imposed, free in y.
+* Bottom wall: frozen (infinitely massive), v_x = 0 or -v.
+* Compression speed cap: a viscous drag on the top wall whose terminal speed
+  under the compaction load is ``scene.max_wall_speed``
+  (:attr:`ProtocolTimings.top_drag_per_atom`, force = -gamma v per wall disk);
+  the drag vanishes at rest, so the settled packing carries Sigma exactly. It is
+  removed at the start of shear.
+* ``md.model = "hertz"`` is not mapped (raises SceneError).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from xval.scene import SceneError
+
+__all__ = [
+    "TYPE_GRAIN", "TYPE_BOTTOM", "TYPE_TOP", "TANGENTIAL_DAMPING_RATIO",
+    "SoftContactParameters", "ProtocolTimings", "soft_contact_parameters",
+    "target_restitution", "protocol_timings", "data_file_text", "box_bounds",
+    "body_masses", "disk_mass",
+]
+
+#: LAMMPS / LIGGGHTS atom types
+TYPE_GRAIN, TYPE_BOTTOM, TYPE_TOP = 1, 2, 3
+
+#: tangential damping coefficient / normal damping coefficient [-]
+TANGENTIAL_DAMPING_RATIO = 0.5
+
+#: compression is checked for settling over windows of this many t_c [-]
+SETTLE_WINDOW_TC = 100.0
+
+
+def disk_mass(radius, density: float):
+    """Disk mass per metre of thickness, rho pi r^2 [kg/m]."""
+    return density * math.pi * np.asarray(radius, np.float64) ** 2
+
+
+def target_restitution(scene) -> float:
+    """The MD restitution target: md.restitution, else particles.restitution if > 0, else 0.1."""
+    if scene.md.restitution is not None:
+        return float(scene.md.restitution)
+    e = scene.particles.restitution
+    return float(e) if e > 0 else 0.1
+
+
+@dataclass(frozen=True)
+class SoftContactParameters:
+    """Soft-contact parameters of one scene (SI, 2D per metre of thickness).
+
+    Attributes:
+        engine (str): "lammps" or "liggghts".
+        model (str): "hooke" [-].
+        kappa (float): k_n / Sigma [-].
+        k_n (float): normal stiffness [Pa] (= N/m per m of thickness).
+        k_t (float): tangential stiffness [Pa].
+        restitution (float): target restitution e [-].
+        damping (str): "restitution" or "mass_velocity".
+        eta_n0 (float): mass_velocity coefficient, f = eta_n0 m_eff v_n [1/s]
+            (calibrated on the nominal pair; also given for "restitution" mode,
+            where it is the value the nominal pair would need).
+        damping_factor (float): 2 |ln e| / sqrt(pi^2 + ln^2 e): restitution-mode
+            dashpot eta = damping_factor sqrt(m_eff k_n) [-].
+        tangential_damping_ratio (float): gamma_t / gamma_n [-].
+        friction (float): grain-grain Coulomb coefficient [-].
+        wall_friction (float): grain-wall Coulomb coefficient [-].
+        limit_damping (bool): clip attractive normal forces to 0.
+        m_eff_min (float): m_eff of two d_min disks [kg/m].
+        m_eff_nominal (float): m_eff of two d disks [kg/m].
+        t_c (float): contact time of the smallest pair [s].
+        dt_fraction (float): dt / t_c [-].
+        dt (float): time step [s].
+        inertia (str): "disc" or "sphere".
+        inertia_factor (float): I / (m r^2): 0.5 (disc) or 0.4 (sphere) [-].
+        density (float): grain (and bottom wall disk) density rho_s [kg/m^3].
+        top_mass (float): top wall mass M_w [kg/m].
+        top_atom_mass (float): mass of one top wall disk, M_w / n_t [kg/m].
+        top_density (float): 2D density giving top_atom_mass [kg/m^3].
+    """
+    engine: str
+    model: str
+    kappa: float
+    k_n: float
+    k_t: float
+    restitution: float
+    damping: str
+    eta_n0: float
+    damping_factor: float
+    tangential_damping_ratio: float
+    friction: float
+    wall_friction: float
+    limit_damping: bool
+    m_eff_min: float
+    m_eff_nominal: float
+    t_c: float
+    dt_fraction: float
+    dt: float
+    inertia: str
+    inertia_factor: float
+    density: float
+    top_mass: float
+    top_atom_mass: float
+    top_density: float
+
+    # ---- pair formulas (also used by the tests) -------------------------
+    def damping_coefficient(self, m_eff: float) -> float:
+        """Normal dashpot eta of a pair, f_damp = -eta v_n [kg/(m s)]."""
+        if self.damping == "restitution":
+            return self.damping_factor * math.sqrt(m_eff * self.k_n)
+        return self.eta_n0 * m_eff
+
+    def contact_time(self, m_eff: float) -> float:
+        """Duration of a binary collision of the linear spring-dashpot [s] (inf if overdamped)."""
+        eta = self.damping_coefficient(m_eff)
+        w2 = self.k_n / m_eff - (eta / (2.0 * m_eff)) ** 2
+        return math.pi / math.sqrt(w2) if w2 > 0 else math.inf
+
+    def pair_restitution(self, m_eff: float) -> float:
+        """Analytic restitution of a pair, exp(-eta t_c / 2 m_eff) [-]
+        (without the limit_damping clip, which raises it slightly)."""
+        tc = self.contact_time(m_eff)
+        if not math.isfinite(tc):
+            return 0.0
+        return math.exp(-self.damping_coefficient(m_eff) * tc / (2.0 * m_eff))
+
+    def to_dict(self) -> dict:
+        import dataclasses
+        return dataclasses.asdict(self)
+
+
+def soft_contact_parameters(scene, engine: str = "lammps") -> SoftContactParameters:
+    """Map a scene to its soft-contact parameters (see the module docstring).
+
+    Args:
+        scene (xval.scene.Scene): the validated scene.
+        engine (str): "lammps" or "liggghts" (recorded; the mapping is the same).
+
+    Returns:
+        SoftContactParameters: frozen, SI.
+
+    Raises:
+        SceneError: a setting this mapping cannot honour (md.model = "hertz").
+    """
+    md = scene.md
+    if md.model != "hooke":
+        raise SceneError(f'md.model: "{md.model}" is not mapped for MD here (only "hooke")')
+    p = scene.particles
+    e = target_restitution(scene)
+    kn = md.stiffness * scene.pressure
+    kt = md.tangential_stiffness_ratio * kn
+    le = math.log(e)
+    damping_factor = 2.0 * abs(le) / math.sqrt(math.pi ** 2 + le ** 2)
+    m_min = float(disk_mass(0.5 * p.d_min, p.density))
+    m_nom = float(disk_mass(0.5 * scene.d, p.density))
+    meff_min, meff_nom = 0.5 * m_min, 0.5 * m_nom
+    # mass_velocity: eta_n0 / 2 = |ln e| / t_c(nominal)
+    eta_n0 = damping_factor * math.sqrt(kn / meff_nom)
+    n_top = scene.n_wall * scene.walls.rows
+    top_atom_mass = scene.top_mass / n_top
+    r_w = 0.5 * scene.d_wall
+    params = SoftContactParameters(
+        engine=engine, model="hooke", kappa=float(md.stiffness), k_n=kn, k_t=kt,
+        restitution=e, damping=md.damping, eta_n0=eta_n0, damping_factor=damping_factor,
+        tangential_damping_ratio=TANGENTIAL_DAMPING_RATIO,
+        friction=float(p.friction), wall_friction=float(scene.wall_friction),
+        limit_damping=True, m_eff_min=meff_min, m_eff_nominal=meff_nom,
+        t_c=math.nan, dt_fraction=float(md.dt_fraction), dt=math.nan,
+        inertia=md.inertia, inertia_factor=0.5 if md.inertia == "disc" else 0.4,
+        density=float(p.density), top_mass=float(scene.top_mass),
+        top_atom_mass=top_atom_mass, top_density=top_atom_mass / (math.pi * r_w ** 2))
+    tc = params.contact_time(meff_min)
+    if not math.isfinite(tc):
+        raise SceneError("md.restitution: the smallest pair is overdamped with this damping")
+    import dataclasses
+    return dataclasses.replace(params, t_c=tc, dt=md.dt_fraction * tc)
+
+
+@dataclass(frozen=True)
+class ProtocolTimings:
+    """Step counts and sampling of the compression-then-shear protocol.
+
+    Attributes:
+        dt (float): time step [s].
+        series_every (int): steps between time-series rows (run.series_every) [-].
+        sample_every (int): steps between overlap / blow-up checks: md.thermo_every
+            rounded up to a multiple of series_every [-].
+        settle_window (int): steps of one compression settling window (a
+            multiple of series_every, about SETTLE_WINDOW_TC contact times) [-].
+        compression_max_steps (int): ceil(compression.max_time / dt) [-].
+        compression_force_per_atom (float): -y load on each top wall disk in
+            compression, compression_pressure L / n_t [N/m].
+        shear_force_per_atom (float): the same with Sigma [N/m].
+        top_drag_per_atom (float): viscous coefficient per top disk whose
+            terminal speed under the compaction load is max_wall_speed [kg/(m s)].
+        max_wall_speed (float): cap on the approach speed [m/s].
+        overlap_bound (float): largest tolerated overlap before a run is stopped
+            as blown up [m] (0.1 d, or 50 d / kappa if larger).
+    """
+    dt: float
+    series_every: int
+    sample_every: int
+    settle_window: int
+    compression_max_steps: int
+    compression_force_per_atom: float
+    shear_force_per_atom: float
+    top_drag_per_atom: float
+    max_wall_speed: float
+    overlap_bound: float
+
+    def shear_steps_estimate(self, scene, h0: float) -> int:
+        """Steps the shear stage needs at constant h = h0 [-]."""
+        v = scene.wall_speed(h0)
+        return int(math.ceil(scene.run.strain / scene.strain_increment(v, self.dt, h0)))
+
+    def steps_per_frame(self, scene, h: float) -> int:
+        """Steps per run.output_every of strain at height h [-] (>= 1)."""
+        v = scene.wall_speed(h)
+        return max(1, int(round(scene.run.output_every / scene.strain_increment(v, self.dt, h))))
+
+
+def protocol_timings(scene, params: SoftContactParameters) -> ProtocolTimings:
+    """Timings of the compression and shear stages (see :class:`ProtocolTimings`)."""
+    s = int(scene.run.series_every)
+    sample = s * max(1, int(math.ceil(scene.md.thermo_every / s)))
+    win = s * max(1, int(round(SETTLE_WINDOW_TC * params.t_c / params.dt / s)))
+    n_top = scene.n_wall * scene.walls.rows
+    Fc = scene.compression_pressure * scene.length / n_top
+    Fs = scene.pressure * scene.length / n_top
+    return ProtocolTimings(
+        dt=params.dt, series_every=s, sample_every=sample, settle_window=win,
+        compression_max_steps=int(math.ceil(scene.compression.max_time / params.dt)),
+        compression_force_per_atom=Fc, shear_force_per_atom=Fs,
+        top_drag_per_atom=Fc / scene.max_wall_speed, max_wall_speed=scene.max_wall_speed,
+        overlap_bound=max(0.1 * scene.d, 50.0 * scene.d / params.kappa))
+
+
+def box_bounds(scene, sample) -> tuple[float, float, float, float, float, float]:
+    """Simulation box (xlo, xhi, ylo, yhi, zlo, zhi) [m]: x periodic [0, L);
+    y from below the bottom wall to well above the loose top wall; z thin (2D)."""
+    rw = sample.wall_radius
+    walls_y = np.concatenate([sample.bottom_wall[:, 1], sample.top_wall[:, 1]])
+    margin = max(2.0 * scene.d, 0.1 * sample.height)
+    ylo = float(walls_y.min() - rw - margin)
+    yhi = float(walls_y.max() + rw + margin)
+    dz = scene.particles.d_max
+    return 0.0, float(sample.length), ylo, yhi, -dz, dz
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def data_file_text(scene, sample, params: SoftContactParameters) -> str:
+    """The ``Atoms # sphere`` data file: ``id type diameter density x y z``.
+
+    Atom id = body index + 1: grains 1..N, bottom wall disks N+1..N+n_b, top
+    wall disks after. Floats are written with ``repr`` (round-trip float64).
+    The density column is the 2D density (rho_s; top wall: params.top_density);
+    engines that compute 3D sphere masses from it must reset masses with a 2D
+    rule (LAMMPS: ``set type T density/disc RHO``).
+    """
+    n, nb, nt = sample.n, len(sample.bottom_wall), len(sample.top_wall)
+    xlo, xhi, ylo, yhi, zlo, zhi = box_bounds(scene, sample)
+    lines = [f"xval {scene.name} scene_hash {scene.scene_hash()} (2D disks, SI per metre)", "",
+             f"{n + nb + nt} atoms", "3 atom types", "",
+             f"{_f(xlo)} {_f(xhi)} xlo xhi", f"{_f(ylo)} {_f(yhi)} ylo yhi",
+             f"{_f(zlo)} {_f(zhi)} zlo zhi", "", "Atoms # sphere", ""]
+    rho, rho_top = params.density, params.top_density
+    dw = 2.0 * sample.wall_radius
+    aid = 1
+    for k in range(n):
+        x, y = sample.position[k]
+        lines.append(f"{aid} {TYPE_GRAIN} {_f(2.0 * sample.radius[k])} {_f(rho)} {_f(x)} {_f(y)} 0.0")
+        aid += 1
+    for x, y in sample.bottom_wall:
+        lines.append(f"{aid} {TYPE_BOTTOM} {_f(dw)} {_f(rho)} {_f(x)} {_f(y)} 0.0")
+        aid += 1
+    for x, y in sample.top_wall:
+        lines.append(f"{aid} {TYPE_TOP} {_f(dw)} {_f(rho_top)} {_f(x)} {_f(y)} 0.0")
+        aid += 1
+    lines.append("")
+    return "\n".join(lines)
+
+
+def body_masses(scene, sample, params: SoftContactParameters) -> tuple[np.ndarray, np.ndarray]:
+    """Masses [kg/m] and moments of inertia [kg m] of every body (body-index order)
+    as the engine must hold them: grains rho pi r^2 and inertia_factor m r^2,
+    bottom wall disks rho pi r_w^2, top wall disks M_w / n_t."""
+    nb, nt = len(sample.bottom_wall), len(sample.top_wall)
+    r = np.concatenate([sample.radius, np.full(nb + nt, sample.wall_radius)])
+    m = np.concatenate([disk_mass(sample.radius, params.density),
+                        disk_mass(np.full(nb, sample.wall_radius), params.density),
+                        np.full(nt, params.top_atom_mass)])
+    return m, params.inertia_factor * m * r ** 2

@@ -1,0 +1,1 @@
+"""numba kernels of the NSCD engine: arrays and scalars in, arrays out."""

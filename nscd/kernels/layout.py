@@ -1,0 +1,107 @@
+"""Indices of the flat parameter and state arrays passed to the kernels.
+
+Config objects are flattened to float64 / int64 arrays at the kernel boundary
+(style.md); these module constants are compile-time constants for numba.
+"""
+
+# ---- float parameters P ------------------------------------------------
+P_DT = 0              # time step [s]
+P_THETA = 1           # theta of the scheme [-]
+P_TOL = 2             # NLGS tolerance on the relative impulse change [-]
+P_DVER = 3            # detection distance [m]
+P_MU_GG = 4           # grain-grain friction [-]
+P_MU_GW = 5           # grain-wall friction [-]
+P_E = 6               # Newton restitution [-]
+P_TOP_INV_MASS = 7    # 1 / M_w of the top wall (0: kinematic) [m/kg]
+P_TOP_FY = 8          # external force on the top wall along y [N/m]
+P_VCAP = 9            # cap on the top wall's downward free velocity [m/s]
+P_GX = 10             # gravity x [m/s^2]
+P_GY = 11             # gravity y [m/s^2]
+P_L = 12              # period in x [m]
+P_H_REF = 13          # h at zero wall shifts [m]
+P_STRAIN_FACTOR = 14  # 2 (counter-moving bottom) or 1 (fixed bottom) [-]
+P_VWALL = 15          # top wall x speed entering the strain [m/s]
+P_OVERLAP_LIMIT = 16  # interpenetration that stops the run [m]
+P_VEL_LIMIT = 17      # speed that stops the run [m/s]
+P_STRAIN_STOP = 18    # stage 1: return once the strain reaches this [-]
+P_SETTLE_TOL = 19     # stage 0: settle tolerance [1/s and -]
+P_SETTLE_SCALE = 20   # stage 0: N Sigma d^2 [J/m]
+P_MAX_TIME = 21       # stage 0: longest compression [s]
+N_P = 22
+
+# ---- int parameters IP -------------------------------------------------
+IP_ITER_MIN = 0
+IP_ITER_MAX = 1
+IP_ACTIVATION = 2     # 0 gap-aware, 1 closed (source)
+IP_REBUILD = 3        # 0 adaptive, 1 fixed interval
+IP_N_VER = 4
+IP_SERIES_EVERY = 5
+IP_STAGE = 6          # 0 compression, 1 shear, 2 plain (tests: just advance)
+IP_SETTLE_STEPS = 7   # consecutive settled steps that end compression
+N_IP = 8
+
+ACT_GAP, ACT_CLOSED = 0, 1
+STAGE_COMPRESSION, STAGE_SHEAR, STAGE_PLAIN = 0, 1, 2
+
+# ---- int state IS --------------------------------------------------------
+IS_STEP = 0           # global step counter
+IS_NC = 1             # candidates in the list
+IS_SINCE = 2          # steps since the last rebuild
+IS_REBUILDS = 3
+IS_SETTLE = 4         # consecutive settled steps
+IS_NEED_BUILD = 5     # 1: build the list before the next step
+IS_STAGE_STEPS = 6    # steps of the current stage
+N_IS = 7
+
+# ---- float state FS ------------------------------------------------------
+FS_TIME = 0
+FS_STRAIN = 1
+FS_STAGE_TIME = 2
+N_FS = 3
+
+# ---- accumulators ACC (per stage) --------------------------------------
+A_STEPS = 0
+A_SWEEPS = 1
+A_SWEEPS_MAX = 2
+A_CAP = 3             # steps that ended at iter_max unconverged
+A_RES = 4
+A_RES_MAX = 5
+A_ITER = 6            # iterated contacts summed over steps
+A_ACTIVE = 7          # contacts with r_n > 0 summed over steps
+A_OV_MAX = 8          # [m]
+A_OV_SUM = 9          # [m]
+A_OV_COUNT = 10
+A_CAND = 11           # candidates summed over steps
+A_UPDATES = 12        # local solves summed
+A_CRIT = 13           # final criterion summed
+N_ACC = 14
+
+# ---- per-step statistics ST ------------------------------------------
+ST_SWEEPS = 0
+ST_CONVERGED = 1
+ST_CRIT = 2
+ST_RES = 3
+ST_NITER = 4
+ST_NACTIVE = 5
+ST_OV_MAX = 6
+ST_OV_SUM = 7
+ST_OV_COUNT = 8
+ST_QNORM = 9
+ST_ADDED = 10         # gap-rule candidates added by the verification pass
+N_ST = 11
+
+# ---- series columns ----------------------------------------------------
+S_STAGE, S_STRAIN, S_H, S_TOP_Y, S_TOP_VY = 0, 1, 2, 3, 4
+S_WFT_X, S_WFT_Y, S_WFB_X, S_WFB_Y = 5, 6, 7, 8
+S_KE, S_SXX, S_SYY, S_SXY, S_TIME = 9, 10, 11, 12, 13
+N_S = 14
+
+# ---- return codes of advance --------------------------------------------
+RC_NSTEPS = 0         # did all the steps asked
+RC_STOP = 1           # stage 1 reached the strain stop
+RC_SETTLED = 2        # stage 0 settled (or reached max_time)
+RC_GROW = 3           # list capacity too small: grow and call again
+RC_NAN = 4
+RC_RUNAWAY = 5
+RC_OVERLAP = 6
+RC_NEIGHBOURS = 7     # a grain has more candidates than MAX_NEIGHBOURS

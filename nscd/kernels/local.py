@@ -1,0 +1,133 @@
+"""Exact local Coulomb solves of one 2D contact (normal first, then tangential).
+
+Conventions: the contact's local velocity is ``u = u0 + W r`` with ``W`` the
+2x2 Delassus block (symmetric positive definite), ``u0`` the velocity with
+this contact's own impulse removed (others held fixed) and the normal
+component shifted by the activation / restitution term (``u0_n = u_n + s``).
+Signorini ``u0_n + (W r)_n >= 0, r_n >= 0`` complementary; Coulomb
+``|r_t| <= mu r_n``, stick => ``u_t = 0``, slide => ``r_t = -mu r_n sign(u_t)``.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def solve_diagonal(un0, ut0, wnn, wtt, mu):
+    """Exact solve of a diagonal block (disk-disk, or a disk on a kinematic wall).
+
+    With W diagonal the problem decouples: a projection on r_n >= 0, then a
+    clamp of the sticking impulse on the Coulomb interval.
+
+    Args:
+        un0 (float): shifted normal free velocity [m/s].
+        ut0 (float): tangential free velocity [m/s].
+        wnn (float): W_nn [1/kg * m] (inverse mass per metre: m/kg).
+        wtt (float): W_tt [m/kg].
+        mu (float): friction coefficient [-].
+
+    Returns:
+        tuple[float, float]: (r_n, r_t) [N s/m].
+    """
+    if un0 >= 0.0:
+        return 0.0, 0.0
+    rn = -un0 / wnn
+    if mu == 0.0:
+        return rn, 0.0
+    rt = -ut0 / wtt
+    lim = mu * rn
+    if rt > lim:
+        rt = lim
+    elif rt < -lim:
+        rt = -lim
+    return rn, rt
+
+
+@njit(cache=True)
+def solve_block(un0, ut0, wnn, wnt, wtt, mu):
+    """Exact solve of a full (non-diagonal) 2x2 block: a disk on the top wall.
+
+    Enumerates the cases of the 2D Coulomb law: open (r = 0) when u0_n >= 0;
+    else stick (r = -W^-1 u0, accepted inside the cone); else slide with
+    r_t = -sigma mu r_n for sigma = +1 then -1, accepted when the resulting
+    u_t has the sign sigma. For SPD W with mu |W_nt| < W_nn (always true for a
+    disk on a heavy wall) a consistent branch exists.
+
+    Args:
+        un0 (float): shifted normal free velocity [m/s].
+        ut0 (float): tangential free velocity [m/s].
+        wnn (float): W_nn [m/kg].
+        wnt (float): W_nt [m/kg].
+        wtt (float): W_tt [m/kg].
+        mu (float): friction coefficient [-].
+
+    Returns:
+        tuple[float, float]: (r_n, r_t) [N s/m].
+    """
+    if un0 >= 0.0:
+        return 0.0, 0.0
+    if mu == 0.0:
+        return -un0 / wnn, 0.0
+    det = wnn * wtt - wnt * wnt
+    rn = (-un0 * wtt + ut0 * wnt) / det
+    rt = (-ut0 * wnn + un0 * wnt) / det
+    if rn > 0.0 and abs(rt) <= mu * rn:
+        return rn, rt
+    best_rn = 0.0
+    best_rt = 0.0
+    found = False
+    for k in range(2):
+        sg = 1.0 if k == 0 else -1.0
+        a = wnn - sg * mu * wnt
+        if a <= 0.0:
+            continue
+        rn = -un0 / a
+        rt = -sg * mu * rn
+        ut = ut0 + wnt * rn + wtt * rt
+        if sg * ut >= 0.0:
+            return rn, rt
+        if not found:
+            best_rn, best_rt, found = rn, rt, True
+    if found:  # round-off at the stick/slide boundary: the first admissible branch
+        return best_rn, best_rt
+    return -un0 / wnn, 0.0
+
+
+@njit(cache=True)
+def project_cone(rn, rt, mu):
+    """Euclidean projection of (r_n, r_t) on the 2D Coulomb cone |r_t| <= mu r_n.
+
+    Returns:
+        tuple[float, float]: the projected pair.
+    """
+    a = abs(rt)
+    if a <= mu * rn:
+        return rn, rt
+    if mu * a <= -rn:
+        return 0.0, 0.0
+    s = (rn + mu * a) / (1.0 + mu * mu)
+    if rt >= 0.0:
+        return s, mu * s
+    return s, -mu * s
+
+
+@njit(cache=True)
+def natural_map_residual2(rn, rt, un, ut, mu, rho):
+    """Squared natural-map residual of one contact (De Saxce's modified velocity).
+
+    ``R = r - P_K(r - rho (u_n + mu |u_t|, u_t))``, K the Coulomb cone. Zero
+    exactly when (u, r) satisfies Signorini-Coulomb.
+
+    Args:
+        rn, rt (float): impulse [N s/m].
+        un, ut (float): shifted normal and tangential velocity [m/s].
+        mu (float): friction coefficient [-].
+        rho (float): scaling [kg/m] (1 / W_nn makes R an impulse).
+
+    Returns:
+        float: |R|^2 [(N s/m)^2].
+    """
+    pn, pt = project_cone(rn - rho * (un + mu * abs(ut)), rt - rho * ut, mu)
+    dn = rn - pn
+    dtt = rt - pt
+    return dn * dn + dtt * dtt

@@ -1,0 +1,626 @@
+"""One Moreau--Jean theta step with NLGS, and a driver advancing many steps.
+
+Frames and conventions (method.md §3): a contact alpha joins grain i (body 1)
+and body j (a grain or a wall disk, body 2); n = (x_i - x_j) / |x_i - x_j|
+(minimum image), t = (-n_y, n_x); the impulse r = r_n n + r_t t acts on i and
+-r on j. Relative velocity at the contact point:
+``u = v_i - v_j - (R_i w_i + R_j w_j) t`` (for a wall disk: v_j = wall
+velocity, no rotation). A disk's angular velocity changes by
+``-R r_t / I`` for either body.
+
+Walls: wall 0 (bottom) is kinematic; wall 1 (top) has its x velocity imposed
+and a y velocity that is an unknown of the solve, with inverse mass
+``P_TOP_INV_MASS`` (0 makes it kinematic) and external force ``P_TOP_FY``.
+Its blocks are not diagonal: W_nt = n_y t_y / M_w.
+
+Activation (``IP_ACTIVATION``):
+
+* gap-aware (0, default): a candidate whose gap at the mid-step configuration
+  g_h is <= 0 obeys ``u_n + e min(u_n^-, 0) >= 0``; one with g_h > 0 obeys
+  ``u_n >= -g_h / (theta dt)`` (it may close during the step, never
+  penetrate at the end of it). Candidates that cannot close this step (g_h
+  above theta dt times a bound on the approach speed) are not iterated; a
+  verification pass after the sweeps adds any that would violate the law
+  and sweeps again, so the bound affects cost only, never the result's law.
+  With e > 0 a contact that closes inside a step loses the restitution of
+  that impact (the approach is absorbed when the gap closes): use the closed
+  rule for elastic collisions.
+* closed (1, the source's rule): only candidates with g_h <= 0 enter, with
+  ``u_n + e min(u_n^-, 0) >= 0``; u_n^- is the normal relative velocity of
+  the start of the step in the mid-step frame (Newton restitution).
+
+Convergence: after sweep k the criterion is
+``crit = sqrt(sum |r^k - r^(k-1)|^2 / sum |r^k|^2)`` over the iterated
+contacts (0 when both sums vanish); the step has converged when
+``k >= iter_min`` and ``crit <= tol``; at ``k = iter_max`` it stops
+unconverged.
+
+Residual (a Coulomb-complementarity measure comparable across solvers):
+``res = sqrt(sum_a W_nn,a^2 |r_a - P_K(r_a - (u_n + mu |u_t|, u_t) / W_nn,a)|^2) / |q|``
+over the iterated contacts, with u the shifted end-of-step local velocity and
+q the shifted free local velocity (u before any impulse): dimensionless.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .detection import build_list, min_image, transfer_impulses
+from .layout import (
+    A_ACTIVE, A_CAND, A_CAP, A_CRIT, A_ITER, A_OV_COUNT, A_OV_MAX, A_OV_SUM, A_RES, A_RES_MAX,
+    A_STEPS, A_SWEEPS, A_SWEEPS_MAX, A_UPDATES, ACT_CLOSED, FS_STAGE_TIME, FS_STRAIN, FS_TIME,
+    IP_ACTIVATION, IP_ITER_MAX, IP_ITER_MIN, IP_N_VER, IP_REBUILD, IP_SERIES_EVERY,
+    IP_SETTLE_STEPS, IP_STAGE, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
+    IS_STAGE_STEPS, IS_STEP, N_S, N_ST, P_DT, P_DVER, P_E, P_GX, P_GY, P_H_REF, P_L,
+    P_MAX_TIME, P_MU_GG, P_MU_GW, P_OVERLAP_LIMIT, P_SETTLE_SCALE, P_SETTLE_TOL, P_STRAIN_FACTOR,
+    P_STRAIN_STOP, P_THETA, P_TOL, P_TOP_FY, P_TOP_INV_MASS, P_VCAP, P_VEL_LIMIT, P_VWALL,
+    RC_GROW, RC_NAN, RC_NEIGHBOURS, RC_NSTEPS, RC_OVERLAP, RC_RUNAWAY, RC_SETTLED, RC_STOP,
+    S_H, S_KE, S_STAGE, S_STRAIN, S_SXX, S_SXY, S_SYY, S_TIME, S_TOP_VY, S_TOP_Y, S_WFB_X,
+    S_WFB_Y, S_WFT_X, S_WFT_Y, ST_ADDED, ST_CONVERGED, ST_CRIT, ST_NACTIVE, ST_NITER,
+    ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
+    STAGE_SHEAR,
+)
+from .local import natural_map_residual2, solve_block, solve_diagonal
+
+# contact types (ctype)
+T_GRAIN, T_BOTTOM, T_TOP = 0, 1, 2
+# contact flags (cflag)
+F_EXCLUDED, F_SKIPPED, F_ITERATED = 0, 1, 2
+
+
+@njit(cache=True)
+def relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel):
+    """(u_n, u_t) of contact c from the current body velocities [m/s] (unshifted)."""
+    i = ci[c]
+    nx = cnx[c]
+    ny = cny[c]
+    typ = ctype[c]
+    if typ == T_GRAIN:
+        j = cj[c]
+        dvx = v[i, 0] - v[j, 0]
+        dvy = v[i, 1] - v[j, 1]
+        rot = rad[i] * w[i] + rad[j] * w[j]
+    else:
+        k = typ - 1
+        dvx = v[i, 0] - wvel[k, 0]
+        dvy = v[i, 1] - wvel[k, 1]
+        rot = rad[i] * w[i]
+    un = dvx * nx + dvy * ny
+    ut = -dvx * ny + dvy * nx - rot
+    return un, ut
+
+
+@njit(cache=True)
+def apply_impulse(c, drn, drt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w, wvel, top_inv_m):
+    """Add M^-1 H_c (dr_n, dr_t) to the bodies of contact c."""
+    i = ci[c]
+    nx = cnx[c]
+    ny = cny[c]
+    px = drn * nx - drt * ny
+    py = drn * ny + drt * nx
+    v[i, 0] += inv_m[i] * px
+    v[i, 1] += inv_m[i] * py
+    if drt != 0.0:
+        w[i] -= rad[i] * drt * inv_I[i]
+    typ = ctype[c]
+    if typ == T_GRAIN:
+        j = cj[c]
+        v[j, 0] -= inv_m[j] * px
+        v[j, 1] -= inv_m[j] * py
+        if drt != 0.0:
+            w[j] -= rad[j] * drt * inv_I[j]
+    elif typ == T_TOP:
+        wvel[1, 1] -= top_inv_m * py
+
+
+@njit(cache=True)
+def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cshift, cmu,
+             rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt):
+    """One serial Gauss--Seidel sweep over the iterated contacts, in list order.
+
+    Each contact: local velocity from the current body velocities, exact local
+    solve with its diagonal block, velocity update of its bodies.
+
+    Returns:
+        tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
+    """
+    num = 0.0
+    den = 0.0
+    for a in range(niter):
+        c = order[a]
+        un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+        r0n = rn[c]
+        r0t = rt[c]
+        wnn = cwnn[c]
+        wnt = cwnt[c]
+        wtt = cwtt[c]
+        mu = cmu[c]
+        un0 = un + cshift[c] - (wnn * r0n + wnt * r0t)
+        ut0 = ut - (wnt * r0n + wtt * r0t)
+        if wnt == 0.0:
+            r1n, r1t = solve_diagonal(un0, ut0, wnn, wtt, mu)
+        else:
+            r1n, r1t = solve_block(un0, ut0, wnn, wnt, wtt, mu)
+        drn = r1n - r0n
+        drt = r1t - r0t
+        if drn != 0.0 or drt != 0.0:
+            apply_impulse(c, drn, drt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w, wvel,
+                          top_inv_m)
+            rn[c] = r1n
+            rt[c] = r1t
+        num += drn * drn + drt * drt
+        den += r1n * r1n + r1t * r1t
+    return num, den
+
+
+@njit(cache=True)
+def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
+                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                     cshift, cmu, ctype, cflag, P, IP):
+    """Mid-step geometry, Delassus blocks and activation of every candidate.
+
+    Must run before the external forces update v (restitution uses v(t)).
+    Fills xh (mid-step grain centres) and the per-contact arrays.
+    """
+    n = x.shape[0]
+    dt = P[P_DT]
+    th = P[P_THETA]
+    L = P[P_L]
+    e = P[P_E]
+    top_inv = P[P_TOP_INV_MASS]
+    a = (1.0 - th) * dt
+    vmax = 0.0
+    for i in range(n):
+        xh[i, 0] = x[i, 0] + a * v[i, 0]
+        xh[i, 1] = x[i, 1] + a * v[i, 1]
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if s > vmax:
+            vmax = s
+    vmax = math.sqrt(vmax)
+    vw = 0.0
+    for k in range(2):
+        vw = max(vw, math.sqrt(wvel[k, 0] ** 2 + wvel[k, 1] ** 2))
+    g = math.sqrt(P[P_GX] ** 2 + P[P_GY] ** 2)
+    # bound on the relative approach speed within the step (x2 safety; verified after)
+    vbound = 2.0 * (2.0 * vmax + vw + 2.0 * g * dt + abs(P[P_TOP_FY]) * top_inv * dt) + 1e-300
+    reach = th * dt * vbound
+    closed_rule = IP[IP_ACTIVATION] == ACT_CLOSED
+    sh00 = wshift[0, 0] + a * wvel[0, 0]
+    sh01 = wshift[0, 1] + a * wvel[0, 1]
+    sh10 = wshift[1, 0] + a * wvel[1, 0]
+    sh11 = wshift[1, 1] + a * wvel[1, 1]
+    for c in range(nc):
+        i = ci[c]
+        j = cj[c]
+        ri = rad[i]
+        if j < n:
+            dx = xh[i, 0] - xh[j, 0]
+            dy = xh[i, 1] - xh[j, 1]
+            rj = rad[j]
+            typ = T_GRAIN
+        else:
+            k = j - n
+            if wwall[k] == 0:
+                dx = xh[i, 0] - (wref[k, 0] + sh00)
+                dy = xh[i, 1] - (wref[k, 1] + sh01)
+                typ = T_BOTTOM
+            else:
+                dx = xh[i, 0] - (wref[k, 0] + sh10)
+                dy = xh[i, 1] - (wref[k, 1] + sh11)
+                typ = T_TOP
+            rj = wrad[k]
+        dx = min_image(dx, L)
+        dist = math.sqrt(dx * dx + dy * dy)
+        nx = dx / dist
+        ny = dy / dist
+        gap = dist - ri - rj
+        cnx[c] = nx
+        cny[c] = ny
+        cdist[c] = dist
+        cgap[c] = gap
+        ctype[c] = typ
+        wnn = inv_m[i]
+        wtt = inv_m[i] + ri * ri * inv_I[i]
+        wnt = 0.0
+        if typ == T_GRAIN:
+            cmu[c] = P[P_MU_GG]
+            wnn += inv_m[j]
+            wtt += inv_m[j] + rj * rj * inv_I[j]
+        else:
+            cmu[c] = P[P_MU_GW]
+            if typ == T_TOP and top_inv > 0.0:
+                # t_y = n_x
+                wnn += top_inv * ny * ny
+                wnt = top_inv * ny * nx
+                wtt += top_inv * nx * nx
+        cwnn[c] = wnn
+        cwnt[c] = wnt
+        cwtt[c] = wtt
+        if gap > 0.0:
+            if closed_rule:
+                cflag[c] = F_EXCLUDED
+            elif gap <= reach:
+                cflag[c] = F_ITERATED
+            else:
+                cflag[c] = F_SKIPPED
+            cshift[c] = gap / (th * dt)
+        else:
+            cflag[c] = F_ITERATED
+            s = 0.0
+            if e > 0.0:
+                um, _ = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+                if um < 0.0:
+                    s = e * um
+            cshift[c] = s
+        if cflag[c] != F_ITERATED:
+            rn[c] = 0.0
+            rt[c] = 0.0
+
+
+@njit(cache=True)
+def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
+               ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+               cshift, cmu, ctype, cflag, order, P, IP, st):
+    """One Moreau--Jean step (method.md §3) solved by NLGS; fills st (ST_*).
+
+    x_h = x + (1 - theta) dt v;  v_free = v + dt M^-1 F_ext;  solve at x_h;
+    v(t+dt) = v_free + M^-1 H r;  x(t+dt) = x_h + theta dt v(t+dt)
+    (= x + dt [(1 - theta) v(t) + theta v(t+dt)]). Grain x is wrapped into [0, L).
+    """
+    n = x.shape[0]
+    dt = P[P_DT]
+    th = P[P_THETA]
+    L = P[P_L]
+    top_inv = P[P_TOP_INV_MASS]
+    prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
+                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                     cshift, cmu, ctype, cflag, P, IP)
+    a = (1.0 - th) * dt
+    sh = np.empty((2, 2))
+    for k in range(2):
+        sh[k, 0] = wshift[k, 0] + a * wvel[k, 0]
+        sh[k, 1] = wshift[k, 1] + a * wvel[k, 1]
+    # free velocities
+    gx = P[P_GX]
+    gy = P[P_GY]
+    if gx != 0.0 or gy != 0.0:
+        for i in range(n):
+            v[i, 0] += dt * gx
+            v[i, 1] += dt * gy
+    if top_inv > 0.0:
+        wvel[1, 1] += dt * (gy + P[P_TOP_FY] * top_inv)
+        if wvel[1, 1] < -P[P_VCAP]:
+            wvel[1, 1] = -P[P_VCAP]
+    # iterated set, |q|^2, warm start
+    niter = 0
+    q2 = 0.0
+    for c in range(nc):
+        if cflag[c] == F_ITERATED:
+            order[niter] = c
+            niter += 1
+            un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+            un += cshift[c]
+            q2 += un * un + ut * ut
+    for a_ in range(niter):
+        c = order[a_]
+        if rn[c] != 0.0 or rt[c] != 0.0:
+            apply_impulse(c, rn[c], rt[c], ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
+                          wvel, top_inv)
+    it_min = IP[IP_ITER_MIN]
+    it_max = IP[IP_ITER_MAX]
+    sweeps = 0
+    converged = False
+    crit = 0.0
+    added = 0
+    for rounds in range(8):
+        k = 0
+        converged = False
+        while k < it_max:
+            num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cshift,
+                                cmu, rad, inv_m, inv_I, v, w, wvel, top_inv, rn, rt)
+            k += 1
+            sweeps += 1
+            if den > 0.0:
+                crit = math.sqrt(num / den)
+            else:
+                crit = 0.0 if num == 0.0 else math.inf
+            if k >= it_min and crit <= P[P_TOL]:
+                converged = True
+                break
+        # verification of the skipped gap-rule candidates
+        new = 0
+        for c in range(nc):
+            if cflag[c] == F_SKIPPED:
+                un, _ = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+                if un + cshift[c] < 0.0:
+                    cflag[c] = F_ITERATED
+                    order[niter] = c
+                    niter += 1
+                    new += 1
+        added += new
+        if new == 0:
+            break
+    # residual and counts
+    res2 = 0.0
+    nact = 0
+    for a_ in range(niter):
+        c = order[a_]
+        un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+        wnn = cwnn[c]
+        res2 += wnn * wnn * natural_map_residual2(rn[c], rt[c], un + cshift[c], ut, cmu[c],
+                                                  1.0 / wnn)
+        if rn[c] > 0.0:
+            nact += 1
+    ovmax = 0.0
+    ovsum = 0.0
+    ovcount = 0
+    for c in range(nc):
+        g = cgap[c]
+        if g < 0.0:
+            ovsum -= g
+            ovcount += 1
+            if -g > ovmax:
+                ovmax = -g
+    # positions
+    b = th * dt
+    for i in range(n):
+        xi = xh[i, 0] + b * v[i, 0]
+        x[i, 0] = xi - L * math.floor(xi / L)
+        if x[i, 0] >= L:
+            x[i, 0] = 0.0
+        x[i, 1] = xh[i, 1] + b * v[i, 1]
+    for k in range(2):
+        wshift[k, 0] = sh[k, 0] + b * wvel[k, 0]
+        wshift[k, 1] = sh[k, 1] + b * wvel[k, 1]
+    st[ST_SWEEPS] = sweeps
+    st[ST_CONVERGED] = 1.0 if converged else 0.0
+    st[ST_CRIT] = crit
+    st[ST_QNORM] = math.sqrt(q2)
+    st[ST_RES] = math.sqrt(res2) / math.sqrt(q2) if q2 > 0.0 else math.sqrt(res2)
+    st[ST_NITER] = niter
+    st[ST_NACTIVE] = nact
+    st[ST_OV_MAX] = ovmax
+    st[ST_OV_SUM] = ovsum
+    st[ST_OV_COUNT] = ovcount
+    st[ST_ADDED] = added
+
+
+@njit(cache=True)
+def kinetic_energy(v, w, inv_m, inv_I):
+    """Kinetic energy of the grains, translation + rotation [J/m]."""
+    ke = 0.0
+    for i in range(v.shape[0]):
+        ke += 0.5 * (v[i, 0] ** 2 + v[i, 1] ** 2) / inv_m[i]
+        if w[i] != 0.0:
+            ke += 0.5 * w[i] * w[i] / inv_I[i]
+    return ke
+
+
+@njit(cache=True)
+def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn, rt, P, row):
+    """One time-series row from the last step's impulses (layout S_* columns).
+
+    Forces are impulse / dt; the contact stress is ``(1 / (L h)) sum f (x) l``
+    with f on grain i and l = x_i - x_j at the mid-step configuration
+    (compression-positive), xy = the symmetric part (f_x l_y + f_y l_x) / 2.
+    """
+    dt = P[P_DT]
+    L = P[P_L]
+    h = P[P_H_REF] + wshift[1, 1] - wshift[0, 1]
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    ftx = 0.0
+    fty = 0.0
+    fbx = 0.0
+    fby = 0.0
+    for c in range(nc):
+        r_n = rn[c]
+        r_t = rt[c]
+        if r_n == 0.0 and r_t == 0.0:
+            continue
+        nx = cnx[c]
+        ny = cny[c]
+        fx = (r_n * nx - r_t * ny) / dt
+        fy = (r_n * ny + r_t * nx) / dt
+        lx = cdist[c] * nx
+        ly = cdist[c] * ny
+        sxx += fx * lx
+        syy += fy * ly
+        sxy += 0.5 * (fx * ly + fy * lx)
+        if ctype[c] == T_TOP:
+            ftx -= fx
+            fty -= fy
+        elif ctype[c] == T_BOTTOM:
+            fbx -= fx
+            fby -= fy
+    V = L * h
+    if V == 0.0:  # no walls (tests): the stress sums themselves
+        V = 1.0
+    row[S_H] = h
+    row[S_TOP_Y] = P[P_H_REF] + wshift[1, 1]
+    row[S_TOP_VY] = wvel[1, 1]
+    row[S_WFT_X] = ftx
+    row[S_WFT_Y] = fty
+    row[S_WFB_X] = fbx
+    row[S_WFB_Y] = fby
+    row[S_KE] = kinetic_energy(v, w, inv_m, inv_I)
+    row[S_SXX] = sxx / V
+    row[S_SYY] = syy / V
+    row[S_SXY] = sxy / V
+
+
+@njit(cache=True)
+def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
+    """Adaptive rule: rebuild when the displacements since the last build
+    (plus a two-step reach) could close a gap of d_ver; fixed rule: every n_ver steps."""
+    if IP[IP_REBUILD] == 1:
+        return since >= IP[IP_N_VER]
+    L = P[P_L]
+    dt = P[P_DT]
+    d2 = 0.0
+    v2 = 0.0
+    for i in range(x.shape[0]):
+        dx = min_image(x[i, 0] - xref[i, 0], L)
+        dy = x[i, 1] - xref[i, 1]
+        s = dx * dx + dy * dy
+        if s > d2:
+            d2 = s
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if s > v2:
+            v2 = s
+    dmax = math.sqrt(d2)
+    wd = 0.0
+    vw = 0.0
+    for k in range(2):
+        wd = max(wd, math.sqrt((wshift[k, 0] - sref[k, 0]) ** 2 + (wshift[k, 1] - sref[k, 1]) ** 2))
+        vw = max(vw, math.sqrt(wvel[k, 0] ** 2 + wvel[k, 1] ** 2))
+    g = math.sqrt(P[P_GX] ** 2 + P[P_GY] ** 2)
+    reach = 2.0 * dt * (2.0 * math.sqrt(v2) + vw + 2.0 * g * dt)
+    return max(2.0 * dmax, dmax + wd) + reach >= P[P_DVER]
+
+
+@njit(cache=True)
+def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
+            ci, cj, rn, rt, ci2, cj2, rn2, rt2, xref, sref, wpos,
+            xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cshift, cmu, ctype, cflag, order,
+            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo):
+    """Advance up to nsteps steps; the hot path of a run (no Python per step).
+
+    Returns when the steps are done (RC_NSTEPS), the strain reaches
+    P_STRAIN_STOP in stage 1 (RC_STOP), stage 0 settles or reaches P_MAX_TIME
+    (RC_SETTLED), the list outgrows its capacity (RC_GROW: nothing of the
+    step was done; grow to info[3] and call again) or on a failure (RC_NAN,
+    RC_RUNAWAY, RC_OVERLAP, RC_NEIGHBOURS; info = [code, step, body_i, body_j],
+    finfo[0] = the offending value). Time-series rows (every IP_SERIES_EVERY
+    global steps) go to ser / ser_step.
+
+    Returns:
+        tuple[int, int, int]: (return code, steps done, series rows written).
+    """
+    n = x.shape[0]
+    nw = wref.shape[0]
+    cap = ci.shape[0]
+    dt = P[P_DT]
+    stage = IP[IP_STAGE]
+    every = IP[IP_SERIES_EVERY]
+    nrows = 0
+    for s in range(nsteps):
+        if IS[IS_NEED_BUILD] == 1 or needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP,
+                                                    IS[IS_SINCE]):
+            for k in range(nw):
+                q = wwall[k]
+                wpos[k, 0] = wref[k, 0] + wshift[q, 0]
+                wpos[k, 1] = wref[k, 1] + wshift[q, 1]
+            cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], ci2, cj2)
+            if cnt < 0:
+                info[0] = RC_NEIGHBOURS
+                info[1] = IS[IS_STEP]
+                return RC_NEIGHBOURS, s, nrows
+            if cnt > cap:
+                info[3] = cnt
+                return RC_GROW, s, nrows
+            nc_old = IS[IS_NC]
+            transfer_impulses(ci, cj, rn, rt, nc_old, ci2, cj2, rn2, rt2, cnt)
+            for c in range(cnt):
+                ci[c] = ci2[c]
+                cj[c] = cj2[c]
+                rn[c] = rn2[c]
+                rt[c] = rt2[c]
+            IS[IS_NC] = cnt
+            for i in range(n):
+                xref[i, 0] = x[i, 0]
+                xref[i, 1] = x[i, 1]
+            for k in range(2):
+                sref[k, 0] = wshift[k, 0]
+                sref[k, 1] = wshift[k, 1]
+            IS[IS_SINCE] = 0
+            IS[IS_REBUILDS] += 1
+            IS[IS_NEED_BUILD] = 0
+        nc = IS[IS_NC]
+        theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
+                   ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                   cshift, cmu, ctype, cflag, order, P, IP, st)
+        IS[IS_STEP] += 1
+        IS[IS_SINCE] += 1
+        IS[IS_STAGE_STEPS] += 1
+        FS[FS_TIME] += dt
+        FS[FS_STAGE_TIME] += dt
+        h = P[P_H_REF] + wshift[1, 1] - wshift[0, 1]
+        if stage == STAGE_SHEAR:
+            FS[FS_STRAIN] += P[P_STRAIN_FACTOR] * P[P_VWALL] * dt / h
+        # statistics
+        ACC[A_STEPS] += 1.0
+        ACC[A_SWEEPS] += st[ST_SWEEPS]
+        ACC[A_SWEEPS_MAX] = max(ACC[A_SWEEPS_MAX], st[ST_SWEEPS])
+        if st[ST_CONVERGED] == 0.0:
+            ACC[A_CAP] += 1.0
+        ACC[A_RES] += st[ST_RES]
+        ACC[A_RES_MAX] = max(ACC[A_RES_MAX], st[ST_RES])
+        ACC[A_ITER] += st[ST_NITER]
+        ACC[A_ACTIVE] += st[ST_NACTIVE]
+        ACC[A_OV_MAX] = max(ACC[A_OV_MAX], st[ST_OV_MAX])
+        ACC[A_OV_SUM] += st[ST_OV_SUM]
+        ACC[A_OV_COUNT] += st[ST_OV_COUNT]
+        ACC[A_CAND] += nc
+        ACC[A_UPDATES] += st[ST_SWEEPS] * st[ST_NITER]
+        ACC[A_CRIT] += st[ST_CRIT]
+        # failures
+        vlim2 = P[P_VEL_LIMIT] * P[P_VEL_LIMIT]
+        for i in range(n):
+            s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+            if not (math.isfinite(s2) and math.isfinite(w[i]) and math.isfinite(x[i, 0])
+                    and math.isfinite(x[i, 1])):
+                info[0] = RC_NAN
+                info[1] = IS[IS_STEP]
+                info[2] = i
+                finfo[0] = s2
+                return RC_NAN, s + 1, nrows
+            if s2 > vlim2:
+                info[0] = RC_RUNAWAY
+                info[1] = IS[IS_STEP]
+                info[2] = i
+                finfo[0] = math.sqrt(s2)
+                return RC_RUNAWAY, s + 1, nrows
+        if not (math.isfinite(wvel[1, 1]) and math.isfinite(wshift[1, 1])):
+            info[0] = RC_NAN
+            info[1] = IS[IS_STEP]
+            info[2] = -2
+            finfo[0] = wvel[1, 1]
+            return RC_NAN, s + 1, nrows
+        if st[ST_OV_MAX] > P[P_OVERLAP_LIMIT]:
+            worst = 0
+            for c in range(nc):
+                if cgap[c] < cgap[worst]:
+                    worst = c
+            info[0] = RC_OVERLAP
+            info[1] = IS[IS_STEP]
+            info[2] = ci[worst]
+            info[3] = cj[worst]
+            finfo[0] = -cgap[worst]
+            return RC_OVERLAP, s + 1, nrows
+        # series
+        if IS[IS_STEP] % every == 0:
+            row = ser[nrows]
+            series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn, rt, P,
+                       row)
+            row[S_STAGE] = stage
+            row[S_STRAIN] = FS[FS_STRAIN]
+            row[S_TIME] = FS[FS_TIME]
+            ser_step[nrows] = IS[IS_STEP]
+            nrows += 1
+        if stage == STAGE_SHEAR:
+            if FS[FS_STRAIN] >= P[P_STRAIN_STOP]:
+                return RC_STOP, s + 1, nrows
+        elif stage == STAGE_COMPRESSION:
+            rate = abs(wvel[1, 1] - wvel[0, 1]) / h
+            ke = kinetic_energy(v, w, inv_m, inv_I) / P[P_SETTLE_SCALE]
+            if rate < P[P_SETTLE_TOL] and ke < P[P_SETTLE_TOL]:
+                IS[IS_SETTLE] += 1
+            else:
+                IS[IS_SETTLE] = 0
+            if IS[IS_SETTLE] >= IP[IP_SETTLE_STEPS] or FS[FS_STAGE_TIME] >= P[P_MAX_TIME]:
+                return RC_SETTLED, s + 1, nrows
+    return RC_NSTEPS, nsteps, nrows

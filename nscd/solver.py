@@ -1,0 +1,429 @@
+"""The NSCD system (structure of arrays), its parameters, and the step driver.
+
+:class:`System` holds every array the kernels touch; :class:`Params` is the
+engine configuration, flattened to the kernel's P / IP arrays by
+:meth:`Params.to_arrays`; :func:`advance` runs the multi-step kernel, growing
+the contact-list capacity when needed and turning kernel failure codes into
+:class:`xval.engine_api.PhysicalFailure`; :class:`SolverStats` summarises the
+per-step statistics the kernel accumulates.
+
+Convergence criterion, activation rule and residual: see
+:mod:`nscd.kernels.step`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from xval.engine_api import PhysicalFailure
+
+from .kernels import layout as K
+from .kernels.step import advance as _advance_kernel
+
+__all__ = ["Params", "System", "SolverStats", "make_system", "advance", "disk_mass"]
+
+
+def disk_mass(radius: np.ndarray, density: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mass rho pi r^2 [kg/m] and inertia m r^2 / 2 [kg m] of disks."""
+    r = np.asarray(radius, np.float64)
+    m = density * np.pi * r * r
+    return m, 0.5 * m * r * r
+
+
+@dataclass
+class Params:
+    """Engine parameters (SI).
+
+    Attributes:
+        dt (float): time step [s].
+        theta (float): theta of the scheme [-].
+        tol (float): NLGS tolerance on the relative impulse change [-].
+        iter_min (int): minimum sweeps [-].
+        iter_max (int): maximum sweeps [-].
+        dver (float): detection distance [m].
+        mu_gg (float): grain-grain friction [-].
+        mu_gw (float): grain-wall friction [-].
+        e (float): Newton restitution [-].
+        activation (str): "gap" or "closed".
+        rebuild (str): "adaptive" or "fixed".
+        n_ver (int): steps between rebuilds in fixed mode [-].
+        top_mass (float): top-wall mass [kg/m]; inf makes it kinematic.
+        top_force_y (float): external force on the top wall along y [N/m].
+        vcap (float): cap on the top wall's downward free velocity [m/s].
+        gravity (tuple[float, float]): gravity vector [m/s^2].
+        length (float): period in x [m].
+        h_ref (float): h at zero wall shifts [m].
+        strain_factor (float): 2 (counter) or 1 (fixed bottom) [-].
+        wall_speed (float): top-wall x speed used for the strain [m/s].
+        overlap_limit (float): overlap that stops the run [m].
+        vel_limit (float): speed that stops the run [m/s].
+        settle_tol (float): compression settle tolerance [1/s, -].
+        settle_scale (float): N Sigma d^2 [J/m].
+        settle_steps (int): consecutive settled steps ending compression [-].
+        max_time (float): longest compression [s].
+        series_every (int): steps between series rows [-].
+    """
+    dt: float = 1e-4
+    theta: float = 0.5
+    tol: float = 1e-3
+    iter_min: int = 1
+    iter_max: int = 200
+    dver: float = 1e-3
+    mu_gg: float = 0.0
+    mu_gw: float = 0.0
+    e: float = 0.0
+    activation: str = "gap"
+    rebuild: str = "adaptive"
+    n_ver: int = 10
+    top_mass: float = math.inf
+    top_force_y: float = 0.0
+    vcap: float = math.inf
+    gravity: tuple[float, float] = (0.0, 0.0)
+    length: float = 1.0
+    h_ref: float = 0.0
+    strain_factor: float = 2.0
+    wall_speed: float = 0.0
+    overlap_limit: float = math.inf
+    vel_limit: float = math.inf
+    settle_tol: float = 1e-3
+    settle_scale: float = 1.0
+    settle_steps: int = 100
+    max_time: float = math.inf
+    series_every: int = 10
+
+    def to_arrays(self, stage: int, strain_stop: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*)."""
+        P = np.zeros(K.N_P)
+        P[K.P_DT] = self.dt
+        P[K.P_THETA] = self.theta
+        P[K.P_TOL] = self.tol
+        P[K.P_DVER] = self.dver
+        P[K.P_MU_GG] = self.mu_gg
+        P[K.P_MU_GW] = self.mu_gw
+        P[K.P_E] = self.e
+        P[K.P_TOP_INV_MASS] = 0.0 if not math.isfinite(self.top_mass) else 1.0 / self.top_mass
+        P[K.P_TOP_FY] = self.top_force_y
+        P[K.P_VCAP] = self.vcap
+        P[K.P_GX], P[K.P_GY] = self.gravity
+        P[K.P_L] = self.length
+        P[K.P_H_REF] = self.h_ref
+        P[K.P_STRAIN_FACTOR] = self.strain_factor
+        P[K.P_VWALL] = self.wall_speed
+        P[K.P_OVERLAP_LIMIT] = self.overlap_limit
+        P[K.P_VEL_LIMIT] = self.vel_limit
+        P[K.P_STRAIN_STOP] = strain_stop
+        P[K.P_SETTLE_TOL] = self.settle_tol
+        P[K.P_SETTLE_SCALE] = self.settle_scale
+        P[K.P_MAX_TIME] = self.max_time
+        IP = np.zeros(K.N_IP, np.int64)
+        IP[K.IP_ITER_MIN] = self.iter_min
+        IP[K.IP_ITER_MAX] = self.iter_max
+        IP[K.IP_ACTIVATION] = {"gap": K.ACT_GAP, "closed": K.ACT_CLOSED}[self.activation]
+        IP[K.IP_REBUILD] = {"adaptive": 0, "fixed": 1}[self.rebuild]
+        IP[K.IP_N_VER] = self.n_ver
+        IP[K.IP_SERIES_EVERY] = self.series_every
+        IP[K.IP_STAGE] = stage
+        IP[K.IP_SETTLE_STEPS] = self.settle_steps
+        return P, IP
+
+
+#: arrays of a System that define its physical and solver state (checkpointed)
+STATE_ARRAYS = ("x", "v", "w", "wshift", "wvel", "xref", "sref", "IS", "FS", "ACC")
+
+
+@dataclass
+class System:
+    """Every array of a simulation (structure of arrays, float64 SI).
+
+    Grains: x (N, 2) [m], v (N, 2) [m/s], w (N,) [rad/s], rad (N,) [m],
+    inv_m (N,) [m/kg... 1/(kg/m)], inv_I (N,). Wall disks: wref (n_w, 2)
+    centres at zero shift [m], wrad (n_w,) [m], wwall (n_w,) int64 (0 bottom,
+    1 top). Walls: wshift (2, 2) [m], wvel (2, 2) [m/s] (rows bottom, top).
+    Contacts (capacity C): ci, cj int64, rn, rt [N s/m] (warm start), plus
+    the per-step geometry and blocks. Counters IS, FS and per-stage
+    accumulators ACC (layout).
+    """
+    x: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    rad: np.ndarray
+    inv_m: np.ndarray
+    inv_I: np.ndarray
+    wref: np.ndarray
+    wrad: np.ndarray
+    wwall: np.ndarray
+    wshift: np.ndarray
+    wvel: np.ndarray
+    params: Params
+    cap: int = 0
+    IS: np.ndarray = field(default_factory=lambda: np.zeros(K.N_IS, np.int64))
+    FS: np.ndarray = field(default_factory=lambda: np.zeros(K.N_FS))
+    ACC: np.ndarray = field(default_factory=lambda: np.zeros(K.N_ACC))
+
+    def __post_init__(self):
+        n = len(self.rad)
+        self.xref = self.x.copy()
+        self.sref = self.wshift.copy()
+        self.wpos = np.zeros_like(self.wref)
+        self.xh = np.zeros_like(self.x)
+        self.st = np.zeros(K.N_ST)
+        self.IS[K.IS_NEED_BUILD] = 1
+        if self.cap <= 0:
+            self.cap = max(64, 4 * n + 2 * len(self.wrad))
+        self._alloc_contacts(self.cap)
+
+    def _alloc_contacts(self, cap: int, keep: int = 0) -> None:
+        old = {k: getattr(self, k) for k in ("ci", "cj", "rn", "rt")} if keep else None
+        self.cap = cap
+        self.ci = np.zeros(cap, np.int64)
+        self.cj = np.zeros(cap, np.int64)
+        self.rn = np.zeros(cap)
+        self.rt = np.zeros(cap)
+        if old:
+            for k, a in old.items():
+                getattr(self, k)[:keep] = a[:keep]
+        self.ci2 = np.zeros(cap, np.int64)
+        self.cj2 = np.zeros(cap, np.int64)
+        self.rn2 = np.zeros(cap)
+        self.rt2 = np.zeros(cap)
+        for k in ("cnx", "cny", "cdist", "cgap", "cwnn", "cwnt", "cwtt", "cshift", "cmu"):
+            setattr(self, k, np.zeros(cap))
+        self.ctype = np.zeros(cap, np.int8)
+        self.cflag = np.zeros(cap, np.int8)
+        self.order = np.zeros(cap, np.int64)
+
+    def grow(self, needed: int) -> None:
+        """Grow the contact capacity to at least ``needed`` (keeping the list)."""
+        self._alloc_contacts(max(needed + needed // 4 + 16, 2 * self.cap // 1), keep=int(self.IS[K.IS_NC]))
+
+    @property
+    def n(self) -> int:
+        return len(self.rad)
+
+    @property
+    def nc(self) -> int:
+        """Candidates in the current list."""
+        return int(self.IS[K.IS_NC])
+
+    @property
+    def step(self) -> int:
+        return int(self.IS[K.IS_STEP])
+
+    @property
+    def time(self) -> float:
+        return float(self.FS[K.FS_TIME])
+
+    @property
+    def strain(self) -> float:
+        return float(self.FS[K.FS_STRAIN])
+
+    def wall_positions(self) -> np.ndarray:
+        """Wall-disk centres now [m]."""
+        return self.wref + self.wshift[self.wwall]
+
+    def contacts(self, active_only: bool = False) -> dict[str, np.ndarray]:
+        """Contacts of the last step (global frame, ARCHITECTURE.md indices).
+
+        Returns the candidates that carried an impulse or were closed at the
+        mid-step configuration: i, j, impulse (C, 2) on i [N s/m], force =
+        impulse / dt [N/m], branch = x_i - x_j [m], rn, rt [N s/m], gap [m],
+        active (r_n > 0), type (0 grain, 1 bottom, 2 top).
+        """
+        nc = self.nc
+        rn, rt = self.rn[:nc], self.rt[:nc]
+        nx, ny = self.cnx[:nc], self.cny[:nc]
+        gap = self.cgap[:nc]
+        carried = (rn != 0.0) | (rt != 0.0)
+        keep = (rn > 0.0) if active_only else (carried | (gap <= 0.0))
+        imp = np.column_stack([rn * nx - rt * ny, rn * ny + rt * nx])[keep]
+        dist = self.cdist[:nc][keep]
+        branch = np.column_stack([dist * nx[keep], dist * ny[keep]])
+        return {"i": self.ci[:nc][keep].copy(), "j": self.cj[:nc][keep].copy(),
+                "impulse": imp, "force": imp / self.params.dt, "branch": branch,
+                "rn": rn[keep].copy(), "rt": rt[keep].copy(), "gap": gap[keep].copy(),
+                "active": rn[keep] > 0.0, "type": self.ctype[:nc][keep].copy()}
+
+    def kinetic_energy(self) -> float:
+        """Grains' kinetic energy [J/m]."""
+        m = 1.0 / self.inv_m
+        I = np.where(self.inv_I > 0, 1.0 / np.where(self.inv_I > 0, self.inv_I, 1.0), 0.0)
+        return float(0.5 * np.sum(m * np.sum(self.v ** 2, axis=1)) + 0.5 * np.sum(I * self.w ** 2))
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Copies of the arrays that define the state (for checkpoints and tests)."""
+        d = {k: getattr(self, k).copy() for k in STATE_ARRAYS}
+        nc = self.nc
+        for k in ("ci", "cj", "rn", "rt"):
+            d[k] = getattr(self, k)[:nc].copy()
+        return d
+
+    def load_state(self, d: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state` (capacity grown as needed)."""
+        for k in STATE_ARRAYS:
+            getattr(self, k)[...] = d[k]
+        nc = len(d["ci"])
+        if nc > self.cap:
+            self._alloc_contacts(nc + nc // 4 + 16)
+        for k in ("ci", "cj", "rn", "rt"):
+            getattr(self, k)[:nc] = d[k]
+
+
+def make_system(x, rad, density: float, params: Params, *, v=None, w=None,
+                wall_centres=None, wall_radius=None, wall_id=None, wshift=None,
+                wvel=None, inv_m=None, inv_I=None) -> System:
+    """Build a :class:`System` from grain and wall-disk geometry.
+
+    Args:
+        x ((N, 2) float64): grain centres [m].
+        rad ((N,) float64): grain radii [m].
+        density (float): grain density [kg/m^3] (mass rho pi r^2, inertia m r^2/2).
+        params (Params): engine parameters.
+        v, w: initial velocities [m/s], [rad/s] (default rest).
+        wall_centres ((n_w, 2) float64): wall-disk centres at zero shift [m].
+        wall_radius ((n_w,) float64 or float): wall-disk radii [m].
+        wall_id ((n_w,) int): 0 bottom (kinematic), 1 top (y free if top_mass finite).
+        wshift, wvel ((2, 2) float64): initial wall shifts [m] and velocities [m/s].
+        inv_m, inv_I ((N,) float64): override the inverse masses (0 pins a grain).
+    """
+    x = np.array(x, np.float64).reshape(-1, 2)
+    rad = np.array(rad, np.float64).reshape(-1)
+    n = len(rad)
+    m, I = disk_mass(rad, density)
+    wref = np.zeros((0, 2)) if wall_centres is None else np.array(wall_centres, np.float64).reshape(-1, 2)
+    nw = len(wref)
+    wrad = np.broadcast_to(np.asarray(0.0 if wall_radius is None else wall_radius, np.float64),
+                           (nw,)).copy()
+    wwall = np.zeros(nw, np.int64) if wall_id is None else np.asarray(wall_id, np.int64).copy()
+    return System(
+        x=x.copy(), v=np.zeros((n, 2)) if v is None else np.array(v, np.float64).reshape(n, 2),
+        w=np.zeros(n) if w is None else np.array(w, np.float64).reshape(n),
+        rad=rad, inv_m=1.0 / m if inv_m is None else np.asarray(inv_m, np.float64).copy(),
+        inv_I=1.0 / I if inv_I is None else np.asarray(inv_I, np.float64).copy(),
+        wref=wref, wrad=wrad, wwall=wwall,
+        wshift=np.zeros((2, 2)) if wshift is None else np.array(wshift, np.float64).reshape(2, 2),
+        wvel=np.zeros((2, 2)) if wvel is None else np.array(wvel, np.float64).reshape(2, 2),
+        params=params)
+
+
+@dataclass
+class SolverStats:
+    """Solver statistics over the steps of one stage.
+
+    Attributes:
+        steps (int): steps accumulated [-].
+        sweeps_mean (float): NLGS sweeps per step [-].
+        sweeps_max (int): most sweeps in one step [-].
+        cap_fraction (float): share of steps that ended at iter_max unconverged [-].
+        criterion_mean (float): mean final relative impulse change [-].
+        residual_mean (float): mean natural-map residual / |q| [-].
+        residual_max (float): largest of it [-].
+        contacts_mean (float): iterated contacts per step [-].
+        active_mean (float): contacts with r_n > 0 per step [-].
+        candidates_mean (float): list candidates per step [-].
+        updates (float): local solves (contact updates) in total [-].
+        max_overlap (float): largest overlap at the mid-step configuration [m].
+        mean_overlap (float): mean overlap of overlapping pairs [m].
+        rebuilds (int): list builds so far [-].
+    """
+    steps: int
+    sweeps_mean: float
+    sweeps_max: int
+    cap_fraction: float
+    criterion_mean: float
+    residual_mean: float
+    residual_max: float
+    contacts_mean: float
+    active_mean: float
+    candidates_mean: float
+    updates: float
+    max_overlap: float
+    mean_overlap: float
+    rebuilds: int
+
+    @classmethod
+    def from_system(cls, s: System) -> "SolverStats":
+        A = s.ACC
+        n = max(A[K.A_STEPS], 1.0)
+        return cls(steps=int(A[K.A_STEPS]), sweeps_mean=A[K.A_SWEEPS] / n,
+                   sweeps_max=int(A[K.A_SWEEPS_MAX]), cap_fraction=A[K.A_CAP] / n,
+                   criterion_mean=A[K.A_CRIT] / n,
+                   residual_mean=A[K.A_RES] / n, residual_max=float(A[K.A_RES_MAX]),
+                   contacts_mean=A[K.A_ITER] / n, active_mean=A[K.A_ACTIVE] / n,
+                   candidates_mean=A[K.A_CAND] / n, updates=float(A[K.A_UPDATES]),
+                   max_overlap=float(A[K.A_OV_MAX]),
+                   mean_overlap=A[K.A_OV_SUM] / A[K.A_OV_COUNT] if A[K.A_OV_COUNT] else 0.0,
+                   rebuilds=int(s.IS[K.IS_REBUILDS]))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class AdvanceResult:
+    """What one :func:`advance` call did.
+
+    Attributes:
+        code (int): layout.RC_* (RC_NSTEPS, RC_STOP or RC_SETTLED).
+        steps (int): steps done [-].
+        series_step ((S,) int64): global steps of the series rows.
+        series ((S, N_S) float64): rows (layout S_* columns).
+    """
+    code: int
+    steps: int
+    series_step: np.ndarray
+    series: np.ndarray
+
+
+def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
+            strain_stop: float = math.inf) -> AdvanceResult:
+    """Advance ``s`` by up to ``nsteps`` steps in one kernel call (or a few, on growth).
+
+    Raises:
+        PhysicalFailure: NaN, runaway speed or interpenetration beyond the limits.
+    """
+    P, IP = s.params.to_arrays(stage, strain_stop)
+    every = max(1, s.params.series_every)
+    rows_all, steps_all = [], []
+    done = 0
+    code = K.RC_NSTEPS
+    info = np.zeros(4, np.int64)
+    finfo = np.zeros(1)
+    while done < nsteps:
+        nrow = (nsteps - done) // every + 2
+        ser = np.zeros((nrow, K.N_S))
+        ser_step = np.zeros(nrow, np.int64)
+        code, k, nr = _advance_kernel(
+            s.x, s.v, s.w, s.rad, s.inv_m, s.inv_I, s.wref, s.wrad, s.wwall, s.wshift, s.wvel,
+            s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
+            s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cshift, s.cmu,
+            s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
+            nsteps - done, info, finfo)
+        done += k
+        rows_all.append(ser[:nr])
+        steps_all.append(ser_step[:nr])
+        if code == K.RC_GROW:
+            s.grow(int(info[3]))
+            continue
+        if code in (K.RC_NAN, K.RC_RUNAWAY, K.RC_OVERLAP, K.RC_NEIGHBOURS):
+            raise PhysicalFailure(_failure_message(s, int(code), info, float(finfo[0])))
+        break
+    return AdvanceResult(code=int(code), steps=done,
+                         series_step=np.concatenate(steps_all) if steps_all else np.zeros(0, np.int64),
+                         series=np.vstack(rows_all) if rows_all else np.zeros((0, K.N_S)))
+
+
+def _failure_message(s: System, code: int, info: np.ndarray, value: float) -> str:
+    step = int(info[1])
+    if code == K.RC_NAN:
+        where = "the top wall" if info[2] == -2 else f"grain {int(info[2])}"
+        return f"nscd: non-finite velocity or position of {where} at step {step}"
+    if code == K.RC_RUNAWAY:
+        i = int(info[2])
+        return (f"nscd: runaway velocity {value:.4g} m/s of grain {i} at step {step} "
+                f"(limit {s.params.vel_limit:.4g} m/s) at x = {s.x[i].tolist()}")
+    if code == K.RC_OVERLAP:
+        return (f"nscd: interpenetration {value:.4g} m between bodies {int(info[2])} and "
+                f"{int(info[3])} at step {step} (limit {s.params.overlap_limit:.4g} m)")
+    return f"nscd: a grain has more than the allowed detection candidates at step {step}"

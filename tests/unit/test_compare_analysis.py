@@ -1,0 +1,93 @@
+"""compare.analysis.summarize on synthetic trajectories with known answers."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from compare.analysis import SUMMARY_KEYS, AnalysisSettings, ShearAnalysis, summarize
+from compare.synthetic import write_square_shear_trajectory
+from xval.engine_api import EngineResult
+from xval.trajectory import open_trajectory
+
+# d_w = d with two rows: the central band (gap minus 2 d each side) is a whole
+# number of square-lattice rows, so phi there is exactly pi / 4
+SETS = ["walls.roughness_ratio=1.0", "walls.rows=2", "geometry.height=16", "run.output_every=0.01", "run.strain=0.5"]
+
+
+def _result(h0):
+    return EngineResult(steps=500, strain=0.5, wall_time_s=2.0, compression_time_s=1.0, h0=h0,
+                        wall_speed=0.05, max_overlap=0.0, mean_overlap=0.0,
+                        overlap_sampling="every step", solver={"sweeps_mean": 3.0},
+                        versions={"xval": "0.1.0", "engine": "synthetic"})
+
+
+@pytest.fixture
+def sheared(tmp_path, make_scene):
+    scene = make_scene(*SETS)
+    path = tmp_path / "trajectory.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=40,
+                                          mu=0.3, shear_rate=2.0, noise=0.02,
+                                          velocity_noise=1e-5, seed=1)
+    return scene, path, truth
+
+
+def test_summarize_keys_values_and_profiles(sheared):
+    scene, path, truth = sheared
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    missing = [k for k in SUMMARY_KEYS if k not in s]
+    assert not missing
+    assert s["steady"] is True and s["steady_detected"] == "auto"
+    assert s["n_frames_used"] >= 30
+    # imposed friction, from the frames' stress and from the wall-force series
+    assert abs(s["mu"] - truth["mu"]) < 4 * s["mu_err"] + 1e-12
+    assert abs(s["mu_wall"] - truth["mu"]) < 4 * s["mu_wall_err"] + 1e-12
+    assert 0 < s["mu_err"] < 0.01
+    assert s["phi"] == pytest.approx(math.pi / 4, rel=1e-12)
+    assert s["z"] == pytest.approx(4.0) and s["z_raw"] == pytest.approx(4.0)
+    assert s["rattler_fraction"] == 0.0
+    assert s["sigma_yy"] == pytest.approx(truth["sigma_yy"], rel=1e-6)
+    assert s["gamma_dot_center"] == pytest.approx(truth["shear_rate"], rel=1e-3)
+    fac = scene.d * math.sqrt(scene.particles.density / scene.pressure)
+    assert s["I_center"] == pytest.approx(s["gamma_dot_center"] * fac)
+    assert s["h_mean"] == pytest.approx(truth["h"])
+    assert s["solver"] == {"sweeps_mean": 3.0} and s["version"]["engine"] == "synthetic"
+    # JSON-able the way the CLI writes it
+    from xval.cli import _clean_nan, _json_default
+    json.dumps(_clean_nan(s), default=_json_default, allow_nan=False)
+    with open_trajectory(path) as tr:
+        p = tr.profiles()
+    for k in ("y", "v_x", "phi", "z", "mu", "T"):
+        assert k in p and len(p[k]) == len(p["y"])
+    mid = (p["y"] > 0.3 * truth["h"]) & (p["y"] < 0.7 * truth["h"])
+    assert np.allclose(p["mu"][mid], 0.3, atol=0.01)
+    assert np.allclose(p["z"][mid], 4.0)
+
+
+def test_summarize_user_steady_from(tmp_path, make_scene):
+    scene = make_scene(*SETS, "run.steady_from=0.2")
+    path = tmp_path / "t.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=40, seed=2)
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    assert s["steady_detected"] == "user" and s["steady_from"] == 0.2
+    assert s["n_frames_used"] == 20  # strains 0.20 ... 0.39
+
+
+def test_summarize_too_short_is_not_steady(tmp_path, make_scene):
+    scene = make_scene(*SETS)
+    path = tmp_path / "t.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=3, seed=3)
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    assert s["steady"] is False
+    assert all(math.isnan(s[k]) for k in ("mu", "mu_err", "phi", "z", "mu_wall", "gamma_dot_center"))
+    assert all(k in s for k in SUMMARY_KEYS)
+
+
+def test_results_refuse_before_run(sheared):
+    scene, path, _ = sheared
+    with open_trajectory(path) as tr:
+        an = ShearAnalysis(tr, scene, AnalysisSettings())
+        with pytest.raises(RuntimeError):
+            an.summary
