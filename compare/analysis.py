@@ -21,14 +21,21 @@ Choices (README-ready):
   computed there.
 * gammadot*: per frame, slope of the grains' v_x against y over the central
   half of the gap; its window mean and block error.
-* Steady start "auto": the latest MSER start of mu (series: contact stress;
-  frames: total stress), gammadot* (frames), h and the kinetic energy
-  (series). ``steady = False`` (averages NaN) when a series never becomes
+* Steady start "auto": the latest MSER start of mu (the series' contact
+  stress; the frames' total stress when the file has no series), gammadot*
+  (frames), h and the kinetic energy (series). ``steady = False`` (averages NaN) when a series never becomes
   stationary or fewer than ``min_frames`` frames remain.
+* ``*_last_half``: plain means over the second half of the shear stage,
+  whether steady or not (for smoke checks of quick runs; no error bars).
 * Profiles: window averages of the per-frame 1D coarse-grained fields
   (Gaussian l = 1.5 d, grid l / 4) and of layer bins (d / 2); velocity is
   <momentum> / <mass>, mu(y) = -sigma_xy / sigma_yy of the averaged stress,
   T = <kinetic stress> / <mass>, z(y) = <z_num> / <z_den> (particle-weighted).
+* Wall-perturbation fits on the steady CG profiles, y from the centre of the
+  gap, leaving out ``fit_margin`` d next to each wall row: z(y) cosh form and
+  v_x(y) sinh form (``compare.fits``) -> xi_z, xi_v, gamma_dot_star_sinh;
+  ``gamma_dot_center_profile`` is the linear fit of the layer-binned steady
+  v_x over the central half (no Gaussian smoothing).
 """
 from __future__ import annotations
 
@@ -41,7 +48,7 @@ import numpy as np
 
 from xval.trajectory import STAGE_SHEAR, open_trajectory, write_profiles
 
-from . import coarse, observables as obs, stats
+from . import coarse, fits, observables as obs, stats
 
 __all__ = ["AnalysisSettings", "ShearAnalysis", "SteadySummary", "summarize", "SUMMARY_KEYS"]
 
@@ -70,6 +77,8 @@ class AnalysisSettings:
         force_fraction (float): force-bearing threshold (observables.FORCE_BEARING_FRACTION) [-].
         min_frames (int): fewest frames in the steady window [-].
         min_blocks (int): fewest blocks of a blocking level [-].
+        fit_margin (float): profile points within this distance of a wall row are
+            left out of the cosh / sinh wall-perturbation fits [d].
     """
     width_factor: float = coarse.DEFAULT_WIDTH_FACTOR
     grid_per_width: int = 4
@@ -78,13 +87,14 @@ class AnalysisSettings:
     force_fraction: float = obs.FORCE_BEARING_FRACTION
     min_frames: int = 5
     min_blocks: int = 16
+    fit_margin: float = 1.0
 
 
 # per-frame scalar series the driver records
 _FRAME_KEYS = ("strain", "time", "h", "sxx", "syy", "sxy", "syx", "cxx", "cyy", "cxy", "kxx", "kyy",
                "kxy", "phi", "z", "z_raw", "rattler_fraction", "a_c", "theta_c", "a_f", "theta_f",
                "T_xx", "T_yy", "T_xy", "gamma_dot_center", "wall_fx", "wall_fy", "n_contacts",
-               "n_bearing", "fn_threshold")
+               "n_bearing", "fn_threshold", "y_bottom", "bxx", "byy", "bxy", "mxy", "myy")
 
 # columns of the per-frame CG accumulator (see _single_frame)
 _CG_COLS = ("mass", "px", "py", "phi", "cxx", "cxy", "cyx", "cyy", "kxx", "kxy", "kyx", "kyy",
@@ -225,6 +235,15 @@ class ShearAnalysis:
         y0, y1 = obs.central_band(y_b, y_t, self.d, st.band_margin)
         in_band = (pos[:, 1] >= y0) & (pos[:, 1] < y1)
         phi = obs.packing_fraction(pos[:, 1], self.radius, y0, y1, L)
+        # central-band stress: exact branch clipping, and the internal-moment route
+        if y1 > y0:
+            Vb = L * (y1 - y0)
+            wb = obs.branch_fraction_in_band(bodies[ci, 1], l[:, 1], y0, y1)
+            s_b = obs.contact_stress(f, l, Vb, wb) + obs.kinetic_stress(self.mass, vel, v_mean, Vb, in_band)
+            M = obs.internal_moments(ci, cj, f, l, self.body_radius)
+            s_m = obs.moment_stress(M, Vb, (bodies[:, 1] >= y0) & (bodies[:, 1] < y1))
+        else:
+            s_b = s_m = np.full((2, 2), np.nan)
         z_raw, z, rf = obs.coordination_stats(counts, ratt, in_band, counts_free)
         nrm = obs.contact_normals(l)
         mid_y = bodies[ci, 1] - 0.5 * l[:, 1]
@@ -244,7 +263,9 @@ class ShearAnalysis:
                    kyy=s_k[1, 1], kxy=s_k[0, 1], phi=phi, z=z, z_raw=z_raw, rattler_fraction=rf,
                    a_c=a_c, theta_c=th_c, a_f=a_f, theta_f=th_f, T_xx=T[0, 0], T_yy=T[1, 1],
                    T_xy=T[0, 1], gamma_dot_center=gd, wall_fx=wf[0], wall_fy=wf[1],
-                   n_contacts=len(ci), n_bearing=int(bearing.sum()), fn_threshold=thr)
+                   n_contacts=len(ci), n_bearing=int(bearing.sum()), fn_threshold=thr,
+                   y_bottom=y_b, bxx=s_b[0, 0], byy=s_b[1, 1], bxy=s_b[0, 1],
+                   mxy=s_m[0, 1], myy=s_m[1, 1])
         for k in _FRAME_KEYS:
             self._rows[k].append(float(row[k]))
         ny = len(self.grid)
@@ -272,7 +293,7 @@ class ShearAnalysis:
         if "stage" in s:
             sel = np.asarray(s["stage"]) == STAGE_SHEAR
             s = {k: np.asarray(v)[sel] for k, v in s.items()}
-        return s
+        return s if len(s["strain"]) else {}
 
     def _conclude(self) -> None:
         st, sc = self.settings, self.scene
@@ -289,8 +310,6 @@ class ShearAnalysis:
             detected = "auto"
             axes, series = {}, {}
             if n_f:
-                axes["mu_frames"] = fs["strain"]
-                series["mu_frames"] = fs["mu"]
                 axes["gamma_dot_center"] = fs["strain"]
                 series["gamma_dot_center"] = fs["gamma_dot_center"]
             if ser:
@@ -302,6 +321,9 @@ class ShearAnalysis:
                 for name in ("h", "kinetic_energy"):
                     if name in ser:
                         axes[name], series[name] = sx, np.asarray(ser[name], np.float64)
+            if n_f and "mu_series" not in series:
+                axes["mu_frames"] = fs["strain"]
+                series["mu_frames"] = fs["mu"]
             start, starts = stats.steady_start(axes, series) if series else (_NAN, {})
         else:
             detected = "user"
@@ -315,6 +337,7 @@ class ShearAnalysis:
         self._win = win
         vals = self._averages(fs, ser, win, swin, steady)
         vals["steady_start_by_series"] = starts
+        vals.update(self._last_half(fs, ser))
         self._summary = SteadySummary(steady_from=start, steady_detected=detected, steady=steady,
                                       n_frames_used=int(win.sum()) if steady else 0,
                                       n_series_used=int(swin.sum()) if steady else 0,
@@ -322,6 +345,8 @@ class ShearAnalysis:
         # profiles: the steady window, or every shear frame when not steady
         pw = win if steady else np.ones(n_f, bool)
         self._profiles, self._profile_attrs = self._average_profiles(pw)
+        if steady and self._profiles:
+            vals.update(self._profile_fits(fs, win))
         self._profile_attrs.update(steady=steady, steady_from=start if math.isfinite(start) else None)
 
     def _averages(self, fs, ser, win, swin, steady) -> dict[str, Any]:
@@ -330,12 +355,13 @@ class ShearAnalysis:
         out: dict[str, Any] = {}
         rho, sigma = sc.particles.density, sc.pressure
         keys_err = ("mu", "mu_wall", "phi", "z", "gamma_dot_center", "h_mean", "mu_contact_series",
-                    "a_c", "I_center")
+                    "a_c", "I_center", "mu_center")
         nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "I_center",
                     "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_yx",
                     "sigma_kinetic_xx", "sigma_kinetic_yy", "sigma_kinetic_xy", "h_mean",
                     "mu_contact_series", "mu_wall_frames", "a_c", "theta_c", "a_f", "theta_f",
-                    "T_xx", "T_yy", "T_xy", "fn_threshold_mean")
+                    "T_xx", "T_yy", "T_xy", "fn_threshold_mean", "stress_angle", "mu_center", "mu_center_moments",
+                    "sigma_center_yy")
         for k in nan_keys:
             out[k] = _NAN
         for k in keys_err:
@@ -360,6 +386,10 @@ class ShearAnalysis:
             x = w[col]
             x = x[np.isfinite(x)]
             out[key] = float(x.mean()) if len(x) else _NAN
+        sm = np.array([[out["sigma_xx"], 0.5 * (out["sigma_xy"] + out["sigma_yx"])],
+                       [0.5 * (out["sigma_xy"] + out["sigma_yx"]), out["sigma_yy"]]])
+        # major principal (compressive) direction of the mean stress, [0, pi) from +x
+        out["stress_angle"] = obs.anisotropy(sm)[1]
         for key in ("phi", "z", "gamma_dot_center", "a_c"):
             b = stats.blocking(w[key], mb)
             out[key], out[key + "_err"] = b.mean, b.se
@@ -367,6 +397,14 @@ class ShearAnalysis:
         fac = sc.d * math.sqrt(rho / sigma)
         out["I_center"] = out["gamma_dot_center"] * fac
         out["I_center_err"] = out["gamma_dot_center_err"] * fac
+        out["mu_center"], out["mu_center_err"], _ = stats.ratio_mean(-w["bxy"], w["byy"], mb)
+        out["mu_center_moments"], _, _ = stats.ratio_mean(-w["mxy"], w["myy"], mb)
+        out["sigma_center_yy"] = float(np.nanmean(w["byy"])) if np.isfinite(w["byy"]).any() else _NAN
+        out["blocking_curves"] = {}
+        for key in ("phi", "z", "gamma_dot_center"):
+            b = stats.blocking(w[key], mb)
+            out["blocking_curves"][key] = {"block_sizes": b.block_sizes.tolist(),
+                                           "se": b.se_levels.tolist(), "level": b.level}
         mwf, _, _ = stats.ratio_mean(-w["wall_fx"], w["wall_fy"], mb)
         out["mu_wall_frames"] = mwf
         # series: mu_wall, h_mean, contact-stress mu
@@ -394,6 +432,46 @@ class ShearAnalysis:
             b = stats.blocking(w["h"], mb)
             out["h_mean"], out["h_mean_err"] = b.mean, b.se
         out["blocking_plateau"] = plateau
+        return out
+
+    def _last_half(self, fs, ser) -> dict[str, float]:
+        """Plain means over the second half of the shear stage, steady or not (smoke checks)."""
+        out = {k: _NAN for k in ("mu_last_half", "mu_wall_last_half", "phi_last_half", "z_last_half")}
+        if len(fs["strain"]):
+            half = 0.5 * float(np.max(fs["strain"]))
+            w = fs["strain"] >= half
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out["mu_last_half"] = float(-np.mean(fs["sxy"][w]) / np.mean(fs["syy"][w]))
+                out["phi_last_half"] = float(np.nanmean(fs["phi"][w])) if np.isfinite(fs["phi"][w]).any() else _NAN
+                out["z_last_half"] = float(np.nanmean(fs["z"][w])) if np.isfinite(fs["z"][w]).any() else _NAN
+        if ser and "wall_force_top" in ser:
+            sx = np.asarray(ser["strain"], np.float64)
+            wft = np.asarray(ser["wall_force_top"], np.float64).reshape(len(sx), -1)
+            w = sx >= 0.5 * float(np.max(sx))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out["mu_wall_last_half"] = float(-np.mean(wft[w, 0]) / np.mean(wft[w, 1]))
+        return out
+
+    def _profile_fits(self, fs, win) -> dict[str, Any]:
+        """Wall-perturbation fits (cosh z, sinh v_x) and gammadot* of the steady profiles."""
+        p = self._profiles
+        h = float(np.mean(fs["h"][win]))
+        y_b = float(np.mean(fs["y_bottom"][win]))
+        yc = y_b + 0.5 * h
+        y = p["y"] - yc
+        m = self.settings.fit_margin * self.d
+        sel = np.abs(y) <= 0.5 * h - m
+        out: dict[str, Any] = {}
+        lin = stats.central_shear_rate(p["layer_y"], p["layer_v_x"], y_b, y_b + h)
+        out["gamma_dot_center_profile"] = lin.slope
+        rz = fits.fit_z_cosh(y[sel], p["z"][sel])
+        v0 = float(np.interp(0.0, y, p["v_x"]))
+        rv = fits.fit_vx_sinh(y[sel], p["v_x"][sel] - v0)
+        out["z_profile_fit"] = rz.to_dict()
+        out["vx_profile_fit"] = rv.to_dict()
+        out["xi_z"], out["xi_z_err"] = rz["xi"], rz.error("xi")
+        out["xi_v"], out["xi_v_err"] = rv["xi"], rv.error("xi")
+        out["gamma_dot_star_sinh"], out["gamma_dot_star_sinh_err"] = rv.derived["gamma_dot_star"]
         return out
 
     def _average_profiles(self, sel) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

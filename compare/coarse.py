@@ -404,10 +404,20 @@ def coarse_grain_profile(grid: np.ndarray, length: float, width: float, *,
     y = np.asarray(position, np.float64)[:, 1]
     v = np.asarray(velocity, np.float64)
     m = np.asarray(mass, np.float64)
+    n = len(m)
     area = np.pi * np.asarray(radius, np.float64) ** 2
-    w = np.column_stack([m, m * v[:, 0], m * v[:, 1], area, np.ones(len(m))])
-    s = cg_points_1d(grid, y, w, width, cutoff) / length
+    cols = [m, m * v[:, 0], m * v[:, 1], area]
+    if counts is not None:
+        c = np.asarray(counts, np.float64)
+        keep = (~np.asarray(rattler, bool) if rattler is not None else np.ones(n, bool)).astype(np.float64)
+        cf = np.asarray(counts_free if counts_free is not None else counts, np.float64)
+        cols += [c, np.ones(n), cf * keep, keep]
+    s = cg_points_1d(grid, y, np.column_stack(cols), width, cutoff) / length
     rho, mom, phi = s[:, 0], s[:, 1:3], s[:, 3]
+    if counts is not None:
+        zrn, zrd, zn, zd = s[:, 4], s[:, 5], s[:, 6], s[:, 7]
+    else:
+        zn = zd = zrn = zrd = np.zeros(ny)
     with np.errstate(divide="ignore", invalid="ignore"):
         vel = mom / rho[:, None]
     tiny = rho <= 1e-12 * max(float(rho.max()) if ny else 0.0, 1e-300)
@@ -432,25 +442,12 @@ def coarse_grain_profile(grid: np.ndarray, length: float, width: float, *,
         if bearing is not None and np.any(bearing):
             b = np.asarray(bearing, bool)
             lb = l[b]
-            n = lb / np.hypot(lb[:, 0], lb[:, 1])[:, None]
-            nn = np.einsum("ca,cb->cab", n, n).reshape(-1, 4)
-            out = cg_points_1d(grid, yi[b] - 0.5 * lb[:, 1], np.column_stack([nn, np.ones(len(n))]),
+            nrm = lb / np.hypot(lb[:, 0], lb[:, 1])[:, None]
+            nn = np.einsum("ca,cb->cab", nrm, nrm).reshape(-1, 4)
+            out = cg_points_1d(grid, yi[b] - 0.5 * lb[:, 1], np.column_stack([nn, np.ones(len(nrm))]),
                                width, cutoff)
             fab_num = out[:, :4].reshape(ny, 2, 2) / length
             fab_den = out[:, 4] / length
-    zn = np.zeros(ny)
-    zd = np.zeros(ny)
-    zrn = np.zeros(ny)
-    zrd = np.zeros(ny)
-    if counts is not None:
-        c = np.asarray(counts, np.float64)
-        out = cg_points_1d(grid, y, np.column_stack([c, np.ones(len(c))]), width, cutoff) / length
-        zrn, zrd = out[:, 0], out[:, 1]
-        keep = ~np.asarray(rattler, bool) if rattler is not None else np.ones(len(c), bool)
-        cf = np.asarray(counts_free if counts_free is not None else counts, np.float64)
-        out = cg_points_1d(grid, y[keep], np.column_stack([cf[keep], np.ones(int(keep.sum()))]),
-                           width, cutoff) / length
-        zn, zd = out[:, 0], out[:, 1]
     return CGProfile(y=grid, mass=rho, phi=phi, momentum=mom, velocity=vel, strain_rate=rate,
                      stress_contact=sc, stress_kinetic=kin, z_num=zn, z_den=zd,
                      zraw_num=zrn, zraw_den=zrd, fabric_num=fab_num, fabric_den=fab_den)
@@ -570,12 +567,34 @@ def layer_mean(edges: np.ndarray, y: np.ndarray, values: np.ndarray,
     return mean, wsum
 
 
+@njit(cache=True)
+def _cum_area(edges, y, r, out):
+    ne = len(edges)
+    full = np.zeros(ne + 1)
+    for p in range(len(y)):
+        lo = np.searchsorted(edges, y[p] - r[p])
+        hi = np.searchsorted(edges, y[p] + r[p])
+        for k in range(lo, hi):
+            u = (edges[k] - y[p]) / r[p]
+            if u < -1.0:
+                u = -1.0
+            elif u > 1.0:
+                u = 1.0
+            out[k] += r[p] * r[p] * (0.5 * math.pi + math.asin(u) + u * math.sqrt(1.0 - u * u))
+        full[hi] += math.pi * r[p] * r[p]
+    acc = 0.0
+    for k in range(ne):
+        acc += full[k]
+        out[k] += acc
+    return out
+
+
 def layer_packing_fraction(edges: np.ndarray, y: np.ndarray, radius: np.ndarray,
                            length: float) -> np.ndarray:
     """Packing fraction per bin with the disks clipped exactly to each bin.
 
     Args:
-        edges ((nb + 1,) float64): bin edges [m].
+        edges ((nb + 1,) float64): increasing bin edges [m].
         y ((N,) float64): grain heights [m].
         radius ((N,) float64): radii [m].
         length (float): L [m].
@@ -583,10 +602,9 @@ def layer_packing_fraction(edges: np.ndarray, y: np.ndarray, radius: np.ndarray,
     Returns:
         (nb,) float64: phi per bin [-].
     """
-    from .observables import disk_area_below
-    y = np.asarray(y, np.float64)
-    r = np.asarray(radius, np.float64)
-    cum = np.array([disk_area_below(e - y, r).sum() for e in edges])
+    edges = np.ascontiguousarray(edges, np.float64)
+    cum = _cum_area(edges, np.ascontiguousarray(y, np.float64),
+                    np.ascontiguousarray(radius, np.float64), np.zeros(len(edges)))
     return np.diff(cum) / (length * np.diff(edges))
 
 

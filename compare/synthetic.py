@@ -124,7 +124,8 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
                                   mu: float = 0.3, shear_rate: float = 1.0,
                                   noise: float = 0.02, velocity_noise: float = 0.0,
                                   series_per_frame: int = 5, seed: int = 0,
-                                  compression_frames: int = 1) -> dict:
+                                  compression_frames: int = 1, transient: float = 0.0,
+                                  transient_strain: float = 0.05) -> dict:
     """Write a trajectory of a statically stressed square lattice with an affine shear flow.
 
     Each frame's stress is ``sigma_yy = scene.pressure``, ``sigma_xy = -mu
@@ -142,9 +143,12 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
         shear_rate (float): affine rate [1/s].
         noise (float): relative frame-to-frame noise on sigma_xy [-].
         velocity_noise (float): velocity noise [m/s].
-        series_per_frame (int): series rows per frame.
+        series_per_frame (int): series rows per frame (0: no series at all).
         seed (int): random seed.
         compression_frames (int): stage-0 frames written first (ignored by the analysis).
+        transient (float): start-up overshoot: sigma_xy carries the factor
+            ``1 + transient exp(-strain / transient_strain)`` [-].
+        transient_strain (float): decay strain of the overshoot [-].
 
     Returns:
         dict: the truth (mu, phi, z, h, length, sigma_yy, shear_rate, n).
@@ -169,7 +173,8 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
         stage = STAGE_COMPRESSION if k < compression_frames else STAGE_SHEAR
         kk = k - compression_frames
         strain = 0.0 if stage == STAGE_COMPRESSION else kk * de
-        sxy = -mu * syy * (1.0 + noise * rng.standard_normal())
+        over = 1.0 + transient * math.exp(-strain / transient_strain)
+        sxy = -mu * syy * (1.0 + noise * rng.standard_normal()) * over
         sig = np.array([[syy, sxy], [sxy, syy]])
         pk = square_shear_packing(n_col, n_row, R, Rw, sig)
         vel = np.zeros((N, 2))
@@ -181,10 +186,15 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
                       top_shift=[0.0, 0.0], bottom_velocity=[-v_top, 0.0], top_velocity=[v_top, 0.0],
                       contacts=pk["contacts"])
         m = series_per_frame
+        t += dt_frame
+        if m == 0:
+            step += 1
+            continue
         ss = step + np.arange(m)
-        tt = t + np.arange(m) * dt_frame / m
+        tt = t - dt_frame + np.arange(m) * dt_frame / m
         st = strain + np.arange(m) * (de / m if stage == STAGE_SHEAR else 0.0)
-        sxy_rows = -mu * syy * (1.0 + noise * rng.standard_normal(m))
+        over = 1.0 + transient * np.exp(-st / transient_strain)
+        sxy_rows = -mu * syy * (1.0 + noise * rng.standard_normal(m)) * over
         ke = 0.5 * scene.particles.density * math.pi * R * R * float((vel ** 2).sum()) * np.ones(m)
         w.write_series(ss, tt, stage=np.full(m, stage, float), strain=st, h=np.full(m, h),
                        top_y=np.full(m, h), top_vy=np.zeros(m),
@@ -193,7 +203,6 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
                        kinetic_energy=ke,
                        stress_contact=np.column_stack([np.full(m, syy), np.full(m, syy), sxy_rows]))
         step += m
-        t += dt_frame
     w.finish()
     return {"mu": mu, "phi": math.pi / 4.0, "z": 4.0, "h": h, "length": L, "sigma_yy": syy,
             "shear_rate": shear_rate, "n": N}

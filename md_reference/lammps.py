@@ -67,7 +67,8 @@ from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftCo
                       data_file_text, protocol_timings, soft_contact_parameters)
 
 __all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
-           "pair_commands", "setup_script", "compression_script", "shear_script", "input_script",
+           "pair_commands", "system_commands", "setup_script", "contact_computes",
+           "contact_dump_command", "read_local_dump", "read_contacts", "compression_script", "shear_script", "input_script",
            "mpiexec_path", "lmp_executable", "CHECKPOINT_EVERY_S"]
 
 ENGINE = "lammps"
@@ -238,17 +239,12 @@ def _top_offset(sample) -> float:
     return float(ys.mean() - sample.height)
 
 
-def setup_script(scene, sample, params: SoftContactParameters, timings: ProtocolTimings, *,
-                 data_file: str = DATA_FILE, restart_file: str | None = None,
-                 series_file: str = "series.txt", strain_file: str = "invh.txt") -> str:
-    """Commands that build the system (from the data file, or a restart file).
-
-    Defines groups grains / bottom / top, 2D masses, the contact law, the
-    integrators and wall fixes (``wall`` rigid top, ``load`` addforce; bottom
-    force sum ``fb``), the variables h, vy, ke, sxx, syy, sxy and the two ``fix
-    ave/time`` series files.
-    """
-    g = params.inertia_factor
+def system_commands(scene, params: SoftContactParameters, *, data_file: str = DATA_FILE,
+                    restart_file: str | None = None) -> str:
+    """The system without walls' fixes: units, 2D box and atoms (from the data file,
+    or a restart file), groups grains / bottom / top, 2D masses, the contact law,
+    the neighbour settings, the time step and the grains' integrator
+    (``fix integ grains nve/sphere [disc]``)."""
     lines = [
         "units si", "dimension 2", "boundary p f p", "atom_style sphere",
         "atom_modify map array", "comm_modify vel yes",
@@ -269,6 +265,22 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
         f"timestep {_f(params.dt)}",
         "thermo_modify lost error",
         "fix integ grains nve/sphere" + (" disc" if params.inertia == "disc" else ""),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def setup_script(scene, sample, params: SoftContactParameters, timings: ProtocolTimings, *,
+                 data_file: str = DATA_FILE, restart_file: str | None = None,
+                 series_file: str = "series.txt", strain_file: str = "invh.txt") -> str:
+    """Commands that build the system (:func:`system_commands`) and its walls and outputs.
+
+    Defines the wall fixes (``wall`` rigid top, ``load`` addforce; bottom force
+    sum ``fb``), the variables h, vy, ke, sxx, syy, sxy and the two ``fix
+    ave/time`` series files.
+    """
+    g = params.inertia_factor
+    lines = [
+        system_commands(scene, params, data_file=data_file, restart_file=restart_file).rstrip("\n"),
         "fix wall top rigid single force * off on off torque * off off off",
         f"variable fload equal {_f(-timings.compression_force_per_atom)}",
         "fix load top addforce 0.0 v_fload 0.0",
@@ -287,20 +299,54 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
         "variable syy equal c_pv[2]*vol/(lx*v_h)",
         "variable sxy equal (c_pv[4]*vol+c_tqs)/(lx*v_h)",
         "variable invh equal 1.0/v_h",
-        "compute pid all property/local patom1 patom2 cutoff radius",
-        "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius",
+        contact_computes().rstrip("\n"),
         "compute img all property/atom ix",
     ]
     s = timings.series_every
     lines += [
         f"fix ser all ave/time {s} 1 {s} v_h v_vy f_load[1] f_load[2] c_fb[1] c_fb[2] v_ke "
-        f"v_sxx v_syy v_sxy file {series_file}",
-        f"fix inv all ave/time 1 {s} {s} v_invh file {strain_file}",
+        f"v_sxx v_syy v_sxy format \" %.17g\" file {series_file}",
+        f"fix inv all ave/time 1 {s} {s} v_invh format \" %.17g\" file {strain_file}",
         "thermo_style custom step atoms ke v_h v_syy",
         f"thermo {max(timings.sample_every, 1000)}",
         "thermo_modify norm no flush yes",
     ]
     return "\n".join(lines) + "\n"
+
+
+def contact_computes() -> str:
+    """Per-contact computes (touching pairs only, ``cutoff radius``): ``pid``
+    (atom ids) and ``pf`` (normal force on atom 1 (fx, fy), tangential force on
+    atom 1 (p1, p2), branch x_1 - x_2 (p10, p11), normal force magnitude)."""
+    return ("compute pid all property/local patom1 patom2 cutoff radius\n"
+            "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius\n")
+
+
+def contact_dump_command(path: str) -> str:
+    """``write_dump`` of the contact computes, full precision (see :func:`read_contacts`)."""
+    return (f"write_dump all local {path} c_pid[1] c_pid[2] c_pf[1] c_pf[2] c_pf[3] c_pf[4] "
+            "c_pf[5] c_pf[6] c_pf[7] modify format float %.17g")
+
+
+def read_local_dump(path) -> "np.ndarray":
+    """Entries of a ``dump local`` / ``write_dump local`` file, (C, ncol) float64."""
+    import numpy as np
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    n = int(lines[3])
+    ncol = len(lines[8].split()) - 2
+    if n == 0:
+        return np.zeros((0, ncol))
+    return np.array([ln.split() for ln in lines[9:9 + n]], dtype=np.float64).reshape(n, ncol)
+
+
+def read_contacts(path, n_grains: int) -> dict:
+    """A :func:`contact_dump_command` file -> the trajectory's ``contacts`` dict
+    (i, j body indices, total force on i, branch x_i - x_j, active = f_n > 0)."""
+    from .common import contacts_from_pairs
+    c = read_local_dump(path)
+    return contacts_from_pairs(c[:, 0], c[:, 1], c[:, 2:4] + c[:, 4:6], c[:, 6:8], n_grains,
+                               normal_force=c[:, 8])
 
 
 def compression_script(timings: ProtocolTimings) -> str:
@@ -405,7 +451,7 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     check(scene, options)
     if not available():
         raise EngineError("LAMMPS is not available (pip install lammps mpich)")
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     for name in (RESULT_FILE, ERROR_FILE):
         (out / name).unlink(missing_ok=True)

@@ -21,9 +21,12 @@ mapping shared with LAMMPS). What differs from LAMMPS, and why:
   that bounds that deviation by :data:`CLASS_RESTITUTION_TOLERANCE` (relative),
   at most :data:`MAX_GRAIN_CLASSES`. ``md.damping = "mass_velocity"`` is the
   LIGGGHTS-native law: one class, ``gamman = eta_n0`` for every pair.
-* **Atom types.** Walls keep the mapping's types (bottom :data:`TYPE_BOTTOM`,
-  top :data:`TYPE_TOP`); grain class 0 is :data:`TYPE_GRAIN`, class c >= 1 is
-  type ``c + 3`` (:func:`grain_type_of_class`).
+* **Atom types.** LIGGGHTS refuses a system whose lowest atom type present is
+  not 1, and a mass class may be empty in a sample, so the LIGGGHTS types are:
+  bottom wall :data:`LIG_TYPE_BOTTOM` = 1 (always present), top wall
+  :data:`LIG_TYPE_TOP` = 2, grain class c (0-based) type ``c + 3``
+  (:func:`grain_type_of_class`); :func:`retype_data_text` maps the mapping's
+  data file onto them.
 * **Inertia.** LIGGGHTS integrates spheres' rotation (``2/5 m r^2``) whatever
   ``md.inertia`` says; masses are disk masses (2D ``read_data``).
 """
@@ -34,21 +37,35 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mapping import TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, disk_mass
+from .mapping import TYPE_BOTTOM as MAP_TYPE_BOTTOM
+from .mapping import TYPE_GRAIN as MAP_TYPE_GRAIN
+from .mapping import TYPE_TOP as MAP_TYPE_TOP
+from .mapping import disk_mass
+
+#: LIGGGHTS atom types of the walls (grain classes follow, from 3)
+LIG_TYPE_BOTTOM, LIG_TYPE_TOP = 1, 2
+TYPE_BOTTOM, TYPE_TOP = LIG_TYPE_BOTTOM, LIG_TYPE_TOP
 
 __all__ = [
-    "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "ContactTables",
+    "LIG_TYPE_BOTTOM", "LIG_TYPE_TOP",
+    "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "contact_model", "ContactTables",
     "grain_type_of_class", "contact_tables", "linear_restitution", "retype_data_text",
     "setup_text", "compression_text", "shear_text", "frame_dump_text", "restart_text",
+    "type_of_mass", "two_disk_data_text", "two_disk_text",
     "PAIR_LOCAL_COLUMNS",
 ]
 
 #: largest relative deviation of e from the target allowed by the mass binning [-]
-CLASS_RESTITUTION_TOLERANCE = 0.01
+CLASS_RESTITUTION_TOLERANCE = 0.02
 #: most grain mass classes (atom types) used [-]
-MAX_GRAIN_CLASSES = 48
-#: the LIGGGHTS contact model line
-CONTACT_MODEL = "gran model hooke/stiffness tangential history limitForce on"
+MAX_GRAIN_CLASSES = 64
+#: the LIGGGHTS contact model line (``limitForce`` follows the mapping's limit_damping)
+CONTACT_MODEL = "gran model hooke/stiffness tangential history limitForce {limit}"
+
+
+def contact_model(params) -> str:
+    """The ``pair_style`` arguments for the mapping ``params``."""
+    return CONTACT_MODEL.format(limit="on" if params.limit_damping else "off")
 
 #: columns of ``compute pair/gran/local pos id force delta`` (1-based in LIGGGHTS)
 PAIR_LOCAL_COLUMNS = {"x1": 1, "y1": 2, "x2": 4, "y2": 5, "id1": 7, "id2": 8,
@@ -56,9 +73,8 @@ PAIR_LOCAL_COLUMNS = {"x1": 1, "y1": 2, "x2": 4, "y2": 5, "id1": 7, "id2": 8,
 
 
 def grain_type_of_class(c):
-    """Atom type of grain mass class ``c`` (0-based): 1, then 4, 5, ... [-]."""
-    c = np.asarray(c, np.int64)
-    return np.where(c == 0, TYPE_GRAIN, c + 3)
+    """LIGGGHTS atom type of grain mass class ``c`` (0-based): c + 3 [-]."""
+    return np.asarray(c, np.int64) + 3
 
 
 def linear_restitution(zeta):
@@ -76,6 +92,7 @@ class ContactTables:
         n_types (int): atom types [-].
         n_classes (int): grain mass classes [-].
         grain_type ((N,) int64): atom type of every grain [-].
+        class_edges ((n_classes + 1,) float64): class bounds in grain mass [kg/m].
         class_mass ((n_classes,) float64): representative (geometric-mean) mass
             of each class [kg/m].
         k_n ((T, T) float64): normal stiffness [Pa].
@@ -89,6 +106,7 @@ class ContactTables:
     n_types: int
     n_classes: int
     grain_type: np.ndarray
+    class_edges: np.ndarray
     class_mass: np.ndarray
     k_n: np.ndarray
     k_t: np.ndarray
@@ -114,7 +132,7 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
 
     Args:
         scene (xval.scene.Scene): the scene.
-        sample (xval.sample.Sample): its sample (the grain masses set the classes).
+        sample (xval.sample.Sample): its sample (its grains get their class types).
         params (md_reference.mapping.SoftContactParameters): the mapping.
         tolerance (float): allowed relative deviation of e from the binning [-].
         max_classes (int): cap on the class count [-].
@@ -123,7 +141,9 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
         ContactTables: the tables.
     """
     m = disk_mass(sample.radius, params.density)
-    m_lo, m_hi = float(m.min()), float(m.max())
+    # classes span the size law's support [d_min, d_max], not just this sample's draw
+    m_lo = float(min(disk_mass(0.5 * scene.particles.d_min, params.density), m.min()))
+    m_hi = float(max(disk_mass(0.5 * scene.particles.d_max, params.density), m.max()))
     if params.damping == "mass_velocity" or m_hi <= m_lo * (1 + 1e-12):
         nc = 1
     else:
@@ -136,7 +156,7 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
     cls = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, nc - 1)
     class_mass = np.sqrt(edges[:-1] * edges[1:])
     grain_type = grain_type_of_class(cls)
-    T = max(3, nc + 2)
+    T = nc + 2
     kn = np.full((T, T), params.k_n)
     kt = np.full((T, T), params.k_t)
     mu = np.full((T, T), params.friction)
@@ -166,18 +186,18 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
     else:
         bound = _binning_bound((m_hi / m_lo) ** (1.0 / nc), params.damping_factor,
                                params.restitution) if nc > 1 or m_hi > m_lo else 0.0
-        # walls: bottom m_eff = m spreads by the full class width (included above);
     return ContactTables(n_types=T, n_classes=nc, grain_type=grain_type.astype(np.int64),
-                         class_mass=class_mass, k_n=kn, k_t=kt, gamman=gn, gammat=gt,
+                         class_edges=edges, class_mass=class_mass, k_n=kn, k_t=kt, gamman=gn, gammat=gt,
                          friction=mu, e_bound=float(bound))
 
 
 def retype_data_text(text: str, grain_type: np.ndarray, n_types: int) -> str:
     """The mapping's data file (:func:`md_reference.mapping.data_file_text`) with
-    the grains' atom types replaced by their class types and the type count set.
+    LIGGGHTS's atom types (grains: their class types; walls 1 and 2) and the
+    type count set.
 
-    Only the ``N atom types`` header line and the type column of the grain lines
-    change; positions, diameters and densities stay byte-identical.
+    Only the ``N atom types`` header line and the type column change; positions,
+    diameters and densities stay byte-identical.
     """
     lines = text.split("\n")
     out = []
@@ -194,11 +214,17 @@ def retype_data_text(text: str, grain_type: np.ndarray, n_types: int) -> str:
             continue
         if in_atoms and s and s[0].isdigit():
             parts = line.split(" ")
-            aid = int(parts[0])
+            aid, t = int(parts[0]), int(parts[1])
             if aid <= n:
-                if int(parts[1]) != TYPE_GRAIN:
+                if t != MAP_TYPE_GRAIN:
                     raise ValueError(f"data file: atom {aid} is not a grain")
                 parts[1] = str(int(grain_type[aid - 1]))
+            elif t == MAP_TYPE_BOTTOM:
+                parts[1] = str(LIG_TYPE_BOTTOM)
+            elif t == MAP_TYPE_TOP:
+                parts[1] = str(LIG_TYPE_TOP)
+            else:
+                raise ValueError(f"data file: atom {aid} has unknown type {t}")
             out.append(" ".join(parts))
             continue
         if in_atoms and s and s[0].isalpha():
@@ -213,20 +239,14 @@ def _table(name: str, a: np.ndarray) -> str:
     return f"fix m_{name} all property/global {name} peratomtypepair {T} {vals}"
 
 
-def _grain_types(tables: ContactTables) -> str:
-    return "1" if tables.n_classes == 1 else f"1 4*{tables.n_classes + 2}"
-
-
 def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
-               series_file: str, overlap_file: str, skin: float | None = None) -> str:
+               skin: float | None = None) -> str:
     """Everything up to the stage-specific wall fixes.
 
     Args:
         scene, params, timings: the scene, its mapping and protocol timings.
         tables (ContactTables): the per-type tables.
         source (str): ``read_data FILE`` or ``read_restart FILE`` line.
-        series_file (str): where ``fix print`` writes the time-series rows.
-        overlap_file (str): where ``fix print`` writes the overlap samples.
         skin (float | None): neighbour skin [m]; default 0.1 d.
     """
     skin = 0.1 * scene.d if skin is None else skin
@@ -244,9 +264,10 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
         f"neigh_modify delay 0 exclude type {B} {B} exclude type {Tt} {Tt} exclude type {B} {Tt}",
         _table("kn", tables.k_n), _table("kt", tables.k_t), _table("gamman", tables.gamman),
         _table("gammat", tables.gammat), _table("coefficientFriction", tables.friction),
-        f"pair_style {CONTACT_MODEL}", "pair_coeff * *",
+        f"pair_style {contact_model(params)}", "pair_coeff * *",
         f"timestep {params.dt!r}",
-        f"group grains type {_grain_types(tables)}", f"group bottom type {B}", f"group top type {Tt}",
+        f"group bottom type {B}", f"group top type {Tt}", "group walls union bottom top",
+        "group grains subtract all walls",
         "fix integr grains nve/sphere",
         "fix bfreeze bottom freeze",
     ]
@@ -335,3 +356,59 @@ def restart_text(path: str) -> str:
     return f"write_restart {path}\n"
 
 
+
+
+def type_of_mass(tables: ContactTables, m) -> np.ndarray:
+    """Atom type a grain of mass ``m`` [kg/m] gets (masses outside the sample's
+    range go to the end classes)."""
+    c = np.clip(np.searchsorted(tables.class_edges, np.asarray(m, np.float64), side="right") - 1,
+                0, tables.n_classes - 1)
+    return grain_type_of_class(c)
+
+
+def two_disk_data_text(pairs, box: float, n_types: int) -> str:
+    """Data file of several two-disk collisions, side by side in y.
+
+    Args:
+        pairs (list[dict]): each with r1, r2 [m], type1, type2, rho1, rho2 [kg/m^3],
+            v0 [m/s] (disk 1 moves at +v0, disk 2 at -v0, or 0 when frozen), frozen (bool).
+        box (float): half-width of the (square) box [m].
+        n_types (int): atom types of the contact tables [-].
+    """
+    L = ["xval two-disk restitution check", "", f"{2 * len(pairs)} atoms",
+         f"{int(n_types)} atom types", "",
+         f"{-box!r} {box!r} xlo xhi", f"{-box!r} {box!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
+         "Atoms", ""]
+    V = ["Velocities", ""]
+    rmax = max(max(p["r1"], p["r2"]) for p in pairs)
+    for k, p in enumerate(pairs):
+        y = -box + (2 * k + 1) * 2.5 * rmax
+        gap = 1e-9 * rmax
+        L.append(f"{2 * k + 1} {p['type1']} {2 * p['r1']!r} {p['rho1']!r} {-(p['r1'] + gap)!r} {y!r} 0.0")
+        L.append(f"{2 * k + 2} {p['type2']} {2 * p['r2']!r} {p['rho2']!r} {p['r2'] + gap!r} {y!r} 0.0")
+        v2 = 0.0 if p["frozen"] else -p["v0"]
+        V.append(f"{2 * k + 1} {p['v0']!r} 0 0 0 0 0")
+        V.append(f"{2 * k + 2} {v2!r} 0 0 0 0 0")
+    return "\n".join(L + [""] + V) + "\n"
+
+
+def two_disk_text(params, tables: ContactTables, pairs, data_file: str, steps: int,
+                  out_file: str) -> str:
+    """Input running the two-disk collisions of :func:`two_disk_data_text` with the
+    scene's contact tables; writes the final velocities to ``out_file``."""
+    frozen = [2 * k + 2 for k, p in enumerate(pairs) if p["frozen"]]
+    L = ["units si", "dimension 2", "atom_style granular", "atom_modify map array",
+         "boundary f f p", "newton off", "communicate single vel yes", f"read_data {data_file}",
+         f"neighbor {0.1 * min(min(p['r1'], p['r2']) for p in pairs)!r} bin",
+         "neigh_modify delay 0",
+         _table("kn", tables.k_n), _table("kt", tables.k_t), _table("gamman", tables.gamman),
+         _table("gammat", tables.gammat), _table("coefficientFriction", tables.friction),
+         f"pair_style {contact_model(params)}", "pair_coeff * *", f"timestep {params.dt!r}"]
+    if frozen:
+        L += [f"group wall id {' '.join(str(i) for i in frozen)}", "group free subtract all wall",
+              "fix integr free nve/sphere", "fix fr wall freeze"]
+    else:
+        L.append("fix integr all nve/sphere")
+    L += ["fix e2d all enforce2d", "thermo 0", f"run {int(steps)}",
+          f'write_dump all custom {out_file} id vx vy modify format "%d %.17g %.17g"']
+    return "\n".join(L) + "\n"

@@ -68,7 +68,7 @@ class LiggghtsProcess:
         if binary is None:
             raise EngineError("LIGGGHTS executable not found (install the Debian package "
                               f"liggghts or set ${BINARY_ENV})")
-        cmd = [binary, "-echo", "log", "-log", str(log)]
+        cmd = [binary, "-echo", "log", "-log", str(Path(log).resolve())]
         if mpi > 1:
             mpirun = shutil.which("mpirun")
             if mpirun is None:
@@ -76,7 +76,7 @@ class LiggghtsProcess:
             cmd = [mpirun, "-np", str(mpi)] + cmd
         if shutil.which("stdbuf"):
             cmd = ["stdbuf", "-oL"] + cmd
-        self.workdir = Path(workdir)
+        self.workdir = Path(workdir).resolve()
         self.transcript = open(transcript, "a")
         self.tail: collections.deque[str] = collections.deque(maxlen=200)
         self.banner: list[str] = []
@@ -87,7 +87,7 @@ class LiggghtsProcess:
         self._sync = 0
         self.proc = subprocess.Popen(cmd, cwd=self.workdir, stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, bufsize=1)
+                                     text=True, encoding="utf-8", errors="replace", bufsize=1)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 

@@ -216,7 +216,7 @@ def soft_contact_parameters(scene, engine: str = "lammps") -> SoftContactParamet
         restitution=e, damping=md.damping, eta_n0=eta_n0, damping_factor=damping_factor,
         tangential_damping_ratio=TANGENTIAL_DAMPING_RATIO,
         friction=float(p.friction), wall_friction=float(scene.wall_friction),
-        limit_damping=True, m_eff_min=meff_min, m_eff_nominal=meff_nom,
+        limit_damping=False, m_eff_min=meff_min, m_eff_nominal=meff_nom,
         t_c=math.nan, dt_fraction=float(md.dt_fraction), dt=math.nan,
         inertia=md.inertia, inertia_factor=0.5 if md.inertia == "disc" else 0.4,
         density=float(p.density), top_mass=float(scene.top_mass),

@@ -49,6 +49,10 @@ def test_summarize_keys_values_and_profiles(sheared):
     assert s["z"] == pytest.approx(4.0) and s["z_raw"] == pytest.approx(4.0)
     assert s["rattler_fraction"] == 0.0
     assert s["sigma_yy"] == pytest.approx(truth["sigma_yy"], rel=1e-6)
+    # central band by exact branch clipping: the same uniform stress
+    assert s["sigma_center_yy"] == pytest.approx(truth["sigma_yy"], rel=1e-6)
+    assert s["mu_center"] == pytest.approx(s["mu"], rel=1e-6)
+    assert s["gamma_dot_center_profile"] == pytest.approx(truth["shear_rate"], rel=1e-3)
     assert s["gamma_dot_center"] == pytest.approx(truth["shear_rate"], rel=1e-3)
     fac = scene.d * math.sqrt(scene.particles.density / scene.pressure)
     assert s["I_center"] == pytest.approx(s["gamma_dot_center"] * fac)
@@ -75,14 +79,20 @@ def test_summarize_user_steady_from(tmp_path, make_scene):
     assert s["n_frames_used"] == 20  # strains 0.20 ... 0.39
 
 
-def test_summarize_too_short_is_not_steady(tmp_path, make_scene):
+@pytest.mark.parametrize("n_frames", [0, 3])
+def test_summarize_too_short_is_not_steady(tmp_path, make_scene, n_frames):
     scene = make_scene(*SETS)
     path = tmp_path / "t.h5"
-    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=3, seed=3)
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=n_frames, seed=3)
     s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
     assert s["steady"] is False
     assert all(math.isnan(s[k]) for k in ("mu", "mu_err", "phi", "z", "mu_wall", "gamma_dot_center"))
     assert all(k in s for k in SUMMARY_KEYS)
+    if n_frames:  # plain second-half means are still there for smoke checks
+        assert s["mu_last_half"] == pytest.approx(truth["mu"], rel=0.1)
+        assert s["phi_last_half"] == pytest.approx(math.pi / 4)
+    else:
+        assert math.isnan(s["mu_last_half"])
 
 
 def test_results_refuse_before_run(sheared):
@@ -91,3 +101,27 @@ def test_results_refuse_before_run(sheared):
         an = ShearAnalysis(tr, scene, AnalysisSettings())
         with pytest.raises(RuntimeError):
             an.summary
+
+
+def test_summarize_detects_transient(tmp_path, make_scene):
+    scene = make_scene(*SETS, "run.strain=1.2")
+    path = tmp_path / "t.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=120, seed=4,
+                                          transient=1.0, transient_strain=0.05, noise=0.01)
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    assert s["steady"] and s["steady_detected"] == "auto"
+    # the overshoot decays as exp(-strain / 0.05): below the noise after ~0.2
+    assert 0.08 < s["steady_from"] < 0.5
+    assert abs(s["mu"] - truth["mu"]) < 4 * s["mu_err"]
+    assert abs(s["mu_wall"] - truth["mu"]) < 4 * s["mu_wall_err"]
+
+
+def test_summarize_without_series_uses_frames(tmp_path, make_scene):
+    scene = make_scene(*SETS)
+    path = tmp_path / "t.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=30, seed=5,
+                                          series_per_frame=0)
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    assert s["steady"] and s["mu_wall_source"] == "frames"
+    assert abs(s["mu_wall"] - truth["mu"]) < 4 * s["mu_wall_err"]
+    assert s["h_mean"] == pytest.approx(truth["h"])

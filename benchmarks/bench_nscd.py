@@ -1,0 +1,192 @@
+"""NSCD engine throughput on plane shear (run on demand; JSON to benchmarks/results/).
+
+Measures, per N: compression to a settled packing, then a short shear run at
+I_e = 0.01, Sigma = 1e4 Pa, counter-moving walls (R = 0.5, k = 1.7),
+dt = 1e-4 s, tolerance 1e-3 (the scene's [nscd] settings):
+
+* steps per second, wall time per unit strain (extrapolated from the run);
+* sweeps per step, share of steps at the cap, residual;
+* NLGS throughput: contact updates per second inside the solve (one update =
+  one contact's exact local solve + its bodies' velocity update), counting
+  the iterated candidates (force-carrying and open reported separately);
+* the ceiling: a bare gather/scatter loop over the same contacts (same
+  memory traffic, trivial arithmetic) and the ratio;
+* memory per disk outside outputs (the System's arrays).
+
+Usage: .venv/bin/python benchmarks/bench_nscd.py [--quick] [--n 600,2000] [--strain 0.2]
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from nscd import solver as S
+from nscd.kernels import layout as K
+from nscd.kernels.step import F_ITERATED, gs_sweep
+from nscd.simulation import _set_shear, build_system
+from xval.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def scene_for(n: int):
+    """The default plane-shear scene (300 disks, L = 25 d) scaled to n disks:
+    L = 25 d sqrt(n / 600), the loose height just holding the placement grid."""
+    base = load_scene(ROOT / "inputs" / "default.toml")
+    L = 25.0 * math.sqrt(n / 600.0)
+    p = 1.05 * base.particles.d_max / base.d          # grid pitch [d]
+    Lr = base.replace(**{"geometry.length": L}).length / base.d
+    ncol = int(Lr // p)
+    nrow = -(-n // ncol)
+    H = base.roughness_ratio + nrow * p + 0.5
+    return base.replace(**{"particles.n": n, "geometry.length": L, "geometry.height": H,
+                           "run.series_every": 100})
+
+
+@njit(cache=True)
+def bare_loop(order, niter, ci, cj, ctype, cnx, cny, v, w, sweeps):
+    """Ceiling: the same gathers and scatters as a sweep, no contact law."""
+    acc = 0.0
+    for _ in range(sweeps):
+        for a in range(niter):
+            c = order[a]
+            i = ci[c]
+            j = cj[c]
+            nx = cnx[c]
+            ny = cny[c]
+            if ctype[c] == 0:
+                un = (v[i, 0] - v[j, 0]) * nx + (v[i, 1] - v[j, 1]) * ny
+                d = 1e-30 * un
+                v[j, 0] -= d
+                v[j, 1] -= d
+            else:
+                un = v[i, 0] * nx + v[i, 1] * ny
+                d = 1e-30 * un
+            v[i, 0] += d
+            v[i, 1] += d
+            w[i] += d
+            acc += un
+    return acc
+
+
+def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
+    """Time NLGS sweeps and the bare loop on the system's last step contacts."""
+    nc = s.nc
+    idx = np.nonzero(s.cflag[:nc] == F_ITERATED)[0].astype(np.int64)
+    niter = len(idx)
+    order = idx.copy()
+    v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
+    rn, rt = s.rn.copy(), s.rt.copy()
+    top_inv = 1.0 / s.params.top_mass
+    args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cshift,
+            s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt)
+    gs_sweep(*args)
+    t = time.perf_counter()
+    for _ in range(sweeps):
+        gs_sweep(*args)
+    t_gs = (time.perf_counter() - t) / sweeps
+    bare_loop(order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1)
+    t = time.perf_counter()
+    bare_loop(order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, sweeps)
+    t_bare = (time.perf_counter() - t) / sweeps
+    active = int(np.sum(s.rn[idx] > 0))
+    return {"iterated": niter, "force_carrying": active, "open_iterated": niter - active,
+            "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
+            "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs}
+
+
+def memory_per_disk(s: S.System) -> float:
+    tot = 0
+    for k, a in vars(s).items():
+        if isinstance(a, np.ndarray):
+            tot += a.nbytes
+    return tot / s.n
+
+
+def bench(n: int, strain: float) -> dict:
+    sc = scene_for(n)
+    s = build_system(sc)
+    t0 = time.perf_counter()
+    while True:
+        r = S.advance(s, 2000, stage=K.STAGE_COMPRESSION)
+        if r.code == K.RC_SETTLED:
+            break
+    t_comp = time.perf_counter() - t0
+    comp_steps = s.step
+    h0 = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+    v = _set_shear(s, sc, h0)
+    s.FS[K.FS_STRAIN] = 0.0
+    # transient: shear 0.05 unmeasured
+    S.advance(s, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=0.05)
+    s.ACC[:] = 0.0
+    st0 = s.strain
+    t0 = time.perf_counter()
+    S.advance(s, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=0.05 + strain)
+    t_shear = time.perf_counter() - t0
+    st = S.SolverStats.from_system(s)
+    dstrain = s.strain - st0
+    rates = sweep_rate(s)
+    return {
+        "n": n, "length_d": sc.geometry.length, "h0_d": h0 / sc.d, "wall_speed": v,
+        "inertial_number": sc.inertial_number, "pressure": sc.pressure, "dt": sc.nscd.dt,
+        "tolerance": sc.nscd.tolerance, "iter_max": sc.nscd.iter_max,
+        "compression_steps": comp_steps, "compression_s": t_comp,
+        "shear_strain": dstrain, "shear_steps": st.steps, "shear_s": t_shear,
+        "steps_per_s": st.steps / t_shear, "ms_per_step": 1e3 * t_shear / st.steps,
+        "wall_s_per_unit_strain": t_shear / dstrain,
+        "sweeps_mean": st.sweeps_mean, "sweeps_max": st.sweeps_max,
+        "cap_fraction": st.cap_fraction, "residual_mean": st.residual_mean,
+        "contacts_iterated_mean": st.contacts_mean, "contacts_active_mean": st.active_mean,
+        "candidates_mean": st.candidates_mean,
+        "updates_per_s_in_run": st.updates / t_shear,
+        "sweep_s_per_disk": rates["sweep_s"] / n,
+        "sweep": rates, "memory_bytes_per_disk": memory_per_disk(s),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--n", default=None, help="comma-separated disk counts")
+    ap.add_argument("--strain", type=float, default=None)
+    a = ap.parse_args(argv)
+    ns = [int(x) for x in a.n.split(",")] if a.n else ([600] if a.quick else
+                                                        [500, 1000, 2000, 4000, 8000, 16000])
+    strain = a.strain if a.strain is not None else (0.05 if a.quick else 0.2)
+    rows = []
+    for n in ns:
+        r = bench(n, strain)
+        rows.append(r)
+        print(json.dumps({k: r[k] for k in ("n", "steps_per_s", "wall_s_per_unit_strain",
+                                            "sweeps_mean", "cap_fraction",
+                                            "updates_per_s_in_run", "sweep_s_per_disk")}),
+              flush=True)
+    out = {"benchmark": "nscd", "machine": {"platform": platform.platform(),
+                                            "cpu_count": __import__("os").cpu_count(),
+                                            "note": "2 cores shared with other jobs"},
+           "results": rows}
+    if len(rows) >= 2:
+        nn = np.array([r["n"] for r in rows], float)
+        cost = np.array([r["wall_s_per_unit_strain"] for r in rows])
+        sw = np.array([r["sweep"]["sweep_s"] for r in rows])
+        out["cost_per_strain_exponent"] = float(np.polyfit(np.log(nn), np.log(cost), 1)[0])
+        out["sweep_cost_exponent"] = float(np.polyfit(np.log(nn), np.log(sw), 1)[0])
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    path = RESULTS / f"nscd_{stamp}.json"
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

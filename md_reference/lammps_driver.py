@@ -1,0 +1,456 @@
+"""The LAMMPS run driver: ``python -m md_reference.lammps_driver DIR`` (under mpiexec for N ranks).
+
+Started by :func:`md_reference.lammps.run`, which has written ``DIR/job.json``
+(scene TOML, resume flag, versions) and ``DIR/data.lammps``. Every rank runs
+this same code: the decisions (chunk lengths, stage changes, stop) use only
+values every rank holds identically (gathered positions, the ``fix ave/time``
+files written by rank 0 and read after a collective call), so the ranks stay in
+step; only rank 0 writes the trajectory, progress and the result files.
+
+Exit status 0 and ``DIR/result.json`` on success. On a LAMMPS error (including
+lost atoms) or a blow-up: ``DIR/error.txt`` holds one line (the LAMMPS message;
+blow-ups start with ``physical:``), the trajectory stays marked incomplete,
+and the exit status is 1.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from xval.engine_api import Progress
+from xval.sample import make_sample
+from xval.scene import scene_from_toml
+from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+
+from . import common
+from .lammps import (CHECKPOINT_EVERY_S, CHECKPOINT_FILE, ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE,
+                     RESULT_FILE, compression_script, contact_dump_command, open_lammps,
+                     read_contacts, setup_script, shear_script)
+from .mapping import protocol_timings, soft_contact_parameters
+
+#: test hooks (environment): checkpoint interval [s], and "stop like an
+#: interruption right after the first checkpoint past this shear strain"
+_CKPT_S = float(os.environ.get("XVAL_LAMMPS_CHECKPOINT_S", CHECKPOINT_EVERY_S))
+_STOP_AT = os.environ.get("XVAL_LAMMPS_STOP_AT_STRAIN")
+
+#: wall-clock seconds between writes of buffered series rows to the trajectory
+SERIES_FLUSH_S = 5.0
+
+#: a run is stopped as blown up when KE exceeds this many times its natural scale
+KE_RUNAWAY_FACTOR = 100.0
+
+
+class BlowUp(RuntimeError):
+    """A physically failed run (overlap or kinetic-energy runaway, NaN)."""
+
+
+@dataclass
+class State:
+    """Everything a checkpoint must restore besides the LAMMPS restart file."""
+    stage: int = STAGE_COMPRESSION
+    step: int = 0
+    strain: float = 0.0
+    last_series_step: int = -1
+    shear_start_step: int = -1
+    h0: float = math.nan
+    v: float = math.nan
+    next_frame_strain: float = 0.0
+    last_frame_step: int = -1
+    # compression settling
+    window_h0: float = math.nan
+    window_ke_max: float = 0.0
+    settled_windows: int = 0
+    compression_settled: bool = False
+    compression_steps: int = 0
+    # timings [s]
+    compression_time_s: float = 0.0
+    shear_time_s: float = 0.0
+    # overlap statistics of the shear stage [m]
+    ov_max: float = 0.0
+    ov_sum: float = 0.0
+    ov_count: int = 0
+    launches: int = 0
+    restart_file: str = ""
+    n_frames: int = 0
+    n_series: int = 0
+
+
+class SeriesReader:
+    """Reads the rows a ``fix ave/time ... file`` has appended since the last call."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.offset = 0
+
+    def read(self) -> np.ndarray:
+        if not self.path.exists():
+            return np.zeros((0, 0))
+        with open(self.path, "rb") as fh:
+            fh.seek(self.offset)
+            data = fh.read()
+        end = data.rfind(b"\n")
+        if end < 0:
+            return np.zeros((0, 0))
+        self.offset += end + 1
+        rows = [ln.split() for ln in data[:end].decode().splitlines() if ln and not ln.startswith("#")]
+        if not rows:
+            return np.zeros((0, 0))
+        return np.array(rows, dtype=np.float64)
+
+
+class Driver:
+    def __init__(self, out: Path, job: dict):
+        self.out = out
+        self.job = job
+        self.scene = scene_from_toml(job["scene_toml"])
+        self.sample = make_sample(self.scene)
+        self.params = soft_contact_parameters(self.scene, ENGINE)
+        self.t = protocol_timings(self.scene, self.params)
+        self.resume = bool(job.get("resume"))
+        self.lmp = open_lammps(None)
+        self.rank = int(self.lmp.extract_setting("world_rank"))
+        self.root = self.rank == 0
+        self.progress = Progress(quiet=bool(job.get("quiet")) or not self.root)
+        self.writer: TrajectoryWriter | None = None
+        self.state = State()
+        self.n = self.sample.n
+        self.nb = len(self.sample.bottom_wall)
+        self.nbody = self.n + self.nb + len(self.sample.top_wall)
+        self._pre = True
+        self._t_stage = time.perf_counter()
+        self._t_ckpt = time.perf_counter()
+        sc = self.scene
+        m_grains = float(np.sum(self.params.density * np.pi * self.sample.radius ** 2))
+        self.ke_scale = self.n * sc.pressure * sc.d ** 2 + 0.5 * m_grains * max(
+            sc.max_wall_speed, sc.wall_speed(self.sample.height)) ** 2
+        self.is_wall = np.arange(self.nbody) >= self.n
+        self._series_buffer: list = []
+        self._t_flush = time.perf_counter()
+
+    # ---- LAMMPS helpers -----------------------------------------------
+    def cmd(self, text: str) -> None:
+        for line in text.splitlines():
+            line = line.strip()
+            if line and not line.startswith("#"):
+                self.lmp.command(line)
+                self._pre = True
+
+    def run_steps(self, n: int) -> None:
+        self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
+        self._pre = False
+        self.state.step = int(self.lmp.extract_global("ntimestep"))
+
+    def gather(self, name: str, count: int, dtype: int = 1, compute: bool = False) -> np.ndarray:
+        data = (self.lmp.gather(name, dtype, count) if compute
+                else self.lmp.gather_atoms(name, dtype, count))
+        a = np.ctypeslib.as_array(data).astype(np.float64)
+        return a.reshape(-1, count) if count > 1 else a
+
+    # ---- setup ------------------------------------------------------------
+    def start(self) -> None:
+        st = self.state
+        out = self.out
+        if self.resume:
+            ck = json.loads((out / CHECKPOINT_FILE).read_text())
+            self.state = st = State(**ck)
+            st.launches += 1
+            self.lmp.command(f"log {LOG_FILE} append")
+            self.cmd(setup_script(self.scene, self.sample, self.params, self.t,
+                                  restart_file=st.restart_file,
+                                  series_file=f"series_{st.launches}.txt",
+                                  strain_file=f"invh_{st.launches}.txt"))
+            if st.stage == STAGE_COMPRESSION:
+                self.cmd(compression_script(self.t))
+            else:
+                self.cmd(shear_script(self.scene, st.v, self.t, resumed=True))
+            if self.root:
+                self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series)
+        else:
+            st.launches = 0
+            self.lmp.command(f"log {LOG_FILE}")
+            self.cmd(setup_script(self.scene, self.sample, self.params, self.t,
+                                  series_file="series_0.txt", strain_file="invh_0.txt"))
+            self.cmd(compression_script(self.t))
+            if self.root:
+                self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
+                                                      engine=ENGINE, versions=self.job.get("versions", {}))
+        self.series = SeriesReader(out / f"series_{st.launches}.txt")
+        self.invh = SeriesReader(out / f"invh_{st.launches}.txt")
+        self._invh_pending: dict[int, float] = {}
+        self._ser_pending = np.zeros((0, 11))
+
+    # ---- per-chunk bookkeeping -------------------------------------------
+    def sample_overlaps(self) -> np.ndarray:
+        """Gather positions (a collective call: also orders the file reads after
+        rank 0's writes) and return the overlaps [m]."""
+        x = self.gather("x", 3)[:, :2]
+        if not np.all(np.isfinite(x)):
+            raise BlowUp("non-finite positions")
+        r = self._radius if hasattr(self, "_radius") else None
+        if r is None:
+            self._radius = r = self.gather("radius", 1)
+        ov = common.overlaps(x, r, self.sample.length, exclude_among=self.is_wall)
+        if len(ov) and ov.max() > self.t.overlap_bound:
+            raise BlowUp(f"overlap {ov.max() / self.scene.d:.3g} d exceeds the bound "
+                         f"{self.t.overlap_bound / self.scene.d:.3g} d at step {self.state.step}")
+        return ov
+
+    def consume_series(self) -> dict | None:
+        """New rows of the two series files -> a series block (written on rank 0)."""
+        st = self.state
+        ser = self.series.read()
+        inv = self.invh.read()
+        for row in inv:
+            self._invh_pending[int(row[0])] = float(row[1])
+        if ser.size:
+            self._ser_pending = np.vstack([self._ser_pending, ser]) if self._ser_pending.size else ser
+        rows = []
+        keep = []
+        f_incr = self.scene.strain_increment(1.0, self.params.dt, 1.0)  # f dt (v = h = 1)
+        s = self.t.series_every
+        for row in self._ser_pending:
+            step = int(row[0])
+            if step <= st.last_series_step:
+                continue
+            shear = st.shear_start_step >= 0 and step > st.shear_start_step
+            if shear:
+                if step not in self._invh_pending:
+                    keep.append(row)
+                    continue
+                st.strain += s * f_incr * st.v * self._invh_pending.pop(step)
+            rows.append((step, STAGE_SHEAR if shear else STAGE_COMPRESSION, st.strain, row))
+            st.last_series_step = step
+        self._ser_pending = np.array(keep) if keep else np.zeros((0, 11))
+        for k in [k for k in self._invh_pending if k <= st.last_series_step]:
+            self._invh_pending.pop(k)
+        if not rows:
+            return None
+        a = np.array([r[3] for r in rows])
+        h = a[:, 1]
+        ke = a[:, 7]
+        if not np.all(np.isfinite(a)):
+            raise BlowUp(f"non-finite series values near step {rows[-1][0]}")
+        if ke.max() > KE_RUNAWAY_FACTOR * self.ke_scale:
+            raise BlowUp(f"kinetic energy runaway ({ke.max():.3g} J/m > {KE_RUNAWAY_FACTOR:g} x "
+                         f"{self.ke_scale:.3g}) at step {rows[-1][0]}")
+        dt = self.params.dt
+        block = common.series_block(
+            stage=[r[1] for r in rows], strain=[r[2] for r in rows], h=h, top_y=h, top_vy=a[:, 2],
+            wall_force_top=a[:, 3:5], wall_force_bottom=a[:, 5:7], kinetic_energy=ke,
+            stress_contact=a[:, 8:11])
+        steps = np.array([r[0] for r in rows], np.int64)
+        if self.root:
+            self._series_buffer.append((steps, block))
+            if time.perf_counter() - self._t_flush > SERIES_FLUSH_S:
+                self.flush_series()
+        return {"step": steps, **block}
+
+    def flush_series(self) -> None:
+        """Write the buffered series rows to the trajectory (rank 0)."""
+        if self.root and self._series_buffer:
+            steps = np.concatenate([b[0] for b in self._series_buffer])
+            cols = {k: np.concatenate([b[1][k] for b in self._series_buffer])
+                    for k in self._series_buffer[0][1]}
+            self.writer.write_series(steps, steps * self.params.dt, **cols)
+            self._series_buffer = []
+        self._t_flush = time.perf_counter()
+
+    def write_frame(self, stage: int) -> None:
+        st = self.state
+        if st.last_frame_step == st.step and stage == STAGE_COMPRESSION:
+            return
+        x = self.gather("x", 3)
+        v = self.gather("v", 3)
+        om = self.gather("omega", 3)[:, 2]
+        img = self.gather("c_img", 1, compute=True)
+        tmp = self.out / "contacts.tmp"
+        self.lmp.command(contact_dump_command(tmp.name))
+        self.flush_series()
+        if self.root:
+            fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om, img, self.sample)
+            contacts = read_contacts(tmp, self.n)
+            self.writer.write_frame(step=st.step, time=st.step * self.params.dt, strain=st.strain,
+                                    stage=stage, contacts=contacts, **fr)
+        st.last_frame_step = st.step
+        st.n_frames += 1
+
+    def checkpoint(self, force: bool = False) -> None:
+        if not force and time.perf_counter() - self._t_ckpt < _CKPT_S:
+            return
+        st = self.state
+        self._accumulate_time()
+        self.flush_series()
+        old = st.restart_file
+        st.restart_file = f"restart_{st.step}.lmp"
+        self.lmp.command(f"write_restart {st.restart_file}")
+        st.n_series = self.writer.n_series if self.root else st.n_series
+        if self.root:
+            from xval.engine_api import atomic_write_text
+            atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
+            if old and old != st.restart_file:
+                (self.out / old).unlink(missing_ok=True)
+        self._t_ckpt = time.perf_counter()
+        if (_STOP_AT is not None and st.stage == STAGE_SHEAR and st.strain >= float(_STOP_AT)
+                and not force):
+            raise KeyboardInterrupt
+
+    def _accumulate_time(self) -> None:
+        now = time.perf_counter()
+        if self.state.stage == STAGE_COMPRESSION:
+            self.state.compression_time_s += now - self._t_stage
+        else:
+            self.state.shear_time_s += now - self._t_stage
+        self._t_stage = now
+
+    # ---- stages -----------------------------------------------------------
+    def compress(self) -> None:
+        st, t, sc = self.state, self.t, self.scene
+        tol = sc.compression.settle_tolerance
+        ke_norm = self.n * sc.compression_pressure * sc.d ** 2
+        W = t.settle_window
+        chunk = min(t.sample_every, W)
+        while st.stage == STAGE_COMPRESSION:
+            n = min(chunk, W - (st.step % W))
+            self.run_steps(n)
+            self.sample_overlaps()
+            block = self.consume_series()
+            if block is not None:
+                st.window_ke_max = max(st.window_ke_max, float(block["kinetic_energy"].max()))
+                h_now = float(block["h"][-1])
+                if not math.isfinite(st.window_h0):
+                    st.window_h0 = float(block["h"][0])
+            else:
+                h_now = float(self.lmp.extract_variable("h"))
+            if st.step % W == 0:
+                rate = abs(h_now - st.window_h0) / (h_now * W * self.params.dt)
+                ke = st.window_ke_max / ke_norm
+                st.settled_windows = st.settled_windows + 1 if (rate < tol and ke < tol) else 0
+                st.window_h0, st.window_ke_max = h_now, 0.0
+                self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
+                                     st.step, extra=f"h = {h_now / sc.d:.4g} d, dh/dt/h = {rate:.2e}/s, "
+                                     f"KE* = {ke:.2e}")
+                done = st.settled_windows >= 2
+                if done or st.step >= t.compression_max_steps:
+                    st.compression_settled = done
+                    self.start_shear(h_now)
+                    return
+            self.checkpoint()
+
+    def start_shear(self, h0: float) -> None:
+        st = self.state
+        self.write_frame(STAGE_COMPRESSION)
+        self._accumulate_time()
+        st.compression_steps = st.step
+        st.h0 = h0
+        st.v = self.scene.wall_speed(h0)
+        st.stage = STAGE_SHEAR
+        st.shear_start_step = st.step
+        st.strain = 0.0
+        if self.root:
+            self.writer.set_attrs(h0=h0, wall_speed=st.v, compression_steps=st.step,
+                                  compression_settled=st.compression_settled)
+        self.cmd(shear_script(self.scene, st.v, self.t))
+        self.write_frame(STAGE_SHEAR)
+        st.next_frame_strain = self.scene.run.output_every
+        self.progress.done()
+        self.progress.reset()
+        self.checkpoint(force=True)
+
+    def shear(self) -> None:
+        st, t, sc = self.state, self.t, self.scene
+        target = sc.run.strain
+        s = t.series_every
+        h = st.h0
+        eps = 1e-12
+        while st.strain < target * (1 - eps):
+            goal = min(st.next_frame_strain, target)
+            inc = sc.strain_increment(st.v, self.params.dt, h)
+            need = max(1, int(math.ceil((goal - st.strain) / inc - 1e-9)))
+            n = min(s * int(math.ceil(need / s)), t.sample_every)
+            self.run_steps(n)
+            ov = self.sample_overlaps()
+            if len(ov):
+                st.ov_max = max(st.ov_max, float(ov.max()))
+                st.ov_sum += float(ov.sum())
+                st.ov_count += len(ov)
+            block = self.consume_series()
+            if block is not None:
+                h = float(block["h"][-1])
+            if st.strain >= st.next_frame_strain * (1 - eps) or st.strain >= target * (1 - eps):
+                self.write_frame(STAGE_SHEAR)
+                while st.next_frame_strain <= st.strain * (1 + eps):
+                    st.next_frame_strain += sc.run.output_every
+            self.progress.update("shear", st.strain, target, st.step - st.shear_start_step,
+                                 extra=f"h = {h / sc.d:.4g} d")
+            self.checkpoint()
+        self._accumulate_time()
+        self.progress.done()
+
+    def finish(self) -> dict:
+        st = self.state
+        d = self.scene.d
+        res = {"steps": st.step - st.shear_start_step, "strain": st.strain,
+               "wall_time_s": st.shear_time_s, "compression_time_s": st.compression_time_s,
+               "h0": st.h0, "wall_speed": st.v, "max_overlap": st.ov_max / d,
+               "mean_overlap": (st.ov_sum / st.ov_count / d) if st.ov_count else 0.0,
+               "compression_steps": st.compression_steps,
+               "compression_settled": st.compression_settled,
+               "n_atoms": self.nbody, "ranks": int(self.lmp.extract_setting("world_size"))}
+        self.flush_series()
+        if self.root:
+            self.writer.finish()
+            from xval.engine_api import atomic_write_text
+            atomic_write_text(self.out / RESULT_FILE, json.dumps(res))
+        return res
+
+
+def _lammps_message(e: BaseException) -> str:
+    msg = str(e).strip().strip("'\"")
+    return " ".join(msg.split()) or type(e).__name__
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[0]).resolve()
+    os.chdir(out)
+    job = json.loads((out / JOB_FILE).read_text())
+    drv = None
+    rank = 0
+    try:
+        drv = Driver(out, job)
+        rank = drv.rank
+        drv.start()
+        if drv.state.stage == STAGE_COMPRESSION:
+            drv.compress()
+        drv.shear()
+        drv.finish()
+        drv.lmp.close()
+        return 0
+    except BaseException as e:  # noqa: BLE001 - every failure becomes one line
+        if isinstance(e, BlowUp):
+            msg = "physical: " + str(e)
+        elif isinstance(e, KeyboardInterrupt):
+            msg = "interrupted"
+        else:
+            msg = _lammps_message(e)
+        if rank == 0:
+            try:
+                (out / ERROR_FILE).write_text(msg + "\n")
+            except OSError:
+                pass
+            if drv is not None and drv.writer is not None:
+                drv.writer.close()
+        sys.stderr.write(f"\nlammps driver (rank {rank}): {msg}\n")
+        sys.stderr.flush()
+        os._exit(130 if isinstance(e, KeyboardInterrupt) else 1)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,369 @@
+"""``xval run --engine nscd``: the run loop (compression, then shear), writers
+fired on a schedule, checkpoints and resume.
+
+The loop reads like the protocol::
+
+    system = build_system(scene, sample)
+    compress until settled (or max_time)           # stage 0, series only
+    h0 = h; v = scene.wall_speed(h0); walls move   # frame at strain 0
+    shear to run.strain                            # stage 1: frames, series, checkpoints
+    writer.finish(); return EngineResult
+
+Each call of :func:`nscd.solver.advance` runs many steps inside one numba
+kernel; it returns at the next output event (a frame or checkpoint strain,
+an FCLIB export step, the end) so that frames and contacts are gathered only
+then. Series rows are produced inside the kernel every ``run.series_every``
+steps and appended after each call.
+
+Step and time in the trajectory are global (compression steps first); the
+``--export-fclib`` step numbers count the shear stage only (step 0 is the
+first shear step).
+
+Checkpoints (``nscd_checkpoint.npz``, written to a temporary file and renamed)
+hold the full system state (positions, velocities, wall shifts and
+velocities, the candidate list with its warm-start impulses, the list's
+reference positions, counters and statistics accumulators) and the writer's
+frame and series counts; a resumed run reproduces the uninterrupted one bit
+for bit (timing aside), because every step depends on that state only.
+"""
+from __future__ import annotations
+
+import io
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from xval.engine_api import EngineResult, PhysicalFailure, Progress, RunOptions, base_versions
+from xval.sample import make_sample
+from xval.scene import SceneError
+from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+
+from . import solver
+from .kernels import layout as K
+from .solver import Params, SolverStats, System
+
+__all__ = ["run", "check", "available", "build_system", "scene_params", "CHECKPOINT_NAME"]
+
+CHECKPOINT_NAME = "nscd_checkpoint.npz"
+#: interpenetration that stops a run [d]
+OVERLAP_LIMIT_D = 0.05
+#: the settle criterion must hold this long to end the compression [s]
+SETTLE_WINDOW_S = 0.01
+#: steps per kernel call at most (progress and Ctrl-C granularity)
+CHUNK_STEPS = 2000
+#: compression checkpoints every this many steps
+COMPRESSION_CHECKPOINT_STEPS = 20000
+#: largest top-wall or imposed displacement per step, as a fraction of d_ver
+MAX_STEP_FRACTION = 0.25
+#: fault injection for the tests: raise KeyboardInterrupt right after this many
+#: shear-stage checkpoints of one run() call (None: never)
+_INTERRUPT_AFTER_CHECKPOINTS: int | None = None
+
+
+def available() -> bool:
+    """The native engine is always available."""
+    return True
+
+
+def check(scene, options: RunOptions | None = None) -> None:
+    """Engine-specific input checks (raise :class:`xval.scene.SceneError`).
+
+    The list-validity bounds of method.md §3: the wall and the fastest
+    imposed motion must not cross more than a quarter of d_ver per step, and
+    ``Sigma dt^2 / (rho_s d) < d_ver`` (the distance a grain is pushed by the
+    confining stress in one step); in fixed-interval rebuild mode also
+    ``n_ver dt gamma_e d < d_ver``.
+    """
+    ns = scene.nscd
+    dt = ns.dt
+    d = scene.d
+    dver = ns.verlet_distance * d
+    vmax = max(scene.max_wall_speed, scene.shear_rate * scene.height0)
+    if vmax * dt > MAX_STEP_FRACTION * dver:
+        raise SceneError(f"nscd.dt: {dt} s moves the walls {vmax * dt / d:.3g} d per step, more "
+                         f"than {MAX_STEP_FRACTION} d_ver = {MAX_STEP_FRACTION * dver / d:.3g} d; "
+                         "lower nscd.dt or raise nscd.verlet_distance")
+    p = max(scene.pressure, scene.compression_pressure)
+    if p * dt * dt / (scene.particles.density * d) >= dver:
+        raise SceneError(f"nscd.dt: Sigma dt^2 / (rho_s d) = "
+                         f"{p * dt * dt / (scene.particles.density * d):.3g} m >= d_ver")
+    if ns.list_rebuild == "fixed" and ns.n_ver * dt * scene.shear_rate * d >= dver:
+        raise SceneError(f"nscd.n_ver: n_ver dt gamma_e d = {ns.n_ver * dt * scene.shear_rate * d:.3g} m "
+                         f">= d_ver = {dver:.3g} m")
+    if options is not None and any(s < 0 for s in options.export_fclib):
+        raise SceneError("--export-fclib: steps must be >= 0")
+
+
+def scene_params(scene, sample) -> Params:
+    """The engine parameters of a scene (compression-stage values)."""
+    ns = scene.nscd
+    d = scene.d
+    rho = scene.particles.density
+    p = max(scene.pressure, scene.compression_pressure)
+    vmax = max(scene.max_wall_speed, scene.shear_rate * scene.height0)
+    return Params(
+        dt=ns.dt, theta=ns.theta, tol=ns.tolerance, iter_min=ns.iter_min, iter_max=ns.iter_max,
+        dver=ns.verlet_distance * d, mu_gg=scene.particles.friction, mu_gw=scene.wall_friction,
+        e=scene.particles.restitution, activation=ns.activation, rebuild=ns.list_rebuild,
+        n_ver=ns.n_ver, top_mass=scene.top_mass,
+        top_force_y=-scene.compression_pressure * sample.length, vcap=scene.max_wall_speed,
+        gravity=(0.0, -scene.loading.gravity), length=sample.length, h_ref=sample.height,
+        strain_factor=2.0 if scene.walls.bottom == "counter" else 1.0, wall_speed=0.0,
+        overlap_limit=OVERLAP_LIMIT_D * d,
+        vel_limit=100.0 * (math.sqrt(p / rho) + vmax
+                           + math.sqrt(2.0 * scene.loading.gravity * scene.height0)),
+        settle_tol=scene.compression.settle_tolerance,
+        settle_scale=scene.particles.n * scene.compression_pressure * d * d,
+        settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
+        max_time=scene.compression.max_time, series_every=scene.run.series_every)
+
+
+def build_system(scene, sample=None) -> System:
+    """The system of a scene at the start of compression (grains at rest)."""
+    sample = make_sample(scene) if sample is None else sample
+    params = scene_params(scene, sample)
+    nb, nt = len(sample.bottom_wall), len(sample.top_wall)
+    walls = np.vstack([sample.bottom_wall, sample.top_wall])
+    wid = np.concatenate([np.zeros(nb, np.int64), np.ones(nt, np.int64)])
+    return solver.make_system(sample.position, sample.radius, scene.particles.density, params,
+                              wall_centres=walls, wall_radius=sample.wall_radius, wall_id=wid)
+
+
+# --------------------------------------------------------------------------
+# outputs
+# --------------------------------------------------------------------------
+
+def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
+    S = res.series
+    if len(S) == 0:
+        return
+    writer.write_series(
+        res.series_step, S[:, K.S_TIME],
+        stage=S[:, K.S_STAGE], strain=S[:, K.S_STRAIN], h=S[:, K.S_H], top_y=S[:, K.S_TOP_Y],
+        top_vy=S[:, K.S_TOP_VY], wall_force_top=S[:, [K.S_WFT_X, K.S_WFT_Y]],
+        wall_force_bottom=S[:, [K.S_WFB_X, K.S_WFB_Y]], kinetic_energy=S[:, K.S_KE],
+        stress_contact=S[:, [K.S_SXX, K.S_SYY, K.S_SXY]])
+
+
+def _write_frame(writer: TrajectoryWriter, s: System, stage: int) -> None:
+    c = s.contacts()
+    writer.write_frame(
+        step=s.step, time=s.time, strain=s.strain, stage=stage, position=s.x, velocity=s.v,
+        angular_velocity=s.w, bottom_shift=s.wshift[0], top_shift=s.wshift[1],
+        bottom_velocity=s.wvel[0], top_velocity=s.wvel[1],
+        contacts={"i": c["i"], "j": c["j"], "force": c["force"], "branch": c["branch"],
+                  "active": c["active"]})
+
+
+def _save_checkpoint(path: Path, s: System, meta: dict) -> None:
+    arrays = {f"state_{k}": v for k, v in s.state().items()}
+    for k, v in meta.items():
+        arrays[f"meta_{k}"] = np.asarray(v)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(buf.getvalue())
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _load_checkpoint(path: Path) -> tuple[dict, dict]:
+    with np.load(path) as z:
+        state = {k[6:]: z[k] for k in z.files if k.startswith("state_")}
+        meta = {k[5:]: z[k][()] for k in z.files if k.startswith("meta_")}
+    return state, meta
+
+
+# --------------------------------------------------------------------------
+# the run
+# --------------------------------------------------------------------------
+
+def _set_shear(s: System, scene, h0: float) -> float:
+    """Switch the system to the shear stage; returns the wall speed v [m/s]."""
+    v = scene.wall_speed(h0)
+    p = s.params
+    p.wall_speed = v
+    p.top_force_y = -scene.pressure * p.length
+    p.vcap = math.inf
+    s.wvel[1, 0] = v
+    s.wvel[0, 0] = -v if scene.walls.bottom == "counter" else 0.0
+    return v
+
+
+def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult:
+    """Run the scene's compression and shear; write ``out_dir/trajectory.h5``.
+
+    Args:
+        scene (xval.scene.Scene): the scene.
+        out_dir (pathlib.Path): run directory (created if needed).
+        options (RunOptions): resume / export_fclib / quiet.
+
+    Returns:
+        EngineResult: engine facts of the shear stage (solver statistics,
+        overlaps in units of d over every shear step, versions).
+
+    Raises:
+        PhysicalFailure: NaN, runaway velocity or interpenetration (the
+            trajectory is closed incomplete, the last checkpoint kept).
+        KeyboardInterrupt: re-raised after closing the trajectory unfinished.
+    """
+    options = options or RunOptions()
+    check(scene, options)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    traj_path = out_dir / "trajectory.h5"
+    ckpt_path = out_dir / CHECKPOINT_NAME
+    sample = make_sample(scene)
+    s = build_system(scene, sample)
+    versions = {**base_versions(), "engine": "nscd"}
+    d = scene.d
+    ns = scene.nscd
+    prog = Progress(quiet=options.quiet)
+
+    meta = {"stage": STAGE_COMPRESSION, "h0": math.nan, "wall_speed": 0.0, "k_frame": 0,
+            "k_ckpt": 1, "shear_start_step": -1, "n_frames": 0, "n_series": 0,
+            "compression_time_s": 0.0, "wall_time_s": 0.0}
+    if options.resume and ckpt_path.exists() and traj_path.exists():
+        state, m = _load_checkpoint(ckpt_path)
+        meta.update({k: (v.item() if hasattr(v, "item") else v) for k, v in m.items()})
+        s.load_state(state)
+        if meta["stage"] == STAGE_SHEAR:
+            _set_shear(s, scene, float(meta["h0"]))
+        writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]))
+    else:
+        writer = TrajectoryWriter.create(traj_path, scene, sample, engine="nscd", versions=versions)
+
+    n_ckpt = [0]
+
+    def checkpoint():
+        meta["n_frames"] = writer.n_frames
+        meta["n_series"] = writer.n_series
+        _save_checkpoint(ckpt_path, s, meta)
+        if meta["stage"] == STAGE_SHEAR:
+            n_ckpt[0] += 1
+            if _INTERRUPT_AFTER_CHECKPOINTS is not None and n_ckpt[0] >= _INTERRUPT_AFTER_CHECKPOINTS:
+                raise KeyboardInterrupt("test interruption after a checkpoint")
+
+    exports = sorted(set(int(k) for k in options.export_fclib))
+    try:
+        # ---- compression ------------------------------------------------
+        if meta["stage"] == STAGE_COMPRESSION:
+            t0 = time.perf_counter() - float(meta["compression_time_s"])
+            prog.reset()
+            while True:
+                res = solver.advance(s, CHUNK_STEPS, stage=K.STAGE_COMPRESSION)
+                _write_series(writer, res)
+                meta["compression_time_s"] = time.perf_counter() - t0
+                h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+                prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression.max_time, s.step,
+                            f"h {h / d:.2f} d  vy {s.wvel[1, 1]:+.2e} m/s")
+                if res.code == K.RC_SETTLED:
+                    break
+                if s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS < CHUNK_STEPS:
+                    checkpoint()
+            prog.done()
+            h0 = float(s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1])
+            meta["h0"] = h0
+            meta["wall_speed"] = _set_shear(s, scene, h0)
+            meta["stage"] = STAGE_SHEAR
+            meta["shear_start_step"] = s.step
+            s.FS[K.FS_STRAIN] = 0.0
+            s.FS[K.FS_STAGE_TIME] = 0.0
+            s.IS[K.IS_STAGE_STEPS] = 0
+            s.ACC[:] = 0.0
+            writer.set_attrs(h0=h0, wall_speed=meta["wall_speed"], nscd_compression_steps=s.step)
+            _write_frame(writer, s, STAGE_SHEAR)
+            meta["k_frame"] = 1
+            checkpoint()
+
+        # ---- shear ----------------------------------------------------------
+        total = scene.run.strain
+        out_every = scene.run.output_every
+        ck_every = ns.checkpoint_every
+        eps = 1e-9 * out_every
+        t0 = time.perf_counter() - float(meta["wall_time_s"])
+        prog.reset()
+        steps0 = s.IS[K.IS_STAGE_STEPS]
+        while s.strain < total:
+            next_frame = meta["k_frame"] * out_every - eps
+            next_ckpt = meta["k_ckpt"] * ck_every - eps
+            stop = min(next_frame, next_ckpt, total)
+            nsteps = CHUNK_STEPS
+            k_stage = int(s.IS[K.IS_STAGE_STEPS])
+            pending = [e for e in exports if e >= k_stage]
+            if pending:
+                if pending[0] == k_stage:
+                    _export_fclib(s, out_dir, k_stage)
+                nxt = [e for e in pending if e > k_stage]
+                if nxt:
+                    nsteps = min(nsteps, nxt[0] - k_stage)
+            res = solver.advance(s, nsteps, stage=K.STAGE_SHEAR, strain_stop=stop)
+            _write_series(writer, res)
+            meta["wall_time_s"] = time.perf_counter() - t0
+            done_frame = False
+            while s.strain >= meta["k_frame"] * out_every - eps:
+                if not done_frame:
+                    _write_frame(writer, s, STAGE_SHEAR)
+                    done_frame = True
+                meta["k_frame"] += 1
+            if s.strain >= total and not done_frame:
+                _write_frame(writer, s, STAGE_SHEAR)
+            ck = False
+            while s.strain >= meta["k_ckpt"] * ck_every - eps:
+                meta["k_ckpt"] += 1
+                ck = True
+            if ck and s.strain < total:
+                checkpoint()
+            st = SolverStats.from_system(s)
+            el = meta["wall_time_s"]
+            prog.update("shear", s.strain, total, int(s.IS[K.IS_STAGE_STEPS] - steps0),
+                        f"sweeps {st.sweeps_mean:5.1f}  cap {100 * st.cap_fraction:4.1f}%  "
+                        f"{el:6.0f}s")
+        prog.done()
+        meta["wall_time_s"] = time.perf_counter() - t0
+        st = SolverStats.from_system(s)
+        writer.finish()
+        checkpoint_final = ckpt_path
+        if checkpoint_final.exists():
+            checkpoint_final.unlink()
+    except KeyboardInterrupt:
+        writer.close()
+        raise
+    except PhysicalFailure:
+        writer.close()
+        raise
+    return EngineResult(
+        steps=int(s.IS[K.IS_STAGE_STEPS]), strain=s.strain, wall_time_s=float(meta["wall_time_s"]),
+        compression_time_s=float(meta["compression_time_s"]), h0=float(meta["h0"]),
+        wall_speed=float(meta["wall_speed"]), max_overlap=st.max_overlap / d,
+        mean_overlap=st.mean_overlap / d, overlap_sampling="every step",
+        solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions)
+
+
+def _solver_dict(st: SolverStats, scene, shear_start_step: int) -> dict:
+    ns = scene.nscd
+    d = {k: (float(v) if isinstance(v, (float, np.floating)) else int(v))
+         for k, v in st.to_dict().items()}
+    d["max_overlap"] = d["max_overlap"] / scene.d
+    d["mean_overlap"] = d["mean_overlap"] / scene.d
+    d.update({
+        "overlap_unit": "d", "overlap_sampling": "every step (shear stage, mid-step configuration)",
+        "criterion": "sqrt(sum|r_k - r_(k-1)|^2 / sum|r_k|^2) <= tolerance after >= iter_min sweeps",
+        "residual": "natural-map Coulomb residual sqrt(sum W_nn^2 |r - P_K(r - u~/W_nn)|^2) / |q|, "
+                    "u~ De Saxce's modified velocity, q the free local velocity",
+        "tolerance": ns.tolerance, "iter_min": ns.iter_min, "iter_max": ns.iter_max,
+        "dt": ns.dt, "theta": ns.theta, "activation": ns.activation,
+        "list_rebuild": ns.list_rebuild, "compression_steps": shear_start_step,
+    })
+    return d
+
+
+def _export_fclib(s: System, out_dir: Path, k_stage: int) -> None:
+    """Write the local problem of shear step ``k_stage`` (about to run) as FCLIB."""
+    from .export import export_step
+    export_step(s, out_dir, k_stage)

@@ -1,0 +1,225 @@
+"""The contact law and 2D masses as the real LAMMPS runs them (PyPI lammps).
+
+Every test builds its LAMMPS system with the pipeline's own commands
+(:func:`md_reference.lammps.system_commands`, :func:`~md_reference.lammps.setup_script`)
+from the scene mapping, so what is tested is what a run uses.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from md_reference import lammps as L
+from md_reference.mapping import (TYPE_BOTTOM, TYPE_GRAIN, body_masses, data_file_text,
+                                  protocol_timings, soft_contact_parameters)
+from xval.sample import make_sample
+from xval.scene import DEFAULT_SCENE_PATH, load_scene
+
+pytestmark = [pytest.mark.needs_lammps,
+              pytest.mark.skipif(not L.available(), reason="PyPI lammps (with mpich) not importable")]
+
+
+def _scene(*overrides):
+    return load_scene(DEFAULT_SCENE_PATH, ["particles.n=40", "geometry.length=10",
+                                           "geometry.height=10", *overrides])
+
+
+def _data(atoms, box) -> str:
+    """A minimal ``Atoms # sphere`` data file: atoms = [(id, type, diameter, x, y)]."""
+    xlo, xhi, ylo, yhi = box
+    lines = ["test", "", f"{len(atoms)} atoms", "3 atom types", "", f"{xlo!r} {xhi!r} xlo xhi",
+             f"{ylo!r} {yhi!r} ylo yhi", "-0.02 0.02 zlo zhi", "", "Atoms # sphere", ""]
+    for aid, t, d, x, y in atoms:
+        lines.append(f"{aid} {t} {d!r} 2900.0 {x!r} {y!r} 0.0")
+    return "\n".join(lines) + "\n"
+
+
+def _system(tmp_path, scene, atoms, box):
+    params = soft_contact_parameters(scene)
+    (tmp_path / "d.data").write_text(_data(atoms, box))
+    lmp = L.open_lammps(tmp_path / "log.lammps")
+    for line in L.system_commands(scene, params, data_file=str(tmp_path / "d.data")).splitlines():
+        lmp.command(line)
+    lmp.command(L.contact_computes().splitlines()[0])
+    lmp.command(L.contact_computes().splitlines()[1])
+    lmp.command("fix e2d all enforce2d")
+    return lmp, params
+
+
+def _arr(lmp, name, count):
+    a = np.ctypeslib.as_array(lmp.gather_atoms(name, 1, count)).astype(float)
+    return a.reshape(-1, count) if count > 1 else a
+
+
+def test_data_file_read_back_holds_the_scene(tmp_path):
+    """ids, radii, positions (bit-exact), 2D masses rho pi r^2, top wall M_w / n_t."""
+    s = _scene("walls.top_mass=3.0")
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    t = protocol_timings(s, p)
+    (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
+    lmp = L.open_lammps(tmp_path / "log.lammps")
+    try:
+        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+                                   series_file=str(tmp_path / "s.txt"),
+                                   strain_file=str(tmp_path / "i.txt")).splitlines():
+            lmp.command(line)
+        nb, nt = len(smp.bottom_wall), len(smp.top_wall)
+        assert lmp.get_natoms() == smp.n + nb + nt
+        ids = np.ctypeslib.as_array(lmp.gather_atoms("id", 0, 1))
+        assert np.array_equal(ids, np.arange(1, smp.n + nb + nt + 1))
+        x = _arr(lmp, "x", 3)
+        assert np.array_equal(x[:, :2], np.vstack([smp.position, smp.bottom_wall, smp.top_wall]))
+        assert np.all(x[:, 2] == 0.0)
+        r = _arr(lmp, "radius", 1)
+        assert np.array_equal(r[: smp.n], smp.radius)
+        assert np.all(r[smp.n:] == smp.wall_radius)
+        m = _arr(lmp, "rmass", 1)
+        m_ref, _ = body_masses(s, smp, p)
+        assert np.allclose(m[: smp.n], s.particles.density * math.pi * smp.radius ** 2, rtol=1e-14)
+        assert np.allclose(m[-nt:], m_ref[-nt:], rtol=1e-14)
+        assert m[-nt:].sum() == pytest.approx(3.0, rel=1e-13)
+        assert np.all(m[smp.n:smp.n + nb] > 1e8 * m_ref[smp.n:smp.n + nb])  # effectively infinite
+        lmp.command("run 0")
+        # h of the loose box, and the top wall's rigid-body mass
+        assert lmp.extract_variable("h") == pytest.approx(smp.height, rel=1e-14)
+        lmp.command("variable mtop equal mass(top)")
+        assert lmp.extract_variable("mtop") == pytest.approx(3.0, rel=1e-13)
+    finally:
+        lmp.close()
+
+
+def _collide(tmp_path, scene, d1, d2, wall=False, u=0.1, spin=0.0):
+    """Head-on collision of two disks (or a disk on a frozen wall disk); returns
+    (velocities before, after, omegas after, params)."""
+    y = 0.1
+    x1 = 0.1
+    gap = 0.05 * d1
+    x2 = x1 + 0.5 * (d1 + d2) + gap
+    t2 = TYPE_BOTTOM if wall else TYPE_GRAIN
+    atoms = [(1, TYPE_GRAIN, d1, x1, y), (2, t2, d2, x2, y)]
+    lmp, p = _system(tmp_path, scene, atoms, (0.0, 0.4, 0.0, 0.2))
+    try:
+        v2 = 0.0 if wall else -u
+        lmp.command(f"velocity all set {u!r} 0.0 0.0 units box")
+        if wall:
+            lmp.command("velocity bottom set 0.0 0.0 0.0 units box")
+        else:
+            lmp.command(f"set atom 2 vx {v2!r}")
+        if spin:
+            lmp.command(f"set atom 1 omega 0.0 0.0 {spin!r}")
+        t_c = p.contact_time(p.m_eff_nominal)
+        nsteps = int((gap / (u - v2) + 5 * t_c) / p.dt)
+        lmp.command(f"run {nsteps}")
+        v = _arr(lmp, "v", 3)
+        om = _arr(lmp, "omega", 3)
+        # the pair must have separated
+        x = _arr(lmp, "x", 3)
+        assert x[1, 0] - x[0, 0] > 0.5 * (d1 + d2)
+        return np.array([u, v2]), v[:, 0], v[:, 1], om[:, 2], p
+    finally:
+        lmp.close()
+
+
+@pytest.mark.parametrize("pair", ["min-min", "min-max", "max-max", "max-wall"])
+def test_restitution_is_the_scene_value_for_every_size_pair(tmp_path, pair):
+    s = _scene()
+    dmin, dmax = s.particles.d_min, s.particles.d_max
+    d1, d2, wall = {"min-min": (dmin, dmin, False), "min-max": (dmin, dmax, False),
+                    "max-max": (dmax, dmax, False), "max-wall": (dmax, s.d_wall, True)}[pair]
+    before, after, vy, _, p = _collide(tmp_path, s, d1, d2, wall=wall)
+    e = -(after[1] - after[0]) / (before[1] - before[0])
+    assert e == pytest.approx(p.restitution, rel=0.05), f"{pair}: e = {e}"
+    assert np.all(np.abs(vy) < 1e-12)
+    if not wall:  # momentum conserved
+        m = s.particles.density * math.pi * np.array([d1, d2]) ** 2 / 4
+        assert np.dot(m, after) == pytest.approx(np.dot(m, before), rel=1e-10, abs=1e-12)
+
+
+def test_mass_velocity_restitution_depends_on_size_as_predicted(tmp_path):
+    s = _scene("md.damping=mass_velocity")
+    dmin, dmax = s.particles.d_min, s.particles.d_max
+    es = {}
+    for d in (dmin, dmax):
+        before, after, _, _, p = _collide(tmp_path, s, d, d)
+        es[d] = -(after[1] - after[0]) / (before[1] - before[0])
+        m = s.particles.density * math.pi * d ** 2 / 4
+        assert es[d] == pytest.approx(p.pair_restitution(m / 2), rel=0.05)
+    assert es[dmin] > 1.5 * es[dmax]  # the documented trap: e is size-dependent
+
+
+@pytest.mark.parametrize("inertia,factor", [("disc", 0.5), ("sphere", 0.4)])
+def test_disc_inertia_from_a_spinning_impact(tmp_path, inertia, factor):
+    """The tangential impulse J changes m v_t by J and I omega by -r_c J, so
+    |dv_t / (r domega)| = I / (m r r_c) ~ I / (m r^2) whatever the friction law."""
+    s = _scene(f"md.inertia={inertia}")
+    d = s.particles.d_max
+    before, after, vy, om, p = _collide(tmp_path, s, d, s.d_wall, wall=True, u=0.05, spin=50.0)
+    dvt = vy[0] - 0.0
+    dom = om[0] - 50.0
+    assert abs(dvt) > 1e-3  # friction acted
+    ratio = abs(dvt / (0.5 * d * dom))
+    assert ratio == pytest.approx(factor, rel=0.01)
+
+
+def _column(tmp_path, scene, g=1000.0):
+    """A vertical column of 4 disks resting on a frozen wall disk under gravity g."""
+    p_ = scene.particles
+    ds = [p_.d_max, p_.d_min, scene.d, p_.d_max]
+    x0 = 0.1
+    dw = scene.d_wall
+    atoms = [(1, TYPE_BOTTOM, dw, x0, 0.05)]
+    y = 0.05 + 0.5 * dw
+    for k, d in enumerate(ds):
+        y += 0.5 * d
+        atoms.append((k + 2, TYPE_GRAIN, d, x0, y))
+        y += 0.5 * d
+    lmp, params = _system(tmp_path, scene, atoms, (0.0, 0.2, 0.0, 0.3))
+    try:
+        lmp.command(f"fix grav grains gravity {g!r} vector 0 -1 0")
+        nsteps = int(400 * params.t_c / params.dt)
+        lmp.command(f"run {nsteps}")
+        lmp.command(L.contact_dump_command(str(tmp_path / "c.txt")))
+        c = L.read_contacts(tmp_path / "c.txt", n_grains=10)
+        x = _arr(lmp, "x", 3)[:, :2]
+        v = _arr(lmp, "v", 3)
+        return ds, c, x, v, params
+    finally:
+        lmp.close()
+
+
+def test_static_column_carries_the_weight_above(tmp_path):
+    s = _scene()
+    g = 1000.0
+    ds, c, x, v, p = _column(tmp_path, s, g)
+    assert np.abs(v).max() < 1e-6  # at rest
+    m = s.particles.density * math.pi * np.array(ds) ** 2 / 4
+    # contact k (between body k+1 above and k below; bodies are ids - 1) carries the weight above
+    fn = {}
+    for i, j, f, b in zip(c["i"], c["j"], c["force"], c["branch"]):
+        lo, hi = sorted((i, j))
+        sign = 1.0 if b[1] > 0 else -1.0  # f on the upper body points up
+        fn[(lo, hi)] = sign * f[1] if i == hi else -sign * f[1]
+        assert abs(f[0]) < 1e-9 * abs(f[1])
+    assert len(fn) == 4 and all(c["active"] == 1)
+    for k in range(4):
+        pair = (k, k + 1)  # body k (wall disk for k = 0... ids: 1 wall, 2..5 grains)
+        weight = g * m[k:].sum()
+        assert abs(fn[pair]) == pytest.approx(weight, rel=1e-6)
+        # overlap = F / k_n (linear spring, no damping at rest)
+        rsum = 0.5 * ((s.d_wall if k == 0 else ds[k - 1]) + ds[k])
+        ov = rsum - abs(x[k + 1, 1] - x[k, 1])
+        assert ov == pytest.approx(weight / p.k_n, rel=1e-4)
+
+
+def test_overlap_scales_as_one_over_kappa(tmp_path):
+    ovs = []
+    for kappa in (1e3, 1e4):
+        s = _scene(f"md.stiffness={kappa}")
+        sub = tmp_path / f"k{kappa:g}"
+        sub.mkdir()
+        ds, c, x, v, p = _column(sub, s, 1000.0)
+        ovs.append(0.5 * (s.d_wall + ds[0]) - (x[1, 1] - x[0, 1]))
+    assert ovs[0] / ovs[1] == pytest.approx(10.0, rel=1e-3)

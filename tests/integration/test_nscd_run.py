@@ -1,0 +1,177 @@
+"""The NSCD engine end to end on a small plane-shear scene (nscd.simulation.run)."""
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+import nscd.simulation as sim
+from xval.engine_api import RunOptions
+from xval.scene import SceneError, load_scene
+from xval.trajectory import open_trajectory
+
+from ..conftest import INPUTS
+
+SERIES_COLUMNS = {"step", "time", "stage", "strain", "h", "top_y", "top_vy", "wall_force_top",
+                  "wall_force_bottom", "kinetic_energy", "stress_contact"}
+
+
+def quick_scene(*extra):
+    return load_scene(INPUTS / "default_quick.toml",
+                      ["run.strain=0.3", "run.output_every=0.02", "nscd.checkpoint_every=0.1",
+                       *extra])
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("nscd_quick")
+    scene = quick_scene()
+    # the FCLIB export re-solves copies of two steps: it must not touch the run
+    # (the resumed run below, without exports, is compared bit for bit)
+    result = sim.run(scene, out, RunOptions(quiet=True, export_fclib=EXPORT_STEPS))
+    return scene, out, result
+
+
+EXPORT_STEPS = (0, 50)
+
+
+def test_run_writes_a_complete_trajectory(quick_run):
+    scene, out, res = quick_run
+    with open_trajectory(out / "trajectory.h5") as t:
+        assert t.engine == "nscd" and t.complete
+        assert t.attr("h0") == pytest.approx(res.h0) and t.attr("wall_speed") == res.wall_speed
+        assert res.wall_speed == pytest.approx(scene.wall_speed(res.h0))
+        sh = t.stage == 1
+        assert sh.all() and t.strain[0] == 0.0
+        assert np.allclose(np.diff(t.strain), scene.run.output_every, rtol=0.02)
+        assert t.strain[-1] >= scene.run.strain - 1e-9
+        assert res.strain >= scene.run.strain
+        s = t.series()
+        assert set(s) == SERIES_COLUMNS
+        assert np.all(np.diff(s["step"]) == scene.run.series_every)
+        assert set(np.unique(s["stage"])) == {0.0, 1.0}
+        assert s["wall_force_top"].shape[1] == 2 and s["stress_contact"].shape[1] == 3
+        assert np.allclose(s["h"], s["top_y"] - 0.0)  # bottom wall fixed in y
+        fr = t.frame(t.n_frames - 1)
+        assert len(fr.contacts["i"]) > scene.particles.n
+        assert not (out / sim.CHECKPOINT_NAME).exists()
+    solver = res.solver
+    for k in ("sweeps_mean", "sweeps_max", "cap_fraction", "residual_mean", "residual_max",
+              "contacts_mean"):
+        assert np.isfinite(solver[k])
+    assert res.versions["engine"] == "nscd" and res.overlap_sampling == "every step"
+    json.dumps(res.to_dict())  # plain types only
+
+
+def test_top_wall_force_balances_the_confining_stress(quick_run):
+    """Steady shear: the grains' mean force on the top wall is Sigma L (the wall's
+    momentum change over the window, M dv / T, is the only difference)."""
+    scene, out, res = quick_run
+    with open_trajectory(out / "trajectory.h5") as t:
+        s = t.series()
+        L = t.length
+    sh = (s["stage"] == 1) & (s["strain"] > 0.1)
+    fy = s["wall_force_top"][sh, 1].mean()
+    assert fy == pytest.approx(scene.pressure * L, rel=0.03)
+    # the bottom wall carries the same load on average (no gravity; the grains'
+    # own momentum change over this short window makes the looser bound)
+    assert -s["wall_force_bottom"][sh, 1].mean() == pytest.approx(scene.pressure * L, rel=0.1)
+    assert s["stress_contact"][sh, 1].mean() == pytest.approx(scene.pressure, rel=0.05)
+    mu = -s["stress_contact"][sh, 2].mean() / s["stress_contact"][sh, 1].mean()
+    assert 0.1 < mu < 0.6  # a frictional flow, positive effective friction
+
+
+def test_no_interpenetration_and_no_false_contacts(quick_run):
+    """Overlaps stay far below d (every step); every contact that carried an
+    impulse ends its step touching (no force across an open gap)."""
+    scene, out, res = quick_run
+    assert res.max_overlap < 5e-3 and 0 < res.mean_overlap < res.max_overlap
+    with open_trajectory(out / "trajectory.h5") as t:
+        for k in (0, t.n_frames // 2, t.n_frames - 1):
+            f = t.frame(k)
+            pos = np.vstack([f.position, f.wall_position])
+            c = f.contacts
+            dx = pos[c["i"]] - pos[c["j"]]
+            dx[:, 0] -= t.length * np.round(dx[:, 0] / t.length)
+            gap = np.hypot(dx[:, 0], dx[:, 1]) - t.radius[c["i"]] - t.radius[c["j"]]
+            act = c["active"] == 1
+            assert act.sum() > 0.8 * scene.particles.n  # a dense, loaded packing
+            assert gap[act].max() < 1e-4 * scene.d
+            assert c["normal_force"][act].min() > 0.0
+
+
+def test_resume_after_interruption_is_bitwise_identical(quick_run, tmp_path, monkeypatch):
+    scene, out_ref, res_ref = quick_run
+    out = tmp_path / "run"
+    monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", 2)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(scene, out, RunOptions(quiet=True))
+    # the interrupted directory is valid: readable, incomplete, with a checkpoint
+    assert (out / sim.CHECKPOINT_NAME).exists()
+    with pytest.raises(Exception):
+        open_trajectory(out / "trajectory.h5")
+    with open_trajectory(out / "trajectory.h5", allow_incomplete=True) as t:
+        assert 0 < t.n_frames < 16
+    monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", None)
+    res = sim.run(scene, out, RunOptions(resume=True, quiet=True))
+    a, b = res.to_dict(), res_ref.to_dict()
+    for k in ("wall_time_s", "compression_time_s", "versions"):
+        a.pop(k), b.pop(k)
+    assert a == b
+    with h5py.File(out / "trajectory.h5") as fa, h5py.File(out_ref / "trajectory.h5") as fb:
+        names = []
+        fb.visit(lambda n: names.append(n) if isinstance(fb[n], h5py.Dataset) else None)
+        assert len(names) > 20
+        for n in names:
+            if n.startswith("sample") or n.startswith("profiles"):
+                continue
+            assert np.array_equal(fa[n][()], fb[n][()], equal_nan=True), n
+        assert bool(fa["xval"].attrs["complete"])
+
+
+def test_check_refuses_a_time_step_beyond_the_list_bound():
+    with pytest.raises(SceneError, match="nscd.dt"):
+        sim.check(quick_scene("nscd.dt=5e-3"), RunOptions())
+    sim.check(quick_scene(), RunOptions())
+    assert sim.available()
+
+
+def test_fclib_export_round_trip(quick_run):
+    """Each exported step: read back, its stored solution satisfies the law to the
+    stated bound, u = W r + q matches, and nscd's own NLGS re-solves it."""
+    from nscd import fclib
+    from nscd import local_problem as lp
+    scene, out, res = quick_run
+    files = sorted((out / "fclib").glob("step_*.hdf5"))
+    assert [f.name for f in files] == [f"step_{k:08d}.hdf5" for k in EXPORT_STEPS]
+    for f in files:
+        P = fclib.read_problem(f)
+        assert P.n_contacts > 0.8 * scene.particles.n
+        assert P.info["step"] in EXPORT_STEPS
+        assert fclib.check_residual(P) <= P.info["residual_bound"] == 1e-8
+        assert np.allclose(P.u, P.W @ P.r + P.q, rtol=0, atol=1e-12 * np.abs(P.q).max())
+        assert np.all(P.mu == scene.particles.friction)  # single-row rough walls: same mu
+        # warm-started from the stored solution: stays there
+        u1, r1, st1 = lp.solve(P.W, P.q, P.mu, tol=1e-12, max_sweeps=1000, r0=P.r)
+        assert np.allclose(r1, P.r, rtol=0, atol=1e-8 * np.abs(P.r).max())
+        # from zero: a solution within the bound, with the same velocities (the
+        # impulses of a jammed frictional packing need not be unique)
+        u2, r2, st2 = lp.solve(P.W, P.q, P.mu, tol=1e-12, max_sweeps=200000)
+        assert st2.residual <= 1e-8
+        assert np.allclose(u2, P.u, rtol=0, atol=1e-6 * np.abs(P.q).max())
+        assert abs(r2[0::2].sum() - P.r[0::2].sum()) <= 1e-3 * P.r[0::2].sum()
+
+
+def test_assembled_problem_matches_the_engine_step(quick_run):
+    """W r + q reproduces the engine's end-of-step local velocities."""
+    from nscd.export import assemble, solve_step_tightly
+    scene, _, _ = quick_run
+    s = sim.build_system(scene)
+    from nscd import solver as S
+    S.advance(s, 3000)
+    c, free = solve_step_tightly(s)
+    p = assemble(c, free)
+    assert len(p["mu"]) > 50
+    assert np.allclose(p["u"], p["u_engine"], rtol=0, atol=1e-9 * np.abs(p["q"]).max())
+    W = p["W"].toarray()
+    assert np.allclose(W, W.T) and np.linalg.eigvalsh(W).min() > -1e-9 * np.abs(W).max()

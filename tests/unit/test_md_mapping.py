@@ -1,0 +1,193 @@
+"""The scene -> soft-contact MD mapping and the engine-neutral converters (no engine needed)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from md_reference import common
+from md_reference.mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, body_masses, box_bounds,
+                                  data_file_text, protocol_timings, soft_contact_parameters,
+                                  target_restitution)
+from xval.sample import make_sample
+from xval.scene import DEFAULT_SCENE_PATH, SceneError, load_scene
+
+
+@pytest.fixture
+def scene_factory():
+    def make(*overrides):
+        return load_scene(DEFAULT_SCENE_PATH, ["particles.n=40", "geometry.length=10",
+                                               "geometry.height=10", *overrides])
+    return make
+
+
+def test_stiffness_and_time_step(scene_factory):
+    s = scene_factory("md.stiffness=2500.0", "loading.pressure=20000.0", "md.dt_fraction=0.05")
+    p = soft_contact_parameters(s)
+    assert p.k_n == pytest.approx(2500.0 * 20000.0, rel=1e-15)
+    assert p.k_t == pytest.approx(0.5 * p.k_n, rel=1e-15)
+    m = s.particles.density * math.pi * (s.particles.d_min / 2) ** 2
+    assert p.m_eff_min == pytest.approx(m / 2, rel=1e-14)
+    e = p.restitution
+    # t_c = pi / sqrt(k/m - (eta/2m)^2) of the smallest pair = sqrt(m/k) sqrt(pi^2 + ln^2 e)
+    assert p.t_c == pytest.approx(math.sqrt(p.m_eff_min / p.k_n) * math.hypot(math.pi, math.log(e)), rel=1e-12)
+    assert p.dt == pytest.approx(0.05 * p.t_c, rel=1e-15)
+
+
+def test_restitution_default_rules(scene_factory):
+    assert target_restitution(scene_factory()) == 0.1            # md.restitution = 0.1 in default.toml
+    s = load_scene(DEFAULT_SCENE_PATH, ["particles.restitution=0.3"])
+    assert target_restitution(s) == 0.1                          # md.restitution wins
+    data = {k: dict(v) for k, v in s.to_dict().items()}
+    from xval.scene import scene_from_dict
+    data["md"] = {k: v for k, v in data["md"].items() if k != "restitution" and v is not None}
+    data = {sec: {k: v for k, v in vals.items() if v is not None} for sec, vals in data.items()}
+    assert target_restitution(scene_from_dict(data)) == 0.3      # falls back to particles.restitution
+    data["particles"]["restitution"] = 0.0
+    assert target_restitution(scene_from_dict(data)) == 0.1      # e = 0 (NSCD) -> 0.1
+
+
+def test_restitution_damping_is_size_independent(scene_factory):
+    s = scene_factory("md.restitution=0.3")
+    p = soft_contact_parameters(s)
+    for meff in (0.01, p.m_eff_min, p.m_eff_nominal, 10.0):
+        assert p.pair_restitution(meff) == pytest.approx(0.3, rel=1e-12)
+
+
+def test_mass_velocity_damping_is_size_dependent(scene_factory):
+    s = scene_factory("md.damping=mass_velocity")
+    p = soft_contact_parameters(s)
+    assert p.pair_restitution(p.m_eff_nominal) == pytest.approx(p.restitution, rel=1e-12)
+    m_max = s.particles.density * math.pi * (s.particles.d_max / 2) ** 2
+    # the small pair is less damped than the nominal one, the large pair more
+    assert p.pair_restitution(p.m_eff_min) > 1.5 * p.restitution
+    assert p.pair_restitution(m_max / 2) < 0.8 * p.restitution
+    assert p.dt == pytest.approx(p.dt_fraction * p.contact_time(p.m_eff_min), rel=1e-15)
+
+
+def test_hertz_is_refused(scene_factory):
+    with pytest.raises(SceneError, match="md.model"):
+        soft_contact_parameters(scene_factory("md.model=hertz"))
+
+
+def test_top_wall_mass_and_masses(scene_factory):
+    s = scene_factory("walls.top_mass=2.5")
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    m, inertia = body_masses(s, smp, p)
+    nb, nt = len(smp.bottom_wall), len(smp.top_wall)
+    assert m[-nt:].sum() == pytest.approx(2.5, rel=1e-14)
+    assert p.top_density * math.pi * smp.wall_radius ** 2 == pytest.approx(2.5 / nt, rel=1e-14)
+    assert np.allclose(m[: smp.n], s.particles.density * math.pi * smp.radius ** 2, rtol=1e-15)
+    assert np.allclose(inertia[: smp.n], 0.5 * m[: smp.n] * smp.radius ** 2, rtol=1e-15)
+    sph = soft_contact_parameters(scene_factory("md.inertia=sphere"))
+    assert sph.inertia_factor == 0.4
+
+
+def test_data_file_round_trips_the_sample(scene_factory):
+    s = scene_factory()
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    text = data_file_text(s, smp, p)
+    lines = text.splitlines()
+    start = lines.index("Atoms # sphere") + 2
+    rows = [ln.split() for ln in lines[start:] if ln.strip()]
+    nb, nt = len(smp.bottom_wall), len(smp.top_wall)
+    assert len(rows) == smp.n + nb + nt
+    assert f"{smp.n + nb + nt} atoms" in text
+    ids = np.array([int(r[0]) for r in rows])
+    types = np.array([int(r[1]) for r in rows])
+    diam = np.array([float(r[2]) for r in rows])
+    xy = np.array([[float(r[4]), float(r[5])] for r in rows])
+    assert np.array_equal(ids, np.arange(1, smp.n + nb + nt + 1))
+    assert np.array_equal(types, [TYPE_GRAIN] * smp.n + [TYPE_BOTTOM] * nb + [TYPE_TOP] * nt)
+    # bit-exact float64 round trip
+    assert np.array_equal(diam[: smp.n], 2.0 * smp.radius)
+    assert np.array_equal(xy, np.vstack([smp.position, smp.bottom_wall, smp.top_wall]))
+    xlo, xhi, ylo, yhi, _, _ = box_bounds(s, smp)
+    assert xlo == 0.0 and xhi == smp.length
+    assert ylo < smp.bottom_wall[:, 1].min() - smp.wall_radius
+    assert yhi > smp.top_wall[:, 1].max() + smp.wall_radius
+
+
+def test_protocol_timings(scene_factory):
+    s = scene_factory("run.series_every=7", "md.thermo_every=100")
+    p = soft_contact_parameters(s)
+    t = protocol_timings(s, p)
+    assert t.sample_every == 105 and t.settle_window % 7 == 0
+    # the drag's terminal speed under the compaction load is the speed cap
+    assert t.compression_force_per_atom / t.top_drag_per_atom == pytest.approx(s.max_wall_speed)
+    assert t.compression_force_per_atom * len(make_sample(s).top_wall) == pytest.approx(
+        s.compression_pressure * s.length)
+    h0 = 8 * s.d
+    n = t.shear_steps_estimate(s, h0)
+    assert n * s.strain_increment(s.wall_speed(h0), t.dt, h0) == pytest.approx(s.run.strain, rel=1e-4)
+
+
+# ---- common ---------------------------------------------------------------
+
+def test_contacts_from_pairs_puts_the_grain_first():
+    n = 3
+    c = common.contacts_from_pairs([5, 1], [2, 2], [[1.0, 2.0], [3.0, -4.0]],
+                                   [[0.1, 0.2], [0.3, 0.0]], n)
+    # pair (5, 2): body 4 is a wall disk -> swapped, force and branch negated
+    assert list(c["i"]) == [1, 0] and list(c["j"]) == [4, 1]
+    assert np.allclose(c["force"][0], [-1.0, -2.0]) and np.allclose(c["branch"][0], [-0.1, -0.2])
+    assert list(c["active"]) == [1, 1]
+
+
+def test_contact_stress_of_a_compressed_pair():
+    # two disks pushed together along y with force F: sigma_yy = F l / (L h) > 0
+    F, l, L, h = 10.0, 0.02, 0.5, 0.4
+    c = {"force": np.array([[0.0, F]]), "branch": np.array([[0.0, l]])}
+    s = common.contact_stress(c, L, h)
+    assert s == pytest.approx([0.0, F * l / (L * h), 0.0])
+
+
+def test_overlaps_match_brute_force():
+    rng = np.random.default_rng(4)
+    L = 1.0
+    x = np.column_stack([rng.uniform(0, L, 200), rng.uniform(0, 0.5, 200)])
+    r = rng.uniform(0.01, 0.03, 200)
+    ov = np.sort(common.overlaps(x, r, L))
+    brute = []
+    for i in range(200):
+        for j in range(i + 1, 200):
+            d = x[i] - x[j]
+            d[0] -= L * round(d[0] / L)
+            o = r[i] + r[j] - math.hypot(*d)
+            if o > 0:
+                brute.append(o)
+    assert len(ov) == len(brute) > 10
+    assert np.allclose(ov, np.sort(brute), rtol=1e-12)
+
+
+def test_frame_from_atoms_wraps_and_shifts(scene_factory):
+    s = scene_factory()
+    smp = make_sample(s)
+    nb, nt = len(smp.bottom_wall), len(smp.top_wall)
+    nbody = smp.n + nb + nt
+    L = smp.length
+    x = np.vstack([smp.position, smp.bottom_wall, smp.top_wall + [0.0, -0.01]])
+    img = np.zeros(nbody)
+    x[-nt:, 0] += 0.25 * L       # top wall moved by a quarter box: wrap some disks
+    wrapped = x[-nt:, 0] >= L
+    x[-nt:, 0][wrapped] -= L
+    img[-nt:][wrapped] = 1
+    v = np.zeros((nbody, 2))
+    v[-nt:, 0] = 0.3
+    perm = np.random.default_rng(0).permutation(nbody)
+    fr = common.frame_from_atoms(perm + 1, x[perm], v[perm], np.zeros(nbody), img[perm], smp)
+    assert np.array_equal(fr["position"], smp.position)
+    assert fr["top_shift"] == pytest.approx([0.25 * L, -0.01], abs=1e-14)
+    assert fr["bottom_shift"] == pytest.approx([0.0, 0.0])
+    assert fr["top_velocity"] == pytest.approx([0.3, 0.0])
+
+
+def test_series_block_needs_every_column():
+    cols = {k: np.zeros((2, *tail)) for k, tail in common.SERIES_COLUMNS.items()}
+    assert set(common.series_block(**cols)) == set(common.SERIES_COLUMNS)
+    cols.pop("h")
+    with pytest.raises(ValueError, match="missing"):
+        common.series_block(**cols)

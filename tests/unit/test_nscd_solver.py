@@ -1,0 +1,94 @@
+"""Solver control: failure diagnostics, convergence in the tolerance, list rebuilds."""
+import numpy as np
+import pytest
+
+from nscd import solver as S
+from xval.engine_api import PhysicalFailure
+
+RHO = 1000.0
+
+
+def two_disks(V=1.0, **kw):
+    p = S.Params(dt=1e-3, dver=0.002, length=10.0, **kw)
+    return S.make_system([[1.0, 0.0], [1.03, 0.0]], [0.01, 0.01], RHO, p,
+                         v=[[V, 0.0], [-V, 0.0]])
+
+
+def test_interpenetration_beyond_the_bound_stops_with_a_diagnostic():
+    s = two_disks(V=5.0, activation="closed", overlap_limit=1e-4)
+    with pytest.raises(PhysicalFailure, match=r"interpenetration .* bodies 0 and 1 at step \d+"):
+        S.advance(s, 100)
+
+
+def test_runaway_velocity_stops_with_a_diagnostic():
+    s = two_disks(V=5.0, vel_limit=1.0)
+    with pytest.raises(PhysicalFailure, match=r"runaway velocity 5 m/s of grain 0 at step 1"):
+        S.advance(s, 10)
+
+
+def test_nan_stops_with_a_diagnostic():
+    s = two_disks()
+    s.v[1, 0] = np.nan
+    with pytest.raises(PhysicalFailure, match=r"non-finite .* grain 1 at step 1"):
+        S.advance(s, 10)
+
+
+def _packing(seed=0):
+    """A loaded frictional packing between rough walls (a few hundred steps of
+    compression of a small random sample)."""
+    from nscd.simulation import build_system
+    from xval.scene import load_scene
+    from tests.conftest import INPUTS
+    sc = load_scene(INPUTS / "default_quick.toml", ["particles.n=60", "geometry.height=10"])
+    s = build_system(sc)
+    from nscd.kernels import layout as K
+    S.advance(s, 20000, stage=K.STAGE_COMPRESSION)  # until settled
+    return s
+
+
+def test_solution_converges_as_the_tolerance_shrinks():
+    """One step of a settled, loaded packing, cold-started, at decreasing tolerance:
+    the natural-map residual falls about linearly with the tolerance, and so does
+    the error of the top wall's end-of-step velocity (a determinate quantity; the
+    individual frictional impulses of a jammed packing are not unique, so they
+    are not compared)."""
+    import copy
+    from nscd.kernels import layout as K
+    s0 = _packing()
+    assert s0.st[K.ST_NACTIVE] > 60
+
+    def solve(tol):
+        s = copy.deepcopy(s0)
+        s.params = copy.copy(s0.params)
+        s.params.tol, s.params.iter_max, s.params.iter_min = tol, 10 ** 6, 1
+        s.rn[:] = 0.0
+        s.rt[:] = 0.0
+        S.advance(s, 1)
+        return s.st[K.ST_RES], s.st[K.ST_SWEEPS], s.wvel[1, 1], s.v.copy()
+
+    res_ref, _, vy_ref, v_ref = solve(1e-9)
+    tols = [1e-2, 1e-3, 1e-4, 1e-5]
+    out = [solve(t) for t in tols]
+    res = [o[0] for o in out]
+    sweeps = [o[1] for o in out]
+    assert all(b < a for a, b in zip(res, res[1:])), res
+    slope = np.polyfit(np.log(tols), np.log(res), 1)[0]
+    assert 0.7 < slope < 1.5, (res, slope)
+    assert res_ref < 1e-7 and res[-1] < 1e-4
+    assert sweeps == sorted(sweeps)
+    verr = [np.abs(o[3] - v_ref).max() for o in out]
+    assert verr[-1] < 0.1 * verr[0], verr
+
+
+def test_fixed_and_adaptive_rebuilds_agree_on_a_packing():
+    """The list rebuild mode changes cost, not physics, when d_ver is not crossed."""
+    import copy
+    s0 = _packing()
+    a = copy.deepcopy(s0)
+    b = copy.deepcopy(s0)
+    b.params = copy.copy(s0.params)
+    b.params.rebuild, b.params.n_ver = "fixed", 5
+    S.advance(a, 200)
+    S.advance(b, 200)
+    assert b.IS[3] > a.IS[3]  # more rebuilds in fixed mode
+    assert np.allclose(a.x, b.x, rtol=0, atol=1e-9) and np.allclose(a.v, b.v, rtol=0, atol=1e-6)
