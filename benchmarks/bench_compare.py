@@ -4,7 +4,10 @@
    ~12000 contacts) on a 64 x 128 grid (2D map: mass, momentum, contact
    stress by the exact erf line integral) and as a 1D y-profile.
 2. ``compare.analysis.summarize`` of a synthetic steady trajectory of 1000
-   frames (1000 disks; ``--quick``: 100 frames); the time per frame.
+   frames (1000 disks; ``--quick``: 100 frames); the time per frame, per unit
+   strain at frames every 0.01 strain, and (when benchmarks/results holds an
+   NSCD benchmark) its fraction of the NSCD run time per unit strain, scaled
+   linearly to the same number of disks.
 
 Warm numba cache (each kernel is called once before timing).
 Usage: .venv/bin/python benchmarks/bench_compare.py [--quick]
@@ -121,6 +124,17 @@ def main(argv) -> int:
            "summarize": bench_summarize(100 if quick else 1000)}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
+    # analysis cost per unit strain (frames every 0.01 strain) against the latest NSCD benchmark
+    per_strain = out["summarize"]["per_frame_ms"] * 1e-3 / 0.01
+    out["analysis_s_per_unit_strain"] = per_strain
+    nscd = sorted(res.glob("nscd_*.json"))
+    if nscd:
+        r = json.loads(nscd[-1].read_text())["results"][0]
+        run = r["wall_s_per_unit_strain"] * out["summarize"]["n_disks"] / r["n"]  # scaled to n disks
+        out["nscd_reference"] = {"file": nscd[-1].name, "n": r["n"],
+                                 "wall_s_per_unit_strain": r["wall_s_per_unit_strain"],
+                                 "scaled_to_n_disks": run,
+                                 "analysis_fraction_of_run": per_strain / run}
     (res / "bench_compare.json").write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=2))
     return 0

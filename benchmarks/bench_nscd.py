@@ -87,8 +87,8 @@ def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
     v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
     rn, rt = s.rn.copy(), s.rt.copy()
     top_inv = 1.0 / s.params.top_mass
-    args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cshift,
-            s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt)
+    args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift,
+            s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt, False, s.params.relax)
     gs_sweep(*args)
     t = time.perf_counter()
     for _ in range(sweeps):

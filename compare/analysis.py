@@ -10,8 +10,9 @@ and :meth:`ShearAnalysis._conclude` finds the steady window and averages.
 Choices (README-ready):
 
 * Frames (stage 1) give mu, phi, z, the stresses and the profiles; the time
-  series (stage 1 rows) give mu_wall, h_mean and, with the per-frame mu and
-  gammadot*, the start of the steady state.
+  series (stage 1 rows) give mu_wall, h_mean and, with the frames'
+  gammadot*, the start of the steady state. Without series, the frames'
+  contacts with the top wall give mu_wall and the frames' h give h_mean.
 * Whole-sample stress: every contact (wall contacts included) over V = L h,
   plus the kinetic part about the coarse-grained velocity profile of the
   frame; mu = -<sigma_xy> / <sigma_yy>, the ratio of window means, its error
@@ -23,8 +24,9 @@ Choices (README-ready):
   half of the gap; its window mean and block error.
 * Steady start "auto": the latest MSER start of mu (the series' contact
   stress; the frames' total stress when the file has no series), gammadot*
-  (frames), h and the kinetic energy (series). ``steady = False`` (averages NaN) when a series never becomes
-  stationary or fewer than ``min_frames`` frames remain.
+  (frames), h and the kinetic energy (series). ``steady = False`` (averages
+  NaN) when a series never becomes stationary or fewer than ``min_frames``
+  frames remain.
 * ``*_last_half``: plain means over the second half of the shear stage,
   whether steady or not (for smoke checks of quick runs; no error bars).
 * Profiles: window averages of the per-frame 1D coarse-grained fields
@@ -36,10 +38,22 @@ Choices (README-ready):
   v_x(y) sinh form (``compare.fits``) -> xi_z, xi_v, gamma_dot_star_sinh;
   ``gamma_dot_center_profile`` is the linear fit of the layer-binned steady
   v_x over the central half (no Gaussian smoothing).
+* Further diagnostics in ``/profiles``: ``velocity_correlation`` (bins x bins)
+  of the layer-binned v_x fluctuations over the window (method.md §5),
+  and spatio-temporal maps over every shear frame: ``map_sigma_xy``,
+  ``map_sigma_yy`` (internal moments of the bodies in each of ``n_slabs``
+  sub-domains along x, over (L / n_slabs) h) and ``map_z`` (rattler-free z
+  of each sub-domain), against ``map_strain``; the per-frame scalars
+  ``frame_<key>`` (mu, sxy, syy, phi, z, a_c, theta_c, a_f, theta_f,
+  gamma_dot_center, ...) for distributions and principal directions over strain;
+  ``wall_fabric_bottom`` / ``wall_fabric_top`` (n_wall_disks, 3): per wall disk
+  the window mean of ``G = z <n (x) n>`` (xx, xy, yy) of its force-bearing
+  contacts with grains.
 """
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -79,6 +93,7 @@ class AnalysisSettings:
         min_blocks (int): fewest blocks of a blocking level [-].
         fit_margin (float): profile points within this distance of a wall row are
             left out of the cosh / sinh wall-perturbation fits [d].
+        n_slabs (int): sub-domains along x of the spatio-temporal maps [-].
     """
     width_factor: float = coarse.DEFAULT_WIDTH_FACTOR
     grid_per_width: int = 4
@@ -88,6 +103,7 @@ class AnalysisSettings:
     min_frames: int = 5
     min_blocks: int = 16
     fit_margin: float = 1.0
+    n_slabs: int = 10
 
 
 # per-frame scalar series the driver records
@@ -95,6 +111,10 @@ _FRAME_KEYS = ("strain", "time", "h", "sxx", "syy", "sxy", "syx", "cxx", "cyy", 
                "kxy", "phi", "z", "z_raw", "rattler_fraction", "a_c", "theta_c", "a_f", "theta_f",
                "T_xx", "T_yy", "T_xy", "gamma_dot_center", "wall_fx", "wall_fy", "n_contacts",
                "n_bearing", "fn_threshold", "y_bottom", "bxx", "byy", "bxy", "mxy", "myy")
+
+# per-frame series stored in /profiles as frame_<key> (every shear frame)
+_FRAME_SERIES_OUT = ("strain", "h", "mu", "sxy", "syy", "phi", "z", "z_raw", "rattler_fraction",
+                     "a_c", "theta_c", "a_f", "theta_f", "gamma_dot_center", "T_xx", "T_yy")
 
 # columns of the per-frame CG accumulator (see _single_frame)
 _CG_COLS = ("mass", "px", "py", "phi", "cxx", "cxy", "cyx", "cyy", "kxx", "kxy", "kyx", "kyy",
@@ -196,6 +216,8 @@ class ShearAnalysis:
         self._rows: dict[str, list] = {k: [] for k in _FRAME_KEYS}
         self._cg: list[np.ndarray] = []
         self._layers: list[np.ndarray] = []
+        self._maps: list[np.ndarray] = []
+        self._wall_fabric: list[np.ndarray] = []
 
     def _single_frame(self, fr) -> None:
         st = self.settings
@@ -236,11 +258,11 @@ class ShearAnalysis:
         in_band = (pos[:, 1] >= y0) & (pos[:, 1] < y1)
         phi = obs.packing_fraction(pos[:, 1], self.radius, y0, y1, L)
         # central-band stress: exact branch clipping, and the internal-moment route
+        M = obs.internal_moments(ci, cj, f, l, self.body_radius)
         if y1 > y0:
             Vb = L * (y1 - y0)
             wb = obs.branch_fraction_in_band(bodies[ci, 1], l[:, 1], y0, y1)
             s_b = obs.contact_stress(f, l, Vb, wb) + obs.kinetic_stress(self.mass, vel, v_mean, Vb, in_band)
-            M = obs.internal_moments(ci, cj, f, l, self.body_radius)
             s_m = obs.moment_stress(M, Vb, (bodies[:, 1] >= y0) & (bodies[:, 1] < y1))
         else:
             s_b = s_m = np.full((2, 2), np.nan)
@@ -273,6 +295,27 @@ class ShearAnalysis:
             prof.mass, prof.momentum, prof.phi, prof.stress_contact.reshape(ny, 4),
             prof.stress_kinetic.reshape(ny, 4), prof.z_num, prof.z_den, prof.zraw_num,
             prof.zraw_den, prof.fabric_num.reshape(ny, 4), prof.fabric_den]))
+        # per wall disk: sum over its force-bearing contacts with grains of n (x) n
+        nw = len(bodies) - N
+        wi = np.where(ci >= N, ci, cj) - N
+        wsel = bearing & ((ci >= N) ^ (cj >= N))
+        gw = np.zeros((nw, 3))
+        if wsel.any():
+            nn = nrm[wsel]
+            k = wi[wsel]
+            for q, (a, b) in enumerate(((0, 0), (0, 1), (1, 1))):
+                gw[:, q] = np.bincount(k, weights=nn[:, a] * nn[:, b], minlength=nw)
+        self._wall_fabric.append(gw)
+        # spatio-temporal maps: sub-domains along x (whole gap), internal-moment route
+        ns = st.n_slabs
+        ks = np.minimum((np.mod(bodies[:, 0], L) * (ns / L)).astype(np.int64), ns - 1)
+        Vs = L / ns * h
+        kg = ks[:N][~ratt]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            zs = (np.bincount(kg, weights=counts_free[~ratt].astype(np.float64), minlength=ns)
+                  / np.bincount(kg, minlength=ns))
+        self._maps.append(np.stack([np.bincount(ks, weights=M[:, 0, 1], minlength=ns) / Vs,
+                                    np.bincount(ks, weights=M[:, 1, 1], minlength=ns) / Vs, zs]))
         e = self.edges
         lphi = coarse.layer_packing_fraction(e, pos[:, 1], self.radius, L)
         _, lm = coarse.layer_mean(e, pos[:, 1], np.zeros(N), self.mass)
@@ -355,18 +398,24 @@ class ShearAnalysis:
         out: dict[str, Any] = {}
         rho, sigma = sc.particles.density, sc.pressure
         keys_err = ("mu", "mu_wall", "phi", "z", "gamma_dot_center", "h_mean", "mu_contact_series",
-                    "a_c", "I_center", "mu_center")
+                    "a_c", "I_center", "mu_center", "xi_z", "xi_v", "gamma_dot_star_sinh")
         nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "I_center",
                     "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_yx",
                     "sigma_kinetic_xx", "sigma_kinetic_yy", "sigma_kinetic_xy", "h_mean",
                     "mu_contact_series", "mu_wall_frames", "a_c", "theta_c", "a_f", "theta_f",
-                    "T_xx", "T_yy", "T_xy", "fn_threshold_mean", "stress_angle", "mu_center", "mu_center_moments",
-                    "sigma_center_yy")
+                    "T_xx", "T_yy", "T_xy", "fn_threshold_mean", "stress_angle", "mu_center",
+                    "mu_center_moments",
+                    "sigma_center_yy", "gamma_dot_center_profile", "xi_z", "xi_v",
+                    "gamma_dot_star_sinh")
         for k in nan_keys:
             out[k] = _NAN
         for k in keys_err:
             out[k + "_err"] = _NAN
         out["blocking_plateau"] = {}
+        out["blocking_curves"] = {}
+        out["z_profile_fit"] = {}
+        out["vx_profile_fit"] = {}
+        out["mu_wall_source"] = ""
         out["gamma_dot_nominal"] = sc.shear_rate
         out["I_nominal"] = sc.inertial_number
         if not steady:
@@ -380,12 +429,19 @@ class ShearAnalysis:
                          ("sigma_yx", "syx"), ("sigma_kinetic_xx", "kxx"),
                          ("sigma_kinetic_yy", "kyy"), ("sigma_kinetic_xy", "kxy"),
                          ("z_raw", "z_raw"), ("rattler_fraction", "rattler_fraction"),
-                         ("theta_c", "theta_c"), ("a_f", "a_f"), ("theta_f", "theta_f"),
+                         ("a_f", "a_f"),
                          ("T_xx", "T_xx"), ("T_yy", "T_yy"), ("T_xy", "T_xy"),
                          ("fn_threshold_mean", "fn_threshold")):
             x = w[col]
             x = x[np.isfinite(x)]
             out[key] = float(x.mean()) if len(x) else _NAN
+        # mean directions: average the deviator (a cos 2 theta, a sin 2 theta), not the angles
+        for a_key, t_key in (("a_c", "theta_c"), ("a_f", "theta_f")):
+            a, t = w[a_key], w[t_key]
+            ok = np.isfinite(a) & np.isfinite(t)
+            if ok.any():
+                out[t_key] = float(0.5 * math.atan2(np.mean(a[ok] * np.sin(2 * t[ok])),
+                                                    np.mean(a[ok] * np.cos(2 * t[ok]))) % math.pi)
         sm = np.array([[out["sigma_xx"], 0.5 * (out["sigma_xy"] + out["sigma_yx"])],
                        [0.5 * (out["sigma_xy"] + out["sigma_yx"]), out["sigma_yy"]]])
         # major principal (compressive) direction of the mean stress, [0, pi) from +x
@@ -442,8 +498,9 @@ class ShearAnalysis:
             w = fs["strain"] >= half
             with np.errstate(invalid="ignore", divide="ignore"):
                 out["mu_last_half"] = float(-np.mean(fs["sxy"][w]) / np.mean(fs["syy"][w]))
-                out["phi_last_half"] = float(np.nanmean(fs["phi"][w])) if np.isfinite(fs["phi"][w]).any() else _NAN
-                out["z_last_half"] = float(np.nanmean(fs["z"][w])) if np.isfinite(fs["z"][w]).any() else _NAN
+                for key in ("phi", "z"):
+                    x = fs[key][w]
+                    out[key + "_last_half"] = float(np.nanmean(x)) if np.isfinite(x).any() else _NAN
         if ser and "wall_force_top" in ser:
             sx = np.asarray(ser["strain"], np.float64)
             wft = np.asarray(ser["wall_force_top"], np.float64).reshape(len(sx), -1)
@@ -508,6 +565,15 @@ class ShearAnalysis:
         with np.errstate(divide="ignore", invalid="ignore"):
             lvx = la[:, 2] / la[:, 1]
             lz = la[:, 3] / la[:, 4]
+        lay = np.asarray(self._layers)[sel]
+        with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # empty bins: NaN
+            lv = lay[:, :, 2] / lay[:, :, 1]  # (frames, bins) layer v_x
+            dv = lv - np.nanmean(lv, axis=0)
+            sd = np.sqrt(np.nanmean(dv ** 2, axis=0))
+            corr = np.einsum("fa,fb->ab", np.nan_to_num(dv), np.nan_to_num(dv)) / len(lv)
+            corr = corr / np.outer(sd, sd)
+        mp = np.asarray(self._maps)
         prof = {"y": y, "v_x": vx, "v_y": vy, "phi": col["phi"], "rho": m, "z": z, "z_raw": z_raw,
                 "mu": mu, "T": 0.5 * (Txx + Tyy), "T_xx": Txx, "T_yy": Tyy, "T_xy": Txy,
                 "strain_rate": rate, "sigma_xx": sxx, "sigma_yy": syy, "sigma_xy": sxy,
@@ -516,7 +582,14 @@ class ShearAnalysis:
                 "sigma_kinetic_yy": col["kyy"], "sigma_kinetic_xy": col["kxy"],
                 "fabric_xx": fxx, "fabric_xy": fxy, "fabric_yy": fyy,
                 "layer_y": 0.5 * (e[1:] + e[:-1]), "layer_phi": la[:, 0], "layer_v_x": lvx,
-                "layer_z": lz}
+                "layer_z": lz, "velocity_correlation": corr,
+                "map_strain": self._fs["strain"], "map_sigma_xy": mp[:, 0], "map_sigma_yy": mp[:, 1],
+                "map_z": mp[:, 2]}
+        gw = np.mean(np.asarray(self._wall_fabric)[sel], axis=0)  # z <n (x) n> per wall disk
+        nb = self.nb
+        prof["wall_fabric_bottom"], prof["wall_fabric_top"] = gw[:nb], gw[nb:]
+        for k in _FRAME_SERIES_OUT:
+            prof["frame_" + k] = self._fs[k]
         return prof, attrs
 
 

@@ -85,9 +85,10 @@ def square_shear_packing(n_col: int, n_row: int, radius: float, wall_radius: flo
     a = 2.0 * radius
     aw = radius + wall_radius
     pos, L = square_lattice(n_col, n_row, radius, y0=aw)
+    pos[:, 0] += 0.5 * a  # columns at (c + 1/2) a: off the slab edges k L / n
     N = len(pos)
     h = (n_row - 1) * a + 2.0 * aw
-    xs = np.arange(n_col) * a
+    xs = (np.arange(n_col) + 0.5) * a
     bottom = np.column_stack([xs, np.zeros(n_col)])
     top = np.column_stack([xs, np.full(n_col, h)])
     ci, cj, fo, br = [], [], [], []

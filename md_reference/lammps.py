@@ -213,7 +213,7 @@ def pair_commands(params: SoftContactParameters) -> str:
     grain-wall with wall friction; wall-wall pairs carry the grain law but are
     excluded from the neighbour list)."""
     if params.damping == "restitution":
-        damp_arg, damp_kw = params.restitution, "coeff_restitution"
+        damp_arg, damp_kw = params.restitution_input, "coeff_restitution"
     else:
         damp_arg, damp_kw = params.eta_n0, "mass_velocity"
     lim = " limit_damping" if params.limit_damping else ""

@@ -21,17 +21,27 @@ Protocol (driven from Python through LIGGGHTS's stdin):
 3. Shear at ``v = scene.wall_speed(h0)``: drag removed, top ``v_x = v``, bottom
    at rest or ``fix move`` at ``-v``; strain = sum over steps of
    ``scene.strain_increment(v, dt, h)`` (exactly: ``fix ave/time`` over each
-   series window of ``v_dgam``); frames every ``steps_per_frame(h0)`` steps
-   (about ``run.output_every`` strain) and at the end; restart files every
+   series window of ``v_dgam``); a frame at strain 0 and at the first series
+   row past each multiple of ``run.output_every`` (the last at >= run.strain);
+   restart files every
    :data:`CHECKPOINT_STRAIN` for ``--resume``.
 
 Kept in DIR: ``data.liggghts``, ``in.liggghts`` (every command sent; replays the
 run with ``liggghts -in``), ``log.liggghts`` (and ``log.<k>.liggghts`` after a
-resume), the series files, ``restitution/`` (the two-disk check),
-``checkpoint.json`` and ``restart.*.liggghts``.
+resume), ``restitution/`` (the two-disk check with the run's tables),
+``checkpoint.json`` and ``restart.*.liggghts``. The ``fix print`` series files
+and frame dumps are deleted once their content is in ``trajectory.h5``.
 
-Known engine difference: LIGGGHTS integrates sphere inertia (2/5 m r^2), not
-disc inertia; ``solver["inertia"]`` says so whatever ``md.inertia`` asked.
+Measured engine differences (see the README of the report / the tests):
+
+* LIGGGHTS integrates sphere inertia (2/5 m r^2), not disc inertia;
+  ``solver["inertia"]`` says "sphere" whatever ``md.inertia`` asked.
+* Its tangential law caps only the tangential *spring* at mu |f_n| and adds
+  the tangential dashpot while sticking, so |f_t| can exceed mu |f_n|
+  (LAMMPS ``granular`` caps spring + dashpot); the cap also uses |f_n| for
+  the attractive tail of a collision.
+* e per size pair comes from mass classes (liggghts_input), within
+  CLASS_RESTITUTION_TOLERANCE of the mapping's law, instead of per pair.
 """
 from __future__ import annotations
 
@@ -198,6 +208,8 @@ class _Run:
         self.proc: LiggghtsProcess | None = None
         self.versions = base_versions()
         self.state: dict = {}
+        self._t_shear: float | None = None
+        self._shear_base = 0.0
 
     # ---- files --------------------------------------------------------
     def _start_process(self) -> None:
@@ -287,6 +299,8 @@ class _Run:
         k = int(self.state.get("restart_index", 0)) + 1
         name = f"restart.{k % 2}.liggghts"
         self.proc.run(lin.restart_text(name))
+        if getattr(self, "_t_shear", None) is not None:
+            self.state["shear_wall_time_s"] = self._shear_base + time.perf_counter() - self._t_shear
         self.state.update(restart_index=k, restart=name, step=self.step, strain=self.strain,
                           h=self.h, n_frames=self.writer.n_frames, n_series=self.writer.n_series,
                           ov_max=self.ov_max, ov_sum=self.ov_sum, ov_n=self.ov_n,
@@ -342,26 +356,25 @@ class _Run:
                           shear_start_step=self.step, wall_speed=sc.wall_speed(self.h))
 
     def shear(self) -> None:
+        """Shear to run.strain; a frame at the first series row past each multiple
+        of run.output_every (frame 0, at strain 0, is written before)."""
         sc, tm = self.scene, self.timings
         v = float(self.state["wall_speed"])
-        h0 = float(self.state["h0"])
         s0 = int(self.state["shear_start_step"])
-        S = self.S
-        spf = S * max(1, int(round(tm.steps_per_frame(sc, h0) / S)))
-        ck_frames = max(1, int(round(CHECKPOINT_STRAIN / sc.run.output_every)))
-        target = sc.run.strain
-        while self.strain < target * (1.0 - 1e-12):
-            to_frame = spf - (self.step - s0) % spf
+        S, oe, target = self.S, sc.run.output_every, sc.run.strain
+        ck_frames = max(1, int(round(CHECKPOINT_STRAIN / oe)))
+        tiny = 1e-12 * target
+        while self.strain < target - tiny:
+            k = self.writer.n_frames  # frame k is due at strain k * output_every
+            goal = min(k * oe, target)
             per_row = sc.strain_increment(v, tm.dt, self.h) * S
-            to_end = S * max(1, int(math.ceil((target - self.strain) / per_row)))
-            n = min(to_frame, to_end, S * max(1, MAX_CHUNK // S))
+            n = min(S * max(1, int(math.ceil((goal - self.strain) / per_row))), S * max(1, MAX_CHUNK // S))
             self.proc.run(f"run {n}")
             if self._consume(STAGE_SHEAR, v) is None:
                 raise EngineError("LIGGGHTS: no series rows written in shear")
-            done = self.strain >= target * (1.0 - 1e-12)
-            if (self.step - s0) % spf == 0 or done:
+            if self.strain >= goal - tiny:
                 self._frame()
-                if self.writer.n_frames % ck_frames == 0 and not done:
+                if self.writer.n_frames % ck_frames == 0 and self.strain < target - tiny:
                     self._checkpoint()
                     if _STOP_AT_STRAIN is not None and self.strain >= _STOP_AT_STRAIN:
                         raise KeyboardInterrupt
@@ -372,10 +385,10 @@ class _Run:
     def execute(self) -> EngineResult:
         sc, out = self.scene, self.out
         out.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
         resumed = self._load_checkpoint()
         e_check = measure_restitution(sc, out / "restitution", params=self.params,
                                       tables=self.tables, sample=self.sample)
+        t0 = time.perf_counter()
         try:
             if not resumed:
                 for f in out.glob("restart.*.liggghts"):
@@ -392,7 +405,6 @@ class _Run:
                 self.state["compression_time_s"] = time.perf_counter() - t0
                 self.proc.run(lin.shear_text(sc, self.timings, self.state["wall_speed"],
                                              **self._files(STAGE_SHEAR)))
-                self.state["shear_wall_time_s"] = 0.0
                 self._frame()  # the state at the start of shear (strain 0)
                 self._checkpoint()
             else:
@@ -402,11 +414,15 @@ class _Run:
                     **self._files(STAGE_SHEAR)))
             self.versions.update(engine=ENGINE, engine_version=liggghts_version(self.proc.banner),
                                  liggghts_binary=str(liggghts_binary()))
-            t1 = time.perf_counter()
+            self.progress.done()
+            self.progress.reset()
+            self._shear_base = float(self.state.get("shear_wall_time_s", 0.0))
+            self._t_shear = time.perf_counter()
             self.shear()
-            shear_time = self.state.get("shear_wall_time_s", 0.0) + time.perf_counter() - t1
-            self.proc.close()
-            self.proc = None
+            shear_time = self._shear_base + time.perf_counter() - self._t_shear
+            proc, self.proc = self.proc, None
+            if proc.close() != 0:
+                raise proc.failure()
         except BaseException:
             if self.proc is not None:
                 self.proc.kill()
@@ -419,6 +435,10 @@ class _Run:
         w.set_attrs(h0=self.state["h0"], wall_speed=self.state["wall_speed"],
                     compression_settled=bool(self.state["settled"]), engine_versions=self.versions)
         w.finish()
+        # the series / overlap text and the frame dumps are in the trajectory now
+        for pattern in ("series.*.txt", "overlaps.*.txt", "frame_*.dump"):
+            for f in out.glob(pattern):
+                f.unlink()
         return self._result(shear_time, e_check)
 
     def _result(self, shear_time: float, e_check: list[dict]) -> EngineResult:

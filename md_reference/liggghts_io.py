@@ -108,7 +108,8 @@ class LiggghtsProcess:
             self._eof = True
             self._cv.notify_all()
 
-    def _failure(self) -> EngineError:
+    def failure(self) -> EngineError:
+        """The error to raise for a LIGGGHTS that stopped (its first ERROR line)."""
         self.proc.wait()
         if self.errors:
             msg = self.errors[0]
@@ -129,7 +130,7 @@ class LiggghtsProcess:
             self.proc.stdin.write(text)
             self.proc.stdin.flush()
         except (BrokenPipeError, OSError):
-            raise self._failure() from None
+            raise self.failure() from None
 
     def sync(self) -> None:
         """Block until LIGGGHTS has executed everything sent so far.
@@ -148,7 +149,7 @@ class LiggghtsProcess:
                 if self._eof:
                     break
                 self._cv.wait()
-        raise self._failure()
+        raise self.failure()
 
     def run(self, text: str) -> None:
         """``send`` then ``sync``."""

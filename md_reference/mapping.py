@@ -26,20 +26,35 @@ The mapping (method.md §4; 2D, per metre of thickness)
   walls.friction grain-wall).
 * Damping ``md.damping``:
 
-  - ``"restitution"`` (default): a dashpot ``eta = 2 |ln e| sqrt(m_eff k_n) /
-    sqrt(pi^2 + ln^2 e)`` per pair, i.e. the same restitution ``e`` for every
-    size pair (LAMMPS ``damping coeff_restitution``);
+  - ``"restitution"`` (default): a dashpot ``eta = 2 zeta sqrt(m_eff k_n)``
+    per pair, one damping ratio zeta for every pair, i.e. a size-independent
+    restitution (LAMMPS ``damping coeff_restitution`` with the input value
+    :attr:`SoftContactParameters.restitution_input` = exp(-pi zeta / sqrt(1 - zeta^2)));
   - ``"mass_velocity"`` (LIGGGHTS-like): ``f_damp = eta_n0 m_eff v_n`` with one
-    ``eta_n0`` [1/s] calibrated so the *nominal* pair (two disks of diameter d)
-    has the target ``e``; e then depends on the pair (documented, measured).
+    ``eta_n0`` [1/s] calibrated on the *nominal* pair (two disks of diameter d);
+    zeta then grows as sqrt(m_eff) and e depends on the pair (the documented
+    trap; measured in the tests).
 
   The target ``e`` is ``md.restitution``, default particles.restitution if > 0
-  else 0.1 (:func:`target_restitution`). Tangential damping: a fraction
-  :data:`TANGENTIAL_DAMPING_RATIO` of the normal one (LAMMPS's own default
-  for gran styles, gamma_t = gamma_n / 2).
-* No attractive normal force: the total normal force is clipped at 0
-  (``limit_damping`` in LAMMPS, ``limitForce on`` in LIGGGHTS); such pairs carry
-  no force and are written with ``active = 0``.
+  else 0.1 (:func:`target_restitution`).
+
+  **Calibration on the integrator.** With dt = 0.02 t_c a collision lasts only
+  ~50 steps and the velocity-Verlet scheme (force from the half-step velocity)
+  lowers e by several per cent, by an amount that also depends on the phase at
+  which the contact opens (0.087 ... 0.096 for a nominal 0.1 at dt = 0.02 t_c).
+  zeta is therefore chosen so that the *phase-averaged* e of that scheme
+  (:func:`discrete_restitution`) equals the target for the nominal pair at its
+  own dt / t_c; the other pairs differ by the residual dt / t_c dependence
+  (within a few per cent; :meth:`SoftContactParameters.pair_restitution`
+  predicts it, the tests measure it in LAMMPS).
+  Tangential damping: a fraction :data:`TANGENTIAL_DAMPING_RATIO` of the
+  normal one (LAMMPS's own default for gran styles, gamma_t = gamma_n / 2).
+* Attractive normal forces: the linear spring-dashpot's attractive tail at the
+  end of a collision is kept (``limit_damping`` off: clipping it would raise
+  e = 0.1 to about 0.25, and no underdamped zeta gives e < 0.14 with the clip).
+  Pairs whose total normal force is <= 0 are written with ``active = 0`` (not
+  force-bearing); their force still enters the stress. The LAMMPS pipeline
+  reports their share (``solver.attractive_fraction``).
 * m_eff = m_i m_j / (m_i + m_j); against the frozen bottom wall m_eff = m_i;
   against the top wall the rigid body's mass M_w enters (engines do this).
 * Contact time ``t_c = pi / sqrt(k_n / m_eff - (eta / 2 m_eff)^2)`` of the
@@ -71,7 +86,7 @@ __all__ = [
     "TYPE_GRAIN", "TYPE_BOTTOM", "TYPE_TOP", "TANGENTIAL_DAMPING_RATIO",
     "SoftContactParameters", "ProtocolTimings", "soft_contact_parameters",
     "target_restitution", "protocol_timings", "data_file_text", "box_bounds",
-    "body_masses", "disk_mass",
+    "body_masses", "disk_mass", "discrete_restitution", "restitution_of_zeta",
 ]
 
 #: LAMMPS / LIGGGHTS atom types
@@ -97,6 +112,63 @@ def target_restitution(scene) -> float:
     return float(e) if e > 0 else 0.1
 
 
+def restitution_of_zeta(zeta: float) -> float:
+    """Continuous-time restitution of a linear spring-dashpot, exp(-pi zeta / sqrt(1 - zeta^2)) [-]."""
+    if zeta >= 1.0:
+        return 0.0
+    return math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta))
+
+
+def discrete_restitution(zeta: float, dt_over_tc: float, n_phase: int = 32) -> float:
+    """Phase-averaged restitution of one linear spring-dashpot collision integrated
+    by velocity Verlet with the force from the half-step velocity (LAMMPS and
+    LIGGGHTS ``nve/sphere``), without a clip of attractive forces.
+
+    Args:
+        zeta (float): damping ratio eta / (2 sqrt(m_eff k_n)), < 1 [-].
+        dt_over_tc (float): dt / t_c of the pair, t_c = pi / (omega0 sqrt(1 - zeta^2)) [-].
+        n_phase (int): contact-opening phases averaged over [-].
+    """
+    if dt_over_tc <= 0:
+        return restitution_of_zeta(zeta)
+    # reduced units: m_eff = k = 1, approach speed 1
+    dt = dt_over_tc * math.pi / math.sqrt(1.0 - zeta * zeta)
+    phase = (np.arange(n_phase) + 0.5) / n_phase
+    d = (phase - 1.0) * dt          # overlap before the first step of the contact (< 0)
+    v = np.full(n_phase, -1.0)      # normal relative velocity (approach < 0)
+    a = np.zeros(n_phase)
+    done = np.zeros(n_phase, bool)
+    touched = np.zeros(n_phase, bool)
+    e = np.zeros(n_phase)
+    for _ in range(int(50.0 / dt_over_tc) + 100):
+        vh = v + 0.5 * dt * a
+        d = d - dt * vh
+        ended = touched & (d <= 0) & ~done
+        e[ended] = vh[ended]
+        done |= ended
+        if done.all():
+            return float(e.mean())
+        touched |= d > 0
+        a = np.where(d > 0, d - 2.0 * zeta * vh, 0.0)
+        v = vh + 0.5 * dt * a
+    return float(e.mean())  # pairs still together: captured by the attractive tail (e = 0)
+
+
+def _solve_zeta(target: float, f) -> float:
+    """zeta in (0, 0.9) with f(zeta) = target (f decreasing), by bisection."""
+    lo, hi = 1e-9, 0.9
+    if f(hi) > target:
+        raise SceneError(f"md.restitution: e = {target} is below what an underdamped contact gives "
+                         f"at this dt ({f(hi):.3g})")
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if f(mid) > target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
 @dataclass(frozen=True)
 class SoftContactParameters:
     """Soft-contact parameters of one scene (SI, 2D per metre of thickness).
@@ -108,16 +180,22 @@ class SoftContactParameters:
         k_n (float): normal stiffness [Pa] (= N/m per m of thickness).
         k_t (float): tangential stiffness [Pa].
         restitution (float): target restitution e [-].
+        restitution_input (float): the value given to LAMMPS ``damping
+            coeff_restitution``: exp(-pi zeta / sqrt(1 - zeta^2)) of the
+            calibrated zeta [-].
+        zeta (float): damping ratio of the nominal pair (every pair in
+            "restitution" mode) [-].
         damping (str): "restitution" or "mass_velocity".
         eta_n0 (float): mass_velocity coefficient, f = eta_n0 m_eff v_n [1/s]
             (calibrated on the nominal pair; also given for "restitution" mode,
             where it is the value the nominal pair would need).
-        damping_factor (float): 2 |ln e| / sqrt(pi^2 + ln^2 e): restitution-mode
-            dashpot eta = damping_factor sqrt(m_eff k_n) [-].
+        damping_factor (float): 2 zeta: restitution-mode dashpot
+            eta = damping_factor sqrt(m_eff k_n) [-].
         tangential_damping_ratio (float): gamma_t / gamma_n [-].
         friction (float): grain-grain Coulomb coefficient [-].
         wall_friction (float): grain-wall Coulomb coefficient [-].
-        limit_damping (bool): clip attractive normal forces to 0.
+        limit_damping (bool): clip attractive normal forces to 0 (False: see
+            the module docstring).
         m_eff_min (float): m_eff of two d_min disks [kg/m].
         m_eff_nominal (float): m_eff of two d disks [kg/m].
         t_c (float): contact time of the smallest pair [s].
@@ -136,6 +214,8 @@ class SoftContactParameters:
     k_n: float
     k_t: float
     restitution: float
+    restitution_input: float
+    zeta: float
     damping: str
     eta_n0: float
     damping_factor: float
@@ -168,13 +248,17 @@ class SoftContactParameters:
         w2 = self.k_n / m_eff - (eta / (2.0 * m_eff)) ** 2
         return math.pi / math.sqrt(w2) if w2 > 0 else math.inf
 
-    def pair_restitution(self, m_eff: float) -> float:
-        """Analytic restitution of a pair, exp(-eta t_c / 2 m_eff) [-]
-        (without the limit_damping clip, which raises it slightly)."""
-        tc = self.contact_time(m_eff)
-        if not math.isfinite(tc):
-            return 0.0
-        return math.exp(-self.damping_coefficient(m_eff) * tc / (2.0 * m_eff))
+    def pair_zeta(self, m_eff: float) -> float:
+        """Damping ratio eta / (2 sqrt(m_eff k_n)) of a pair [-]."""
+        return self.damping_coefficient(m_eff) / (2.0 * math.sqrt(m_eff * self.k_n))
+
+    def pair_restitution(self, m_eff: float, continuous: bool = False) -> float:
+        """Restitution of a pair: phase-averaged for the time step dt
+        (:func:`discrete_restitution`), or in continuous time [-]."""
+        z = self.pair_zeta(m_eff)
+        if continuous or not math.isfinite(self.dt):
+            return restitution_of_zeta(z)
+        return discrete_restitution(z, self.dt / self.contact_time(m_eff))
 
     def to_dict(self) -> dict:
         import dataclasses
@@ -201,19 +285,27 @@ def soft_contact_parameters(scene, engine: str = "lammps") -> SoftContactParamet
     e = target_restitution(scene)
     kn = md.stiffness * scene.pressure
     kt = md.tangential_stiffness_ratio * kn
-    le = math.log(e)
-    damping_factor = 2.0 * abs(le) / math.sqrt(math.pi ** 2 + le ** 2)
     m_min = float(disk_mass(0.5 * p.d_min, p.density))
     m_nom = float(disk_mass(0.5 * scene.d, p.density))
     meff_min, meff_nom = 0.5 * m_min, 0.5 * m_nom
-    # mass_velocity: eta_n0 / 2 = |ln e| / t_c(nominal)
-    eta_n0 = damping_factor * math.sqrt(kn / meff_nom)
+    f, ratio = float(md.dt_fraction), math.sqrt(meff_min / meff_nom)
+    if md.damping == "restitution":
+        # one zeta for all pairs; dt / t_c(nominal) = f sqrt(m_min / m_nom)
+        zeta = _solve_zeta(e, lambda z: discrete_restitution(z, f * ratio))
+    else:
+        # zeta(m) = zeta_nom sqrt(m / m_nom); dt = f t_c(min pair)
+        def x_nom(z):
+            zmin = z * ratio
+            return f * ratio * math.sqrt(1 - z * z) / math.sqrt(1 - zmin * zmin)
+        zeta = _solve_zeta(e, lambda z: discrete_restitution(z, x_nom(z)))
+    damping_factor = 2.0 * zeta
+    eta_n0 = 2.0 * zeta * math.sqrt(kn / meff_nom)
     n_top = scene.n_wall * scene.walls.rows
     top_atom_mass = scene.top_mass / n_top
     r_w = 0.5 * scene.d_wall
     params = SoftContactParameters(
         engine=engine, model="hooke", kappa=float(md.stiffness), k_n=kn, k_t=kt,
-        restitution=e, damping=md.damping, eta_n0=eta_n0, damping_factor=damping_factor,
+        restitution=e, restitution_input=restitution_of_zeta(zeta), zeta=zeta, damping=md.damping, eta_n0=eta_n0, damping_factor=damping_factor,
         tangential_damping_ratio=TANGENTIAL_DAMPING_RATIO,
         friction=float(p.friction), wall_friction=float(scene.wall_friction),
         limit_damping=False, m_eff_min=meff_min, m_eff_nominal=meff_nom,

@@ -58,6 +58,12 @@ CHUNK_STEPS = 2000
 COMPRESSION_CHECKPOINT_STEPS = 20000
 #: largest top-wall or imposed displacement per step, as a fraction of d_ver
 MAX_STEP_FRACTION = 0.25
+#: over-relaxation of the NLGS update in scene runs (projected SOR), chosen by
+#: measurement on the 600-disk benchmark scene (I_e = 0.01, tol 1e-3): sweeps per
+#: step 156 / 142 / 126 / 118 / 112 / 134 and steps at the cap 29 / 23 / 14 / 9 / 7 / 32 %
+#: for relax = 1.0 / 1.3 / 1.5 / 1.6 / 1.7 / 1.8 (results of a converged step do not
+#: depend on it: the exact local solves and the criterion are unchanged)
+NLGS_RELAX = 1.7
 #: fault injection for the tests: raise KeyboardInterrupt right after this many
 #: shear-stage checkpoints of one run() call (None: never)
 _INTERRUPT_AFTER_CHECKPOINTS: int | None = None
@@ -118,7 +124,8 @@ def scene_params(scene, sample) -> Params:
         settle_tol=scene.compression.settle_tolerance,
         settle_scale=scene.particles.n * scene.compression_pressure * d * d,
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
-        max_time=scene.compression.max_time, series_every=scene.run.series_every)
+        max_time=scene.compression.max_time, series_every=scene.run.series_every,
+        relax=NLGS_RELAX)
 
 
 def build_system(scene, sample=None) -> System:

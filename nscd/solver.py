@@ -64,6 +64,8 @@ class Params:
         settle_steps (int): consecutive settled steps ending compression [-].
         max_time (float): longest compression [s].
         series_every (int): steps between series rows [-].
+        relax (float): over-relaxation factor of the NLGS update, in (0, 2) [-].
+        sweep_order (int): 0 list order, 1 reversed, 2 alternating [-].
     """
     dt: float = 1e-4
     theta: float = 0.5
@@ -92,6 +94,8 @@ class Params:
     settle_steps: int = 100
     max_time: float = math.inf
     series_every: int = 10
+    relax: float = 1.0
+    sweep_order: int = 0
 
     def to_arrays(self, stage: int, strain_stop: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*)."""
@@ -117,6 +121,7 @@ class Params:
         P[K.P_SETTLE_TOL] = self.settle_tol
         P[K.P_SETTLE_SCALE] = self.settle_scale
         P[K.P_MAX_TIME] = self.max_time
+        P[K.P_RELAX] = self.relax
         IP = np.zeros(K.N_IP, np.int64)
         IP[K.IP_ITER_MIN] = self.iter_min
         IP[K.IP_ITER_MAX] = self.iter_max
@@ -126,6 +131,7 @@ class Params:
         IP[K.IP_SERIES_EVERY] = self.series_every
         IP[K.IP_STAGE] = stage
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
+        IP[K.IP_SWEEP_ORDER] = self.sweep_order
         return P, IP
 
 
@@ -188,7 +194,7 @@ class System:
         self.cj2 = np.zeros(cap, np.int64)
         self.rn2 = np.zeros(cap)
         self.rt2 = np.zeros(cap)
-        for k in ("cnx", "cny", "cdist", "cgap", "cwnn", "cwnt", "cwtt", "cshift", "cmu"):
+        for k in ("cnx", "cny", "cdist", "cgap", "cwnn", "cwnt", "cwtt", "cinn", "citt", "cshift", "cmu"):
             setattr(self, k, np.zeros(cap))
         self.ctype = np.zeros(cap, np.int8)
         self.cflag = np.zeros(cap, np.int8)
@@ -397,7 +403,7 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
         code, k, nr = _advance_kernel(
             s.x, s.v, s.w, s.rad, s.inv_m, s.inv_I, s.wref, s.wrad, s.wwall, s.wshift, s.wvel,
             s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
-            s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cshift, s.cmu,
+            s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu,
             s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
             nsteps - done, info, finfo)
         done += k

@@ -213,7 +213,47 @@ def cmd_demo(args) -> int:
     table = _side_by_side(summaries)
     print(table)
     atomic_write_text(out / "demo.txt", table + "\n")
+    try:
+        png = demo_figure({e: out / e / "trajectory.h5" for e in summaries}, out / "demo.png")
+        print(f"demo: profiles plotted in {png}", file=sys.stderr)
+    except Exception as e:  # a figure is a convenience, never a failure of the run
+        print(f"demo: no figure ({e})", file=sys.stderr)
     return EXIT_OK
+
+
+def demo_figure(trajectories: dict[str, Path], png: Path) -> Path:
+    """Steady-state profiles of each engine side by side: v_x / v, phi and z against y / h."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from .trajectory import open_trajectory
+    fig, axes = plt.subplots(1, 3, figsize=(11, 4.2), sharey=True)
+    for engine, path in trajectories.items():
+        with open_trajectory(path) as t:
+            p = t.profiles()
+            h0 = t.attr("h0") or 1.0
+            v = t.attr("wall_speed") or 1.0
+            if "y" not in p:
+                continue
+            # the profiles extend a Gaussian width past the walls; keep the gap
+            sel = (p["y"] >= 0) & (p["y"] <= h0)
+            y = p["y"][sel] / h0
+            axes[0].plot(p["v_x"][sel] / v, y, label=engine)
+            axes[1].plot(p["phi"][sel], y, label=engine)
+            axes[2].plot(p["z"][sel], y, label=engine)
+    axes[0].set_xlabel("v_x / v")
+    axes[1].set_xlabel("phi")
+    axes[2].set_xlabel("z (rattler-free)")
+    axes[0].set_ylabel("y / h0")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle("xval demo: steady-state profiles, same scene in every engine")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
 
 
 def _side_by_side(summaries: dict[str, dict]) -> str:

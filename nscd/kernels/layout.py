@@ -27,7 +27,8 @@ P_STRAIN_STOP = 18    # stage 1: return once the strain reaches this [-]
 P_SETTLE_TOL = 19     # stage 0: settle tolerance [1/s and -]
 P_SETTLE_SCALE = 20   # stage 0: N Sigma d^2 [J/m]
 P_MAX_TIME = 21       # stage 0: longest compression [s]
-N_P = 22
+P_RELAX = 22          # over-relaxation of the NLGS update [-]
+N_P = 23
 
 # ---- int parameters IP -------------------------------------------------
 IP_ITER_MIN = 0
@@ -38,7 +39,8 @@ IP_N_VER = 4
 IP_SERIES_EVERY = 5
 IP_STAGE = 6          # 0 compression, 1 shear, 2 plain (tests: just advance)
 IP_SETTLE_STEPS = 7   # consecutive settled steps that end compression
-N_IP = 8
+IP_SWEEP_ORDER = 8    # 0 list order, 1 reversed, 2 alternating
+N_IP = 9
 
 ACT_GAP, ACT_CLOSED = 0, 1
 STAGE_COMPRESSION, STAGE_SHEAR, STAGE_PLAIN = 0, 1, 2

@@ -52,7 +52,7 @@ from .layout import (
     A_ACTIVE, A_CAND, A_CAP, A_CRIT, A_ITER, A_OV_COUNT, A_OV_MAX, A_OV_SUM, A_RES, A_RES_MAX,
     A_STEPS, A_SWEEPS, A_SWEEPS_MAX, A_UPDATES, ACT_CLOSED, FS_STAGE_TIME, FS_STRAIN, FS_TIME,
     IP_ACTIVATION, IP_ITER_MAX, IP_ITER_MIN, IP_N_VER, IP_REBUILD, IP_SERIES_EVERY,
-    IP_SETTLE_STEPS, IP_STAGE, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
+    IP_SETTLE_STEPS, IP_STAGE, IP_SWEEP_ORDER, P_RELAX, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
     IS_STAGE_STEPS, IS_STEP, N_S, N_ST, P_DT, P_DVER, P_E, P_GX, P_GY, P_H_REF, P_L,
     P_MAX_TIME, P_MU_GG, P_MU_GW, P_OVERLAP_LIMIT, P_SETTLE_SCALE, P_SETTLE_TOL, P_STRAIN_FACTOR,
     P_STRAIN_STOP, P_THETA, P_TOL, P_TOP_FY, P_TOP_INV_MASS, P_VCAP, P_VEL_LIMIT, P_VWALL,
@@ -116,40 +116,93 @@ def apply_impulse(c, drn, drt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
 
 
 @njit(cache=True)
-def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cshift, cmu,
-             rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt):
-    """One serial Gauss--Seidel sweep over the iterated contacts, in list order.
+def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu,
+             rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, backward, relax):
+    """One serial Gauss--Seidel sweep over the iterated contacts.
 
     Each contact: local velocity from the current body velocities, exact local
-    solve with its diagonal block, velocity update of its bodies.
+    solve with its diagonal block, velocity update of its bodies. ``backward``
+    runs the list in reverse. ``relax`` over-relaxes the update,
+    ``r <- P_K(r_old + relax (r_exact - r_old))`` (projected SOR; 1 is plain
+    Gauss--Seidel).
 
     Returns:
         tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
     """
     num = 0.0
     den = 0.0
-    for a in range(niter):
+    for a0 in range(niter):
+        a = niter - 1 - a0 if backward else a0
         c = order[a]
-        un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+        i = ci[c]
+        nx = cnx[c]
+        ny = cny[c]
+        typ = ctype[c]
+        j = cj[c]
+        if typ == T_GRAIN:
+            dvx = v[i, 0] - v[j, 0]
+            dvy = v[i, 1] - v[j, 1]
+            rot = rad[i] * w[i] + rad[j] * w[j]
+        else:
+            k = typ - 1
+            dvx = v[i, 0] - wvel[k, 0]
+            dvy = v[i, 1] - wvel[k, 1]
+            rot = rad[i] * w[i]
+        un = dvx * nx + dvy * ny
         r0n = rn[c]
         r0t = rt[c]
-        wnn = cwnn[c]
-        wnt = cwnt[c]
-        wtt = cwtt[c]
         mu = cmu[c]
-        un0 = un + cshift[c] - (wnn * r0n + wnt * r0t)
-        ut0 = ut - (wnt * r0n + wtt * r0t)
-        if wnt == 0.0:
-            r1n, r1t = solve_diagonal(un0, ut0, wnn, wtt, mu)
+        wnt = cwnt[c]
+        un0 = un + cshift[c] - (cwnn[c] * r0n + wnt * r0t)
+        if mu == 0.0:
+            r1t = 0.0
+            r1n = -un0 * cinn[c] if un0 < 0.0 else 0.0
+        elif wnt == 0.0:
+            ut0 = -dvx * ny + dvy * nx - rot - cwtt[c] * r0t
+            if un0 >= 0.0:
+                r1n = 0.0
+                r1t = 0.0
+            else:
+                r1n = -un0 * cinn[c]
+                r1t = -ut0 * citt[c]
+                lim = mu * r1n
+                if r1t > lim:
+                    r1t = lim
+                elif r1t < -lim:
+                    r1t = -lim
         else:
-            r1n, r1t = solve_block(un0, ut0, wnn, wnt, wtt, mu)
+            ut0 = -dvx * ny + dvy * nx - rot - (wnt * r0n + cwtt[c] * r0t)
+            r1n, r1t = solve_block(un0, ut0, cwnn[c], wnt, cwtt[c], mu)
+        if relax != 1.0:
+            r1n = r0n + relax * (r1n - r0n)
+            if r1n < 0.0:
+                r1n = 0.0
+            r1t = r0t + relax * (r1t - r0t)
+            if r1t > mu * r1n:
+                r1t = mu * r1n
+            elif r1t < -mu * r1n:
+                r1t = -mu * r1n
         drn = r1n - r0n
         drt = r1t - r0t
-        if drn != 0.0 or drt != 0.0:
-            apply_impulse(c, drn, drt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w, wvel,
-                          top_inv_m)
-            rn[c] = r1n
-            rt[c] = r1t
+        px = drn * nx - drt * ny
+        py = drn * ny + drt * nx
+        mi = inv_m[i]
+        v[i, 0] += mi * px
+        v[i, 1] += mi * py
+        if typ == T_GRAIN:
+            mj = inv_m[j]
+            v[j, 0] -= mj * px
+            v[j, 1] -= mj * py
+            if mu != 0.0:
+                w[i] -= rad[i] * drt * inv_I[i]
+                w[j] -= rad[j] * drt * inv_I[j]
+        else:
+            if mu != 0.0:
+                w[i] -= rad[i] * drt * inv_I[i]
+            if typ == T_TOP:
+                wvel[1, 1] -= top_inv_m * py
+        rn[c] = r1n
+        rt[c] = r1t
         num += drn * drn + drt * drt
         den += r1n * r1n + r1t * r1t
     return num, den
@@ -157,7 +210,7 @@ def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cshift, cm
 
 @njit(cache=True)
 def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
                      cshift, cmu, ctype, cflag, P, IP):
     """Mid-step geometry, Delassus blocks and activation of every candidate.
 
@@ -238,6 +291,8 @@ def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel
         cwnn[c] = wnn
         cwnt[c] = wnt
         cwtt[c] = wtt
+        cinn[c] = 1.0 / wnn
+        citt[c] = 1.0 / wtt
         if gap > 0.0:
             if closed_rule:
                 cflag[c] = F_EXCLUDED
@@ -261,7 +316,7 @@ def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel
 
 @njit(cache=True)
 def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-               ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+               ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
                cshift, cmu, ctype, cflag, order, P, IP, st):
     """One Moreau--Jean step (method.md §3) solved by NLGS; fills st (ST_*).
 
@@ -275,7 +330,7 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     L = P[P_L]
     top_inv = P[P_TOP_INV_MASS]
     prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
                      cshift, cmu, ctype, cflag, P, IP)
     a = (1.0 - th) * dt
     sh = np.empty((2, 2))
@@ -318,8 +373,10 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         k = 0
         converged = False
         while k < it_max:
-            num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cshift,
-                                cmu, rad, inv_m, inv_I, v, w, wvel, top_inv, rn, rt)
+            num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn,
+                                citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv,
+                                rn, rt, IP[IP_SWEEP_ORDER] == 1
+                                or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1), P[P_RELAX])
             k += 1
             sweeps += 1
             if den > 0.0:
@@ -485,7 +542,7 @@ def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
 @njit(cache=True)
 def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             ci, cj, rn, rt, ci2, cj2, rn2, rt2, xref, sref, wpos,
-            xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cshift, cmu, ctype, cflag, order,
+            xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, ctype, cflag, order,
             P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo):
     """Advance up to nsteps steps; the hot path of a run (no Python per step).
 
@@ -541,7 +598,7 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             IS[IS_NEED_BUILD] = 0
         nc = IS[IS_NC]
         theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                   ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt,
+                   ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
                    cshift, cmu, ctype, cflag, order, P, IP, st)
         IS[IS_STEP] += 1
         IS[IS_SINCE] += 1

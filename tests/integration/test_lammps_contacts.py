@@ -91,63 +91,79 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
         lmp.close()
 
 
+N_PHASE = 8
+
+
 def _collide(tmp_path, scene, d1, d2, wall=False, u=0.1, spin=0.0):
-    """Head-on collision of two disks (or a disk on a frozen wall disk); returns
-    (velocities before, after, omegas after, params)."""
-    y = 0.1
-    x1 = 0.1
-    gap = 0.05 * d1
-    x2 = x1 + 0.5 * (d1 + d2) + gap
+    """N_PHASE independent head-on collisions of two disks (or of a disk on a frozen
+    wall disk), with the contact opening at N_PHASE phases of the time step.
+
+    Returns:
+        (v1, v2) before (2,), v_x after (N_PHASE, 2), v_y after, omega_z after, params.
+    """
+    p = soft_contact_parameters(scene)
+    v2 = 0.0 if wall else -u
+    closing = u - v2
     t2 = TYPE_BOTTOM if wall else TYPE_GRAIN
-    atoms = [(1, TYPE_GRAIN, d1, x1, y), (2, t2, d2, x2, y)]
-    lmp, p = _system(tmp_path, scene, atoms, (0.0, 0.4, 0.0, 0.2))
+    atoms = []
+    for k in range(N_PHASE):
+        gap = (20.0 + k / N_PHASE) * closing * p.dt
+        y = 0.05 + 0.05 * k
+        atoms += [(2 * k + 1, TYPE_GRAIN, d1, 0.1, y), (2 * k + 2, t2, d2, 0.1 + 0.5 * (d1 + d2) + gap, y)]
+    lmp, p = _system(tmp_path, scene, atoms, (0.0, 0.4, 0.0, 0.05 * N_PHASE + 0.1))
     try:
-        v2 = 0.0 if wall else -u
         lmp.command(f"velocity all set {u!r} 0.0 0.0 units box")
-        if wall:
-            lmp.command("velocity bottom set 0.0 0.0 0.0 units box")
-        else:
-            lmp.command(f"set atom 2 vx {v2!r}")
+        lmp.command("group second id " + " ".join(str(2 * k + 2) for k in range(N_PHASE)))
+        lmp.command(f"velocity second set {v2!r} 0.0 0.0 units box")
         if spin:
-            lmp.command(f"set atom 1 omega 0.0 0.0 {spin!r}")
+            lmp.command(f"set type {TYPE_GRAIN} omega 0.0 0.0 {spin!r}")
+            if not wall:
+                lmp.command("set group second omega 0.0 0.0 0.0")
         t_c = p.contact_time(p.m_eff_nominal)
-        nsteps = int((gap / (u - v2) + 5 * t_c) / p.dt)
+        nsteps = int(21 + 5 * t_c / p.dt)
         lmp.command(f"run {nsteps}")
-        v = _arr(lmp, "v", 3)
-        om = _arr(lmp, "omega", 3)
-        # the pair must have separated
-        x = _arr(lmp, "x", 3)
-        assert x[1, 0] - x[0, 0] > 0.5 * (d1 + d2)
-        return np.array([u, v2]), v[:, 0], v[:, 1], om[:, 2], p
+        v = _arr(lmp, "v", 3).reshape(N_PHASE, 2, 3)
+        om = _arr(lmp, "omega", 3).reshape(N_PHASE, 2, 3)
+        x = _arr(lmp, "x", 3).reshape(N_PHASE, 2, 3)
+        assert np.all(x[:, 1, 0] - x[:, 0, 0] > 0.5 * (d1 + d2))  # separated
+        return np.array([u, v2]), v[:, :, 0], v[:, :, 1], om[:, :, 2], p
     finally:
         lmp.close()
 
 
 @pytest.mark.parametrize("pair", ["min-min", "min-max", "max-max", "max-wall"])
 def test_restitution_is_the_scene_value_for_every_size_pair(tmp_path, pair):
+    """Phase-averaged e within 5 % of the scene's e for three size pairs and a wall
+    pair; single collisions within 10 % (the dt = 0.02 t_c phase scatter)."""
     s = _scene()
     dmin, dmax = s.particles.d_min, s.particles.d_max
     d1, d2, wall = {"min-min": (dmin, dmin, False), "min-max": (dmin, dmax, False),
                     "max-max": (dmax, dmax, False), "max-wall": (dmax, s.d_wall, True)}[pair]
     before, after, vy, _, p = _collide(tmp_path, s, d1, d2, wall=wall)
-    e = -(after[1] - after[0]) / (before[1] - before[0])
-    assert e == pytest.approx(p.restitution, rel=0.05), f"{pair}: e = {e}"
+    e = -(after[:, 1] - after[:, 0]) / (before[1] - before[0])
+    assert e.mean() == pytest.approx(p.restitution, rel=0.05), f"{pair}: e = {e}"
+    assert np.all(np.abs(e / p.restitution - 1) < 0.10), f"{pair}: e = {e}"
     assert np.all(np.abs(vy) < 1e-12)
+    m = s.particles.density * math.pi * np.array([d1, d2]) ** 2 / 4
+    meff = m[0] if wall else m[0] * m[1] / (m[0] + m[1])
+    assert e.mean() == pytest.approx(p.pair_restitution(meff), rel=0.01)  # the mapping's model
     if not wall:  # momentum conserved
-        m = s.particles.density * math.pi * np.array([d1, d2]) ** 2 / 4
-        assert np.dot(m, after) == pytest.approx(np.dot(m, before), rel=1e-10, abs=1e-12)
+        assert np.allclose(after @ m, before @ m, rtol=1e-10, atol=1e-12)
 
 
 def test_mass_velocity_restitution_depends_on_size_as_predicted(tmp_path):
     s = _scene("md.damping=mass_velocity")
-    dmin, dmax = s.particles.d_min, s.particles.d_max
+    dmin = s.particles.d_min
     es = {}
-    for d in (dmin, dmax):
-        before, after, _, _, p = _collide(tmp_path, s, d, d)
-        es[d] = -(after[1] - after[0]) / (before[1] - before[0])
+    for d in (dmin, s.d):
+        sub = tmp_path / f"d{d:g}"
+        sub.mkdir()
+        before, after, _, _, p = _collide(sub, s, d, d)
+        es[d] = np.mean(-(after[:, 1] - after[:, 0]) / (before[1] - before[0]))
         m = s.particles.density * math.pi * d ** 2 / 4
-        assert es[d] == pytest.approx(p.pair_restitution(m / 2), rel=0.05)
-    assert es[dmin] > 1.5 * es[dmax]  # the documented trap: e is size-dependent
+        assert es[d] == pytest.approx(p.pair_restitution(m / 2), rel=0.02)
+    assert es[s.d] == pytest.approx(p.restitution, rel=0.05)   # calibrated on the nominal pair
+    assert es[dmin] > 1.5 * es[s.d]  # the documented trap: e is size-dependent
 
 
 @pytest.mark.parametrize("inertia,factor", [("disc", 0.5), ("sphere", 0.4)])
@@ -157,11 +173,11 @@ def test_disc_inertia_from_a_spinning_impact(tmp_path, inertia, factor):
     s = _scene(f"md.inertia={inertia}")
     d = s.particles.d_max
     before, after, vy, om, p = _collide(tmp_path, s, d, s.d_wall, wall=True, u=0.05, spin=50.0)
-    dvt = vy[0] - 0.0
-    dom = om[0] - 50.0
-    assert abs(dvt) > 1e-3  # friction acted
-    ratio = abs(dvt / (0.5 * d * dom))
-    assert ratio == pytest.approx(factor, rel=0.01)
+    dvt = vy[:, 0]
+    dom = om[:, 0] - 50.0
+    assert np.all(np.abs(dvt) > 1e-3)  # friction acted
+    ratio = np.abs(dvt / (0.5 * d * dom))
+    assert np.allclose(ratio, factor, rtol=0.01)
 
 
 def _column(tmp_path, scene, g=1000.0):

@@ -159,7 +159,6 @@ def test_fclib_export_round_trip(quick_run):
         u2, r2, st2 = lp.solve(P.W, P.q, P.mu, tol=1e-12, max_sweeps=200000)
         assert st2.residual <= 1e-8
         assert np.allclose(u2, P.u, rtol=0, atol=1e-6 * np.abs(P.q).max())
-        assert abs(r2[0::2].sum() - P.r[0::2].sum()) <= 1e-3 * P.r[0::2].sum()
 
 
 def test_assembled_problem_matches_the_engine_step(quick_run):

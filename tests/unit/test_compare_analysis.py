@@ -14,7 +14,8 @@ from xval.trajectory import open_trajectory
 
 # d_w = d with two rows: the central band (gap minus 2 d each side) is a whole
 # number of square-lattice rows, so phi there is exactly pi / 4
-SETS = ["walls.roughness_ratio=1.0", "walls.rows=2", "geometry.height=16", "run.output_every=0.01", "run.strain=0.5"]
+SETS = ["walls.roughness_ratio=1.0", "walls.rows=2", "geometry.height=16", "run.output_every=0.01",
+        "run.strain=0.5"]
 
 
 def _result(h0):
@@ -65,6 +66,20 @@ def test_summarize_keys_values_and_profiles(sheared):
         p = tr.profiles()
     for k in ("y", "v_x", "phi", "z", "mu", "T"):
         assert k in p and len(p[k]) == len(p["y"])
+    # spatio-temporal maps (10 sub-domains along x, one lattice column each)
+    assert p["map_sigma_yy"].shape == (40, 10) and len(p["map_strain"]) == 40
+    assert np.allclose(p["map_sigma_yy"], truth["sigma_yy"], rtol=1e-10)
+    assert np.allclose(p["map_z"], 4.0)
+    frame_mu = -p["map_sigma_xy"] / p["map_sigma_yy"]
+    assert np.allclose(frame_mu, frame_mu[:, :1])  # uniform along x
+    assert abs(frame_mu.mean() - truth["mu"]) < 0.01
+    # each wall disk touches one grain, straight above / below it: G = diag(0, 1)
+    assert p["wall_fabric_bottom"].shape == (10, 3)
+    assert np.allclose(p["wall_fabric_bottom"], [0.0, 0.0, 1.0])
+    assert np.allclose(p["wall_fabric_top"], [0.0, 0.0, 1.0])
+    c = p["velocity_correlation"]
+    d = np.diag(c)[np.isfinite(np.diag(c))]
+    assert len(d) > 3 and np.allclose(d, 1.0)
     mid = (p["y"] > 0.3 * truth["h"]) & (p["y"] < 0.7 * truth["h"])
     assert np.allclose(p["mu"][mid], 0.3, atol=0.01)
     assert np.allclose(p["z"][mid], 4.0)
@@ -125,3 +140,13 @@ def test_summarize_without_series_uses_frames(tmp_path, make_scene):
     assert s["steady"] and s["mu_wall_source"] == "frames"
     assert abs(s["mu_wall"] - truth["mu"]) < 4 * s["mu_wall_err"]
     assert s["h_mean"] == pytest.approx(truth["h"])
+
+
+def test_same_keys_steady_or_not(sheared, tmp_path):
+    scene, path, truth = sheared
+    full = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    short = tmp_path / "short.h5"
+    write_square_shear_trajectory(short, scene, n_col=10, n_row=6, n_frames=2, seed=6)
+    s = summarize(short, scene, _result(truth["h"]), engine="synthetic")
+    assert full["steady"] and not s["steady"]
+    assert set(s) == set(full)

@@ -158,3 +158,22 @@ def test_exponential_filter():
     assert np.allclose(out[:10], 0.0)
     const = coarse.exponential_filter(np.full((7, 2), 3.0), 1.0, 5.0)
     assert np.allclose(const, 3.0)
+
+
+def test_uniform_stress_lattice_cg_stress_is_sigma():
+    from compare.synthetic import square_shear_packing
+    sig = np.array([[1.2e4, -3.0e3], [-3.0e3, 1.0e4]])
+    p = square_shear_packing(10, 40, R, R, sig)
+    c = p["contacts"]
+    bodies = np.vstack([p["position"], p["bottom_wall"], p["top_wall"]])
+    N = len(p["position"])
+    grid = coarse.profile_grid(0.0, p["h"], W, 4)
+    prof = coarse.coarse_grain_profile(grid, p["length"], W, position=p["position"],
+                                       velocity=np.zeros((N, 2)), radius=p["radius"],
+                                       mass=obs.grain_mass(p["radius"], 2900.0), body_position=bodies,
+                                       ci=c["i"], force=c["force"], branch=c["branch"])
+    inner = (grid > 8 * W) & (grid < p["h"] - 8 * W)
+    assert inner.sum() > 5
+    assert np.allclose(prof.stress_contact[inner], sig, rtol=1e-10)
+    assert np.allclose(prof.stress_kinetic, 0.0)
+    assert np.allclose(prof.phi[inner], math.pi / 4, rtol=1e-10)

@@ -131,6 +131,21 @@ def test_static_packing_stress_equals_wall_force_per_length():
     assert np.allclose(s[:, 1], wall_force / L, rtol=1e-12)
     assert np.allclose(s[:, 1], sig[:, 1], rtol=1e-12)
     assert obs.wall_friction(wall_force) == pytest.approx(2.9e3 / 1.0e4)
+    # the internal-moment route over every body gives the same tensor
+    r_body = np.concatenate([p["radius"], np.full(16, 0.5 * R)])
+    M = obs.internal_moments(c["i"], c["j"], c["force"], c["branch"], r_body)
+    assert np.allclose(obs.moment_stress(M, L * h), s, rtol=1e-12)
+    # a band between grain rows: branch clipping and moments both give sigma
+    y = np.vstack([p["position"], p["bottom_wall"], p["top_wall"]])[:, 1]
+    a = 2 * R
+    y0, y1 = y[0] + 1.5 * a, y[0] + 4.5 * a  # three rows of centres inside
+    Vb = L * (y1 - y0)
+    w = obs.branch_fraction_in_band(y[c["i"]], c["branch"][:, 1], y0, y1)
+    sb = obs.contact_stress(c["force"], c["branch"], Vb, w)
+    assert np.allclose(sb[:, 1], sig[:, 1], rtol=1e-12)
+    assert np.allclose(sb, sig, rtol=1e-12)  # inside the lattice the horizontal contacts fill the band
+    sm = obs.moment_stress(M, Vb, (y >= y0) & (y < y1))
+    assert np.allclose(sm, sig, rtol=1e-12)
     # every grain is in force balance
     F = np.zeros((N + 2 * 8, 2))
     np.add.at(F, c["i"], c["force"])

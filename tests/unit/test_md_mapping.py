@@ -51,14 +51,31 @@ def test_restitution_default_rules(scene_factory):
 def test_restitution_damping_is_size_independent(scene_factory):
     s = scene_factory("md.restitution=0.3")
     p = soft_contact_parameters(s)
-    for meff in (0.01, p.m_eff_min, p.m_eff_nominal, 10.0):
-        assert p.pair_restitution(meff) == pytest.approx(0.3, rel=1e-12)
+    # calibrated on the integrator for the nominal pair ...
+    assert p.pair_restitution(p.m_eff_nominal) == pytest.approx(0.3, rel=1e-9)
+    # ... one zeta for every pair: the continuous-time e is the same for all
+    e0 = p.pair_restitution(p.m_eff_nominal, continuous=True)
+    for meff in (0.01, p.m_eff_min, 10.0):
+        assert p.pair_restitution(meff, continuous=True) == pytest.approx(e0, rel=1e-12)
+        assert p.pair_restitution(meff) == pytest.approx(0.3, rel=0.05)
+    # the value LAMMPS coeff_restitution gets reproduces zeta
+    le = math.log(p.restitution_input)
+    assert -2 * le / math.hypot(math.pi, le) == pytest.approx(2 * p.zeta, rel=1e-12)
+
+
+def test_discrete_restitution_converges_to_the_continuous_one():
+    from md_reference.mapping import discrete_restitution, restitution_of_zeta
+    z = 0.59
+    e0 = restitution_of_zeta(z)
+    errs = [abs(discrete_restitution(z, x) - e0) for x in (0.04, 0.02, 0.01)]
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[2] < 0.03 * e0
 
 
 def test_mass_velocity_damping_is_size_dependent(scene_factory):
     s = scene_factory("md.damping=mass_velocity")
     p = soft_contact_parameters(s)
-    assert p.pair_restitution(p.m_eff_nominal) == pytest.approx(p.restitution, rel=1e-12)
+    assert p.pair_restitution(p.m_eff_nominal) == pytest.approx(p.restitution, rel=1e-9)
     m_max = s.particles.density * math.pi * (s.particles.d_max / 2) ** 2
     # the small pair is less damped than the nominal one, the large pair more
     assert p.pair_restitution(p.m_eff_min) > 1.5 * p.restitution

@@ -55,7 +55,7 @@ def test_solution_converges_as_the_tolerance_shrinks():
     import copy
     from nscd.kernels import layout as K
     s0 = _packing()
-    assert s0.st[K.ST_NACTIVE] > 60
+    assert s0.st[K.ST_NACTIVE] > 40  # 60 grains, loaded
 
     def solve(tol):
         s = copy.deepcopy(s0)

@@ -1,0 +1,224 @@
+"""Short compression-then-shear runs of the LIGGGHTS pipeline with the real LIGGGHTS.
+
+The scene is tiny (40 disks, kappa = 1e3, I_e = 0.1, strain 0.2) so the whole
+module runs in well under a minute; every assertion is on what LIGGGHTS computed.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from md_reference import liggghts as G
+from md_reference import liggghts_input as lin
+from md_reference.common import SERIES_COLUMNS, contact_stress
+from xval.engine_api import EngineError, RunOptions
+from xval.scene import DEFAULT_SCENE_PATH, load_scene
+from xval.trajectory import TrajectoryError, open_trajectory
+
+pytestmark = [pytest.mark.needs_liggghts,
+              pytest.mark.skipif(not G.available(), reason="liggghts executable not found")]
+
+TINY = ["particles.n=40", "geometry.length=8", "geometry.height=12", "md.stiffness=1e3",
+        "loading.inertial_number=0.1", "run.strain=0.2", "run.output_every=0.05",
+        "compression.max_time=1.0"]
+
+
+def _tiny(*more):
+    return load_scene(DEFAULT_SCENE_PATH, TINY + list(more))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    scene = _tiny()
+    out = tmp_path_factory.mktemp("lig") / "run"
+    result = G.run(scene, out, RunOptions(quiet=True))
+    return scene, out, result
+
+
+def _series(tr):
+    o = tr.f["observables"]
+    return {k: o[k][:] for k in o.keys()}
+
+
+def test_run_is_complete(tiny_run):
+    """Complete trajectory: shear frames with contacts, exactly the series columns,
+    strain reached, h0 / wall speed recorded, LIGGGHTS input, data and log kept."""
+    scene, out, res = tiny_run
+    for name in ("data.liggghts", "in.liggghts", "log.liggghts", "restitution/log.liggghts"):
+        assert (out / name).stat().st_size > 0, name
+    assert "run " in (out / "in.liggghts").read_text()
+    tr = open_trajectory(out / "trajectory.h5")
+    try:
+        ser = _series(tr)
+        assert set(ser) == set(SERIES_COLUMNS) | {"step", "time"}
+        assert set(np.unique(ser["stage"])) == {0.0, 1.0}
+        assert np.all(np.diff(ser["step"]) == scene.run.series_every)
+        assert res.strain >= scene.run.strain
+        assert abs(ser["strain"][-1] - res.strain) < 1e-12
+        fr = tr.f["frames"]
+        strains = fr["strain"][:]
+        assert len(strains) == 5 and np.all(fr["stage"][:] == 1)
+        np.testing.assert_allclose(np.diff(strains), scene.run.output_every, rtol=0.05)
+        off = tr.f["contacts/offset"][:]
+        assert np.all(np.diff(off) > 10)  # every frame has contacts
+        assert json.loads(tr.f["xval"].attrs["h0"]) == res.h0
+        assert json.loads(tr.f["xval"].attrs["wall_speed"]) == res.wall_speed == scene.wall_speed(res.h0)
+        pos = tr.f["particles/grains/position/value"][:]
+        assert pos[..., 0].min() >= 0.0 and pos[..., 0].max() < scene.length
+    finally:
+        tr.close()
+    assert res.solver["inertia"] == "sphere"
+    assert res.solver["k_n"] == scene.md.stiffness * scene.pressure
+    assert res.solver["compression_settled"]
+    assert 0.0 < res.max_overlap < 0.05 and res.mean_overlap < res.max_overlap
+
+
+def test_wall_stress_held(tiny_run):
+    """The grains' time-averaged force on the top wall is Sigma L within 0.5 %
+    (shear stage); the contact stress yy averages to Sigma within 3 %."""
+    scene, out, res = tiny_run
+    tr = open_trajectory(out / "trajectory.h5")
+    try:
+        ser = _series(tr)
+    finally:
+        tr.close()
+    sh = ser["stage"] == 1
+    wall = ser["wall_force_top"][sh, 1].mean() / scene.length
+    assert abs(wall / scene.pressure - 1.0) < 0.005, wall
+    syy = ser["stress_contact"][sh, 1].mean()
+    assert abs(syy / scene.pressure - 1.0) < 0.03, syy
+    # the bottom wall carries the same load, downwards on the wall
+    bot = -ser["wall_force_bottom"][sh, 1].mean() / scene.length
+    assert abs(bot / scene.pressure - 1.0) < 0.03, bot
+    # mu from the contact stress is positive (top wall moves at +x)
+    assert -ser["stress_contact"][sh, 2].mean() > 0.0
+
+
+def test_frame_contacts_follow_the_contact_law(tiny_run):
+    """Per frame and contact: the branch is x_i - x_j of the stored positions
+    (grains and wall disks, minimum image) and the normal force is LIGGGHTS's
+    law k_n delta - gamman(type pair) m_eff v_n at the stored velocities
+    (m_eff: frozen bottom wall -> m_i, rigid top wall -> M_w). The frames'
+    contact stress matches the series' pair virial up to the dashpot's
+    half-step velocity (the series are tallied inside the step)."""
+    scene, out, res = tiny_run
+    from md_reference.mapping import soft_contact_parameters
+    from xval.sample import make_sample
+    p = soft_contact_parameters(scene, "liggghts")
+    smp = make_sample(scene)
+    tb = lin.contact_tables(scene, smp, p)
+    n, nb = scene.particles.n, len(smp.bottom_wall)
+    m_grain = p.density * np.pi * smp.radius ** 2
+    types = np.concatenate([tb.grain_type, np.full(nb, lin.LIG_TYPE_BOTTOM),
+                            np.full(len(smp.top_wall), lin.LIG_TYPE_TOP)])
+    tr = open_trajectory(out / "trajectory.h5")
+    try:
+        ser = _series(tr)
+        row = {int(s): k for k, s in enumerate(ser["step"])}
+        L = scene.length
+        radius = tr.f["sample/radius"][:]
+        checked = 0
+        for f in range(tr.n_frames):
+            fr = tr.frame(f)
+            c = fr.contacts
+            allpos = np.vstack([fr.position, fr.wall_position])
+            d = allpos[c["i"]] - allpos[c["j"]]
+            d[:, 0] -= L * np.round(d[:, 0] / L)
+            np.testing.assert_allclose(c["branch"], d, atol=1e-12)
+            assert np.all(c["i"] < n)
+            vel = np.vstack([fr.velocity, np.repeat(fr.bottom_velocity[None], nb, 0),
+                             np.repeat(fr.top_velocity[None], len(smp.top_wall), 0)])
+            i, j = c["i"], c["j"]
+            dist = np.hypot(d[:, 0], d[:, 1])
+            nrm = d / dist[:, None]
+            delta = radius[i] + radius[j] - dist
+            vn = np.sum((vel[i] - vel[j]) * nrm, axis=1)
+            mi = m_grain[i]
+            mj = m_grain[np.minimum(j, n - 1)]
+            meff = np.where(j < n, mi * mj / (mi + mj),
+                            np.where(j < n + nb, mi, mi * p.top_mass / (mi + p.top_mass)))
+            gam = tb.gamman[types[i] - 1, types[j] - 1]
+            fn = p.k_n * delta - gam * meff * vn
+            np.testing.assert_allclose(c["normal_force"], fn, rtol=1e-7, atol=1e-9 * p.k_n * scene.d)
+            assert np.all(c["active"] == (c["normal_force"] > 0))
+            # LIGGGHTS caps the tangential *spring* at mu |f_n| and adds the tangential
+            # dashpot while sticking: |f_t| <= mu |f_n| + gammat m_eff |v_t| (contact point)
+            mu = np.where(j < n, scene.particles.friction, scene.wall_friction)
+            om = np.concatenate([fr.angular_velocity, np.zeros(len(radius) - n)])
+            t = np.column_stack([-nrm[:, 1], nrm[:, 0]])
+            vt = np.sum((vel[i] - vel[j]) * t, axis=1) - (
+                (radius[i] - 0.5 * delta) * om[i] + (radius[j] - 0.5 * delta) * om[j])
+            gt = tb.gammat[types[i] - 1, types[j] - 1] * meff
+            bound = mu * np.abs(c["normal_force"]) + gt * np.abs(vt)
+            assert np.all(np.abs(c["tangential_force"]) <= bound * 1.01 + 1e-9)
+            k = row[fr.step]
+            assert abs(fr.h - ser["h"][k]) < 1e-12
+            s_frame = contact_stress(c, L, ser["h"][k])
+            assert abs(s_frame[1] - ser["stress_contact"][k, 1]) < 0.1 * scene.pressure
+            checked += len(i)
+        assert checked > 100
+    finally:
+        tr.close()
+
+
+def test_resume_after_interrupt(tmp_path, tiny_run, monkeypatch):
+    """Interrupted after a checkpoint, the directory holds no complete trajectory;
+    --resume continues from the LIGGGHTS restart file to the same frames."""
+    scene, _, ref = tiny_run
+    out = tmp_path / "run"
+    monkeypatch.setattr(G, "_STOP_AT_STRAIN", 0.08)
+    with pytest.raises(KeyboardInterrupt):
+        G.run(scene, out, RunOptions(quiet=True))
+    with pytest.raises(TrajectoryError):
+        open_trajectory(out / "trajectory.h5")
+    ck = json.loads((out / "checkpoint.json").read_text())
+    assert ck["strain"] >= 0.08
+    monkeypatch.setattr(G, "_STOP_AT_STRAIN", None)
+    res = G.run(scene, out, RunOptions(quiet=True, resume=True))
+    assert (out / "log.1.liggghts").exists()
+    assert res.h0 == ck["h0"] and res.strain >= scene.run.strain
+    tr = open_trajectory(out / "trajectory.h5")
+    try:
+        assert tr.n_frames == 5
+        step = tr.f["observables/step"][:]
+        assert np.all(np.diff(step) == scene.run.series_every)
+        fs = tr.f["frames/strain"][:]
+        np.testing.assert_allclose(np.diff(fs), scene.run.output_every, rtol=0.05)
+    finally:
+        tr.close()
+
+
+def test_liggghts_error_is_one_clear_line(tmp_path, monkeypatch):
+    """A LIGGGHTS error surfaces as EngineError with LIGGGHTS's ERROR line; the
+    trajectory is left incomplete."""
+    orig = lin.compression_text
+    monkeypatch.setattr(lin, "compression_text",
+                        lambda *a, **k: orig(*a, **k) + "fix broken all no_such_fix_style\n")
+    with pytest.raises(EngineError, match=r"LIGGGHTS: ERROR.*[Ff]ix style") as err:
+        G.run(_tiny(), tmp_path / "run", RunOptions(quiet=True))
+    assert "\n" not in str(err.value)
+    with pytest.raises(TrajectoryError):
+        open_trajectory(tmp_path / "run" / "trajectory.h5")
+
+
+def test_check_refuses_hertz():
+    from xval.scene import SceneError
+    with pytest.raises(SceneError, match="md.model"):
+        G.check(_tiny("md.model=hertz"), RunOptions())
+
+
+def test_cli_run_writes_summary(tmp_path):
+    """``xval run SCENE --engine liggghts`` end to end: summary.json with mu, phi, z."""
+    pytest.importorskip("compare.analysis")
+    from xval.cli import main
+    scene_file = tmp_path / "tiny.toml"
+    scene_file.write_text(_tiny().to_toml())
+    out = tmp_path / "run"
+    assert main(["run", str(scene_file), "--engine", "liggghts", "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["engine"] == "liggghts"
+    assert s["solver"]["inertia"] == "sphere"
+    for key in ("mu", "phi", "z", "h_mean", "sigma_yy"):
+        assert key in s
