@@ -153,12 +153,94 @@ def bench(n: int, strain: float) -> dict:
     }
 
 
+def compressed(n: int):
+    """(scene, system) of n disks compressed to the settled state (cached in /tmp)."""
+    import pickle
+    sc = scene_for(n)
+    s = build_system(sc)
+    cache = Path(f"/tmp/xval_bench_nscd_state_{n}_{sc.scene_hash()}.pkl")
+    if cache.exists():
+        s.load_state(pickle.loads(cache.read_bytes()))
+    else:
+        while S.advance(s, 2000, stage=K.STAGE_COMPRESSION).code != K.RC_SETTLED:
+            pass
+        cache.write_bytes(pickle.dumps(s.state()))
+    return sc, s
+
+
+def _blocks(x: np.ndarray, nb: int) -> tuple[float, float]:
+    b = np.array([c.mean() for c in np.array_split(x, nb)])
+    return float(b.mean()), float(b.std(ddof=1) / np.sqrt(nb))
+
+
+def tolerance_study(n: int, strain: float, configs, steady_from: float = 0.5,
+                    blocks: int = 4) -> list[dict]:
+    """Same compressed packing sheared with each (tol, relax): cost and mu, phi, z.
+
+    mu = -<s_xy>/<s_yy> of the contact stress (series every 10 steps), phi the
+    grains' area over L h, z_raw the force-bearing contacts (r_n > 0) per grain
+    (walls included) sampled every 0.01 strain; means over strain >= steady_from
+    with block standard errors (``blocks`` blocks).
+    """
+    rows = []
+    for tol, relax in configs:
+        sc, s = compressed(n)
+        s.params.tol = tol
+        s.params.relax = relax
+        s.params.series_every = 10
+        h0 = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+        _set_shear(s, sc, h0)
+        s.FS[K.FS_STRAIN] = 0.0
+        S.advance(s, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=steady_from)
+        s.ACC[:] = 0.0
+        area = float(np.sum(np.pi * s.rad ** 2))
+        ser, zs = [], []
+        t0 = time.perf_counter()
+        st0 = s.strain
+        target = steady_from
+        while s.strain < strain:
+            target = min(target + 0.01, strain)
+            r = S.advance(s, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=target)
+            ser.append(r.series)
+            c = s.contacts(active_only=True)
+            zs.append((2.0 * np.sum(c["j"] < s.n) + np.sum(c["j"] >= s.n)) / s.n)
+        el = time.perf_counter() - t0
+        ser = np.vstack(ser)
+        sxy, syy = ser[:, K.S_SXY], ser[:, K.S_SYY]
+        mus = np.array([-a.mean() / b.mean() for a, b in zip(np.array_split(sxy, blocks),
+                                                                np.array_split(syy, blocks))])
+        phi = area / (s.params.length * ser[:, K.S_H])
+        st = S.SolverStats.from_system(s)
+        rows.append({"n": n, "tolerance": tol, "relax": relax, "strain": [steady_from, strain],
+                     "wall_s_per_unit_strain": el / (s.strain - st0),
+                     "sweeps_mean": st.sweeps_mean, "cap_fraction": st.cap_fraction,
+                     "residual_mean": st.residual_mean,
+                     "mu": float(mus.mean()), "mu_err": float(mus.std(ddof=1) / np.sqrt(blocks)),
+                     "phi": _blocks(phi, blocks)[0], "phi_err": _blocks(phi, blocks)[1],
+                     "z_raw": _blocks(np.array(zs), blocks)[0],
+                     "z_raw_err": _blocks(np.array(zs), blocks)[1],
+                     "h_over_d": float(ser[:, K.S_H].mean() / sc.d)})
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--n", default=None, help="comma-separated disk counts")
     ap.add_argument("--strain", type=float, default=None)
+    ap.add_argument("--tolerance-study", action="store_true",
+                    help="cost and mu, phi, z against (tolerance, relax) on the 600-disk scene")
     a = ap.parse_args(argv)
+    if a.tolerance_study:
+        strain = a.strain if a.strain is not None else 2.5
+        configs = [(1e-3, 1.0), (1e-3, 1.7), (3e-3, 1.7), (1e-2, 1.7), (1e-4, 1.7)]
+        rows = tolerance_study(600, strain, configs)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        path = RESULTS / f"nscd_tolerance_{time.strftime('%Y%m%dT%H%M%S')}.json"
+        path.write_text(json.dumps({"benchmark": "nscd_tolerance", "results": rows}, indent=2) + "\n")
+        print(path)
+        return 0
     ns = [int(x) for x in a.n.split(",")] if a.n else ([600] if a.quick else
                                                         [500, 1000, 2000, 4000, 8000, 16000])
     strain = a.strain if a.strain is not None else (0.05 if a.quick else 0.2)

@@ -26,7 +26,7 @@ How a run goes
    exits non-zero; :func:`run` raises :class:`xval.engine_api.EngineError`
    (:class:`~xval.engine_api.PhysicalFailure` for blow-ups) with that line. The
    trajectory then stays marked incomplete.
-4. Checkpoints: ``restart.lmp`` (LAMMPS ``write_restart``) plus
+4. Checkpoints: ``restart_<step>.lmp`` (LAMMPS ``write_restart``) plus
    ``checkpoint.json`` about every :data:`CHECKPOINT_EVERY_S` seconds;
    ``--resume`` restarts from them (``read_restart``, the same fixes again,
    trajectory reopened at the checkpoint's frame and series counts).
@@ -85,7 +85,7 @@ CHECKPOINT_EVERY_S = 60.0
 #: file names inside DIR
 DATA_FILE, INPUT_FILE, LOG_FILE = "data.lammps", "in.lammps", "log.lammps"
 JOB_FILE, RESULT_FILE, ERROR_FILE = "job.json", "result.json", "error.txt"
-RESTART_FILE, CHECKPOINT_FILE = "restart.lmp", "checkpoint.json"
+CHECKPOINT_FILE = "checkpoint.json"   # names the current restart_<step>.lmp
 
 _MPI_LOADED: ctypes.CDLL | None = None
 
@@ -458,9 +458,11 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     params = soft_contact_parameters(scene, ENGINE)
     timings = protocol_timings(scene, params)
     sample = make_sample(scene)
-    resume = bool(options.resume) and (out / CHECKPOINT_FILE).exists() and (out / RESTART_FILE).exists()
-    if options.resume and not resume and (out / "trajectory.h5").exists():
-        pass  # nothing checkpointed yet: start over
+    resume = False
+    if options.resume and (out / CHECKPOINT_FILE).exists():
+        ck = json.loads((out / CHECKPOINT_FILE).read_text())
+        resume = bool(ck.get("restart_file")) and (out / ck["restart_file"]).exists()
+    # without a usable checkpoint a --resume starts over
     if not resume:
         (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
         (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
@@ -494,6 +496,10 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     solver = {"dt": params.dt, "t_c": params.t_c, "dt_fraction": params.dt_fraction,
               "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
               "e_target": params.restitution, "damping": params.damping,
+              "zeta": params.zeta, "e_input_coeff_restitution": params.restitution_input,
+              "e_model_nominal_pair": params.pair_restitution(params.m_eff_nominal),
+              "e_model_smallest_pair": params.pair_restitution(params.m_eff_min),
+              "attractive_fraction": res.get("attractive_fraction"),
               "eta_n0": params.eta_n0 if params.damping == "mass_velocity" else None,
               "inertia": params.inertia, "limit_damping": params.limit_damping,
               "tangential_damping_ratio": params.tangential_damping_ratio,

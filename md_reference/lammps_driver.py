@@ -76,6 +76,8 @@ class State:
     ov_max: float = 0.0
     ov_sum: float = 0.0
     ov_count: int = 0
+    n_contacts: int = 0        # touching pairs in the shear frames
+    n_attractive: int = 0      # of which with normal force <= 0
     launches: int = 0
     restart_file: str = ""
     n_frames: int = 0
@@ -276,6 +278,9 @@ class Driver:
         if self.root:
             fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om, img, self.sample)
             contacts = read_contacts(tmp, self.n)
+            if stage == STAGE_SHEAR:
+                st.n_contacts += len(contacts["i"])
+                st.n_attractive += int(np.sum(contacts["active"] == 0))
             self.writer.write_frame(step=st.step, time=st.step * self.params.dt, strain=st.strain,
                                     stage=stage, contacts=contacts, **fr)
         st.last_frame_step = st.step
@@ -402,6 +407,7 @@ class Driver:
                "mean_overlap": (st.ov_sum / st.ov_count / d) if st.ov_count else 0.0,
                "compression_steps": st.compression_steps,
                "compression_settled": st.compression_settled,
+               "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
                "n_atoms": self.nbody, "ranks": int(self.lmp.extract_setting("world_size"))}
         self.flush_series()
         if self.root:

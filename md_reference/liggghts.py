@@ -36,10 +36,9 @@ Measured engine differences (see the README of the report / the tests):
 
 * LIGGGHTS integrates sphere inertia (2/5 m r^2), not disc inertia;
   ``solver["inertia"]`` says "sphere" whatever ``md.inertia`` asked.
-* Its tangential law caps only the tangential *spring* at mu |f_n| and adds
-  the tangential dashpot while sticking, so |f_t| can exceed mu |f_n|
-  (LAMMPS ``granular`` caps spring + dashpot); the cap also uses |f_n| for
-  the attractive tail of a collision.
+* No tangential dashpot (LIGGGHTS would add it uncapped while a contact
+  sticks; see :mod:`md_reference.liggghts_input`): the tangential force is the
+  spring capped at mu |f_n| (|f_n| also in the attractive tail of a collision).
 * e per size pair comes from mass classes (liggghts_input), within
   CLASS_RESTITUTION_TOLERANCE of the mapping's law, instead of per pair.
 """
@@ -73,6 +72,9 @@ CHECKPOINT_STRAIN = 0.1
 KE_RUNAWAY = 10.0
 #: the shear stage is run in chunks of at most this many steps (progress, Ctrl-C)
 MAX_CHUNK = 20000
+
+#: phases of the step grid at first touch averaged in the restitution check [-]
+RESTITUTION_PHASES = 8
 
 #: test hook: interrupt (KeyboardInterrupt) after the first checkpoint at or past this strain
 _STOP_AT_STRAIN: float | None = None
@@ -144,7 +146,10 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
             d_min-d_max, d-bottom wall, d-top wall.
 
     Returns:
-        list[dict]: per pair kind, d1, d2 [m], m_eff [kg/m], e_target, e_measured [-].
+        list[dict]: per pair kind, d1, d2 [m], m_eff [kg/m], e_target, e_analytic
+        (the mapping's phase-averaged prediction), e_measured (mean over
+        :data:`RESTITUTION_PHASES` phases of the step grid at first touch),
+        e_phase_min, e_phase_max [-].
 
     Raises:
         EngineError: LIGGGHTS failed.
@@ -154,12 +159,18 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
     tables = tables or lin.contact_tables(scene, sample, params)
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    pairs = _restitution_pairs(scene, sample, params, tables, which)
-    n_report = len(pairs)
-    if not any(p["kind"] == "bottom" for p in pairs):  # LIGGGHTS needs atom type 1 present
-        pairs += _restitution_pairs(scene, sample, params, tables, [("bottom", scene.d, None)])
+    base = _restitution_pairs(scene, sample, params, tables, which)
+    n_report = len(base)
+    if not any(p["kind"] == "bottom" for p in base):  # LIGGGHTS needs atom type 1 present
+        base += _restitution_pairs(scene, sample, params, tables, [("bottom", scene.d, None)])
+    # every pair at RESTITUTION_PHASES phases of the step grid at first touch
+    pairs = []
+    for p in base:
+        u0 = p["v0"] * (1.0 if p["frozen"] else 2.0)
+        for k in range(RESTITUTION_PHASES):
+            pairs.append(dict(p, gap=(k + 0.5) / RESTITUTION_PHASES * u0 * params.dt))
     tc = max(params.contact_time(p["m_eff"]) for p in pairs)
-    steps = int(math.ceil(2.0 * tc / params.dt)) + 10
+    steps = int(math.ceil(2.0 * tc / params.dt)) + 12
     rmax = max(max(p["r1"], p["r2"]) for p in pairs)
     box = (2 * len(pairs) + 2) * 2.5 * rmax
     (workdir / "two_disk.data").write_text(lin.two_disk_data_text(pairs, box, tables.n_types))
@@ -171,12 +182,15 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
     order = np.argsort(a["id"])
     vx = a["vx"][order]
     out = []
-    for k, p in enumerate(pairs[:n_report]):
-        v1, v2 = vx[2 * k], vx[2 * k + 1]
-        u0 = p["v0"] - (0.0 if p["frozen"] else -p["v0"])
+    for b in range(n_report):
+        p = base[b]
+        u0 = p["v0"] * (1.0 if p["frozen"] else 2.0)
+        e = []
+        for k in range(b * RESTITUTION_PHASES, (b + 1) * RESTITUTION_PHASES):
+            e.append(float((vx[2 * k + 1] - vx[2 * k]) / u0))
         out.append({"kind": p["kind"], "d1": 2 * p["r1"], "d2": 2 * p["r2"], "m_eff": p["m_eff"],
                     "e_target": params.restitution, "e_analytic": params.pair_restitution(p["m_eff"]),
-                    "e_measured": float((v2 - v1) / u0)})
+                    "e_measured": float(np.mean(e)), "e_phase_min": min(e), "e_phase_max": max(e)})
     return out
 
 
@@ -454,7 +468,8 @@ class _Run:
             "grain_classes": tb.n_classes, "e_binning_bound": tb.e_bound,
             "e_target": p.restitution, "e_measured": e_check,
             "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
-            "tangential_damping_ratio": p.tangential_damping_ratio,
+            "tangential_damping": bool(lin.TANGENTIAL_DAMPING),
+            "tangential_damping_ratio": p.tangential_damping_ratio if lin.TANGENTIAL_DAMPING else 0.0,
             "limit_force": bool(p.limit_damping), "inertia": "sphere", "inertia_requested": sc.md.inertia,
             "compression_settled": bool(self.state["settled"]),
             "compression_steps": int(self.state["compression_steps"]),

@@ -5,11 +5,24 @@ the physics comes from :mod:`md_reference.mapping` (the one scene -> soft-contac
 mapping shared with LAMMPS). What differs from LAMMPS, and why:
 
 * **Contact law.** ``pair_style gran model hooke/stiffness tangential history
-  limitForce on``: ``k_n`` and ``k_t`` are given directly (the same for every
-  pair, ``k_n = kappa Sigma``), the normal dashpot is ``gamman m_eff v_n``
-  with ``gamman`` per *atom-type pair* (``fix property/global gamman
-  peratomtypepair``), tangential dashpot ``gammat = TANGENTIAL_DAMPING_RATIO
-  gamman`` (mapping), attractive normal forces clipped (``limitForce on``).
+  limitForce off tangential_damping off``: ``k_n`` and ``k_t`` are given
+  directly (the same for every pair, ``k_n = kappa Sigma``), the normal
+  dashpot is ``gamman m_eff v_n`` with ``gamman`` per *atom-type pair* (``fix
+  property/global gamman peratomtypepair``); ``limitForce`` follows the
+  mapping's ``limit_damping``.
+* **No tangential dashpot** (:data:`TANGENTIAL_DAMPING` = False; the mapping
+  asks for ``gamma_t = gamma_n / 2``). LIGGGHTS caps only the tangential
+  *spring* at ``mu |f_n|`` and adds the dashpot on top while a contact sticks,
+  so with it on ``|f_t| > mu |f_n|`` in 17-22 % of the contacts (measured on
+  the default scene and at I_e = 0.1), and -- the dashpot being stiff -- the
+  contact forces LIGGGHTS reports after a step (full-step velocities) are not
+  the ones the step used (half-step velocities): on the control scene (300
+  disks, kappa 1e3, I_e 0.1, 20 strain) mu from the frames' contacts was
+  0.402 +- 0.004 against 0.347 +- 0.007 from the wall forces. Without the
+  dashpot the tangential force is the Coulomb-capped spring, the frames agree
+  with the walls (0.338 vs 0.337) and with LAMMPS in the LIGGGHTS-like mode
+  (0.347 +- 0.003, which caps spring + dashpot). ``gammat`` is still tabulated
+  (``TANGENTIAL_DAMPING_RATIO gamman``) for the switch.
 * **Size-independent restitution** (``md.damping = "restitution"``). LIGGGHTS
   has no per-pair restitution dashpot for a fixed ``k_n`` (its material
   ``model hooke`` keeps ``e`` but makes ``k_n`` depend on the pair). Here the
@@ -56,16 +69,20 @@ __all__ = [
 ]
 
 #: largest relative deviation of e from the target allowed by the mass binning [-]
-CLASS_RESTITUTION_TOLERANCE = 0.02
+CLASS_RESTITUTION_TOLERANCE = 0.02  # relative to the e of the class value
 #: most grain mass classes (atom types) used [-]
 MAX_GRAIN_CLASSES = 64
 #: the LIGGGHTS contact model line (``limitForce`` follows the mapping's limit_damping)
-CONTACT_MODEL = "gran model hooke/stiffness tangential history limitForce {limit}"
+CONTACT_MODEL = ("gran model hooke/stiffness tangential history limitForce {limit} "
+                 "tangential_damping {tdamp}")
+#: LIGGGHTS's tangential dashpot (see the module docstring for why it is off)
+TANGENTIAL_DAMPING = False
 
 
 def contact_model(params) -> str:
     """The ``pair_style`` arguments for the mapping ``params``."""
-    return CONTACT_MODEL.format(limit="on" if params.limit_damping else "off")
+    return CONTACT_MODEL.format(limit="on" if params.limit_damping else "off",
+                                tdamp="on" if TANGENTIAL_DAMPING else "off")
 
 #: columns of ``compute pair/gran/local pos id force delta`` (1-based in LIGGGHTS)
 PAIR_LOCAL_COLUMNS = {"x1": 1, "y1": 2, "x2": 4, "y2": 5, "id1": 7, "id2": 8,
@@ -100,8 +117,9 @@ class ContactTables:
         gamman ((T, T) float64): normal damping per unit m_eff [1/s].
         gammat ((T, T) float64): tangential damping per unit m_eff [1/s].
         friction ((T, T) float64): Coulomb coefficients [-].
-        e_bound (float): bound on |e / e_target - 1| from the binning
-            ("restitution" mode; for "mass_velocity" NaN: e varies by design) [-].
+        e_bound (float): bound on |e / e_law - 1| from the binning, e_law the
+            mapping's (size-independent) e ("restitution" mode; NaN for
+            "mass_velocity", where e varies by design) [-].
     """
     n_types: int
     n_classes: int
@@ -116,13 +134,15 @@ class ContactTables:
     e_bound: float
 
 
-def _binning_bound(q: float, damping_factor: float, e_target: float) -> float:
-    """Worst |e/e_t - 1| when m_eff is off its class value by a factor q^{+-1/2}."""
-    zeta_t = 0.5 * damping_factor  # eta = 2 zeta sqrt(m k)  ->  zeta = damping_factor / 2
+def _binning_bound(q: float, damping_factor: float) -> float:
+    """Worst |e/e_c - 1| when m_eff is off its class value by a factor q^{+-1/2};
+    e_c = the (continuous-time) restitution at the class value."""
+    zeta_c = 0.5 * damping_factor  # eta = 2 zeta sqrt(m k)  ->  zeta = damping_factor / 2
+    e_c = float(linear_restitution(zeta_c))
     worst = 0.0
     for s in (q ** 0.25, q ** -0.25):  # zeta scales as sqrt(m_eff)
-        z = min(zeta_t * s, 0.999999)
-        worst = max(worst, abs(float(linear_restitution(z)) / e_target - 1.0))
+        z = min(zeta_c * s, 0.999999)
+        worst = max(worst, abs(float(linear_restitution(z)) / e_c - 1.0))
     return worst
 
 
@@ -149,8 +169,7 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
     else:
         nc = 1
         while nc < max_classes and _binning_bound((m_hi / m_lo) ** (1.0 / nc),
-                                                  params.damping_factor,
-                                                  params.restitution) > tolerance:
+                                                  params.damping_factor) > tolerance:
             nc += 1
     edges = m_lo * (m_hi / m_lo) ** (np.arange(nc + 1) / nc) if nc > 1 else np.array([m_lo, m_hi])
     cls = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, nc - 1)
@@ -184,8 +203,8 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
     if params.damping == "mass_velocity":
         bound = math.nan
     else:
-        bound = _binning_bound((m_hi / m_lo) ** (1.0 / nc), params.damping_factor,
-                               params.restitution) if nc > 1 or m_hi > m_lo else 0.0
+        bound = _binning_bound((m_hi / m_lo) ** (1.0 / nc), params.damping_factor) \
+            if m_hi > m_lo else 0.0
     return ContactTables(n_types=T, n_classes=nc, grain_type=grain_type.astype(np.int64),
                          class_edges=edges, class_mass=class_mass, k_n=kn, k_t=kt, gamman=gn, gammat=gt,
                          friction=mu, e_bound=float(bound))
@@ -251,7 +270,6 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
     """
     skin = 0.1 * scene.d if skin is None else skin
     B, Tt = TYPE_BOTTOM, TYPE_TOP
-    n = scene.particles.n
     rw = 0.5 * scene.d_wall
     y_off = 0.5 * (scene.walls.rows - 1) * 2.0 * rw  # top rows' mean y minus first row y
     s = timings.series_every
@@ -371,7 +389,9 @@ def two_disk_data_text(pairs, box: float, n_types: int) -> str:
 
     Args:
         pairs (list[dict]): each with r1, r2 [m], type1, type2, rho1, rho2 [kg/m^3],
-            v0 [m/s] (disk 1 moves at +v0, disk 2 at -v0, or 0 when frozen), frozen (bool).
+            v0 [m/s] (disk 1 moves at +v0, disk 2 at -v0, or 0 when frozen), frozen
+            (bool), optionally gap [m] (initial surface gap; sets the phase of the
+            step grid at first touch).
         box (float): half-width of the (square) box [m].
         n_types (int): atom types of the contact tables [-].
     """
@@ -383,7 +403,7 @@ def two_disk_data_text(pairs, box: float, n_types: int) -> str:
     rmax = max(max(p["r1"], p["r2"]) for p in pairs)
     for k, p in enumerate(pairs):
         y = -box + (2 * k + 1) * 2.5 * rmax
-        gap = 1e-9 * rmax
+        gap = p.get("gap", 1e-9 * rmax)
         L.append(f"{2 * k + 1} {p['type1']} {2 * p['r1']!r} {p['rho1']!r} {-(p['r1'] + gap)!r} {y!r} 0.0")
         L.append(f"{2 * k + 2} {p['type2']} {2 * p['r2']!r} {p['rho2']!r} {p['r2'] + gap!r} {y!r} 0.0")
         v2 = 0.0 if p["frozen"] else -p["v0"]

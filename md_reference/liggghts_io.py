@@ -69,11 +69,15 @@ class LiggghtsProcess:
             raise EngineError("LIGGGHTS executable not found (install the Debian package "
                               f"liggghts or set ${BINARY_ENV})")
         cmd = [binary, "-echo", "log", "-log", str(Path(log).resolve())]
+        env = None
         if mpi > 1:
             mpirun = shutil.which("mpirun")
             if mpirun is None:
                 raise EngineError("--mpi: mpirun not found")
-            cmd = [mpirun, "-np", str(mpi)] + cmd
+            cmd = [mpirun, "-np", str(mpi)] + cmd  # stdin goes to rank 0
+            env = dict(os.environ)
+            if hasattr(os, "geteuid") and os.geteuid() == 0:  # OpenMPI refuses root otherwise
+                env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
         if shutil.which("stdbuf"):
             cmd = ["stdbuf", "-oL"] + cmd
         self.workdir = Path(workdir).resolve()
@@ -85,7 +89,7 @@ class LiggghtsProcess:
         self._cv = threading.Condition()
         self._eof = False
         self._sync = 0
-        self.proc = subprocess.Popen(cmd, cwd=self.workdir, stdin=subprocess.PIPE,
+        self.proc = subprocess.Popen(cmd, cwd=self.workdir, env=env, stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, encoding="utf-8", errors="replace", bufsize=1)
         self._reader = threading.Thread(target=self._read, daemon=True)

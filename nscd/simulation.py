@@ -48,6 +48,8 @@ from .solver import Params, SolverStats, System
 __all__ = ["run", "check", "available", "build_system", "scene_params", "CHECKPOINT_NAME"]
 
 CHECKPOINT_NAME = "nscd_checkpoint.npz"
+#: checkpoint stage of a finished run (after compression 0 and shear 1)
+STAGE_DONE = 2
 #: interpenetration that stops a run [d]
 OVERLAP_LIMIT_D = 0.05
 #: the settle criterion must hold this long to end the compression [s]
@@ -239,6 +241,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         state, m = _load_checkpoint(ckpt_path)
         meta.update({k: (v.item() if hasattr(v, "item") else v) for k, v in m.items()})
         s.load_state(state)
+        if meta["stage"] == STAGE_DONE:  # finished; only the caller's summary was missing
+            return _result(s, meta, scene, versions)
         if meta["stage"] == STAGE_SHEAR:
             _set_shear(s, scene, float(meta["h0"]))
         writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]))
@@ -333,22 +337,25 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                         f"{el:6.0f}s")
         prog.done()
         meta["wall_time_s"] = time.perf_counter() - t0
-        st = SolverStats.from_system(s)
         writer.finish()
-        checkpoint_final = ckpt_path
-        if checkpoint_final.exists():
-            checkpoint_final.unlink()
-    except KeyboardInterrupt:
+        # the final checkpoint lets --resume return this result if the caller's
+        # summary step was interrupted
+        meta["stage"] = STAGE_DONE
+        _save_checkpoint(ckpt_path, s, meta)
+    except (KeyboardInterrupt, PhysicalFailure):
         writer.close()
         raise
-    except PhysicalFailure:
-        writer.close()
-        raise
+    return _result(s, meta, scene, versions)
+
+
+def _result(s: System, meta: dict, scene, versions: dict) -> EngineResult:
+    st = SolverStats.from_system(s)
+    d = scene.d
     return EngineResult(
         steps=int(s.IS[K.IS_STAGE_STEPS]), strain=s.strain, wall_time_s=float(meta["wall_time_s"]),
         compression_time_s=float(meta["compression_time_s"]), h0=float(meta["h0"]),
         wall_speed=float(meta["wall_speed"]), max_overlap=st.max_overlap / d,
-        mean_overlap=st.mean_overlap / d, overlap_sampling="every step",
+        mean_overlap=float(st.mean_overlap / d), overlap_sampling="every step",
         solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions)
 
 

@@ -66,6 +66,8 @@ class Params:
         series_every (int): steps between series rows [-].
         relax (float): over-relaxation factor of the NLGS update, in (0, 2) [-].
         sweep_order (int): 0 list order, 1 reversed, 2 alternating [-].
+        threaded (bool): the threaded, graph-coloured sweep instead of the serial
+            reference (not bitwise reproducible across thread counts).
     """
     dt: float = 1e-4
     theta: float = 0.5
@@ -96,6 +98,7 @@ class Params:
     series_every: int = 10
     relax: float = 1.0
     sweep_order: int = 0
+    threaded: bool = False
 
     def to_arrays(self, stage: int, strain_stop: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*)."""
@@ -132,6 +135,7 @@ class Params:
         IP[K.IP_STAGE] = stage
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
+        IP[K.IP_PARALLEL] = 1 if self.threaded else 0
         return P, IP
 
 

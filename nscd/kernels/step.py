@@ -45,14 +45,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .detection import build_list, min_image, transfer_impulses
 from .layout import (
     A_ACTIVE, A_CAND, A_CAP, A_CRIT, A_ITER, A_OV_COUNT, A_OV_MAX, A_OV_SUM, A_RES, A_RES_MAX,
     A_STEPS, A_SWEEPS, A_SWEEPS_MAX, A_UPDATES, ACT_CLOSED, FS_STAGE_TIME, FS_STRAIN, FS_TIME,
     IP_ACTIVATION, IP_ITER_MAX, IP_ITER_MIN, IP_N_VER, IP_REBUILD, IP_SERIES_EVERY,
-    IP_SETTLE_STEPS, IP_STAGE, IP_SWEEP_ORDER, P_RELAX, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
+    IP_SETTLE_STEPS, IP_STAGE, IP_SWEEP_ORDER, IP_PARALLEL, P_RELAX, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
     IS_STAGE_STEPS, IS_STEP, N_S, N_ST, P_DT, P_DVER, P_E, P_GX, P_GY, P_H_REF, P_L,
     P_MAX_TIME, P_MU_GG, P_MU_GW, P_OVERLAP_LIMIT, P_SETTLE_SCALE, P_SETTLE_TOL, P_STRAIN_FACTOR,
     P_STRAIN_STOP, P_THETA, P_TOL, P_TOP_FY, P_TOP_INV_MASS, P_VCAP, P_VEL_LIMIT, P_VWALL,
@@ -93,38 +93,71 @@ def relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel):
 
 
 @njit(cache=True)
-def apply_impulse(c, drn, drt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w, wvel, top_inv_m):
-    """Add M^-1 H_c (dr_n, dr_t) to the bodies of contact c."""
-    i = ci[c]
-    nx = cnx[c]
-    ny = cny[c]
-    px = drn * nx - drt * ny
-    py = drn * ny + drt * nx
-    v[i, 0] += inv_m[i] * px
-    v[i, 1] += inv_m[i] * py
-    if drt != 0.0:
-        w[i] -= rad[i] * drt * inv_I[i]
-    typ = ctype[c]
-    if typ == T_GRAIN:
-        j = cj[c]
-        v[j, 0] -= inv_m[j] * px
-        v[j, 1] -= inv_m[j] * py
-        if drt != 0.0:
-            w[j] -= rad[j] * drt * inv_I[j]
-    elif typ == T_TOP:
-        wvel[1, 1] -= top_inv_m * py
+def local_velocities(idx, m, ci, cj, ctype, cnx, cny, rad, v, w, wvel, un_out, ut_out):
+    """(u_n, u_t) of the contacts idx[:m] from the current body velocities [m/s]
+    (unshifted), into un_out[:m], ut_out[:m] (one call per step, not per contact)."""
+    for a in range(m):
+        c = idx[a]
+        i = ci[c]
+        nx = cnx[c]
+        ny = cny[c]
+        typ = ctype[c]
+        if typ == T_GRAIN:
+            j = cj[c]
+            dvx = v[i, 0] - v[j, 0]
+            dvy = v[i, 1] - v[j, 1]
+            rot = rad[i] * w[i] + rad[j] * w[j]
+        else:
+            k = typ - 1
+            dvx = v[i, 0] - wvel[k, 0]
+            dvy = v[i, 1] - wvel[k, 1]
+            rot = rad[i] * w[i]
+        un_out[a] = dvx * nx + dvy * ny
+        ut_out[a] = -dvx * ny + dvy * nx - rot
 
 
 @njit(cache=True)
+def apply_impulses(idx, m, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w, wvel,
+                   top_inv_m):
+    """Add M^-1 H_c (r_n, r_t) to the bodies of each contact idx[:m] (warm start)."""
+    for a in range(m):
+        c = idx[a]
+        drn = rn[c]
+        drt = rt[c]
+        if drn == 0.0 and drt == 0.0:
+            continue
+        i = ci[c]
+        nx = cnx[c]
+        ny = cny[c]
+        px = drn * nx - drt * ny
+        py = drn * ny + drt * nx
+        v[i, 0] += inv_m[i] * px
+        v[i, 1] += inv_m[i] * py
+        w[i] -= rad[i] * drt * inv_I[i]
+        typ = ctype[c]
+        if typ == T_GRAIN:
+            j = cj[c]
+            v[j, 0] -= inv_m[j] * px
+            v[j, 1] -= inv_m[j] * py
+            w[j] -= rad[j] * drt * inv_I[j]
+        elif typ == T_TOP:
+            wvel[1, 1] -= top_inv_m * py
+
+
+# The contact update (exact local solve + velocity update) is written out inside
+# each sweep kernel: a call to a separate njit function with array arguments costs
+# reference counting per call (measured 5-25x slower per update).
+@njit(cache=True)
 def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu,
              rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, backward, relax):
-    """One serial Gauss--Seidel sweep over the iterated contacts.
+    """One serial Gauss--Seidel sweep over the iterated contacts (the reference).
 
     Each contact: local velocity from the current body velocities, exact local
-    solve with its diagonal block, velocity update of its bodies. ``backward``
-    runs the list in reverse. ``relax`` over-relaxes the update,
-    ``r <- P_K(r_old + relax (r_exact - r_old))`` (projected SOR; 1 is plain
-    Gauss--Seidel).
+    solve with its diagonal block (closed form for a diagonal block; the
+    branch enumeration of :func:`solve_block` for a top-wall block), velocity
+    update of its bodies. ``backward`` runs the list in reverse. ``relax``
+    over-relaxes the update, ``r <- P_K(r_old + relax (r_exact - r_old))``
+    (projected SOR; 1 is plain Gauss--Seidel).
 
     Returns:
         tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
@@ -206,6 +239,157 @@ def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt
         num += drn * drn + drt * drt
         den += r1n * r1n + r1t * r1t
     return num, den
+
+
+@njit(cache=True)
+def colour_contacts(order, niter, ci, cj, ctype, n, corder, coff, sorder):
+    """Greedy colouring of the iterated contacts: no two contacts of a colour
+    share a grain. Top-wall contacts (they all share the wall's y velocity)
+    stay out of the colouring and go to the serial list ``sorder``, as do the
+    contacts of a grain that would need more than 62 colours.
+
+    Fills corder (contacts grouped by colour, list order within a colour) and
+    coff (colour k is corder[coff[k]:coff[k+1]]).
+
+    Returns:
+        tuple[int, int]: (number of colours, length of the serial list).
+    """
+    used = np.zeros(n, np.int64)
+    col = np.empty(niter, np.int64)
+    ncol = 0
+    ns = 0
+    for a in range(niter):
+        c = order[a]
+        typ = ctype[c]
+        if typ == T_TOP:
+            col[a] = -1
+            sorder[ns] = c
+            ns += 1
+            continue
+        i = ci[c]
+        m = used[i]
+        if typ == T_GRAIN:
+            m |= used[cj[c]]
+        k = 0
+        while k < 62 and (m >> k) & 1:
+            k += 1
+        if k == 62:
+            col[a] = -1
+            sorder[ns] = c
+            ns += 1
+            continue
+        col[a] = k
+        bit = np.int64(1) << k
+        used[i] |= bit
+        if typ == T_GRAIN:
+            used[cj[c]] |= bit
+        if k + 1 > ncol:
+            ncol = k + 1
+    for k in range(ncol + 1):
+        coff[k] = 0
+    for a in range(niter):
+        if col[a] >= 0:
+            coff[col[a] + 1] += 1
+    for k in range(ncol):
+        coff[k + 1] += coff[k]
+    fill = coff[:ncol].copy()
+    for a in range(niter):
+        k = col[a]
+        if k >= 0:
+            corder[fill[k]] = order[a]
+            fill[k] += 1
+    return ncol, ns
+
+
+@njit(cache=True, parallel=True)
+def gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
+                      cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
+                      relax):
+    """Threaded sweep: the colours one after the other, each colour's contacts in
+    parallel (they share no grain, so this is a Gauss--Seidel sweep in colour
+    order), then the top-wall contacts serially. Agrees with the serial sweep
+    at convergence, not bit for bit (another order, parallel sums)."""
+    num = 0.0
+    den = 0.0
+    for k in range(ncol):
+        lo = coff[k]
+        hi = coff[k + 1]
+        for a in prange(lo, hi):
+            c = corder[a]
+            i = ci[c]
+            nx = cnx[c]
+            ny = cny[c]
+            typ = ctype[c]
+            j = cj[c]
+            if typ == T_GRAIN:
+                dvx = v[i, 0] - v[j, 0]
+                dvy = v[i, 1] - v[j, 1]
+                rot = rad[i] * w[i] + rad[j] * w[j]
+            else:
+                k = typ - 1
+                dvx = v[i, 0] - wvel[k, 0]
+                dvy = v[i, 1] - wvel[k, 1]
+                rot = rad[i] * w[i]
+            un = dvx * nx + dvy * ny
+            r0n = rn[c]
+            r0t = rt[c]
+            mu = cmu[c]
+            wnt = cwnt[c]
+            un0 = un + cshift[c] - (cwnn[c] * r0n + wnt * r0t)
+            if mu == 0.0:
+                r1t = 0.0
+                r1n = -un0 * cinn[c] if un0 < 0.0 else 0.0
+            elif wnt == 0.0:
+                ut0 = -dvx * ny + dvy * nx - rot - cwtt[c] * r0t
+                if un0 >= 0.0:
+                    r1n = 0.0
+                    r1t = 0.0
+                else:
+                    r1n = -un0 * cinn[c]
+                    r1t = -ut0 * citt[c]
+                    lim = mu * r1n
+                    if r1t > lim:
+                        r1t = lim
+                    elif r1t < -lim:
+                        r1t = -lim
+            else:
+                ut0 = -dvx * ny + dvy * nx - rot - (wnt * r0n + cwtt[c] * r0t)
+                r1n, r1t = solve_block(un0, ut0, cwnn[c], wnt, cwtt[c], mu)
+            if relax != 1.0:
+                r1n = r0n + relax * (r1n - r0n)
+                if r1n < 0.0:
+                    r1n = 0.0
+                r1t = r0t + relax * (r1t - r0t)
+                if r1t > mu * r1n:
+                    r1t = mu * r1n
+                elif r1t < -mu * r1n:
+                    r1t = -mu * r1n
+            drn = r1n - r0n
+            drt = r1t - r0t
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_m[i]
+            v[i, 0] += mi * px
+            v[i, 1] += mi * py
+            if typ == T_GRAIN:
+                mj = inv_m[j]
+                v[j, 0] -= mj * px
+                v[j, 1] -= mj * py
+                if mu != 0.0:
+                    w[i] -= rad[i] * drt * inv_I[i]
+                    w[j] -= rad[j] * drt * inv_I[j]
+            else:
+                if mu != 0.0:
+                    w[i] -= rad[i] * drt * inv_I[i]
+                if typ == T_TOP:
+                    wvel[1, 1] -= top_inv_m * py
+            rn[c] = r1n
+            rt[c] = r1t
+            num += drn * drn + drt * drt
+            den += r1n * r1n + r1t * r1t
+    x, y = gs_sweep(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift,
+                    cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, False, relax)
+    return num + x, den + y
 
 
 @njit(cache=True)
@@ -348,35 +532,54 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         wvel[1, 1] += dt * (gy + P[P_TOP_FY] * top_inv)
         if wvel[1, 1] < -P[P_VCAP]:
             wvel[1, 1] = -P[P_VCAP]
-    # iterated set, |q|^2, warm start
+    # iterated and skipped sets, |q|^2, warm start
     niter = 0
-    q2 = 0.0
+    nskip = 0
+    skip = np.empty(nc, np.int64)
+    ubn = np.empty(nc)
+    ubt = np.empty(nc)
     for c in range(nc):
         if cflag[c] == F_ITERATED:
             order[niter] = c
             niter += 1
-            un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
-            un += cshift[c]
-            q2 += un * un + ut * ut
+        elif cflag[c] == F_SKIPPED:
+            skip[nskip] = c
+            nskip += 1
+    local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
+    q2 = 0.0
     for a_ in range(niter):
-        c = order[a_]
-        if rn[c] != 0.0 or rt[c] != 0.0:
-            apply_impulse(c, rn[c], rt[c], ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
-                          wvel, top_inv)
+        un = ubn[a_] + cshift[order[a_]]
+        q2 += un * un + ubt[a_] * ubt[a_]
+    apply_impulses(order, niter, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
+                   wvel, top_inv)
     it_min = IP[IP_ITER_MIN]
     it_max = IP[IP_ITER_MAX]
     sweeps = 0
     converged = False
     crit = 0.0
     added = 0
+    threaded = IP[IP_PARALLEL] == 1
+    if threaded:
+        corder = np.empty(order.shape[0], np.int64)
+        sorder = np.empty(order.shape[0], np.int64)
+        coff = np.zeros(64, np.int64)
     for rounds in range(8):
         k = 0
         converged = False
+        if threaded:
+            ncol, ns = colour_contacts(order, niter, ci, cj, ctype, n, corder, coff, sorder)
         while k < it_max:
-            num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn,
-                                citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv,
-                                rn, rt, IP[IP_SWEEP_ORDER] == 1
-                                or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1), P[P_RELAX])
+            if threaded:
+                num, den = gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx,
+                                             cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, rad,
+                                             inv_m, inv_I, v, w, wvel, top_inv, rn, rt,
+                                             P[P_RELAX])
+            else:
+                num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
+                                    cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel,
+                                    top_inv, rn, rt, IP[IP_SWEEP_ORDER] == 1
+                                    or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1),
+                                    P[P_RELAX])
             k += 1
             sweeps += 1
             if den > 0.0:
@@ -388,26 +591,31 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                 break
         # verification of the skipped gap-rule candidates
         new = 0
-        for c in range(nc):
-            if cflag[c] == F_SKIPPED:
-                un, _ = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
-                if un + cshift[c] < 0.0:
-                    cflag[c] = F_ITERATED
-                    order[niter] = c
-                    niter += 1
-                    new += 1
+        local_velocities(skip, nskip, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
+        keep = 0
+        for a_ in range(nskip):
+            c = skip[a_]
+            if ubn[a_] + cshift[c] < 0.0:
+                cflag[c] = F_ITERATED
+                order[niter] = c
+                niter += 1
+                new += 1
+            else:
+                skip[keep] = c
+                keep += 1
+        nskip = keep
         added += new
         if new == 0:
             break
     # residual and counts
     res2 = 0.0
     nact = 0
+    local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
     for a_ in range(niter):
         c = order[a_]
-        un, ut = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
         wnn = cwnn[c]
-        res2 += wnn * wnn * natural_map_residual2(rn[c], rt[c], un + cshift[c], ut, cmu[c],
-                                                  1.0 / wnn)
+        res2 += wnn * wnn * natural_map_residual2(rn[c], rt[c], ubn[a_] + cshift[c], ubt[a_],
+                                                  cmu[c], 1.0 / wnn)
         if rn[c] > 0.0:
             nact += 1
     ovmax = 0.0

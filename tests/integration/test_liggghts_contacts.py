@@ -84,16 +84,20 @@ def test_contact_tables_bound_the_restitution_spread():
     gam = tb.gamman[tb.grain_type[i] - 1, tb.grain_type[j] - 1]
     zeta = gam * meff / (2.0 * np.sqrt(p.k_n * meff))
     e = lin.linear_restitution(zeta)
-    assert np.max(np.abs(e / p.restitution - 1.0)) <= tb.e_bound + 1e-12
+    e_law = lin.linear_restitution(p.damping_factor / 2)  # the mapping's zeta, every pair
+    assert np.max(np.abs(e / e_law - 1.0)) <= tb.e_bound + 1e-12
 
 
 @pytest.mark.parametrize("damping", ["restitution", "mass_velocity"])
 def test_two_disk_restitution(tmp_path, damping):
-    """Head-on collisions in LIGGGHTS with the run's tables.
+    """Head-on collisions in LIGGGHTS with the run's tables (e averaged over 8
+    phases of the step grid at first touch).
 
     restitution: e within 5 % of the target for d_min-d_min, d-d, d_max-d_max,
-    d_min-d_max and both walls. mass_velocity (LIGGGHTS-native): e follows the
-    analytic size dependence (spread > x5) and is the target for the nominal pair.
+    d_min-d_max and both walls (measured 0.099 ... 0.103 for 0.1).
+    mass_velocity (LIGGGHTS-native): e follows the mapping's size dependence
+    within 3 % (0.26 for d_min pairs ... 0.008 against the bottom wall) and is
+    the target for the nominal pair.
     """
     s = _scene(f"md.damping={damping}")
     p = soft_contact_parameters(s, "liggghts")
@@ -108,9 +112,8 @@ def test_two_disk_restitution(tmp_path, damping):
         nominal = [r for r in res if r["kind"] == "grain" and r["d1"] == r["d2"] == s.d][0]
         assert math.isclose(nominal["e_measured"], p.restitution, rel_tol=0.05)
         assert e.max() / e.min() > 5.0
-        for r in res:
-            if r["e_analytic"] > 0.05:
-                assert math.isclose(r["e_measured"], r["e_analytic"], rel_tol=0.05), r
+        for r in res:  # the mapping's phase-averaged velocity-Verlet prediction
+            assert math.isclose(r["e_measured"], r["e_analytic"], rel_tol=0.03), r
 
 
 def test_restitution_with_clipped_force_is_higher(tmp_path):

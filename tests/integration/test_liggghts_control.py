@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from md_reference import liggghts as G
@@ -73,3 +74,37 @@ def test_liggghts_matches_lammps_in_liggghts_like_mode(tmp_path):
         # power: the test can only conclude equivalence if SE_diff is small
         assert Z_TOST * se < 0.5 * MARGINS[key], f"{key}: too little power (SE {se:.3g})"
         assert ok, f"{key}: LIGGGHTS {a:.4g} vs LAMMPS {b:.4g}, diff {d:.3g} +- {se:.2g}"
+
+
+def _profile(out, key="v_x"):
+    import h5py
+    with h5py.File(out / "trajectory.h5", "r") as f:
+        return f["profiles/y"][:], f["profiles"][key][:]
+
+
+def test_sphere_inertia_effect(tmp_path):
+    """Item 3: what LIGGGHTS's sphere inertia alone does, measured with LAMMPS run
+    twice on the control scene (md.inertia = "disc" vs "sphere", restitution
+    damping). Reports the differences of mu, phi, z, gammadot* and the rms
+    difference of v_x / v over y / h; asserts the runs can resolve them and that
+    the effect stays below what a decade of I_e does (|dmu| < 0.1, |dphi| < 0.02)."""
+    pytest.importorskip("compare.analysis")
+    from md_reference import lammps
+    if not lammps.available():
+        pytest.skip("PyPI lammps not available")
+    disc = _run(tmp_path / "disc", "lammps", "md.inertia=disc")
+    sphere = _run(tmp_path / "sphere", "lammps", "md.inertia=sphere")
+    report = {}
+    for key in ("mu", "phi", "z", "gamma_dot_center"):
+        d = sphere[key] - disc[key]
+        se = math.hypot(sphere.get(f"{key}_err") or 0.0, disc.get(f"{key}_err") or 0.0)
+        report[key] = {"disc": disc[key], "sphere": sphere[key], "diff": d, "se": se}
+    y1, v1 = _profile(tmp_path / "disc" / "lammps")
+    y2, v2 = _profile(tmp_path / "sphere" / "lammps")
+    u1 = np.interp(np.linspace(0.1, 0.9, 41), y1 / y1.max(), v1 / disc["wall_speed"])
+    u2 = np.interp(np.linspace(0.1, 0.9, 41), y2 / y2.max(), v2 / sphere["wall_speed"])
+    report["v_x_profile_rms"] = float(np.sqrt(np.mean((u2 - u1) ** 2)))
+    print(json.dumps(report, indent=1))
+    for key, margin in MARGINS.items():
+        assert Z_TOST * report[key]["se"] < 0.5 * margin, f"{key}: too little power"
+    assert abs(report["mu"]["diff"]) < 0.1 and abs(report["phi"]["diff"]) < 0.02

@@ -1,6 +1,6 @@
 """Short compression-then-shear runs of the LIGGGHTS pipeline with the real LIGGGHTS.
 
-The scene is tiny (40 disks, kappa = 1e3, I_e = 0.1, strain 0.2) so the whole
+The scene is tiny (40 disks, kappa = 1e3, I_e = 0.1, strain 0.6) so the whole
 module runs in well under a minute; every assertion is on what LIGGGHTS computed.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.needs_liggghts,
               pytest.mark.skipif(not G.available(), reason="liggghts executable not found")]
 
 TINY = ["particles.n=40", "geometry.length=8", "geometry.height=12", "md.stiffness=1e3",
-        "loading.inertial_number=0.1", "run.strain=0.2", "run.output_every=0.05",
+        "loading.inertial_number=0.1", "run.strain=0.6", "run.output_every=0.1",
         "compression.max_time=1.0"]
 
 
@@ -59,7 +59,7 @@ def test_run_is_complete(tiny_run):
         assert abs(ser["strain"][-1] - res.strain) < 1e-12
         fr = tr.f["frames"]
         strains = fr["strain"][:]
-        assert len(strains) == 5 and np.all(fr["stage"][:] == 1)
+        assert len(strains) == 7 and np.all(fr["stage"][:] == 1)
         np.testing.assert_allclose(np.diff(strains), scene.run.output_every, rtol=0.05)
         off = tr.f["contacts/offset"][:]
         assert np.all(np.diff(off) > 10)  # every frame has contacts
@@ -100,9 +100,9 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
     """Per frame and contact: the branch is x_i - x_j of the stored positions
     (grains and wall disks, minimum image) and the normal force is LIGGGHTS's
     law k_n delta - gamman(type pair) m_eff v_n at the stored velocities
-    (m_eff: frozen bottom wall -> m_i, rigid top wall -> M_w). The frames'
-    contact stress matches the series' pair virial up to the dashpot's
-    half-step velocity (the series are tallied inside the step)."""
+    (m_eff: frozen bottom wall -> m_i, rigid top wall -> M_w), |f_t| <= mu |f_n|.
+    The frames' contact stress matches the series' pair virial up to the normal
+    dashpot's half-step velocity (the series are tallied inside the step)."""
     scene, out, res = tiny_run
     from md_reference.mapping import soft_contact_parameters
     from xval.sample import make_sample
@@ -143,16 +143,10 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
             fn = p.k_n * delta - gam * meff * vn
             np.testing.assert_allclose(c["normal_force"], fn, rtol=1e-7, atol=1e-9 * p.k_n * scene.d)
             assert np.all(c["active"] == (c["normal_force"] > 0))
-            # LIGGGHTS caps the tangential *spring* at mu |f_n| and adds the tangential
-            # dashpot while sticking: |f_t| <= mu |f_n| + gammat m_eff |v_t| (contact point)
+            # Coulomb: the (dashpot-free) tangential force is capped at mu |f_n|
             mu = np.where(j < n, scene.particles.friction, scene.wall_friction)
-            om = np.concatenate([fr.angular_velocity, np.zeros(len(radius) - n)])
-            t = np.column_stack([-nrm[:, 1], nrm[:, 0]])
-            vt = np.sum((vel[i] - vel[j]) * t, axis=1) - (
-                (radius[i] - 0.5 * delta) * om[i] + (radius[j] - 0.5 * delta) * om[j])
-            gt = tb.gammat[types[i] - 1, types[j] - 1] * meff
-            bound = mu * np.abs(c["normal_force"]) + gt * np.abs(vt)
-            assert np.all(np.abs(c["tangential_force"]) <= bound * 1.01 + 1e-9)
+            if not lin.TANGENTIAL_DAMPING:
+                assert np.all(np.abs(c["tangential_force"]) <= mu * np.abs(c["normal_force"]) * (1 + 1e-9) + 1e-9)
             k = row[fr.step]
             assert abs(fr.h - ser["h"][k]) < 1e-12
             s_frame = contact_stress(c, L, ser["h"][k])
@@ -168,20 +162,20 @@ def test_resume_after_interrupt(tmp_path, tiny_run, monkeypatch):
     --resume continues from the LIGGGHTS restart file to the same frames."""
     scene, _, ref = tiny_run
     out = tmp_path / "run"
-    monkeypatch.setattr(G, "_STOP_AT_STRAIN", 0.08)
+    monkeypatch.setattr(G, "_STOP_AT_STRAIN", 0.25)
     with pytest.raises(KeyboardInterrupt):
         G.run(scene, out, RunOptions(quiet=True))
     with pytest.raises(TrajectoryError):
         open_trajectory(out / "trajectory.h5")
     ck = json.loads((out / "checkpoint.json").read_text())
-    assert ck["strain"] >= 0.08
+    assert ck["strain"] >= 0.25
     monkeypatch.setattr(G, "_STOP_AT_STRAIN", None)
     res = G.run(scene, out, RunOptions(quiet=True, resume=True))
     assert (out / "log.1.liggghts").exists()
     assert res.h0 == ck["h0"] and res.strain >= scene.run.strain
     tr = open_trajectory(out / "trajectory.h5")
     try:
-        assert tr.n_frames == 5
+        assert tr.n_frames == 7
         step = tr.f["observables/step"][:]
         assert np.all(np.diff(step) == scene.run.series_every)
         fs = tr.f["frames/strain"][:]

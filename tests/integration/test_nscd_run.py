@@ -54,7 +54,7 @@ def test_run_writes_a_complete_trajectory(quick_run):
         assert np.allclose(s["h"], s["top_y"] - 0.0)  # bottom wall fixed in y
         fr = t.frame(t.n_frames - 1)
         assert len(fr.contacts["i"]) > scene.particles.n
-        assert not (out / sim.CHECKPOINT_NAME).exists()
+        assert (out / sim.CHECKPOINT_NAME).exists()  # the final one (stage "done")
     solver = res.solver
     for k in ("sweeps_mean", "sweeps_max", "cap_fraction", "residual_mean", "residual_max",
               "contacts_mean"):
@@ -127,6 +127,9 @@ def test_resume_after_interruption_is_bitwise_identical(quick_run, tmp_path, mon
                 continue
             assert np.array_equal(fa[n][()], fb[n][()], equal_nan=True), n
         assert bool(fa["xval"].attrs["complete"])
+    # resuming a finished run returns its result without running again
+    again = sim.run(scene, out, RunOptions(resume=True, quiet=True))
+    assert again.to_dict() == res.to_dict()
 
 
 def test_check_refuses_a_time_step_beyond_the_list_bound():

@@ -29,9 +29,9 @@ def test_stiffness_and_time_step(scene_factory):
     assert p.k_t == pytest.approx(0.5 * p.k_n, rel=1e-15)
     m = s.particles.density * math.pi * (s.particles.d_min / 2) ** 2
     assert p.m_eff_min == pytest.approx(m / 2, rel=1e-14)
-    e = p.restitution
-    # t_c = pi / sqrt(k/m - (eta/2m)^2) of the smallest pair = sqrt(m/k) sqrt(pi^2 + ln^2 e)
-    assert p.t_c == pytest.approx(math.sqrt(p.m_eff_min / p.k_n) * math.hypot(math.pi, math.log(e)), rel=1e-12)
+    # t_c = pi / sqrt(k/m - (eta/2m)^2) of the smallest pair, eta = 2 zeta sqrt(m k)
+    assert p.t_c == pytest.approx(math.pi * math.sqrt(p.m_eff_min / p.k_n) / math.sqrt(1 - p.zeta ** 2),
+                                  rel=1e-12)
     assert p.dt == pytest.approx(0.05 * p.t_c, rel=1e-15)
 
 
@@ -67,9 +67,9 @@ def test_discrete_restitution_converges_to_the_continuous_one():
     from md_reference.mapping import discrete_restitution, restitution_of_zeta
     z = 0.59
     e0 = restitution_of_zeta(z)
-    errs = [abs(discrete_restitution(z, x) - e0) for x in (0.04, 0.02, 0.01)]
-    assert errs[0] > errs[1] > errs[2]
-    assert errs[2] < 0.03 * e0
+    errs = [abs(discrete_restitution(z, x) - e0) for x in (0.04, 0.02, 0.01, 0.001)]
+    assert errs[0] > errs[1] > errs[2] > errs[3]
+    assert errs[3] < 0.01 * e0
 
 
 def test_mass_velocity_damping_is_size_dependent(scene_factory):

@@ -1,0 +1,225 @@
+"""The LAMMPS pipeline end to end: ``xval run SCENE --engine lammps`` on a tiny scene.
+
+One module-scoped run (40 disks, I_e = 0.05, strain 1, about 10 s on one loaded
+core) feeds most checks; error, resume and MPI checks make their own runs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from md_reference import common
+from md_reference import lammps as L
+from xval.engine_api import EngineError, PhysicalFailure, RunOptions
+from xval.scene import load_scene
+from xval.trajectory import open_trajectory
+
+pytestmark = [pytest.mark.needs_lammps,
+              pytest.mark.skipif(not L.available(), reason="PyPI lammps (with mpich) not importable")]
+
+TINY = """
+[scene]
+name = "tiny-lammps"
+seed = 3
+[particles]
+n = 40
+d_min = 0.010
+d_max = 0.020
+restitution = 0.0
+[walls]
+roughness_ratio = 0.5
+spacing_factor = 1.7
+bottom = "counter"
+[geometry]
+length = 10
+height = 10
+[compression]
+max_wall_speed = 0.5
+settle_tolerance = 1e-2
+max_time = 0.5
+[loading]
+pressure = 10000.0
+inertial_number = 0.05
+[run]
+strain = 1.0
+output_every = 0.05
+[md]
+stiffness = 1e4
+restitution = 0.1
+"""
+
+#: summary.json keys required by shared/spec/interfaces.md
+INTERFACE_KEYS = (
+    "engine", "scene", "scene_hash", "engine_hash", "version", "n_particles", "d_nominal",
+    "strain", "steps", "wall_time_s", "compression_time_s", "h0", "steady_from",
+    "steady_detected", "steady", "mu", "mu_err", "mu_wall", "mu_wall_err", "phi", "phi_err",
+    "z", "z_err", "z_raw", "rattler_fraction", "I_nominal", "I_center", "gamma_dot_nominal",
+    "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "h_mean", "max_overlap",
+    "mean_overlap", "solver",
+)
+
+
+def _scene_file(tmp: Path, extra: str = "") -> Path:
+    p = tmp / "tiny.toml"
+    p.write_text(TINY + extra)
+    return p
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """``xval run tiny.toml --engine lammps --out DIR`` (through the CLI)."""
+    tmp = tmp_path_factory.mktemp("lammps_run")
+    scene_path = _scene_file(tmp)
+    out = tmp / "out"
+    from xval.cli import main
+    rc = main(["run", str(scene_path), "--engine", "lammps", "--out", str(out), "--quiet"])
+    assert rc == 0
+    return out, load_scene(scene_path)
+
+
+def test_run_directory_is_complete(run_dir):
+    out, scene = run_dir
+    for name in ("summary.json", "trajectory.h5", "data.lammps", "in.lammps", "log.lammps"):
+        assert (out / name).exists(), name
+    log = (out / "log.lammps").read_text()
+    assert "read_data data.lammps" in log and "Loop time of" in log
+    summary = json.loads((out / "summary.json").read_text())
+    missing = [k for k in INTERFACE_KEYS if k not in summary]
+    assert not missing
+    assert summary["engine"] == "lammps"
+    assert summary["strain"] >= scene.run.strain
+    assert summary["version"]["engine"] == "lammps" and summary["version"]["engine_version"]
+    solver = summary["solver"]
+    for k in ("dt", "kappa", "k_n", "e_target", "damping", "inertia"):
+        assert k in solver
+    assert solver["kappa"] == scene.md.stiffness
+    assert 0 < summary["max_overlap"] < 0.01   # in d, kappa = 1e4
+    assert 0 < summary["mean_overlap"] < summary["max_overlap"]
+
+
+def test_trajectory_frames_contacts_and_series(run_dir):
+    out, scene = run_dir
+    with open_trajectory(out / "trajectory.h5") as t:
+        assert t.engine == "lammps" and t.scene_hash == scene.scene_hash()
+        shear = t.stage == 1
+        # frames at every output_every of strain (+ the end of compression and strain 0)
+        assert shear.sum() >= round(scene.run.strain / scene.run.output_every) + 1
+        sf = t.strain[shear]
+        assert sf[0] == 0.0 and sf[-1] >= scene.run.strain * (1 - 1e-9)
+        assert np.all(np.diff(sf) > 0)
+        # each frame's strain is within one series block of a multiple of output_every
+        k = np.round(sf / scene.run.output_every)
+        assert np.all(np.abs(sf - k * scene.run.output_every) < 0.002)
+        ser = t.series()
+        assert set(ser) == set(common.SERIES_COLUMNS) | {"step", "time"}
+        assert np.all(np.diff(ser["step"]) == scene.run.series_every)
+        assert ser["wall_force_top"].shape[1] == 2 and ser["stress_contact"].shape[1] == 3
+        st = ser["stage"]
+        assert st[0] == 0 and st[-1] == 1 and np.all(np.diff(st) >= 0)
+        assert np.all(np.diff(ser["strain"]) >= 0) and ser["strain"][-1] >= scene.run.strain
+        assert t.attr("h0") == pytest.approx(ser["h"][st == 0][-1])
+        assert t.attr("wall_speed") == pytest.approx(scene.wall_speed(t.attr("h0")))
+        n = t.n_grains
+        for idx in np.nonzero(shear)[0][1:]:
+            f = t.frame(int(idx))
+            c = f.contacts
+            assert len(c["i"]) > 0
+            assert np.all(c["i"] < n)                          # a grain is always i
+            assert np.all((f.position[:, 0] >= 0) & (f.position[:, 0] < t.length))
+            # branch = x_i - x_j (minimum image), from the stored positions
+            allpos = np.vstack([f.position, f.wall_position])
+            b = allpos[c["i"]] - allpos[c["j"]]
+            b[:, 0] -= t.length * np.round(b[:, 0] / t.length)
+            assert np.allclose(b, c["branch"], atol=1e-12)
+            # walls: top +v, bottom -v (counter)
+            v = t.attr("wall_speed")
+            assert f.top_velocity[0] == pytest.approx(v, rel=1e-12)
+            assert f.bottom_velocity[0] == pytest.approx(-v, rel=1e-12)
+            # contact stress of the frame's contacts = the series value at that step
+            row = np.searchsorted(ser["step"], f.step)
+            assert ser["step"][row] == f.step
+            sc = common.contact_stress(c, t.length, f.h)
+            ref = ser["stress_contact"][row]
+            # (1 %: pair/local recomputes the forces with the end-of-step velocities,
+            # the series has the forces of the step, from half-step velocities)
+            assert sc == pytest.approx(ref, abs=1e-2 * abs(ref[1]))
+            assert f.h == pytest.approx(ser["h"][row], rel=1e-12)
+
+
+def test_top_wall_holds_sigma_and_contact_stress_equals_wall_stress(run_dir):
+    out, scene = run_dir
+    with open_trajectory(out / "trajectory.h5") as t:
+        ser = t.series()
+        L_ = t.length
+    sh = ser["stage"] == 1
+    sigma = scene.pressure
+    wall_top = ser["wall_force_top"][sh, 1].mean() / L_       # grains push the top wall up
+    wall_bottom = ser["wall_force_bottom"][sh, 1].mean() / L_
+    contact = ser["stress_contact"][sh, 1].mean()
+    assert wall_top == pytest.approx(sigma, rel=5e-3)
+    # the packing's contact stress equals the wall stress (both walls)
+    assert contact == pytest.approx(wall_top, rel=5e-3)
+    assert -wall_bottom == pytest.approx(wall_top, rel=5e-3)
+    # shear stress too: the grains drag the top wall back (-x): sigma_xy = f_x / L < 0
+    sxy_wall = ser["wall_force_top"][sh, 0].mean() / L_
+    assert sxy_wall < 0
+    assert ser["stress_contact"][sh, 2].mean() == pytest.approx(sxy_wall, rel=0.05)
+
+
+def test_blow_up_is_a_physical_failure_with_incomplete_output(tmp_path):
+    # a compaction stress 1000 x the scale kappa was set for crushes the disks
+    s = load_scene(_scene_file(tmp_path), ["compression.pressure=1e7", "md.stiffness=1000.0",
+                                           "compression.max_wall_speed=20.0"])
+    out = tmp_path / "blow"
+    with pytest.raises(PhysicalFailure, match="overlap"):
+        L.run(s, out, RunOptions(quiet=True))
+    assert not (out / L.RESULT_FILE).exists()
+    with pytest.raises(Exception, match="incomplete"):
+        open_trajectory(out / "trajectory.h5")
+
+
+def test_lammps_error_surfaces_as_one_line(tmp_path):
+    """A LAMMPS error (here: a corrupt restart file on --resume) -> EngineError
+    carrying the LAMMPS message, exit code 1 through the CLI."""
+    scene_path = _scene_file(tmp_path)
+    out = tmp_path / "bad"
+    out.mkdir()
+    (out / "restart_0.lmp").write_text("not a restart file\n")
+    from md_reference.lammps_driver import State
+    from dataclasses import asdict
+    (out / L.CHECKPOINT_FILE).write_text(json.dumps(asdict(State(restart_file="restart_0.lmp"))))
+    s = load_scene(scene_path)
+    with pytest.raises(EngineError) as err:
+        L.run(s, out, RunOptions(quiet=True, resume=True))
+    msg = str(err.value)
+    assert "\n" not in msg and "ERROR" in msg and "restart" in msg.lower()
+
+
+def test_resume_from_restart_files(tmp_path):
+    """Interrupted after a checkpoint past strain 0.3 (test hook), then --resume."""
+    scene_path = _scene_file(tmp_path)
+    s = load_scene(scene_path, ["run.strain=0.6"])
+    out = tmp_path / "res"
+    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_S="0", XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
+    code = ("import sys; from xval.scene import load_scene; from md_reference import lammps as L;"
+            "from xval.engine_api import RunOptions;"
+            f"L.run(load_scene({str(scene_path)!r}, ['run.strain=0.6']), {str(out)!r}, RunOptions(quiet=True))")
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert p.returncode != 0 and "interrupted" in p.stderr
+    ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
+    assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6
+    res = L.run(s, out, RunOptions(quiet=True, resume=True))
+    assert res.strain >= 0.6
+    with open_trajectory(out / "trajectory.h5") as t:
+        ser = t.series()
+        assert np.all(np.diff(ser["step"]) == s.run.series_every)   # no gap, no repeat
+        assert np.all(np.diff(ser["strain"]) >= 0)
+        assert np.all(np.diff(t.step) >= 0)
+        assert t.strain[-1] >= 0.6 and t.frame(t.n_frames - 1).contacts["i"].size > 0
+    assert res.h0 == pytest.approx(ck["h0"])
