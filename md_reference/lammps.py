@@ -33,21 +33,42 @@ How a run goes
 
 LAMMPS recipe (facts from shared/spec/md_engines.md, verified by the tests)
 ----------------------------------------------------------------------------
-``dimension 2``, ``atom_style sphere``, ``boundary p f p``; masses reset with
-``set type T density/disc`` (read_data gives 3D sphere masses); grains
-``fix nve/sphere disc`` (or plain nve/sphere for md.inertia = "sphere");
-``pair_style granular`` ``hooke k_n e ... damping coeff_restitution
-limit_damping`` (or ``hooke k_n eta_n0 ... damping mass_velocity``); top wall
-``fix rigid single force * off on off torque * off off off`` with ``fix
-addforce`` (its global vector: the grains' force on the wall); compression speed
-cap: ``fix viscous`` on the top wall (terminal speed = max_wall_speed, removed
-for the shear); bottom wall: no integrator, mass x BOTTOM_MASS_FACTOR (+ ``fix move linear -v 0 0`` when
-counter-moving); wall-wall pairs excluded. Contacts per frame: ``compute
-property/local patom1 patom2`` + ``compute pair/local fx fy p1 p2 p10 p11 force``
-with ``cutoff radius``, written with ``write_dump local``. Contact stress in
-the series: the pair virial (``compute pressure NULL pair``) times area / (L h).
-Overlaps: sampled from the positions every ``sample_every`` steps (md.thermo_every
-rounded to a multiple of series_every).
+* ``dimension 2``, ``atom_style sphere``, ``boundary p f p``; masses reset with
+  ``set type T density/disc`` (read_data gives 3D sphere masses); grains
+  ``fix nve/sphere disc`` (plain ``nve/sphere``, 2/5 m r^2, for md.inertia =
+  "sphere").
+* ``pair_style granular``: ``hooke k_n e_in tangential linear_history k_t 0.5 mu
+  damping coeff_restitution`` with the integrator-calibrated e_in of
+  :mod:`md_reference.mapping` (or ``hooke k_n eta_n0 ... damping
+  mass_velocity``); no ``limit_damping`` (see the mapping: the attractive tail
+  is kept, such pairs are written inactive and counted,
+  ``solver.attractive_fraction``); grain-wall pairs get walls.friction.
+* Top wall: ``fix rigid single force * off on off torque * off off off`` (v_x
+  kept, free in y; rigid mass M_w = sum of its disks' masses) with ``fix
+  addforce`` of -Sigma L / n_t per disk (its global vector: the grains' force
+  on the wall). Compression speed cap: ``fix viscous`` on the top wall whose
+  terminal speed under the compaction load is max_wall_speed (it vanishes at
+  rest; removed for the shear). At the start of shear: ``velocity top set v
+  NULL 0``.
+* Bottom wall: no integrator and BOTTOM_MASS_FACTOR x its disk mass
+  (effectively infinite), ``fix move linear -v 0 0`` when counter-moving. Its
+  force array stays readable (``compute reduce``: the grains' force on it).
+* Wall-wall pairs excluded (``neigh_modify exclude type``).
+* Series: ``fix ave/time`` of h (rigid-body ycm), v_y, wall forces, KE
+  (translational + rotational with the inertia used), and the contact stress:
+  pair virial (``compute pressure NULL pair``) x area / (L h); its xy is
+  LAMMPS's sum l_x f_y, turned into the trajectory's sum f_x l_y by adding the
+  sum of all contact torques (sum_c (l x f)_z = -sum_bodies tau_z).
+* Contacts per frame: ``compute property/local patom1 patom2`` + ``compute
+  pair/local fx fy p1 p2 p10 p11 force`` (``cutoff radius``), written with
+  ``write_dump local`` at full precision. pair/local recomputes the forces
+  after the step, with the end-of-step velocities (the step itself used
+  half-step velocities): the frame's contact stress differs from the series by
+  ~0.1 % through the damping term.
+* Overlaps: sampled from the gathered positions every ``sample_every`` steps
+  (md.thermo_every rounded up to a multiple of series_every) in the shear stage;
+  a blow-up (overlap above ``overlap_bound``, KE above 100 x its scale, NaN)
+  stops the run in either stage.
 """
 from __future__ import annotations
 
@@ -383,7 +404,8 @@ def input_script(scene, sample, params: SoftContactParameters, timings: Protocol
         _f(-1.0), "-" + v_placeholder)
     return ("# xval LAMMPS pipeline: commands issued by md_reference.lammps_driver, in order\n"
             f"# scene {scene.name} scene_hash {scene.scene_hash()} engine_hash {scene.engine_hash(ENGINE)}\n"
-            + setup_script(scene, sample, params, timings)
+            + setup_script(scene, sample, params, timings, series_file="series_0.txt",
+                           strain_file="invh_0.txt")
             + "# ---- compression: run in windows of "
             f"{timings.settle_window} steps until h and KE settle\n"
             + compression_script(timings)
@@ -414,6 +436,11 @@ def check(scene, options: RunOptions) -> None:
         raise SceneError("md.dt_fraction: gives no finite time step")
     if options.mpi < 1:
         raise SceneError("--mpi: must be >= 1")
+    if options.mpi > 1:
+        try:
+            mpiexec_path()
+        except EngineError as e:
+            raise SceneError(f"--mpi: {e}") from None
 
 
 def _engine_versions() -> dict:
@@ -435,6 +462,14 @@ def driver_command(out_dir: Path, mpi: int) -> list[str]:
     if mpi > 1:
         cmd = [str(mpiexec_path()), "-n", str(mpi)] + cmd
     return cmd
+
+
+def _remove_intermediates(out: Path) -> None:
+    """After a complete run: drop the restart/checkpoint and the raw series files
+    (their content is in trajectory.h5); data, input and log stay."""
+    for pattern in ("restart_*.lmp", "series_*.txt", "invh_*.txt", "contacts.tmp", CHECKPOINT_FILE):
+        for p in out.glob(pattern):
+            p.unlink(missing_ok=True)
 
 
 def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
@@ -461,8 +496,15 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     resume = False
     if options.resume and (out / CHECKPOINT_FILE).exists():
         ck = json.loads((out / CHECKPOINT_FILE).read_text())
-        resume = bool(ck.get("restart_file")) and (out / ck["restart_file"]).exists()
+        resume = (bool(ck.get("restart_file")) and (out / ck["restart_file"]).exists()
+                  and (out / "trajectory.h5").exists())
     # without a usable checkpoint a --resume starts over
+    if resume:
+        import h5py
+        with h5py.File(out / "trajectory.h5", "r") as f:
+            if (str(f["xval"].attrs["scene_hash"]) != scene.scene_hash()
+                    or str(f["xval"].attrs["engine_hash"]) != scene.engine_hash(ENGINE)):
+                raise SceneError(f"--resume: {out} holds a run of another scene or md settings")
     if not resume:
         (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
         (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
@@ -493,6 +535,7 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
             raise PhysicalFailure("LAMMPS run " + msg[len("physical:"):].strip())
         raise EngineError(f"LAMMPS: {msg}")
     res = json.loads((out / RESULT_FILE).read_text())
+    _remove_intermediates(out)
     solver = {"dt": params.dt, "t_c": params.t_c, "dt_fraction": params.dt_fraction,
               "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
               "e_target": params.restitution, "damping": params.damping,
@@ -505,12 +548,13 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
               "tangential_damping_ratio": params.tangential_damping_ratio,
               "mpi_ranks": int(options.mpi), "compression_steps": res["compression_steps"],
               "compression_settled": res["compression_settled"],
-              "driver_wall_time_s": wall}
+              "driver_wall_time_s": wall, "shear_lammps_run_time_s": res.get("lammps_run_time_s")}
     return EngineResult(steps=int(res["steps"]), strain=float(res["strain"]),
                         wall_time_s=float(res["wall_time_s"]),
                         compression_time_s=float(res["compression_time_s"]),
                         h0=float(res["h0"]), wall_speed=float(res["wall_speed"]),
                         max_overlap=float(res["max_overlap"]),
                         mean_overlap=float(res["mean_overlap"]),
-                        overlap_sampling=f"every {timings.sample_every} steps (positions)",
+                        overlap_sampling=(f"every {timings.sample_every} steps of the shear stage "
+                                          "(from the positions)"),
                         solver=solver, versions=versions)

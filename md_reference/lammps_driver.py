@@ -72,6 +72,7 @@ class State:
     # timings [s]
     compression_time_s: float = 0.0
     shear_time_s: float = 0.0
+    shear_lammps_s: float = 0.0   # of which inside LAMMPS ``run``
     # overlap statistics of the shear stage [m]
     ov_max: float = 0.0
     ov_sum: float = 0.0
@@ -145,7 +146,10 @@ class Driver:
                 self._pre = True
 
     def run_steps(self, n: int) -> None:
+        t0 = time.perf_counter()
         self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
+        if self.state.stage == STAGE_SHEAR:
+            self.state.shear_lammps_s += time.perf_counter() - t0
         self._pre = False
         self.state.step = int(self.lmp.extract_global("ntimestep"))
 
@@ -402,7 +406,8 @@ class Driver:
         st = self.state
         d = self.scene.d
         res = {"steps": st.step - st.shear_start_step, "strain": st.strain,
-               "wall_time_s": st.shear_time_s, "compression_time_s": st.compression_time_s,
+               "wall_time_s": st.shear_time_s, "lammps_run_time_s": st.shear_lammps_s,
+               "compression_time_s": st.compression_time_s,
                "h0": st.h0, "wall_speed": st.v, "max_overlap": st.ov_max / d,
                "mean_overlap": (st.ov_sum / st.ov_count / d) if st.ov_count else 0.0,
                "compression_steps": st.compression_steps,

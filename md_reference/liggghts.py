@@ -14,9 +14,10 @@ Protocol (driven from Python through LIGGGHTS's stdin):
    contact tables, walls: bottom frozen, top a rigid body (``fix rigid single
    force * off on off torque * off off off``) loaded by ``fix addforce``.
 2. Compression under ``scene.compression_pressure`` with the speed-capping drag,
-   in windows of ``settle_window`` steps, until every series row of a window has
-   ``|v_top,y| / h`` and ``KE / (N Sigma d^2)`` below
-   ``compression.settle_tolerance`` (or ``compression.max_time``); h0 = h of the
+   in windows of ``settle_window`` steps, until for two windows in a row
+   ``|dh/dt| / h`` over the window and the window's largest ``KE / (N Sigma_c
+   d^2)`` (translation + rotation) stay below ``compression.settle_tolerance``
+   (the LAMMPS pipeline's rule), or ``compression.max_time``; h0 = h of the
    last row.
 3. Shear at ``v = scene.wall_speed(h0)``: drag removed, top ``v_x = v``, bottom
    at rest or ``fix move`` at ``-v``; strain = sum over steps of

@@ -275,6 +275,8 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
     s = timings.series_every
     L = [
         "# xval LIGGGHTS pipeline: " + scene.name + " scene_hash " + scene.scene_hash(),
+        # after a resume the transcript continues here: 'clear' keeps it replayable
+        *(["clear"] if source.startswith("read_restart") else []),
         "units si", "dimension 2", "atom_style granular", "atom_modify map array",
         "boundary p f p", "newton off", "communicate single vel yes", "processors * * 1",
         source,

@@ -195,6 +195,10 @@ def test_lammps_error_surfaces_as_one_line(tmp_path):
     from dataclasses import asdict
     (out / L.CHECKPOINT_FILE).write_text(json.dumps(asdict(State(restart_file="restart_0.lmp"))))
     s = load_scene(scene_path)
+    from xval.sample import make_sample
+    from xval.trajectory import TrajectoryWriter
+    TrajectoryWriter.create(out / "trajectory.h5", s, make_sample(s), engine="lammps",
+                            versions={}).close()
     with pytest.raises(EngineError) as err:
         L.run(s, out, RunOptions(quiet=True, resume=True))
     msg = str(err.value)

@@ -208,3 +208,34 @@ def test_series_block_needs_every_column():
     cols.pop("h")
     with pytest.raises(ValueError, match="missing"):
         common.series_block(**cols)
+
+
+# ---- LAMMPS input text (pure functions; no engine needed) -------------------
+
+def test_lammps_pair_commands_carry_the_mapping(scene_factory):
+    from md_reference.lammps import pair_commands, setup_script, shear_script
+    s = scene_factory("walls.friction=0.5", "md.tangential_stiffness_ratio=0.25")
+    p = soft_contact_parameters(s)
+    text = pair_commands(p)
+    lines = text.splitlines()
+    assert lines[0] == "pair_style granular"
+    assert lines[1].startswith(f"pair_coeff * * hooke {p.k_n!r} {p.restitution_input!r} "
+                               f"tangential linear_history {p.k_t!r} 0.5 {s.particles.friction!r}")
+    assert "damping coeff_restitution" in lines[1] and "limit_damping" not in text
+    assert lines[2].startswith("pair_coeff 1 2 ") and lines[2].split()[10] == "0.5"
+    assert lines[3].startswith("pair_coeff 1 3 ") and lines[3].split()[10] == "0.5"
+    assert "exclude type 2 2" in lines[4] and "exclude type 2 3" in lines[4]
+    mv = pair_commands(soft_contact_parameters(scene_factory("md.damping=mass_velocity")))
+    assert "damping mass_velocity" in mv
+    smp = make_sample(s)
+    t = protocol_timings(s, p)
+    setup = setup_script(s, smp, p, t)
+    assert f"set type 1 density/disc {s.particles.density!r}" in setup
+    assert "fix integ grains nve/sphere disc" in setup
+    assert f"timestep {p.dt!r}" in setup
+    assert "fix wall top rigid single force * off on off torque * off off off" in setup
+    sh = shear_script(s, 0.125, t)
+    assert "velocity top set 0.125 NULL 0.0 units box" in sh
+    assert "fix mv bottom move linear -0.125 0.0 0.0" in sh
+    fixed = shear_script(scene_factory("walls.bottom=fixed"), 0.125, t)
+    assert "move" not in fixed

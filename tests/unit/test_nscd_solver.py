@@ -92,3 +92,46 @@ def test_fixed_and_adaptive_rebuilds_agree_on_a_packing():
     S.advance(b, 200)
     assert b.IS[3] > a.IS[3]  # more rebuilds in fixed mode
     assert np.allclose(a.x, b.x, rtol=0, atol=1e-9) and np.allclose(a.v, b.v, rtol=0, atol=1e-6)
+
+
+def test_threaded_coloured_sweep_agrees_with_the_serial_sweep():
+    """Same step of a loaded packing, solved tightly by the serial reference and
+    by the graph-coloured threaded sweep: the same end-of-step velocities and
+    wall velocity (the colouring reorders the sweep, so not bit for bit)."""
+    import copy
+    from nscd.kernels import layout as K
+    s0 = _packing()
+
+    def solve(threaded):
+        s = copy.deepcopy(s0)
+        s.params = copy.copy(s0.params)
+        s.params.tol, s.params.iter_max, s.params.threaded = 1e-10, 10 ** 6, threaded
+        s.params.relax = 1.0
+        S.advance(s, 1)
+        return s
+
+    a, b = solve(False), solve(True)
+    assert a.st[K.ST_CONVERGED] == 1.0 and b.st[K.ST_CONVERGED] == 1.0
+    assert b.st[K.ST_RES] < 1e-8
+    vs = np.abs(a.v).max()
+    assert np.allclose(a.v, b.v, rtol=0, atol=1e-6 * vs)
+    assert abs(a.wvel[1, 1] - b.wvel[1, 1]) <= 1e-6 * vs
+    assert np.array_equal(a.rn > 0, b.rn > 0) or np.mean((a.rn > 0) != (b.rn > 0)) < 0.02
+
+
+def test_colouring_separates_contacts_sharing_a_grain():
+    from nscd.kernels.step import T_TOP, colour_contacts
+    s = _packing()
+    nc = s.nc
+    order = np.arange(nc, dtype=np.int64)
+    corder = np.empty(nc, np.int64)
+    sorder = np.empty(nc, np.int64)
+    coff = np.zeros(64, np.int64)
+    ncol, ns = colour_contacts(order, nc, s.ci, s.cj, s.ctype, s.n, corder, coff, sorder)
+    assert 2 < ncol < 20
+    assert coff[ncol] + ns == nc
+    assert set(sorder[:ns]) == set(np.nonzero(s.ctype[:nc] == T_TOP)[0])
+    for k in range(ncol):
+        cs = corder[coff[k]:coff[k + 1]]
+        bodies = np.concatenate([s.ci[cs], s.cj[cs][s.cj[cs] < s.n]])
+        assert len(bodies) == len(set(bodies))  # no grain twice in a colour
