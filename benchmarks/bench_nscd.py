@@ -44,7 +44,8 @@ def scene_for(n: int):
     base = load_scene(ROOT / "inputs" / "default.toml")
     L = 25.0 * math.sqrt(n / 600.0)
     p = 1.05 * base.particles.d_max / base.d          # grid pitch [d]
-    Lr = base.replace(**{"geometry.length": L}).length / base.d
+    lw = base.wall_spacing
+    Lr = max(1, int(round(L * base.d / lw))) * lw / base.d  # as Scene.length rounds it
     ncol = int(Lr // p)
     nrow = -(-n // ncol)
     H = base.roughness_ratio + nrow * p + 0.5

@@ -194,12 +194,7 @@ def lammps_version() -> str:
     try:
         lmp = open_lammps()
         try:
-            v = str(lmp.version())
-            try:
-                info = lmp.get_os_info()  # noqa: F841
-            except Exception:  # noqa: BLE001
-                pass
-            return v
+            return str(lmp.version())
         finally:
             lmp.close()
     except Exception:  # noqa: BLE001
@@ -400,8 +395,9 @@ def input_script(scene, sample, params: SoftContactParameters, timings: Protocol
     """The whole run as one readable script (kept in DIR as in.lammps): setup,
     compression, shear. The driver issues the same commands in chunks; the
     run lengths and v are decided at run time (shown as comments/placeholders)."""
-    shear = shear_script(scene, 1.0, timings).replace(_f(1.0), v_placeholder).replace(
-        _f(-1.0), "-" + v_placeholder)
+    sentinel = 1234567.25  # stands for v in the text; replaced by the placeholder
+    shear = shear_script(scene, sentinel, timings).replace(_f(-sentinel), "-" + v_placeholder).replace(
+        _f(sentinel), v_placeholder)
     return ("# xval LAMMPS pipeline: commands issued by md_reference.lammps_driver, in order\n"
             f"# scene {scene.name} scene_hash {scene.scene_hash()} engine_hash {scene.engine_hash(ENGINE)}\n"
             + setup_script(scene, sample, params, timings, series_file="series_0.txt",

@@ -299,6 +299,9 @@ class Driver:
         old = st.restart_file
         st.restart_file = f"restart_{st.step}.lmp"
         self.lmp.command(f"write_restart {st.restart_file}")
+        # write_restart migrates atoms and rebuilds ghosts without a new neighbour
+        # list: the next run must do its full setup ("pre no" would use a stale list)
+        self._pre = True
         st.n_series = self.writer.n_series if self.root else st.n_series
         if self.root:
             from xval.engine_api import atomic_write_text

@@ -220,6 +220,10 @@ def test_resume_from_restart_files(tmp_path):
     assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6
     res = L.run(s, out, RunOptions(quiet=True, resume=True))
     assert res.strain >= 0.6
+    # checkpoints after every chunk must not disturb the dynamics (write_restart
+    # rebuilds ghosts: a following "run pre no" on the stale neighbour list once
+    # injected overlaps of ~0.02 d); normal runs of this scene stay below 0.003 d
+    assert res.max_overlap < 0.005
     with open_trajectory(out / "trajectory.h5") as t:
         ser = t.series()
         assert np.all(np.diff(ser["step"]) == s.run.series_every)   # no gap, no repeat

@@ -95,28 +95,30 @@ def test_fixed_and_adaptive_rebuilds_agree_on_a_packing():
 
 
 def test_threaded_coloured_sweep_agrees_with_the_serial_sweep():
-    """Same step of a loaded packing, solved tightly by the serial reference and
-    by the graph-coloured threaded sweep: the same end-of-step velocities and
-    wall velocity (the colouring reorders the sweep, so not bit for bit)."""
+    """Same step of a settled frictional pile, solved tightly by the serial
+    reference and by the graph-coloured threaded sweep: the same end-of-step
+    velocities (the colouring reorders the sweep, so not bit for bit)."""
     import copy
     from nscd.kernels import layout as K
-    s0 = _packing()
+    from tests.unit.test_nscd_gravity import _pile
+    s0 = _pile(n=30, seed=4)
+    S.advance(s0, 1500)
+    s0.v[:, 0] += 0.01  # a perturbation for the step to resolve
 
     def solve(threaded):
         s = copy.deepcopy(s0)
         s.params = copy.copy(s0.params)
-        s.params.tol, s.params.iter_max, s.params.threaded = 1e-10, 10 ** 6, threaded
-        s.params.relax = 1.0
+        s.params.tol, s.params.iter_max, s.params.threaded = 1e-11, 10 ** 5, threaded
         S.advance(s, 1)
         return s
 
     a, b = solve(False), solve(True)
     assert a.st[K.ST_CONVERGED] == 1.0 and b.st[K.ST_CONVERGED] == 1.0
-    assert b.st[K.ST_RES] < 1e-8
-    vs = np.abs(a.v).max()
-    assert np.allclose(a.v, b.v, rtol=0, atol=1e-6 * vs)
-    assert abs(a.wvel[1, 1] - b.wvel[1, 1]) <= 1e-6 * vs
-    assert np.array_equal(a.rn > 0, b.rn > 0) or np.mean((a.rn > 0) != (b.rn > 0)) < 0.02
+    assert a.st[K.ST_NACTIVE] > 15
+    assert b.st[K.ST_RES] < 1e-9
+    vs = 0.01
+    assert np.allclose(a.v, b.v, rtol=0, atol=1e-7 * vs)
+    assert np.allclose(a.w * a.rad, b.w * b.rad, rtol=0, atol=1e-7 * vs)
 
 
 def test_colouring_separates_contacts_sharing_a_grain():
