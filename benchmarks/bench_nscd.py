@@ -18,7 +18,6 @@ Usage: .venv/bin/python benchmarks/bench_nscd.py [--quick] [--n 600,2000] [--str
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import platform
@@ -30,7 +29,7 @@ from numba import njit
 
 from nscd import solver as S
 from nscd.kernels import layout as K
-from nscd.kernels.step import F_ITERATED, gs_sweep
+from nscd.kernels.step import F_ITERATED, colour_contacts, gs_sweep, gs_sweep_coloured
 from nscd.simulation import _set_shear, build_system
 from xval.scene import load_scene
 
@@ -99,8 +98,21 @@ def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
     t = time.perf_counter()
     bare_loop(order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, sweeps)
     t_bare = (time.perf_counter() - t) / sweeps
+    # threaded, graph-coloured sweep on the same contacts (top-wall contacts serial)
+    corder = np.empty(niter, np.int64)
+    sorder = np.empty(niter, np.int64)
+    coff = np.zeros(64, np.int64)
+    ncol, ns = colour_contacts(order, niter, s.ci, s.cj, s.ctype, s.n, corder, coff, sorder)
+    cargs = (corder, coff, ncol, sorder, ns) + args[2:-2] + (s.params.relax,)
+    gs_sweep_coloured(*cargs)
+    t = time.perf_counter()
+    for _ in range(sweeps):
+        gs_sweep_coloured(*cargs)
+    t_col = (time.perf_counter() - t) / sweeps
+    import numba
     active = int(np.sum(s.rn[idx] > 0))
-    return {"iterated": niter, "force_carrying": active, "open_iterated": niter - active,
+    return {"colours": int(ncol), "serial_in_coloured": int(ns), "threads": numba.get_num_threads(),
+            "threaded_sweep_s": t_col, "threaded_speedup": t_gs / t_col,"iterated": niter, "force_carrying": active, "open_iterated": niter - active,
             "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
             "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs}
 
@@ -114,14 +126,9 @@ def memory_per_disk(s: S.System) -> float:
 
 
 def bench(n: int, strain: float) -> dict:
-    sc = scene_for(n)
-    s = build_system(sc)
     t0 = time.perf_counter()
-    while True:
-        r = S.advance(s, 2000, stage=K.STAGE_COMPRESSION)
-        if r.code == K.RC_SETTLED:
-            break
-    t_comp = time.perf_counter() - t0
+    sc, s = compressed(n)
+    t_comp = time.perf_counter() - t0  # 0 when the compressed state was cached
     comp_steps = s.step
     h0 = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
     v = _set_shear(s, sc, h0)

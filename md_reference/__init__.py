@@ -3,7 +3,9 @@
 * :mod:`md_reference.mapping`: the one scene -> soft-contact mapping and the
   data-file / protocol helpers both pipelines share.
 * :mod:`md_reference.common`: engine-neutral conversion of per-atom and
-  per-contact arrays into :class:`xval.trajectory.TrajectoryWriter` frames/series.
+  per-contact arrays into :class:`xval.trajectory.TrajectoryWriter` frames/series,
+  the shared protocol rules (settling, shear chunks), readers of the dump and
+  series files, and the resume check.
 * :mod:`md_reference.lammps`: the LAMMPS pipeline (PyPI ``lammps``).
 * :mod:`md_reference.liggghts`: the LIGGGHTS pipeline.
 

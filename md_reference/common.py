@@ -1,7 +1,12 @@
-"""Engine-neutral conversion of MD output arrays into the xval trajectory format.
+"""What the two MD pipelines (LAMMPS, LIGGGHTS) share after the scene mapping:
+the conversion of engine output into the xval trajectory format, the protocol
+decisions (compression settled, next shear chunk), the readers of the files both
+engines write (LIGGGHTS is a LAMMPS fork: same dump and series formats), and the
+run-directory bookkeeping (resume, overlap facts).
 
 Both MD pipelines hand numpy arrays (whatever engine produced them) to these
 pure functions and pass the results to :class:`xval.trajectory.TrajectoryWriter`.
+Engine-specific text stays in the engine modules.
 
 Public API (stable):
 
@@ -21,13 +26,37 @@ Public API (stable):
   pairs from positions (minimum image in x), for overlap statistics.
 * :func:`series_block` ``(**columns) -> dict``: checks and shapes the series
   columns for ``TrajectoryWriter.write_series``.
+* :func:`settle_check` ``(h_start, h_end, steps, dt, ke_max, ke_scale, tolerance,
+  ok_windows) -> SettleCheck``: the compression settle rule of both pipelines
+  (|dh/dt| / h over a window and the window's largest KE / (N Sigma_c d^2)
+  below ``compression.settle_tolerance``, :data:`SETTLE_WINDOWS` windows in a row).
+* :func:`chunk_steps` ``(strain, goal, increment, series_every, max_steps) -> int``:
+  the length of the next shear chunk (whole series rows, up to the next frame).
+* :class:`SeriesReader` ``(path, tag=None, engine="MD")``: incremental reader of
+  the text series files the engines append to (LAMMPS ``fix ave/time``,
+  LIGGGHTS ``fix print``).
+* :func:`read_dump` ``(path) -> (step, columns, rows)``: a LAMMPS-family
+  ``dump custom`` / ``dump local`` / ``write_dump`` file (both engines write it).
+* :func:`resume_checkpoint` ``(out, scene, engine, restart_key) -> dict | None``:
+  the checkpoint of an interrupted run in DIR that ``--resume`` can continue.
+* :func:`overlap_facts` ``(ov_max, ov_sum, ov_count, d) -> dict``: the
+  ``max_overlap`` / ``mean_overlap`` of :class:`xval.engine_api.EngineResult`.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
+from xval.engine_api import EngineError
+from xval.scene import SceneError
+
 __all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
-           "contact_stress", "overlaps", "series_block"]
+           "contact_stress", "overlaps", "series_block", "SETTLE_WINDOWS", "SettleCheck",
+           "settle_check", "chunk_steps", "SeriesReader", "read_dump", "CHECKPOINT_FILE",
+           "resume_checkpoint", "overlap_facts"]
 
 #: name -> trailing shape of the time-series columns (ARCHITECTURE.md)
 SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
@@ -185,3 +214,215 @@ def series_block(**columns) -> dict[str, np.ndarray]:
             raise ValueError(f"series column {k}: {a.shape[0]} rows, expected {n}")
         out[k] = a
     return out
+
+
+# --------------------------------------------------------------------------
+# protocol decisions shared by the pipelines
+# --------------------------------------------------------------------------
+
+#: consecutive settled windows that end the compression stage [-]
+SETTLE_WINDOWS = 2
+
+
+@dataclass(frozen=True)
+class SettleCheck:
+    """The verdict of :func:`settle_check` on one compression window.
+
+    Attributes:
+        rate (float): |dh/dt| / h over the window [1/s].
+        ke (float): the window's largest KE / ke_scale [-].
+        ok_windows (int): consecutive windows below the tolerance, this one
+            included (0 when this one is not) [-].
+        settled (bool): ok_windows >= :data:`SETTLE_WINDOWS`.
+    """
+    rate: float
+    ke: float
+    ok_windows: int
+    settled: bool
+
+
+def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: float,
+                 ke_scale: float, tolerance: float, ok_windows: int) -> SettleCheck:
+    """The compression settle rule (the same for every MD pipeline).
+
+    A window is settled when ``|h_end - h_start| / (h_end steps dt)`` and
+    ``ke_max / ke_scale`` are both below ``tolerance``; compression ends after
+    :data:`SETTLE_WINDOWS` settled windows in a row.
+
+    Args:
+        h_start (float): h at the start of the window [m].
+        h_end (float): h at its end [m].
+        steps (int): steps of the window [-].
+        dt (float): time step [s].
+        ke_max (float): the largest grain kinetic energy in the window [J/m].
+        ke_scale (float): its scale N Sigma_c d^2
+            (:attr:`md_reference.mapping.ProtocolTimings.settle_ke_scale`) [J/m].
+        tolerance (float): compression.settle_tolerance [1/s and -].
+        ok_windows (int): settled windows in a row before this one [-].
+
+    Returns:
+        SettleCheck: rate, normalised KE, the new count, and the verdict.
+    """
+    rate = abs(h_end - h_start) / (h_end * steps * dt)
+    ke = ke_max / ke_scale
+    ok = ok_windows + 1 if (rate < tolerance and ke < tolerance) else 0
+    return SettleCheck(rate=rate, ke=ke, ok_windows=ok, settled=ok >= SETTLE_WINDOWS)
+
+
+def chunk_steps(strain: float, goal: float, increment: float, series_every: int,
+                max_steps: int) -> int:
+    """Steps of the next shear chunk: whole series rows (at least one) enough to
+    reach ``goal`` at the present strain rate, at most ``max_steps``.
+
+    Args:
+        strain (float): the strain now [-].
+        goal (float): the strain of the next frame (or the end) [-].
+        increment (float): strain per step at the present h,
+            ``scene.strain_increment(v, dt, h)`` [-].
+        series_every (int): steps per series row [-].
+        max_steps (int): cap, a multiple of series_every [-].
+    """
+    need = max(1, int(math.ceil((goal - strain) / increment - 1e-9)))
+    return min(series_every * int(math.ceil(need / series_every)), max_steps)
+
+
+# --------------------------------------------------------------------------
+# readers of what the engines write (LIGGGHTS is a LAMMPS fork: same formats)
+# --------------------------------------------------------------------------
+
+class SeriesReader:
+    """Incremental reader of a text series file the engine appends rows to.
+
+    Only complete lines are read; the next call continues after them.
+
+    Args:
+        path (Path): the file (may not exist yet).
+        tag (str | None): keep only the rows ``TAG v1 v2 ...`` (tag dropped;
+            LIGGGHTS ``fix print``); None: every non-empty line not starting
+            with ``#`` (LAMMPS ``fix ave/time ... file``).
+        engine (str): named in the error for an unreadable row.
+    """
+
+    def __init__(self, path: Path, tag: str | None = None, engine: str = "MD"):
+        self.path = Path(path)
+        self.tag = tag
+        self.engine = engine
+        self.offset = 0
+
+    def read(self) -> np.ndarray:
+        """New complete rows since the last call, as an (R, k) float64 array
+        ((0, 0) when there are none).
+
+        Raises:
+            EngineError: a row that is not all numbers.
+        """
+        if not self.path.exists():
+            return np.zeros((0, 0))
+        with open(self.path, "rb") as fh:
+            fh.seek(self.offset)
+            chunk = fh.read()
+        end = chunk.rfind(b"\n") + 1
+        self.offset += end
+        lines = chunk[:end].decode().splitlines()
+        if self.tag is None:
+            rows = [ln.split() for ln in lines if ln and not ln.startswith("#")]
+        else:
+            rows = [ln.split()[1:] for ln in lines if ln.startswith(self.tag + " ")]
+        if not rows:
+            return np.zeros((0, 0))
+        try:
+            return np.array(rows, dtype=np.float64)
+        except ValueError:
+            bad = next((r for r in rows if not _floats(r)), rows[0])
+            raise EngineError(f"{self.engine}: unreadable row in {self.path.name}: "
+                              f"{' '.join(bad)}") from None
+
+
+def _floats(r) -> bool:
+    try:
+        [float(x) for x in r]
+        return True
+    except ValueError:
+        return False
+
+
+def read_dump(path) -> tuple[int, list[str], np.ndarray]:
+    """A ``dump custom`` / ``dump local`` / ``write_dump`` file of LAMMPS or LIGGGHTS.
+
+    Returns:
+        tuple: (step, column names, (R, ncol) float64 rows).
+
+    Raises:
+        EngineError: no ``ITEM: ATOMS`` / ``ITEM: ENTRIES`` section.
+    """
+    with open(path) as fh:
+        lines = fh.read().split("\n")
+    step = int(lines[1].strip())
+    for k, line in enumerate(lines):
+        if line.startswith("ITEM: ATOMS") or line.startswith("ITEM: ENTRIES"):
+            cols = line.split()[2:]
+            rows = [ln.split() for ln in lines[k + 1:] if ln.strip()]
+            if not rows:
+                return step, cols, np.zeros((0, len(cols)))
+            return step, cols, np.array(rows, dtype=np.float64).reshape(len(rows), -1)
+    raise EngineError(f"dump {path}: no data section")
+
+
+# --------------------------------------------------------------------------
+# run-directory bookkeeping
+# --------------------------------------------------------------------------
+
+#: the checkpoint of both pipelines in DIR (names the engine's restart file)
+CHECKPOINT_FILE = "checkpoint.json"
+
+
+def resume_checkpoint(out, scene, engine: str, restart_key: str,
+                      checkpoint: str = CHECKPOINT_FILE) -> dict | None:
+    """The checkpoint ``--resume`` continues from, or None (start over).
+
+    A run in ``out`` is resumable when the checkpoint, the restart file it names
+    (under ``restart_key``) and ``trajectory.h5`` all exist. Whenever the
+    checkpoint and the trajectory exist, the trajectory's scene and engine
+    hashes must be the scene's (so a --resume never starts another scene over
+    in that directory).
+
+    Args:
+        out (Path): the run directory.
+        scene (xval.scene.Scene): the scene asked for.
+        engine (str): "lammps" or "liggghts".
+        restart_key (str): the checkpoint key naming the restart file.
+        checkpoint (str): the checkpoint file name in ``out``.
+
+    Returns:
+        dict | None: the checkpoint, or None without a usable one.
+
+    Raises:
+        SceneError: the trajectory holds a run of another scene or md settings.
+    """
+    import json
+    out = Path(out)
+    path, traj = out / checkpoint, out / "trajectory.h5"
+    if not (path.exists() and traj.exists()):
+        return None
+    import h5py
+    with h5py.File(traj, "r") as f:
+        if (str(f["xval"].attrs["scene_hash"]) != scene.scene_hash()
+                or str(f["xval"].attrs["engine_hash"]) != scene.engine_hash(engine)):
+            raise SceneError(f"--resume: {out} holds a run of another scene or md settings")
+    ck = json.loads(path.read_text())
+    restart = ck.get(restart_key)
+    if not restart or not (out / restart).exists():
+        return None
+    return ck
+
+
+def overlap_facts(ov_max: float, ov_sum: float, ov_count: int, d: float) -> dict[str, float]:
+    """``max_overlap`` and ``mean_overlap`` [d] from a run's overlap sums.
+
+    Args:
+        ov_max (float): largest overlap seen [m].
+        ov_sum (float): sum of the sampled overlaps (or of per-sample means) [m].
+        ov_count (int): how many values ov_sum adds [-].
+        d (float): nominal diameter [m].
+    """
+    return {"max_overlap": ov_max / d, "mean_overlap": (ov_sum / ov_count / d) if ov_count else 0.0}

@@ -84,8 +84,10 @@ from pathlib import Path
 from xval.engine_api import EngineError, EngineResult, PhysicalFailure, RunOptions, base_versions
 from xval.scene import SceneError
 
+from .common import CHECKPOINT_FILE, resume_checkpoint
 from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftContactParameters,
-                      data_file_text, protocol_timings, soft_contact_parameters)
+                      data_file_text, float_text, protocol_timings, soft_contact_parameters,
+                      solver_facts)
 
 __all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
            "pair_commands", "system_commands", "setup_script", "contact_computes",
@@ -106,7 +108,7 @@ CHECKPOINT_EVERY_S = 60.0
 #: file names inside DIR
 DATA_FILE, INPUT_FILE, LOG_FILE = "data.lammps", "in.lammps", "log.lammps"
 JOB_FILE, RESULT_FILE, ERROR_FILE = "job.json", "result.json", "error.txt"
-CHECKPOINT_FILE = "checkpoint.json"   # names the current restart_<step>.lmp
+# CHECKPOINT_FILE (md_reference.common) names the current restart_<step>.lmp
 
 _MPI_LOADED: ctypes.CDLL | None = None
 
@@ -220,8 +222,7 @@ def lmp_executable() -> Path:
 # pure functions: scene -> input text
 # --------------------------------------------------------------------------
 
-def _f(x: float) -> str:
-    return repr(float(x))
+_f = float_text
 
 
 def pair_commands(params: SoftContactParameters) -> str:
@@ -345,15 +346,10 @@ def contact_dump_command(path: str) -> str:
 
 
 def read_local_dump(path) -> "np.ndarray":
-    """Entries of a ``dump local`` / ``write_dump local`` file, (C, ncol) float64."""
-    import numpy as np
-    with open(path) as fh:
-        lines = fh.read().splitlines()
-    n = int(lines[3])
-    ncol = len(lines[8].split()) - 2
-    if n == 0:
-        return np.zeros((0, ncol))
-    return np.array([ln.split() for ln in lines[9:9 + n]], dtype=np.float64).reshape(n, ncol)
+    """Entries of a ``dump local`` / ``write_dump local`` file, (C, ncol) float64
+    (:func:`md_reference.common.read_dump`)."""
+    from .common import read_dump
+    return read_dump(path)[2]
 
 
 def read_contacts(path, n_grains: int) -> dict:
@@ -489,18 +485,9 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     params = soft_contact_parameters(scene, ENGINE)
     timings = protocol_timings(scene, params)
     sample = make_sample(scene)
-    resume = False
-    if options.resume and (out / CHECKPOINT_FILE).exists():
-        ck = json.loads((out / CHECKPOINT_FILE).read_text())
-        resume = (bool(ck.get("restart_file")) and (out / ck["restart_file"]).exists()
-                  and (out / "trajectory.h5").exists())
     # without a usable checkpoint a --resume starts over
-    if resume:
-        import h5py
-        with h5py.File(out / "trajectory.h5", "r") as f:
-            if (str(f["xval"].attrs["scene_hash"]) != scene.scene_hash()
-                    or str(f["xval"].attrs["engine_hash"]) != scene.engine_hash(ENGINE)):
-                raise SceneError(f"--resume: {out} holds a run of another scene or md settings")
+    resume = bool(options.resume) and resume_checkpoint(
+        out, scene, ENGINE, "restart_file", CHECKPOINT_FILE) is not None
     if not resume:
         (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
         (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
@@ -532,9 +519,7 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
         raise EngineError(f"LAMMPS: {msg}")
     res = json.loads((out / RESULT_FILE).read_text())
     _remove_intermediates(out)
-    solver = {"dt": params.dt, "t_c": params.t_c, "dt_fraction": params.dt_fraction,
-              "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
-              "e_target": params.restitution, "damping": params.damping,
+    solver = {**solver_facts(params),
               "zeta": params.zeta, "e_input_coeff_restitution": params.restitution_input,
               "e_model_nominal_pair": params.pair_restitution(params.m_eff_nominal),
               "e_model_smallest_pair": params.pair_restitution(params.m_eff_min),

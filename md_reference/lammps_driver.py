@@ -85,29 +85,6 @@ class State:
     n_series: int = 0
 
 
-class SeriesReader:
-    """Reads the rows a ``fix ave/time ... file`` has appended since the last call."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.offset = 0
-
-    def read(self) -> np.ndarray:
-        if not self.path.exists():
-            return np.zeros((0, 0))
-        with open(self.path, "rb") as fh:
-            fh.seek(self.offset)
-            data = fh.read()
-        end = data.rfind(b"\n")
-        if end < 0:
-            return np.zeros((0, 0))
-        self.offset += end + 1
-        rows = [ln.split() for ln in data[:end].decode().splitlines() if ln and not ln.startswith("#")]
-        if not rows:
-            return np.zeros((0, 0))
-        return np.array(rows, dtype=np.float64)
-
-
 class Driver:
     def __init__(self, out: Path, job: dict):
         self.out = out
@@ -187,8 +164,8 @@ class Driver:
             if self.root:
                 self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
                                                       engine=ENGINE, versions=self.job.get("versions", {}))
-        self.series = SeriesReader(out / f"series_{st.launches}.txt")
-        self.invh = SeriesReader(out / f"invh_{st.launches}.txt")
+        self.series = common.SeriesReader(out / f"series_{st.launches}.txt", engine="LAMMPS")
+        self.invh = common.SeriesReader(out / f"invh_{st.launches}.txt", engine="LAMMPS")
         self._invh_pending: dict[int, float] = {}
         self._ser_pending = np.zeros((0, 11))
 
@@ -324,8 +301,6 @@ class Driver:
     # ---- stages -----------------------------------------------------------
     def compress(self) -> None:
         st, t, sc = self.state, self.t, self.scene
-        tol = sc.compression.settle_tolerance
-        ke_norm = self.n * sc.compression_pressure * sc.d ** 2
         W = t.settle_window
         chunk = min(t.sample_every, W)
         while st.stage == STAGE_COMPRESSION:
@@ -341,14 +316,14 @@ class Driver:
             else:
                 h_now = float(self.lmp.extract_variable("h"))
             if st.step % W == 0:
-                rate = abs(h_now - st.window_h0) / (h_now * W * self.params.dt)
-                ke = st.window_ke_max / ke_norm
-                st.settled_windows = st.settled_windows + 1 if (rate < tol and ke < tol) else 0
+                chk = common.settle_check(st.window_h0, h_now, W, self.params.dt, st.window_ke_max,
+                                          t.settle_ke_scale, t.settle_tolerance, st.settled_windows)
+                st.settled_windows = chk.ok_windows
                 st.window_h0, st.window_ke_max = h_now, 0.0
                 self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
-                                     st.step, extra=f"h = {h_now / sc.d:.4g} d, dh/dt/h = {rate:.2e}/s, "
-                                     f"KE* = {ke:.2e}")
-                done = st.settled_windows >= 2
+                                     st.step, extra=f"h = {h_now / sc.d:.4g} d, "
+                                     f"dh/dt/h = {chk.rate:.2e}/s, KE* = {chk.ke:.2e}")
+                done = chk.settled
                 if done or st.step >= t.compression_max_steps:
                     st.compression_settled = done
                     self.start_shear(h_now)
@@ -383,9 +358,8 @@ class Driver:
         eps = 1e-12
         while st.strain < target * (1 - eps):
             goal = min(st.next_frame_strain, target)
-            inc = sc.strain_increment(st.v, self.params.dt, h)
-            need = max(1, int(math.ceil((goal - st.strain) / inc - 1e-9)))
-            n = min(s * int(math.ceil(need / s)), t.sample_every)
+            n = common.chunk_steps(st.strain, goal, sc.strain_increment(st.v, self.params.dt, h),
+                                   s, t.sample_every)
             self.run_steps(n)
             ov = self.sample_overlaps()
             if len(ov):
@@ -411,8 +385,8 @@ class Driver:
         res = {"steps": st.step - st.shear_start_step, "strain": st.strain,
                "wall_time_s": st.shear_time_s, "lammps_run_time_s": st.shear_lammps_s,
                "compression_time_s": st.compression_time_s,
-               "h0": st.h0, "wall_speed": st.v, "max_overlap": st.ov_max / d,
-               "mean_overlap": (st.ov_sum / st.ov_count / d) if st.ov_count else 0.0,
+               "h0": st.h0, "wall_speed": st.v,
+               **common.overlap_facts(st.ov_max, st.ov_sum, st.ov_count, d),
                "compression_steps": st.compression_steps,
                "compression_settled": st.compression_settled,
                "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,

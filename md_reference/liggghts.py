@@ -17,8 +17,8 @@ Protocol (driven from Python through LIGGGHTS's stdin):
    in windows of ``settle_window`` steps, until for two windows in a row
    ``|dh/dt| / h`` over the window and the window's largest ``KE / (N Sigma_c
    d^2)`` (translation + rotation) stay below ``compression.settle_tolerance``
-   (the LAMMPS pipeline's rule), or ``compression.max_time``; h0 = h of the
-   last row.
+   (:func:`md_reference.common.settle_check`, the rule of both pipelines), or
+   ``compression.max_time``; h0 = h of the last row.
 3. Shear at ``v = scene.wall_speed(h0)``: drag removed, top ``v_x = v``, bottom
    at rest or ``fix move`` at ``-v``; strain = sum over steps of
    ``scene.strain_increment(v, dt, h)`` (exactly: ``fix ave/time`` over each
@@ -59,10 +59,12 @@ from xval.scene import SceneError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import liggghts_input as lin
-from .common import contacts_from_pairs, frame_from_atoms, series_block
+from .common import (CHECKPOINT_FILE, chunk_steps, contacts_from_pairs, frame_from_atoms,
+                     overlap_facts, resume_checkpoint, series_block, settle_check)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
-from .mapping import data_file_text, disk_mass, protocol_timings, soft_contact_parameters
+from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
+                      solver_facts)
 
 __all__ = ["ENGINE", "available", "check", "run", "measure_restitution", "CHECKPOINT_STRAIN"]
 
@@ -289,7 +291,7 @@ class _Run:
         self.step = int(step[-1])
         self.strain = float(strain[-1])
         self.h = float(h[-1])
-        return {"vy": rows[:, 3], "h": h, "ke": ke}
+        return {"vy": rows[:, 3], "h": h, "ke": ke, "ke_raw": rows[:, 8]}
 
     # ---- frames -------------------------------------------------------
     def _frame(self) -> None:
@@ -321,17 +323,11 @@ class _Run:
                           ov_max=self.ov_max, ov_sum=self.ov_sum, ov_n=self.ov_n,
                           segment=self.segment, scene_hash=self.scene.scene_hash(),
                           engine_hash=self.scene.engine_hash(ENGINE))
-        atomic_write_text(self.out / "checkpoint.json", json.dumps(self.state, indent=1))
+        atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(self.state, indent=1))
 
     def _load_checkpoint(self) -> bool:
-        path = self.out / "checkpoint.json"
-        if not (self.options.resume and path.exists() and (self.out / "trajectory.h5").exists()):
-            return False
-        st = json.loads(path.read_text())
-        if st.get("scene_hash") != self.scene.scene_hash() or \
-                st.get("engine_hash") != self.scene.engine_hash(ENGINE):
-            raise SceneError("--resume: the scene differs from the one of the interrupted run")
-        if not (self.out / st["restart"]).exists():
+        st = resume_checkpoint(self.out, self.scene, ENGINE, "restart") if self.options.resume else None
+        if st is None:
             return False
         self.state = st
         self.step, self.strain, self.h = int(st["step"]), float(st["strain"]), float(st["h"])
@@ -344,27 +340,23 @@ class _Run:
     # ---- stages -------------------------------------------------------
     def compress(self) -> None:
         sc, tm = self.scene, self.timings
-        tol = sc.compression.settle_tolerance
         self.proc.run(self._setup("read_data data.liggghts") + lin.compression_text(
             sc, tm, **self._files(STAGE_COMPRESSION)))
         settled, ok_windows = False, 0
         h_prev = self.h
-        ke_norm = self.n_grains * sc.compression_pressure * sc.d ** 2
         while self.step < tm.compression_max_steps:
             n = min(tm.settle_window, self.S * math.ceil((tm.compression_max_steps - self.step) / self.S))
             self.proc.run(f"run {n}")
             r = self._consume(STAGE_COMPRESSION)
             if r is None:
                 raise EngineError("LIGGGHTS: no series rows written in compression")
-            # the LAMMPS pipeline's rule: |dh/dt| / h over the window and the window's
-            # largest KE / (N Sigma_c d^2) below the tolerance, two windows in a row
-            rate = abs(self.h - h_prev) / (self.h * n * tm.dt)
-            ke = float(r["ke"].max()) * self.ke_scale / ke_norm
-            h_prev = self.h
-            ok_windows = ok_windows + 1 if (rate < tol and ke < tol) else 0
+            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_raw"].max()), tm.settle_ke_scale,
+                               tm.settle_tolerance, ok_windows)
+            h_prev, ok_windows = self.h, chk.ok_windows
             self.progress.update("compression", self.step * tm.dt, sc.compression.max_time, self.step,
-                                 extra=f"h = {self.h / sc.d:.4g} d, dh/dt/h = {rate:.2e}/s, KE* = {ke:.2e}")
-            if ok_windows >= 2:
+                                 extra=f"h = {self.h / sc.d:.4g} d, dh/dt/h = {chk.rate:.2e}/s, "
+                                 f"KE* = {chk.ke:.2e}")
+            if chk.settled:
                 settled = True
                 break
         self.state.update(h0=self.h, settled=settled, compression_steps=self.step,
@@ -382,8 +374,8 @@ class _Run:
         while self.strain < target - tiny:
             k = self.writer.n_frames  # frame k is due at strain k * output_every
             goal = min(k * oe, target)
-            per_row = sc.strain_increment(v, tm.dt, self.h) * S
-            n = min(S * max(1, int(math.ceil((goal - self.strain) / per_row))), S * max(1, MAX_CHUNK // S))
+            n = chunk_steps(self.strain, goal, sc.strain_increment(v, tm.dt, self.h), S,
+                            S * max(1, MAX_CHUNK // S))
             self.proc.run(f"run {n}")
             if self._consume(STAGE_SHEAR, v) is None:
                 raise EngineError("LIGGGHTS: no series rows written in shear")
@@ -408,10 +400,11 @@ class _Run:
             if not resumed:
                 for f in out.glob("restart.*.liggghts"):
                     f.unlink()
-                for name in ("checkpoint.json", "in.liggghts"):
+                for name in (CHECKPOINT_FILE, "in.liggghts"):
                     (out / name).unlink(missing_ok=True)
-                data = lin.retype_data_text(data_file_text(sc, self.sample, self.params),
-                                            self.tables.grain_type, self.tables.n_types)
+                data = data_file_text(sc, self.sample, self.params,
+                                      types=lin.atom_types(self.tables, self.sample),
+                                      n_types=self.tables.n_types)
                 (out / "data.liggghts").write_text(data)
                 self.writer = TrajectoryWriter.create(out / "trajectory.h5", sc, self.sample,
                                                       engine=ENGINE, versions=self.versions)
@@ -460,14 +453,12 @@ class _Run:
         sc, p, tb = self.scene, self.params, self.tables
         e_meas = [r["e_measured"] for r in e_check]
         solver = {
-            "dt": p.dt, "dt_fraction": p.dt_fraction, "t_c": p.t_c, "kappa": p.kappa,
-            "k_n": p.k_n, "k_t": p.k_t, "friction": p.friction, "wall_friction": p.wall_friction,
+            **solver_facts(p), "friction": p.friction, "wall_friction": p.wall_friction,
             "contact_model": f"pair_style {lin.contact_model(p)}",
-            "damping": p.damping,
             "damping_model": ("gamman per mass-class pair = damping_factor sqrt(k_n / m_eff)"
                               if p.damping == "restitution" else "gamman = eta_n0 for every pair"),
             "grain_classes": tb.n_classes, "e_binning_bound": tb.e_bound,
-            "e_target": p.restitution, "e_measured": e_check,
+            "e_measured": e_check,
             "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
             "tangential_damping": bool(lin.TANGENTIAL_DAMPING),
             "tangential_damping_ratio": p.tangential_damping_ratio if lin.TANGENTIAL_DAMPING else 0.0,
@@ -481,8 +472,7 @@ class _Run:
             steps=self.step - s0, strain=self.strain, wall_time_s=shear_time,
             compression_time_s=float(self.state.get("compression_time_s", math.nan)),
             h0=float(self.state["h0"]), wall_speed=float(self.state["wall_speed"]),
-            max_overlap=self.ov_max / sc.d,
-            mean_overlap=(self.ov_sum / self.ov_n / sc.d) if self.ov_n else 0.0,
+            **overlap_facts(self.ov_max, self.ov_sum, self.ov_n, sc.d),
             overlap_sampling=f"every {self.timings.sample_every} steps",
             solver=solver, versions=self.versions)
 

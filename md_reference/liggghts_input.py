@@ -38,8 +38,8 @@ mapping shared with LAMMPS). What differs from LAMMPS, and why:
   not 1, and a mass class may be empty in a sample, so the LIGGGHTS types are:
   bottom wall :data:`LIG_TYPE_BOTTOM` = 1 (always present), top wall
   :data:`LIG_TYPE_TOP` = 2, grain class c (0-based) type ``c + 3``
-  (:func:`grain_type_of_class`); :func:`retype_data_text` maps the mapping's
-  data file onto them.
+  (:func:`grain_type_of_class`); :func:`atom_types` gives them per body for
+  the mapping's data file (``data_file_text(..., types=...)``).
 * **Inertia.** LIGGGHTS integrates spheres' rotation (``2/5 m r^2``) whatever
   ``md.inertia`` says; masses are disk masses (2D ``read_data``).
 """
@@ -50,9 +50,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mapping import TYPE_BOTTOM as MAP_TYPE_BOTTOM
-from .mapping import TYPE_GRAIN as MAP_TYPE_GRAIN
-from .mapping import TYPE_TOP as MAP_TYPE_TOP
 from .mapping import disk_mass
 
 #: LIGGGHTS atom types of the walls (grain classes follow, from 3)
@@ -62,7 +59,7 @@ TYPE_BOTTOM, TYPE_TOP = LIG_TYPE_BOTTOM, LIG_TYPE_TOP
 __all__ = [
     "LIG_TYPE_BOTTOM", "LIG_TYPE_TOP",
     "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "contact_model", "ContactTables",
-    "grain_type_of_class", "contact_tables", "linear_restitution", "retype_data_text",
+    "grain_type_of_class", "contact_tables", "linear_restitution", "atom_types",
     "setup_text", "compression_text", "shear_text", "frame_dump_text", "restart_text",
     "type_of_mass", "two_disk_data_text", "two_disk_text",
     "PAIR_LOCAL_COLUMNS",
@@ -210,46 +207,13 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
                          friction=mu, e_bound=float(bound))
 
 
-def retype_data_text(text: str, grain_type: np.ndarray, n_types: int) -> str:
-    """The mapping's data file (:func:`md_reference.mapping.data_file_text`) with
-    LIGGGHTS's atom types (grains: their class types; walls 1 and 2) and the
-    type count set.
-
-    Only the ``N atom types`` header line and the type column change; positions,
-    diameters and densities stay byte-identical.
-    """
-    lines = text.split("\n")
-    out = []
-    in_atoms = False
-    n = len(grain_type)
-    for line in lines:
-        s = line.strip()
-        if s.endswith("atom types"):
-            out.append(f"{n_types} atom types")
-            continue
-        if s.startswith("Atoms"):
-            in_atoms = True
-            out.append(line)
-            continue
-        if in_atoms and s and s[0].isdigit():
-            parts = line.split(" ")
-            aid, t = int(parts[0]), int(parts[1])
-            if aid <= n:
-                if t != MAP_TYPE_GRAIN:
-                    raise ValueError(f"data file: atom {aid} is not a grain")
-                parts[1] = str(int(grain_type[aid - 1]))
-            elif t == MAP_TYPE_BOTTOM:
-                parts[1] = str(LIG_TYPE_BOTTOM)
-            elif t == MAP_TYPE_TOP:
-                parts[1] = str(LIG_TYPE_TOP)
-            else:
-                raise ValueError(f"data file: atom {aid} has unknown type {t}")
-            out.append(" ".join(parts))
-            continue
-        if in_atoms and s and s[0].isalpha():
-            in_atoms = False
-        out.append(line)
-    return "\n".join(out)
+def atom_types(tables: ContactTables, sample) -> np.ndarray:
+    """LIGGGHTS atom type of every body, body-index order: grains their class
+    types, bottom wall :data:`LIG_TYPE_BOTTOM`, top wall :data:`LIG_TYPE_TOP`
+    (the ``types`` of :func:`md_reference.mapping.data_file_text`) [-]."""
+    return np.concatenate([np.asarray(tables.grain_type, np.int64),
+                           np.full(len(sample.bottom_wall), LIG_TYPE_BOTTOM, np.int64),
+                           np.full(len(sample.top_wall), LIG_TYPE_TOP, np.int64)])
 
 
 def _table(name: str, a: np.ndarray) -> str:
@@ -353,8 +317,9 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
     L.append(f"velocity top set {v!r} NULL 0.0")
     if scene.walls.bottom == "counter":
         L.append(f"fix bmove bottom move linear {-v!r} 0.0 0.0")
-    f = 2.0 if scene.walls.bottom == "counter" else 1.0
-    L += ["variable stage equal 1", f"variable dgam equal {f * v * timings.dt!r}/v_h"]
+    # the scene's strain rule, f v dt / h: its f v dt as the h = 1 increment
+    L += ["variable stage equal 1",
+          f"variable dgam equal {scene.strain_increment(v, timings.dt, 1.0)!r}/v_h"]
     L += _wall_fixes(scene, timings, compression=False)
     L += _print_fixes(timings, series_file, overlap_file)
     return "\n".join(L) + "\n"

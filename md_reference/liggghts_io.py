@@ -10,8 +10,9 @@ LIGGGHTS's stdout (line-buffered through ``stdbuf -oL``). A LIGGGHTS error
 ends the process; its ``ERROR`` line becomes the :class:`EngineError` message.
 
 Readers: :func:`read_atom_dump` (``write_dump custom``), :func:`read_local_dump`
-(``dump local``), :func:`SeriesReader` (the ``fix print`` files, read
-incrementally).
+(``dump local``), :class:`SeriesReader` (the ``fix print`` files, read
+incrementally): thin LIGGGHTS-shaped wrappers of the parsers in
+:mod:`md_reference.common` that the LAMMPS pipeline uses too.
 """
 from __future__ import annotations
 
@@ -26,6 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from xval.engine_api import EngineError
+
+from .common import SeriesReader as CommonSeriesReader
+from .common import read_dump
 
 __all__ = ["liggghts_binary", "LiggghtsProcess", "read_atom_dump", "read_local_dump",
            "SeriesReader", "liggghts_version"]
@@ -196,38 +200,24 @@ class LiggghtsProcess:
 
 
 # --------------------------------------------------------------------------
-# readers
+# readers (the formats are LAMMPS's: the parsing is shared, md_reference.common)
 # --------------------------------------------------------------------------
-
-def _dump_body(path: Path) -> tuple[int, list[str], list[str]]:
-    with open(path) as fh:
-        lines = fh.read().split("\n")
-    step = int(lines[1].strip())
-    for k, line in enumerate(lines):
-        if line.startswith("ITEM: ATOMS") or line.startswith("ITEM: ENTRIES"):
-            cols = line.split()[2:]
-            return step, cols, [ln for ln in lines[k + 1:] if ln.strip()]
-    raise EngineError(f"LIGGGHTS dump {path}: no data section")
-
 
 def read_atom_dump(path: Path) -> tuple[int, dict[str, np.ndarray]]:
     """A ``write_dump ... custom`` file -> (step, {column: array})."""
-    step, cols, rows = _dump_body(Path(path))
-    a = np.array([r.split() for r in rows], dtype=np.float64).reshape(len(rows), len(cols))
+    step, cols, a = read_dump(Path(path))
     return step, {c: a[:, k] for k, c in enumerate(cols)}
 
 
 def read_local_dump(path: Path, ncol: int) -> tuple[int, np.ndarray]:
     """A ``dump local`` file -> (step, (C, ncol) array)."""
-    step, cols, rows = _dump_body(Path(path))
-    if not rows:
-        return step, np.zeros((0, ncol))
-    a = np.array([r.split() for r in rows], dtype=np.float64)
-    return step, a.reshape(len(rows), -1)[:, :ncol]
+    step, _, a = read_dump(Path(path))
+    return step, a[:, :ncol] if len(a) else np.zeros((0, ncol))
 
 
-class SeriesReader:
-    """Incremental reader of a ``fix print`` file: rows ``TAG v1 v2 ...``.
+class SeriesReader(CommonSeriesReader):
+    """Incremental reader of a ``fix print`` file: rows ``TAG v1 v2 ...``
+    (:class:`md_reference.common.SeriesReader` with the tag).
 
     Args:
         path (Path): the file.
@@ -235,33 +225,4 @@ class SeriesReader:
     """
 
     def __init__(self, path: Path, tag: str):
-        self.path = Path(path)
-        self.tag = tag
-        self._pos = 0
-
-    def read(self) -> np.ndarray:
-        """New complete rows since the last call, as an (R, k) float64 array."""
-        if not self.path.exists():
-            return np.zeros((0, 0))
-        with open(self.path, "rb") as fh:
-            fh.seek(self._pos)
-            chunk = fh.read()
-        end = chunk.rfind(b"\n") + 1
-        self._pos += end
-        rows = [ln.split()[1:] for ln in chunk[:end].decode().split("\n")
-                if ln.startswith(self.tag + " ")]
-        if not rows:
-            return np.zeros((0, 0))
-        try:
-            return np.array(rows, dtype=np.float64)
-        except ValueError:
-            bad = next(r for r in rows if not _floats(r))
-            raise EngineError(f"LIGGGHTS: unreadable row in {self.path.name}: {' '.join(bad)}") from None
-
-
-def _floats(r) -> bool:
-    try:
-        [float(x) for x in r]
-        return True
-    except ValueError:
-        return False
+        super().__init__(path, tag=tag, engine="LIGGGHTS")

@@ -8,15 +8,18 @@ Public API (stable):
 
 * :func:`soft_contact_parameters` ``(scene, engine) -> SoftContactParameters``:
   the contact law (k_n, k_t, damping, friction), dt, t_c, inertia.
-* :func:`data_file_text` ``(scene, sample, params) -> str``: the ``Atoms # sphere``
-  data file (full float64 precision, ``repr``), atom types
-  :data:`TYPE_GRAIN` / :data:`TYPE_BOTTOM` / :data:`TYPE_TOP`, atom id = body
-  index + 1 (ARCHITECTURE.md).
+* :func:`data_file_text` ``(scene, sample, params, types=None, n_types=None) -> str``:
+  the ``Atoms # sphere`` data file (full float64 precision, ``repr``), atom types
+  :data:`TYPE_GRAIN` / :data:`TYPE_BOTTOM` / :data:`TYPE_TOP` unless ``types``
+  gives the engine's own, atom id = body index + 1 (ARCHITECTURE.md).
+* :func:`float_text` ``(x) -> str``: a float as round-trip input text.
 * :func:`box_bounds` ``(scene, sample) -> (xlo, xhi, ylo, yhi, zlo, zhi)``.
 * :func:`protocol_timings` ``(scene, params) -> ProtocolTimings``: step counts
   and sampling intervals of the compression and shear stages.
 * :func:`body_masses` ``(scene, sample, params) -> (mass, inertia)``: the masses
   and moments of inertia every body must have in the engine (for tests).
+* :func:`solver_facts` ``(params) -> dict``: the mapping's values every MD
+  pipeline reports in ``summary.json["solver"]``.
 
 The mapping (method.md §4; 2D, per metre of thickness)
 --------------------------------------------------------
@@ -86,7 +89,8 @@ __all__ = [
     "TYPE_GRAIN", "TYPE_BOTTOM", "TYPE_TOP", "TANGENTIAL_DAMPING_RATIO",
     "SoftContactParameters", "ProtocolTimings", "soft_contact_parameters",
     "target_restitution", "protocol_timings", "data_file_text", "box_bounds",
-    "body_masses", "disk_mass", "discrete_restitution", "restitution_of_zeta",
+    "body_masses", "disk_mass", "discrete_restitution", "restitution_of_zeta", "float_text",
+    "solver_facts",
 ]
 
 #: LAMMPS / LIGGGHTS atom types
@@ -340,6 +344,9 @@ class ProtocolTimings:
         max_wall_speed (float): cap on the approach speed [m/s].
         overlap_bound (float): largest tolerated overlap before a run is stopped
             as blown up [m] (0.1 d, or 50 d / kappa if larger).
+        settle_tolerance (float): compression.settle_tolerance [1/s and -].
+        settle_ke_scale (float): the kinetic-energy scale of the settle rule,
+            N Sigma_c d^2 (:func:`md_reference.common.settle_check`) [J/m].
     """
     dt: float
     series_every: int
@@ -351,6 +358,8 @@ class ProtocolTimings:
     top_drag_per_atom: float
     max_wall_speed: float
     overlap_bound: float
+    settle_tolerance: float
+    settle_ke_scale: float
 
     def shear_steps_estimate(self, scene, h0: float) -> int:
         """Steps the shear stage needs at constant h = h0 [-]."""
@@ -376,7 +385,9 @@ def protocol_timings(scene, params: SoftContactParameters) -> ProtocolTimings:
         compression_max_steps=int(math.ceil(scene.compression.max_time / params.dt)),
         compression_force_per_atom=Fc, shear_force_per_atom=Fs,
         top_drag_per_atom=Fc / scene.max_wall_speed, max_wall_speed=scene.max_wall_speed,
-        overlap_bound=max(0.1 * scene.d, 50.0 * scene.d / params.kappa))
+        overlap_bound=max(0.1 * scene.d, 50.0 * scene.d / params.kappa),
+        settle_tolerance=float(scene.compression.settle_tolerance),
+        settle_ke_scale=scene.particles.n * scene.compression_pressure * scene.d ** 2)
 
 
 def box_bounds(scene, sample) -> tuple[float, float, float, float, float, float]:
@@ -391,11 +402,16 @@ def box_bounds(scene, sample) -> tuple[float, float, float, float, float, float]
     return 0.0, float(sample.length), ylo, yhi, -dz, dz
 
 
-def _f(x: float) -> str:
+def float_text(x: float) -> str:
+    """A float as input-file text that reads back to the same float64 (``repr``)."""
     return repr(float(x))
 
 
-def data_file_text(scene, sample, params: SoftContactParameters) -> str:
+_f = float_text
+
+
+def data_file_text(scene, sample, params: SoftContactParameters, types=None,
+                   n_types: int | None = None) -> str:
     """The ``Atoms # sphere`` data file: ``id type diameter density x y z``.
 
     Atom id = body index + 1: grains 1..N, bottom wall disks N+1..N+n_b, top
@@ -403,11 +419,27 @@ def data_file_text(scene, sample, params: SoftContactParameters) -> str:
     The density column is the 2D density (rho_s; top wall: params.top_density);
     engines that compute 3D sphere masses from it must reset masses with a 2D
     rule (LAMMPS: ``set type T density/disc RHO``).
+
+    Args:
+        scene, sample, params: the scene, its sample and its mapping.
+        types ((N + n_b + n_t,) int | None): the atom type of every body
+            (body-index order), for an engine with other types (LIGGGHTS: walls
+            1 and 2, grains by mass class); default :data:`TYPE_GRAIN`,
+            :data:`TYPE_BOTTOM`, :data:`TYPE_TOP`.
+        n_types (int | None): the ``atom types`` count; default 3, or the
+            largest of ``types``.
     """
     n, nb, nt = sample.n, len(sample.bottom_wall), len(sample.top_wall)
+    if types is None:
+        types = [TYPE_GRAIN] * n + [TYPE_BOTTOM] * nb + [TYPE_TOP] * nt
+        n_types = 3 if n_types is None else n_types
+    types = [int(t) for t in np.asarray(types).reshape(-1)]
+    if len(types) != n + nb + nt:
+        raise ValueError(f"data_file_text: {len(types)} types for {n + nb + nt} bodies")
+    n_types = max(types) if n_types is None else int(n_types)
     xlo, xhi, ylo, yhi, zlo, zhi = box_bounds(scene, sample)
     lines = [f"xval {scene.name} scene_hash {scene.scene_hash()} (2D disks, SI per metre)", "",
-             f"{n + nb + nt} atoms", "3 atom types", "",
+             f"{n + nb + nt} atoms", f"{n_types} atom types", "",
              f"{_f(xlo)} {_f(xhi)} xlo xhi", f"{_f(ylo)} {_f(yhi)} ylo yhi",
              f"{_f(zlo)} {_f(zhi)} zlo zhi", "", "Atoms # sphere", ""]
     rho, rho_top = params.density, params.top_density
@@ -415,13 +447,13 @@ def data_file_text(scene, sample, params: SoftContactParameters) -> str:
     aid = 1
     for k in range(n):
         x, y = sample.position[k]
-        lines.append(f"{aid} {TYPE_GRAIN} {_f(2.0 * sample.radius[k])} {_f(rho)} {_f(x)} {_f(y)} 0.0")
+        lines.append(f"{aid} {types[aid - 1]} {_f(2.0 * sample.radius[k])} {_f(rho)} {_f(x)} {_f(y)} 0.0")
         aid += 1
     for x, y in sample.bottom_wall:
-        lines.append(f"{aid} {TYPE_BOTTOM} {_f(dw)} {_f(rho)} {_f(x)} {_f(y)} 0.0")
+        lines.append(f"{aid} {types[aid - 1]} {_f(dw)} {_f(rho)} {_f(x)} {_f(y)} 0.0")
         aid += 1
     for x, y in sample.top_wall:
-        lines.append(f"{aid} {TYPE_TOP} {_f(dw)} {_f(rho_top)} {_f(x)} {_f(y)} 0.0")
+        lines.append(f"{aid} {types[aid - 1]} {_f(dw)} {_f(rho_top)} {_f(x)} {_f(y)} 0.0")
         aid += 1
     lines.append("")
     return "\n".join(lines)
@@ -437,3 +469,12 @@ def body_masses(scene, sample, params: SoftContactParameters) -> tuple[np.ndarra
                         disk_mass(np.full(nb, sample.wall_radius), params.density),
                         np.full(nt, params.top_atom_mass)])
     return m, params.inertia_factor * m * r ** 2
+
+
+def solver_facts(params: SoftContactParameters) -> dict:
+    """The mapping's values both MD pipelines put into ``EngineResult.solver``:
+    dt [s], t_c [s], dt_fraction, kappa, k_n [Pa], k_t [Pa], e_target, damping."""
+    return {"dt": params.dt, "t_c": params.t_c, "dt_fraction": params.dt_fraction,
+            "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
+            "e_target": params.restitution, "damping": params.damping}
+

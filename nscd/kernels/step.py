@@ -35,6 +35,11 @@ contacts (0 when both sums vanish); the step has converged when
 ``k >= iter_min`` and ``crit <= tol``; at ``k = iter_max`` it stops
 unconverged.
 
+Sweeps: the serial sweep (:func:`gs_sweep`, list order, the reference) or
+the threaded graph-coloured sweep (:func:`gs_sweep_coloured`, ``IP_PARALLEL``);
+either may over-relax the update by ``P_RELAX`` (projected SOR, 1 = plain
+Gauss--Seidel; the exact local solve and the criterion are unchanged).
+
 Residual (a Coulomb-complementarity measure comparable across solvers):
 ``res = sqrt(sum_a W_nn,a^2 |r_a - P_K(r_a - (u_n + mu |u_t|, u_t) / W_nn,a)|^2) / |q|``
 over the iterated contacts, with u the shifted end-of-step local velocity and
@@ -53,7 +58,7 @@ from .layout import (
     A_STEPS, A_SWEEPS, A_SWEEPS_MAX, A_UPDATES, ACT_CLOSED, FS_STAGE_TIME, FS_STRAIN, FS_TIME,
     IP_ACTIVATION, IP_ITER_MAX, IP_ITER_MIN, IP_N_VER, IP_REBUILD, IP_SERIES_EVERY,
     IP_SETTLE_STEPS, IP_STAGE, IP_SWEEP_ORDER, IP_PARALLEL, P_RELAX, IS_NC, IS_NEED_BUILD, IS_REBUILDS, IS_SETTLE, IS_SINCE,
-    IS_STAGE_STEPS, IS_STEP, N_S, N_ST, P_DT, P_DVER, P_E, P_GX, P_GY, P_H_REF, P_L,
+    IS_STAGE_STEPS, IS_STEP, P_DT, P_DVER, P_E, P_GX, P_GY, P_H_REF, P_L,
     P_MAX_TIME, P_MU_GG, P_MU_GW, P_OVERLAP_LIMIT, P_SETTLE_SCALE, P_SETTLE_TOL, P_STRAIN_FACTOR,
     P_STRAIN_STOP, P_THETA, P_TOL, P_TOP_FY, P_TOP_INV_MASS, P_VCAP, P_VEL_LIMIT, P_VWALL,
     RC_GROW, RC_NAN, RC_NEIGHBOURS, RC_NSTEPS, RC_OVERLAP, RC_RUNAWAY, RC_SETTLED, RC_STOP,
@@ -62,7 +67,7 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import natural_map_residual2, solve_block, solve_diagonal
+from .local import natural_map_residual2, solve_block
 
 # contact types (ctype)
 T_GRAIN, T_BOTTOM, T_TOP = 0, 1, 2

@@ -36,7 +36,7 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
     p = soft_contact_parameters(s, "liggghts")
     t = protocol_timings(s, p)
     tb = lin.contact_tables(s, smp, p)
-    text = lin.retype_data_text(data_file_text(s, smp, p), tb.grain_type, tb.n_types)
+    text = data_file_text(s, smp, p, types=lin.atom_types(tb, smp), n_types=tb.n_types)
     (tmp_path / "data.liggghts").write_text(text)
     with LiggghtsProcess(tmp_path, tmp_path / "in.liggghts", tmp_path / "log.liggghts") as proc:
         proc.run(lin.setup_text(s, p, t, tb, source="read_data data.liggghts")

@@ -177,3 +177,36 @@ def test_assembled_problem_matches_the_engine_step(quick_run):
     assert np.allclose(p["u"], p["u_engine"], rtol=0, atol=1e-9 * np.abs(p["q"]).max())
     W = p["W"].toarray()
     assert np.allclose(W, W.T) and np.linalg.eigvalsh(W).min() > -1e-9 * np.abs(W).max()
+
+
+def _false_contacts(out, d):
+    false = total = 0
+    with open_trajectory(out / "trajectory.h5") as t:
+        for f in t.frames():
+            pos = np.vstack([f.position, f.wall_position])
+            c = f.contacts
+            dx = pos[c["i"]] - pos[c["j"]]
+            dx[:, 0] -= t.length * np.round(dx[:, 0] / t.length)
+            gap = np.hypot(dx[:, 0], dx[:, 1]) - t.radius[c["i"]] - t.radius[c["j"]]
+            act = c["active"] == 1
+            false += int(np.sum(gap[act] > 1e-4 * d))
+            total += int(act.sum())
+    return false, total
+
+
+def test_gap_aware_activation_halves_overlaps_without_false_contacts(tmp_path):
+    """The two activation rules on the same scene: neither puts force across an
+    open gap (measured: 0 of ~800 force-bearing contacts in 6 frames each); the
+    gap-aware rule (default) leaves smaller overlaps (measured: mean 6e-5 d vs
+    1.9e-4 d, max 1.1e-3 d vs 2.3e-3 d)."""
+    res = {}
+    for act in ("gap", "closed"):
+        scene = quick_scene("run.strain=0.1", f"nscd.activation={act}")
+        out = tmp_path / act
+        r = sim.run(scene, out, RunOptions(quiet=True))
+        false, total = _false_contacts(out, scene.d)
+        assert total > 500 and false == 0, (act, false, total)
+        assert r.max_overlap < 5e-3
+        res[act] = r
+    assert res["gap"].mean_overlap < 0.7 * res["closed"].mean_overlap
+    assert res["gap"].max_overlap < res["closed"].max_overlap

@@ -239,3 +239,62 @@ def test_lammps_pair_commands_carry_the_mapping(scene_factory):
     assert "fix mv bottom move linear -0.125 0.0 0.0" in sh
     fixed = shear_script(scene_factory("walls.bottom=fixed"), 0.125, t)
     assert "move" not in fixed
+
+
+# ---- what the two pipelines share (md_reference.common, data_file_text types=) ----
+
+def test_data_file_with_engine_types(scene_factory):
+    """types= changes only the type column and the type count (LIGGGHTS's mass classes)."""
+    s = scene_factory()
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    nb, nt = len(smp.bottom_wall), len(smp.top_wall)
+    default = [TYPE_GRAIN] * smp.n + [TYPE_BOTTOM] * nb + [TYPE_TOP] * nt
+    assert data_file_text(s, smp, p, types=default) == data_file_text(s, smp, p)
+    other = np.array([5] * smp.n + [1] * nb + [2] * nt)
+    a = data_file_text(s, smp, p).splitlines()
+    b = data_file_text(s, smp, p, types=other, n_types=7).splitlines()
+    assert "7 atom types" in b and len(a) == len(b)
+    start = a.index("Atoms # sphere") + 2
+    for la, lb, t in zip(a[start:], b[start:], other):
+        ra, rb = la.split(), lb.split()
+        assert rb[1] == str(t) and ra[:1] + ra[2:] == rb[:1] + rb[2:]
+    with pytest.raises(ValueError):
+        data_file_text(s, smp, p, types=other[:-1])
+
+
+def test_settle_rule():
+    """|dh/dt| / h and KE / scale below the tolerance, SETTLE_WINDOWS windows in a row."""
+    ok = common.settle_check(1.0, 1.0 + 1e-9, 100, 1e-3, 0.5, 1e3, 1e-3, 0)
+    assert ok.ok_windows == 1 and not ok.settled and ok.ke == pytest.approx(5e-4)
+    assert ok.rate == pytest.approx(1e-9 / (1.0 + 1e-9) / 0.1)
+    again = common.settle_check(1.0, 1.0, 100, 1e-3, 0.5, 1e3, 1e-3, ok.ok_windows)
+    assert again.settled and common.SETTLE_WINDOWS == 2
+    assert common.settle_check(1.0, 1.01, 100, 1e-3, 0.5, 1e3, 1e-3, 1).ok_windows == 0  # h moves
+    assert common.settle_check(1.0, 1.0, 100, 1e-3, 2.0, 1e3, 1e-3, 1).ok_windows == 0   # KE high
+
+
+def test_chunk_steps():
+    """Whole series rows up to the goal, at least one, capped."""
+    assert common.chunk_steps(0.0, 0.05, 1e-4, 10, 10000) == 500
+    assert common.chunk_steps(0.0, 0.0501, 1e-4, 10, 10000) == 510
+    assert common.chunk_steps(0.06, 0.05, 1e-4, 10, 10000) == 10
+    assert common.chunk_steps(0.0, 5.0, 1e-4, 10, 1000) == 1000
+
+
+def test_series_reader_reads_complete_rows_once(tmp_path):
+    f = tmp_path / "s.txt"
+    plain = common.SeriesReader(f)
+    tagged = common.SeriesReader(f, tag="XS")
+    assert plain.read().shape == (0, 0)
+    f.write_text("# header\n1 2.5\n2 3.5\n3 4")          # last line incomplete
+    assert np.array_equal(plain.read(), [[1, 2.5], [2, 3.5]])
+    with open(f, "a") as fh:
+        fh.write(".5\n")
+    assert np.array_equal(plain.read(), [[3, 4.5]]) and plain.read().shape == (0, 0)
+    f.write_text("XS 1 2\nother line\nXS 3 4\n")
+    assert np.array_equal(tagged.read(), [[1, 2], [3, 4]])
+    bad = tmp_path / "b.txt"
+    bad.write_text("XS 1 x\n")
+    with pytest.raises(Exception, match="unreadable row"):
+        common.SeriesReader(bad, tag="XS", engine="LIGGGHTS").read()
