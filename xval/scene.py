@@ -271,6 +271,8 @@ class NSCDSettings:
         list_rebuild (str): "adaptive" or "fixed" (every n_ver steps).
         n_ver (int): steps between list rebuilds in "fixed" mode [-].
         checkpoint_every (float): strain between checkpoints [-].
+        relax (float): over-relaxation of the NLGS update (projected SOR), in (0, 2) [-];
+            1 is plain Gauss-Seidel; 1.7 measured best on the 600-disk benchmark.
     """
     dt: float = _opt(1e-4, "time step [s]")
     tolerance: float = _opt(1e-3, "relative impulse change [-]")
@@ -282,8 +284,11 @@ class NSCDSettings:
     list_rebuild: str = _opt("adaptive", '"adaptive" or "fixed"')
     n_ver: int = _opt(10, "steps between rebuilds, fixed mode [-]")
     checkpoint_every: float = _opt(0.1, "strain between checkpoints [-]")
+    relax: float = _opt(1.7, "NLGS over-relaxation, in (0, 2) [-]")
 
     def validate(self):
+        if not 0.0 < self.relax < 2.0:
+            raise SceneError("nscd.relax: must be in (0, 2)")
         if self.dt <= 0:
             raise SceneError("nscd.dt: must be > 0")
         if self.tolerance <= 0:
