@@ -17,6 +17,26 @@ tolerance 0.05, at most 0.4 s) because only the shear stage is timed. Its wall
 time includes the pipeline's own overhead (LAMMPS: overlap sampling every 100
 steps, frames, series; LIGGGHTS: the stdin round trips, frames, series), i.e.
 what a user gets; ``engine_run_s`` (LAMMPS only) is the time inside LAMMPS ``run``.
+
+Large N without the compression (``--tiled``)::
+
+    python benchmarks/bench_md.py --tiled --engine both --tiles 8 16 32 --ranks 1 2 --steps 4000
+
+The N = 500 bench scene is run once through the LAMMPS pipeline (compression,
+shear to strain 0.05; kept in ``--source``, default ``$TMPDIR/xval_bench_md_source_n500``,
+and reused); its last frame (positions, radii, velocities, spins, wall shifts,
+h) is tiled k times in x (L -> k L, N = 500 k) and sheared for ``--steps``
+steps by the pipelines' own shear stage (LAMMPS: the ``lammps_driver.Driver``
+loop under mpiexec, 1 and 2 ranks; LIGGGHTS: ``liggghts._Run``, 1 rank), with
+the pipelines' own data file (``mapping.data_file_text`` + a Velocities
+section), input text and fixes. Before timing: the tiled start's overlaps
+(equal to the source frame's, none beyond the blow-up bound); over the timed
+window: the grains' mean force on the top wall / (Sigma L), contact
+sigma_yy / Sigma, h drift, every body in the last frame. Writes
+``benchmarks/results/bench_md_<engine>_tiled.json`` (records and a per (N,
+ranks) median ``table``). The k copies start identical and stay (almost)
+identical, so the per-atom work equals that of the N = 500 steady state; the
+contacts' tangential spring history is not carried over.
 """
 from __future__ import annotations
 
@@ -30,11 +50,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from md_reference import lammps as L  # noqa: E402
 from md_reference import liggghts as G  # noqa: E402
+from md_reference.mapping import (data_file_text, float_text, protocol_timings,  # noqa: E402
+                                  soft_contact_parameters)
 from xval.engine_api import RunOptions  # noqa: E402
 from xval.scene import DEFAULT_SCENE_PATH, SceneError, load_scene  # noqa: E402
 
@@ -83,6 +107,392 @@ def bench_one(engine: str, n: int, ranks: int, strain: float) -> dict:
     }
 
 
+# --------------------------------------------------------------------------
+# large N from a dense start: the N = 500 steady state tiled k times in x
+# --------------------------------------------------------------------------
+#
+# The compression stage costs 5-20 minutes per scene at N >= 4000 on a 2-core
+# machine, so N = 500 k is measured from the N = 500 scene's compressed and
+# sheared state (the last frame of its trajectory.h5), replicated k times along
+# x (L -> k L; grains and wall disks shifted by multiples of L, velocities and
+# spins copied), then sheared for a fixed number of steps by the pipelines' own
+# shear stage: the LAMMPS driver (md_reference.lammps_driver.Driver) and the
+# LIGGGHTS run (md_reference.liggghts._Run) with only the compression replaced
+# by "start from this state". Input text, data file, contact law and fixes are
+# the pipelines' own (setup_script / setup_text, data_file_text, shear_script /
+# shear_text); the data file gets a Velocities section. The tangential spring
+# history of the contacts is not carried over (it rebuilds within a few t_c).
+
+TILED_START = "tiled x {k} from the N={n} steady state"
+TILED_STATE, TILED_JOB = "tiled_state.npz", "tiled_job.json"
+
+
+def source_run(source_dir: Path, n: int = 500, strain: float = 0.05) -> Path:
+    """The N = n bench scene run once through the LAMMPS pipeline (compression and
+    shear to ``strain``) into ``source_dir``; reused when its trajectory exists."""
+    traj = source_dir / "trajectory.h5"
+    if traj.exists():
+        return traj
+    scene = bench_scene(n, strain)
+    L.run(scene, source_dir, RunOptions(quiet=True))
+    (source_dir / "scene.toml").write_text(scene.to_toml())
+    return traj
+
+
+def tiled_state(traj_path: Path, k: int) -> dict:
+    """The last frame of ``traj_path`` tiled k times in x -> arrays of the tiled
+    system (grains then bottom then top wall disks) and the tiled Sample."""
+    from xval.sample import Sample
+    from xval.trajectory import open_trajectory
+    with open_trajectory(traj_path) as tr:
+        scene0 = tr.scene()
+        fr = tr.frame(-1)
+        L0, nb, nt = tr.length, tr.n_bottom, tr.n_top
+        r_grain = tr.radius[: tr.n_grains].copy()
+        rw = tr.wall_radius
+    n0 = len(r_grain)
+    pos0, vel0, om0 = fr.position, fr.velocity, fr.angular_velocity
+    wall0 = fr.wall_position
+    bot0, top0 = wall0[:nb], wall0[nb:]
+    kL = k * L0
+    shifts = np.arange(k) * L0
+
+    def tile(x):
+        out = np.concatenate([x + np.array([s, 0.0]) for s in shifts])
+        out[:, 0] = np.mod(out[:, 0], kL)
+        out[:, 0] = np.where(out[:, 0] >= kL, 0.0, out[:, 0])
+        return out
+
+    pos, bot, top = tile(pos0), tile(bot0), tile(top0)
+    vel = np.tile(vel0, (k, 1))
+    om = np.tile(om0, k)
+    radius = np.tile(r_grain, k)
+    h = float(top0[0, 1] - bot0[0, 1])
+    if abs(bot0[0, 1]) > 1e-9 * scene0.d:
+        raise RuntimeError(f"bottom wall moved in y ({bot0[0, 1]} m): the tiled h would be wrong")
+    sample = Sample(position=pos, radius=radius, bottom_wall=bot, top_wall=top,
+                    wall_radius=rw, length=kL, height=h)
+    # walls: copied velocities (bottom at -v or 0; top v_x and v_y)
+    wall_v = np.vstack([np.tile(fr.bottom_velocity, (k * nb, 1)), np.tile(fr.top_velocity, (k * nt, 1))])
+    return {"scene0": scene0, "sample": sample, "velocity": np.vstack([vel, wall_v]),
+            "omega": np.concatenate([om, np.zeros(k * (nb + nt))]), "h": h, "k": k, "n0": n0,
+            "source_strain": float(fr.strain), "source_step": int(fr.step), "L0": L0}
+
+
+def tiled_scene(scene0, k: int, h: float, steps: int, engine: str):
+    """The source scene with L -> k L, N -> k N and run.strain giving ``steps``
+    shear steps at height h (one frame at the start, one at the end)."""
+    n_wall0 = scene0.n_wall
+    sc = scene0.replace(**{
+        "geometry.length": k * n_wall0 * scene0.wall_spacing / scene0.d,
+        "particles.n": k * scene0.particles.n, "run.strain": 1.0, "run.output_every": 1.0})
+    if sc.n_wall != k * n_wall0 or abs(sc.length - k * scene0.length) > 1e-12 * sc.length:
+        raise RuntimeError(f"tiled scene: n_wall {sc.n_wall} != {k} x {n_wall0}")
+    params = soft_contact_parameters(sc, engine)
+    incr = sc.strain_increment(sc.wall_speed(h), params.dt, h)
+    strain = steps * incr * (1.0 - 1e-6)
+    return sc.replace(**{"run.strain": strain, "run.output_every": strain})
+
+
+def velocities_section(velocity: np.ndarray, omega: np.ndarray) -> str:
+    """A data-file ``Velocities`` section (atom_style sphere / granular:
+    id vx vy vz wx wy wz), body-index order."""
+    lines = ["", "Velocities", ""]
+    for i, ((vx, vy), w) in enumerate(zip(velocity, omega)):
+        lines.append(f"{i + 1} {float_text(vx)} {float_text(vy)} 0.0 0.0 0.0 {float_text(w)}")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def start_checks(state: dict, scene, engine: str) -> dict:
+    """Sanity of the tiled start: its overlaps equal the source frame's (exact
+    periodic copies), none beyond the pipeline's blow-up bound."""
+    from md_reference.common import overlaps
+    s = state["sample"]
+    x = np.vstack([s.position, s.bottom_wall, s.top_wall])
+    r = np.concatenate([s.radius, np.full(len(s.bottom_wall) + len(s.top_wall), s.wall_radius)])
+    is_wall = np.arange(len(x)) >= s.n
+    ov = overlaps(x, r, s.length, exclude_among=is_wall)
+    bound = protocol_timings(scene, soft_contact_parameters(scene, engine)).overlap_bound
+    return {"start_pairs_touching": int(len(ov)),
+            "start_overlap_max_d": float(ov.max() / scene.d) if len(ov) else 0.0,
+            "start_overlap_mean_d": float(ov.mean() / scene.d) if len(ov) else 0.0,
+            "overlap_bound_d": bound / scene.d,
+            "start_pairs_beyond_bound": int(np.sum(ov > bound)),
+            "start_h_d": state["h"] / scene.d}
+
+
+def window_checks(traj_path: Path, scene) -> dict:
+    """Over the timed window (shear stage of the tiled run): the grains' mean
+    force on the top wall / (Sigma L), contact sigma_yy / Sigma, h drift, and the
+    last frame holds every body (no lost atoms)."""
+    from xval.trajectory import open_trajectory
+    with open_trajectory(traj_path) as tr:
+        ser = tr.series()
+        last = tr.frame(-1)
+        nbody = tr.n_grains + tr.n_bottom + tr.n_top
+    sh = ser["stage"] == 1
+    fy = ser["wall_force_top"][sh, 1]
+    syy = ser["stress_contact"][sh, 1]
+    h = ser["h"][sh]
+    SL = scene.pressure * scene.length
+    half = len(fy) // 2
+    return {"series_rows": int(sh.sum()),
+            "top_force_over_sigma_L": float(fy.mean() / SL),
+            "top_force_over_sigma_L_2nd_half": float(fy[half:].mean() / SL) if half else None,
+            "sigma_yy_over_sigma": float(syy.mean() / scene.pressure),
+            "sigma_yy_over_sigma_2nd_half": float(syy[half:].mean() / scene.pressure) if half else None,
+            "h_drift_rel": float((h[-1] - h[0]) / h[0]) if len(h) else None,
+            "bodies_in_last_frame": int(len(last.position) + len(last.wall_position)),
+            "bodies": nbody,
+            "end_velocity_finite": bool(np.all(np.isfinite(last.velocity)))}
+
+
+def _lammps_tiled_driver(out: Path) -> int:
+    """Body of ``bench_md.py --lammps-tiled-driver DIR`` (every MPI rank): the
+    pipeline's LAMMPS driver with the tiled sample and no compression stage."""
+    from md_reference import lammps_driver as D
+    from md_reference.common import SeriesReader
+    from xval.sample import Sample
+    from xval.trajectory import TrajectoryWriter
+
+    z = np.load(out / TILED_STATE)
+    sample = Sample(position=z["position"], radius=z["radius"], bottom_wall=z["bottom_wall"],
+                    top_wall=z["top_wall"], wall_radius=float(z["wall_radius"]),
+                    length=float(z["length"]), height=float(z["height"]))
+
+    class TiledDriver(D.Driver):
+        def __init__(self, out, job):
+            super().__init__(out, job)
+            self.sample = sample
+            self.n = sample.n
+            self.nb = len(sample.bottom_wall)
+            self.nbody = self.n + self.nb + len(sample.top_wall)
+            self.is_wall = np.arange(self.nbody) >= self.n
+
+        def start(self):
+            st = self.state
+            st.launches = 0
+            self.lmp.command(f"log {D.LOG_FILE}")
+            self.cmd(D.setup_script(self.scene, self.sample, self.params, self.t,
+                                    series_file="series_0.txt", strain_file="invh_0.txt"))
+            self.cmd(D.compression_script(self.t))  # its fixes are what shear_script removes
+            if self.root:
+                self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
+                                                      engine=D.ENGINE, versions=self.job.get("versions", {}))
+            self.series = SeriesReader(out / "series_0.txt", engine="LAMMPS")
+            self.invh = SeriesReader(out / "invh_0.txt", engine="LAMMPS")
+            self._invh_pending = {}
+            self._ser_pending = np.zeros((0, 11))
+            self.run_steps(0)  # force/compute setup at the tiled state (no steps)
+            self.consume_series()
+            st.compression_settled = True
+            self.start_shear(float(sample.height))
+
+    os.chdir(out)
+    job = json.loads((out / L.JOB_FILE).read_text())
+    drv = None
+    try:
+        drv = TiledDriver(out, job)
+        drv.start()
+        drv.shear()
+        drv.finish()
+        # a collective call after rank 0's last frame and result.json: without it
+        # rank 1 exits first and mpiexec ends rank 0 mid-write (seen at N = 16000)
+        drv.gather("x", 3)
+        drv.lmp.close()
+        return 0
+    except BaseException as e:  # noqa: BLE001
+        msg = ("physical: " + str(e)) if isinstance(e, D.BlowUp) else D._lammps_message(e)
+        if drv is None or drv.root:
+            (out / L.ERROR_FILE).write_text(msg + "\n")
+        sys.stderr.write(f"bench_md tiled driver: {msg}\n")
+        sys.stderr.flush()
+        os._exit(1)
+
+
+def _write_tiled_inputs(out: Path, scene, state: dict, engine: str) -> None:
+    s = state["sample"]
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / TILED_STATE, position=s.position, radius=s.radius, bottom_wall=s.bottom_wall,
+             top_wall=s.top_wall, wall_radius=s.wall_radius, length=s.length, height=s.height)
+
+
+def tiled_lammps(scene, state: dict, out: Path, ranks: int) -> dict:
+    """One tiled run in LAMMPS (the pipeline's driver, ``ranks`` MPI ranks)."""
+    import subprocess
+    params = soft_contact_parameters(scene, "lammps")
+    timings = protocol_timings(scene, params)
+    s = state["sample"]
+    _write_tiled_inputs(out, scene, state, "lammps")
+    (out / L.DATA_FILE).write_text(data_file_text(scene, s, params)
+                                   + velocities_section(state["velocity"], state["omega"]))
+    (out / L.INPUT_FILE).write_text(L.input_script(scene, s, params, timings))
+    versions = L._engine_versions()
+    (out / L.JOB_FILE).write_text(json.dumps({"scene_toml": scene.to_toml(), "resume": False,
+                                              "quiet": True, "mpi": ranks, "versions": versions}))
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--lammps-tiled-driver", str(out)]
+    if ranks > 1:
+        cmd = [str(L.mpiexec_path()), "-n", str(ranks)] + cmd
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=str(out), env=env, stdout=subprocess.DEVNULL)
+    total = time.perf_counter() - t0
+    if proc.returncode != 0 or not (out / L.RESULT_FILE).exists():
+        err = out / L.ERROR_FILE
+        raise RuntimeError("LAMMPS tiled run failed: " + (err.read_text().strip() if err.exists()
+                                                          else f"exit {proc.returncode}"))
+    res = json.loads((out / L.RESULT_FILE).read_text())
+    return {"steps": int(res["steps"]), "strain": float(res["strain"]),
+            "shear_wall_s": float(res["wall_time_s"]), "engine_run_s": float(res["lammps_run_time_s"]),
+            "setup_wall_s": float(res["compression_time_s"]), "total_wall_s": total,
+            "max_overlap_d": float(res["max_overlap"]), "mean_overlap_d": float(res["mean_overlap"]),
+            "n_atoms_end": int(res["n_atoms"]), "ranks_reported": int(res["ranks"]),
+            "dt": params.dt, "kappa": params.kappa,
+            "engine_version": versions.get("engine_version")}
+
+
+def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
+    """One tiled run in LIGGGHTS (the pipeline's _Run with the tiled sample and
+    the compression stage replaced by a zero-step start)."""
+    from md_reference import liggghts_input as lin
+    from xval.trajectory import STAGE_COMPRESSION
+    s = state["sample"]
+    vel, om = state["velocity"], state["omega"]
+
+    class TiledRun(G._Run):
+        def __init__(self, scene, out, options):
+            super().__init__(scene, out, options)
+            self.sample = s
+            self.tables = lin.contact_tables(scene, s, self.params)
+            self.h = s.height
+
+        def _start_process(self):
+            # the data file (written by execute from self.sample) gets the velocities
+            p = self.out / "data.liggghts"
+            p.write_text(p.read_text() + velocities_section(vel, om))
+            super()._start_process()
+
+        def compress(self):
+            sc, tm = self.scene, self.timings
+            self.proc.run(self._setup("read_data data.liggghts") + lin.compression_text(
+                sc, tm, **self._files(STAGE_COMPRESSION)))
+            self.proc.run("run 0")
+            self.state.update(h0=self.h, settled=True, compression_steps=0, shear_start_step=0,
+                              wall_speed=sc.wall_speed(self.h))
+
+    params = soft_contact_parameters(scene, "liggghts")
+    t0 = time.perf_counter()
+    res = TiledRun(scene, out, RunOptions(quiet=True, mpi=ranks)).execute()
+    total = time.perf_counter() - t0
+    return {"steps": res.steps, "strain": res.strain, "shear_wall_s": res.wall_time_s,
+            "engine_run_s": None, "setup_wall_s": res.compression_time_s, "total_wall_s": total,
+            "max_overlap_d": res.max_overlap, "mean_overlap_d": res.mean_overlap,
+            "n_atoms_end": None, "ranks_reported": ranks, "dt": params.dt, "kappa": params.kappa,
+            "engine_version": res.versions.get("engine_version")}
+
+
+def bench_tiled(engine: str, state: dict, ranks: int, steps: int, keep: Path | None = None) -> dict:
+    """One timed shear of the tiled system -> a benchmark record."""
+    k = state["k"]
+    scene = tiled_scene(state["scene0"], k, state["h"], steps, engine)
+    n = scene.particles.n
+    n_atoms = n + 2 * scene.n_wall * scene.walls.rows
+    checks = start_checks(state, scene, engine)
+    load = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = (keep if keep is not None else Path(tmp)) / f"{engine}_N{n}_r{ranks}"
+        fn = tiled_lammps if engine == "lammps" else tiled_liggghts
+        r = fn(scene, state, out, ranks)
+        checks.update(window_checks(out / "trajectory.h5", scene))
+    load_after = os.getloadavg()
+    eng = r["engine_run_s"]
+    return {
+        "engine": engine, "n": n, "n_atoms": n_atoms, "ranks": ranks,
+        "start": TILED_START.format(k=k, n=state["n0"]), "tiles": k,
+        "source": {"n": state["n0"], "strain": state["source_strain"], "step": state["source_step"]},
+        "strain": r["strain"], "shear_steps": r["steps"], "shear_wall_s": r["shear_wall_s"],
+        "setup_wall_s": r["setup_wall_s"], "total_wall_s": r["total_wall_s"],
+        "atom_steps_per_s": r["steps"] * n_atoms / r["shear_wall_s"],
+        "wall_s_per_disk_per_strain": r["shear_wall_s"] / (n * r["strain"]),
+        "engine_run_s": eng,
+        "engine_atom_steps_per_s": r["steps"] * n_atoms / eng if eng else None,
+        "engine_wall_s_per_disk_per_strain": eng / (n * r["strain"]) if eng else None,
+        "max_overlap_d": r["max_overlap_d"], "mean_overlap_d": r["mean_overlap_d"],
+        "checks": checks, "dt": r["dt"], "kappa": r["kappa"],
+        "machine": {"cpus": os.cpu_count(), "loadavg_before": load, "loadavg_after": load_after,
+                    "platform": platform.platform(),
+                    "note": "2 cores shared with other work (see load averages)"},
+        "engine_version": r["engine_version"],
+    }
+
+
+def tiled_table(records: list[dict]) -> list[dict]:
+    """Per (N, ranks): the median over repeats of the rates (and their spread)."""
+    groups: dict = {}
+    for r in records:
+        groups.setdefault((r["n"], r["ranks"]), []).append(r)
+    rows = []
+    for (n, ranks), rs in sorted(groups.items()):
+        a = [r["atom_steps_per_s"] for r in rs]
+        e = [r["engine_atom_steps_per_s"] for r in rs if r.get("engine_atom_steps_per_s")]
+        rows.append({"n": n, "ranks": ranks, "runs": len(rs),
+                     "atom_steps_per_s": float(np.median(a)),
+                     "atom_steps_per_s_range": [min(a), max(a)],
+                     "wall_s_per_disk_per_strain": float(np.median(
+                         [r["wall_s_per_disk_per_strain"] for r in rs])),
+                     "engine_atom_steps_per_s": float(np.median(e)) if e else None,
+                     "engine_wall_s_per_disk_per_strain": float(np.median(
+                         [r["engine_wall_s_per_disk_per_strain"] for r in rs]))
+                     if e else None,
+                     "loadavg_before": [r["machine"]["loadavg_before"][0] for r in rs]})
+    return rows
+
+
+def main_tiled(args, engines) -> int:
+    results = ROOT / "benchmarks" / "results"
+    src = Path(args.source or (Path(tempfile.gettempdir()) / "xval_bench_md_source_n500"))
+    traj = source_run(src)
+    code = 0
+    for engine in engines:
+        if not ENGINES[engine].available():
+            print(f"bench_md: {engine} not available", file=sys.stderr)
+            code = 3
+            continue
+        out = (Path(args.out) / f"bench_md_{engine}_tiled.json" if args.out
+               else results / f"bench_md_{engine}_tiled.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        records = json.loads(out.read_text())["records"] if (args.append and out.exists()) else []
+        ranks_list = args.ranks if engine == "lammps" else [1]
+        for rep, k, ranks in [(rep, k, ranks) for rep in range(args.repeat) for k in args.tiles
+                              for ranks in ranks_list]:
+            state = tiled_state(traj, k)
+            try:
+                rec = bench_tiled(engine, state, ranks, args.steps)
+                rec["repeat"] = rep
+            except (RuntimeError, SceneError) as e:
+                print(f"bench_md: {engine} tiled x {k} ranks {ranks} failed: {e}", file=sys.stderr)
+                code = 1
+                continue
+            records.append(rec)
+            c = rec["checks"]
+            alone = (f"engine alone {rec['engine_atom_steps_per_s']:.3g}; "
+                     if rec["engine_atom_steps_per_s"] else "")
+            print(f"{engine:8s} N = {rec['n']:6d} ranks {ranks} (tiled x {k}): "
+                  f"{rec['atom_steps_per_s']:.3g} atom-steps/s, {rec['wall_s_per_disk_per_strain']:.3g} "
+                  f"s per disk per strain ({alone}{rec['shear_steps']} steps in "
+                  f"{rec['shear_wall_s']:.1f} s; F_top/(Sigma L) {c['top_force_over_sigma_L']:.3f}, "
+                  f"syy/Sigma {c['sigma_yy_over_sigma']:.3f}, max overlap "
+                  f"{rec['max_overlap_d']:.3g} d; load {rec['machine']['loadavg_before'][0]:.1f})",
+                  flush=True)
+            out.write_text(json.dumps({"benchmark": "bench_md", "engine": engine, "mode": "tiled",
+                                       "start": "tiled x k from the N=500 steady state",
+                                       "steps": args.steps, "table": tiled_table(records),
+                                       "records": records}, indent=1))
+    return code
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--engine", choices=["lammps", "liggghts", "both"], default="lammps")
@@ -93,7 +503,19 @@ def main(argv=None) -> int:
     ap.add_argument("--strain", type=float, default=0.05)
     ap.add_argument("--out", default=None,
                     help="JSON file (one engine) or folder (both); default benchmarks/results/")
+    ap.add_argument("--tiled", action="store_true",
+                    help="N = 500 k from the tiled N = 500 steady state (--tiles, --steps)")
+    ap.add_argument("--tiles", type=int, nargs="+", default=[8, 16, 32])
+    ap.add_argument("--steps", type=int, default=4000, help="--tiled: shear steps timed")
+    ap.add_argument("--source", default=None, help="--tiled: folder of the N = 500 source run")
+    ap.add_argument("--repeat", type=int, default=1, help="--tiled: passes over all cases")
+    ap.add_argument("--append", action="store_true", help="--tiled: add to the existing JSON")
+    ap.add_argument("--lammps-tiled-driver", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.lammps_tiled_driver:
+        return _lammps_tiled_driver(Path(args.lammps_tiled_driver).resolve())
+    if args.tiled:
+        return main_tiled(args, ["lammps", "liggghts"] if args.engine == "both" else [args.engine])
     if args.quick:
         args.sizes, args.ranks, args.strain = QUICK
     engines = ["lammps", "liggghts"] if args.engine == "both" else [args.engine]

@@ -25,11 +25,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from nscd import solver as S
 from nscd.kernels import layout as K
-from nscd.kernels.step import F_ITERATED, colour_contacts, gs_sweep, gs_sweep_coloured
+from nscd.kernels.step import (F_ITERATED, colour_contacts, gs_sweep, gs_sweep_blocks,
+                               gs_sweep_coloured, partition_contacts)
 from nscd.simulation import _set_shear, build_system
 from xval.scene import load_scene
 
@@ -232,6 +233,223 @@ def tolerance_study(n: int, strain: float, configs, steady_from: float = 0.5,
     return rows
 
 
+# --------------------------------------------------------------------------
+# large N from a dense start: a sheared 500-disk state tiled k times in x
+# --------------------------------------------------------------------------
+
+def _load() -> list[float]:
+    return [round(x, 2) for x in __import__("os").getloadavg()]
+
+
+@njit(cache=True, parallel=True)
+def _launch_probe(coff, ncol, a):
+    """ncol prange launches over tiny ranges (the per-colour fork/join cost)."""
+    acc = 0.0
+    for k in range(ncol):
+        for b in prange(coff[k], coff[k + 1]):
+            acc += a[b]
+    return acc
+
+
+def tiled_system(base_n: int = 500, k: int = 8, pre_strain: float = 0.02):
+    """A System of k * base_n disks: the base system compressed by the normal
+    protocol, sheared to ``pre_strain``, then tiled k times in x (L -> k L; grains
+    and wall disks replicated and shifted by multiples of L; velocities, wall
+    shifts and wall velocities copied; top-wall mass and load scaled by k;
+    warm-start impulses zero, list rebuilt on the first step)."""
+    sc, b = compressed(base_n)
+    h0 = b.params.h_ref + b.wshift[1, 1] - b.wshift[0, 1]
+    _set_shear(b, sc, h0)
+    b.FS[K.FS_STRAIN] = 0.0
+    S.advance(b, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=pre_strain)
+    L = b.params.length
+    off = (np.arange(k) * L)[:, None]
+    xg = np.mod(b.x[:, 0], L)
+    x = np.column_stack([(xg[None, :] + off).ravel(), np.tile(b.x[:, 1], k)])
+    wr = np.mod(b.wref[:, 0], L)
+    # keep ARCHITECTURE order: bottom wall disks first, then top
+    wref_all, wrad_all, wid_all = [], [], []
+    for wall in (0, 1):
+        m = b.wwall == wall
+        wref_all.append(np.column_stack([(wr[m][None, :] + off).ravel(), np.tile(b.wref[m, 1], k)]))
+        wrad_all.append(np.tile(b.wrad[m], k))
+        wid_all.append(np.full(m.sum() * k, wall, np.int64))
+    p = S.Params(**{f: getattr(b.params, f) for f in b.params.__dataclass_fields__})
+    p.length = k * L
+    p.top_force_y = k * b.params.top_force_y
+    p.top_mass = k * b.params.top_mass
+    p.settle_scale = k * b.params.settle_scale
+    s = S.System(x=x, v=np.tile(b.v, (k, 1)), w=np.tile(b.w, k), rad=np.tile(b.rad, k),
+                 inv_m=np.tile(b.inv_m, k), inv_I=np.tile(b.inv_I, k),
+                 wref=np.vstack(wref_all), wrad=np.concatenate(wrad_all),
+                 wwall=np.concatenate(wid_all), wshift=b.wshift.copy(), wvel=b.wvel.copy(), params=p)
+    return sc, s, h0
+
+
+def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
+    """sweep_rate's timings repeated (minimum kept, load average recorded) plus the
+    threading diagnostics: contacts per colour, the serial remainder, the coloured
+    sweep on 1 thread, and the fork/join cost of one prange launch."""
+    import numba
+    nc = s.nc
+    idx = np.nonzero(s.cflag[:nc] == F_ITERATED)[0].astype(np.int64)
+    niter = len(idx)
+    order = idx.copy()
+    v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
+    rn, rt = s.rn.copy(), s.rt.copy()
+    top_inv = 1.0 / s.params.top_mass
+    args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift,
+            s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt, False, s.params.relax)
+    corder = np.empty(niter, np.int64)
+    sorder = np.empty(niter, np.int64)
+    coff = np.zeros(64, np.int64)
+    t = time.perf_counter()
+    ncol, ns = colour_contacts(order, niter, s.ci, s.cj, s.ctype, s.n, corder, coff, sorder)
+    t_colour = time.perf_counter() - t
+    cargs = (corder, coff, ncol, sorder, ns) + args[2:-2] + (s.params.relax,)
+
+    def timed(fn, a, nthreads=None):
+        if nthreads is not None:
+            numba.set_num_threads(nthreads)
+        fn(*a)
+        best, loads = math.inf, []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for _ in range(sweeps):
+                fn(*a)
+            best = min(best, (time.perf_counter() - t) / sweeps)
+            loads.append(_load()[0])
+        return best, loads
+
+    nthr = numba.config.NUMBA_NUM_THREADS
+    t_gs, l_gs = timed(gs_sweep, args)
+    t_bare, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))
+    t_col, l_col = timed(gs_sweep_coloured, cargs, nthr)
+    t_col1, _ = timed(gs_sweep_coloured, cargs, 1)
+    numba.set_num_threads(nthr)
+    probe = np.zeros(2 * 64)
+    pcoff = np.arange(64, dtype=np.int64) * 2         # 2 items per "colour"
+    t_launch, _ = timed(_launch_probe, (pcoff, 60, probe), nthr)
+    t_serial_rem, _ = timed(gs_sweep, (sorder, ns) + args[2:])
+    # the block sweep of the engine's threaded path: one x-slab per thread
+    porder = np.empty(niter, np.int64)
+    psorder = np.empty(niter, np.int64)
+    poff = np.zeros(nthr + 1, np.int64)
+    pns = partition_contacts(order, niter, s.ci, s.cj, s.ctype, s.xh, s.params.length, nthr,
+                             porder, poff, psorder)
+    bargs = (porder, poff, nthr, psorder, pns) + args[2:-2] + (s.params.relax,)
+    t_blk, l_blk = timed(gs_sweep_blocks, bargs, nthr)
+    t_blk_rem, _ = timed(gs_sweep, (psorder, pns) + args[2:])
+    active = int(np.sum(s.rn[idx] > 0))
+    per_colour = np.diff(coff[:ncol + 1]).tolist()
+    return {"colours": int(ncol), "contacts_per_colour": per_colour,
+            "serial_in_coloured": int(ns), "serial_remainder_s": t_serial_rem,
+            "colouring_s": t_colour, "threads": nthr, "threading_layer": numba.threading_layer(),
+            "prange_launch_s": t_launch / 60,
+            "block_sweep_s": t_blk, "block_speedup": t_gs / t_blk,
+            "block_updates_per_s": niter / t_blk, "block_parts": np.diff(poff).tolist(),
+            "block_serial": int(pns), "block_serial_s": t_blk_rem, "load_during_block": l_blk,
+            "threaded_sweep_s": t_col, "threaded_1thread_sweep_s": t_col1,
+            "threaded_speedup": t_gs / t_col, "load_during_serial": l_gs, "load_during_threaded": l_col,
+            "iterated": niter, "force_carrying": active, "open_iterated": niter - active,
+            "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
+            "threaded_updates_per_s": niter / t_col,
+            "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs,
+            "timing": f"min of {repeats} x {sweeps} sweeps"}
+
+
+def bench_tiled(k: int, warm_steps: int = 300, steps: int = 300, base_n: int = 500,
+                threaded_steps: int = 0) -> dict:
+    """bench() for k * base_n disks started from the tiled dense state."""
+    load0 = _load()
+    sc, s, h0 = tiled_system(base_n, k)
+    n = s.n
+    S.advance(s, warm_steps, stage=K.STAGE_SHEAR)        # warm start, lists
+    s.ACC[:] = 0.0
+    st0 = s.strain
+    load1 = _load()
+    t0 = time.perf_counter()
+    S.advance(s, steps, stage=K.STAGE_SHEAR)
+    t_run = time.perf_counter() - t0
+    st = S.SolverStats.from_system(s)
+    dstrain = s.strain - st0
+    load2 = _load()
+    h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+    row = {
+        "n": n, "start": f"tiled x{k} from the {base_n}-disk compressed state sheared to strain 0.02, "
+                         f"{warm_steps} shear steps unmeasured",
+        "length_d": s.params.length / sc.d, "h_d": h / sc.d, "h0_base_d": h0 / sc.d,
+        "wall_speed": s.params.wall_speed, "dt": s.params.dt, "tolerance": s.params.tol,
+        "iter_max": s.params.iter_max, "relax": s.params.relax,
+        "shear_steps": st.steps, "shear_strain": dstrain, "shear_s": t_run,
+        "steps_per_s": st.steps / t_run, "ms_per_step": 1e3 * t_run / st.steps,
+        "wall_s_per_unit_strain": t_run / dstrain,
+        "sweeps_mean": st.sweeps_mean, "sweeps_max": st.sweeps_max,
+        "cap_fraction": st.cap_fraction, "residual_mean": st.residual_mean,
+        "contacts_iterated_mean": st.contacts_mean, "contacts_active_mean": st.active_mean,
+        "candidates_mean": st.candidates_mean, "max_overlap_d": st.max_overlap / sc.d,
+        "updates_per_s_in_run": st.updates / t_run,
+        "s_per_update_in_run": t_run / st.updates,
+        "load_before_after": [load0, load1, load2],
+    }
+    rates = sweep_rate_rep(s)
+    row["sweep"] = rates
+    row["sweep_s_per_disk"] = rates["sweep_s"] / n
+    row["threaded_sweep_s_per_disk"] = rates["threaded_sweep_s"] / n
+    row["block_sweep_s_per_disk"] = rates["block_sweep_s"] / n
+    row["memory_bytes_per_disk"] = memory_per_disk(s)
+    if threaded_steps:
+        s.params.threaded = True
+        s.ACC[:] = 0.0
+        st0 = s.strain
+        t0 = time.perf_counter()
+        S.advance(s, threaded_steps, stage=K.STAGE_SHEAR)
+        t_thr = time.perf_counter() - t0
+        stt = S.SolverStats.from_system(s)
+        row["threaded_run"] = {"kernel": "gs_sweep_blocks (x-slabs)", "threads": __import__("numba").get_num_threads(),
+                               "steps": stt.steps, "steps_per_s": stt.steps / t_thr,
+                               "wall_s_per_unit_strain": t_thr / (s.strain - st0),
+                               "sweeps_mean": stt.sweeps_mean, "cap_fraction": stt.cap_fraction,
+                               "load": _load()}
+        s.params.threaded = False
+    return row
+
+
+def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
+    rows = []
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = out_path or RESULTS / f"nscd_tiled_{time.strftime('%Y%m%dT%H%M%S')}.json"
+    for k in ks:
+        r = bench_tiled(k, warm_steps, steps, threaded_steps=threaded_steps)
+        rows.append(r)
+        print(json.dumps({x: r[x] for x in ("n", "steps_per_s", "wall_s_per_unit_strain", "sweeps_mean",
+                                            "cap_fraction", "sweep_s_per_disk",
+                                            "threaded_sweep_s_per_disk", "block_sweep_s_per_disk",
+                                            "memory_bytes_per_disk")}),
+              flush=True)
+        out = {"benchmark": "nscd_tiled",
+               "start_method": "dense start: the 500-disk scene_for(500) state compressed by the normal "
+                               "protocol (cached), sheared to strain 0.02, tiled k times in x "
+                               "(L -> kL, grains and wall disks shifted by multiples of L, velocities "
+                               "copied, top-wall mass and load x k, warm start zero), then "
+                               f"{warm_steps} unmeasured shear steps, {steps} timed steps",
+               "machine": {"platform": platform.platform(), "cpu_count": __import__("os").cpu_count(),
+                           "note": "2 cores shared with another helper's LAMMPS/LIGGGHTS runs and the lead; "
+                                   "load averages recorded with each timing; sweep timings are minima"},
+               "results": rows}
+        if len(rows) >= 2:
+            nn = np.array([r["n"] for r in rows], float)
+            sw = np.array([r["sweep"]["sweep_s"] for r in rows])
+            cost = np.array([r["wall_s_per_unit_strain"] for r in rows])
+            out["sweep_cost_exponent"] = float(np.polyfit(np.log(nn), np.log(sw), 1)[0])
+            out["cost_per_strain_exponent"] = float(np.polyfit(np.log(nn), np.log(cost), 1)[0])
+            spd = sw / nn
+            out["sweep_s_per_disk_spread"] = float(spd.max() / spd.min() - 1.0)
+        path.write_text(json.dumps(out, indent=2) + "\n")
+    print(path)
+    return path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -239,7 +457,16 @@ def main(argv=None) -> int:
     ap.add_argument("--strain", type=float, default=None)
     ap.add_argument("--tolerance-study", action="store_true",
                     help="cost and mu, phi, z against (tolerance, relax) on the 600-disk scene")
+    ap.add_argument("--tiled", default=None,
+                    help="comma-separated tiling factors k: N = 500 k from a dense tiled start")
+    ap.add_argument("--steps", type=int, default=300, help="timed steps (--tiled)")
+    ap.add_argument("--warm-steps", type=int, default=300, help="unmeasured steps (--tiled)")
+    ap.add_argument("--threaded-steps", type=int, default=0,
+                    help="also time this many full threaded steps (--tiled)")
     a = ap.parse_args(argv)
+    if a.tiled:
+        main_tiled([int(x) for x in a.tiled.split(",")], a.warm_steps, a.steps, a.threaded_steps)
+        return 0
     if a.tolerance_study:
         strain = a.strain if a.strain is not None else 2.5
         configs = [(1e-3, 1.0), (1e-3, 1.7), (3e-3, 1.7), (1e-2, 1.7), (1e-4, 1.7)]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+import numba
 import numpy as np
 
 from xval.engine_api import PhysicalFailure
@@ -66,8 +67,9 @@ class Params:
         series_every (int): steps between series rows [-].
         relax (float): over-relaxation factor of the NLGS update, in (0, 2) [-].
         sweep_order (int): 0 list order, 1 reversed, 2 alternating [-].
-        threaded (bool): the threaded, graph-coloured sweep instead of the serial
-            reference (not bitwise reproducible across thread counts).
+        threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
+            instead of the serial reference (not bitwise reproducible across
+            thread counts).
     """
     dt: float = 1e-4
     theta: float = 0.5
@@ -135,7 +137,8 @@ class Params:
         IP[K.IP_STAGE] = stage
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
-        IP[K.IP_PARALLEL] = 1 if self.threaded else 0
+        # threaded: the number of parts of the block sweep = numba's thread count
+        IP[K.IP_PARALLEL] = max(1, numba.get_num_threads()) if self.threaded else 0
         return P, IP
 
 

@@ -40,7 +40,7 @@ IP_SERIES_EVERY = 5
 IP_STAGE = 6          # 0 compression, 1 shear, 2 plain (tests: just advance)
 IP_SETTLE_STEPS = 7   # consecutive settled steps that end compression
 IP_SWEEP_ORDER = 8    # 0 list order, 1 reversed, 2 alternating
-IP_PARALLEL = 9       # 0 serial sweep (reference), 1 threaded coloured sweep
+IP_PARALLEL = 9       # 0 serial sweep (reference), k >= 1 threaded block sweep in k x-slabs
 N_IP = 10
 
 ACT_GAP, ACT_CLOSED = 0, 1

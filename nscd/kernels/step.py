@@ -36,7 +36,10 @@ contacts (0 when both sums vanish); the step has converged when
 unconverged.
 
 Sweeps: the serial sweep (:func:`gs_sweep`, list order, the reference) or
-the threaded graph-coloured sweep (:func:`gs_sweep_coloured`, ``IP_PARALLEL``);
+the threaded block sweep (:func:`gs_sweep_blocks`: ``IP_PARALLEL`` x-slabs, one per
+thread, swept concurrently, then the contacts spanning two slabs and the top-wall
+contacts serially; one fork/join per sweep; :func:`gs_sweep_coloured`, one
+fork/join per colour, is kept for the benchmark);
 either may over-relax the update by ``P_RELAX`` (projected SOR, 1 = plain
 Gauss--Seidel; the exact local solve and the criterion are unchanged).
 
@@ -398,6 +401,84 @@ def gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx, cny, c
 
 
 @njit(cache=True)
+def partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff, sorder):
+    """Split the iterated contacts into ``nparts`` x-slabs of the period for the
+    threaded sweep: a contact whose grain(s) lie in slab t (grain x at the
+    mid-step configuration, wrapped into [0, L)) goes to part t; contacts
+    spanning two slabs and every top-wall contact (they all share the wall's y
+    velocity) go to the serial list ``sorder``. Parts share no grain, so they
+    can be swept concurrently, each in list order. One fork/join per sweep
+    instead of one per colour (the colouring's cost under a loaded machine).
+
+    Fills porder (contacts grouped by part, list order within a part) and poff
+    (part t is porder[poff[t]:poff[t+1]]).
+
+    Returns:
+        int: length of the serial list.
+    """
+    part = np.empty(niter, np.int64)
+    ns = 0
+    for t in range(nparts + 1):
+        poff[t] = 0
+    for a in range(niter):
+        c = order[a]
+        typ = ctype[c]
+        if typ == T_TOP:
+            part[a] = -1
+            sorder[ns] = c
+            ns += 1
+            continue
+        xi = xh[ci[c], 0]
+        ti = int((xi - L * math.floor(xi / L)) * nparts / L)
+        if ti >= nparts:
+            ti = nparts - 1
+        if typ == T_GRAIN:
+            xj = xh[cj[c], 0]
+            tj = int((xj - L * math.floor(xj / L)) * nparts / L)
+            if tj >= nparts:
+                tj = nparts - 1
+            if tj != ti:
+                part[a] = -1
+                sorder[ns] = c
+                ns += 1
+                continue
+        part[a] = ti
+        poff[ti + 1] += 1
+    for t in range(nparts):
+        poff[t + 1] += poff[t]
+    fill = poff[:nparts].copy()
+    for a in range(niter):
+        t = part[a]
+        if t >= 0:
+            porder[fill[t]] = order[a]
+            fill[t] += 1
+    return ns
+
+
+@njit(cache=True, parallel=True)
+def gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
+                    cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
+                    relax):
+    """Threaded sweep over the parts of :func:`partition_contacts`: each part swept
+    serially (list order) by one thread, the parts concurrently (they share no
+    grain and touch no top-wall velocity), then the serial list. A block
+    Gauss--Seidel sweep: agrees with the serial sweep at convergence, not bit
+    for bit (another order)."""
+    nums = np.zeros(nparts)
+    dens = np.zeros(nparts)
+    for t in prange(nparts):
+        lo = poff[t]
+        x, y = gs_sweep(porder[lo:], poff[t + 1] - lo, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
+                        cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
+                        False, relax)
+        nums[t] = x
+        dens[t] = y
+    x, y = gs_sweep(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift,
+                    cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, False, relax)
+    return nums.sum() + x, dens.sum() + y
+
+
+@njit(cache=True)
 def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                      ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
                      cshift, cmu, ctype, cflag, P, IP):
@@ -563,22 +644,23 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     converged = False
     crit = 0.0
     added = 0
-    threaded = IP[IP_PARALLEL] == 1
+    threaded = IP[IP_PARALLEL] >= 1
     if threaded:
-        corder = np.empty(order.shape[0], np.int64)
+        nparts = IP[IP_PARALLEL]  # the thread count (Params.to_arrays)
+        porder = np.empty(order.shape[0], np.int64)
         sorder = np.empty(order.shape[0], np.int64)
-        coff = np.zeros(64, np.int64)
+        poff = np.zeros(nparts + 1, np.int64)
     for rounds in range(8):
         k = 0
         converged = False
         if threaded:
-            ncol, ns = colour_contacts(order, niter, ci, cj, ctype, n, corder, coff, sorder)
+            ns = partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff,
+                                    sorder)
         while k < it_max:
             if threaded:
-                num, den = gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx,
-                                             cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, rad,
-                                             inv_m, inv_I, v, w, wvel, top_inv, rn, rt,
-                                             P[P_RELAX])
+                num, den = gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx,
+                                           cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, rad,
+                                           inv_m, inv_I, v, w, wvel, top_inv, rn, rt, P[P_RELAX])
             else:
                 num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
                                     cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel,
