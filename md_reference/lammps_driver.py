@@ -419,6 +419,9 @@ def main(argv: list[str] | None = None) -> int:
             drv.compress()
         drv.shear()
         drv.finish()
+        # a collective call: no rank may exit (and have mpiexec stop the others)
+        # before rank 0 has written the trajectory's end and result.json
+        drv.gather("x", 3)
         drv.lmp.close()
         return 0
     except BaseException as e:  # noqa: BLE001 - every failure becomes one line
