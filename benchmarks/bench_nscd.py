@@ -20,8 +20,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
+
+# Threads: the OpenMP layer with passive waiting unless the caller chose otherwise. On
+# this 2-core machine shared with other CPU-bound jobs the default tbb layer degraded
+# within a process (1000-disk state, 03:22: block sweep 52 us fresh, 176 us later;
+# coloured sweep 106 us, then 860 us) while omp/passive stayed at 45 / 67 us and
+# workqueue at 95 / 170 us (must be set before numba loads a layer). On the quiet machine
+# (16000 disks, 03:31, results/nscd_threading_layers_*.json) omp with OMP_WAIT_POLICY=active
+# was best: serial 657 us, block sweep 494 us (1.33x), coloured 611 us; passive 796 / 944 us;
+# tbb 750 / 949 us. Spinning (active) only pays while the second core is free.
+os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 from pathlib import Path
 
 import numpy as np
@@ -309,8 +321,6 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     cargs = (corder, coff, ncol, sorder, ns) + args[2:-2] + (s.params.relax,)
 
     def timed(fn, a, nthreads=None):
-        if nthreads is not None:
-            numba.set_num_threads(nthreads)
         fn(*a)
         best, loads = math.inf, []
         for _ in range(repeats):
@@ -325,8 +335,10 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     t_gs, l_gs = timed(gs_sweep, args)
     t_bare, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))
     t_col, l_col = timed(gs_sweep_coloured, cargs, nthr)
-    t_col1, _ = timed(gs_sweep_coloured, cargs, 1)
-    numba.set_num_threads(nthr)
+    # (no 1-thread run here: numba.set_num_threads(1) and back to 2 leaves every later
+    # parallel call of the process ~10x slower under the tbb layer, measured 03:20 on
+    # the 1000-disk state: block sweep 73 us fresh, 688 us after the toggle)
+    t_col1 = math.nan
     probe = np.zeros(2 * 64)
     pcoff = np.arange(64, dtype=np.int64) * 2         # 2 items per "colour"
     t_launch, _ = timed(_launch_probe, (pcoff, 60, probe), nthr)
@@ -434,6 +446,8 @@ def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
                                "copied, top-wall mass and load x k, warm start zero), then "
                                f"{warm_steps} unmeasured shear steps, {steps} timed steps",
                "machine": {"platform": platform.platform(), "cpu_count": __import__("os").cpu_count(),
+                           "threading_env": {k: os.environ.get(k) for k in ("NUMBA_THREADING_LAYER",
+                                                                            "OMP_WAIT_POLICY")},
                            "note": "2 cores shared with another helper's LAMMPS/LIGGGHTS runs and the lead; "
                                    "load averages recorded with each timing; sweep timings are minima"},
                "results": rows}
