@@ -61,6 +61,8 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from .kernels.local import project_cone  # the one cone projection (engine and FCLIB solver)
+
 __all__ = [
     "SolveInfo",
     "solve",
@@ -76,30 +78,6 @@ _REL_EPS = 1e-12  # relative slack of the branch-consistency checks (round-off l
 
 
 # --------------------------------------------------------------------------- kernels
-@njit(cache=True)
-def project_cone(x_n, x_t, mu):
-    """Euclidean projection of (x_n, x_t) onto the 2D Coulomb cone K_mu.
-
-    Args:
-        x_n (float): normal component [impulse].
-        x_t (float): tangential component [impulse].
-        mu (float): friction coefficient [-], >= 0.
-
-    Returns:
-        tuple[float, float]: (p_n, p_t), the projection onto
-        ``{|p_t| <= mu p_n}``.
-    """
-    a = abs(x_t)
-    if a <= mu * x_n:
-        return x_n, x_t
-    if mu * a <= -x_n:
-        return 0.0, 0.0
-    p_n = (x_n + mu * a) / (1.0 + mu * mu)
-    if x_t >= 0.0:
-        return p_n, mu * p_n
-    return p_n, -mu * p_n
-
-
 @njit(cache=True)
 def local_residual(u_n, u_t, r_n, r_t, mu):
     """Natural-map residual of one contact, ``||r - proj_K(r - u_hat)||_2`` (rho = 1).
