@@ -137,3 +137,38 @@ def test_colouring_separates_contacts_sharing_a_grain():
         cs = corder[coff[k]:coff[k + 1]]
         bodies = np.concatenate([s.ci[cs], s.cj[cs][s.cj[cs] < s.n]])
         assert len(bodies) == len(set(bodies))  # no grain twice in a colour
+
+
+def test_coloured_sweep_converges_to_the_serial_solution():
+    """The graph-coloured threaded sweep (kept for the benchmark) solves the same
+    local problem: swept to convergence from the same start, the body velocities
+    agree with the serial reference sweep's."""
+    from nscd.kernels.step import colour_contacts, gs_sweep, gs_sweep_coloured
+    s = _packing(seed=1)
+    nc = s.nc
+    order = np.arange(nc, dtype=np.int64)
+    corder = np.empty(nc, np.int64)
+    sorder = np.empty(nc, np.int64)
+    coff = np.zeros(64, np.int64)
+    ncol, ns = colour_contacts(order, nc, s.ci, s.cj, s.ctype, s.n, corder, coff, sorder)
+    top_inv = 1.0 / s.params.top_mass
+
+    def solve(coloured):
+        v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
+        rn, rt = np.zeros_like(s.rn), np.zeros_like(s.rt)
+        common = (s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt,
+                  s.cshift, s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt)
+        for sweep in range(20000):
+            if coloured:
+                num, den = gs_sweep_coloured(corder, coff, ncol, sorder, ns, *common, 1.0)
+            else:
+                num, den = gs_sweep(order, nc, *common, False, 1.0)
+            if sweep > 2 and num <= 1e-24 * max(den, 1e-300):
+                return v, w, wv, rn
+        raise AssertionError("no convergence")
+
+    a, b = solve(False), solve(True)
+    assert np.sum(a[3] > 0) > 20  # a loaded network, not a trivial problem
+    scale = np.max(np.abs(s.v)) + 1e-3
+    assert np.allclose(a[0], b[0], rtol=0, atol=1e-7 * scale)
+    assert np.allclose(a[2], b[2], rtol=0, atol=1e-7 * scale)
