@@ -10,7 +10,9 @@ dt = 1e-4 s, tolerance 1e-3 (the scene's [nscd] settings):
   one contact's exact local solve + its bodies' velocity update), counting
   the iterated candidates (force-carrying and open reported separately);
 * the ceiling: a bare gather/scatter loop over the same contacts (same
-  memory traffic, trivial arithmetic) and the ratio;
+  memory traffic, trivial arithmetic) and the ratio; both on the engine's packed
+  sweep rows (kernels/sweep.py), the per-step gather timed separately, the
+  structure-of-arrays reference kernel (gs_sweep) timed alongside;
 * memory per disk outside outputs (the System's arrays).
 
 Usage: .venv/bin/python benchmarks/bench_nscd.py [--quick] [--n 600,2000] [--strain 0.2]
@@ -41,6 +43,7 @@ from numba import njit, prange
 
 from nscd import solver as S
 from nscd.kernels import layout as K
+from nscd.kernels import sweep as SW
 from nscd.kernels.step import (F_ITERATED, colour_contacts, gs_sweep, gs_sweep_blocks,
                                gs_sweep_coloured, partition_contacts)
 from nscd.simulation import _set_shear, build_system
@@ -102,14 +105,16 @@ def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
     top_inv = 1.0 / s.params.top_mass
     args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift,
             s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt, False, s.params.relax)
-    gs_sweep(*args)
+    # the engine's path: packed rows (kernels/sweep.py), bare loop on the same data
+    cf, cij, body, _, _ = packed_state(s, order)
+    SW.sweep_serial(cf, cij, body, niter, False, s.params.relax)
     t = time.perf_counter()
     for _ in range(sweeps):
-        gs_sweep(*args)
+        SW.sweep_serial(cf, cij, body, niter, False, s.params.relax)
     t_gs = (time.perf_counter() - t) / sweeps
-    bare_loop(order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1)
+    SW.bare_loop_packed(cf, cij, body, niter, 1)
     t = time.perf_counter()
-    bare_loop(order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, sweeps)
+    SW.bare_loop_packed(cf, cij, body, niter, sweeps)
     t_bare = (time.perf_counter() - t) / sweeps
     # threaded, graph-coloured sweep on the same contacts (top-wall contacts serial)
     corder = np.empty(niter, np.int64)
@@ -125,7 +130,8 @@ def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
     import numba
     active = int(np.sum(s.rn[idx] > 0))
     return {"colours": int(ncol), "serial_in_coloured": int(ns), "threads": numba.get_num_threads(),
-            "threaded_sweep_s": t_col, "threaded_speedup": t_gs / t_col,"iterated": niter, "force_carrying": active, "open_iterated": niter - active,
+            "sweep_kernel": "kernels/sweep.py sweep_serial (packed rows)",
+            "threaded_sweep_s": t_col, "threaded_speedup": t_gs / t_col, "iterated": niter, "force_carrying": active, "open_iterated": niter - active,
             "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
             "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs}
 
@@ -298,6 +304,32 @@ def tiled_system(base_n: int = 500, k: int = 8, pre_strain: float = 0.02):
     return sc, s, h0
 
 
+def packed_state(s: S.System, order: np.ndarray, nparts: int = 0):
+    """The engine's sweep data for the contacts ``order`` (theta_step's per-round
+    gather, kernels/sweep.py): (cf, cij, body, gather) with gather() redoing it
+    (bodies + contacts, what a step pays once per verification round)."""
+    n, m = s.n, len(order)
+    top_inv = 1.0 / s.params.top_mass
+    v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
+    cf = np.empty((max(m, 1), SW.NCF))
+    cij = np.empty((max(m, 1), 2), np.uint32)
+    body = np.empty((n + 2 + nparts, SW.NB))
+
+    def gather():
+        SW.pack_bodies(v, w, s.rad, s.inv_m, s.inv_I, wv, top_inv, nparts, body)
+        SW.pack_contacts(order, m, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt,
+                         s.cinn, s.citt, s.cshift, s.cmu, s.rn, s.rt, n, n, cf, cij, 0)
+
+    rn, rt = s.rn.copy(), s.rt.copy()
+
+    def scatter():
+        SW.unpack_bodies(body, v, w, wv, top_inv)
+        SW.unpack_impulses(order, m, cf, 0, rn, rt)
+
+    gather()
+    return cf, cij, body, gather, scatter
+
+
 def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     """sweep_rate's timings repeated (minimum kept, load average recorded) plus the
     threading diagnostics: contacts per colour, the serial remainder, the coloured
@@ -332,8 +364,17 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
         return best, loads
 
     nthr = numba.config.NUMBA_NUM_THREADS
-    t_gs, l_gs = timed(gs_sweep, args)
-    t_bare, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))
+    # the engine's path (theta_step): the per-round gather to packed rows, then the
+    # packed serial sweep; the ceiling is the bare loop on the same packed data
+    cf, cij, body, gather, scatter = packed_state(s, order)
+    t_gather, _ = timed(lambda: gather(), ())
+    t_scatter, _ = timed(lambda: scatter(), ())
+    gather()
+    t_gs, l_gs = timed(SW.sweep_serial, (cf, cij, body, niter, False, s.params.relax))
+    t_bare, _ = timed(SW.bare_loop_packed, (cf, cij, body, niter, 1))
+    # the structure-of-arrays reference kernel (the engine's sweep until 12/2026)
+    t_soa, l_soa = timed(gs_sweep, args)
+    t_bare_soa, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))
     t_col, l_col = timed(gs_sweep_coloured, cargs, nthr)
     # (no 1-thread run here: numba.set_num_threads(1) and back to 2 leaves every later
     # parallel call of the process ~10x slower under the tbb layer, measured 03:20 on
@@ -349,9 +390,19 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     poff = np.zeros(nthr + 1, np.int64)
     pns = partition_contacts(order, niter, s.ci, s.cj, s.ctype, s.xh, s.params.length, nthr,
                              porder, poff, psorder)
+    # packed as theta_step packs it: the parts in turn, then the serial list
+    seq = np.concatenate([porder[:poff[nthr]], psorder[:pns]])
+    bcf, bcij, bbody, _, _ = packed_state(s, seq, nthr)
+    for t in range(nthr):
+        SW.pack_contacts(porder[poff[t]:], poff[t + 1] - poff[t], s.ci, s.cj, s.ctype, s.cnx,
+                         s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu, s.rn,
+                         s.rt, s.n, s.n + 2 + t, bcf, bcij, poff[t])
+    t_blk, l_blk = timed(SW.sweep_packed_blocks, (poff, nthr, niter, bcf, bcij, bbody,
+                                                  s.params.relax), nthr)
+    lo = int(poff[nthr])
+    t_blk_rem, _ = timed(SW.sweep_packed, (bcf[lo:niter], bcij[lo:niter], bbody, s.params.relax))
     bargs = (porder, poff, nthr, psorder, pns) + args[2:-2] + (s.params.relax,)
-    t_blk, l_blk = timed(gs_sweep_blocks, bargs, nthr)
-    t_blk_rem, _ = timed(gs_sweep, (psorder, pns) + args[2:])
+    t_blk_soa, _ = timed(gs_sweep_blocks, bargs, nthr)
     active = int(np.sum(s.rn[idx] > 0))
     per_colour = np.diff(coff[:ncol + 1]).tolist()
     return {"colours": int(ncol), "contacts_per_colour": per_colour,
@@ -365,6 +416,12 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
             "threaded_speedup": t_gs / t_col, "load_during_serial": l_gs, "load_during_threaded": l_col,
             "iterated": niter, "force_carrying": active, "open_iterated": niter - active,
             "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
+            "sweep_kernel": "kernels/sweep.py sweep_serial (packed rows, the engine's path)",
+            "gather_s": t_gather, "scatter_s": t_scatter,
+            "gather_in_sweeps": t_gather / t_gs,
+            "soa_sweep_s": t_soa, "soa_updates_per_s": niter / t_soa,
+            "soa_bare_updates_per_s": niter / t_bare_soa, "soa_ratio_to_bare": t_bare_soa / t_soa,
+            "load_during_soa": l_soa, "soa_block_sweep_s": t_blk_soa,
             "threaded_updates_per_s": niter / t_col,
             "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs,
             "timing": f"min of {repeats} x {sweeps} sweeps"}

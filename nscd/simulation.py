@@ -13,7 +13,11 @@ Each call of :func:`nscd.solver.advance` runs many steps inside one numba
 kernel; it returns at the next output event (a frame or checkpoint strain,
 an FCLIB export step, the end) so that frames and contacts are gathered only
 then. Series rows are produced inside the kernel every ``run.series_every``
-steps and appended after each call.
+steps and appended after each call, with the solver record of every step
+(``/solver_steps``, ARCHITECTURE.md). A call lasts about ``CHUNK_SECONDS`` of
+wall time (:func:`chunk_steps`: the previous call's steps per second, at most
+``CHUNK_STEPS``), so Ctrl-C takes effect within about that; chunking never
+changes results (every event is scheduled by step count or strain).
 
 Step and time in the trajectory are global (compression steps first); the
 ``--export-fclib`` step numbers count the shear stage only (step 0 is the
@@ -56,6 +60,12 @@ OVERLAP_LIMIT_D = 0.05
 SETTLE_WINDOW_S = 0.01
 #: steps per kernel call at most (progress and Ctrl-C granularity)
 CHUNK_STEPS = 2000
+#: wall time a kernel call aims at [s] (Ctrl-C takes effect after the current call)
+CHUNK_SECONDS = 0.5
+#: steps of the first kernel call of a run (before any rate is measured)
+CHUNK_FIRST = 10
+#: the trajectory table of the per-step solver record
+SOLVER_STEPS_TABLE = "solver_steps"
 #: compression checkpoints every this many steps
 COMPRESSION_CHECKPOINT_STEPS = 20000
 #: largest top-wall or imposed displacement per step, as a fraction of d_ver
@@ -83,7 +93,8 @@ def check(scene, options: RunOptions | None = None) -> None:
     imposed motion must not cross more than a quarter of d_ver per step, and
     ``Sigma dt^2 / (rho_s d) < d_ver`` (the distance a grain is pushed by the
     confining stress in one step); in fixed-interval rebuild mode also
-    ``n_ver dt gamma_e d < d_ver``.
+    ``n_ver dt gamma_e d < d_ver`` and, for the super-lists,
+    ``n_super dt gamma_e d < d_super - d_ver``.
     """
     ns = scene.nscd
     dt = ns.dt
@@ -101,6 +112,11 @@ def check(scene, options: RunOptions | None = None) -> None:
     if ns.list_rebuild == "fixed" and ns.n_ver * dt * scene.shear_rate * d >= dver:
         raise SceneError(f"nscd.n_ver: n_ver dt gamma_e d = {ns.n_ver * dt * scene.shear_rate * d:.3g} m "
                          f">= d_ver = {dver:.3g} m")
+    n_sup = -(-ns.n_super // ns.n_ver) * ns.n_ver  # super-list interval actually used
+    if (ns.list_rebuild == "fixed"
+            and n_sup * dt * scene.shear_rate * d >= (ns.super_distance - ns.verlet_distance) * d):
+        raise SceneError(f"nscd.n_super: n_super dt gamma_e d = {n_sup * dt * scene.shear_rate * d:.3g} m "
+                         f">= d_super - d_ver = {(ns.super_distance - ns.verlet_distance) * d:.3g} m")
     if options is not None and any(s < 0 for s in options.export_fclib):
         raise SceneError("--export-fclib: steps must be >= 0")
 
@@ -116,7 +132,8 @@ def scene_params(scene, sample) -> Params:
         dt=ns.dt, theta=ns.theta, tol=ns.tolerance, iter_min=ns.iter_min, iter_max=ns.iter_max,
         dver=ns.verlet_distance * d, mu_gg=scene.particles.friction, mu_gw=scene.wall_friction,
         e=scene.particles.restitution, activation=ns.activation, rebuild=ns.list_rebuild,
-        n_ver=ns.n_ver, top_mass=scene.top_mass,
+        n_ver=ns.n_ver, n_super=ns.n_super, dsuper=ns.super_distance * d,
+        top_mass=scene.top_mass,
         top_force_y=-scene.compression_pressure * sample.length, vcap=scene.max_wall_speed,
         gravity=(0.0, -scene.loading.gravity), length=sample.length, h_ref=sample.height,
         strain_factor=2.0 if scene.walls.bottom == "counter" else 1.0, wall_speed=0.0,
@@ -155,6 +172,28 @@ def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
         top_vy=S[:, K.S_TOP_VY], wall_force_top=S[:, [K.S_WFT_X, K.S_WFT_Y]],
         wall_force_bottom=S[:, [K.S_WFB_X, K.S_WFB_Y]], kinetic_energy=S[:, K.S_KE],
         stress_contact=S[:, [K.S_SXX, K.S_SYY, K.S_SXY]])
+
+
+def _write_solver_steps(writer: TrajectoryWriter, res: solver.AdvanceResult, stage: int) -> None:
+    cols = solver.solver_step_columns(res.solver_steps)
+    units = {k: u for k, (_, _, u) in solver.SOLVER_STEP_COLUMNS.items() if u}
+    step, t = cols.pop("step"), cols.pop("time")
+    writer.write_table(SOLVER_STEPS_TABLE, step, t, units=units,
+                       stage=np.full(len(step), stage, np.int8), **cols)
+
+
+def chunk_steps(prev_steps: int, prev_seconds: float, target_s: float | None = None,
+                most: int | None = None) -> int:
+    """Steps of the next kernel call: the previous call's rate times the target
+    wall time (``CHUNK_SECONDS``), clamped to [1, ``CHUNK_STEPS``]; ``CHUNK_FIRST``
+    before any call."""
+    target_s = CHUNK_SECONDS if target_s is None else target_s
+    most = CHUNK_STEPS if most is None else most
+    if prev_steps <= 0:
+        return max(1, min(most, CHUNK_FIRST))
+    if prev_seconds <= 0.0:
+        return max(1, most)
+    return max(1, min(most, int(prev_steps * target_s / prev_seconds)))
 
 
 def _write_frame(writer: TrajectoryWriter, s: System, stage: int) -> None:
@@ -235,7 +274,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
     prog = Progress(quiet=options.quiet)
 
     meta = {"stage": STAGE_COMPRESSION, "h0": math.nan, "wall_speed": 0.0, "k_frame": 0,
-            "k_ckpt": 1, "shear_start_step": -1, "n_frames": 0, "n_series": 0,
+            "k_ckpt": 1, "shear_start_step": -1, "n_frames": 0, "n_series": 0, "n_solver_steps": 0,
             "compression_time_s": 0.0, "wall_time_s": 0.0}
     if options.resume and ckpt_path.exists() and traj_path.exists():
         state, m = _load_checkpoint(ckpt_path)
@@ -245,7 +284,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             return _result(s, meta, scene, versions)
         if meta["stage"] == STAGE_SHEAR:
             _set_shear(s, scene, float(meta["h0"]))
-        writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]))
+        writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]),
+                                         tables={SOLVER_STEPS_TABLE: int(meta["n_solver_steps"])})
     else:
         writer = TrajectoryWriter.create(traj_path, scene, sample, engine="nscd", versions=versions)
 
@@ -254,6 +294,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
     def checkpoint():
         meta["n_frames"] = writer.n_frames
         meta["n_series"] = writer.n_series
+        meta["n_solver_steps"] = writer.table_rows(SOLVER_STEPS_TABLE)
         _save_checkpoint(ckpt_path, s, meta)
         if meta["stage"] == STAGE_SHEAR:
             n_ckpt[0] += 1
@@ -261,21 +302,41 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 raise KeyboardInterrupt("test interruption after a checkpoint")
 
     exports = sorted(set(int(k) for k in options.export_fclib))
+    rate = [0, 0.0]  # steps and wall seconds of the last kernel call
+
+    def advance(nsteps: int, **kw) -> solver.AdvanceResult:
+        """One kernel call of at most nsteps steps sized by chunk_steps; its series
+        rows and solver record written."""
+        stage = STAGE_SHEAR if kw.get("stage") == K.STAGE_SHEAR else STAGE_COMPRESSION
+        t = time.perf_counter()
+        try:
+            res = solver.advance(s, min(nsteps, chunk_steps(*rate)), **kw)
+        except PhysicalFailure as e:  # keep the rows up to the failed step
+            _write_series(writer, e.partial)
+            _write_solver_steps(writer, e.partial, stage)
+            raise
+        rate[:] = [res.steps, time.perf_counter() - t]
+        _write_series(writer, res)
+        _write_solver_steps(writer, res, stage)
+        return res
+
     try:
         # ---- compression ------------------------------------------------
         if meta["stage"] == STAGE_COMPRESSION:
             t0 = time.perf_counter() - float(meta["compression_time_s"])
             prog.reset()
             while True:
-                res = solver.advance(s, CHUNK_STEPS, stage=K.STAGE_COMPRESSION)
-                _write_series(writer, res)
+                # checkpoints every COMPRESSION_CHECKPOINT_STEPS steps exactly
+                k_left = (COMPRESSION_CHECKPOINT_STEPS
+                          - s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS)
+                res = advance(int(k_left), stage=K.STAGE_COMPRESSION)
                 meta["compression_time_s"] = time.perf_counter() - t0
                 h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
                 prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression.max_time, s.step,
                             f"h {h / d:.2f} d  vy {s.wvel[1, 1]:+.2e} m/s")
                 if res.code == K.RC_SETTLED:
                     break
-                if s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS < CHUNK_STEPS:
+                if s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS == 0:
                     checkpoint()
             prog.done()
             h0 = float(s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1])
@@ -304,7 +365,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             next_frame = meta["k_frame"] * out_every - eps
             next_ckpt = meta["k_ckpt"] * ck_every - eps
             stop = min(next_frame, next_ckpt, total)
-            nsteps = CHUNK_STEPS
+            nsteps = CHUNK_STEPS  # at most; advance() sizes the call
             k_stage = int(s.IS[K.IS_STAGE_STEPS])
             pending = [e for e in exports if e >= k_stage]
             if pending:
@@ -313,8 +374,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 nxt = [e for e in pending if e > k_stage]
                 if nxt:
                     nsteps = min(nsteps, nxt[0] - k_stage)
-            res = solver.advance(s, nsteps, stage=K.STAGE_SHEAR, strain_stop=stop)
-            _write_series(writer, res)
+            res = advance(nsteps, stage=K.STAGE_SHEAR, strain_stop=stop)
             meta["wall_time_s"] = time.perf_counter() - t0
             done_frame = False
             while s.strain >= meta["k_frame"] * out_every - eps:

@@ -50,6 +50,11 @@ class Params:
         activation (str): "gap" or "closed".
         rebuild (str): "adaptive" or "fixed".
         n_ver (int): steps between rebuilds in fixed mode [-].
+        n_super (int): fixed mode: steps between super-list builds (the list is
+            then filtered from the super-list; built at the first list build at
+            least n_super steps after the last); 0 builds every list from the
+            cell grid [-].
+        dsuper (float): super-list distance d_super (> dver) [m].
         top_mass (float): top-wall mass [kg/m]; inf makes it kinematic.
         top_force_y (float): external force on the top wall along y [N/m].
         vcap (float): cap on the top wall's downward free velocity [m/s].
@@ -83,6 +88,8 @@ class Params:
     activation: str = "gap"
     rebuild: str = "adaptive"
     n_ver: int = 10
+    n_super: int = 0
+    dsuper: float = 0.0
     top_mass: float = math.inf
     top_force_y: float = 0.0
     vcap: float = math.inf
@@ -127,12 +134,14 @@ class Params:
         P[K.P_SETTLE_SCALE] = self.settle_scale
         P[K.P_MAX_TIME] = self.max_time
         P[K.P_RELAX] = self.relax
+        P[K.P_DSUPER] = self.dsuper
         IP = np.zeros(K.N_IP, np.int64)
         IP[K.IP_ITER_MIN] = self.iter_min
         IP[K.IP_ITER_MAX] = self.iter_max
         IP[K.IP_ACTIVATION] = {"gap": K.ACT_GAP, "closed": K.ACT_CLOSED}[self.activation]
         IP[K.IP_REBUILD] = {"adaptive": 0, "fixed": 1}[self.rebuild]
         IP[K.IP_N_VER] = self.n_ver
+        IP[K.IP_N_SUPER] = self.n_super if self.rebuild == "fixed" else 0
         IP[K.IP_SERIES_EVERY] = self.series_every
         IP[K.IP_STAGE] = stage
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
@@ -155,8 +164,9 @@ class System:
     centres at zero shift [m], wrad (n_w,) [m], wwall (n_w,) int64 (0 bottom,
     1 top). Walls: wshift (2, 2) [m], wvel (2, 2) [m/s] (rows bottom, top).
     Contacts (capacity C): ci, cj int64, rn, rt [N s/m] (warm start), plus
-    the per-step geometry and blocks. Counters IS, FS and per-stage
-    accumulators ACC (layout).
+    the per-step geometry and blocks. Super-list of the fixed mode (capacity
+    scap): si, sj int64. Counters IS, FS and per-stage accumulators ACC
+    (layout).
     """
     x: np.ndarray
     v: np.ndarray
@@ -171,6 +181,7 @@ class System:
     wvel: np.ndarray
     params: Params
     cap: int = 0
+    scap: int = 0
     IS: np.ndarray = field(default_factory=lambda: np.zeros(K.N_IS, np.int64))
     FS: np.ndarray = field(default_factory=lambda: np.zeros(K.N_FS))
     ACC: np.ndarray = field(default_factory=lambda: np.zeros(K.N_ACC))
@@ -183,9 +194,26 @@ class System:
         self.xh = np.zeros_like(self.x)
         self.st = np.zeros(K.N_ST)
         self.IS[K.IS_NEED_BUILD] = 1
+        self.IS[K.IS_NEED_SUPER] = 1
         if self.cap <= 0:
             self.cap = max(64, 4 * n + 2 * len(self.wrad))
         self._alloc_contacts(self.cap)
+        if self.scap <= 0:
+            self.scap = 2 * self.cap if self.params.n_super > 0 else 16
+        self._alloc_super(self.scap)
+
+    def _alloc_super(self, scap: int, keep: int = 0) -> None:
+        old = (self.si[:keep].copy(), self.sj[:keep].copy()) if keep else None
+        self.scap = scap
+        self.si = np.zeros(scap, np.int64)
+        self.sj = np.zeros(scap, np.int64)
+        if old:
+            self.si[:keep], self.sj[:keep] = old
+
+    def grow_super(self, needed: int) -> None:
+        """Grow the super-list capacity to at least ``needed`` (keeping the list)."""
+        self._alloc_super(max(needed + needed // 4 + 16, 2 * self.scap),
+                          keep=int(self.IS[K.IS_NS]))
 
     def _alloc_contacts(self, cap: int, keep: int = 0) -> None:
         old = {k: getattr(self, k) for k in ("ci", "cj", "rn", "rt")} if keep else None
@@ -270,12 +298,35 @@ class System:
         nc = self.nc
         for k in ("ci", "cj", "rn", "rt"):
             d[k] = getattr(self, k)[:nc].copy()
+        ns = int(self.IS[K.IS_NS])
+        d["si"] = self.si[:ns].copy()
+        d["sj"] = self.sj[:ns].copy()
         return d
 
     def load_state(self, d: dict[str, np.ndarray]) -> None:
-        """Restore :meth:`state` (capacity grown as needed)."""
+        """Restore :meth:`state` (capacity grown as needed).
+
+        A state saved before the counters grew (shorter IS / FS / ACC, no
+        super-list) loads too: the later counters keep their initial values
+        and the super-list is built at the next list build.
+        """
         for k in STATE_ARRAYS:
-            getattr(self, k)[...] = d[k]
+            a = getattr(self, k)
+            v = np.asarray(d[k])
+            if a.ndim == 1 and v.shape[0] < a.shape[0]:
+                a[:v.shape[0]] = v
+            else:
+                a[...] = v
+        if "si" in d:
+            ns = len(d["si"])
+            if ns > self.scap:
+                self._alloc_super(ns + ns // 4 + 16)
+            self.si[:ns] = d["si"]
+            self.sj[:ns] = d["sj"]
+            self.IS[K.IS_NS] = ns
+        else:
+            self.IS[K.IS_NS] = 0
+            self.IS[K.IS_NEED_SUPER] = 1
         nc = len(d["ci"])
         if nc > self.cap:
             self._alloc_contacts(nc + nc // 4 + 16)
@@ -339,6 +390,7 @@ class SolverStats:
         max_overlap (float): largest overlap at the mid-step configuration [m].
         mean_overlap (float): mean overlap of overlapping pairs [m].
         rebuilds (int): list builds so far [-].
+        super_builds (int): super-list builds so far (fixed mode) [-].
     """
     steps: int
     sweeps_mean: float
@@ -354,6 +406,7 @@ class SolverStats:
     max_overlap: float
     mean_overlap: float
     rebuilds: int
+    super_builds: int = 0
 
     @classmethod
     def from_system(cls, s: System) -> "SolverStats":
@@ -367,7 +420,8 @@ class SolverStats:
                    candidates_mean=A[K.A_CAND] / n, updates=float(A[K.A_UPDATES]),
                    max_overlap=float(A[K.A_OV_MAX]),
                    mean_overlap=A[K.A_OV_SUM] / A[K.A_OV_COUNT] if A[K.A_OV_COUNT] else 0.0,
-                   rebuilds=int(s.IS[K.IS_REBUILDS]))
+                   rebuilds=int(s.IS[K.IS_REBUILDS]),
+                   super_builds=int(s.IS[K.IS_SUPER_BUILDS]))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -382,11 +436,14 @@ class AdvanceResult:
         steps (int): steps done [-].
         series_step ((S,) int64): global steps of the series rows.
         series ((S, N_S) float64): rows (layout S_* columns).
+        solver_steps ((steps, N_SS) float64): the solver record of every step
+            done, in order (layout SS_* columns; :func:`solver_step_columns`).
     """
     code: int
     steps: int
     series_step: np.ndarray
     series: np.ndarray
+    solver_steps: np.ndarray = field(default_factory=lambda: np.zeros((0, K.N_SS)))
 
 
 def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
@@ -394,11 +451,13 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
     """Advance ``s`` by up to ``nsteps`` steps in one kernel call (or a few, on growth).
 
     Raises:
-        PhysicalFailure: NaN, runaway speed or interpenetration beyond the limits.
+        PhysicalFailure: NaN, runaway speed or interpenetration beyond the limits;
+            its ``partial`` attribute is the :class:`AdvanceResult` of the steps
+            done (series rows and solver record up to the failed step).
     """
     P, IP = s.params.to_arrays(stage, strain_stop)
     every = max(1, s.params.series_every)
-    rows_all, steps_all = [], []
+    rows_all, steps_all, rec_all = [], [], []
     done = 0
     code = K.RC_NSTEPS
     info = np.zeros(4, np.int64)
@@ -407,24 +466,60 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
         nrow = (nsteps - done) // every + 2
         ser = np.zeros((nrow, K.N_S))
         ser_step = np.zeros(nrow, np.int64)
+        sst = np.empty((nsteps - done, K.N_SS))
         code, k, nr = _advance_kernel(
             s.x, s.v, s.w, s.rad, s.inv_m, s.inv_I, s.wref, s.wrad, s.wwall, s.wshift, s.wvel,
             s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
             s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu,
             s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
-            nsteps - done, info, finfo)
+            nsteps - done, info, finfo, s.si, s.sj, sst)
         done += k
         rows_all.append(ser[:nr])
         steps_all.append(ser_step[:nr])
+        rec_all.append(sst[:k])
         if code == K.RC_GROW:
             s.grow(int(info[3]))
             continue
+        if code == K.RC_GROW_SUPER:
+            s.grow_super(int(info[3]))
+            continue
         if code in (K.RC_NAN, K.RC_RUNAWAY, K.RC_OVERLAP, K.RC_NEIGHBOURS):
-            raise PhysicalFailure(_failure_message(s, int(code), info, float(finfo[0])))
+            err = PhysicalFailure(_failure_message(s, int(code), info, float(finfo[0])))
+            # the steps done up to the failure (incl. the failed one's record)
+            err.partial = _result(int(code), done, steps_all, rows_all, rec_all)
+            raise err
         break
-    return AdvanceResult(code=int(code), steps=done,
+    return _result(int(code), done, steps_all, rows_all, rec_all)
+
+
+def _result(code, done, steps_all, rows_all, rec_all) -> AdvanceResult:
+    return AdvanceResult(code=code, steps=done,
                          series_step=np.concatenate(steps_all) if steps_all else np.zeros(0, np.int64),
-                         series=np.vstack(rows_all) if rows_all else np.zeros((0, K.N_S)))
+                         series=np.vstack(rows_all) if rows_all else np.zeros((0, K.N_S)),
+                         solver_steps=np.vstack(rec_all) if rec_all else np.zeros((0, K.N_SS)))
+
+
+#: per-step solver record: name -> (layout SS_* column, dtype, unit or None)
+SOLVER_STEP_COLUMNS = {
+    "sweeps": (K.SS_SWEEPS, np.int64, None),
+    "converged": (K.SS_CONVERGED, np.int8, None),
+    "criterion": (K.SS_CRIT, np.float64, None),
+    "residual": (K.SS_RES, np.float64, None),
+    "contacts": (K.SS_NITER, np.int64, None),
+    "active": (K.SS_NACTIVE, np.int64, None),
+    "candidates": (K.SS_CAND, np.int64, None),
+    "max_overlap": (K.SS_OV_MAX, np.float64, "m"),
+    "added": (K.SS_ADDED, np.int64, None),
+}
+
+
+def solver_step_columns(rec: np.ndarray) -> dict[str, np.ndarray]:
+    """The named columns of a per-step solver record ((k, N_SS), AdvanceResult.solver_steps):
+    step (int64), time [s] and :data:`SOLVER_STEP_COLUMNS`, each (k,)."""
+    out = {"step": rec[:, K.SS_STEP].astype(np.int64), "time": rec[:, K.SS_TIME].copy()}
+    for name, (col, dtype, _) in SOLVER_STEP_COLUMNS.items():
+        out[name] = rec[:, col].astype(dtype)
+    return out
 
 
 def _failure_message(s: System, code: int, info: np.ndarray, value: float) -> str:

@@ -270,6 +270,10 @@ class NSCDSettings:
         activation (str): "gap" (gap-aware, default) or "closed" (source rule).
         list_rebuild (str): "adaptive" or "fixed" (every n_ver steps).
         n_ver (int): steps between list rebuilds in "fixed" mode [-].
+        n_super (int): "fixed" mode: steps between super-list builds (gap <
+            super_distance, from the cell grid; each list is filtered from it);
+            >= n_ver, rounded up to a multiple of n_ver [-].
+        super_distance (float): super-list distance d_super, > verlet_distance [d].
         checkpoint_every (float): strain between checkpoints [-].
         relax (float): over-relaxation of the NLGS update (projected SOR), in (0, 2) [-];
             1 is plain Gauss-Seidel; 1.7 measured best on the 600-disk benchmark.
@@ -283,6 +287,8 @@ class NSCDSettings:
     activation: str = _opt("gap", '"gap" or "closed"')
     list_rebuild: str = _opt("adaptive", '"adaptive" or "fixed"')
     n_ver: int = _opt(10, "steps between rebuilds, fixed mode [-]")
+    n_super: int = _opt(20, "steps between super-list builds, fixed mode (>= n_ver) [-]")
+    super_distance: float = _opt(0.5, "super-list distance d_super, fixed mode (> verlet_distance) [d]")
     checkpoint_every: float = _opt(0.1, "strain between checkpoints [-]")
     relax: float = _opt(1.7, "NLGS over-relaxation, in (0, 2) [-]")
 
@@ -307,6 +313,15 @@ class NSCDSettings:
             raise SceneError('nscd.list_rebuild: must be "adaptive" or "fixed"')
         if self.n_ver < 1:
             raise SceneError("nscd.n_ver: must be >= 1")
+        if self.n_super < 1:
+            raise SceneError("nscd.n_super: must be >= 1")
+        if self.super_distance <= 0:
+            raise SceneError("nscd.super_distance: must be > 0")
+        if self.list_rebuild == "fixed" and self.n_super < self.n_ver:
+            raise SceneError(f"nscd.n_super: must be >= nscd.n_ver = {self.n_ver} in fixed mode")
+        if self.list_rebuild == "fixed" and self.super_distance <= self.verlet_distance:
+            raise SceneError(f"nscd.super_distance: must be > nscd.verlet_distance = "
+                             f"{self.verlet_distance} d in fixed mode")
         if self.checkpoint_every <= 0:
             raise SceneError("nscd.checkpoint_every: must be > 0")
 

@@ -28,6 +28,9 @@ Layout (schema ``SCHEMA_VERSION``)::
     /observables/step,time      (S,) time-series sampling instants
     /observables/<name>         (S,) or (S, k) series (strain, stage, h, wall forces, energies, ...)
     /profiles/<name>            steady-state profiles, written by compare
+    /<table>/{step,time,<name>} optional per-step engine tables (e.g. NSCD's
+                                /solver_steps, ARCHITECTURE.md), rows (R,) or (R, k);
+                                attrs n_rows (the complete rows); not read by compare
 
 Writes are incremental: each frame (or series chunk) is written, then the
 counters ``n_frames`` / ``n_series`` are bumped and the file flushed, so an
@@ -76,6 +79,8 @@ class TrajectoryWriter:
 
     Create with :meth:`create` (new file) or :meth:`reopen` (resume: keeps the
     first ``n_frames`` frames and ``n_series`` series rows, drops the rest).
+    Engine tables of per-step rows: :meth:`write_table` (resume: ``reopen(...,
+    tables={name: rows})``).
     """
 
     def __init__(self, f: h5py.File):
@@ -159,9 +164,12 @@ class TrajectoryWriter:
         return cls(f)
 
     @classmethod
-    def reopen(cls, path: str | Path, n_frames: int, n_series: int) -> "TrajectoryWriter":
+    def reopen(cls, path: str | Path, n_frames: int, n_series: int,
+               tables: dict[str, int] | None = None) -> "TrajectoryWriter":
         """Reopen for appending after a checkpoint: keep ``n_frames`` frames and
-        ``n_series`` series rows (those the checkpoint saw), drop anything later."""
+        ``n_series`` series rows (those the checkpoint saw), drop anything later;
+        likewise the first ``tables[name]`` rows of each engine table named (a
+        table not in the file is created by its next :meth:`write_table`)."""
         f = h5py.File(path, "r+")
         x = f["xval"]
         if n_frames > x.attrs["n_frames"] or n_series > x.attrs["n_series"]:
@@ -182,6 +190,15 @@ class TrajectoryWriter:
             ds.resize(n_series, axis=0)
         for k in list(f["profiles"].keys()):
             del f[f"profiles/{k}"]
+        for name, rows in (tables or {}).items():
+            if name in f:
+                g = f[name]
+                if rows > int(g.attrs["n_rows"]):
+                    f.close()
+                    raise TrajectoryError(f"{path}: /{name} holds fewer rows than the checkpoint")
+                for ds in g.values():
+                    ds.resize(rows, axis=0)
+                g.attrs["n_rows"] = rows
         x.attrs["n_frames"] = n_frames
         x.attrs["n_series"] = n_series
         f.flush()
@@ -255,6 +272,39 @@ class TrajectoryWriter:
                 raise ValueError(f"series column {k}: {v.shape[0]} rows for {len(step)} steps")
             _append(ob[k], v)
         self.f["xval"].attrs["n_series"] = self.n_series + len(step)
+        self.f.flush()
+
+    def table_rows(self, name: str) -> int:
+        """Rows of the engine table ``/name`` (0 if it does not exist yet)."""
+        return int(self.f[name].attrs["n_rows"]) if name in self.f else 0
+
+    def write_table(self, name: str, step: np.ndarray, time: np.ndarray,
+                    units: dict[str, str] | None = None, **columns: np.ndarray) -> None:
+        """Append rows to the engine table ``/name`` (step, time and columns of
+        one length; the group, its column names and dtypes are fixed by the
+        first call; ``units`` are stored as attributes then)."""
+        step = np.atleast_1d(np.asarray(step, np.int64))
+        if name not in self.f:
+            g = self.f.create_group(name)
+            g.attrs["n_rows"] = 0
+            _extendable(g, "step", (), np.int64)
+            _extendable(g, "time", (), unit="s")
+            for k, v in columns.items():
+                v = np.asarray(v)
+                _extendable(g, k, v.shape[1:], v.dtype, unit=(units or {}).get(k))
+        g = self.f[name]
+        if sorted(columns) != sorted(k for k in g.keys() if k not in ("step", "time")):
+            raise ValueError(f"/{name}: columns {sorted(columns)} differ from the table's")
+        if len(step) == 0:
+            return
+        for k, v in columns.items():
+            if np.shape(v)[0] != len(step):
+                raise ValueError(f"/{name} column {k}: {np.shape(v)[0]} rows for {len(step)} steps")
+        _append(g["step"], step)
+        _append(g["time"], np.atleast_1d(time))
+        for k, v in columns.items():
+            _append(g[k], v)
+        g.attrs["n_rows"] = int(g.attrs["n_rows"]) + len(step)
         self.f.flush()
 
     def set_attrs(self, **attrs: Any) -> None:
@@ -432,6 +482,15 @@ class Trajectory:
 
     def profiles(self) -> dict[str, np.ndarray]:
         return {k: self.f["profiles"][k][()] for k in self.f["profiles"].keys()}
+
+    def table(self, name: str) -> dict[str, np.ndarray]:
+        """An engine table written by :meth:`TrajectoryWriter.write_table`
+        (e.g. ``"solver_steps"``), trimmed to its complete rows."""
+        if name not in self.f or "n_rows" not in self.f[name].attrs:
+            raise TrajectoryError(f"{self.path}: no table /{name}")
+        g = self.f[name]
+        n = int(g.attrs["n_rows"])
+        return {k: g[k][:n] for k in g.keys()}
 
 
 def open_trajectory(path: str | Path, allow_incomplete: bool = False) -> Trajectory:

@@ -5,6 +5,10 @@ A candidate is a grain-grain pair (i < j) or a grain-wall-disk pair whose gap
 distance d_ver. Wall disks never pair with each other. Body indices follow
 ARCHITECTURE.md: grains 0..N-1, then wall disks (N + k).
 
+In the fixed-interval mode a super-list (gap < d_super, the same build) is made
+every n_super steps and the Verlet list every n_ver steps by
+:func:`filter_list` from it alone (the source's scheme).
+
 The list is sorted by (i, j), so warm-start impulses carry over between
 rebuilds by a merge walk (:func:`transfer_impulses`) and results do not depend
 on the cell layout.
@@ -23,6 +27,54 @@ MAX_NEIGHBOURS = 512  # per grain, within d_ver (far above any disk packing)
 def min_image(dx, L):
     """Minimum-image x separation on a period L [m]."""
     return dx - L * math.floor(dx / L + 0.5)
+
+
+@njit(cache=True)
+def wrapped_bodies(x, rad, wpos, wrad, L):
+    """Every body's centre with x wrapped into [0, L), and its radius.
+
+    Returns:
+        tuple: px, py, pr ((N + n_w,) float64), the largest grain radius and the
+        largest wall-disk radius [m].
+    """
+    n = x.shape[0]
+    nw = wpos.shape[0]
+    nb = n + nw
+    px = np.empty(nb)
+    py = np.empty(nb)
+    pr = np.empty(nb)
+    rg = 0.0
+    rw = 0.0
+    for b in range(n):
+        px[b] = x[b, 0] - L * math.floor(x[b, 0] / L)
+        py[b] = x[b, 1]
+        pr[b] = rad[b]
+        if rad[b] > rg:
+            rg = rad[b]
+    for k in range(nw):
+        b = n + k
+        px[b] = wpos[k, 0] - L * math.floor(wpos[k, 0] / L)
+        py[b] = wpos[k, 1]
+        pr[b] = wrad[k]
+        if wrad[k] > rw:
+            rw = wrad[k]
+    for b in range(nb):
+        if px[b] >= L:  # round-off of the wrap
+            px[b] = 0.0
+    return px, py, pr, rg, rw
+
+
+@njit(cache=True)
+def pair_within(px, py, pr, i, b, L, dist):
+    """Whether bodies i and b (wrapped coordinates) have a gap below dist (the
+    one test of every list build, so that lists built different ways agree bit
+    for bit)."""
+    dx = min_image(px[i] - px[b], L)
+    dy = py[i] - py[b]
+    lim = pr[i] + pr[b] + dist
+    if dx * dx + dy * dy < lim * lim:
+        return math.sqrt(dx * dx + dy * dy) - pr[i] - pr[b] < dist
+    return False
 
 
 @njit(cache=True)
@@ -46,27 +98,7 @@ def build_list(x, rad, wpos, wrad, L, dver, ci, cj):
     nw = wpos.shape[0]
     nb = n + nw
     cap = ci.shape[0]
-    px = np.empty(nb)
-    py = np.empty(nb)
-    pr = np.empty(nb)
-    rg = 0.0
-    rw = 0.0
-    for b in range(n):
-        px[b] = x[b, 0] - L * math.floor(x[b, 0] / L)
-        py[b] = x[b, 1]
-        pr[b] = rad[b]
-        if rad[b] > rg:
-            rg = rad[b]
-    for k in range(nw):
-        b = n + k
-        px[b] = wpos[k, 0] - L * math.floor(wpos[k, 0] / L)
-        py[b] = wpos[k, 1]
-        pr[b] = wrad[k]
-        if wrad[k] > rw:
-            rw = wrad[k]
-    for b in range(nb):
-        if px[b] >= L:  # round-off of the wrap
-            px[b] = 0.0
+    px, py, pr, rg, rw = wrapped_bodies(x, rad, wpos, wrad, L)
     cs = max(2.0 * rg, rg + rw) + dver
     ymin = py[0]
     ymax = py[0]
@@ -105,16 +137,11 @@ def build_list(x, rad, wpos, wrad, L, dver, ci, cj):
                 cx = (ci_x + ox) % ncx
                 b = head[cy * ncx + cx]
                 while b >= 0:
-                    if b > i:
-                        dx = min_image(px[i] - px[b], L)
-                        dy = py[i] - py[b]
-                        lim = pr[i] + pr[b] + dver
-                        if dx * dx + dy * dy < lim * lim:
-                            if math.sqrt(dx * dx + dy * dy) - pr[i] - pr[b] < dver:
-                                if m >= MAX_NEIGHBOURS:
-                                    return -1
-                                buf[m] = b
-                                m += 1
+                    if b > i and pair_within(px, py, pr, i, b, L, dver):
+                        if m >= MAX_NEIGHBOURS:
+                            return -1
+                        buf[m] = b
+                        m += 1
                     b = nxt[b]
         # insertion sort of this grain's partners
         for a in range(1, m):
@@ -128,6 +155,33 @@ def build_list(x, rad, wpos, wrad, L, dver, ci, cj):
             if count < cap:
                 ci[count] = i
                 cj[count] = buf[a]
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def filter_list(x, rad, wpos, wrad, L, dver, si, sj, ns, ci, cj):
+    """The pairs of a super-list (si, sj)[:ns] whose gap is now below dver.
+
+    The super-list is a :func:`build_list` of a larger distance d_super built
+    earlier; the result keeps its (i, j) order and equals ``build_list(...,
+    dver, ...)`` of the present configuration (same pairs, same order) as long
+    as no pair's gap has shrunk by more than d_super - dver since the
+    super-list was built (e.g. every body moved less than (d_super - dver) / 2).
+
+    Returns:
+        int: number of candidates (may exceed cap = len(ci): grow and call again).
+    """
+    cap = ci.shape[0]
+    px, py, pr, rg, rw = wrapped_bodies(x, rad, wpos, wrad, L)
+    count = 0
+    for a in range(ns):
+        i = si[a]
+        b = sj[a]
+        if pair_within(px, py, pr, i, b, L, dver):
+            if count < cap:
+                ci[count] = i
+                cj[count] = b
             count += 1
     return count
 

@@ -108,3 +108,29 @@ RC_NAN = 4
 RC_RUNAWAY = 5
 RC_OVERLAP = 6
 RC_NEIGHBOURS = 7     # a grain has more candidates than MAX_NEIGHBOURS
+
+# ---- appended: super-lists (fixed-interval mode) ------------------------
+P_DSUPER = N_P        # super-list distance d_super [m] (> d_ver)
+N_P = P_DSUPER + 1
+IP_N_SUPER = N_IP     # steps between super-list builds (fixed mode; 0: no super-lists)
+N_IP = IP_N_SUPER + 1
+IS_NS = N_IS          # pairs in the super-list
+IS_SINCE_SUPER = N_IS + 1   # steps since the last super-list build
+IS_NEED_SUPER = N_IS + 2    # 1: build the super-list at the next list build
+IS_SUPER_BUILDS = N_IS + 3  # super-list builds so far
+N_IS = IS_SUPER_BUILDS + 1
+RC_GROW_SUPER = 8     # super-list capacity too small: grow to info[3] and call again
+
+# ---- per-step solver record SS (one row per step, advance's `sst`) -------
+SS_STEP = 0           # global step after the step [-]
+SS_TIME = 1           # time after the step [s]
+SS_SWEEPS = 2         # NLGS sweeps [-]
+SS_CONVERGED = 3      # 1 converged, 0 ended at iter_max [-]
+SS_CRIT = 4           # final criterion [-]
+SS_RES = 5            # natural-map residual / |q| [-]
+SS_NITER = 6          # iterated contacts [-]
+SS_NACTIVE = 7        # contacts with r_n > 0 (force-carrying) [-]
+SS_CAND = 8           # list candidates [-]
+SS_OV_MAX = 9         # largest overlap, mid-step configuration [m]
+SS_ADDED = 10         # candidates added by the verification pass [-]
+N_SS = 11

@@ -131,3 +131,55 @@ def natural_map_residual2(rn, rt, un, ut, mu, rho):
     dn = rn - pn
     dtt = rt - pt
     return dn * dn + dtt * dtt
+
+
+@njit(cache=True, inline="always")
+def contact_law(un, ut, r0n, r0t, shift, wnn, wnt, wtt, inn, itt, mu, relax):
+    """The NLGS update of one contact: exact local solve with its diagonal block,
+    then the over-relaxation; shared by every sweep kernel (inlined in numba IR,
+    so no call per contact).
+
+    ``u0 = u + s - W r_old`` (this contact's impulse removed, the normal shifted);
+    a diagonal block (W_nt = 0) is a projection and a clamp, written without
+    data-dependent branches on the open / closed state; a top-wall block goes
+    to :func:`solve_block`. With ``relax != 1`` the result is
+    ``P(r_old + relax (r_exact - r_old))``: r_n clipped at 0, r_t clamped on
+    [-mu r_n, mu r_n] (projected SOR).
+
+    Args:
+        un, ut (float): current local velocity, unshifted [m/s].
+        r0n, r0t (float): the contact's current impulse [N s/m].
+        shift (float): activation / restitution shift of u_n [m/s].
+        wnn, wnt, wtt (float): Delassus block [m/kg].
+        inn, itt (float): 1 / W_nn, 1 / W_tt [kg/m].
+        mu (float): friction coefficient [-].
+        relax (float): over-relaxation factor [-].
+
+    Returns:
+        tuple[float, float]: the new (r_n, r_t) [N s/m].
+    """
+    un0 = un + shift - (wnn * r0n + wnt * r0t)
+    if mu == 0.0:
+        r1t = 0.0
+        r1n = -un0 * inn if un0 < 0.0 else 0.0
+    elif wnt == 0.0:
+        ut0 = ut - wtt * r0t
+        r1n = -un0 * inn
+        r1t = -ut0 * itt
+        lim = mu * r1n
+        r1t = lim if r1t > lim else r1t
+        r1t = -lim if r1t < -lim else r1t
+        if un0 >= 0.0:
+            r1n = 0.0
+            r1t = 0.0
+    else:
+        ut0 = ut - (wnt * r0n + wtt * r0t)
+        r1n, r1t = solve_block(un0, ut0, wnn, wnt, wtt, mu)
+    if relax != 1.0:
+        r1n = r0n + relax * (r1n - r0n)
+        r1n = 0.0 if r1n < 0.0 else r1n
+        r1t = r0t + relax * (r1t - r0t)
+        lim = mu * r1n
+        r1t = lim if r1t > lim else r1t
+        r1t = -lim if r1t < -lim else r1t
+    return r1n, r1t

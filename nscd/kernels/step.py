@@ -42,6 +42,12 @@ contacts serially; one fork/join per sweep; :func:`gs_sweep_coloured`, one
 fork/join per colour, is kept for the benchmark);
 either may over-relax the update by ``P_RELAX`` (projected SOR, 1 = plain
 Gauss--Seidel; the exact local solve and the criterion are unchanged).
+theta_step runs both on packed copies (kernels/sweep.py: the iterated contacts
+gathered once per round into rows in sweep order, one row per body, walls
+included): :func:`nscd.kernels.sweep.sweep_serial` and
+:func:`nscd.kernels.sweep.sweep_packed_blocks`, bitwise the results of
+:func:`gs_sweep` / :func:`gs_sweep_blocks` on the structure-of-arrays state
+(tests/unit/test_nscd_sweep.py), which stay as the reference.
 
 Residual (a Coulomb-complementarity measure comparable across solvers):
 ``res = sqrt(sum_a W_nn,a^2 |r_a - P_K(r_a - (u_n + mu |u_t|, u_t) / W_nn,a)|^2) / |q|``
@@ -70,7 +76,16 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import natural_map_residual2, solve_block
+from .local import contact_law, natural_map_residual2
+from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
+                    unpack_bodies, unpack_impulses)
+# advance: super-lists of the fixed-interval mode, the per-step solver record
+from .detection import filter_list
+from .layout import (
+    IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
+    SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
+    SS_SWEEPS, SS_TIME,
+)
 
 # contact types (ctype)
 T_GRAIN, T_BOTTOM, T_TOP = 0, 1, 2
@@ -152,9 +167,11 @@ def apply_impulses(idx, m, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v
             wvel[1, 1] -= top_inv_m * py
 
 
-# The contact update (exact local solve + velocity update) is written out inside
-# each sweep kernel: a call to a separate njit function with array arguments costs
-# reference counting per call (measured 5-25x slower per update).
+# The local solve + over-relaxation is one scalar function shared by every sweep
+# (local.contact_law, inlined in numba IR); the gathers and the velocity update are
+# written out inside each sweep kernel: a call to a separate njit function with array
+# arguments costs reference counting per call (measured 5-25x slower per update; an
+# inline='always' function with array arguments measured 2x slower, 12/2026).
 @njit(cache=True)
 def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu,
              rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, backward, relax):
@@ -190,39 +207,12 @@ def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt
             dvy = v[i, 1] - wvel[k, 1]
             rot = rad[i] * w[i]
         un = dvx * nx + dvy * ny
+        ut = -dvx * ny + dvy * nx - rot
         r0n = rn[c]
         r0t = rt[c]
         mu = cmu[c]
-        wnt = cwnt[c]
-        un0 = un + cshift[c] - (cwnn[c] * r0n + wnt * r0t)
-        if mu == 0.0:
-            r1t = 0.0
-            r1n = -un0 * cinn[c] if un0 < 0.0 else 0.0
-        elif wnt == 0.0:
-            ut0 = -dvx * ny + dvy * nx - rot - cwtt[c] * r0t
-            if un0 >= 0.0:
-                r1n = 0.0
-                r1t = 0.0
-            else:
-                r1n = -un0 * cinn[c]
-                r1t = -ut0 * citt[c]
-                lim = mu * r1n
-                if r1t > lim:
-                    r1t = lim
-                elif r1t < -lim:
-                    r1t = -lim
-        else:
-            ut0 = -dvx * ny + dvy * nx - rot - (wnt * r0n + cwtt[c] * r0t)
-            r1n, r1t = solve_block(un0, ut0, cwnn[c], wnt, cwtt[c], mu)
-        if relax != 1.0:
-            r1n = r0n + relax * (r1n - r0n)
-            if r1n < 0.0:
-                r1n = 0.0
-            r1t = r0t + relax * (r1t - r0t)
-            if r1t > mu * r1n:
-                r1t = mu * r1n
-            elif r1t < -mu * r1n:
-                r1t = -mu * r1n
+        r1n, r1t = contact_law(un, ut, r0n, r0t, cshift[c], cwnn[c], cwnt[c], cwtt[c], cinn[c],
+                               citt[c], mu, relax)
         drn = r1n - r0n
         drt = r1t - r0t
         px = drn * nx - drt * ny
@@ -339,39 +329,12 @@ def gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx, cny, c
                 dvy = v[i, 1] - wvel[k, 1]
                 rot = rad[i] * w[i]
             un = dvx * nx + dvy * ny
+            ut = -dvx * ny + dvy * nx - rot
             r0n = rn[c]
             r0t = rt[c]
             mu = cmu[c]
-            wnt = cwnt[c]
-            un0 = un + cshift[c] - (cwnn[c] * r0n + wnt * r0t)
-            if mu == 0.0:
-                r1t = 0.0
-                r1n = -un0 * cinn[c] if un0 < 0.0 else 0.0
-            elif wnt == 0.0:
-                ut0 = -dvx * ny + dvy * nx - rot - cwtt[c] * r0t
-                if un0 >= 0.0:
-                    r1n = 0.0
-                    r1t = 0.0
-                else:
-                    r1n = -un0 * cinn[c]
-                    r1t = -ut0 * citt[c]
-                    lim = mu * r1n
-                    if r1t > lim:
-                        r1t = lim
-                    elif r1t < -lim:
-                        r1t = -lim
-            else:
-                ut0 = -dvx * ny + dvy * nx - rot - (wnt * r0n + cwtt[c] * r0t)
-                r1n, r1t = solve_block(un0, ut0, cwnn[c], wnt, cwtt[c], mu)
-            if relax != 1.0:
-                r1n = r0n + relax * (r1n - r0n)
-                if r1n < 0.0:
-                    r1n = 0.0
-                r1t = r0t + relax * (r1t - r0t)
-                if r1t > mu * r1n:
-                    r1t = mu * r1n
-                elif r1t < -mu * r1n:
-                    r1t = -mu * r1n
+            r1n, r1t = contact_law(un, ut, r0n, r0t, cshift[c], cwnn[c], cwnt[c], cwtt[c], cinn[c],
+                                   citt[c], mu, relax)
             drn = r1n - r0n
             drt = r1t - r0t
             px = drn * nx - drt * ny
@@ -645,28 +608,42 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     crit = 0.0
     added = 0
     threaded = IP[IP_PARALLEL] >= 1
+    nparts = IP[IP_PARALLEL] if threaded else 0  # the thread count (Params.to_arrays)
     if threaded:
-        nparts = IP[IP_PARALLEL]  # the thread count (Params.to_arrays)
         porder = np.empty(order.shape[0], np.int64)
         sorder = np.empty(order.shape[0], np.int64)
         poff = np.zeros(nparts + 1, np.int64)
+    # the sweeps run on packed copies (kernels/sweep.py), gathered once per round
+    cf = np.empty((max(nc, 1), NCF))
+    cij = np.empty((max(nc, 1), 2), np.uint32)
+    body = np.empty((n + 2 + nparts, NB))
     for rounds in range(8):
         k = 0
         converged = False
+        pack_bodies(v, w, rad, inv_m, inv_I, wvel, top_inv, nparts, body)
         if threaded:
             ns = partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff,
                                     sorder)
+            seq = porder
+            for t in range(nparts):
+                pack_contacts(porder[poff[t]:], poff[t + 1] - poff[t], ci, cj, ctype, cnx, cny,
+                              cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, rn, rt, n, n + 2 + t,
+                              cf, cij, poff[t])
+            for a_ in range(ns):
+                porder[poff[nparts] + a_] = sorder[a_]
+            pack_contacts(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt,
+                          cshift, cmu, rn, rt, n, n, cf, cij, poff[nparts])
+        else:
+            seq = order
+            pack_contacts(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt,
+                          cshift, cmu, rn, rt, n, n, cf, cij, 0)
         while k < it_max:
             if threaded:
-                num, den = gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx,
-                                           cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, rad,
-                                           inv_m, inv_I, v, w, wvel, top_inv, rn, rt, P[P_RELAX])
+                num, den = sweep_packed_blocks(poff, nparts, niter, cf, cij, body, P[P_RELAX])
             else:
-                num, den = gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
-                                    cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel,
-                                    top_inv, rn, rt, IP[IP_SWEEP_ORDER] == 1
-                                    or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1),
-                                    P[P_RELAX])
+                num, den = sweep_serial(cf, cij, body, niter, IP[IP_SWEEP_ORDER] == 1
+                                        or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1),
+                                        P[P_RELAX])
             k += 1
             sweeps += 1
             if den > 0.0:
@@ -676,6 +653,8 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             if k >= it_min and crit <= P[P_TOL]:
                 converged = True
                 break
+        unpack_bodies(body, v, w, wvel, top_inv)
+        unpack_impulses(seq, niter, cf, 0, rn, rt)
         # verification of the skipped gap-rule candidates
         new = 0
         local_velocities(skip, nskip, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
@@ -838,7 +817,7 @@ def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
 def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             ci, cj, rn, rt, ci2, cj2, rn2, rt2, xref, sref, wpos,
             xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, ctype, cflag, order,
-            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo):
+            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo, si, sj, sst):
     """Advance up to nsteps steps; the hot path of a run (no Python per step).
 
     Returns when the steps are done (RC_NSTEPS), the strain reaches
@@ -847,7 +826,15 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     step was done; grow to info[3] and call again) or on a failure (RC_NAN,
     RC_RUNAWAY, RC_OVERLAP, RC_NEIGHBOURS; info = [code, step, body_i, body_j],
     finfo[0] = the offending value). Time-series rows (every IP_SERIES_EVERY
-    global steps) go to ser / ser_step.
+    global steps) go to ser / ser_step; every step done writes its row of
+    sst ((>= nsteps, N_SS), layout SS_*: the solver record of that step).
+
+    Lists: adaptive or every IP_N_VER steps (:func:`needs_rebuild`); in the
+    fixed mode with IP_N_SUPER > 0 the super-list (si, sj)[:IS_NS] of gap <
+    P_DSUPER is built from the cell grid at the first list build at least
+    IP_N_SUPER steps after the last one, and every list from it alone
+    (:func:`filter_list`); RC_GROW_SUPER: the super-list needs capacity
+    info[3] (nothing of the step was done).
 
     Returns:
         tuple[int, int, int]: (return code, steps done, series rows written).
@@ -866,7 +853,25 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                 q = wwall[k]
                 wpos[k, 0] = wref[k, 0] + wshift[q, 0]
                 wpos[k, 1] = wref[k, 1] + wshift[q, 1]
-            cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], ci2, cj2)
+            if IP[IP_REBUILD] == 1 and IP[IP_N_SUPER] > 0:
+                if IS[IS_NEED_SUPER] == 1 or IS[IS_SINCE_SUPER] >= IP[IP_N_SUPER]:
+                    cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DSUPER], si, sj)
+                    if cnt < 0:
+                        info[0] = RC_NEIGHBOURS
+                        info[1] = IS[IS_STEP]
+                        return RC_NEIGHBOURS, s, nrows
+                    if cnt > si.shape[0]:
+                        IS[IS_NEED_SUPER] = 1  # (si, sj) were overwritten
+                        info[3] = cnt
+                        return RC_GROW_SUPER, s, nrows
+                    IS[IS_NS] = cnt
+                    IS[IS_SINCE_SUPER] = 0
+                    IS[IS_NEED_SUPER] = 0
+                    IS[IS_SUPER_BUILDS] += 1
+                cnt = filter_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], si, sj, IS[IS_NS],
+                                  ci2, cj2)
+            else:
+                cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], ci2, cj2)
             if cnt < 0:
                 info[0] = RC_NEIGHBOURS
                 info[1] = IS[IS_STEP]
@@ -897,6 +902,7 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                    cshift, cmu, ctype, cflag, order, P, IP, st)
         IS[IS_STEP] += 1
         IS[IS_SINCE] += 1
+        IS[IS_SINCE_SUPER] += 1
         IS[IS_STAGE_STEPS] += 1
         FS[FS_TIME] += dt
         FS[FS_STAGE_TIME] += dt
@@ -919,6 +925,18 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         ACC[A_CAND] += nc
         ACC[A_UPDATES] += st[ST_SWEEPS] * st[ST_NITER]
         ACC[A_CRIT] += st[ST_CRIT]
+        rec = sst[s]
+        rec[SS_STEP] = IS[IS_STEP]
+        rec[SS_TIME] = FS[FS_TIME]
+        rec[SS_SWEEPS] = st[ST_SWEEPS]
+        rec[SS_CONVERGED] = st[ST_CONVERGED]
+        rec[SS_CRIT] = st[ST_CRIT]
+        rec[SS_RES] = st[ST_RES]
+        rec[SS_NITER] = st[ST_NITER]
+        rec[SS_NACTIVE] = st[ST_NACTIVE]
+        rec[SS_CAND] = nc
+        rec[SS_OV_MAX] = st[ST_OV_MAX]
+        rec[SS_ADDED] = st[ST_ADDED]
         # failures
         vlim2 = P[P_VEL_LIMIT] * P[P_VEL_LIMIT]
         for i in range(n):
