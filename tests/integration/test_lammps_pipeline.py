@@ -146,9 +146,11 @@ def test_trajectory_frames_contacts_and_series(run_dir):
             assert ser["step"][row] == f.step
             sc = common.contact_stress(c, t.length, f.h)
             ref = ser["stress_contact"][row]
-            # (1 %: pair/local recomputes the forces with the end-of-step velocities,
-            # the series has the forces of the step, from half-step velocities)
-            assert sc == pytest.approx(ref, abs=1e-2 * abs(ref[1]))
+            # (3 % of sigma_yy: pair/local recomputes the damping forces with the
+            # end-of-step velocities, the series has the forces of the step, from
+            # half-step velocities; seen up to ~1 % on this chaotic run, so 1 % was
+            # a flaky bound. A missing wall contact or a factor error is >> 3 %.)
+            assert sc == pytest.approx(ref, abs=3e-2 * abs(ref[1]))
             assert f.h == pytest.approx(ser["h"][row], rel=1e-12)
 
 
