@@ -70,12 +70,15 @@ SOLVER_STEPS_TABLE = "solver_steps"
 COMPRESSION_CHECKPOINT_STEPS = 20000
 #: largest top-wall or imposed displacement per step, as a fraction of d_ver
 MAX_STEP_FRACTION = 0.25
-#: default of the scene key nscd.relax (over-relaxation of the NLGS update, projected
-#: SOR; xval/scene.py holds the default), chosen by measurement on the 600-disk benchmark scene (I_e = 0.01, tol 1e-3): sweeps per
-#: step 156 / 142 / 126 / 118 / 112 / 134 and steps at the cap 29 / 23 / 14 / 9 / 7 / 32 %
-#: for relax = 1.0 / 1.3 / 1.5 / 1.6 / 1.7 / 1.8 (results of a converged step do not
-#: depend on it: the exact local solves and the criterion are unchanged)
-NLGS_RELAX_MEASURED = {1.0: (156, 0.29), 1.3: (142, 0.23), 1.5: (126, 0.14), 1.6: (118, 0.09), 1.7: (112, 0.07), 1.8: (134, 0.32)}
+#: measured on the 600-disk benchmark scene (I_e = 0.01, tol 1e-3), the record behind the
+#: defaults of nscd.relax (1.0) and nscd.extrapolate_every (4) in xval/scene.py: sweeps per
+#: step and share of steps at the cap for projected SOR at relax = 1.0 ... 1.8 without
+#: extrapolation (the previous default was 1.7), and for plain Gauss-Seidel with Aitken
+#: extrapolation every k sweeps (key "extrap k"); a converged step's result depends on
+#: neither (the exact local solves and the Gauss-Seidel criterion are unchanged)
+NLGS_RELAX_MEASURED = {1.0: (156, 0.29), 1.3: (142, 0.23), 1.5: (126, 0.14), 1.6: (118, 0.09),
+                       1.7: (112, 0.07), 1.8: (134, 0.32), "extrap 3": (53, 0.004),
+                       "extrap 4": (52, 0.002), "extrap 5": (54, 0.001)}
 #: fault injection for the tests: raise KeyboardInterrupt right after this many
 #: shear-stage checkpoints of one run() call (None: never)
 _INTERRUPT_AFTER_CHECKPOINTS: int | None = None
@@ -144,7 +147,7 @@ def scene_params(scene, sample) -> Params:
         settle_scale=scene.particles.n * scene.compression_pressure * d * d,
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
         max_time=scene.compression.max_time, series_every=scene.run.series_every,
-        relax=scene.nscd.relax)
+        relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every)
 
 
 def build_system(scene, sample=None) -> System:

@@ -71,6 +71,8 @@ class Params:
         max_time (float): longest compression [s].
         series_every (int): steps between series rows [-].
         relax (float): over-relaxation factor of the NLGS update, in (0, 2) [-].
+        extrap_every (int): Aitken extrapolation of the NLGS iterates every k >= 2
+            sweeps (kernels/accel.py); 0 off [-].
         sweep_order (int): 0 list order, 1 reversed, 2 alternating [-].
         threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
             instead of the serial reference (not bitwise reproducible across
@@ -106,6 +108,7 @@ class Params:
     max_time: float = math.inf
     series_every: int = 10
     relax: float = 1.0
+    extrap_every: int = 0
     sweep_order: int = 0
     threaded: bool = False
 
@@ -146,6 +149,7 @@ class Params:
         IP[K.IP_STAGE] = stage
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
+        IP[K.IP_EXTRAP_EVERY] = self.extrap_every
         # threaded: the number of parts of the block sweep = numba's thread count
         IP[K.IP_PARALLEL] = max(1, numba.get_num_threads()) if self.threaded else 0
         return P, IP
@@ -446,6 +450,10 @@ class AdvanceResult:
     solver_steps: np.ndarray = field(default_factory=lambda: np.zeros((0, K.N_SS)))
 
 
+#: most steps of one kernel call inside :func:`advance` (bounds its record buffers)
+MAX_CALL_STEPS = 100_000
+
+
 def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
             strain_stop: float = math.inf) -> AdvanceResult:
     """Advance ``s`` by up to ``nsteps`` steps in one kernel call (or a few, on growth).
@@ -463,16 +471,19 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
     info = np.zeros(4, np.int64)
     finfo = np.zeros(1)
     while done < nsteps:
-        nrow = (nsteps - done) // every + 2
+        # at most MAX_CALL_STEPS steps per kernel call: the record buffers are
+        # sized by the call (advance(s, 10**9, strain_stop=...) is a common call)
+        todo = min(nsteps - done, MAX_CALL_STEPS)
+        nrow = todo // every + 2
         ser = np.zeros((nrow, K.N_S))
         ser_step = np.zeros(nrow, np.int64)
-        sst = np.empty((nsteps - done, K.N_SS))
+        sst = np.empty((todo, K.N_SS))
         code, k, nr = _advance_kernel(
             s.x, s.v, s.w, s.rad, s.inv_m, s.inv_I, s.wref, s.wrad, s.wwall, s.wshift, s.wvel,
             s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
             s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu,
             s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
-            nsteps - done, info, finfo, s.si, s.sj, sst)
+            todo, info, finfo, s.si, s.sj, sst)
         done += k
         rows_all.append(ser[:nr])
         steps_all.append(ser_step[:nr])
@@ -488,6 +499,8 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
             # the steps done up to the failure (incl. the failed one's record)
             err.partial = _result(int(code), done, steps_all, rows_all, rec_all)
             raise err
+        if code == K.RC_NSTEPS:
+            continue
         break
     return _result(int(code), done, steps_all, rows_all, rec_all)
 

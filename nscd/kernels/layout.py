@@ -121,6 +121,12 @@ IS_SUPER_BUILDS = N_IS + 3  # super-list builds so far
 N_IS = IS_SUPER_BUILDS + 1
 RC_GROW_SUPER = 8     # super-list capacity too small: grow to info[3] and call again
 
+# ---- appended: Aitken extrapolation of the NLGS iterates (kernels/accel.py) ----
+IP_EXTRAP_EVERY = N_IP  # extrapolate every k sweeps (0: off)
+N_IP = IP_EXTRAP_EVERY + 1
+ST_EXTRAP = N_ST      # extrapolations of the step
+N_ST = ST_EXTRAP + 1
+
 # ---- per-step solver record SS (one row per step, advance's `sst`) -------
 SS_STEP = 0           # global step after the step [-]
 SS_TIME = 1           # time after the step [s]

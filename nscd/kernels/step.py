@@ -80,7 +80,9 @@ from .local import contact_law, natural_map_residual2
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
+from .accel import aitken_gain, extrapolate, snapshot
 from .detection import filter_list
+from .layout import IP_EXTRAP_EVERY, ST_EXTRAP
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
@@ -599,6 +601,14 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     for a_ in range(niter):
         un = ubn[a_] + cshift[order[a_]]
         q2 += un * un + ubt[a_] * ubt[a_]
+    if IP[IP_EXTRAP_EVERY] > 0:  # the free velocities, for the extrapolation's rebuild
+        vf = v.copy()
+        wf = w.copy()
+        wvf = wvel.copy()
+    else:
+        vf = v[:1]
+        wf = w[:1]
+        wvf = wvel
     apply_impulses(order, niter, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
                    wvel, top_inv)
     it_min = IP[IP_ITER_MIN]
@@ -617,10 +627,22 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     cf = np.empty((max(nc, 1), NCF))
     cij = np.empty((max(nc, 1), 2), np.uint32)
     body = np.empty((n + 2 + nparts, NB))
+    # Aitken extrapolation (kernels/accel.py): two snapshots of the impulses and
+    # the bodies at their free velocities
+    m_ex = IP[IP_EXTRAP_EVERY]
+    n_extrap = 0
+    ne = max(nc, 1) if m_ex > 0 else 1
+    s0n = np.empty(ne)
+    s0t = np.empty(ne)
+    s1n = np.empty(ne)
+    s1t = np.empty(ne)
+    bfree = np.empty((n + 2 + nparts, NB) if m_ex > 0 else (1, NB))
     for rounds in range(8):
         k = 0
         converged = False
         pack_bodies(v, w, rad, inv_m, inv_I, wvel, top_inv, nparts, body)
+        if m_ex > 0 and rounds == 0:
+            pack_bodies(vf, wf, rad, inv_m, inv_I, wvf, top_inv, nparts, bfree)
         if threaded:
             ns = partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff,
                                     sorder)
@@ -638,6 +660,11 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             pack_contacts(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt,
                           cshift, cmu, rn, rt, n, n, cf, cij, 0)
         while k < it_max:
+            if m_ex > 0:
+                if k % m_ex == m_ex - 2:
+                    snapshot(cf, niter, s0n, s0t)
+                elif k % m_ex == m_ex - 1:
+                    snapshot(cf, niter, s1n, s1t)
             if threaded:
                 num, den = sweep_packed_blocks(poff, nparts, niter, cf, cij, body, P[P_RELAX])
             else:
@@ -653,6 +680,11 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             if k >= it_min and crit <= P[P_TOL]:
                 converged = True
                 break
+            if m_ex > 0 and k % m_ex == 0 and k < it_max:
+                g = aitken_gain(cf, niter, s0n, s0t, s1n, s1t)
+                if g > 0.0:
+                    extrapolate(cf, cij, niter, s1n, s1t, g, bfree, body)
+                    n_extrap += 1
         unpack_bodies(body, v, w, wvel, top_inv)
         unpack_impulses(seq, niter, cf, 0, rn, rt)
         # verification of the skipped gap-rule candidates
@@ -716,6 +748,7 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     st[ST_OV_SUM] = ovsum
     st[ST_OV_COUNT] = ovcount
     st[ST_ADDED] = added
+    st[ST_EXTRAP] = n_extrap
 
 
 @njit(cache=True)

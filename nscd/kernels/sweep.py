@@ -29,8 +29,6 @@ sweep reads one contact row and two body rows (one cache line each).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 

@@ -195,18 +195,22 @@ def _false_contacts(out, d):
 
 
 def test_gap_aware_activation_halves_overlaps_without_false_contacts(tmp_path):
-    """The two activation rules on the same scene: neither puts force across an
-    open gap (measured: 0 of ~800 force-bearing contacts in 6 frames each); the
-    gap-aware rule (default) leaves smaller overlaps (measured: mean 6e-5 d vs
-    1.9e-4 d, max 1.1e-3 d vs 2.3e-3 d)."""
-    res = {}
-    for act in ("gap", "closed"):
-        scene = quick_scene("run.strain=0.1", f"nscd.activation={act}")
-        out = tmp_path / act
-        r = sim.run(scene, out, RunOptions(quiet=True))
-        false, total = _false_contacts(out, scene.d)
-        assert total > 500 and false == 0, (act, false, total)
-        assert r.max_overlap < 5e-3
-        res[act] = r
-    assert res["gap"].mean_overlap < 0.7 * res["closed"].mean_overlap
-    assert res["gap"].max_overlap < res["closed"].max_overlap
+    """The two activation rules on the same scene, three seeds: neither puts
+    force across an open gap (0 of ~700-800 force-bearing contacts in 6 frames
+    per run); the gap-aware rule (default) leaves smaller overlaps. Measured over
+    seeds 1-6 with the default solver: mean overlap 8.9e-5 d vs 1.9e-4 d (ratio
+    0.32-0.77 per seed, 0.59 over seeds 1-3), largest 1.2e-3 d vs 2.2e-3 d;
+    without the extrapolation 7.5e-5 vs 2.0e-4 d."""
+    tot = {"gap": [0.0, 0.0], "closed": [0.0, 0.0]}
+    for seed in (1, 2, 3):
+        for act in ("gap", "closed"):
+            scene = quick_scene("run.strain=0.1", f"nscd.activation={act}", f"scene.seed={seed}")
+            out = tmp_path / f"{act}{seed}"
+            r = sim.run(scene, out, RunOptions(quiet=True))
+            false, total = _false_contacts(out, scene.d)
+            assert total > 500 and false == 0, (act, seed, false, total)
+            assert r.max_overlap < 5e-3
+            tot[act][0] += r.mean_overlap
+            tot[act][1] = max(tot[act][1], r.max_overlap)
+    assert tot["gap"][0] < 0.7 * tot["closed"][0], tot
+    assert tot["gap"][1] < tot["closed"][1], tot

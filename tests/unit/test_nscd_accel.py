@@ -1,0 +1,146 @@
+"""Aitken extrapolation of the NLGS iterates (nscd/kernels/accel.py)."""
+import copy
+
+import numpy as np
+
+from nscd import solver as S
+from nscd.kernels import layout as K
+from nscd.kernels.accel import EXTRAP_GAIN, aitken_gain, extrapolate
+from nscd.kernels.sweep import B_II, B_IMX, B_IMY, B_RAD, B_VX, B_VY, B_W, CF_MU, CF_NX, CF_NY, CF_RN, CF_RT, NB, NCF
+from tests.unit.test_nscd_solver import _packing
+
+
+def _rows(rn, rt, mu, nx=None, ny=None):
+    m = len(rn)
+    cf = np.zeros((m, NCF))
+    cf[:, CF_RN], cf[:, CF_RT], cf[:, CF_MU] = rn, rt, mu
+    cf[:, CF_NX] = 1.0 if nx is None else nx
+    cf[:, CF_NY] = 0.0 if ny is None else ny
+    return cf
+
+
+def _geometric(rho, m=50, seed=0, mu=10.0):
+    """Iterates r^k = r* + rho^k e of m contacts (normal impulses well inside a wide cone)."""
+    g = np.random.default_rng(seed)
+    star_n = 1.0 + g.random(m)
+    star_t = 0.1 * g.standard_normal(m)
+    en, et = g.standard_normal(m), g.standard_normal(m)
+    it = [(star_n + rho ** k * 0.1 * en, star_t + rho ** k * 0.1 * et) for k in range(3)]
+    return star_n, star_t, it, np.full(m, mu)
+
+
+def _no_bodies(m):
+    """Contacts between two massless rows (the impulse part of the test only)."""
+    cij = np.zeros((m, 2), np.uint32)
+    cij[:, 1] = 1
+    return cij, np.zeros((2, NB)), np.zeros((2, NB))
+
+
+def test_aitken_gain_sums_the_geometric_tail_exactly():
+    for rho in (0.5, 0.9, 0.97):
+        star_n, star_t, (r0, r1, r2), mu = _geometric(rho)
+        cf = _rows(r2[0], r2[1], mu)
+        g = aitken_gain(cf, 50, r0[0], r0[1], r1[0], r1[1])
+        assert abs(g - rho / (1 - rho)) < 1e-9 * (1 + g)
+        cij, bfree, body = _no_bodies(50)
+        extrapolate(cf, cij, 50, r1[0], r1[1], g, bfree, body)
+        assert np.allclose(cf[:, CF_RN], star_n, atol=1e-12)
+        assert np.allclose(cf[:, CF_RT], star_t, atol=1e-12)
+
+
+def test_aitken_gain_refuses_diverging_oscillating_or_unaligned_corrections():
+    for rho in (1.2, -0.8):
+        _, _, (r0, r1, r2), mu = _geometric(rho)
+        assert aitken_gain(_rows(r2[0], r2[1], mu), 50, r0[0], r0[1], r1[0], r1[1]) == 0.0
+    g = np.random.default_rng(3)
+    a, b, c = (1 + g.random((2, 50)) for _ in range(3))   # unrelated corrections
+    assert aitken_gain(_rows(c[0], c[1], 1.0), 50, a[0], a[1], b[0], b[1]) == 0.0
+    # corrections so small that d00 * d11 underflows to 0 (seen in a compression
+    # run: a ZeroDivisionError in the kernel): still the exact gain of rho = 1/2
+    z = np.zeros(50)
+    tiny = _rows(np.full(50, 3e-160), z, 1.0)
+    assert aitken_gain(tiny, 50, z, z, np.full(50, 2e-160), z) == 1.0
+    # a contraction so slow that the tail is capped
+    _, _, (r0, r1, r2), mu = _geometric(0.99)
+    assert aitken_gain(_rows(r2[0], r2[1], mu), 50, r0[0], r0[1], r1[0], r1[1]) == EXTRAP_GAIN
+
+
+def test_extrapolated_impulses_stay_in_the_cone_and_velocities_follow_them():
+    """After the jump every impulse is in its Coulomb cone, and the body
+    velocities equal the free velocities plus M^-1 H r of the new impulses."""
+    rn = np.array([1.0, 1.0, 0.1, 1.0])
+    rt = np.array([0.2, -0.25, 0.0, 0.0])
+    s1n = np.array([1.0, 1.0, 0.5, 1.0])
+    s1t = np.zeros(4)
+    ang = np.array([0.3, 1.2, -0.7, 2.0])
+    cf = _rows(rn, rt, 0.3, np.cos(ang), np.sin(ang))
+    cij = np.array([[0, 1], [1, 2], [0, 2], [2, 3]], np.uint32)   # row 3: a kinematic wall
+    g = np.random.default_rng(5)
+    bfree = np.zeros((4, NB))
+    bfree[:, [B_VX, B_VY, B_W]] = g.standard_normal((4, 3))
+    bfree[:3, B_IMX] = bfree[:3, B_IMY] = [1.0, 2.0, 0.5]
+    bfree[:3, B_RAD] = [0.01, 0.02, 0.015]
+    bfree[:3, B_II] = 2.0 / (bfree[:3, B_RAD] ** 2 / bfree[:3, B_IMX])
+    body = bfree.copy()
+    body[:, [B_VX, B_VY, B_W]] += 1.0          # stale velocities: must be rebuilt
+    extrapolate(cf, cij, 4, s1n, s1t, 10.0, bfree, body)
+    rn, rt = cf[:, CF_RN], cf[:, CF_RT]
+    assert np.all(rn >= 0.0) and np.all(np.abs(rt) <= 0.3 * rn + 1e-15)
+    exp = bfree[:, [B_VX, B_VY, B_W]].copy()
+    for a, (i, j) in enumerate(cij):
+        n = np.array([np.cos(ang[a]), np.sin(ang[a])])
+        t = np.array([-n[1], n[0]])
+        p = rn[a] * n + rt[a] * t
+        for b, sgn in ((i, 1.0), (j, -1.0)):
+            exp[b, 0] += sgn * bfree[b, B_IMX] * p[0]
+            exp[b, 1] += sgn * bfree[b, B_IMY] * p[1]
+            exp[b, 2] -= bfree[b, B_RAD] * rt[a] * bfree[b, B_II]
+    assert np.allclose(body[:, [B_VX, B_VY, B_W]], exp, rtol=0, atol=1e-12)
+
+
+def _step(s0, tol, every, iter_max=10 ** 5):
+    s = copy.deepcopy(s0)
+    s.params = copy.copy(s0.params)
+    s.params.tol, s.params.iter_max, s.params.iter_min = tol, iter_max, 1
+    s.params.relax, s.params.extrap_every = 1.0, every
+    s.rn[:] = 0.0
+    s.rt[:] = 0.0
+    S.advance(s, 1)
+    return s
+
+
+def test_extrapolation_shortens_the_solve_and_reaches_the_same_solution():
+    """One cold-started step of a loaded frictional packing: with extrapolation
+    every 4 sweeps the solve needs far fewer sweeps to the same criterion, ends
+    with a residual of the same size, and converges tightly to the same
+    determinate quantities (top-wall velocity, grain velocities) as plain
+    Gauss-Seidel."""
+    s0 = _packing()
+    plain, fast = _step(s0, 1e-3, 0), _step(s0, 1e-3, 4)
+    assert fast.st[K.ST_CONVERGED] == 1.0 and fast.st[K.ST_CRIT] <= 1e-3
+    assert fast.st[K.ST_SWEEPS] < 0.6 * plain.st[K.ST_SWEEPS], (fast.st[K.ST_SWEEPS],
+                                                                plain.st[K.ST_SWEEPS])
+    assert fast.st[K.ST_RES] < 3.0 * plain.st[K.ST_RES]
+    a, b = _step(s0, 1e-9, 0), _step(s0, 1e-9, 4)
+    vscale = np.abs(a.v).max()
+    assert np.abs(a.v - b.v).max() < 1e-5 * vscale
+    assert abs(a.wvel[1, 1] - b.wvel[1, 1]) < 1e-5 * vscale
+    assert b.st[K.ST_RES] < 1e-7
+
+
+def test_shear_steps_converge_under_the_criterion_with_extrapolation():
+    """Every step that reports convergence met the Gauss-Seidel criterion on its
+    last sweep; the share at the cap stays small (a few hundred shear steps)."""
+    s = copy.deepcopy(_packing())
+    s.params.relax, s.params.extrap_every, s.params.iter_max = 1.0, 4, 200
+    s.params.wall_speed = 0.05
+    s.wvel[1, 0], s.wvel[0, 0] = 0.05, -0.05
+    s.ACC[:] = 0.0
+    crits = []
+    for _ in range(200):
+        S.advance(s, 1, stage=K.STAGE_SHEAR)
+        if s.st[K.ST_CONVERGED] == 1.0:
+            crits.append(s.st[K.ST_CRIT])
+    assert len(crits) >= 190 and max(crits) <= s.params.tol
+    st = S.SolverStats.from_system(s)
+    assert st.cap_fraction < 0.05
