@@ -26,16 +26,14 @@ import os
 import platform
 import time
 
-# Threads: the OpenMP layer with passive waiting unless the caller chose otherwise. On
-# this 2-core machine shared with other CPU-bound jobs the default tbb layer degraded
-# within a process (1000-disk state, 03:22: block sweep 52 us fresh, 176 us later;
-# coloured sweep 106 us, then 860 us) while omp/passive stayed at 45 / 67 us and
-# workqueue at 95 / 170 us (must be set before numba loads a layer). On the quiet machine
-# (16000 disks, 03:31, results/nscd_threading_layers_*.json) omp with OMP_WAIT_POLICY=active
-# was best: serial 657 us, block sweep 494 us (1.33x), coloured 611 us; passive 796 / 944 us;
-# tbb 750 / 949 us. Spinning (active) only pays while the second core is free.
+# Threads: the OpenMP layer (as the engine's nscd.solver.use_threads prefers) with
+# libgomp's default wait policy (spin a while, then sleep) unless the caller chose
+# otherwise. Packed block sweep vs serial on the quiet machine, 16000 disks (04:30,
+# /tmp/exp/thr.py): omp default 1.72x, omp active 1.84x, omp passive 0.74x, tbb 0.88x,
+# workqueue 0.52x. Earlier, on the loaded machine, tbb degraded within a process
+# (block sweep 52 us fresh, 176 us later at 1000 disks). Spinning only pays while
+# the second core is free; passive waiting costs a wake-up per sweep.
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
-os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 from pathlib import Path
 
 import numpy as np

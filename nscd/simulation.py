@@ -147,7 +147,8 @@ def scene_params(scene, sample) -> Params:
         settle_scale=scene.particles.n * scene.compression_pressure * d * d,
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
         max_time=scene.compression.max_time, series_every=scene.run.series_every,
-        relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every)
+        relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,
+        threaded=scene.nscd.threads > 1, threads=scene.nscd.threads)
 
 
 def build_system(scene, sample=None) -> System:

@@ -74,6 +74,11 @@ class Params:
         extrap_every (int): Aitken extrapolation of the NLGS iterates every k >= 2
             sweeps (kernels/accel.py); 0 off [-].
         sweep_order (int): 0 list order, 1 reversed, 2 alternating [-].
+        threads (int): parts (x-slabs) and threads of the threaded block sweep when
+            ``threaded``; 0 = numba's thread count [-].
+        threaded_min_contacts (int): a step with fewer iterated contacts uses the
+            serial sweep even when ``threaded`` (in the engine a fork/join per
+            sweep cost more than it saved below about 4000 disks) [-].
         threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
             instead of the serial reference (not bitwise reproducible across
             thread counts).
@@ -111,6 +116,8 @@ class Params:
     extrap_every: int = 0
     sweep_order: int = 0
     threaded: bool = False
+    threads: int = 0
+    threaded_min_contacts: int = 8000
 
     def to_arrays(self, stage: int, strain_stop: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
         """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*)."""
@@ -150,9 +157,26 @@ class Params:
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
         IP[K.IP_EXTRAP_EVERY] = self.extrap_every
-        # threaded: the number of parts of the block sweep = numba's thread count
-        IP[K.IP_PARALLEL] = max(1, numba.get_num_threads()) if self.threaded else 0
+        # threaded: the number of parts of the block sweep (numba's thread count unless set)
+        if self.threaded:
+            use_threads(self.threads)
+            IP[K.IP_PARALLEL] = self.threads if self.threads > 0 else max(1, numba.get_num_threads())
+            IP[K.IP_PAR_MIN] = self.threaded_min_contacts
+        else:
+            IP[K.IP_PARALLEL] = 0
         return P, IP
+
+
+def use_threads(k: int) -> None:
+    """Prepare numba's threads for the threaded block sweep: prefer the OpenMP
+    layer (measured at 16000 disks on 2 cores: block sweep 1.7-1.8x faster than
+    serial with libgomp's default wait policy, 0.9x with tbb, 0.5x with
+    workqueue, 0.7x with OMP_WAIT_POLICY=passive) unless the user chose a layer,
+    and use min(k, NUMBA_NUM_THREADS) threads (k = 0: all). The layer is chosen
+    when nscd.kernels is imported (:func:`nscd.kernels.prefer_omp_layer`): a
+    cached parallel kernel starts the layer when it is loaded."""
+    numba.set_num_threads(max(1, min(k, numba.config.NUMBA_NUM_THREADS)) if k > 0
+                          else numba.config.NUMBA_NUM_THREADS)
 
 
 #: arrays of a System that define its physical and solver state (checkpointed)

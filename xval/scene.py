@@ -282,6 +282,11 @@ class NSCDSettings:
             Default 4: on the 600-disk benchmark scene (I_e = 0.01, tol 1e-3) 52
             sweeps per step and 0.2 % of the steps at the cap, against 149 / 31 %
             for plain Gauss-Seidel and 122 / 10 % for SOR with relax = 1.7.
+        threads (int): 1 (default) the serial sweep, the reference (bitwise
+            reproducible); k >= 2 the threaded block sweep: k x-slabs swept
+            concurrently by k threads (numba's OpenMP layer preferred), then the
+            contacts spanning two slabs and the top wall's serially. Pays from
+            about 16000 disks (1.7-1.8x on 2 idle cores); deterministic for a given k.
     """
     dt: float = _opt(1e-4, "time step [s]")
     tolerance: float = _opt(1e-3, "relative impulse change [-]")
@@ -297,8 +302,11 @@ class NSCDSettings:
     checkpoint_every: float = _opt(0.1, "strain between checkpoints [-]")
     relax: float = _opt(1.0, "NLGS over-relaxation, in (0, 2) [-]")
     extrapolate_every: int = _opt(4, "Aitken extrapolation of the NLGS iterates every k sweeps, 0 off [-]")
+    threads: int = _opt(1, "1: the serial sweep (reference); k >= 2: the threaded block sweep in k x-slabs [-]")
 
     def validate(self):
+        if self.threads < 1:
+            raise SceneError("nscd.threads: must be >= 1")
         if self.extrapolate_every != 0 and self.extrapolate_every < 2:
             raise SceneError("nscd.extrapolate_every: must be 0 (off) or >= 2")
         if not 0.0 < self.relax < 2.0:

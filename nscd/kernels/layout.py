@@ -124,6 +124,8 @@ RC_GROW_SUPER = 8     # super-list capacity too small: grow to info[3] and call 
 # ---- appended: Aitken extrapolation of the NLGS iterates (kernels/accel.py) ----
 IP_EXTRAP_EVERY = N_IP  # extrapolate every k sweeps (0: off)
 N_IP = IP_EXTRAP_EVERY + 1
+IP_PAR_MIN = N_IP     # fewest iterated contacts of a step for the threaded sweep
+N_IP = IP_PAR_MIN + 1
 ST_EXTRAP = N_ST      # extrapolations of the step
 N_ST = ST_EXTRAP + 1
 

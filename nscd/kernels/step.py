@@ -82,7 +82,7 @@ from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sw
 # advance: super-lists of the fixed-interval mode, the per-step solver record
 from .accel import aitken_gain, extrapolate, snapshot
 from .detection import filter_list
-from .layout import IP_EXTRAP_EVERY, ST_EXTRAP
+from .layout import IP_EXTRAP_EVERY, IP_PAR_MIN, ST_EXTRAP
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
@@ -617,7 +617,9 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     converged = False
     crit = 0.0
     added = 0
-    threaded = IP[IP_PARALLEL] >= 1
+    # the threaded block sweep only for steps with at least IP_PAR_MIN iterated
+    # contacts (below, a fork/join per sweep costs more than it saves)
+    threaded = IP[IP_PARALLEL] >= 1 and niter >= IP[IP_PAR_MIN]
     nparts = IP[IP_PARALLEL] if threaded else 0  # the thread count (Params.to_arrays)
     if threaded:
         porder = np.empty(order.shape[0], np.int64)

@@ -109,6 +109,7 @@ def test_threaded_coloured_sweep_agrees_with_the_serial_sweep():
         s = copy.deepcopy(s0)
         s.params = copy.copy(s0.params)
         s.params.tol, s.params.iter_max, s.params.threaded = 1e-11, 10 ** 5, threaded
+        s.params.threaded_min_contacts = 0  # the threaded kernel even on a small pile
         S.advance(s, 1)
         return s
 
@@ -172,3 +173,51 @@ def test_coloured_sweep_converges_to_the_serial_solution():
     scale = np.max(np.abs(s.v)) + 1e-3
     assert np.allclose(a[0], b[0], rtol=0, atol=1e-7 * scale)
     assert np.allclose(a[2], b[2], rtol=0, atol=1e-7 * scale)
+
+
+def test_threaded_block_sweep_is_deterministic_and_resumes_bitwise():
+    """The threaded block sweep (nscd.threads >= 2): x-slabs share no grain and
+    each is swept serially by one thread, so a run is the same whatever the
+    thread timing, and a state saved mid-run resumes bit for bit (like the
+    serial reference). The scene key reaches the kernel; below
+    threaded_min_contacts a step falls back to the serial sweep."""
+    import copy
+    from nscd.kernels import layout as K
+    from nscd.simulation import build_system
+    from tests.conftest import INPUTS
+    from xval.scene import load_scene
+    sc = load_scene(INPUTS / "default_quick.toml", ["nscd.threads=2"])
+    p = build_system(sc).params
+    assert p.threaded and p.threads == 2 and p.to_arrays(K.STAGE_SHEAR)[1][K.IP_PARALLEL] == 2
+    s0 = _packing()
+    s0.params.wall_speed = 0.05
+    s0.wvel[1, 0], s0.wvel[0, 0] = 0.05, -0.05
+    s0.params.threaded, s0.params.threads, s0.params.threaded_min_contacts = True, 2, 0
+
+    def fresh():
+        s = copy.deepcopy(s0)
+        s.params = copy.copy(s0.params)
+        return s
+
+    a = fresh()
+    S.advance(a, 300, stage=K.STAGE_SHEAR)
+    b = fresh()
+    S.advance(b, 150, stage=K.STAGE_SHEAR)
+    state = copy.deepcopy(b.state())
+    c = fresh()
+    c.load_state(state)
+    S.advance(c, 150, stage=K.STAGE_SHEAR)
+    for name in ("x", "v", "w", "wshift", "wvel", "ACC"):
+        assert np.array_equal(getattr(a, name), getattr(c, name)), name
+    assert np.array_equal(a.rn[:a.nc], c.rn[:c.nc]) and np.array_equal(a.rt[:a.nc], c.rt[:c.nc])
+    # another solver than the serial sweep (other visiting order), same law
+    d = fresh()
+    d.params.threaded = False
+    S.advance(d, 300, stage=K.STAGE_SHEAR)
+    assert not np.array_equal(a.x, d.x)
+    assert a.st[K.ST_RES] < 1e-2 and d.st[K.ST_RES] < 1e-2
+    # the fallback: a small step with the default threshold is the serial sweep
+    e = fresh()
+    e.params.threaded_min_contacts = 8000
+    S.advance(e, 300, stage=K.STAGE_SHEAR)
+    assert np.array_equal(e.x, d.x)

@@ -127,6 +127,8 @@ BAD = [
     ("bogus.key=1", "unknown section"),
     ("run.strain=0", "run.strain: must be > 0"),
     ("nscd.theta=0.3", "nscd.theta: must be in [0.5, 1]"),
+    ("nscd.threads=0", "nscd.threads: must be >= 1"),
+    ("nscd.extrapolate_every=1", "nscd.extrapolate_every: must be 0 (off) or >= 2"),
     ("md.dt_fraction=0.5", "md.dt_fraction"),
     ("md.restitution=0", "md.restitution"),
     ("md.inertia=\"cube\"", "md.inertia"),
