@@ -467,6 +467,8 @@ def bench_tiled(k: int, warm_steps: int = 300, steps: int = 300, base_n: int = 5
     row["memory_bytes_per_disk"] = memory_per_disk(s)
     if threaded_steps:
         s.params.threaded = True
+        s.params.threaded_min_contacts = 0   # the threaded kernel at every N (the engine
+        # falls back to the serial sweep below 8000 iterated contacts)
         s.ACC[:] = 0.0
         st0 = s.strain
         t0 = time.perf_counter()

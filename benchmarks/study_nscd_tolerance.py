@@ -3,14 +3,22 @@
 The issue's 600-disk plane-shear scene (Sigma = 1e4 Pa, I_e = 0.01, counter-moving
 rough walls, dt = 1e-4 s; the default scene with n = 600) is run end to end with
 ``xval run --engine nscd`` (compression, shear, the shared analysis) once per
-NLGS tolerance, each from the same seed. The summaries' mu, phi, z, z_raw,
+NLGS configuration (tolerance, or any [nscd] settings), each from the same seed. The summaries' mu, phi, z, z_raw,
 I*, h (with their block errors) and the steady profiles (v_x / v, phi, z per
 layer) are compared against the tightest tolerance: differences over the
 combined standard error, and the solver cost (sweeps, cap share, wall time per
 unit strain measured by the run itself).
 
 Usage: .venv/bin/python benchmarks/study_nscd_tolerance.py [--tol 1e-4,1e-3,2e-3,3e-3]
-       [--strain 12] [--out /tmp/xval_tol_study] [--jobs 1]
+       [--strain 12] [--steady-from 2] [--out /tmp/xval_tol_study] [--jobs 1]
+       [--config LABEL:key=value,key=value ...]   (the first --config is the reference)
+
+The solver study in results/nscd_solver_study_20261213T042118.json:
+  --strain 12 --steady-from 2 --jobs 2
+  --config gs_extrap4_tol1e-4:nscd.tolerance=1e-4,nscd.relax=1.0,nscd.extrapolate_every=4,nscd.iter_max=1000
+  --config gs_extrap4_tol1e-3:nscd.tolerance=1e-3,nscd.relax=1.0,nscd.extrapolate_every=4
+  --config sor1.7_tol1e-3:nscd.tolerance=1e-3,nscd.relax=1.7,nscd.extrapolate_every=0
+  --config gs_extrap4_tol3e-3:nscd.tolerance=3e-3,nscd.relax=1.0,nscd.extrapolate_every=4
 """
 from __future__ import annotations
 
