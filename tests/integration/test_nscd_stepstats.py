@@ -6,19 +6,16 @@ import pytest
 
 import nscd.simulation as sim
 from xval.engine_api import RunOptions
-from xval.scene import load_scene
 from xval.trajectory import TrajectoryWriter, open_trajectory
 
-from ..conftest import INPUTS
+from .test_nscd_run import quick_scene as run_quick_scene
 
 COLUMNS = {"step", "time", "stage", "sweeps", "converged", "criterion", "residual", "contacts",
            "active", "candidates", "max_overlap", "added"}
 
 
 def quick_scene(*extra):
-    return load_scene(INPUTS / "default_quick.toml",
-                      ["run.strain=0.2", "run.output_every=0.02", "nscd.checkpoint_every=0.05",
-                       *extra])
+    return run_quick_scene("run.strain=0.2", "nscd.checkpoint_every=0.05", *extra)
 
 
 @pytest.fixture(scope="module")
