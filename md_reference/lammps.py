@@ -27,7 +27,11 @@ How a run goes
    (:class:`~xval.engine_api.PhysicalFailure` for blow-ups) with that line. The
    trajectory then stays marked incomplete.
 4. Checkpoints: ``restart_<step>.lmp`` (LAMMPS ``write_restart``) plus
-   ``checkpoint.json`` about every :data:`CHECKPOINT_EVERY_S` seconds;
+   ``checkpoint.json`` every :data:`CHECKPOINT_STRAIN` of shear strain and every
+   :data:`CHECKPOINT_COMPRESSION_STEPS` compression steps (at the first chunk
+   end past them: a schedule of the simulation, never of the wall clock — the
+   run after a checkpoint does a full setup, which reorders the force sums, so a
+   clock-driven schedule made a run depend on the machine's speed);
    ``--resume`` restarts from them (``read_restart``, the same fixes again,
    trajectory reopened at the checkpoint's frame and series counts).
 
@@ -92,7 +96,8 @@ from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftCo
 __all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
            "pair_commands", "system_commands", "setup_script", "contact_computes",
            "contact_dump_command", "read_local_dump", "read_contacts", "compression_script", "shear_script", "input_script",
-           "mpiexec_path", "lmp_executable", "CHECKPOINT_EVERY_S"]
+           "mpiexec_path", "lmp_executable", "CHECKPOINT_STRAIN",
+           "CHECKPOINT_COMPRESSION_STEPS"]
 
 ENGINE = "lammps"
 
@@ -102,8 +107,10 @@ ENGINE = "lammps"
 #: torques that turn the pair virial's xy = sum l_x f_y into sum f_x l_y)
 BOTTOM_MASS_FACTOR = 1e9
 
-#: wall-clock seconds between checkpoints (restart file + checkpoint.json)
-CHECKPOINT_EVERY_S = 60.0
+#: shear strain between checkpoints (restart file + checkpoint.json), as LIGGGHTS
+CHECKPOINT_STRAIN = 0.1
+#: compression steps between checkpoints
+CHECKPOINT_COMPRESSION_STEPS = 200_000
 
 #: file names inside DIR
 DATA_FILE, INPUT_FILE, LOG_FILE = "data.lammps", "in.lammps", "log.lammps"

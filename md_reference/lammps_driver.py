@@ -30,14 +30,16 @@ from xval.scene import scene_from_toml
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import common
-from .lammps import (CHECKPOINT_EVERY_S, CHECKPOINT_FILE, ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE,
+from .lammps import (CHECKPOINT_COMPRESSION_STEPS, CHECKPOINT_FILE, CHECKPOINT_STRAIN, ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE,
                      RESULT_FILE, compression_script, contact_dump_command, open_lammps,
                      read_contacts, setup_script, shear_script)
 from .mapping import protocol_timings, soft_contact_parameters
 
-#: test hooks (environment): checkpoint interval [s], and "stop like an
-#: interruption right after the first checkpoint past this shear strain"
-_CKPT_S = float(os.environ.get("XVAL_LAMMPS_CHECKPOINT_S", CHECKPOINT_EVERY_S))
+#: test hooks (environment): checkpoint intervals (shear strain, compression
+#: steps; 0 = at every chunk end), and "stop like an interruption right after the
+#: first checkpoint past this shear strain"
+_CKPT_STRAIN = float(os.environ.get("XVAL_LAMMPS_CHECKPOINT_STRAIN", CHECKPOINT_STRAIN))
+_CKPT_STEPS = int(os.environ.get("XVAL_LAMMPS_CHECKPOINT_STEPS", CHECKPOINT_COMPRESSION_STEPS))
 _STOP_AT = os.environ.get("XVAL_LAMMPS_STOP_AT_STRAIN")
 
 #: wall-clock seconds between writes of buffered series rows to the trajectory
@@ -81,6 +83,8 @@ class State:
     n_attractive: int = 0      # of which with normal force <= 0
     launches: int = 0
     restart_file: str = ""
+    last_ckpt_step: int = 0      # step and shear strain of the last checkpoint
+    last_ckpt_strain: float = 0.0
     n_frames: int = 0
     n_series: int = 0
 
@@ -105,7 +109,6 @@ class Driver:
         self.nbody = self.n + self.nb + len(self.sample.top_wall)
         self._pre = True
         self._t_stage = time.perf_counter()
-        self._t_ckpt = time.perf_counter()
         sc = self.scene
         m_grains = float(np.sum(self.params.density * np.pi * self.sample.radius ** 2))
         self.ke_scale = self.n * sc.pressure * sc.d ** 2 + 0.5 * m_grains * max(
@@ -268,9 +271,16 @@ class Driver:
         st.n_frames += 1
 
     def checkpoint(self, force: bool = False) -> None:
-        if not force and time.perf_counter() - self._t_ckpt < _CKPT_S:
-            return
+        """A checkpoint when forced or due by the simulation's own schedule (steps
+        in compression, strain in shear): every rank decides alike."""
         st = self.state
+        if st.stage == STAGE_SHEAR:
+            due = st.strain - st.last_ckpt_strain >= _CKPT_STRAIN * (1 - 1e-9)
+        else:
+            due = st.step - st.last_ckpt_step >= _CKPT_STEPS
+        if not (force or due):
+            return
+        st.last_ckpt_step, st.last_ckpt_strain = st.step, st.strain
         self._accumulate_time()
         self.flush_series()
         old = st.restart_file
@@ -285,7 +295,6 @@ class Driver:
             atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
             if old and old != st.restart_file:
                 (self.out / old).unlink(missing_ok=True)
-        self._t_ckpt = time.perf_counter()
         if (_STOP_AT is not None and st.stage == STAGE_SHEAR and st.strain >= float(_STOP_AT)
                 and not force):
             raise KeyboardInterrupt

@@ -212,7 +212,8 @@ def test_resume_from_restart_files(tmp_path):
     scene_path = _scene_file(tmp_path)
     s = load_scene(scene_path, ["run.strain=0.6"])
     out = tmp_path / "res"
-    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_S="0", XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
+    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_STRAIN="0", XVAL_LAMMPS_CHECKPOINT_STEPS="0",
+               XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
     code = ("import sys; from xval.scene import load_scene; from md_reference import lammps as L;"
             "from xval.engine_api import RunOptions;"
             f"L.run(load_scene({str(scene_path)!r}, ['run.strain=0.6']), {str(out)!r}, RunOptions(quiet=True))")
@@ -233,3 +234,23 @@ def test_resume_from_restart_files(tmp_path):
         assert np.all(np.diff(t.step) >= 0)
         assert t.strain[-1] >= 0.6 and t.frame(t.n_frames - 1).contacts["i"].size > 0
     assert res.h0 == pytest.approx(ck["h0"])
+
+
+def test_same_seed_same_run_whatever_the_checkpoint_timing(run_dir, tmp_path):
+    """A seed fixes a run: the tiny scene run a second time repeats the
+    reference run's series and last frame bit for bit. (Checkpoints follow the
+    simulation's schedule, every 0.1 shear strain, never the wall clock's: the
+    run after a checkpoint does a full setup, which reorders the force sums, so
+    the former 60 s clock made a run's result depend on the machine's speed —
+    the demo's LAMMPS mu moved from 0.2713 to 0.2671 between two runs.)"""
+    out_ref, scene = run_dir
+    again = tmp_path / "again"
+    from xval.cli import main
+    assert main(["run", str(_scene_file(tmp_path)), "--engine", "lammps", "--out", str(again),
+                 "--quiet"]) == 0
+    with open_trajectory(out_ref / "trajectory.h5") as a, open_trajectory(again / "trajectory.h5") as b:
+        sa, sb = a.series(), b.series()
+        assert set(sa) == set(sb)
+        for k in sa:
+            assert np.array_equal(sa[k], sb[k]), k
+        assert np.array_equal(a.frame(a.n_frames - 1).position, b.frame(b.n_frames - 1).position)
