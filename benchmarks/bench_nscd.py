@@ -328,6 +328,14 @@ def packed_state(s: S.System, order: np.ndarray, nparts: int = 0):
     return cf, cij, body, gather, scatter
 
 
+#: include the graph-coloured sweep and the prange-launch probe in sweep_rate_rep
+#: (--coloured). Off by default: their many tiny parallel regions leave libgomp's
+#: threads slow for the rest of the process (16000 disks, 05:05: block sweep vs
+#: serial 1.36-1.68x paired in a fresh process, 0.95x after 300 coloured sweeps),
+#: which spoiled every later threaded figure of a benchmark run.
+COLOURED = False
+
+
 def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     """sweep_rate's timings repeated (minimum kept, load average recorded) plus the
     threading diagnostics: contacts per colour, the serial remainder, the coloured
@@ -373,14 +381,14 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     # the structure-of-arrays reference kernel (the engine's sweep until 12/2026)
     t_soa, l_soa = timed(gs_sweep, args)
     t_bare_soa, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))
-    t_col, l_col = timed(gs_sweep_coloured, cargs, nthr)
+    t_col, l_col = timed(gs_sweep_coloured, cargs, nthr) if COLOURED else (math.nan, [])
     # (no 1-thread run here: numba.set_num_threads(1) and back to 2 leaves every later
     # parallel call of the process ~10x slower under the tbb layer, measured 03:20 on
     # the 1000-disk state: block sweep 73 us fresh, 688 us after the toggle)
     t_col1 = math.nan
     probe = np.zeros(2 * 64)
     pcoff = np.arange(64, dtype=np.int64) * 2         # 2 items per "colour"
-    t_launch, _ = timed(_launch_probe, (pcoff, 60, probe), nthr)
+    t_launch, _ = timed(_launch_probe, (pcoff, 60, probe), nthr) if COLOURED else (math.nan, [])
     t_serial_rem, _ = timed(gs_sweep, (sorder, ns) + args[2:])
     # the block sweep of the engine's threaded path: one x-slab per thread
     porder = np.empty(niter, np.int64)
@@ -397,6 +405,18 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
                          s.rt, s.n, s.n + 2 + t, bcf, bcij, poff[t])
     t_blk, l_blk = timed(SW.sweep_packed_blocks, (poff, nthr, niter, bcf, bcij, bbody,
                                                   s.params.relax), nthr)
+    # paired, interleaved: serial and block sweep alternately, 20 sweeps each, 15
+    # pairs (this VM's second core comes and goes: separate minima drift apart)
+    ratios = []
+    for _ in range(15):
+        t = time.perf_counter()
+        for _ in range(20):
+            SW.sweep_serial(cf, cij, body, niter, False, s.params.relax)
+        a_ = time.perf_counter() - t
+        t = time.perf_counter()
+        for _ in range(20):
+            SW.sweep_packed_blocks(poff, nthr, niter, bcf, bcij, bbody, s.params.relax)
+        ratios.append(a_ / (time.perf_counter() - t))
     lo = int(poff[nthr])
     t_blk_rem, _ = timed(SW.sweep_packed, (bcf[lo:niter], bcij[lo:niter], bbody, s.params.relax))
     bargs = (porder, poff, nthr, psorder, pns) + args[2:-2] + (s.params.relax,)
@@ -408,6 +428,8 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
             "colouring_s": t_colour, "threads": nthr, "threading_layer": numba.threading_layer(),
             "prange_launch_s": t_launch / 60,
             "block_sweep_s": t_blk, "block_speedup": t_gs / t_blk,
+            "block_speedup_paired": {"median": float(np.median(ratios)), "min": float(min(ratios)),
+                                     "max": float(max(ratios)), "pairs": len(ratios)},
             "block_updates_per_s": niter / t_blk, "block_parts": np.diff(poff).tolist(),
             "block_serial": int(pns), "block_serial_s": t_blk_rem, "load_during_block": l_blk,
             "threaded_sweep_s": t_col, "threaded_1thread_sweep_s": t_col1,
@@ -532,10 +554,14 @@ def main(argv=None) -> int:
                     help="comma-separated tiling factors k: N = 500 k from a dense tiled start")
     ap.add_argument("--steps", type=int, default=300, help="timed steps (--tiled)")
     ap.add_argument("--warm-steps", type=int, default=300, help="unmeasured steps (--tiled)")
+    ap.add_argument("--coloured", action="store_true",
+                    help="also time the graph-coloured sweep (--tiled; spoils later threaded timings)")
     ap.add_argument("--threaded-steps", type=int, default=0,
                     help="also time this many full threaded steps (--tiled)")
     a = ap.parse_args(argv)
     if a.tiled:
+        global COLOURED
+        COLOURED = a.coloured
         main_tiled([int(x) for x in a.tiled.split(",")], a.warm_steps, a.steps, a.threaded_steps)
         return 0
     if a.tolerance_study:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, prange
 
 from .local import project_cone
 from .sweep import B_II, B_IMX, B_IMY, B_RAD, B_VX, B_VY, B_W, CF_MU, CF_NX, CF_NY, CF_RN, CF_RT
@@ -29,29 +29,11 @@ EXTRAP_GAIN = 50.0
 
 
 @njit(cache=True)
-def snapshot(cf, m, out_n, out_t):
-    """Copy the impulses of packed rows 0 .. m-1 into out_n / out_t."""
-    for a in range(m):
-        out_n[a] = cf[a, CF_RN]
-        out_t[a] = cf[a, CF_RT]
-
-
-@njit(cache=True)
-def aitken_gain(cf, m, s0n, s0t, s1n, s1t):
-    """Gain rho / (1 - rho) of the geometric tail from the corrections
-    d0 = s1 - s0 and d1 = r - s1 (r: packed rows 0 .. m-1); 0 when they are not
-    aligned or not contracting, capped at EXTRAP_GAIN."""
-    d00 = 0.0
-    d01 = 0.0
-    d11 = 0.0
-    for a in range(m):
-        e0n = s1n[a] - s0n[a]
-        e0t = s1t[a] - s0t[a]
-        e1n = cf[a, CF_RN] - s1n[a]
-        e1t = cf[a, CF_RT] - s1t[a]
-        d00 += e0n * e0n + e0t * e0t
-        d01 += e0n * e1n + e0t * e1t
-        d11 += e1n * e1n + e1t * e1t
+def aitken_gain(d00, d01, d11):
+    """Gain rho / (1 - rho) of the geometric tail from the last two corrections
+    d0, d1 (d00 = |d0|^2, d01 = d0 . d1, d11 = |d1|^2, summed over the rows by
+    the recording sweeps, :func:`nscd.kernels.sweep.sweep_record`); 0 when they
+    are not aligned or not contracting, capped at EXTRAP_GAIN."""
     if d00 <= 0.0 or d11 <= 0.0:
         return 0.0
     rho = d01 / d00
@@ -63,22 +45,13 @@ def aitken_gain(cf, m, s0n, s0t, s1n, s1t):
 
 
 @njit(cache=True)
-def extrapolate(cf, cij, m, s1n, s1t, gain, bfree, body):
-    """r <- P_K(r + gain (r - s1)) on packed rows 0 .. m-1, then the body
-    velocities rebuilt as v_free + M^-1 H r (bfree: the bodies packed from the
-    free velocities; every row of body, wall rows included, is reset)."""
-    for a in range(m):
-        rn, rt = project_cone(cf[a, CF_RN] + gain * (cf[a, CF_RN] - s1n[a]),
-                              cf[a, CF_RT] + gain * (cf[a, CF_RT] - s1t[a]), cf[a, CF_MU])
+def _jump_rows(cf, cij, lo, hi, dn, dt, gain, body):
+    """Rows lo .. hi-1: r <- P_K(r + gain d), and M^-1 H r added to their bodies."""
+    for a in range(lo, hi):
+        rn, rt = project_cone(cf[a, CF_RN] + gain * dn[a], cf[a, CF_RT] + gain * dt[a],
+                              cf[a, CF_MU])
         cf[a, CF_RN] = rn
         cf[a, CF_RT] = rt
-    for r in range(body.shape[0]):
-        body[r, B_VX] = bfree[r, B_VX]
-        body[r, B_VY] = bfree[r, B_VY]
-        body[r, B_W] = bfree[r, B_W]
-    for a in range(m):
-        rn = cf[a, CF_RN]
-        rt = cf[a, CF_RT]
         if rn == 0.0 and rt == 0.0:
             continue
         i = cij[a, 0]
@@ -93,3 +66,33 @@ def extrapolate(cf, cij, m, s1n, s1t, gain, bfree, body):
         body[j, B_VY] -= body[j, B_IMY] * py
         body[i, B_W] -= body[i, B_RAD] * rt * body[i, B_II]
         body[j, B_W] -= body[j, B_RAD] * rt * body[j, B_II]
+
+
+@njit(cache=True)
+def _free_rows(bfree, body, lo, hi):
+    for r in range(lo, hi):
+        body[r, B_VX] = bfree[r, B_VX]
+        body[r, B_VY] = bfree[r, B_VY]
+        body[r, B_W] = bfree[r, B_W]
+
+
+@njit(cache=True)
+def extrapolate(cf, cij, m, dn, dt, gain, bfree, body):
+    """r <- P_K(r + gain d) on packed rows 0 .. m-1 (d = (dn, dt): the last
+    sweep's corrections), and the body velocities rebuilt as v_free + M^-1 H r
+    (bfree: the bodies packed from the free velocities; every row of body, wall
+    rows included, is reset), in one pass over the rows."""
+    _free_rows(bfree, body, 0, body.shape[0])
+    _jump_rows(cf, cij, 0, m, dn, dt, gain, body)
+
+
+@njit(cache=True, parallel=True)
+def extrapolate_blocks(poff, nparts, m, cf, cij, dn, dt, gain, bfree, body):
+    """:func:`extrapolate` for the threaded block sweep's rows: the parts (they
+    share no body) concurrently, then the serial rows poff[nparts] .. m-1."""
+    nb = body.shape[0]
+    for t in prange(nparts):
+        _free_rows(bfree, body, t * nb // nparts, (t + 1) * nb // nparts)
+    for t in prange(nparts):
+        _jump_rows(cf, cij, poff[t], poff[t + 1], dn, dt, gain, body)
+    _jump_rows(cf, cij, poff[nparts], m, dn, dt, gain, body)

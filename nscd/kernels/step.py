@@ -80,7 +80,8 @@ from .local import contact_law, natural_map_residual2
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
-from .accel import aitken_gain, extrapolate, snapshot
+from .accel import aitken_gain, extrapolate, extrapolate_blocks
+from .sweep import sweep_blocks_record, sweep_serial_record
 from .detection import filter_list
 from .layout import IP_EXTRAP_EVERY, IP_PAR_MIN, ST_EXTRAP
 from .layout import (
@@ -629,15 +630,14 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     cf = np.empty((max(nc, 1), NCF))
     cij = np.empty((max(nc, 1), 2), np.uint32)
     body = np.empty((n + 2 + nparts, NB))
-    # Aitken extrapolation (kernels/accel.py): two snapshots of the impulses and
-    # the bodies at their free velocities
+    # Aitken extrapolation (kernels/accel.py): the corrections of the last sweep
+    # (recorded by the sweep itself) and the bodies at their free velocities
     m_ex = IP[IP_EXTRAP_EVERY]
     n_extrap = 0
     ne = max(nc, 1) if m_ex > 0 else 1
-    s0n = np.empty(ne)
-    s0t = np.empty(ne)
-    s1n = np.empty(ne)
-    s1t = np.empty(ne)
+    dn = np.empty(ne)
+    dt_ = np.empty(ne)
+    d00 = 0.0
     bfree = np.empty((n + 2 + nparts, NB) if m_ex > 0 else (1, NB))
     for rounds in range(8):
         k = 0
@@ -662,17 +662,27 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             pack_contacts(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt,
                           cshift, cmu, rn, rt, n, n, cf, cij, 0)
         while k < it_max:
+            # recording sweeps: the last two before an extrapolation
+            mode = 0
             if m_ex > 0:
                 if k % m_ex == m_ex - 2:
-                    snapshot(cf, niter, s0n, s0t)
+                    mode = 1
                 elif k % m_ex == m_ex - 1:
-                    snapshot(cf, niter, s1n, s1t)
+                    mode = 2
+            d01 = 0.0
             if threaded:
-                num, den = sweep_packed_blocks(poff, nparts, niter, cf, cij, body, P[P_RELAX])
+                if mode == 0:
+                    num, den = sweep_packed_blocks(poff, nparts, niter, cf, cij, body, P[P_RELAX])
+                else:
+                    num, den, d01 = sweep_blocks_record(poff, nparts, niter, cf, cij, body,
+                                                        P[P_RELAX], mode, dn, dt_)
             else:
-                num, den = sweep_serial(cf, cij, body, niter, IP[IP_SWEEP_ORDER] == 1
-                                        or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1),
-                                        P[P_RELAX])
+                backward = IP[IP_SWEEP_ORDER] == 1 or (IP[IP_SWEEP_ORDER] == 2 and sweeps % 2 == 1)
+                if mode == 0:
+                    num, den = sweep_serial(cf, cij, body, niter, backward, P[P_RELAX])
+                else:
+                    num, den, d01 = sweep_serial_record(cf, cij, body, niter, backward, P[P_RELAX],
+                                                        mode, dn, dt_)
             k += 1
             sweeps += 1
             if den > 0.0:
@@ -682,10 +692,15 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             if k >= it_min and crit <= P[P_TOL]:
                 converged = True
                 break
-            if m_ex > 0 and k % m_ex == 0 and k < it_max:
-                g = aitken_gain(cf, niter, s0n, s0t, s1n, s1t)
+            if mode == 1:
+                d00 = num
+            elif mode == 2 and k < it_max:
+                g = aitken_gain(d00, d01, num)
                 if g > 0.0:
-                    extrapolate(cf, cij, niter, s1n, s1t, g, bfree, body)
+                    if threaded:
+                        extrapolate_blocks(poff, nparts, niter, cf, cij, dn, dt_, g, bfree, body)
+                    else:
+                        extrapolate(cf, cij, niter, dn, dt_, g, bfree, body)
                     n_extrap += 1
         unpack_bodies(body, v, w, wvel, top_inv)
         unpack_impulses(seq, niter, cf, 0, rn, rt)

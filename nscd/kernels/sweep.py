@@ -119,7 +119,7 @@ def unpack_impulses(seq, m, cf, lo, rn, rt):
 
 
 @njit(cache=True)
-def sweep_packed(cf, cij, body, relax):
+def sweep_record(cf, cij, body, relax, mode, dn, dt):
     """One Gauss--Seidel sweep over the packed rows cf / cij, first to last: the
     reference sweep's update on the packed layout. Pass row slices (a part of
     the block sweep) or reversed views ``cf[m-1::-1]`` (a backward sweep, the
@@ -127,11 +127,19 @@ def sweep_packed(cf, cij, body, relax):
     non-negative for the compiler; an explicit reversed index or a
     ``backward`` select in the loop measured 8-10 % slower).
 
+    ``mode`` records the corrections for the Aitken extrapolation
+    (:mod:`nscd.kernels.accel`) without another pass over the rows: 1 stores
+    each row's correction dr in (dn, dt); 2 also accumulates sum dr_prev . dr
+    against the stored ones, then stores the new ones; 0 records nothing
+    (dn, dt unused). The update itself is the same in every mode.
+
     Returns:
-        tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
+        tuple[float, float, float]: (sum |dr|^2, sum |r|^2, sum dr_prev . dr)
+        of the sweep [(N s/m)^2].
     """
     num = 0.0
     den = 0.0
+    d01 = 0.0
     for a in range(cf.shape[0]):
         i = cij[a, 0]
         j = cij[a, 1]
@@ -162,7 +170,44 @@ def sweep_packed(cf, cij, body, relax):
         cf[a, CF_RT] = r1t
         num += drn * drn + drt * drt
         den += r1n * r1n + r1t * r1t
-    return num, den
+        if mode != 0:
+            if mode == 2:
+                d01 += dn[a] * drn + dt[a] * drt
+            dn[a] = drn
+            dt[a] = drt
+    return num, den, d01
+
+
+@njit(cache=True)
+def sweep_serial_record(cf, cij, body, m, backward, relax, mode, dn, dt):
+    """:func:`sweep_serial` recording the corrections (``mode``, see
+    :func:`sweep_record`; dn / dt rows aligned with cf's)."""
+    if m == 0:
+        return 0.0, 0.0, 0.0
+    if backward:
+        return sweep_record(cf[m - 1::-1], cij[m - 1::-1], body, relax, mode, dn[m - 1::-1],
+                            dt[m - 1::-1])
+    return sweep_record(cf[:m], cij[:m], body, relax, mode, dn[:m], dt[:m])
+
+
+@njit(cache=True, parallel=True)
+def sweep_blocks_record(poff, nparts, m, cf, cij, body, relax, mode, dn, dt):
+    """:func:`sweep_packed_blocks` recording the corrections (``mode``, see
+    :func:`sweep_record`); the sum dr_prev . dr is summed per part, then the
+    serial rows."""
+    nums = np.zeros(nparts)
+    dens = np.zeros(nparts)
+    dots = np.zeros(nparts)
+    for t in prange(nparts):
+        lo = poff[t]
+        hi = poff[t + 1]
+        x, y, z = sweep_record(cf[lo:hi], cij[lo:hi], body, relax, mode, dn[lo:hi], dt[lo:hi])
+        nums[t] = x
+        dens[t] = y
+        dots[t] = z
+    lo = poff[nparts]
+    x, y, z = sweep_record(cf[lo:m], cij[lo:m], body, relax, mode, dn[lo:m], dt[lo:m])
+    return nums.sum() + x, dens.sum() + y, dots.sum() + z
 
 
 @njit(cache=True)
@@ -172,6 +217,19 @@ def sweep_serial(cf, cij, body, m, backward, relax):
     if backward:
         return sweep_packed(cf[m - 1::-1], cij[m - 1::-1], body, relax) if m > 0 else (0.0, 0.0)
     return sweep_packed(cf[:m], cij[:m], body, relax)
+
+
+@njit(cache=True)
+def sweep_packed(cf, cij, body, relax):
+    """One Gauss--Seidel sweep over the packed rows cf / cij, first to last (see
+    :func:`sweep_record`, which it runs without recording).
+
+    Returns:
+        tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
+    """
+    none = np.empty(0)
+    num, den, _ = sweep_record(cf, cij, body, relax, 0, none, none)
+    return num, den
 
 
 @njit(cache=True, parallel=True)

@@ -2,6 +2,7 @@
 import copy
 
 import numpy as np
+import pytest
 
 from nscd import solver as S
 from nscd.kernels import layout as K
@@ -36,33 +37,62 @@ def _no_bodies(m):
     return cij, np.zeros((2, NB)), np.zeros((2, NB))
 
 
+def _dots(r0, r1, r2):
+    """(d00, d01, d11) of the corrections d0 = r1 - r0, d1 = r2 - r1 (n and t stacked)."""
+    d0 = np.concatenate([r1[0] - r0[0], r1[1] - r0[1]])
+    d1 = np.concatenate([r2[0] - r1[0], r2[1] - r1[1]])
+    return d0 @ d0, d0 @ d1, d1 @ d1
+
+
 def test_aitken_gain_sums_the_geometric_tail_exactly():
     for rho in (0.5, 0.9, 0.97):
         star_n, star_t, (r0, r1, r2), mu = _geometric(rho)
-        cf = _rows(r2[0], r2[1], mu)
-        g = aitken_gain(cf, 50, r0[0], r0[1], r1[0], r1[1])
+        g = aitken_gain(*_dots(r0, r1, r2))
         assert abs(g - rho / (1 - rho)) < 1e-9 * (1 + g)
+        cf = _rows(r2[0], r2[1], mu)
         cij, bfree, body = _no_bodies(50)
-        extrapolate(cf, cij, 50, r1[0], r1[1], g, bfree, body)
+        extrapolate(cf, cij, 50, r2[0] - r1[0], r2[1] - r1[1], g, bfree, body)
         assert np.allclose(cf[:, CF_RN], star_n, atol=1e-12)
         assert np.allclose(cf[:, CF_RT], star_t, atol=1e-12)
 
 
 def test_aitken_gain_refuses_diverging_oscillating_or_unaligned_corrections():
     for rho in (1.2, -0.8):
-        _, _, (r0, r1, r2), mu = _geometric(rho)
-        assert aitken_gain(_rows(r2[0], r2[1], mu), 50, r0[0], r0[1], r1[0], r1[1]) == 0.0
+        _, _, (r0, r1, r2), _ = _geometric(rho)
+        assert aitken_gain(*_dots(r0, r1, r2)) == 0.0
     g = np.random.default_rng(3)
     a, b, c = (1 + g.random((2, 50)) for _ in range(3))   # unrelated corrections
-    assert aitken_gain(_rows(c[0], c[1], 1.0), 50, a[0], a[1], b[0], b[1]) == 0.0
+    assert aitken_gain(*_dots(a, b, c)) == 0.0
     # corrections so small that d00 * d11 underflows to 0 (seen in a compression
     # run: a ZeroDivisionError in the kernel): still the exact gain of rho = 1/2
-    z = np.zeros(50)
-    tiny = _rows(np.full(50, 3e-160), z, 1.0)
-    assert aitken_gain(tiny, 50, z, z, np.full(50, 2e-160), z) == 1.0
+    assert aitken_gain(4e-320, 2e-320, 1e-320) == 1.0
     # a contraction so slow that the tail is capped
-    _, _, (r0, r1, r2), mu = _geometric(0.99)
-    assert aitken_gain(_rows(r2[0], r2[1], mu), 50, r0[0], r0[1], r1[0], r1[1]) == EXTRAP_GAIN
+    _, _, (r0, r1, r2), _ = _geometric(0.99)
+    assert aitken_gain(*_dots(r0, r1, r2)) == EXTRAP_GAIN
+
+
+def test_recording_sweep_is_the_plain_sweep_plus_the_correction_dots():
+    """sweep_record in modes 1 and 2 updates exactly as the plain sweep and
+    returns the dot product of the two sweeps' corrections."""
+    from nscd.kernels.sweep import sweep_packed, sweep_record
+    from tests.unit.test_nscd_sweep import _iterated, _packed
+    s = _packing(seed=2)
+    s.v[:, 0] += 0.01  # something for the sweeps to resolve
+    cf, cij, body = _packed(s, _iterated(s))
+    m = len(cf)
+    ref_cf, ref_body = cf.copy(), body.copy()
+    n1, _ = sweep_packed(ref_cf, cij, ref_body, 1.0)
+    r1 = ref_cf[:, [CF_RN, CF_RT]].copy()
+    n2, _ = sweep_packed(ref_cf, cij, ref_body, 1.0)
+    dn, dt = np.empty(m), np.empty(m)
+    a, _, _ = sweep_record(cf, cij, body, 1.0, 1, dn, dt)
+    d0 = np.column_stack([dn, dt]).copy()
+    b, _, d01 = sweep_record(cf, cij, body, 1.0, 2, dn, dt)
+    assert np.array_equal(cf, ref_cf) and np.array_equal(body, ref_body)
+    assert a == n1 and b == n2
+    d1 = ref_cf[:, [CF_RN, CF_RT]] - r1
+    assert np.array_equal(np.column_stack([dn, dt]), d1)
+    assert d01 == pytest.approx(float(np.sum(d0 * d1)), rel=1e-12)
 
 
 def test_extrapolated_impulses_stay_in_the_cone_and_velocities_follow_them():
