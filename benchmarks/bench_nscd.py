@@ -506,12 +506,51 @@ def bench_tiled(k: int, warm_steps: int = 300, steps: int = 300, base_n: int = 5
     return row
 
 
+def threaded_probe(k: int, warm_steps: int = 300, steps: int = 30, pairs: int = 3) -> dict:
+    """Whole engine steps, serial vs threaded (nscd.threads = 2), alternately on
+    copies of one tiled state, in a fresh process: within a benchmark process
+    that had timed other kernels the threaded figures came out 0.8-0.9x while a
+    fresh process gave 1.3-1.65x at 16000 disks (05:10), so run_tiled calls this
+    through a subprocess. Returns ms per step of each and the paired ratios."""
+    import copy
+    sc, s, _ = tiled_system(500, k)
+    S.advance(s, warm_steps, stage=K.STAGE_SHEAR)
+    out = {"n": s.n, "serial_ms": [], "threaded_ms": [], "ratio": []}
+    for _ in range(pairs):
+        ms = []
+        for threaded in (False, True):
+            t = copy.deepcopy(s)
+            t.params = copy.copy(s.params)
+            t.params.threaded, t.params.threads = threaded, 2
+            t0 = time.perf_counter()
+            S.advance(t, steps, stage=K.STAGE_SHEAR)
+            ms.append(1e3 * (time.perf_counter() - t0) / steps)
+        out["serial_ms"].append(ms[0])
+        out["threaded_ms"].append(ms[1])
+        out["ratio"].append(ms[0] / ms[1])
+    import numba
+    out.update(threading_layer=numba.threading_layer(), threads=numba.get_num_threads(),
+               median_ratio=float(np.median(out["ratio"])), steps_each=steps,
+               threaded_min_contacts=S.Params().threaded_min_contacts, load=_load())
+    return out
+
+
+def _threaded_probe_subprocess(k: int) -> dict:
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, __file__, "--threaded-probe", str(k)], capture_output=True,
+                       text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
     rows = []
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = out_path or RESULTS / f"nscd_tiled_{time.strftime('%Y%m%dT%H%M%S')}.json"
     for k in ks:
         r = bench_tiled(k, warm_steps, steps, threaded_steps=threaded_steps)
+        if threaded_steps:
+            r["threaded_probe"] = _threaded_probe_subprocess(k)
         rows.append(r)
         print(json.dumps({x: r[x] for x in ("n", "steps_per_s", "wall_s_per_unit_strain", "sweeps_mean",
                                             "cap_fraction", "sweep_s_per_disk",
@@ -554,11 +593,16 @@ def main(argv=None) -> int:
                     help="comma-separated tiling factors k: N = 500 k from a dense tiled start")
     ap.add_argument("--steps", type=int, default=300, help="timed steps (--tiled)")
     ap.add_argument("--warm-steps", type=int, default=300, help="unmeasured steps (--tiled)")
+    ap.add_argument("--threaded-probe", type=int, default=None,
+                    help="internal: serial vs threaded engine steps on the tiled state k (JSON line)")
     ap.add_argument("--coloured", action="store_true",
                     help="also time the graph-coloured sweep (--tiled; spoils later threaded timings)")
     ap.add_argument("--threaded-steps", type=int, default=0,
                     help="also time this many full threaded steps (--tiled)")
     a = ap.parse_args(argv)
+    if a.threaded_probe is not None:
+        print(json.dumps(threaded_probe(a.threaded_probe)))
+        return 0
     if a.tiled:
         global COLOURED
         COLOURED = a.coloured
