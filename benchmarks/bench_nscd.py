@@ -92,48 +92,6 @@ def bare_loop(order, niter, ci, cj, ctype, cnx, cny, v, w, sweeps):
     return acc
 
 
-def sweep_rate(s: S.System, sweeps: int = 200) -> dict:
-    """Time NLGS sweeps and the bare loop on the system's last step contacts."""
-    nc = s.nc
-    idx = np.nonzero(s.cflag[:nc] == F_ITERATED)[0].astype(np.int64)
-    niter = len(idx)
-    order = idx.copy()
-    v, w, wv = s.v.copy(), s.w.copy(), s.wvel.copy()
-    rn, rt = s.rn.copy(), s.rt.copy()
-    top_inv = 1.0 / s.params.top_mass
-    args = (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift,
-            s.cmu, s.rad, s.inv_m, s.inv_I, v, w, wv, top_inv, rn, rt, False, s.params.relax)
-    # the engine's path: packed rows (kernels/sweep.py), bare loop on the same data
-    cf, cij, body, _, _ = packed_state(s, order)
-    SW.sweep_serial(cf, cij, body, niter, False, s.params.relax)
-    t = time.perf_counter()
-    for _ in range(sweeps):
-        SW.sweep_serial(cf, cij, body, niter, False, s.params.relax)
-    t_gs = (time.perf_counter() - t) / sweeps
-    SW.bare_loop_packed(cf, cij, body, niter, 1)
-    t = time.perf_counter()
-    SW.bare_loop_packed(cf, cij, body, niter, sweeps)
-    t_bare = (time.perf_counter() - t) / sweeps
-    # threaded, graph-coloured sweep on the same contacts (top-wall contacts serial)
-    corder = np.empty(niter, np.int64)
-    sorder = np.empty(niter, np.int64)
-    coff = np.zeros(64, np.int64)
-    ncol, ns = colour_contacts(order, niter, s.ci, s.cj, s.ctype, s.n, corder, coff, sorder)
-    cargs = (corder, coff, ncol, sorder, ns) + args[2:-2] + (s.params.relax,)
-    gs_sweep_coloured(*cargs)
-    t = time.perf_counter()
-    for _ in range(sweeps):
-        gs_sweep_coloured(*cargs)
-    t_col = (time.perf_counter() - t) / sweeps
-    import numba
-    active = int(np.sum(s.rn[idx] > 0))
-    return {"colours": int(ncol), "serial_in_coloured": int(ns), "threads": numba.get_num_threads(),
-            "sweep_kernel": "kernels/sweep.py sweep_serial (packed rows)",
-            "threaded_sweep_s": t_col, "threaded_speedup": t_gs / t_col, "iterated": niter, "force_carrying": active, "open_iterated": niter - active,
-            "candidates": nc, "sweep_s": t_gs, "updates_per_s": niter / t_gs,
-            "bare_updates_per_s": niter / t_bare, "ratio_to_bare": t_bare / t_gs}
-
-
 def memory_per_disk(s: S.System) -> float:
     tot = 0
     for k, a in vars(s).items():
@@ -159,7 +117,7 @@ def bench(n: int, strain: float) -> dict:
     t_shear = time.perf_counter() - t0
     st = S.SolverStats.from_system(s)
     dstrain = s.strain - st0
-    rates = sweep_rate(s)
+    rates = sweep_rate_rep(s)
     return {
         "n": n, "length_d": sc.geometry.length, "h0_d": h0 / sc.d, "wall_speed": v,
         "inertial_number": sc.inertial_number, "pressure": sc.pressure, "dt": sc.nscd.dt,
