@@ -419,6 +419,8 @@ class SolverStats:
         mean_overlap (float): mean overlap of overlapping pairs [m].
         rebuilds (int): list builds so far [-].
         super_builds (int): super-list builds so far (fixed mode) [-].
+        extrapolations_mean (float): Aitken extrapolations of the NLGS iterates per
+            step (kernels/accel.py) [-].
     """
     steps: int
     sweeps_mean: float
@@ -435,6 +437,7 @@ class SolverStats:
     mean_overlap: float
     rebuilds: int
     super_builds: int = 0
+    extrapolations_mean: float = 0.0
 
     @classmethod
     def from_system(cls, s: System) -> "SolverStats":
@@ -449,7 +452,8 @@ class SolverStats:
                    max_overlap=float(A[K.A_OV_MAX]),
                    mean_overlap=A[K.A_OV_SUM] / A[K.A_OV_COUNT] if A[K.A_OV_COUNT] else 0.0,
                    rebuilds=int(s.IS[K.IS_REBUILDS]),
-                   super_builds=int(s.IS[K.IS_SUPER_BUILDS]))
+                   super_builds=int(s.IS[K.IS_SUPER_BUILDS]),
+                   extrapolations_mean=A[K.A_EXTRAP] / n)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -547,6 +551,7 @@ SOLVER_STEP_COLUMNS = {
     "candidates": (K.SS_CAND, np.int64, None),
     "max_overlap": (K.SS_OV_MAX, np.float64, "m"),
     "added": (K.SS_ADDED, np.int64, None),
+    "extrapolations": (K.SS_EXTRAP, np.int64, None),
 }
 
 

@@ -142,3 +142,9 @@ SS_CAND = 8           # list candidates [-]
 SS_OV_MAX = 9         # largest overlap, mid-step configuration [m]
 SS_ADDED = 10         # candidates added by the verification pass [-]
 N_SS = 11
+
+# ---- appended: extrapolation counts ----------------------------------------
+A_EXTRAP = N_ACC      # Aitken extrapolations summed over steps
+N_ACC = A_EXTRAP + 1
+SS_EXTRAP = N_SS      # Aitken extrapolations of the step [-]
+N_SS = SS_EXTRAP + 1

@@ -83,7 +83,7 @@ from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sw
 from .accel import aitken_gain, extrapolate, extrapolate_blocks
 from .sweep import sweep_blocks_record, sweep_serial_record
 from .detection import filter_list
-from .layout import IP_EXTRAP_EVERY, IP_PAR_MIN, ST_EXTRAP
+from .layout import A_EXTRAP, IP_EXTRAP_EVERY, IP_PAR_MIN, SS_EXTRAP, ST_EXTRAP
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
@@ -975,6 +975,7 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         ACC[A_CAND] += nc
         ACC[A_UPDATES] += st[ST_SWEEPS] * st[ST_NITER]
         ACC[A_CRIT] += st[ST_CRIT]
+        ACC[A_EXTRAP] += st[ST_EXTRAP]
         rec = sst[s]
         rec[SS_STEP] = IS[IS_STEP]
         rec[SS_TIME] = FS[FS_TIME]
@@ -987,6 +988,7 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         rec[SS_CAND] = nc
         rec[SS_OV_MAX] = st[ST_OV_MAX]
         rec[SS_ADDED] = st[ST_ADDED]
+        rec[SS_EXTRAP] = st[ST_EXTRAP]
         # failures
         vlim2 = P[P_VEL_LIMIT] * P[P_VEL_LIMIT]
         for i in range(n):

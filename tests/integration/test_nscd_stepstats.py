@@ -11,7 +11,7 @@ from xval.trajectory import TrajectoryWriter, open_trajectory
 from .test_nscd_run import quick_scene as run_quick_scene
 
 COLUMNS = {"step", "time", "stage", "sweeps", "converged", "criterion", "residual", "contacts",
-           "active", "candidates", "max_overlap", "added"}
+           "active", "candidates", "max_overlap", "added", "extrapolations"}
 
 
 def quick_scene(*extra):
@@ -59,6 +59,8 @@ def test_one_row_per_step_with_the_summary_means(ref_run):
     assert tab["contacts"][sh].mean() == pytest.approx(sv["contacts_mean"], rel=1e-12)
     assert tab["active"][sh].mean() == pytest.approx(sv["active_mean"], rel=1e-12)
     assert tab["candidates"][sh].mean() == pytest.approx(sv["candidates_mean"], rel=1e-12)
+    assert tab["extrapolations"][sh].mean() == pytest.approx(sv["extrapolations_mean"], rel=1e-12)
+    assert sv["extrapolations_mean"] > 0  # the scene default extrapolates
     assert tab["max_overlap"][sh].max() / scene.d == pytest.approx(res.max_overlap, rel=1e-14)
     # converged steps met the tolerance; the others used every sweep
     ok = tab["converged"] == 1

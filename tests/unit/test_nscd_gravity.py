@@ -95,7 +95,7 @@ def test_loaded_vertical_column_carries_the_load_exactly():
     assert np.abs(s.v).max() < 1e-10 and abs(s.wvel[1, 1]) < 1e-10
 
 
-def _pile(n=12, mu=0.5, tol=1e-8, seed=2, steps=6000, series_every=10):
+def _pile(n=12, mu=0.5, tol=1e-8, seed=2, steps=6000, series_every=10, extrap_every=0):
     """Grains dropped on a rough bottom wall (periodic), settled under gravity."""
     rng = np.random.default_rng(seed)
     L, rw = 0.1, 0.005
@@ -106,15 +106,18 @@ def _pile(n=12, mu=0.5, tol=1e-8, seed=2, steps=6000, series_every=10):
     x = np.column_stack([(np.arange(n) % cols + 0.5) * L / cols + rng.uniform(-1e-3, 1e-3, n),
                          0.02 + 0.018 * (np.arange(n) // cols)])
     p = S.Params(dt=1e-4, dver=0.001, length=L, mu_gg=mu, mu_gw=mu, tol=tol, iter_max=5000,
-                 gravity=(0.0, -G0), series_every=series_every, h_ref=1.0)
+                 gravity=(0.0, -G0), series_every=series_every, h_ref=1.0,
+                 extrap_every=extrap_every)
     s = S.make_system(x, rad, RHO, p, wall_centres=wall, wall_radius=rw, wall_id=np.zeros(nw))
     return s
 
 
-def test_frictional_pile_support_equals_its_weight():
+@pytest.mark.parametrize("extrap_every", [0, 4])
+def test_frictional_pile_support_equals_its_weight(extrap_every):
     """Indeterminate forces, determinate resultant: after settling, the grains'
-    force on the bottom wall is their weight (and no net x force)."""
-    s = _pile()
+    force on the bottom wall is their weight (and no net x force); with and
+    without the Aitken extrapolation of the NLGS iterates (the scenes' default)."""
+    s = _pile(extrap_every=extrap_every)
     res = S.advance(s, 6000)
     W = (RHO * np.pi * s.rad ** 2).sum() * G0
     assert s.kinetic_energy() < 1e-12 * W * 0.1
@@ -125,11 +128,14 @@ def test_frictional_pile_support_equals_its_weight():
     assert len(c["i"]) >= len(s.rad)  # every grain supported (a pile, not a column)
 
 
-def test_energy_balance_of_a_falling_frictional_pile():
+@pytest.mark.parametrize("extrap_every", [0, 4])
+def test_energy_balance_of_a_falling_frictional_pile(extrap_every):
     """W_gravity = dKE + D per step, with D = -sum_c r . (u(t+dt) + u(t)) / 2 from
     the contacts (theta = 1/2, kinematic wall at rest): closes to 1e-9 of the
-    energy scale; the cumulative dissipation is >= 0 and grows with the impacts."""
-    s = _pile(tol=1e-10, seed=5)
+    energy scale; the cumulative dissipation is >= 0 and grows with the impacts.
+    With and without the Aitken extrapolation (the balance holds for any impulses
+    with velocities consistent with them, which the extrapolation's rebuild keeps)."""
+    s = _pile(tol=1e-10, seed=5, extrap_every=extrap_every)
     m = 1 / s.inv_m
     L = s.params.length
     W_scale = (m * G0).sum() * 0.05
