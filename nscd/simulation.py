@@ -437,6 +437,7 @@ def _solver_dict(st: SolverStats, scene, shear_start_step: int) -> dict:
         "tolerance": ns.tolerance, "iter_min": ns.iter_min, "iter_max": ns.iter_max,
         "dt": ns.dt, "theta": ns.theta, "activation": ns.activation,
         "list_rebuild": ns.list_rebuild, "compression_steps": shear_start_step,
+        "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
     })
     return d
 
