@@ -439,6 +439,8 @@ def bench_tiled(k: int, warm_steps: int = 300, steps: int = 300, base_n: int = 5
         "s_per_update_in_run": t_run / st.updates,
         "load_before_after": [load0, load1, load2],
     }
+    idx = np.nonzero(s.cflag[:s.nc] == F_ITERATED)[0].astype(np.int64)
+    _PACKED[s.n] = packed_state(s, idx)[:3]
     rates = sweep_rate_rep(s)
     row["sweep"] = rates
     row["sweep_s_per_disk"] = rates["sweep_s"] / n
@@ -501,6 +503,33 @@ def _threaded_probe_subprocess(k: int) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+#: packed sweep data of each N of a --tiled run, for the interleaved timing
+_PACKED: dict = {}
+
+
+def interleaved_sweep_times(rounds: int = 15, sweeps: int = 20) -> dict:
+    """Serial sweep time per N, the sizes taken in turn round after round (min per
+    N): each N's figure sees the same machine conditions, unlike the per-N
+    timings taken minutes apart (this VM's speed drifts by +-20 %)."""
+    best = {n: math.inf for n in _PACKED}
+    for _ in range(rounds):
+        for n, (cf, cij, body) in _PACKED.items():
+            m = len(cf)
+            t = time.perf_counter()
+            for _ in range(sweeps):
+                SW.sweep_serial(cf, cij, body, m, False, 1.0)
+            best[n] = min(best[n], (time.perf_counter() - t) / sweeps)
+    per_disk = {n: best[n] / n for n in best}
+    v = np.array(list(per_disk.values()))
+    nn = np.array(list(per_disk), float)
+    return {"sweep_s": {str(n): best[n] for n in best},
+            "sweep_s_per_disk": {str(n): per_disk[n] for n in per_disk},
+            "spread": float(v.max() / v.min() - 1.0),
+            "exponent": float(np.polyfit(np.log(nn), np.log(np.array(list(best.values()))), 1)[0])
+            if len(nn) >= 2 else math.nan,
+            "rounds": rounds, "sweeps_per_timing": sweeps}
+
+
 def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
     rows = []
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -536,6 +565,9 @@ def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
             spd = sw / nn
             out["sweep_s_per_disk_spread"] = float(spd.max() / spd.min() - 1.0)
         path.write_text(json.dumps(out, indent=2) + "\n")
+    out["interleaved_serial_sweep"] = interleaved_sweep_times()
+    print(json.dumps({"interleaved_serial_sweep": out["interleaved_serial_sweep"]}), flush=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
     print(path)
     return path
 
