@@ -503,6 +503,19 @@ def _threaded_probe_subprocess(k: int) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def _cache_bytes(level: int) -> int | None:
+    """Size of this core's level-``level`` data/unified cache (sysfs), or None."""
+    base = Path("/sys/devices/system/cpu/cpu0/cache")
+    for d in sorted(base.glob("index*")):
+        try:
+            if int((d / "level").read_text()) == level and (d / "type").read_text().strip() != "Instruction":
+                t = (d / "size").read_text().strip()
+                return int(t[:-1]) * {"K": 1024, "M": 1024 ** 2}[t[-1]] if t[-1] in "KM" else int(t)
+        except (OSError, ValueError, KeyError):
+            continue
+    return None
+
+
 #: packed sweep data of each N of a --tiled run, for the interleaved timing
 _PACKED: dict = {}
 
@@ -520,11 +533,19 @@ def interleaved_sweep_times(rounds: int = 15, sweeps: int = 20) -> dict:
                 SW.sweep_serial(cf, cij, body, m, False, 1.0)
             best[n] = min(best[n], (time.perf_counter() - t) / sweeps)
     per_disk = {n: best[n] / n for n in best}
+    per_update = {n: best[n] / len(_PACKED[n][0]) for n in best}
+    # bytes one sweep streams: the contact rows, their body indices, the body rows
+    wset = {n: int(sum(a.nbytes for a in _PACKED[n])) for n in best}
     v = np.array(list(per_disk.values()))
+    u = np.array(list(per_update.values()))
     nn = np.array(list(per_disk), float)
     return {"sweep_s": {str(n): best[n] for n in best},
             "sweep_s_per_disk": {str(n): per_disk[n] for n in per_disk},
+            "sweep_s_per_update": {str(n): per_update[n] for n in per_update},
+            "working_set_bytes": {str(n): wset[n] for n in wset},
+            "l2_bytes_per_core": _cache_bytes(2),
             "spread": float(v.max() / v.min() - 1.0),
+            "spread_per_update": float(u.max() / u.min() - 1.0),
             "exponent": float(np.polyfit(np.log(nn), np.log(np.array(list(best.values()))), 1)[0])
             if len(nn) >= 2 else math.nan,
             "rounds": rounds, "sweeps_per_timing": sweeps}

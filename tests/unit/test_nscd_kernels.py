@@ -124,3 +124,27 @@ def test_transfer_keeps_impulses_of_surviving_pairs():
     rt = np.full(4, 9.0)
     assert transfer_impulses(ci_old, cj_old, rn_old, rt_old, 4, ci, cj, rn, rt, 4) == 3
     assert np.array_equal(rn, [2.0, 3.0, 0.0, 4.0]) and np.array_equal(rt, [-2.0, -3.0, 0.0, -4.0])
+
+
+def test_stale_numba_cache_is_dropped_when_a_kernel_source_changes(tmp_path):
+    """numba keys its cache on a function's own file only: a change in a callee
+    module must remove the cached kernels (kernels.drop_stale_cache)."""
+    from nscd.kernels import drop_stale_cache
+    src = [tmp_path / "a.py", tmp_path / "b.py"]
+    for f in src:
+        f.write_text("x = 1\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    (cache / "a.f-3.py311.nbi").write_text("i")
+    (cache / "a.f-3.py311.1.nbc").write_text("c")
+    (cache / "a.cpython-311.pyc").write_text("p")
+    assert drop_stale_cache(src, (cache,)) is True          # no stamp yet: dropped
+    assert sorted(p.name for p in cache.iterdir()) == ["a.cpython-311.pyc",
+                                                        "xval_kernel_sources.sha256"]
+    (cache / "a.f-3.py311.nbi").write_text("i")
+    assert drop_stale_cache(src, (cache,)) is False         # unchanged sources: kept
+    assert (cache / "a.f-3.py311.nbi").exists()
+    src[1].write_text("x = 2\n")                            # the callee changed
+    assert drop_stale_cache(src, (cache,)) is True
+    assert not (cache / "a.f-3.py311.nbi").exists()
+    assert (cache / "a.cpython-311.pyc").exists()
