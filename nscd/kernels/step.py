@@ -121,25 +121,10 @@ def relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel):
 @njit(cache=True)
 def local_velocities(idx, m, ci, cj, ctype, cnx, cny, rad, v, w, wvel, un_out, ut_out):
     """(u_n, u_t) of the contacts idx[:m] from the current body velocities [m/s]
-    (unshifted), into un_out[:m], ut_out[:m] (one call per step, not per contact)."""
+    (unshifted), into un_out[:m], ut_out[:m] (one call per step, not per contact;
+    the call to relative_velocity measured as fast as the loop written out)."""
     for a in range(m):
-        c = idx[a]
-        i = ci[c]
-        nx = cnx[c]
-        ny = cny[c]
-        typ = ctype[c]
-        if typ == T_GRAIN:
-            j = cj[c]
-            dvx = v[i, 0] - v[j, 0]
-            dvy = v[i, 1] - v[j, 1]
-            rot = rad[i] * w[i] + rad[j] * w[j]
-        else:
-            k = typ - 1
-            dvx = v[i, 0] - wvel[k, 0]
-            dvy = v[i, 1] - wvel[k, 1]
-            rot = rad[i] * w[i]
-        un_out[a] = dvx * nx + dvy * ny
-        ut_out[a] = -dvx * ny + dvy * nx - rot
+        un_out[a], ut_out[a] = relative_velocity(idx[a], ci, cj, ctype, cnx, cny, rad, v, w, wvel)
 
 
 @njit(cache=True)
@@ -302,68 +287,38 @@ def colour_contacts(order, niter, ci, cj, ctype, n, corder, coff, sorder):
     return ncol, ns
 
 
+#: chunks per colour of the coloured sweep (a compile-time constant: numba's
+#: get_num_threads inside the kernel would make it uncacheable)
+COLOUR_CHUNKS = 16
+
+
 @njit(cache=True, parallel=True)
 def gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
                       cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
                       relax):
-    """Threaded sweep: the colours one after the other, each colour's contacts in
-    parallel (they share no grain, so this is a Gauss--Seidel sweep in colour
-    order), then the top-wall contacts serially. Agrees with the serial sweep
-    at convergence, not bit for bit (another order, parallel sums)."""
-    num = 0.0
-    den = 0.0
+    """Threaded sweep: the colours one after the other, each colour's contacts
+    split into ``COLOUR_CHUNKS`` contiguous chunks, the chunks swept concurrently by
+    :func:`gs_sweep` (a colour's contacts share no grain, so this is a
+    Gauss--Seidel sweep in colour order), then the top-wall contacts serially.
+    Agrees with the serial sweep at convergence, not bit for bit (another order,
+    parallel sums)."""
+    nt = COLOUR_CHUNKS
+    nums = np.zeros(nt)
+    dens = np.zeros(nt)
     for k in range(ncol):
         lo = coff[k]
-        hi = coff[k + 1]
-        for a in prange(lo, hi):
-            c = corder[a]
-            i = ci[c]
-            nx = cnx[c]
-            ny = cny[c]
-            typ = ctype[c]
-            j = cj[c]
-            if typ == T_GRAIN:
-                dvx = v[i, 0] - v[j, 0]
-                dvy = v[i, 1] - v[j, 1]
-                rot = rad[i] * w[i] + rad[j] * w[j]
-            else:
-                k = typ - 1
-                dvx = v[i, 0] - wvel[k, 0]
-                dvy = v[i, 1] - wvel[k, 1]
-                rot = rad[i] * w[i]
-            un = dvx * nx + dvy * ny
-            ut = -dvx * ny + dvy * nx - rot
-            r0n = rn[c]
-            r0t = rt[c]
-            mu = cmu[c]
-            r1n, r1t = contact_law(un, ut, r0n, r0t, cshift[c], cwnn[c], cwnt[c], cwtt[c], cinn[c],
-                                   citt[c], mu, relax)
-            drn = r1n - r0n
-            drt = r1t - r0t
-            px = drn * nx - drt * ny
-            py = drn * ny + drt * nx
-            mi = inv_m[i]
-            v[i, 0] += mi * px
-            v[i, 1] += mi * py
-            if typ == T_GRAIN:
-                mj = inv_m[j]
-                v[j, 0] -= mj * px
-                v[j, 1] -= mj * py
-                if mu != 0.0:
-                    w[i] -= rad[i] * drt * inv_I[i]
-                    w[j] -= rad[j] * drt * inv_I[j]
-            else:
-                if mu != 0.0:
-                    w[i] -= rad[i] * drt * inv_I[i]
-                if typ == T_TOP:
-                    wvel[1, 1] -= top_inv_m * py
-            rn[c] = r1n
-            rt[c] = r1t
-            num += drn * drn + drt * drt
-            den += r1n * r1n + r1t * r1t
+        size = coff[k + 1] - lo
+        for t in prange(nt):
+            a = lo + (size * t) // nt
+            b = lo + (size * (t + 1)) // nt
+            x, y = gs_sweep(corder[a:], b - a, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn,
+                            citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
+                            False, relax)
+            nums[t] += x
+            dens[t] += y
     x, y = gs_sweep(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift,
                     cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, False, relax)
-    return num + x, den + y
+    return nums.sum() + x, dens.sum() + y
 
 
 @njit(cache=True)
