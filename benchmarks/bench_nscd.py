@@ -528,6 +528,7 @@ def interleaved_sweep_times(rounds: int = 15, sweeps: int = 20) -> dict:
     for _ in range(rounds):
         for n, (cf, cij, body) in _PACKED.items():
             m = len(cf)
+            SW.sweep_serial(cf, cij, body, m, False, 1.0)  # warm (the last N evicted it)
             t = time.perf_counter()
             for _ in range(sweeps):
                 SW.sweep_serial(cf, cij, body, m, False, 1.0)
