@@ -19,6 +19,16 @@ The solver study in results/nscd_solver_study_20261213T042118.json:
   --config gs_extrap4_tol1e-3:nscd.tolerance=1e-3,nscd.relax=1.0,nscd.extrapolate_every=4
   --config sor1.7_tol1e-3:nscd.tolerance=1e-3,nscd.relax=1.7,nscd.extrapolate_every=0
   --config gs_extrap4_tol3e-3:nscd.tolerance=3e-3,nscd.relax=1.0,nscd.extrapolate_every=4
+
+The time-step study in results/nscd_tolerance_study_20261213T055902.json (same
+scene, strain 12, averages over 2-12, reference dt = 2.5e-5 s):
+  --config dt_2.5e-5:nscd.dt=2.5e-5 --config dt_5e-5:nscd.dt=5e-5
+  --config dt_1e-4:nscd.dt=1e-4 --config dt_2e-4:nscd.dt=2e-4
+mu, phi, I* and the v_x profile agree with the reference within about 2 combined
+standard errors for dt <= 1e-4 s (the default); at 2e-4 s phi is off by 3.1 and
+the v_x profile by 3.0 (rms). z grows by about 0.038 per doubling of dt
+(3.010, 3.049, 3.088, 3.120), z_raw by about 0.064, with no plateau down to
+2.5e-5 s: a contact counts when an impulse passed in the step (method.md §5).
 """
 from __future__ import annotations
 
