@@ -631,6 +631,8 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
         "scene": scene.name,
         "scene_hash": scene.scene_hash(),
         "engine_hash": scene.engine_hash(engine),
+        "sample_hash": scene.sample_hash(),
+        "physics_hash": scene.physics_hash(),
         "version": dict(_result_get(result, "versions", {}) or {}),
         "n_particles": int(scene.particles.n),
         "d_nominal": scene.d,
@@ -644,6 +646,8 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
         "mean_overlap": _result_get(result, "mean_overlap", _NAN),
         "overlap_sampling": _result_get(result, "overlap_sampling", ""),
         "solver": dict(_result_get(result, "solver", {}) or {}),
+        "engine_physics": dict(_result_get(result, "engine_physics", {}) or {}),
+        "not_honoured": list(_result_get(result, "not_honoured", []) or []),
     }
     sd = s.to_dict()
     out.update(sd)

@@ -58,6 +58,10 @@ class EngineResult:
         overlap_sampling (str): where overlaps were sampled ("every step", "every 100 steps").
         solver (dict): NSCD: sweeps mean/max, cap fraction, residual; MD: dt, kappa, e.
         versions (dict): engine name/version and libraries.
+        engine_physics (dict): the physics the engine actually ran (inertia, dt, kappa,
+            restitution asked and measured, ...), for the comparison to read.
+        not_honoured (list[dict]): scene keys the engine could not honour, each
+            ``{"key": dotted key, "asked": value, "used": value}``.
     """
     steps: int
     strain: float
@@ -70,6 +74,8 @@ class EngineResult:
     overlap_sampling: str
     solver: dict[str, Any] = field(default_factory=dict)
     versions: dict[str, Any] = field(default_factory=dict)
+    engine_physics: dict[str, Any] = field(default_factory=dict)
+    not_honoured: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -34,6 +34,9 @@ _MISSING = object()
 
 #: sections that must be identical across engines (hashed into scene_hash)
 PHYSICAL_SECTIONS = ("scene", "particles", "walls", "geometry", "compression", "loading", "run")
+#: sections that define the physical system and its preparation (sample_hash, physics_hash):
+#: no scene name, no [run] output or length settings
+SAMPLE_SECTIONS = ("particles", "walls", "geometry", "compression", "loading")
 
 DEFAULT_SCENE_PATH = Path(__file__).with_name("data") / "default.toml"
 
@@ -572,6 +575,19 @@ class Scene:
         """Hash of the physical scene (identical across engines)."""
         d = self.to_dict()
         return _hash({k: d[k] for k in PHYSICAL_SECTIONS})
+
+    def sample_hash(self) -> str:
+        """Hash of the identical sample: particles, walls, geometry, compression, loading and
+        the seed. Two runs with equal sample_hash shear the same packing under the same
+        physics, whatever their scene name, run length or output settings; engine settings
+        ([nscd], [md]) are not part of it."""
+        d = self.to_dict()
+        return _hash({"seed": d["scene"]["seed"], **{k: d[k] for k in SAMPLE_SECTIONS}})
+
+    def physics_hash(self) -> str:
+        """:meth:`sample_hash` without the seed: equal for replicas of one physical system."""
+        d = self.to_dict()
+        return _hash({k: d[k] for k in SAMPLE_SECTIONS})
 
     def engine_hash(self, engine: str) -> str:
         """Hash of the engine settings ([nscd] for nscd, [md] + engine name for MD)."""

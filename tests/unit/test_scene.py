@@ -79,6 +79,23 @@ def test_hashes(make_scene):
     assert make_scene("loading.pressure=2e4").scene_hash() != s.scene_hash()
 
 
+def test_sample_and_physics_hashes(make_scene):
+    s = make_scene()
+    # the name, run length and output settings are not the sample; engine settings neither
+    same = make_scene('scene.name="renamed"', "run.strain=7.0", "run.output_every=0.05",
+                      "nscd.dt=2e-4", "md.stiffness=1e3")
+    assert same.sample_hash() == s.sample_hash() and same.physics_hash() == s.physics_hash()
+    assert same.scene_hash() != s.scene_hash()  # scene_hash kept as it was
+    # another seed: another sample, the same physics (a replica)
+    rep = make_scene("scene.seed=12345")
+    assert rep.sample_hash() != s.sample_hash() and rep.physics_hash() == s.physics_hash()
+    # any physical key changes both
+    for key in ("loading.pressure=2e4", "particles.friction=0.5", "walls.roughness_ratio=0.5",
+                "particles.n=310", "compression.pressure=2e4"):
+        o = make_scene(key)
+        assert o.sample_hash() != s.sample_hash() and o.physics_hash() != s.physics_hash(), key
+
+
 def test_toml_round_trip(make_scene):
     s = make_scene("walls.roughness_angle=0.44", "md.inertia=\"sphere\"")
     again = scene_from_toml(s.to_toml())
