@@ -90,7 +90,7 @@ def test_sample_and_physics_hashes(make_scene):
     rep = make_scene("scene.seed=12345")
     assert rep.sample_hash() != s.sample_hash() and rep.physics_hash() == s.physics_hash()
     # any physical key changes both
-    for key in ("loading.pressure=2e4", "particles.friction=0.5", "walls.roughness_ratio=0.5",
+    for key in ("loading.pressure=2e4", "particles.friction=0.5", "walls.roughness_ratio=0.4",
                 "particles.n=310", "compression.pressure=2e4"):
         o = make_scene(key)
         assert o.sample_hash() != s.sample_hash() and o.physics_hash() != s.physics_hash(), key
