@@ -91,7 +91,7 @@ def test_sample_and_physics_hashes(make_scene):
     assert rep.sample_hash() != s.sample_hash() and rep.physics_hash() == s.physics_hash()
     # any physical key changes both
     for key in ("loading.pressure=2e4", "particles.friction=0.5", "walls.roughness_ratio=0.4",
-                "particles.n=310", "compression.pressure=2e4"):
+                "particles.n=50", "compression.pressure=2e4"):
         o = make_scene(key)
         assert o.sample_hash() != s.sample_hash() and o.physics_hash() != s.physics_hash(), key
 
