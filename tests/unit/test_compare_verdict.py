@@ -1,0 +1,193 @@
+"""Equivalence verdicts (TOST), Welch degrees of freedom, extrapolations, tolerance files."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from compare.verdict import (DEFAULT_TOLERANCES_PATH, Estimate, ToleranceError, best_extrapolation,
+                             combine, equivalence, estimate_from_summary, extrapolate,
+                             load_tolerances, welch_df)
+
+
+def _sample_estimate(x):
+    x = np.asarray(x, np.float64)
+    return Estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))), float(len(x)))
+
+
+def test_welch_df_matches_scipy_welch_test():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(0, 1, 12), rng.normal(0, 3, 40)
+    res = sps.ttest_ind(a, b, equal_var=False)
+    assert welch_df(_sample_estimate(a), _sample_estimate(b)) == pytest.approx(res.df, rel=1e-12)
+
+
+def test_known_verdicts():
+    m = 0.02
+    # difference 0.001, tiny errors: the 90 % interval sits well inside +-0.02
+    v = equivalence(Estimate(0.281, 0.002, 50), Estimate(0.280, 0.002, 50), m, quantity="mu")
+    assert v.status == "pass" and v.scale_to_decide == 1.0 and v.quantity == "mu"
+    # difference 0.05 with the same errors: interval entirely above the margin
+    v = equivalence(Estimate(0.33, 0.002, 50), Estimate(0.28, 0.002, 50), m)
+    assert v.status == "fail"
+    v = equivalence(Estimate(0.23, 0.002, 50), Estimate(0.28, 0.002, 50), m)
+    assert v.status == "fail" and v.ci[1] < -m
+    # difference 0.005, errors of 0.01: interval straddles the margin
+    v = equivalence(Estimate(0.285, 0.01, 50), Estimate(0.280, 0.01, 50), m)
+    assert v.status == "inconclusive" and "pass at this difference" in v.reason
+    assert 1 < v.scale_to_decide < math.inf
+    # no error known: inconclusive, never a pass
+    v = equivalence(Estimate(0.28, math.nan, math.nan), Estimate(0.28, 0.001, 50), m)
+    assert v.status == "inconclusive" and "honest error" in v.reason
+    v = equivalence(Estimate(math.nan, 0.001, 10), Estimate(0.28, 0.001, 50), m)
+    assert v.status == "inconclusive"
+    with pytest.raises(ValueError):
+        equivalence(Estimate(1, 1, 3), Estimate(1, 1, 3), 0.0)
+
+
+def test_interval_uses_t_quantiles_of_the_welch_df():
+    a, b = Estimate(1.0, 0.3, 4), Estimate(0.0, 0.4, 6)
+    v = equivalence(a, b, 10.0)
+    df = welch_df(a, b)
+    half = sps.t.ppf(0.95, df) * math.hypot(0.3, 0.4)
+    assert v.ci == pytest.approx((1.0 - half, 1.0 + half), rel=1e-12)
+    assert df < 8  # far from the normal limit: normal quantiles would be too narrow
+
+
+def test_tost_equals_two_one_sided_t_tests():
+    """The CI90 rule is Schuirmann's two one-sided tests at 5 % (checked with scipy's Welch tests)."""
+    rng = np.random.default_rng(7)
+    m = 0.5
+    for _ in range(200):
+        a = rng.normal(rng.uniform(-1, 1), 1.0, 15)
+        b = rng.normal(0.0, 1.5, 25)
+        v = equivalence(_sample_estimate(a), _sample_estimate(b), m)
+        p_lo = sps.ttest_ind(a + m, b, equal_var=False, alternative="greater").pvalue
+        p_hi = sps.ttest_ind(a - m, b, equal_var=False, alternative="less").pvalue
+        assert (v.status == "pass") == (max(p_lo, p_hi) < 0.05)
+
+
+@pytest.mark.parametrize("true_diff", [0.02, -0.02])
+def test_false_pass_rate_at_the_margin_is_at_most_five_percent(true_diff):
+    """Two methods that differ by exactly the margin must pass at most 5 % of the time."""
+    rng = np.random.default_rng(11)
+    trials, m = 4000, 0.02
+    n_a, n_b = 8, 30  # few effective samples, unequal: the Welch df matter
+    passes = 0
+    for _ in range(trials):
+        a = rng.normal(true_diff, 0.02, n_a)
+        b = rng.normal(0.0, 0.03, n_b)
+        passes += equivalence(_sample_estimate(a), _sample_estimate(b), m).status == "pass"
+    rate = passes / trials
+    # nominal size 5 %; 3 binomial standard deviations of slack (0.35 %)
+    assert rate <= 0.05 + 3 * math.sqrt(0.05 * 0.95 / trials), rate
+    # and the test is not trivially conservative: identical methods pass often at this precision
+    ok = sum(equivalence(_sample_estimate(rng.normal(0, 0.005, 30)),
+                         _sample_estimate(rng.normal(0, 0.005, 30)), m).status == "pass"
+             for _ in range(500))
+    assert ok / 500 > 0.95
+
+
+def test_scale_to_decide_decides():
+    a, b = Estimate(0.285, 0.01, 200), Estimate(0.280, 0.01, 200)
+    v = equivalence(a, b, 0.02)
+    assert v.status == "inconclusive"
+    k = v.scale_to_decide * 1.05
+    sa = Estimate(a.value, a.err / math.sqrt(k), a.neff * k)
+    sb = Estimate(b.value, b.err / math.sqrt(k), b.neff * k)
+    assert equivalence(sa, sb, 0.02).status == "pass"
+    # on the fail side
+    v = equivalence(Estimate(0.305, 0.01, 200), b, 0.02)
+    assert v.status == "inconclusive" and "fail at this difference" in v.reason
+    k = v.scale_to_decide * 1.05
+    assert equivalence(Estimate(0.305, 0.01 / math.sqrt(k), 200 * k),
+                       Estimate(b.value, b.err / math.sqrt(k), 200 * k), 0.02).status == "fail"
+
+
+def test_intersection_union():
+    P = equivalence(Estimate(0, 0.001, 50), Estimate(0, 0.001, 50), 0.1)
+    F = equivalence(Estimate(1, 0.001, 50), Estimate(0, 0.001, 50), 0.1)
+    I = equivalence(Estimate(0.1, 0.05, 50), Estimate(0, 0.05, 50), 0.1)
+    assert (P.status, F.status, I.status) == ("pass", "fail", "inconclusive")
+    assert combine([P, P, P]) == "pass"
+    assert combine([P, I, P]) == "inconclusive"
+    assert combine([P, I, F]) == "fail"
+    assert combine([]) == "inconclusive"
+
+
+def test_estimate_from_summary_reads_nulls_as_nan():
+    e = estimate_from_summary({"mu": 0.28, "mu_err": None}, "mu")
+    assert e.value == 0.28 and math.isnan(e.err) and math.isnan(e.neff)
+    e = estimate_from_summary({"phi": 0.81, "phi_err": 0.001, "phi_neff": 40}, "phi")
+    assert (e.value, e.err, e.neff) == (0.81, 0.001, 40.0)
+
+
+@pytest.mark.parametrize("form,law", [("1/kappa", lambda k: 0.80 + 30.0 / k),
+                                      ("1/sqrt(kappa)", lambda k: 3.10 - 8.0 / np.sqrt(k))])
+def test_extrapolation_recovers_synthetic_laws(form, law):
+    rng = np.random.default_rng(3)
+    kappa = np.array([1e3, 3e3, 1e4, 3e4, 1e5])
+    err = np.full(len(kappa), 2e-3)
+    a_true = float(law(np.inf))
+    hits, picked, trials = 0, 0, 400
+    for _ in range(trials):
+        y = law(kappa) + rng.normal(0, err)
+        r = extrapolate(kappa, y, err, form)
+        hits += abs(r.limit.value - a_true) <= 1.96 * r.limit.err
+        best, fits = best_extrapolation(kappa, y, err)
+        picked += best.form == form
+        assert set(fits) == {"1/kappa", "1/sqrt(kappa)"}
+    assert 0.90 <= hits / trials <= 0.99  # the limit's error bar covers the truth
+    assert picked / trials > 0.9  # the data tell the forms apart at these errors
+
+
+def test_extrapolation_edge_cases():
+    r = extrapolate([1e4], [1.0], [0.1])
+    assert math.isnan(r.limit.value)
+    r = extrapolate([1e3, 1e4], [1.0, 0.9], [0.1, 0.1], neff=[20, 30])
+    assert r.dof == 0 and r.limit.neff == 20 and math.isfinite(r.limit.err)
+    with pytest.raises(ValueError):
+        extrapolate([1, 2], [1, 2], [1, 1], form="kappa^2")
+
+
+def test_default_tolerances_load_and_cover_the_headline_quantities():
+    tol = load_tolerances()
+    assert DEFAULT_TOLERANCES_PATH.exists()
+    for q in ("mu", "mu_wall", "phi", "z", "z_raw", "I_center", "gamma_dot_star_ratio", "xi_v"):
+        assert q in tol and tol[q].note, q
+        assert tol[q].level == 0.90
+    assert tol["mu"].margin(0.28) == 0.02
+    assert tol["I_center"].margin(0.01) == pytest.approx(0.0025)
+
+
+@pytest.mark.parametrize("text,word", [
+    ("[mu]\nabs = -1\n", "mu.abs"),
+    ("[mu]\nabsolute = 0.1\n", "mu.absolute"),
+    ("[mu]\nlevel = 0.9\n", "give abs and/or rel"),
+    ("[mu]\nabs = 0.1\napplies = \"sometimes\"\n", "mu.applies"),
+    ("mu = 3\n", "must be a table"),
+    ("[mu\n", "not valid TOML"),
+])
+def test_bad_tolerance_files(tmp_path, text, word):
+    p = tmp_path / "t.toml"
+    p.write_text(text)
+    with pytest.raises(ToleranceError, match=word.replace("(", r"\(")) as e:
+        load_tolerances(p)
+    assert "\n" not in str(e.value)
+
+
+def test_extrapolation_error_grows_with_excess_scatter():
+    """Points scattered more than their error bars say: the limit's error takes the scatter."""
+    kappa = np.array([1e3, 3e3, 1e4, 3e4, 1e5])
+    x = 1.0 / kappa
+    err = np.full(5, 1e-3)
+    for noise in (np.array([1, -1, 1, -1, 1]) * 5e-3, np.array([1, -1, 1, -1, 1]) * 2e-4):
+        y = 0.8 + 30 * x + noise
+        r = extrapolate(kappa, y, err, "1/kappa")
+        _, cov_u = np.polyfit(x, y, 1, w=1 / err, cov="unscaled")
+        _, cov_s = np.polyfit(x, y, 1, w=1 / err, cov=True)  # scaled by chi2 / dof
+        want = cov_s if r.chi2 / r.dof > 1 else cov_u
+        assert r.limit.err == pytest.approx(math.sqrt(want[1, 1]), rel=1e-9)
+        assert r.slope_err == pytest.approx(math.sqrt(want[0, 0]), rel=1e-9)
