@@ -1,0 +1,376 @@
+"""The verdict of a comparison: runs -> pairs on one sample -> equivalence per quantity.
+
+``xval compare`` hands this module run directories, sweep directories or a
+stored reference; it returns a plain dict (``report.json``) with the verdict
+table first. Pure Python on summaries: it reads ``summary.json`` files (and
+``sweep.json`` indexes), never an engine.
+
+* **Runs** (:func:`load_runs`): a run directory (has ``summary.json``), a sweep
+  directory (has ``sweep.json``: its completed runs), or a stored reference
+  (``reference.json``: summaries kept in the repository, for regression
+  against MD without rerunning MD).
+* **Pairs** (:func:`pair_runs`): runs on the identical sample (equal
+  ``sample_hash``) and different engines: NSCD against each MD engine, and
+  MD against MD. A run without a partner on its sample is refused (one line,
+  exit 2) unless the pairs are named explicitly (a ``--pairs`` file, to study
+  an effect on purpose, e.g. two frictions).
+* **Points**: pairs are grouped by ``physics_hash`` (the sample without its
+  seed): replicas of one physical system at one state point. Within a point
+  the method test uses the paired differences over the samples, with each
+  pair's error from the two runs' own standard errors (quenched disorder of
+  the packing cancels in a paired difference); the material test, reported
+  beside it when each engine has >= 2 replicas, compares the replica means
+  with their scatter across samples.
+* **Verdict** per quantity and point: :func:`compare.verdict.equivalence`
+  with the tolerance's margin; across points, intersection-union.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .verdict import (FAIL, INCONCLUSIVE, PASS, Estimate, Tolerance, Verdict, combine,
+                      equivalence, estimate_from_summary, welch_df)
+
+__all__ = ["CompareInputError", "Run", "Pair", "load_runs", "pair_runs", "judge", "QUANTITIES"]
+
+#: scalars judged by default (summary keys; gamma_dot_star_ratio is derived when absent)
+QUANTITIES = ("mu", "mu_wall", "phi", "z", "z_raw", "I_center", "gamma_dot_star_ratio", "xi_v")
+
+#: engine order for "a" (tested) vs "b" (reference) in a pair
+_ORDER = {"nscd": 0, "lammps": 1, "liggghts": 2}
+
+
+class CompareInputError(ValueError):
+    """Input that cannot be compared: one line, exit 2."""
+
+
+@dataclass
+class Run:
+    """One completed run as the comparison sees it.
+
+    Attributes:
+        label (str): a short unique name (path relative to its source, or the
+            reference's label).
+        path (str): where it came from.
+        summary (dict): its summary.json.
+        scene (dict): its scene as a dict of sections ({} when unknown).
+    """
+    label: str
+    path: str
+    summary: dict[str, Any]
+    scene: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def engine(self) -> str:
+        return str(self.summary.get("engine", "?"))
+
+    @property
+    def sample_hash(self) -> str:
+        return str(self.summary.get("sample_hash", ""))
+
+    @property
+    def physics_hash(self) -> str:
+        return str(self.summary.get("physics_hash", ""))
+
+    def estimate(self, key: str) -> Estimate:
+        s = self.summary
+        if key == "gamma_dot_star_ratio" and s.get(key) is None:
+            g, gm = s.get("gamma_dot_star_sinh"), s.get("gamma_dot_measured") or s.get("gamma_dot_nominal")
+            ge = s.get("gamma_dot_star_sinh_err")
+            if g is None or not gm:
+                return Estimate(math.nan, math.nan, math.nan)
+            n = s.get("gamma_dot_star_sinh_neff")
+            return Estimate(g / gm, math.nan if ge is None else ge / gm,
+                            math.nan if n is None else float(n))
+        return estimate_from_summary(s, key)
+
+
+@dataclass(frozen=True)
+class Pair:
+    """Two runs to compare: a (tested, e.g. NSCD) against b (reference, e.g. MD)."""
+    a: Run
+    b: Run
+    explicit: bool = False
+
+    @property
+    def point(self) -> str:
+        return self.a.physics_hash if self.a.physics_hash == self.b.physics_hash else \
+            f"{self.a.physics_hash}|{self.b.physics_hash}"
+
+    @property
+    def engines(self) -> str:
+        return f"{self.a.engine} vs {self.b.engine}"
+
+
+def _read_json(p: Path) -> dict:
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise CompareInputError(f"{p}: not valid JSON ({e.msg} at line {e.lineno})") from None
+
+
+def _scene_of(d: Path) -> dict:
+    p = d / "scene.toml"
+    if p.exists():
+        try:
+            return tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError:
+            return {}
+    return {}
+
+
+def load_runs(paths: Iterable[str | Path]) -> list[Run]:
+    """Every completed run under the given paths (module docstring).
+
+    Raises:
+        CompareInputError: a path that is none of the three kinds, or holds no
+            completed run.
+    """
+    runs: list[Run] = []
+    for p in map(Path, paths):
+        if p.is_file() and p.name == "reference.json":
+            p = p.parent
+        if not p.exists():
+            raise CompareInputError(f"{p}: no such file or directory")
+        if (p / "summary.json").exists():
+            runs.append(Run(p.name, str(p), _read_json(p / "summary.json"), _scene_of(p)))
+        elif (p / "sweep.json").exists():
+            idx = _read_json(p / "sweep.json")
+            found = 0
+            for r in idx.get("runs", []):
+                sp = r.get("summary")
+                if r.get("status") != "done" or not sp:
+                    continue
+                sp = p / sp if not Path(sp).is_absolute() else Path(sp)
+                if sp.exists():
+                    runs.append(Run(f"{p.name}/{sp.parent.relative_to(p)}", str(sp.parent),
+                                    _read_json(sp), _scene_of(sp.parent)))
+                    found += 1
+            if not found:
+                raise CompareInputError(f"{p}: the sweep has no completed run yet")
+        elif (p / "reference.json").exists():
+            ref = _read_json(p / "reference.json")
+            for r in ref.get("runs", []):
+                runs.append(Run(f"{p.name}:{r['label']}", f"{p}/reference.json#{r['label']}",
+                                r["summary"], r.get("scene", {})))
+            if not ref.get("runs"):
+                raise CompareInputError(f"{p}/reference.json: holds no run")
+        else:
+            raise CompareInputError(f"{p}: not a run directory (no summary.json), a sweep "
+                                    "(no sweep.json) or a stored reference (no reference.json)")
+    labels = [r.label for r in runs]
+    if len(set(labels)) != len(labels):  # two sources with the same names: qualify by path
+        for r in runs:
+            r.label = r.path
+    return runs
+
+
+def _ordered(x: Run, y: Run) -> tuple[Run, Run]:
+    return (x, y) if _ORDER.get(x.engine, 9) <= _ORDER.get(y.engine, 9) else (y, x)
+
+
+def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None) -> list[Pair]:
+    """Pairs on the identical sample, or the explicitly named ones.
+
+    Args:
+        runs: from :func:`load_runs`.
+        pairs: explicit (label_a, label_b) pairs (a ``--pairs`` file); then
+            nothing is paired automatically.
+
+    Raises:
+        CompareInputError: fewer than two runs; a run with no partner on its
+            sample; an unknown label in ``pairs``.
+    """
+    if len(runs) < 2:
+        raise CompareInputError(f"compare: need at least two runs, got {len(runs)}")
+    if pairs:
+        by = {r.label: r for r in runs}
+        out = []
+        for la, lb in pairs:
+            for lab in (la, lb):
+                if lab not in by:
+                    raise CompareInputError(f"--pairs: unknown run {lab!r} (known: {', '.join(sorted(by))})")
+            out.append(Pair(by[la], by[lb], explicit=True))
+        return out
+    for r in runs:
+        if not r.sample_hash:
+            raise CompareInputError(f"{r.path}: summary has no sample_hash (made before xval 0.1's "
+                                    "pairing keys; rerun it, or name the pairs with --pairs)")
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.sample_hash, []).append(r)
+    out: list[Pair] = []
+    for h, rs in groups.items():
+        engines = {r.engine for r in rs}
+        if len(engines) < 2:
+            names = ", ".join(r.label for r in rs)
+            raise CompareInputError(
+                f"compare: no run of another engine on the sample of {names} (sample_hash {h}); "
+                "runs on different samples or physics are compared only with --pairs")
+        for i, x in enumerate(rs):
+            for y in rs[i + 1:]:
+                if x.engine != y.engine:
+                    a, b = _ordered(x, y)
+                    out.append(Pair(a, b))
+    return out
+
+
+def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, Any]]:
+    """The method test's inputs for one quantity over the samples of one point.
+
+    Returns (a, b) estimates such that ``a - b`` is the mean paired difference
+    with its error from the runs' own errors (b carries zero error), plus the
+    per-sample details and the scatter of the differences across samples.
+    """
+    d, v, dof, per = [], [], [], []
+    for p in pairs:
+        ea, eb = p.a.estimate(q), p.b.estimate(q)
+        per.append({"a": ea.value, "a_err": ea.err, "b": eb.value, "b_err": eb.err,
+                    "sample_hash": p.a.sample_hash})
+        d.append(ea.value - eb.value)
+        v.append(ea.err ** 2 + eb.err ** 2)
+        dof.append(welch_df(ea, eb))
+    n = len(d)
+    d, v, dof = np.array(d), np.array(v), np.array(dof)
+    mean = float(d.mean())
+    w = v / n ** 2  # variance contribution of each pair to the mean difference
+    var = float(w.sum())
+    # Welch-Satterthwaite over the pairs: (sum w)^2 / sum(w^2 / dof)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = float(np.sum(np.where(np.isinf(dof), 0.0, w * w / dof)))
+    df = var * var / den if den > 0 else (math.inf if den == 0 and np.all(dof > 0) else math.nan)
+    scatter = float(d.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
+    info = {"samples": per, "n_samples": n, "diff_scatter_err": scatter}
+    return Estimate(mean, math.sqrt(var), df + 1), Estimate(0.0, 0.0, math.inf), info
+
+
+def _material(pairs: list[Pair], q: str) -> dict[str, Any] | None:
+    """Replica means per engine with their scatter across samples (>= 2 replicas each)."""
+    a = [p.a.estimate(q).value for p in pairs]
+    b = [p.b.estimate(q).value for p in pairs]
+    if len(a) < 2:
+        return None
+
+    def est(x):
+        x = np.asarray(x, np.float64)
+        return Estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))), float(len(x)))
+    return {"a": est(a), "b": est(b)}
+
+
+def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
+          quantities: Iterable[str] = QUANTITIES) -> dict[str, Any]:
+    """Verdicts per quantity, per engine pair and point, and overall (intersection-union).
+
+    Returns:
+        dict: ``verdict`` (overall "pass"/"fail"/"inconclusive"), ``table``
+        (rows: quantity, engines, status, margin, points), ``points`` (per
+        point and quantity: the method verdict, the material verdict where
+        replicas allow, per-sample values), ``pairs``, ``settings``
+        (engine_physics and not_honoured of every run), ``restitution`` notes.
+    """
+    qs = [q for q in quantities if q in tolerances]
+    groups: dict[tuple[str, str], list[Pair]] = {}
+    for p in pairs:
+        groups.setdefault((p.engines, p.point), []).append(p)
+    points: list[dict[str, Any]] = []
+    by_q_eng: dict[tuple[str, str], list[Verdict]] = {}
+    for (eng, point), ps in groups.items():
+        entry = {"engines": eng, "point": point, "labels": [[p.a.label, p.b.label] for p in ps],
+                 "I_nominal": ps[0].a.summary.get("I_nominal"), "quantities": {}}
+        for q in qs:
+            tol = tolerances[q]
+            a, b, info = _paired(ps, q)
+            ref = float(np.nanmean([p.b.estimate(q).value for p in ps]))
+            margin = tol.margin(ref)
+            if not math.isfinite(margin) or margin <= 0:
+                v = Verdict(q, INCONCLUSIVE, a.value, a.err, math.nan, (math.nan, math.nan),
+                            margin, tol.level, math.inf, "no margin (reference value undefined)")
+            else:
+                v = equivalence(a, b, margin, tol.level, quantity=q)
+            m = _material(ps, q)
+            mv = None
+            if m is not None and math.isfinite(margin) and margin > 0:
+                mv = equivalence(m["a"], m["b"], margin, tol.level, quantity=q).to_dict()
+            entry["quantities"][q] = {"method": v.to_dict(), "material": mv, **info,
+                                      "used": "method (paired differences on identical samples)"}
+            by_q_eng.setdefault((q, eng), []).append(v)
+        points.append(entry)
+    table = []
+    for (q, eng), vs in by_q_eng.items():
+        st = combine(vs)
+        worst = _worst(vs)
+        table.append({"quantity": q, "engines": eng, "status": st, "points": len(vs),
+                      "margin": worst["margin"],
+                      "tolerance": {"abs": tolerances[q].abs, "rel": tolerances[q].rel,
+                                    "level": tolerances[q].level, "applies": tolerances[q].applies},
+                      "worst": worst})
+    overall = combine(Verdict("", r["status"], 0, 0, 0, (0, 0), 1, 0.9, 1, "") for r in table)
+    runs = {}
+    for p in pairs:
+        for r in (p.a, p.b):
+            runs[r.label] = {"engine": r.engine, "path": r.path, "sample_hash": r.sample_hash,
+                             "physics_hash": r.physics_hash,
+                             "engine_hash": r.summary.get("engine_hash"),
+                             "engine_physics": r.summary.get("engine_physics", {}),
+                             "not_honoured": r.summary.get("not_honoured", []),
+                             "wall_time_s": r.summary.get("wall_time_s"),
+                             "strain": r.summary.get("strain"),
+                             "n_particles": r.summary.get("n_particles"),
+                             "version": r.summary.get("version", {})}
+    return {"verdict": overall, "table": table, "points": points,
+            "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
+                       "settings_differ": settings_differences(p)} for p in pairs],
+            "runs": runs, "notes": _notes(pairs)}
+
+
+def _worst(vs: list[Verdict]) -> dict[str, Any]:
+    """The point that decides the family's verdict (a fail, else the widest |CI| / margin)."""
+    rank = {FAIL: 0, INCONCLUSIVE: 1, PASS: 2}
+
+    def key(v):
+        extent = max(abs(v.ci[0]), abs(v.ci[1])) / v.margin if math.isfinite(v.ci[0]) else math.inf
+        return (rank[v.status], -extent)
+    return min(vs, key=key).to_dict()
+
+
+def settings_differences(p: Pair) -> list[dict[str, Any]]:
+    """Every engine_physics key on which the two runs differ (both sides' values)."""
+    ea = p.a.summary.get("engine_physics", {}) or {}
+    eb = p.b.summary.get("engine_physics", {}) or {}
+    out = []
+    for k in sorted(set(ea) | set(eb)):
+        if ea.get(k) != eb.get(k):
+            out.append({"key": k, p.a.engine + ":" + p.a.label: ea.get(k),
+                        p.b.engine + ":" + p.b.label: eb.get(k)})
+    return out
+
+
+def _notes(pairs: list[Pair]) -> list[str]:
+    """Like-for-like warnings: restitution mismatch, keys an engine did not honour."""
+    notes = []
+    seen = set()
+    for p in pairs:
+        for r in (p.a, p.b):
+            for nh in r.summary.get("not_honoured", []) or []:
+                t = (r.engine, nh.get("key"))
+                if t not in seen:
+                    seen.add(t)
+                    notes.append(f"{r.engine} did not honour {nh.get('key')}: asked "
+                                 f"{nh.get('asked')!r}, used {nh.get('used')!r}")
+        ea = (p.a.summary.get("engine_physics") or {}).get("restitution")
+        eb = (p.b.summary.get("engine_physics") or {}).get("restitution")
+        if ea is not None and eb is not None and ea != eb:
+            t = ("e", p.a.engine, p.b.engine, ea, eb)
+            if t not in seen:
+                seen.add(t)
+                notes.append(f"restitution differs: {p.a.engine} e = {ea}, {p.b.engine} e = {eb} "
+                             "(MD needs e > 0; run NSCD with particles.restitution = md.restitution "
+                             "and nscd.activation = \"closed\" for a like-for-like pair)")
+    return notes

@@ -1,0 +1,124 @@
+"""Pairing runs on one sample, and the verdict table over points (synthetic summaries)."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from compare.judge import CompareInputError, load_runs, pair_runs, judge
+from compare.verdict import Tolerance
+
+
+def summary(engine, sample, physics, **vals):
+    s = {"engine": engine, "sample_hash": sample, "physics_hash": physics,
+         "engine_hash": engine + "-h", "I_nominal": 0.01,
+         "engine_physics": {"restitution": 0.0 if engine == "nscd" else 0.1, "dt": 1e-4},
+         "not_honoured": []}
+    for k, (v, e, n) in vals.items():
+        s[k], s[k + "_err"], s[k + "_neff"] = v, e, n
+    return s
+
+
+def write_run(root, name, s):
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "summary.json").write_text(json.dumps(s))
+    return d
+
+
+TOL = {"mu": Tolerance("mu", abs=0.02), "phi": Tolerance("phi", abs=0.003)}
+
+
+def test_verdicts_on_known_differences(tmp_path):
+    # point 1: mu agrees tightly (pass); phi differs by 0.01 (fail)
+    write_run(tmp_path, "n1", summary("nscd", "s1", "P1", mu=(0.280, 0.002, 60), phi=(0.810, 0.0005, 60)))
+    write_run(tmp_path, "l1", summary("lammps", "s1", "P1", mu=(0.282, 0.002, 60), phi=(0.800, 0.0005, 60)))
+    runs = load_runs([tmp_path / "n1", tmp_path / "l1"])
+    pairs = pair_runs(runs)
+    assert len(pairs) == 1 and pairs[0].a.engine == "nscd" and pairs[0].b.engine == "lammps"
+    rep = judge(pairs, TOL)
+    st = {r["quantity"]: r["status"] for r in rep["table"]}
+    assert st == {"mu": "pass", "phi": "fail"}
+    assert rep["verdict"] == "fail"
+    assert any("restitution differs" in n for n in rep["notes"])
+    assert rep["pairs"][0]["settings_differ"][0]["key"] == "restitution"
+
+
+def test_intersection_union_over_points(tmp_path):
+    paths = []
+    for k, (mu_a, err) in enumerate([(0.280, 0.002), (0.281, 0.002), (0.29, 0.012)]):
+        paths.append(write_run(tmp_path, f"n{k}", summary("nscd", f"s{k}", f"P{k}", mu=(mu_a, err, 50))))
+        paths.append(write_run(tmp_path, f"l{k}", summary("lammps", f"s{k}", f"P{k}", mu=(0.280, err, 50))))
+    rep = judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})
+    assert len(rep["points"]) == 3
+    st = [p["quantities"]["mu"]["method"]["status"] for p in rep["points"]]
+    assert sorted(st) == ["inconclusive", "pass", "pass"]
+    assert rep["table"][0]["status"] == "inconclusive" and rep["verdict"] == "inconclusive"
+    assert rep["table"][0]["worst"]["status"] == "inconclusive"
+
+
+def test_replicas_are_paired_differences_and_material_means(tmp_path):
+    paths = []
+    # three samples of one physics; quenched disorder moves both engines alike (+-0.01)
+    for k, shift in enumerate([-0.01, 0.0, 0.01]):
+        paths.append(write_run(tmp_path, f"n{k}", summary("nscd", f"s{k}", "P", mu=(0.28 + shift, 0.003, 40))))
+        paths.append(write_run(tmp_path, f"l{k}", summary("lammps", f"s{k}", "P", mu=(0.281 + shift, 0.003, 40))))
+    rep = judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})
+    q = rep["points"][0]["quantities"]["mu"]
+    m = q["method"]
+    assert q["n_samples"] == 3
+    assert m["diff"] == pytest.approx(-0.001)
+    assert m["diff_err"] == pytest.approx(math.sqrt(3 * 2 * 0.003 ** 2) / 3)
+    # paired: the disorder cancels (differences all -0.001), the material test sees it
+    assert q["diff_scatter_err"] == pytest.approx(0.0, abs=1e-12)
+    assert q["material"]["diff_err"] == pytest.approx(math.sqrt(2) * 0.01 / math.sqrt(3))
+    assert m["status"] == "pass"
+
+
+def test_unpaired_runs_are_refused_unless_named(tmp_path):
+    a = write_run(tmp_path, "n", summary("nscd", "s1", "P", mu=(0.28, 0.002, 50)))
+    b = write_run(tmp_path, "l", summary("lammps", "s2", "P", mu=(0.285, 0.002, 50)))
+    runs = load_runs([a, b])
+    with pytest.raises(CompareInputError, match="no run of another engine on the sample"):
+        pair_runs(runs)
+    pairs = pair_runs(runs, pairs=[("n", "l")])
+    assert pairs[0].explicit
+    assert judge(pairs, {"mu": TOL["mu"]})["table"][0]["status"] == "pass"
+    with pytest.raises(CompareInputError, match="unknown run 'x'"):
+        pair_runs(runs, pairs=[("n", "x")])
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(CompareInputError, match="no such file"):
+        load_runs([tmp_path / "nope"])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CompareInputError, match="not a run directory"):
+        load_runs([tmp_path / "empty"])
+    a = write_run(tmp_path, "n", summary("nscd", "s1", "P"))
+    with pytest.raises(CompareInputError, match="at least two runs"):
+        pair_runs(load_runs([a]))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "summary.json").write_text("{")
+    with pytest.raises(CompareInputError, match="not valid JSON"):
+        load_runs([bad])
+
+
+def test_sweep_and_reference_sources(tmp_path):
+    sw = tmp_path / "sw"
+    r1 = write_run(sw, "nscd/p0/r0", summary("nscd", "s1", "P", mu=(0.28, 0.002, 50)))
+    write_run(sw, "lammps/p0/r0", summary("lammps", "s1", "P", mu=(0.28, 0.002, 50)))
+    (sw / "sweep.json").write_text(json.dumps({"runs": [
+        {"status": "done", "summary": "nscd/p0/r0/summary.json"},
+        {"status": "done", "summary": str(sw / "lammps/p0/r0/summary.json")},
+        {"status": "failed", "summary": None}]}))
+    runs = load_runs([sw])
+    assert sorted(r.engine for r in runs) == ["lammps", "nscd"] and r1.exists()
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    (ref / "reference.json").write_text(json.dumps({"runs": [
+        {"label": "lmp-I0.01", "summary": summary("lammps", "s9", "P9", mu=(0.3, 0.002, 50))}]}))
+    n = write_run(tmp_path, "n9", summary("nscd", "s9", "P9", mu=(0.35, 0.002, 50)))
+    rep = judge(pair_runs(load_runs([n, ref])), {"mu": TOL["mu"]})
+    assert rep["verdict"] == "fail"
