@@ -393,26 +393,35 @@ class ShearAnalysis:
         self._profile_attrs.update(steady=steady, steady_from=start if math.isfinite(start) else None)
 
     def _averages(self, fs, ser, win, swin, steady) -> dict[str, Any]:
-        st, sc = self.settings, self.scene
-        mb = st.min_blocks
+        """Window means with errors (``compare.stats.mean_error``): every ``K_err`` has
+        ``K_neff``; keys whose series is too short for an error (n < 20 tau) get
+        ``K_err`` NaN and are listed in ``too_short``."""
+        sc = self.scene
         out: dict[str, Any] = {}
         rho, sigma = sc.particles.density, sc.pressure
-        keys_err = ("mu", "mu_wall", "phi", "z", "gamma_dot_center", "h_mean", "mu_contact_series",
-                    "a_c", "I_center", "mu_center", "xi_z", "xi_v", "gamma_dot_star_sinh")
+        keys_err = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "gamma_dot_center",
+                    "h_mean", "mu_contact_series", "a_c", "I_center", "mu_center", "sigma_xx",
+                    "sigma_yy", "sigma_xy", "sigma_yx", "sigma_xx_series", "sigma_yy_series",
+                    "sigma_xy_series", "xi_z", "xi_v", "gamma_dot_star_sinh")
         nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "I_center",
                     "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_yx",
                     "sigma_kinetic_xx", "sigma_kinetic_yy", "sigma_kinetic_xy", "h_mean",
                     "mu_contact_series", "mu_wall_frames", "a_c", "theta_c", "a_f", "theta_f",
                     "T_xx", "T_yy", "T_xy", "fn_threshold_mean", "stress_angle", "mu_center",
-                    "mu_center_moments",
-                    "sigma_center_yy", "gamma_dot_center_profile", "xi_z", "xi_v",
-                    "gamma_dot_star_sinh")
+                    "mu_center_moments", "sigma_center_yy", "gamma_dot_center_profile", "xi_z",
+                    "xi_v", "gamma_dot_star_sinh", "sigma_xx_series", "sigma_yy_series",
+                    "sigma_xy_series")
         for k in nan_keys:
             out[k] = _NAN
         for k in keys_err:
             out[k + "_err"] = _NAN
+            out[k + "_neff"] = _NAN
+        out["too_short"] = []
+        out["error_method"] = (f"integrated autocorrelation time, window M >= {stats.WINDOW_C:g} tau, "
+                               f"too short when n < {stats.MIN_RATIO:g} tau (compare.stats.mean_error)")
         out["blocking_plateau"] = {}
         out["blocking_curves"] = {}
+        out["stress_series_check"] = {}
         out["z_profile_fit"] = {}
         out["vx_profile_fit"] = {}
         out["mu_wall_source"] = ""
@@ -420,16 +429,28 @@ class ShearAnalysis:
         out["I_nominal"] = sc.inertial_number
         if not steady:
             return out
+
+        def put(key, mean, e: stats.MeanError):
+            out[key], out[key + "_err"], out[key + "_neff"] = mean, e.se, e.n_eff
+            if e.too_short:
+                out["too_short"].append(key)
+
+        def put_mean(key, x):
+            e = stats.mean_error(x)
+            put(key, e.mean, e)
+            return e
+
         w = {k: v[win] for k, v in fs.items()}
         plateau = {}
-        mu, mu_err, b = stats.ratio_mean(-w["sxy"], w["syy"], mb)
-        out["mu"], out["mu_err"] = mu, mu_err
-        plateau["mu"] = b.plateau
+        mu, _, e = stats.ratio_mean(-w["sxy"], w["syy"])
+        put("mu", mu, e)
+        plateau["mu"] = stats.blocking((-w["sxy"] - mu * w["syy"]) / np.mean(w["syy"])).plateau
         for key, col in (("sigma_xx", "sxx"), ("sigma_yy", "syy"), ("sigma_xy", "sxy"),
-                         ("sigma_yx", "syx"), ("sigma_kinetic_xx", "kxx"),
-                         ("sigma_kinetic_yy", "kyy"), ("sigma_kinetic_xy", "kxy"),
-                         ("z_raw", "z_raw"), ("rattler_fraction", "rattler_fraction"),
-                         ("a_f", "a_f"),
+                         ("sigma_yx", "syx"), ("z_raw", "z_raw"),
+                         ("rattler_fraction", "rattler_fraction")):
+            put_mean(key, w[col])
+        for key, col in (("sigma_kinetic_xx", "kxx"), ("sigma_kinetic_yy", "kyy"),
+                         ("sigma_kinetic_xy", "kxy"), ("a_f", "a_f"),
                          ("T_xx", "T_xx"), ("T_yy", "T_yy"), ("T_xy", "T_xy"),
                          ("fn_threshold_mean", "fn_threshold")):
             x = w[col]
@@ -447,47 +468,80 @@ class ShearAnalysis:
         # major principal (compressive) direction of the mean stress, [0, pi) from +x
         out["stress_angle"] = obs.anisotropy(sm)[1]
         for key in ("phi", "z", "gamma_dot_center", "a_c"):
-            b = stats.blocking(w[key], mb)
-            out[key], out[key + "_err"] = b.mean, b.se
-            plateau[key] = b.plateau
+            put_mean(key, w[key])
+            plateau[key] = stats.blocking(w[key], self.settings.min_blocks).plateau
         fac = sc.d * math.sqrt(rho / sigma)
         out["I_center"] = out["gamma_dot_center"] * fac
         out["I_center_err"] = out["gamma_dot_center_err"] * fac
-        out["mu_center"], out["mu_center_err"], _ = stats.ratio_mean(-w["bxy"], w["byy"], mb)
-        out["mu_center_moments"], _, _ = stats.ratio_mean(-w["mxy"], w["myy"], mb)
+        out["I_center_neff"] = out["gamma_dot_center_neff"]
+        if "gamma_dot_center" in out["too_short"]:
+            out["too_short"].append("I_center")
+        r, _, e = stats.ratio_mean(-w["bxy"], w["byy"])
+        put("mu_center", r, e)
+        out["mu_center_moments"], _, _ = stats.ratio_mean(-w["mxy"], w["myy"])
         out["sigma_center_yy"] = float(np.nanmean(w["byy"])) if np.isfinite(w["byy"]).any() else _NAN
         out["blocking_curves"] = {}
         for key in ("phi", "z", "gamma_dot_center"):
-            b = stats.blocking(w[key], mb)
+            b = stats.blocking(w[key], self.settings.min_blocks)
             out["blocking_curves"][key] = {"block_sizes": b.block_sizes.tolist(),
                                            "se": b.se_levels.tolist(), "level": b.level}
-        mwf, _, _ = stats.ratio_mean(-w["wall_fx"], w["wall_fy"], mb)
-        out["mu_wall_frames"] = mwf
-        # series: mu_wall, h_mean, contact-stress mu
+        out["mu_wall_frames"], _, _ = stats.ratio_mean(-w["wall_fx"], w["wall_fy"])
+        # series: mu_wall, h_mean, contact-stress mu and components (cross-check of the frames)
         if ser and swin.sum() >= 2:
             s = {k: np.asarray(v)[swin] for k, v in ser.items()}
             if "wall_force_top" in s:
                 wft = np.asarray(s["wall_force_top"], np.float64).reshape(-1, 2)
-                r, e, b = stats.ratio_mean(-wft[:, 0], wft[:, 1], mb)
-                out["mu_wall"], out["mu_wall_err"] = r, e
-                plateau["mu_wall"] = b.plateau
+                r, _, e = stats.ratio_mean(-wft[:, 0], wft[:, 1])
+                put("mu_wall", r, e)
+                plateau["mu_wall"] = stats.blocking(
+                    (-wft[:, 0] - r * wft[:, 1]) / np.mean(wft[:, 1])).plateau
             if "h" in s:
-                b = stats.blocking(s["h"], mb)
-                out["h_mean"], out["h_mean_err"] = b.mean, b.se
+                put_mean("h_mean", s["h"])
             if "stress_contact" in s:
                 scs = np.asarray(s["stress_contact"], np.float64).reshape(len(s["strain"]), -1)
-                r, e, _ = stats.ratio_mean(-scs[:, 2], scs[:, 1], mb)
-                out["mu_contact_series"], out["mu_contact_series_err"] = r, e
+                r, _, e = stats.ratio_mean(-scs[:, 2], scs[:, 1])
+                put("mu_contact_series", r, e)
+                ser_e = {}
+                for q, comp in enumerate(("xx", "yy", "xy")):
+                    ser_e[comp] = put_mean("sigma_%s_series" % comp, scs[:, q])
+                out["stress_series_check"] = self._stress_series_check(w, ser_e)
         if not math.isfinite(out["mu_wall"]):
-            r, e, b = stats.ratio_mean(-w["wall_fx"], w["wall_fy"], mb)
-            out["mu_wall"], out["mu_wall_err"] = r, e
+            r, _, e = stats.ratio_mean(-w["wall_fx"], w["wall_fy"])
+            put("mu_wall", r, e)
             out["mu_wall_source"] = "frames"
         else:
             out["mu_wall_source"] = "series"
         if not math.isfinite(out["h_mean"]):
-            b = stats.blocking(w["h"], mb)
-            out["h_mean"], out["h_mean_err"] = b.mean, b.se
+            put_mean("h_mean", w["h"])
         out["blocking_plateau"] = plateau
+        return out
+
+    @staticmethod
+    def _stress_series_check(w, ser_e) -> dict[str, Any]:
+        """Frames' contact stress against the engine's own series (same window), per component.
+
+        Per component: the two means, their errors (each its own honest error:
+        the frames are sparse, the series dense), the difference, its combined
+        error ``sqrt(err_f^2 + err_s^2)``, ``ratio`` = |difference| / combined
+        error, and ``ok`` (False when ratio > 3; None when an error is missing).
+        """
+        out: dict[str, Any] = {"compared": "frames' contact stress (cxx, cyy, cxy = sum f_x l_y / V) "
+                                           "vs the series stress_contact (xx, yy, xy)", "bound": 3.0}
+        bad = []
+        for comp, col in (("xx", "cxx"), ("yy", "cyy"), ("xy", "cxy")):
+            ef, es = stats.mean_error(w[col]), ser_e[comp]
+            diff = ef.mean - es.mean
+            comb = math.hypot(ef.se, es.se)
+            ratio = abs(diff) / comb if comb > 0 else (0.0 if diff == 0 else math.inf)
+            ok = bool(ratio <= 3.0) if math.isfinite(comb) else None
+            if ok is False:
+                bad.append(comp)
+            out[comp] = {"frames": ef.mean, "frames_err": ef.se, "frames_neff": ef.n_eff,
+                         "series": es.mean, "series_err": es.se, "series_neff": es.n_eff,
+                         "difference": diff, "combined_err": comb, "ratio": ratio, "ok": ok}
+        oks = [out[c]["ok"] for c in ("xx", "yy", "xy")]
+        out["ok"] = False if bad else (None if None in oks else True)
+        out["differ"] = bad
         return out
 
     def _last_half(self, fs, ser) -> dict[str, float]:

@@ -1,7 +1,24 @@
-"""Steady state and uncertainty: start detection, block averaging, central shear rate.
+"""Steady state and uncertainty: start detection, errors of correlated means, gammadot*.
 
-Block averaging (Flyvbjerg & Petersen 1989): the series is halved repeatedly
-by averaging neighbour pairs; at level k (block size 2^k, n_k blocks) the
+Errors (what summary.json quotes): :func:`mean_error`, the integrated
+autocorrelation time ``tau = 1 + 2 sum_k rho(k)`` (statistical inefficiency,
+the emcee / pymbar convention) over Sokal's self-consistent lag window
+``M >= c tau`` (c = 3), with the mean-subtraction bias removed
+(``var_mean = sum_{|k| <= M} C(k) / (n - 2 M - 1)``), made non-decreasing in
+M, and a small-sample factor ``t_0.975(nu) / t_0.975(n_eff - 1)``
+(``nu = n / (2 M + 1)``, the error estimate's own degrees of freedom) so that
+``mean +- t_0.975(n_eff - 1) se`` is a 95 % interval. ``n_eff = n / tau``. A
+series with ``n < 20 tau`` is too short: se = NaN, ``too_short`` = True.
+Measured (AR(1), 400-2000 series per cell, tests/validation/test_error_coverage.py):
+t(n_eff - 1) 95 % intervals of the series not flagged cover the truth 94-98 %
+for n = 100 ... 10^4 wherever n >= 20 tau; the guard flags 92-100 % of the
+series with n < 10 tau. Ratios (:func:`ratio_mean`) use the delta-method
+series ``u_k = (num_k - R den_k) / <den>`` with the same estimator.
+
+Block averaging (Flyvbjerg & Petersen 1989; kept for diagnostics,
+``blocking_curves``: its plateau test has little power below a few thousand
+samples, on 200 AR(1) samples with tau = 9 it quotes a median 0.69 of the
+true error): the series is halved repeatedly by averaging neighbour pairs; at level k (block size 2^k, n_k blocks) the
 naive standard error ``SE_k = sqrt(var_k / (n_k - 1))`` grows with k until
 the blocks are longer than the correlation time, then stays on a plateau;
 its own uncertainty is ``SE_k / sqrt(2 (n_k - 1))``.
@@ -21,8 +38,9 @@ test (series too short for its correlation time), the largest SE over the
 levels with at least ``min_blocks`` blocks is quoted and ``plateau = False``.
 
 Steady-state start: MSER (White 1997) on batch means, the truncation d that
-minimises ``var(x[d:]) / (n - d)^2``; a truncation beyond half of the series
-means the series is not yet stationary.
+minimises ``sum_{i >= d} (x_i - mean(x[d:]))^2 / (n - d)^2``, i.e.
+``var(x[d:]) / (n - d)`` with the plain variance of the remaining points; a
+truncation beyond half of the series means the series is not yet stationary.
 """
 from __future__ import annotations
 
@@ -31,8 +49,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.stats import chi2
+from scipy.stats import t as student_t
 
-__all__ = ["BlockingResult", "blocking", "mean_and_error", "ratio_mean", "mser_start",
+__all__ = ["BlockingResult", "blocking", "MeanError", "mean_error", "mean_and_error", "ratio_mean",
+           "mser_start",
            "steady_start", "LinearFit", "linear_fit", "central_shear_rate"]
 
 
@@ -131,35 +151,156 @@ def blocking(x: np.ndarray, min_blocks: int = 16) -> BlockingResult:
     return BlockingResult(mean, float(se_a[k]), float(err_a[k]), True, int(k), n, sizes_a, se_a, err_a)
 
 
-def mean_and_error(x: np.ndarray, min_blocks: int = 16) -> tuple[float, float]:
-    """(mean, block standard error) of a series; (NaN, NaN) when empty."""
-    r = blocking(x, min_blocks)
+@dataclass(frozen=True)
+class MeanError:
+    """Mean of a correlated series with an honest standard error (:func:`mean_error`).
+
+    Attributes:
+        mean (float): sample mean.
+        se (float): standard error of the mean to quote, with the small-sample
+            factor (see :func:`mean_error`); NaN when ``too_short``.
+        se_raw (float): the estimate ``sqrt(var_mean)`` without that factor; NaN when too short.
+        tau (float): integrated autocorrelation time ``1 + 2 sum_k rho(k)``
+            (statistical inefficiency) [samples].
+        n_eff (float): effective sample count ``n / tau``.
+        n (int): series length (finite samples).
+        window (int): lag window M of the autocorrelation sum [samples].
+        dof (float): degrees of freedom of the error estimate itself, ``n / (2 M + 1)``.
+        too_short (bool): ``n < min_ratio * tau``, or no self-consistent window
+            below n / 2: the series cannot give an error, ``se`` is NaN.
+    """
+    mean: float
+    se: float
+    se_raw: float
+    tau: float
+    n_eff: float
+    n: int
+    window: int
+    dof: float
+    too_short: bool
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: window factor c of the self-consistent window M >= c tau (see :func:`mean_error`)
+WINDOW_C = 3.0
+#: a series is too short for an error when n < MIN_RATIO * tau
+MIN_RATIO = 20.0
+
+
+def _lag_sums(xc: np.ndarray) -> np.ndarray:
+    """``sum_{t < n - k} xc_t xc_{t+k}`` for k = 0 .. n-1 (zero-padded FFT)."""
+    n = len(xc)
+    m = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(xc, m)
+    return np.fft.irfft(f * np.conj(f), m)[:n]
+
+
+def _short(mean: float, n: int, tau: float = math.nan, window: int = 0) -> MeanError:
+    return MeanError(mean, math.nan, math.nan, tau, n / tau if tau > 0 else math.nan, n, window,
+                     math.nan, True)
+
+
+def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO) -> MeanError:
+    """Mean and standard error of a correlated series by its integrated autocorrelation time.
+
+    The estimator (module docstring, "Errors"): with the lag-unbiased
+    autocovariances ``C(k) = sum_t dx_t dx_{t+k} / (n - k)`` (dx about the
+    sample mean, FFT as in emcee.autocorr.function_1d), the variance of the
+    mean over a lag window M is
+
+        ``var_M = [C(0) + 2 sum_{k=1}^{M} C(k)] / (n - 2 M - 1)``,
+
+    the denominator removing the bias of subtracting the sample mean (each
+    C(k) is low by about var(mean); for M = 0 this is the iid ``s^2 / n``).
+    ``var_M`` is made non-decreasing in M (running maximum: a short series'
+    autocorrelation estimate dips below zero before its tail is summed, so a
+    later, smaller value is not trusted). The window is Sokal's self-consistent
+    one (Sokal 1997, "Monte Carlo methods in statistical mechanics"; emcee's
+    ``auto_window``): the first M with ``M >= c tau_M``, ``tau_M = n var_M / s^2``.
+    The quoted error is ``sqrt(var_M) * t_0.975(nu) / t_0.975(n_eff - 1)`` with
+    ``nu = n / (2 M + 1)`` the degrees of freedom of the error estimate itself
+    (the variance of a rectangular lag window sum at zero frequency,
+    ``2 (2 M + 1) / n``, Priestley 1981 §6.2): a ``t(n_eff - 1)`` 95 % interval
+    with it is the ``t(nu)`` one. Too short (``se`` NaN): ``n < min_ratio * tau``
+    or no window below n / 2.
+
+    Args:
+        x ((n,) float64): the series in time order (NaNs are dropped).
+        c (float): window factor (3 with tau = 1 + 2 sum rho, i.e. 6 integrated
+            times in Sokal's 1/2 + sum rho convention).
+        min_ratio (float): fewest samples per autocorrelation time.
+
+    Returns:
+        MeanError: a constant series gives se = 0, tau = 1.
+    """
+    x = np.asarray(x, np.float64)
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return _short(math.nan, 0)
+    mean = float(x.mean())
+    if n < 4:
+        return _short(mean, n)
+    xc = x - mean
+    a = _lag_sums(xc)
+    if not a[0] > 1e-24 * n * mean * mean:  # constant series (up to rounding): exact mean
+        return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, float(n - 1), False)
+    s2 = a[0] / (n - 1)
+    mmax = (n - 2) // 2
+    lag = np.arange(0, mmax + 1)
+    cu = a[: mmax + 1] / (n - lag)
+    S = cu[0] + 2.0 * np.concatenate([[0.0], np.cumsum(cu[1:])])
+    var_mean = np.maximum.accumulate(S / (n - 2 * lag - 1))
+    tau = n * var_mean / s2
+    ok = np.nonzero(lag >= c * tau)[0]
+    if len(ok) == 0 or not var_mean[ok[0]] > 0:
+        return _short(mean, n, float(tau[-1]) if tau[-1] > 0 else math.nan, mmax)
+    j = int(ok[0])
+    t = float(tau[j])
+    n_eff = n / t
+    if n < min_ratio * t:
+        return _short(mean, n, t, j)
+    dof = n / (2.0 * j + 1.0)
+    se_raw = math.sqrt(float(var_mean[j]))
+    se = se_raw * float(student_t.ppf(0.975, dof) / student_t.ppf(0.975, n_eff - 1.0))
+    return MeanError(mean, se, se_raw, t, n_eff, n, j, dof, False)
+
+
+def mean_and_error(x: np.ndarray) -> tuple[float, float]:
+    """(mean, standard error) of a series by :func:`mean_error`; NaN error when too short."""
+    r = mean_error(x)
     return r.mean, r.se
 
 
-def ratio_mean(num: np.ndarray, den: np.ndarray, min_blocks: int = 16) -> tuple[float, float, BlockingResult]:
-    """Ratio of means R = <num> / <den> with its block standard error (delta method).
+def ratio_mean(num: np.ndarray, den: np.ndarray, c: float = WINDOW_C,
+               min_ratio: float = MIN_RATIO) -> tuple[float, float, MeanError]:
+    """Ratio of means R = <num> / <den> with its standard error (delta method).
 
-    The error is that of the mean of ``u_k = (num_k - R den_k) / <den>``.
+    The error is that of the mean of ``u_k = (num_k - R den_k) / <den>``
+    (:func:`mean_error` on u, so the joint correlation of numerator and
+    denominator is in it).
 
     Args:
         num ((n,) float64): numerator series.
-        den ((n,) float64): denominator series.
-        min_blocks (int): see :func:`blocking`.
+        den ((n,) float64): denominator series (same samples).
+        c (float): see :func:`mean_error`.
+        min_ratio (float): see :func:`mean_error`.
 
     Returns:
-        tuple: (R, se, BlockingResult of u).
+        tuple: (R, se, MeanError of u: its tau, n_eff, too_short).
     """
     num = np.asarray(num, np.float64)
     den = np.asarray(den, np.float64)
     ok = np.isfinite(num) & np.isfinite(den)
     num, den = num[ok], den[ok]
     if len(num) == 0 or den.mean() == 0:
-        return math.nan, math.nan, blocking(np.zeros(0))
+        return math.nan, math.nan, _short(math.nan, 0)
     r = float(num.mean() / den.mean())
     u = (num - r * den) / den.mean()
-    b = blocking(u, min_blocks)
-    return r, b.se, b
+    e = mean_error(u, c, min_ratio)
+    return r, e.se, e
 
 
 def mser_start(x: np.ndarray, batch: int | None = None) -> int | None:
@@ -184,12 +325,13 @@ def mser_start(x: np.ndarray, batch: int | None = None) -> int | None:
     b = x[: nb * batch].reshape(nb, batch).mean(axis=1)
     if np.ptp(b) <= 1e-12 * max(float(np.abs(b).max()), 1e-300):
         return 0  # constant series: stationary from the start
-    # var(b[d:]) / (nb - d)^2 for every d, by reverse cumulative sums
+    # White's statistic sum_{i >= d} (b_i - mean_d)^2 / (nb - d)^2 = var(b[d:]) / (nb - d)
+    # (plain variance of the remaining batches) for every d, by reverse cumulative sums
     rs = np.cumsum(b[::-1])[::-1]
     rs2 = np.cumsum((b * b)[::-1])[::-1]
     cnt = nb - np.arange(nb)
     var = rs2 / cnt - (rs / cnt) ** 2
-    stat = var / cnt ** 2
+    stat = var / cnt
     dmax = nb // 2
     d = int(np.argmin(stat[: dmax + 1]))
     if d >= dmax and nb > 4:
