@@ -183,3 +183,198 @@ def test_fabric_anisotropy_and_direction():
     a, th = obs.anisotropy(obs.force_fabric(diag, np.array([3.0, 1.0])))
     # <f_n n n> / <f_n> = (3 n1 n1 + n2 n2) / 4: eigenvalues 3/4, 1/4 along 45 deg
     assert a == pytest.approx(2.0 * 0.5) and th == pytest.approx(q)
+
+
+# --------------------------------------------------------------------------
+# exact expectations that a sign flip or a dropped term cannot pass
+# --------------------------------------------------------------------------
+
+def _segment(t, r):
+    """Area of a disk of radius r beyond a chord at distance t >= 0 from its centre (analytic)."""
+    return r * r * math.acos(t / r) - t * math.sqrt(r * r - t * t)
+
+
+def test_packing_fraction_band_cut_disks_analytic():
+    # disks straddling the band edges contribute their clipped area, not all-or-nothing
+    # by centre: circle segments of the textbook formula r^2 acos(t/r) - t sqrt(r^2 - t^2)
+    r = np.array([0.006, 0.008, 0.005, 0.007, 0.010, 0.004])
+    y0, y1, L = 0.10, 0.13, 0.5
+    y = np.array([y0 + 0.002,            # centre inside, 0.004 below y0 cut off
+                  y0 - 0.003,            # centre outside, its cap above y0 inside
+                  y1 - 0.001,            # centre inside, cap above y1 cut off
+                  y1 + 0.0035,           # centre outside, cap below y1 inside
+                  0.5 * (y0 + y1),       # fully inside (its diameter < band width)
+                  y0 + 0.02])            # fully inside
+    expected = np.array([math.pi * r[0] ** 2 - _segment(0.002, r[0]), _segment(0.003, r[1]),
+                         math.pi * r[2] ** 2 - _segment(0.001, r[2]), _segment(0.0035, r[3]),
+                         math.pi * r[4] ** 2, math.pi * r[5] ** 2])
+    np.testing.assert_allclose(obs.clipped_area(y, r, y0, y1), expected, rtol=1e-12)
+    phi = obs.packing_fraction(y, r, y0, y1, L)
+    assert phi == pytest.approx(expected.sum() / (L * (y1 - y0)), rel=1e-12)
+    # the centre count would differ by far more than rounding
+    by_centre = np.sum(math.pi * r ** 2 * ((y >= y0) & (y < y1))) / (L * (y1 - y0))
+    assert abs(phi - by_centre) > 1e-3 * phi
+    # a disk wider than the band: the band's strip of it, two segments removed
+    big = obs.clipped_area(np.array([y0 + 0.01]), np.array([0.05]), y0, y1)[0]
+    assert big == pytest.approx(math.pi * 0.05 ** 2 - _segment(0.01, 0.05) - _segment(0.02, 0.05),
+                                rel=1e-12)
+    assert math.isnan(obs.packing_fraction(y, r, y1, y0, L))
+
+
+def test_disk_area_below_is_the_lower_part():
+    r = 0.01
+    for t in (-0.006, -0.002, 0.0, 0.003, 0.009):
+        below = obs.disk_area_below(t, r)
+        cap_above = _segment(t, r) if t >= 0 else math.pi * r * r - _segment(-t, r)
+        assert below == pytest.approx(math.pi * r * r - cap_above, rel=1e-12)
+    assert obs.disk_area_below(-2 * r, r) == 0.0
+    assert obs.disk_area_below(2 * r, r) == pytest.approx(math.pi * r * r, rel=1e-15)
+
+
+def test_kinetic_stress_of_a_synthetic_gas():
+    # a gas with a mean drift U: the kinetic stress is (1/V) sum m dv dv about the mean,
+    # compression-positive (a positive-definite tensor), Galilean invariant
+    rng = np.random.default_rng(3)
+    m = rng.uniform(0.2, 0.9, 50)
+    w = rng.normal(size=(50, 2)) * [0.7, 0.3] + rng.normal(size=(50, 1)) * [0.4, 0.4]
+    U = np.array([1.5, -0.4])
+    V = 0.031
+    s = obs.kinetic_stress(m, U + w, U, V)
+    ref = np.zeros((2, 2))
+    for k in range(50):
+        for a in range(2):
+            for b in range(2):
+                ref[a, b] += m[k] * w[k, a] * w[k, b] / V
+    np.testing.assert_allclose(s, ref, rtol=1e-13)
+    assert s[0, 0] > 0 and s[1, 1] > 0 and np.linalg.det(s) > 0 and s[0, 1] > 0
+    np.testing.assert_allclose(obs.kinetic_stress(m, U + w, U + 7.0, V),
+                               obs.kinetic_stress(m, w, 7.0, V), rtol=1e-12)
+    sel = np.arange(50) % 3 == 0
+    np.testing.assert_allclose(obs.kinetic_stress(m, U + w, U, V, sel),
+                               obs.kinetic_stress(m[sel], w[sel], 0.0, V), rtol=1e-13)
+
+
+def test_wall_friction_sign_and_ratio():
+    # top wall dragged at +x: the grains push it up (F_y > 0) and hold it back (F_x < 0)
+    assert obs.wall_friction(np.array([-2.0, 8.0])) == pytest.approx(0.25)
+    np.testing.assert_allclose(obs.wall_friction(np.array([[-1.0, 4.0], [3.0, 6.0]])), [0.25, -0.5])
+
+
+def test_central_band_edges():
+    assert obs.central_band(0.1, 0.5, 0.015) == pytest.approx((0.13, 0.47))
+    assert obs.central_band(0.1, 0.5, 0.015, margin=3.0) == pytest.approx((0.145, 0.455))
+
+
+def test_contact_normals_and_midpoints():
+    br = np.array([[3.0, 4.0], [0.0, -2.0]])
+    np.testing.assert_allclose(obs.contact_normals(br), [[0.6, 0.8], [0.0, -1.0]])
+    np.testing.assert_allclose(obs.contact_midpoints(np.array([[1.0, 1.0], [0.0, 5.0]]), br),
+                               [[-0.5, -1.0], [0.0, 6.0]])
+
+
+def test_coordination_stats_rattler_free_counts():
+    counts = np.array([3, 4, 1, 0, 5, 2])
+    ratt = np.array([False, False, True, True, False, False])
+    free = np.array([3, 3, 0, 0, 4, 2])
+    region = np.array([True, True, True, True, False, True])
+    z_raw, z, rf = obs.coordination_stats(counts, ratt, region, free)
+    assert z_raw == pytest.approx((3 + 4 + 1 + 0 + 2) / 5)
+    assert z == pytest.approx((3 + 3 + 2) / 3)
+    assert rf == pytest.approx(2 / 5)
+    assert obs.coordination_stats(counts, ratt, region)[1] == pytest.approx((3 + 4 + 2) / 3)
+    assert all(math.isnan(v) for v in obs.coordination_stats(counts, ratt, np.zeros(6, bool)))
+
+
+def test_internal_moments_split_by_radii():
+    # M_i = -f (x) r_i with r_i = -l R_i / (R_i + R_j) from i, and on j the reaction -f at
+    # r_j = +l R_j / (R_i + R_j): shares R_i / (R_i + R_j) and R_j / (R_i + R_j) of f (x) l
+    f = np.array([[2.0, -1.0]])
+    l = np.array([[0.01, 0.02]])
+    M = obs.internal_moments(np.array([0]), np.array([1]), f, l, np.array([0.003, 0.006]))
+    fl = np.outer(f[0], l[0])
+    np.testing.assert_allclose(M[0], fl / 3.0, rtol=1e-14)
+    np.testing.assert_allclose(M[1], 2.0 * fl / 3.0, rtol=1e-14)
+    assert obs.moment_stress(M, 0.5, np.array([False, True])) == pytest.approx(2.0 * fl / 3.0 / 0.5)
+
+
+# ---- the driver's use of them: whole-sample and central-band stresses with a gas part
+
+GAS_SETS = ["walls.roughness_ratio=1.0", "walls.rows=2", "geometry.height=16",
+            "run.output_every=0.01", "run.strain=0.5", "run.steady_from=0"]
+
+
+def _write_lattice_gas(path, scene, n_col, n_row, n_frames, sig, U, seed):
+    """Static square-lattice contact stress sig plus a gas part: per row the velocities are
+    U +- w_row (alternating along the row), so every row's mean is U and the coarse-grained
+    velocity is U everywhere; dv = +-w_row exactly. Returns the per-frame dv."""
+    from compare.synthetic import square_shear_packing
+    from xval.sample import Sample
+    from xval.trajectory import TrajectoryWriter
+    R, Rw = 0.5 * scene.d, 0.5 * scene.d_wall
+    p = square_shear_packing(n_col, n_row, R, Rw, sig)
+    sample = Sample(position=p["position"], radius=p["radius"], bottom_wall=p["bottom_wall"],
+                    top_wall=p["top_wall"], wall_radius=Rw, length=p["length"], height=p["h"])
+    w = TrajectoryWriter.create(path, scene, sample, engine="synthetic", versions={"xval": "t"})
+    rng = np.random.default_rng(seed)
+    N = len(p["position"])
+    alt = np.where(np.arange(N) % n_col % 2 == 0, 1.0, -1.0)
+    dvs = []
+    for k in range(n_frames):
+        amp = rng.normal(size=(n_row, 2)) * [1.2, 0.9] + rng.normal(size=(n_row, 1)) * 0.5
+        dv = alt[:, None] * np.repeat(amp, n_col, axis=0)
+        dvs.append(dv)
+        w.write_frame(step=10 * k, time=0.01 * k, strain=0.01 * k, stage=1, position=p["position"],
+                      velocity=U + dv, angular_velocity=np.zeros(N), bottom_shift=[0.0, 0.0],
+                      top_shift=[0.0, 0.0], bottom_velocity=[0.0, 0.0], top_velocity=[0.0, 0.0],
+                      contacts=p["contacts"])
+    w.finish()
+    return p, np.array(dvs)
+
+
+def test_driver_total_and_band_stress_with_a_gas(tmp_path, make_scene):
+    from compare.analysis import AnalysisSettings, ShearAnalysis
+    from xval.trajectory import open_trajectory
+    scene = make_scene(*GAS_SETS)
+    n_col, n_row, nf = 10, 8, 6
+    sig = np.array([[1.1e4, -3.2e3], [-3.2e3, 1.0e4]])
+    U = np.array([0.35, -0.12])
+    path = tmp_path / "gas.h5"
+    p, dvs = _write_lattice_gas(path, scene, n_col, n_row, nf, sig, U, seed=5)
+    margin = 2.25  # band edges cut the second and the last-but-one rows
+    with open_trajectory(path) as t:
+        an = ShearAnalysis(t, scene, AnalysisSettings(band_margin=margin)).run()
+    fs, vals = an.frame_series, an.summary.values
+    R, d, L, h = 0.5 * scene.d, scene.d, p["length"], p["h"]
+    m = scene.particles.density * math.pi * R * R
+    y = p["position"][:, 1]
+    y0, y1 = margin * d, h - margin * d
+    in_band = (y >= y0) & (y < y1)
+    K = np.einsum("fia,fib->fab", dvs, dvs) * m / (L * h)          # whole-sample gas part
+    Kb = np.einsum("fia,fib->fab", dvs[:, in_band], dvs[:, in_band]) * m / (L * (y1 - y0))
+    a = 2 * R
+    cxx = sig[0, 0] * n_row * a / h  # horizontal branches only carry f_x l_x
+    np.testing.assert_allclose(fs["kyy"], K[:, 1, 1], rtol=1e-10)
+    np.testing.assert_allclose(fs["kxy"], K[:, 0, 1], rtol=1e-10)
+    # the total stress mu is made of: contact + kinetic, compression-positive
+    np.testing.assert_allclose(fs["syy"], sig[1, 1] + K[:, 1, 1], rtol=1e-10)
+    np.testing.assert_allclose(fs["sxy"], sig[0, 1] + K[:, 0, 1], rtol=1e-10)
+    np.testing.assert_allclose(fs["sxx"], cxx + K[:, 0, 0], rtol=1e-10)
+    assert np.all(K[:, 1, 1] > 0.1 * sig[1, 1])  # the gas part is not negligible
+    mu = -np.mean(sig[0, 1] + K[:, 0, 1]) / np.mean(sig[1, 1] + K[:, 1, 1])
+    assert vals["mu"] == pytest.approx(mu, rel=1e-10)
+    assert vals["sigma_yy"] == pytest.approx(np.mean(sig[1, 1] + K[:, 1, 1]), rel=1e-10)
+    assert vals["sigma_kinetic_yy"] == pytest.approx(np.mean(K[:, 1, 1]), rel=1e-10)
+    # central band: vertical branches clipped exactly (contact part = sig), gas of its grains
+    np.testing.assert_allclose(fs["byy"], sig[1, 1] + Kb[:, 1, 1], rtol=1e-10)
+    np.testing.assert_allclose(fs["bxy"], sig[0, 1] + Kb[:, 0, 1], rtol=1e-10)
+    mu_b = -np.mean(sig[0, 1] + Kb[:, 0, 1]) / np.mean(sig[1, 1] + Kb[:, 1, 1])
+    assert vals["mu_center"] == pytest.approx(mu_b, rel=1e-10)
+    # granular temperature of the band's grains about the local mean velocity U
+    T = np.einsum("fia,fib->fab", dvs[:, in_band], dvs[:, in_band]) / in_band.sum()
+    np.testing.assert_allclose(fs["T_yy"], T[:, 1, 1], rtol=1e-10)
+    np.testing.assert_allclose(fs["T_xy"], T[:, 0, 1], rtol=1e-10)
+    # phi of the band: clipped disk areas (two cut rows give two segments per column)
+    seg = _segment(0.5 * R, R)
+    phi = n_col * ((n_row - 4) * math.pi * R * R + 2 * seg) / (L * (y1 - y0))
+    np.testing.assert_allclose(fs["phi"], phi, rtol=1e-12)
+    assert abs(phi - n_col * (n_row - 4) * math.pi * R * R / (L * (y1 - y0))) > 0.01
