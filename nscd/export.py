@@ -130,7 +130,7 @@ def export_step(s: System, out_dir: Path, k_stage: int) -> Path:
     The run itself is untouched (the re-solve works on a copy).
     """
     from . import fclib
-    from .local_problem import residual
+    from .local_problem import RESIDUAL_DEFINITION, residual
 
     c, free = solve_step_tightly(s)
     prob = assemble(c, free)
@@ -147,7 +147,6 @@ def export_step(s: System, out_dir: Path, k_stage: int) -> Path:
         "tolerance": float(EXPORT_TOL), "sweeps": int(c.st[K.ST_SWEEPS]),
         "converged": bool(c.st[K.ST_CONVERGED] > 0), "residual": float(res),
         "residual_bound": 1e-8,
-        "residual_definition": "nscd.local_problem.residual: natural map (rho = 1, De Saxce) "
-                               "plus ||u - W r - q||, over ||q||",
+        "residual_definition": RESIDUAL_DEFINITION,
     })
     return path

@@ -82,7 +82,7 @@ import h5py
 import numpy as np
 import scipy.sparse as sp
 
-from nscd.local_problem import SolveInfo, residual, solve
+from nscd.local_problem import RESIDUAL_DEFINITION, SolveInfo, residual, solve
 
 __all__ = [
     "LocalProblem",
@@ -423,8 +423,7 @@ def export_solved(
         "residual_bound": float(residual_bound),
         "bound_met": bool(stats.residual <= residual_bound),
         "residual_definition": (
-            "sqrt(sum_a ||r_a - proj_K(r_a - (u_a + mu_a |u_ta| e_n))||^2 + ||u - W r - q||^2)"
-            " / ||q||, rho = 1, K = {|r_t| <= mu r_n}, 2-norms"
+            RESIDUAL_DEFINITION
         ),
     }
     record.update(info or {})

@@ -27,22 +27,29 @@ For one contact with ``u = (u_n, u_t)``, ``r = (r_n, r_t)`` and friction
 coefficient ``mu`` define the De Saxce modified velocity
 ``u_hat = (u_n + mu |u_t|, u_t)``, the Coulomb cone
 ``K_mu = {(x_n, x_t): |x_t| <= mu x_n}`` and the Euclidean projection
-``proj_K`` onto it. The natural-map residual of the contact is (rho = 1)::
+``proj_K`` onto it. The natural-map residual of the contact, with the
+contact's own scaling rho = 1 / W_nn (W_nn its diagonal block's normal entry),
+in velocity units::
 
-    e_alpha = || r - proj_K(r - rho u_hat) ||_2                  (local_residual)
+    e_alpha = W_nn || r - proj_K(r - u_hat / W_nn) ||_2   (kernels.local.scaled_residual2)
 
-It is zero exactly when (u, r) satisfies Signorini + Coulomb at that contact.
-The residual of a whole solution is::
+It is zero exactly when (u, r) satisfies Signorini + Coulomb at that contact
+(:func:`local_residual` is the same map with rho = 1, used inside the local
+solve). The residual of a whole solution is::
 
-    residual = sqrt( sum_alpha e_alpha^2 + ||u - (W r + q)||_2^2 ) / ||q||_2
+    residual = sqrt( sum_alpha e_alpha^2 + ||u - (W r + q)||_2^2 ) / ||q_F||_2
 
-(``||q||_2`` replaced by 1 when q = 0). The second term makes the number also
-check that the given ``u`` belongs to the given ``r``. ``rho = 1`` and the
-De Saxce form follow FCLIB's natural-map merit function (``fclib_merit_local``,
-MERIT_1, fcmer.c; implemented there for 3D only, normalised by
-``1 + sqrt(||q||)``); the normalisation by ``||q||`` is the one method.md asks
-for. rho = 1 adds impulses to velocities, so the value depends on the unit
-system (SI here).
+with ``q_F`` the components of q of the contacts that carry or can carry
+force (``q_n < 0`` or ``r_n > 0``), replaced by 1 when 0. The second term
+makes the number also check that the given ``u`` belongs to the given ``r``.
+The engine reports the same number per step (its u is W r + q by
+construction). Why this form: the natural map and De Saxce's modified velocity
+follow FCLIB's merit function (``fclib_merit_local``, MERIT_1, fcmer.c;
+implemented there for 3D only, rho = 1, normalised by ``1 + sqrt(||q||)``);
+rho = 1 adds impulses to velocities, so its value depends on the unit system,
+while rho = 1 / W_nn does not. Normalising by all of q would let the
+activation shifts g / (theta dt) of open candidates (84-99 % of ||q||^2 in
+plane shear) make the residual read about 4x small.
 
 The NLGS
 --------
@@ -62,8 +69,10 @@ import scipy.sparse as sp
 from numba import njit
 
 from .kernels.local import project_cone  # the one cone projection (engine and FCLIB solver)
+from .kernels.local import force_bearing, scaled_residual2  # the one residual (engine and FCLIB)
 
 __all__ = [
+    "RESIDUAL_DEFINITION",
     "SolveInfo",
     "solve",
     "residual",
@@ -73,6 +82,12 @@ __all__ = [
     "nlgs_csr",
     "diagonal_blocks",
 ]
+
+#: the residual's definition, as recorded with solved problems (FCLIB info) and summaries
+RESIDUAL_DEFINITION = (
+    "sqrt(sum_a W_nn,a^2 ||r_a - proj_K(r_a - (u_a + mu_a |u_ta| e_n) / W_nn,a)||^2"
+    " + ||u - W r - q||^2) / ||q_F||, q_F: q of the contacts with q_n < 0 or r_n > 0,"
+    " K = {|r_t| <= mu r_n}, 2-norms (nscd.local_problem.residual)")
 
 _REL_EPS = 1e-12  # relative slack of the branch-consistency checks (round-off level)
 
@@ -305,6 +320,25 @@ def _natural_map_sq(u, r, mu):
     return total
 
 
+@njit(cache=True)
+def _scaled_natural_map_sq(u, r, mu, wnn):
+    """Sum over contacts of scaled_residual2 (the engine's per-contact term)."""
+    total = 0.0
+    for a in range(mu.shape[0]):
+        total += scaled_residual2(r[2 * a], r[2 * a + 1], u[2 * a], u[2 * a + 1], mu[a], wnn[a])
+    return total
+
+
+@njit(cache=True)
+def _force_bearing_q2(q, r):
+    """|q_F|^2: q over the contacts with q_n < 0 or r_n > 0 (force_bearing)."""
+    total = 0.0
+    for a in range(q.shape[0] // 2):
+        if force_bearing(q[2 * a], r[2 * a]):
+            total += q[2 * a] ** 2 + q[2 * a + 1] ** 2
+    return total
+
+
 # --------------------------------------------------------------------------- Python API
 @dataclass(frozen=True)
 class SolveInfo:
@@ -314,7 +348,7 @@ class SolveInfo:
         sweeps (int): NLGS sweeps done.
         converged (bool): the relative change reached ``tol`` before the cap.
         change (float): last sweep's ``||r^k - r^(k-1)|| / ||r^k||`` [-].
-        residual (float): :func:`residual` of the returned (u, r) [-, rho = 1].
+        residual (float): :func:`residual` of the returned (u, r) [-].
     """
 
     sweeps: int
@@ -346,11 +380,18 @@ def _check(W, q, mu):
 
 
 def residual(W, q, mu, u, r) -> float:
-    """Normalised Coulomb-complementarity residual of a candidate solution.
+    """Normalised Coulomb-complementarity residual of a candidate solution: the
+    one definition of the engine's per-step residual (nscd.kernels.step).
 
-    ``sqrt(sum_alpha e_alpha^2 + ||u - (W r + q)||^2) / ||q||`` with
-    ``e_alpha`` = :func:`local_residual` (natural map, rho = 1, De Saxce
-    correction) and the 2-norm; ``||q||`` is replaced by 1 when q = 0.
+    ``sqrt(sum_alpha e_alpha^2 + ||u - (W r + q)||^2) / ||q_F||`` with
+    ``e_alpha = W_nn,alpha || r_alpha - proj_K(r_alpha - u_hat_alpha / W_nn,alpha) ||``
+    (natural map with rho = 1 / W_nn of the contact's diagonal block, De Saxce
+    correction, in velocity units: :func:`nscd.kernels.local.scaled_residual2`)
+    and ``q_F`` the components of q of the contacts that carry or can carry
+    force, ``q_n < 0 or r_n > 0`` (:func:`nscd.kernels.local.force_bearing`;
+    open candidates, whose q_n may hold a large activation shift, stay out);
+    ``||q_F||`` is replaced by 1 when it is 0. Independent of the unit of mass
+    (W -> W / k, r -> k r leaves it unchanged).
 
     Args:
         W: (2C, 2C) Delassus operator, scipy.sparse or dense [m/kg].
@@ -360,7 +401,7 @@ def residual(W, q, mu, u, r) -> float:
         r (np.ndarray): (2C,) impulses [N s/m].
 
     Returns:
-        float: the residual [-, for rho = 1 in the caller's units].
+        float: the residual [-] (the same in any consistent units).
     """
     W, q, mu = _check(W, q, mu)
     u = np.ascontiguousarray(u, dtype=np.float64).ravel()
@@ -368,8 +409,10 @@ def residual(W, q, mu, u, r) -> float:
     if u.shape != q.shape or r.shape != q.shape:
         raise ValueError(f"u {u.shape} and r {r.shape} must have the shape of q {q.shape}")
     mismatch = u - (W @ r + q)
-    total = _natural_map_sq(u, r, mu) + float(mismatch @ mismatch)
-    qn = float(np.linalg.norm(q))
+    diag = np.zeros((mu.shape[0], 4))
+    diagonal_blocks(W.indptr.astype(np.int64), W.indices.astype(np.int64), W.data, diag)
+    total = _scaled_natural_map_sq(u, r, mu, diag[:, 0]) + float(mismatch @ mismatch)
+    qn = np.sqrt(_force_bearing_q2(q, r))
     return float(np.sqrt(total) / (qn if qn > 0.0 else 1.0))
 
 

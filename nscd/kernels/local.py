@@ -133,6 +133,48 @@ def natural_map_residual2(rn, rt, un, ut, mu, rho):
     return dn * dn + dtt * dtt
 
 
+@njit(cache=True)
+def scaled_residual2(rn, rt, un, ut, mu, wnn):
+    """Squared natural-map residual of one contact in velocity units, the term of
+    the reported residual (engine and FCLIB export alike):
+    ``e^2 = W_nn^2 |r - P_K(r - (u_n + mu |u_t|, u_t) / W_nn)|^2``, i.e.
+    :func:`natural_map_residual2` with rho = 1 / W_nn, times W_nn^2 (the cone
+    projection is positively homogeneous, so e = |W_nn r - P_K(W_nn r - u~)|):
+    independent of the unit of mass. A block with W_nn <= 0 (degenerate) uses
+    rho = 1.
+
+    Args:
+        rn, rt (float): impulse [N s/m].
+        un, ut (float): shifted normal and tangential velocity [m/s].
+        mu (float): friction coefficient [-].
+        wnn (float): the contact's W_nn [m/kg].
+
+    Returns:
+        float: e^2 [(m/s)^2].
+    """
+    if wnn > 0.0:
+        return wnn * wnn * natural_map_residual2(rn, rt, un, ut, mu, 1.0 / wnn)
+    return natural_map_residual2(rn, rt, un, ut, mu, 1.0)
+
+
+@njit(cache=True)
+def force_bearing(qn, rn):
+    """Whether a contact enters the residual's normalisation |q_F|: it carries
+    force (r_n > 0) or can carry it (its shifted free normal velocity q_n < 0
+    would violate Signorini without an impulse). Open candidates iterated only
+    because they might close (their q_n includes the shift g / (theta dt) > 0)
+    do not.
+
+    Args:
+        qn (float): shifted free normal velocity [m/s].
+        rn (float): normal impulse [N s/m].
+
+    Returns:
+        bool
+    """
+    return qn < 0.0 or rn > 0.0
+
+
 @njit(cache=True, inline="always")
 def contact_law(un, ut, r0n, r0t, shift, wnn, wnt, wtt, inn, itt, mu, relax):
     """The NLGS update of one contact: exact local solve with its diagonal block,

@@ -49,10 +49,17 @@ included): :func:`nscd.kernels.sweep.sweep_serial` and
 :func:`gs_sweep` / :func:`gs_sweep_blocks` on the structure-of-arrays state
 (tests/unit/test_nscd_sweep.py), which stay as the reference.
 
-Residual (a Coulomb-complementarity measure comparable across solvers):
-``res = sqrt(sum_a W_nn,a^2 |r_a - P_K(r_a - (u_n + mu |u_t|, u_t) / W_nn,a)|^2) / |q|``
-over the iterated contacts, with u the shifted end-of-step local velocity and
-q the shifted free local velocity (u before any impulse): dimensionless.
+Residual (a Coulomb-complementarity measure comparable across solvers; the
+one definition of :func:`nscd.local_problem.residual`, which the FCLIB export
+uses): ``res = sqrt(sum_a e_a^2) / |q_F|`` with
+``e_a = W_nn,a |r_a - P_K(r_a - (u_n + mu |u_t|, u_t) / W_nn,a)|``
+(:func:`nscd.kernels.local.scaled_residual2`, velocity units) summed over the
+iterated contacts, u the shifted end-of-step local velocity, q the shifted
+free local velocity (u before any impulse), and |q_F| the norm of q over the
+contacts that carry or can carry force, ``q_n < 0 or r_n > 0``
+(:func:`nscd.kernels.local.force_bearing`): the open candidates' activation
+shifts g / (theta dt), most of |q|^2 over all candidates, stay out of it.
+Dimensionless and independent of the unit system.
 """
 from __future__ import annotations
 
@@ -76,7 +83,7 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import contact_law, natural_map_residual2
+from .local import contact_law, force_bearing, scaled_residual2
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
@@ -552,11 +559,20 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         elif cflag[c] == F_SKIPPED:
             skip[nskip] = c
             nskip += 1
+    # the free local velocities q (u before any impulse, normal shifted) of every
+    # candidate that may be iterated, for the residual's normalisation
+    qn = np.empty(nc)
+    qt = np.empty(nc)
     local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
-    q2 = 0.0
     for a_ in range(niter):
-        un = ubn[a_] + cshift[order[a_]]
-        q2 += un * un + ubt[a_] * ubt[a_]
+        c = order[a_]
+        qn[c] = ubn[a_] + cshift[c]
+        qt[c] = ubt[a_]
+    local_velocities(skip, nskip, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
+    for a_ in range(nskip):
+        c = skip[a_]
+        qn[c] = ubn[a_] + cshift[c]
+        qt[c] = ubt[a_]
     if IP[IP_EXTRAP_EVERY] > 0:  # the free velocities, for the extrapolation's rebuild
         vf = v.copy()
         wf = w.copy()
@@ -679,13 +695,14 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             break
     # residual and counts
     res2 = 0.0
+    q2 = 0.0
     nact = 0
     local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
     for a_ in range(niter):
         c = order[a_]
-        wnn = cwnn[c]
-        res2 += wnn * wnn * natural_map_residual2(rn[c], rt[c], ubn[a_] + cshift[c], ubt[a_],
-                                                  cmu[c], 1.0 / wnn)
+        res2 += scaled_residual2(rn[c], rt[c], ubn[a_] + cshift[c], ubt[a_], cmu[c], cwnn[c])
+        if force_bearing(qn[c], rn[c]):
+            q2 += qn[c] * qn[c] + qt[c] * qt[c]
         if rn[c] > 0.0:
             nact += 1
     ovmax = 0.0
@@ -713,7 +730,7 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     st[ST_CONVERGED] = 1.0 if converged else 0.0
     st[ST_CRIT] = crit
     st[ST_QNORM] = math.sqrt(q2)
-    st[ST_RES] = math.sqrt(res2) / math.sqrt(q2) if q2 > 0.0 else math.sqrt(res2)
+    st[ST_RES] = math.sqrt(res2 / q2) if q2 > 0.0 else math.sqrt(res2)
     st[ST_NITER] = niter
     st[ST_NACTIVE] = nact
     st[ST_OV_MAX] = ovmax

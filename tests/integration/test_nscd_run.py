@@ -170,13 +170,34 @@ def test_assembled_problem_matches_the_engine_step(quick_run):
     scene, _, _ = quick_run
     s = sim.build_system(scene)
     from nscd import solver as S
-    S.advance(s, 3000)
+    from nscd.kernels import layout as K
+    S.advance(s, 40000, stage=K.STAGE_COMPRESSION)  # until settled: a loaded packing
+    assert s.st[K.ST_NACTIVE] > 0.8 * scene.particles.n
     c, free = solve_step_tightly(s)
     p = assemble(c, free)
     assert len(p["mu"]) > 50
     assert np.allclose(p["u"], p["u_engine"], rtol=0, atol=1e-9 * np.abs(p["q"]).max())
     W = p["W"].toarray()
     assert np.allclose(W, W.T) and np.linalg.eigvalsh(W).min() > -1e-9 * np.abs(W).max()
+    # the engine's per-step residual is nscd.local_problem.residual of the step's
+    # assembled problem (one definition; checked on an inexact solve, 3 sweeps)
+    import copy
+    from nscd.export import free_velocities
+    from nscd.local_problem import residual
+    e = copy.deepcopy(s)
+    e.params = copy.copy(s.params)
+    e.params.iter_min, e.params.iter_max = 1, 3
+    free = free_velocities(e)
+    S.advance(e, 1)
+    p = assemble(e, free)
+    res = residual(p["W"], p["q"], p["mu"], p["u_engine"], p["r"])
+    assert e.st[K.ST_RES] == pytest.approx(res, rel=1e-9) and res > 1e-4
+    # open candidates iterated with their activation shifts hold most of |q|^2:
+    # the normalisation over force-bearing contacts (q_n < 0 or r_n > 0) leaves them out
+    q, r = p["q"], p["r"]
+    F = (q[0::2] < 0) | (r[0::2] > 0)
+    qF2 = np.sum(q[0::2][F] ** 2 + q[1::2][F] ** 2)
+    assert qF2 < 0.5 * (q @ q), (qF2, q @ q)
 
 
 def _false_contacts(out, d):

@@ -246,6 +246,53 @@ def test_residual_sees_a_wrong_velocity():
     assert residual(W, q, mu, u + 1e-3, r) > 1e-4
 
 
+def _with_open_candidate(W, q, mu, shift=50.0):
+    """The problem plus one decoupled candidate that stays open: its q_n holds a
+    large activation shift (as a gap-rule candidate g / (theta dt) away)."""
+    n = q.size
+    W2 = sp.block_diag([W, sp.csr_matrix(np.array([[1.0, 0.0], [0.0, 3.0]]))]).tocsr()
+    return W2, np.concatenate([q, [shift, 0.3]]), np.concatenate([mu, [0.5]]), n
+
+
+def test_residual_is_normalised_by_the_force_bearing_contacts_only():
+    """An open candidate (q_n > 0, r_n = 0) adds nothing to the residual, however
+    large its activation shift: the norm of q is taken over the contacts that
+    carry or can carry force (q_n < 0 or r_n > 0). Normalised by all of q the
+    residual of the same (u, r) would read several times small."""
+    W, q, mu, _ = random_disk_problem(seed=5)
+    _, r, _ = solve(W, q, mu, tol=1e-2)  # an inexact solution: a residual to compare
+    u = W @ r + q
+    base = residual(W, q, mu, u, r)
+    assert 1e-6 < base < 1.0
+    W2, q2, mu2, n = _with_open_candidate(W, q, mu)
+    r2 = np.concatenate([r, [0.0, 0.0]])
+    u2 = W2 @ r2 + q2
+    assert residual(W2, q2, mu2, u2, r2) == pytest.approx(base, rel=1e-12)
+    # the definition by hand: e_a = W_nn |r - P_K(r - u~ / W_nn)|, q over q_n < 0 or r_n > 0
+    from nscd.kernels.local import project_cone
+    e2 = 0.0
+    for a in range(mu.size):
+        wnn = W[2 * a, 2 * a]
+        un, ut, rn, rt = u[2 * a], u[2 * a + 1], r[2 * a], r[2 * a + 1]
+        pn, pt = project_cone(rn - (un + mu[a] * abs(ut)) / wnn, rt - ut / wnn, mu[a])
+        e2 += wnn ** 2 * ((rn - pn) ** 2 + (rt - pt) ** 2)
+    F = (q[0::2] < 0) | (r[0::2] > 0)
+    assert 0 < F.sum() < mu.size  # some contacts are outside the normalisation
+    qF = np.sqrt(np.sum(q[0::2][F] ** 2 + q[1::2][F] ** 2))
+    assert base == pytest.approx(np.sqrt(e2) / qF, rel=1e-12)
+
+
+def test_residual_does_not_depend_on_the_unit_of_mass():
+    """W -> W / k, r -> k r (another unit of mass; u, q unchanged): the same residual
+    (rho = 1 / W_nn per contact; a fixed rho = 1 would add impulses to velocities)."""
+    W, q, mu, _ = random_disk_problem(seed=3)
+    _, r, _ = solve(W, q, mu, tol=1e-2)
+    u = W @ r + q
+    base = residual(W, q, mu, u, r)
+    for k in (1e-3, 7.0, 1e4):
+        assert residual(W / k, q, mu, u, r * k) == pytest.approx(base, rel=1e-10)
+
+
 # --------------------------------------------------------------------------- files
 def test_write_read_resolve_same_solution(tmp_path):
     W, q, mu, _ = random_disk_problem(seed=7)
