@@ -115,12 +115,24 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     mod = check_engine(scene, engine, options)
     out.mkdir(parents=True, exist_ok=True)
     (out / "scene.toml").write_text(scene.to_toml())
+    _test_fail_hook(out)
     result = mod.run(scene, out, options)
     from compare.analysis import summarize
     summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
     text = json.dumps(_clean_nan(summary), indent=2, default=_json_default, allow_nan=False)
     atomic_write_text(out / "summary.json", text + "\n")
     return summary
+
+
+def _test_fail_hook(out: Path) -> None:
+    """Test hook: ``XVAL_TEST_FAIL_RUN`` (a glob on the run directory's absolute path) makes
+    that run fail physically at run time (PhysicalFailure, exit 1), after its directory and
+    scene.toml are written, as a blow-up would."""
+    import fnmatch
+    import os
+    pat = os.environ.get("XVAL_TEST_FAIL_RUN")
+    if pat and fnmatch.fnmatch(str(out.resolve()), pat):
+        raise PhysicalFailure(f"XVAL_TEST_FAIL_RUN: run {out} made to fail (test hook)")
 
 
 class NotAvailable(Exception):
@@ -269,6 +281,23 @@ def _side_by_side(summaries: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def cmd_sweep(args) -> int:
+    """``xval sweep``: validate the whole sweep first (exit 2, nothing run), then run it."""
+    import os
+    from . import sweep as sw
+    if args.workers is not None and args.workers < 1:
+        raise BadInput("--workers: must be >= 1")
+    if args.dask and args.workers is not None:
+        raise BadInput("--workers: only for the local pool (not with --dask)")
+    workers = args.workers or len(os.sched_getaffinity(0))
+    plan = sw.load_sweep(args.sweep, args.set or [], workers=None if args.dask else workers)
+    out = Path(args.out)
+    if args.dry_run:
+        print(sw.dry_run(plan, out, workers, force=args.force))
+        return EXIT_OK
+    return sw.run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)
+
+
 def cmd_not_yet(name: str):
     def f(args) -> int:
         raise NotAvailable(f"xval {name}: not available yet")
@@ -293,9 +322,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     s = sub.add_parser("sweep", help="run a family of scenes on several engines (resumable)")
-    s.add_argument("sweep")
-    s.add_argument("--out", required=True)
-    s.set_defaults(func=cmd_not_yet("sweep"))
+    s.add_argument("sweep", help="sweep file (TOML)")
+    s.add_argument("--out", required=True, help="sweep directory (rerun the command to continue it)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="cores of the local pool [all]; jobs are scheduled by their cores")
+    s.add_argument("--dask", metavar="ADDRESS",
+                   help="submit the runs to this Dask scheduler (tcp://host:8786 or a scheduler file)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the base scene")
+    s.add_argument("--dry-run", action="store_true", help="list the runs and their estimated cost; run nothing")
+    s.add_argument("--force", action="store_true", help="start the sweep directory over")
+    s.add_argument("--quiet", action="store_true", help="no progress output")
+    s.set_defaults(func=cmd_sweep)
 
     c = sub.add_parser("compare", help="compare run directories against tolerances")
     c.add_argument("dirs", nargs="+")
