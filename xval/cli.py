@@ -298,6 +298,57 @@ def cmd_sweep(args) -> int:
     return sw.run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)
 
 
+def _read_pairs(path: str) -> list[tuple[str, str]]:
+    """A --pairs file: TOML ``pairs = [["run label a", "run label b"], ...]``."""
+    import tomllib
+    try:
+        doc = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise BadInput(f"--pairs {path}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise BadInput(f"--pairs {path}: not valid TOML ({e})") from None
+    pairs = doc.get("pairs")
+    if (not isinstance(pairs, list) or not pairs or set(doc) != {"pairs"}
+            or not all(isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p)
+                       for p in pairs)):
+        raise BadInput(f"--pairs {path}: expected only pairs = [[\"label a\", \"label b\"], ...]")
+    return [(a, b) for a, b in pairs]
+
+
+def cmd_compare(args) -> int:
+    """``xval compare``: pair, judge, report; exit 0 all pass, 1 any fail or inconclusive."""
+    import shlex
+    from compare.judge import CompareInputError, judge, load_runs, pair_runs
+    from compare.report import write_report
+    from compare.verdict import ToleranceError, load_tolerances
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a directory")
+    try:
+        tol = load_tolerances(args.tolerances)
+        spec = _read_pairs(args.pairs) if args.pairs else None
+        pairs = pair_runs(load_runs(args.dirs), spec)
+    except (CompareInputError, ToleranceError) as e:
+        raise BadInput(str(e)) from None
+    rep = judge(pairs, tol)
+    cmd = ["xval", "compare", *args.dirs, "--out", str(out)]
+    if args.tolerances:
+        cmd += ["--tolerances", args.tolerances]
+    if args.pairs:
+        cmd += ["--pairs", args.pairs]
+    page = write_report(rep, out, command=shlex.join(cmd))
+    if not args.quiet:
+        w = max([len(r["quantity"]) for r in rep["table"]] + [8])
+        for r in rep["table"]:
+            print(f"{r['quantity']:<{w}}  {r['engines']:<20} {r['status']:<13} {r['worst']['reason']}")
+        print(f"report: {page}")
+    bad = [f"{r['quantity']} ({r['engines']}) {r['status']}" for r in rep["table"] if r["status"] != "pass"]
+    if bad:
+        print(f"xval compare: verdict {rep['verdict']}: " + "; ".join(bad), file=sys.stderr)
+        return EXIT_FAIL
+    return EXIT_OK
+
+
 def cmd_not_yet(name: str):
     def f(args) -> int:
         raise NotAvailable(f"xval {name}: not available yet")
@@ -334,11 +385,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_sweep)
 
-    c = sub.add_parser("compare", help="compare run directories against tolerances")
-    c.add_argument("dirs", nargs="+")
-    c.add_argument("--tolerances")
-    c.add_argument("--out", required=True)
-    c.set_defaults(func=cmd_not_yet("compare"))
+    c = sub.add_parser("compare", help="equivalence verdict and report for runs on identical samples")
+    c.add_argument("dirs", nargs="+", help="run directories, sweep directories or stored references")
+    c.add_argument("--tolerances", help="tolerance file (TOML) [compare/data/tolerances.toml]")
+    c.add_argument("--pairs", help="TOML file naming the pairs explicitly (runs on different samples)")
+    c.add_argument("--out", required=True, help="report directory (report.html, report.json, figures/)")
+    c.add_argument("--quiet", action="store_true", help="print only the verdict line")
+    c.set_defaults(func=cmd_compare)
 
     b = sub.add_parser("bench", help="run time against error (work-precision)")
     b.add_argument("scene")

@@ -122,3 +122,43 @@ def test_sweep_and_reference_sources(tmp_path):
     n = write_run(tmp_path, "n9", summary("nscd", "s9", "P9", mu=(0.35, 0.002, 50)))
     rep = judge(pair_runs(load_runs([n, ref])), {"mu": TOL["mu"]})
     assert rep["verdict"] == "fail"
+
+
+def _cli(argv, capsys):
+    from xval.cli import main
+    rc = main(argv)
+    return rc, capsys.readouterr()
+
+
+def test_xval_compare_exit_codes_and_report(tmp_path, capsys):
+    n = write_run(tmp_path, "n", summary("nscd", "s1", "P", mu=(0.280, 0.002, 60), phi=(0.810, 0.0005, 60)))
+    l = write_run(tmp_path, "l", summary("lammps", "s1", "P", mu=(0.281, 0.002, 60), phi=(0.8101, 0.0005, 60)))
+    tol = tmp_path / "tol.toml"
+    tol.write_text("[mu]\nabs = 0.02\n[phi]\nabs = 0.003\n")
+    rc, io = _cli(["compare", str(n), str(l), "--tolerances", str(tol), "--out", str(tmp_path / "rep")], capsys)
+    assert rc == 0, io.err
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert rep["verdict"] == "pass" and {r["quantity"] for r in rep["table"]} == {"mu", "phi"}
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "verdict-table" in page and "data:image/png;base64," in page
+    # a failing quantity: exit 1, the line names it
+    l2 = write_run(tmp_path, "l2", summary("lammps", "s2", "P", mu=(0.281, 0.002, 60), phi=(0.80, 0.0005, 60)))
+    n2 = write_run(tmp_path, "n2", summary("nscd", "s2", "P", mu=(0.280, 0.002, 60), phi=(0.81, 0.0005, 60)))
+    rc, io = _cli(["compare", str(n2), str(l2), "--tolerances", str(tol), "--out", str(tmp_path / "r2")], capsys)
+    assert rc == 1 and "phi (nscd vs lammps) fail" in io.err and "mu (" not in io.err
+
+
+@pytest.mark.parametrize("make,word", [
+    (lambda t: [str(t / "nope")], "no such file"),
+    (lambda t: [str(t / "n"), str(t / "lx")], "no run of another engine"),
+    (lambda t: [str(t / "n"), str(t / "l"), "--tolerances", str(t / "missing.toml")], "no such file"),
+    (lambda t: [str(t / "n"), str(t / "l"), "--pairs", str(t / "pairs.toml")], "expected only pairs"),
+])
+def test_xval_compare_bad_input(tmp_path, capsys, make, word):
+    write_run(tmp_path, "n", summary("nscd", "s1", "P", mu=(0.28, 0.002, 60)))
+    write_run(tmp_path, "l", summary("lammps", "s1", "P", mu=(0.28, 0.002, 60)))
+    write_run(tmp_path, "lx", summary("lammps", "s9", "P", mu=(0.28, 0.002, 60)))
+    (tmp_path / "pairs.toml").write_text('pairs = [["n"]]\n')
+    rc, io = _cli(["compare", *make(tmp_path), "--out", str(tmp_path / "rep")], capsys)
+    assert rc == 2 and word in io.err and io.err.count("\n") == 1
+    assert not (tmp_path / "rep").exists()

@@ -1,0 +1,369 @@
+"""The comparison report: ``report.json``, PNG figures, and one self-contained HTML page.
+
+The page works offline (figures embedded as base64 PNG, no script, no external
+style) and starts with the verdict table; then the difference of every
+quantity at every point with its 90 % interval against the margin, the
+constitutive curves per engine, the velocity profiles side by side, the cost of
+every run, the notes on like-for-like physics, and the exact runs (paths,
+hashes, versions) behind every number.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from xval.engine_api import atomic_write_text
+
+__all__ = ["write_report"]
+
+_COLOURS = {"nscd": "#1f77b4", "lammps": "#d62728", "liggghts": "#2ca02c"}
+_STATUS_BG = {"pass": "#c8f7c5", "fail": "#f7c5c5", "inconclusive": "#f7ebc5"}
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(repr(o))
+
+
+def _clean(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def _fmt(v, digits=4):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return html.escape(str(v))
+
+
+# --------------------------------------------------------------------------
+# figures
+# --------------------------------------------------------------------------
+
+def _fig_differences(rep, png):
+    import matplotlib.pyplot as plt
+    rows = [(p, q, d) for p in rep["points"] for q, d in p["quantities"].items()]
+    qs = sorted({q for _, q, _ in rows}, key=lambda q: [r["quantity"] for r in rep["table"]].index(q)
+                if q in [r["quantity"] for r in rep["table"]] else 99)
+    if not qs:
+        return None
+    fig, axes = plt.subplots(1, len(qs), figsize=(2.6 * len(qs) + 1, 3.6), squeeze=False)
+    for ax, q in zip(axes[0], qs):
+        pts = [(p, d) for p, qq, d in rows if qq == q]
+        for k, (p, d) in enumerate(pts):
+            m = d["method"]
+            lo, hi = m["ci"]
+            c = {"pass": "green", "fail": "red"}.get(m["status"], "orange")
+            if lo is not None and math.isfinite(lo):
+                ax.plot([k, k], [lo / m["margin"], hi / m["margin"]], color=c, lw=3)
+            ax.plot(k, m["diff"] / m["margin"] if m["margin"] else np.nan, "o", color=c)
+        ax.axhspan(-1, 1, color="0.9", zorder=0)
+        ax.axhline(0, color="0.5", lw=0.8)
+        ax.set_xticks(range(len(pts)))
+        ax.set_xticklabels([f"{p['engines'].split(' vs ')[1]}\nI={_fmt(p.get('I_nominal'), 2)}"
+                            for p, _ in pts], fontsize=7)
+        ax.set_title(q, fontsize=10)
+    axes[0][0].set_ylabel("(a - b) / margin, 90 % CI")
+    fig.suptitle("difference / margin: pass when the bar lies inside the grey band", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
+def _fig_curves(runs_by_engine, png):
+    import matplotlib.pyplot as plt
+    from .curves import fit_curve
+    keys = ("mu", "phi", "z")
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    any_pt = False
+    for eng, runs in runs_by_engine.items():
+        c = _COLOURS.get(eng)
+        I = np.array([_num(s.get("I_center")) for s in runs])
+        sI = np.array([_num(s.get("I_center_err")) for s in runs])
+        for ax, k in zip(axes, keys):
+            y = np.array([_num(s.get(k)) for s in runs])
+            sy = np.array([_num(s.get(k + "_err")) for s in runs])
+            ok = np.isfinite(I) & np.isfinite(y)
+            if not ok.any():
+                continue
+            any_pt = True
+            ax.errorbar(I[ok], y[ok], xerr=np.nan_to_num(sI[ok]), yerr=np.nan_to_num(sy[ok]),
+                        fmt="o", color=c, label=eng, capsize=2)
+            f = fit_curve(I, y, sI, sy)
+            if f.success and np.all(np.isfinite(f.beta)):
+                xs = np.linspace(0, max(np.nanmax(I[ok]), 1e-3) * 1.1, 50)
+                ax.plot(xs, f.predict(xs)[0], "-", color=c, lw=1,
+                        label=f"{eng}: {f.beta[0]:.4g} + {f.beta[1]:.3g} I")
+    if not any_pt:
+        plt.close(fig)
+        return None
+    for ax, k in zip(axes, keys):
+        ax.set_xlabel("I* (from the central shear rate)")
+        ax.set_ylabel(k)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle("constitutive curves per engine (orthogonal distance regression below I = 0.05)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
+def _profile(path):
+    """(y scaled, v_x scaled, err or None) of a run's stored steady profile, or None."""
+    from xval.trajectory import open_trajectory
+    p = Path(path) / "trajectory.h5"
+    if not p.exists():
+        return None
+    try:
+        with open_trajectory(p, allow_incomplete=True) as t:
+            pr = t.profiles()
+            if "y_scaled" in pr and "v_x_scaled" in pr:
+                return pr["y_scaled"], pr["v_x_scaled"], pr.get("v_x_scaled_err")
+            if "y" not in pr:
+                return None
+            h0 = t.attr("h0") or 1.0
+            v = t.attr("wall_speed") or 1.0
+            d = t.attr("d_nominal") or 1.0
+            return (pr["y"] - 0.5 * h0) / d, pr["v_x"] / v, None
+    except Exception:  # a report never fails on one unreadable file
+        return None
+
+
+def _fig_profiles(rep, png):
+    import matplotlib.pyplot as plt
+    pts = rep["points"][:4]
+    if not pts:
+        return None
+    fig, axes = plt.subplots(1, len(pts), figsize=(3.6 * len(pts) + 0.5, 4), squeeze=False, sharey=True)
+    drawn = False
+    for ax, p in zip(axes[0], pts):
+        seen = set()
+        for la, lb in p["labels"]:
+            for lab in (la, lb):
+                r = rep["runs"][lab]
+                if lab in seen:
+                    continue
+                seen.add(lab)
+                pr = _profile(r["path"])
+                if pr is None:
+                    continue
+                y, v, e = (np.asarray(a, np.float64) if a is not None else None for a in pr)
+                ax.plot(v, y, color=_COLOURS.get(r["engine"]), lw=1, label=r["engine"])
+                if e is not None:
+                    ax.fill_betweenx(y, v - e, v + e, color=_COLOURS.get(r["engine"]), alpha=0.2)
+                drawn = True
+        ax.set_title(f"{p['engines']}, I_e = {_fmt(p.get('I_nominal'), 2)}", fontsize=9)
+        ax.set_xlabel("v_x / v_wall")
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("(y - y_c) / d")
+    if not drawn:
+        plt.close(fig)
+        return None
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
+def _fig_cost(rep, png):
+    import matplotlib.pyplot as plt
+    labs, cost, cols = [], [], []
+    for lab, r in rep["runs"].items():
+        w, n, s = _num(r.get("wall_time_s")), _num(r.get("n_particles")), _num(r.get("strain"))
+        if math.isfinite(w) and n > 0 and s > 0:
+            labs.append(lab)
+            cost.append(w / (n * s))
+            cols.append(_COLOURS.get(r["engine"], "0.5"))
+    if not labs:
+        return None
+    fig, ax = plt.subplots(figsize=(max(5, 0.5 * len(labs) + 2), 3.6))
+    ax.bar(range(len(labs)), cost, color=cols)
+    ax.set_xticks(range(len(labs)))
+    ax.set_xticklabels(labs, rotation=60, ha="right", fontsize=7)
+    ax.set_yscale("log")
+    ax.set_ylabel("wall s per disk per unit strain")
+    ax.set_title("cost of every run (shear stage)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
+def _num(v):
+    try:
+        return math.nan if v is None else float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+# --------------------------------------------------------------------------
+# page
+# --------------------------------------------------------------------------
+
+_INTRO = """<p>This report compares runs of the <b>same plane-shear scene</b> (identical sample:
+equal <code>sample_hash</code>) made by different engines: rigid disks with non-smooth contact
+dynamics (<b>nscd</b>) and soft-contact molecular dynamics (<b>lammps</b>, <b>liggghts</b>). For
+every quantity and state point the difference a &minus; b of the steady-state means is given with
+its 90&nbsp;% confidence interval (t quantiles, Welch&ndash;Satterthwaite degrees of freedom from
+each run's effective sample count). A quantity <b>passes</b> when the whole interval lies inside
+the margin (&plusmn;&Delta;: the two one-sided tests at 5&nbsp;%), <b>fails</b> when the interval
+lies entirely outside it, and is <b>inconclusive</b> otherwise: then the runs are too short to
+decide, and the table says by which factor the strain or the number of replicas would have to
+grow. Over several points a quantity passes only if every point passes.</p>"""
+
+
+def _table_html(rep):
+    rows = ["<tr><th>quantity</th><th>engines</th><th>verdict</th><th>points</th>"
+            "<th>margin &Delta;</th><th>deciding point: a &minus; b [90 % CI]</th><th>why</th></tr>"]
+    for r in rep["table"]:
+        w = r["worst"]
+        ci = w.get("ci") or [None, None]
+        rows.append(
+            f"<tr style='background:{_STATUS_BG.get(r['status'], '#fff')}'>"
+            f"<td>{html.escape(r['quantity'])}</td><td>{html.escape(r['engines'])}</td>"
+            f"<td><b>{r['status']}</b></td><td>{r['points']}</td><td>{_fmt(r['margin'], 3)}</td>"
+            f"<td>{_fmt(w.get('diff'), 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
+            f"<td>{html.escape(w.get('reason', ''))}</td></tr>")
+    return "<table id='verdict-table'>" + "".join(rows) + "</table>"
+
+
+def _runs_html(rep):
+    rows = ["<tr><th>run</th><th>engine</th><th>N</th><th>strain</th><th>wall s</th>"
+            "<th>sample_hash</th><th>physics_hash</th><th>engine physics</th><th>versions</th></tr>"]
+    for lab, r in rep["runs"].items():
+        ep = ", ".join(f"{k}={_fmt(v, 3)}" for k, v in (r.get("engine_physics") or {}).items())
+        ver = ", ".join(f"{k} {v}" for k, v in (r.get("version") or {}).items() if k != "platform")
+        rows.append(f"<tr><td>{html.escape(lab)}<br><small>{html.escape(str(r['path']))}</small></td>"
+                    f"<td>{r['engine']}</td><td>{_fmt(r.get('n_particles'))}</td>"
+                    f"<td>{_fmt(r.get('strain'), 3)}</td><td>{_fmt(r.get('wall_time_s'), 3)}</td>"
+                    f"<td><code>{r['sample_hash']}</code></td><td><code>{r['physics_hash']}</code></td>"
+                    f"<td><small>{html.escape(ep)}</small></td><td><small>{html.escape(ver)}</small></td></tr>")
+    return "<table>" + "".join(rows) + "</table>"
+
+
+def _points_html(rep):
+    rows = ["<tr><th>engines</th><th>I_e</th><th>quantity</th><th>a</th><th>b</th>"
+            "<th>a &minus; b [90 % CI]</th><th>verdict</th><th>samples</th><th>material test</th></tr>"]
+    for p in rep["points"]:
+        for q, d in p["quantities"].items():
+            m = d["method"]
+            s0 = d["samples"][0]
+            a = f"{_fmt(s0['a'])} &plusmn; {_fmt(s0['a_err'], 2)}"
+            b = f"{_fmt(s0['b'])} &plusmn; {_fmt(s0['b_err'], 2)}"
+            mat = d.get("material")
+            mtxt = f"{mat['status']} (replica scatter {_fmt(mat['diff_err'], 2)})" if mat else "needs &ge; 2 replicas"
+            ci = m["ci"]
+            rows.append(f"<tr style='background:{_STATUS_BG.get(m['status'], '#fff')}'>"
+                        f"<td>{html.escape(p['engines'])}</td><td>{_fmt(p.get('I_nominal'), 3)}</td>"
+                        f"<td>{q}</td><td>{a}</td><td>{b}</td>"
+                        f"<td>{_fmt(m['diff'], 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
+                        f"<td>{m['status']}</td><td>{d['n_samples']}</td><td>{mtxt}</td></tr>")
+    return "<table>" + "".join(rows) + "</table>"
+
+
+def _img(png: Path | None, alt: str) -> str:
+    if png is None or not Path(png).exists():
+        return f"<p><i>{html.escape(alt)}: no data for this figure.</i></p>"
+    data = base64.b64encode(Path(png).read_bytes()).decode()
+    return f"<figure><img alt='{html.escape(alt)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(alt)}</figcaption></figure>"
+
+
+def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
+    """Write ``report.json``, ``figures/*.png`` and ``report.html`` into ``out``; return the page.
+
+    Files are written to temporary names and renamed, the page last.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    out = Path(out)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    rep = dict(rep)
+    rep["command"] = command
+    runs_by_engine: dict[str, list[dict]] = {}
+    # the curves need each run's summary: read them back from the paths
+    for lab, r in rep["runs"].items():
+        s = _summary_of(r["path"])
+        if s is not None:
+            runs_by_engine.setdefault(r["engine"], []).append(s)
+    f_diff = _fig_differences(rep, figs / "differences.png")
+    f_curves = _fig_curves(runs_by_engine, figs / "curves.png")
+    f_prof = _fig_profiles(rep, figs / "profiles.png")
+    f_cost = _fig_cost(rep, figs / "cost.png")
+    rep["figures"] = [str(p.relative_to(out)) for p in (f_diff, f_curves, f_prof, f_cost) if p]
+    atomic_write_text(out / "report.json",
+                      json.dumps(_clean(rep), indent=2, default=_json_default, allow_nan=False) + "\n")
+    notes = "".join(f"<li>{html.escape(n)}</li>" for n in rep.get("notes", [])) or "<li>none</li>"
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>xval comparison: {rep['verdict']}</title>
+<style>body{{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em}}
+table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #999;padding:3px 6px;font-size:13px;vertical-align:top}}
+th{{background:#eee}}img{{max-width:100%}}code{{font-size:12px}}</style></head>
+<body>
+<h1>xval comparison &mdash; verdict: <span id="verdict" style="background:{_STATUS_BG.get(rep['verdict'], '#fff')}">{rep['verdict']}</span></h1>
+<h2>Verdict table</h2>
+{_table_html(rep)}
+{_INTRO}
+<h2>Differences against the margins</h2>
+{_img(f_diff, "difference / margin per quantity and point, with 90 % intervals")}
+<h2>Notes on like-for-like physics</h2><ul id="notes">{notes}</ul>
+<h2>Constitutive curves</h2>
+{_img(f_curves, "mu(I*), phi(I*), z(I*) per engine, errors in both variables")}
+<h2>Velocity profiles</h2>
+{_img(f_prof, "steady v_x / v_wall against (y - y_c) / d, per point")}
+<h2>Every point</h2>
+{_points_html(rep)}
+<h2>Cost</h2>
+{_img(f_cost, "wall seconds per disk per unit strain of every run")}
+<h2>Runs, scenes and versions</h2>
+{_runs_html(rep)}
+<p>Command: <code>{html.escape(command)}</code></p>
+</body></html>
+"""
+    atomic_write_text(out / "report.html", page)
+    return out / "report.html"
+
+
+def _summary_of(path: str) -> dict | None:
+    p = Path(str(path).split("#")[0])
+    if p.name == "reference.json":
+        label = str(path).split("#", 1)[1] if "#" in str(path) else None
+        try:
+            ref = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+        for r in ref.get("runs", []):
+            if r.get("label") == label:
+                return r["summary"]
+        return None
+    s = p / "summary.json"
+    try:
+        return json.loads(s.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
