@@ -79,6 +79,18 @@ class Run:
     def physics_hash(self) -> str:
         return str(self.summary.get("physics_hash", ""))
 
+    @property
+    def kappa(self) -> float:
+        """MD stiffness kappa = k_n / Sigma of the run (NaN for NSCD or when unknown)."""
+        if self.engine == "nscd":
+            return math.nan
+        k = (self.summary.get("engine_physics") or {}).get("kappa")
+        if k is None:
+            k = (self.scene.get("md") or {}).get("stiffness")
+        if k is None:
+            k = (self.summary.get("solver") or {}).get("kappa")
+        return math.nan if k is None else float(k)
+
     def estimate(self, key: str) -> Estimate:
         s = self.summary
         if key == "gamma_dot_star_ratio" and s.get(key) is None:
@@ -101,8 +113,15 @@ class Pair:
 
     @property
     def point(self) -> str:
-        return self.a.physics_hash if self.a.physics_hash == self.b.physics_hash else \
+        """Physics and both engines' settings: replicas of one comparison share it."""
+        ph = self.a.physics_hash if self.a.physics_hash == self.b.physics_hash else \
             f"{self.a.physics_hash}|{self.b.physics_hash}"
+        return f"{ph}/{self.a.summary.get('engine_hash', '')}/{self.b.summary.get('engine_hash', '')}"
+
+    @property
+    def family(self) -> str:
+        """The point without the reference's engine settings (MD runs at several kappa)."""
+        return self.point.rsplit("/", 1)[0]
 
     @property
     def engines(self) -> str:
@@ -280,10 +299,11 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
     for p in pairs:
         groups.setdefault((p.engines, p.point), []).append(p)
     points: list[dict[str, Any]] = []
-    by_q_eng: dict[tuple[str, str], list[Verdict]] = {}
+    by_q_eng: dict[tuple[str, str], list[tuple[str, Verdict]]] = {}
     for (eng, point), ps in groups.items():
         entry = {"engines": eng, "point": point, "labels": [[p.a.label, p.b.label] for p in ps],
-                 "I_nominal": ps[0].a.summary.get("I_nominal"), "quantities": {}}
+                 "I_nominal": ps[0].a.summary.get("I_nominal"), "kappa": ps[0].b.kappa,
+                 "quantities": {}}
         for q in qs:
             tol = tolerances[q]
             a, b, info = _paired(ps, q)
@@ -300,10 +320,20 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                 mv = equivalence(m["a"], m["b"], margin, tol.level, quantity=q).to_dict()
             entry["quantities"][q] = {"method": v.to_dict(), "material": mv, **info,
                                       "used": "method (paired differences on identical samples)"}
-            by_q_eng.setdefault((q, eng), []).append(v)
+            by_q_eng.setdefault((q, eng), []).append((point, v))
         points.append(entry)
+    rigid = _rigid_limits(groups, qs, tolerances)
+    for r in rigid:
+        if tolerances[r["quantity"]].applies == "rigid_limit" and r["verdict"] is not None:
+            # the family's per-kappa verdicts give way to the one rigid-limit verdict
+            key = (r["quantity"], r["engines"])
+            keep = [(pt, v) for pt, v in by_q_eng.get(key, [])
+                    if not pt.startswith(r["family"] + "/")]
+            by_q_eng[key] = keep + [(r["family"] + "/rigid-limit",
+                                     Verdict(**{**r["verdict"], "ci": tuple(r["verdict"]["ci"])}))]
     table = []
-    for (q, eng), vs in by_q_eng.items():
+    for (q, eng), pvs in by_q_eng.items():
+        vs = [v for _, v in pvs]
         st = combine(vs)
         worst = _worst(vs)
         table.append({"quantity": q, "engines": eng, "status": st, "points": len(vs),
@@ -324,10 +354,72 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "strain": r.summary.get("strain"),
                              "n_particles": r.summary.get("n_particles"),
                              "version": r.summary.get("version", {})}
-    return {"verdict": overall, "table": table, "points": points,
+    return {"verdict": overall, "table": table, "points": points, "rigid_limit": rigid,
             "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
                        "settings_differ": settings_differences(p)} for p in pairs],
             "runs": runs, "notes": _notes(pairs)}
+
+
+def _mean_estimate(es: list[Estimate]) -> Estimate:
+    """Mean of independent estimates with its error; count = the smallest."""
+    n = len(es)
+    v = np.array([e.value for e in es])
+    err = math.sqrt(sum(e.err ** 2 for e in es)) / n
+    return Estimate(float(v.mean()), err, min(e.neff for e in es))
+
+
+def _rigid_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
+    """kappa -> infinity: for each family of pairs (same physics, same tested engine settings)
+    whose reference runs span >= 2 stiffnesses, extrapolate the reference per quantity with
+    a + b/kappa and a + b/sqrt(kappa) and test the tested engine against the limit.
+
+    The tested side is the mean over its distinct runs (replicas) with their own errors;
+    each kappa's reference value is the mean over its runs.
+    """
+    from .verdict import best_extrapolation
+    fams: dict[tuple[str, str], list[tuple[float, list[Pair]]]] = {}
+    for (eng, _), ps in groups.items():
+        k = ps[0].b.kappa
+        if math.isfinite(k):
+            fams.setdefault((eng, ps[0].family), []).append((k, ps))
+    out = []
+    for (eng, fam), members in fams.items():
+        if len({k for k, _ in members}) < 2:
+            continue
+        members.sort(key=lambda m: m[0])
+        for q in qs:
+            tol = tolerances[q]
+            kap, val, err, neff = [], [], [], []
+            tested: dict[str, Estimate] = {}
+            for k, ps in members:
+                e = _mean_estimate([p.b.estimate(q) for p in ps])
+                kap.append(k)
+                val.append(e.value)
+                err.append(e.err)
+                neff.append(e.neff)
+                for p in ps:
+                    tested[p.a.label] = p.a.estimate(q)
+            best, fits = best_extrapolation(kap, val, err, neff=neff)
+            a = _mean_estimate(list(tested.values()))
+            margin = tol.margin(best.limit.value)
+            verdict = None
+            if math.isfinite(best.limit.value) and math.isfinite(margin) and margin > 0:
+                verdict = equivalence(a, best.limit, margin, tol.level, quantity=q).to_dict()
+            two = len(kap) == 2
+            out.append({"engines": eng, "family": fam, "quantity": q, "kappa": kap,
+                        "values": val, "errors": err, "tested": asdict_estimate(a),
+                        "best_form": best.form,
+                        "forms_distinguishable": not two,
+                        "fits": {f: r.to_dict() for f, r in fits.items()},
+                        "verdict": verdict,
+                        "note": ("two stiffnesses: both forms fit exactly; the limit shown is "
+                                 f"{best.form}'s") if two else
+                        f"{best.form} fits best (chi2 {best.chi2:.3g} on {best.dof} dof)"})
+    return out
+
+
+def asdict_estimate(e: Estimate) -> dict[str, float]:
+    return {"value": e.value, "err": e.err, "neff": e.neff}
 
 
 def _worst(vs: list[Verdict]) -> dict[str, Any]:

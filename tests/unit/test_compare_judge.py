@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from compare.judge import CompareInputError, load_runs, pair_runs, judge
@@ -162,3 +163,43 @@ def test_xval_compare_bad_input(tmp_path, capsys, make, word):
     rc, io = _cli(["compare", *make(tmp_path), "--out", str(tmp_path / "rep")], capsys)
     assert rc == 2 and word in io.err and io.err.count("\n") == 1
     assert not (tmp_path / "rep").exists()
+
+
+def _kappa_runs(tmp_path, law, kappas, nscd_phi, err=2e-4):
+    paths = [write_run(tmp_path, "n", summary("nscd", "s1", "P", phi=(nscd_phi, err, 80)))]
+    for k in kappas:
+        s = summary("lammps", "s1", "P", phi=(law(k), err, 80))
+        s["engine_hash"] = f"lmp-{k:g}"
+        s["engine_physics"]["kappa"] = k
+        paths.append(write_run(tmp_path, f"l{k:g}", s))
+    return paths
+
+
+def test_rigid_limit_extrapolation_is_tested_against_nscd(tmp_path):
+    """MD phi = 0.812 - 30/kappa: the softest runs fail per kappa, the limit passes."""
+    law = lambda k: 0.812 - 30.0 / k  # noqa: E731
+    paths = _kappa_runs(tmp_path, law, [1e3, 3e3, 1e4, 1e5], 0.812)
+    runs = load_runs(paths)
+    per_kappa = judge(pair_runs(runs), {"phi": Tolerance("phi", abs=0.003)})
+    st = {p["kappa"]: p["quantities"]["phi"]["method"]["status"] for p in per_kappa["points"]}
+    assert st[1e3] == "fail" and st[1e5] == "pass"  # 0.03 off at kappa 1e3
+    assert per_kappa["table"][0]["status"] == "fail"
+    rl = per_kappa["rigid_limit"][0]
+    assert rl["best_form"] == "1/kappa" and rl["forms_distinguishable"]
+    lim = rl["fits"]["1/kappa"]["limit"]
+    assert abs(lim["value"] - 0.812) < 3 * lim["err"]
+    rep = judge(pair_runs(runs), {"phi": Tolerance("phi", abs=0.003, applies="rigid_limit")})
+    assert rep["table"][0]["status"] == "pass" and rep["table"][0]["points"] == 1
+    # an NSCD value off the limit by 0.01 fails the rigid-limit test
+    rep = judge(pair_runs(load_runs(_kappa_runs(tmp_path / "b", law, [1e3, 3e3, 1e4, 1e5], 0.822))),
+                {"phi": Tolerance("phi", abs=0.003, applies="rigid_limit")})
+    assert rep["table"][0]["status"] == "fail"
+
+
+def test_rigid_limit_tells_the_sqrt_law(tmp_path):
+    law = lambda k: 3.10 - 20.0 / np.sqrt(k)  # noqa: E731
+    rep = judge(pair_runs(load_runs(_kappa_runs(tmp_path, law, [1e3, 3e3, 1e4, 3e4, 1e5], 3.1))),
+                {"phi": Tolerance("phi", abs=0.05, applies="rigid_limit")})
+    rl = rep["rigid_limit"][0]
+    assert rl["best_form"] == "1/sqrt(kappa)"
+    assert rl["fits"]["1/kappa"]["p_value"] < 1e-3 < rl["fits"]["1/sqrt(kappa)"]["p_value"]
