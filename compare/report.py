@@ -135,6 +135,9 @@ def _fig_curves(runs_by_engine, png):
 def _profile(path):
     """(y scaled, v_x scaled, err or None) of a run's stored steady profile, or None."""
     from xval.trajectory import open_trajectory
+    if "#" in str(path):  # a run kept in a stored reference
+        from .reference import read_reference_profile
+        return read_reference_profile(path)
     p = Path(path) / "trajectory.h5"
     if not p.exists():
         return None

@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Regenerate a stored MD reference for `xval compare` (compare/reference.py).
+
+Runs the embedded default scene in one MD engine at several inertial numbers
+through `xval sweep`, then packs the summaries and steady profiles into
+OUT/reference.json (a few hundred kB, versioned in the repository):
+
+    .venv/bin/python scripts/make_reference.py                      # the shipped one
+    .venv/bin/python scripts/make_reference.py --engine liggghts --out /tmp/ref_lgt
+
+The shipped reference: compare/data/reference/default_lammps (LAMMPS, kappa 1e4,
+I_e = 0.003, 0.01, 0.03, strain 2: about 4 minutes on 2 cores). An NSCD run
+of the default scene at one of those I_e (same seed) pairs with it on sample_hash:
+
+    .venv/bin/xval run xval/data/default.toml --engine nscd --out runs/n01
+    .venv/bin/xval compare runs/n01 compare/data/reference/default_lammps --out runs/rep
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from compare.reference import pack_reference  # noqa: E402
+from xval.scene import DEFAULT_SCENE_PATH  # noqa: E402
+
+SWEEP = """[sweep]
+name = "reference_default_{engine}"
+base = "{base}"
+engines = ["{engine}"]
+replicas = 1
+set = [{sets}]
+
+[[axis]]
+key = "loading.inertial_number"
+values = [{values}]
+"""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--engine", default="lammps", choices=("lammps", "liggghts"))
+    ap.add_argument("--values", default="0.003,0.01,0.03", help="inertial numbers [0.003,0.01,0.03]")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of the default scene (e.g. run.strain=4)")
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--work", help="sweep directory to keep [a temporary one]")
+    ap.add_argument("--out", default=str(ROOT / "compare" / "data" / "reference" / "default_lammps"))
+    a = ap.parse_args(argv)
+    values = ", ".join(repr(float(v)) for v in a.values.split(","))
+    sets = ", ".join(f'"{s}"' for s in a.set)
+    text = SWEEP.format(engine=a.engine, base=DEFAULT_SCENE_PATH, sets=sets, values=values)
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(a.work) if a.work else Path(tmp) / "sweep"
+        sf = Path(tmp) / "reference_sweep.toml"
+        sf.write_text(text)
+        cmd = [sys.executable, "-m", "xval.cli", "sweep", str(sf), "--out", str(work)]
+        if a.workers:
+            cmd += ["--workers", str(a.workers)]
+        rc = subprocess.call(cmd, cwd=ROOT)
+        if rc != 0:
+            print(f"make_reference: the sweep failed (exit {rc}); nothing packed", file=sys.stderr)
+            return rc
+        me = "scripts/make_reference.py " + shlex.join(argv if argv is not None else sys.argv[1:])
+        path = pack_reference(work, a.out, command=me.strip(),
+                              description=f"{a.engine} on the embedded default scene at I_e = "
+                                          f"{a.values} ({', '.join(a.set) or 'defaults'})")
+    print(f"make_reference: wrote {path} ({path.stat().st_size / 1024:.0f} kB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
