@@ -197,6 +197,21 @@ def _lag_sums(xc: np.ndarray) -> np.ndarray:
     return np.fft.irfft(f * np.conj(f), m)[:n]
 
 
+def _var_mean_curve(a: np.ndarray) -> np.ndarray:
+    """Variance of the mean over lag windows M = 0 .. (n - 2) // 2 from the lag sums ``a``.
+
+    ``var_M = [C(0) + 2 sum_{k=1}^{M} C(k)] / (n - 2 M - 1)`` with ``C(k) = a_k / (n - k)``:
+    unbiased for white noise at every M (``E C(k) = -sigma^2 / n`` for k >= 1 about the
+    sample mean), and for a correlated series once M spans its correlation.
+    """
+    n = len(a)
+    mmax = (n - 2) // 2
+    lag = np.arange(0, mmax + 1)
+    cu = a[: mmax + 1] / (n - lag)
+    S = cu[0] + 2.0 * np.concatenate([[0.0], np.cumsum(cu[1:])])
+    return S / (n - 2 * lag - 1)
+
+
 def _short(mean: float, n: int, tau: float = math.nan, window: int = 0) -> MeanError:
     return MeanError(mean, math.nan, math.nan, tau, n / tau if tau > 0 else math.nan, n, window,
                      math.nan, True)
@@ -248,11 +263,9 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     if not a[0] > 1e-24 * n * mean * mean:  # constant series (up to rounding): exact mean
         return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, float(n - 1), False)
     s2 = a[0] / (n - 1)
-    mmax = (n - 2) // 2
+    var_mean = np.maximum.accumulate(_var_mean_curve(a))
+    mmax = len(var_mean) - 1
     lag = np.arange(0, mmax + 1)
-    cu = a[: mmax + 1] / (n - lag)
-    S = cu[0] + 2.0 * np.concatenate([[0.0], np.cumsum(cu[1:])])
-    var_mean = np.maximum.accumulate(S / (n - 2 * lag - 1))
     tau = n * var_mean / s2
     ok = np.nonzero(lag >= c * tau)[0]
     if len(ok) == 0 or not var_mean[ok[0]] > 0:

@@ -44,7 +44,7 @@ def test_blocking_short_series_no_plateau():
     assert math.isnan(stats.blocking(np.array([1.0])).se)
 
 
-def test_ratio_mean_delta_method():
+def test_ratio_mean_delta_method_uncorrelated():
     rng = np.random.default_rng(5)
     n = 4000
     den = 10.0 + rng.standard_normal(n)
@@ -89,3 +89,151 @@ def test_central_shear_rate_ignores_walls():
     assert abs(fit.slope - g) < 4 * fit.slope_err + 1e-12
     assert fit.slope_err < 1e-2
     assert abs(stats.linear_fit(y, v).slope - g) > 0.5
+
+
+# ---- mean_error: integrated autocorrelation time (issue 11 §1) ----------------
+
+def _ar1_tau(tau, n, reps, seed):
+    """(reps, n) AR(1) series with integrated autocorrelation time tau = (1 + phi) / (1 - phi)."""
+    from scipy.signal import lfilter
+    phi = (tau - 1.0) / (tau + 1.0)
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal((reps, n))
+    e[:, 0] /= math.sqrt(1 - phi * phi)
+    return lfilter([1.0], [1.0, -phi], e, axis=1)
+
+
+def _coverage(estimate, tau, n, reps, seed):
+    """(coverage of the unflagged series' t(n_eff - 1) 95 % intervals of the true mean 0, flag rate)."""
+    from scipy.stats import t as student_t
+    hit, flagged = [], 0
+    for x in _ar1_tau(tau, n, reps, seed):
+        m, se, neff = estimate(x)
+        if not math.isfinite(se):
+            flagged += 1
+            continue
+        hit.append(abs(m) <= student_t.ppf(0.975, max(neff - 1.0, 1.0)) * se)
+    return (float(np.mean(hit)) if hit else math.nan), flagged / reps
+
+
+def _new(x):
+    r = stats.mean_error(x)
+    return r.mean, r.se, r.n_eff
+
+
+def _old_blocking(x):
+    b = stats.blocking(x)
+    return b.mean, b.se, float(len(x))
+
+
+@pytest.mark.parametrize("phi,seed", [(0.5, 21), (0.9, 22), (0.97, 23)])
+def test_mean_error_long_ar1_is_exact(phi, seed):
+    n = 2 ** 16
+    x = _ar1(phi, n, seed)
+    r = stats.mean_error(x)
+    tau = (1 + phi) / (1 - phi)
+    assert not r.too_short and r.n == n
+    assert r.tau == pytest.approx(tau, rel=0.1)
+    assert r.n_eff == pytest.approx(n / r.tau)
+    assert r.se == pytest.approx(_exact_se(phi, n), rel=0.1)
+    assert r.window >= stats.WINDOW_C * r.tau
+
+
+def test_mean_error_too_short_gives_nan_never_a_small_number():
+    x = _ar1_tau(50.0, 100, 1, 31)[0]  # n = 2 tau
+    r = stats.mean_error(x)
+    assert r.too_short and math.isnan(r.se) and math.isfinite(r.mean)
+    # a trend is correlated over the whole series
+    r = stats.mean_error(np.linspace(0.0, 1.0, 400) + 1e-3 * np.random.default_rng(3).standard_normal(400))
+    assert r.too_short and math.isnan(r.se)
+    # white noise of 100 samples is long enough, with the iid error
+    x = np.random.default_rng(4).standard_normal(100)
+    r = stats.mean_error(x)
+    assert not r.too_short and r.se == pytest.approx(x.std(ddof=1) / 10, rel=0.25)
+    assert math.isnan(stats.mean_error(np.array([1.0])).se)
+    assert math.isnan(stats.mean_error(np.zeros(0)).mean)
+    c = stats.mean_error(np.full(50, 4.0))  # a constant is known exactly
+    assert c.se == 0.0 and c.mean == 4.0 and not c.too_short
+    assert stats.mean_and_error(x) == (r.mean, r.se)
+
+
+@pytest.mark.parametrize("n,tau", [(150, 3.0), (400, 9.0), (1000, 20.0)])
+def test_mean_error_coverage_small_monte_carlo(n, tau):
+    """Over AR(1) series not flagged, t(n_eff - 1) 95 % intervals cover the truth
+    90 - 98 % of the time (full grid: tests/validation/test_error_coverage.py)."""
+    cov, flag = _coverage(_new, tau, n, 300, 41)
+    assert flag < 0.3
+    assert 0.90 <= cov <= 0.98, (cov, flag)
+
+
+def test_old_blocking_error_undercovers_short_series():
+    """The contrast that motivated mean_error: 200 samples, tau = 9."""
+    cov_old, _ = _coverage(_old_blocking, 9.0, 200, 300, 42)
+    assert cov_old < 0.87, cov_old
+
+
+def test_mean_error_flags_series_shorter_than_their_correlation():
+    _, flag = _coverage(_new, 20.0, 100, 200, 43)  # n = 5 tau
+    assert flag > 0.9
+
+
+def test_ratio_mean_correlated_ar1_coverage():
+    """mu = <num> / <den> of correlated AR(1) numerator and denominator (tau 10,
+    correlation 0.8): the delta-method error on the joint series covers the known
+    ratio; an error that ignores the correlation in time (iid) does not."""
+    from scipy.stats import t as student_t
+    n, reps, R0 = 2000, 200, 0.35
+    a = _ar1_tau(10.0, n, reps, 51)
+    b = 0.8 * a + 0.6 * _ar1_tau(10.0, n, reps, 52)
+    den = 1e4 * (1.0 + 0.05 * a)
+    num = R0 * 1e4 * (1.0 + 0.05 * b)
+    hit, hit_iid = [], []
+    for nu, de in zip(num, den):
+        r, se, e = stats.ratio_mean(nu, de)
+        assert not e.too_short and 4 < e.tau < 30
+        hit.append(abs(r - R0) <= student_t.ppf(0.975, e.n_eff - 1) * se)
+        u = (nu - r * de) / de.mean()
+        hit_iid.append(abs(r - R0) <= 1.96 * u.std(ddof=1) / math.sqrt(n))
+    assert 0.90 <= np.mean(hit) <= 0.98, np.mean(hit)
+    assert np.mean(hit_iid) < 0.6
+
+
+def test_mser_white_statistic_finds_the_end_of_a_transient():
+    """AR(0.9) (sd 2.3) with the first 120 of 1000 samples shifted by +3: White's
+    statistic var(x[d:]) / (n - d) truncates near 120; var / (n - d)^2 (the old
+    code) penalises truncation and keeps most of the transient (median ~40)."""
+    starts = []
+    for seed in range(40):
+        x = _ar1(0.9, 1000, 1000 + seed)
+        x[:120] += 3.0
+        starts.append(stats.mser_start(x))
+    starts = np.array(starts, float)
+    assert 90 <= np.median(starts) <= 160, np.median(starts)
+    assert np.mean(starts >= 80) > 0.6
+
+
+def test_variance_of_mean_curve_is_unbiased_about_the_sample_mean():
+    """The window sum of lag-unbiased autocovariances over n - 2 M - 1 has no
+    mean-subtraction bias: white noise (n = 50, M = 10; without the correction
+    it reads (n - 2 M - 1) / n = 0.58 of the truth) and AR(1) tau = 10 (n = 200,
+    M = 30 = 3 tau: 0.7 without)."""
+    from scipy.signal import lfilter
+    rng = np.random.default_rng(71)
+    x = rng.standard_normal((2500, 50))
+    v = np.mean([stats._var_mean_curve(stats._lag_sums(r - r.mean()))[10] for r in x])
+    assert v * 50 == pytest.approx(1.0, abs=0.06)
+    X = _ar1_tau(10.0, 200, 2500, 72)
+    v = np.mean([stats._var_mean_curve(stats._lag_sums(r - r.mean()))[30] for r in X])
+    phi = 9.0 / 11.0
+    assert v == pytest.approx(_exact_se(phi, 200) ** 2, rel=0.08)
+
+
+def test_mean_error_small_sample_factor():
+    """The quoted error carries t_0.975(nu) / t_0.975(n_eff - 1), nu = n / (2 M + 1)
+    the error estimate's own degrees of freedom (> 1 where nu < n_eff - 1)."""
+    from scipy.stats import t as student_t
+    r = stats.mean_error(_ar1_tau(10.0, 400, 1, 73)[0])
+    assert not r.too_short
+    assert r.dof == pytest.approx(400 / (2 * r.window + 1))
+    f = student_t.ppf(0.975, r.dof) / student_t.ppf(0.975, r.n_eff - 1)
+    assert f > 1.03 and r.se == pytest.approx(r.se_raw * f, rel=1e-12)
