@@ -21,7 +21,8 @@ Activation (``IP_ACTIVATION``):
   penetrate at the end of it). Candidates that cannot close this step (g_h
   above theta dt times a bound on the approach speed) are not iterated; a
   verification pass after the sweeps adds any that would violate the law
-  and sweeps again, so the bound affects cost only, never the result's law.
+  and sweeps again (as many rounds as it takes: a round that adds nothing
+  ends the step), so the bound affects cost only, never the result's law.
   With e > 0 a contact that closes inside a step loses the restitution of
   that impact (the approach is absorbed when the gap closes): use the closed
   rule for elastic collisions.
@@ -610,7 +611,13 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     dt_ = np.empty(ne)
     d00 = 0.0
     bfree = np.empty((n + 2 + nparts, NB) if m_ex > 0 else (1, NB))
-    for rounds in range(8):
+    # rounds of sweeps: after each, the verification pass adds the skipped candidates
+    # that would violate their law, and the next round sweeps them with the others;
+    # the rounds end when it adds none (so every contact of the list obeys its law
+    # at the end). Each round adds at least one candidate, so there are at most
+    # (skipped candidates + 1) rounds.
+    rounds = 0
+    while True:
         k = 0
         converged = False
         pack_bodies(v, w, rad, inv_m, inv_I, wvel, top_inv, nparts, body)
@@ -691,6 +698,7 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                 keep += 1
         nskip = keep
         added += new
+        rounds += 1
         if new == 0:
             break
     # residual and counts
