@@ -307,7 +307,8 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         for q in qs:
             tol = tolerances[q]
             a, b, info = _paired(ps, q)
-            ref = float(np.nanmean([p.b.estimate(q).value for p in ps]))
+            bv = np.array([p.b.estimate(q).value for p in ps])
+            ref = float(bv[np.isfinite(bv)].mean()) if np.isfinite(bv).any() else math.nan
             margin = tol.margin(ref)
             if not math.isfinite(margin) or margin <= 0:
                 v = Verdict(q, INCONCLUSIVE, a.value, a.err, math.nan, (math.nan, math.nan),

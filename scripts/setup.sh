@@ -1,17 +1,24 @@
 #!/usr/bin/env bash
 # Set up everything xval needs on a fresh Debian machine (idempotent):
-#   - Debian packages: liggghts (LIGGGHTS-PUBLIC 3.8.0), without its recommends
+#   - Debian packages: liggghts (LIGGGHTS-PUBLIC 3.8.0), chromium and chromium-driver (the
+#     report's browser test, headless), without their recommends
 #   - a project venv .venv with the pinned Python packages of requirements.txt
-#     (numpy, numba, h5py, scipy, matplotlib, pytest, MDAnalysis, PyPI lammps + mpich)
+#     (numpy, numba, h5py, scipy, matplotlib, pytest, MDAnalysis, PyPI lammps + mpich,
+#     odrpack, selenium, dask + distributed)
 #   - xval itself, editable
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! command -v liggghts >/dev/null 2>&1; then
+debs=""
+command -v liggghts >/dev/null 2>&1 || debs="$debs liggghts"
+command -v chromium >/dev/null 2>&1 || debs="$debs chromium"
+command -v chromedriver >/dev/null 2>&1 || debs="$debs chromium-driver"
+if [ -n "$debs" ]; then
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
-  echo "setup: installing Debian package liggghts" >&2
+  echo "setup: installing Debian packages:$debs" >&2
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends liggghts >/dev/null
+  # shellcheck disable=SC2086
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $debs >/dev/null
 fi
 
 PY=${PYTHON:-python3}
