@@ -119,7 +119,7 @@ _FRAME_SERIES_OUT = ("strain", "h", "mu", "sxy", "syy", "phi", "z", "z_raw", "ra
 # columns of the per-frame CG accumulator (see _single_frame)
 _CG_COLS = ("mass", "px", "py", "phi", "cxx", "cxy", "cyx", "cyy", "kxx", "kxy", "kyx", "kyy",
             "z_num", "z_den", "zr_num", "zr_den", "fxx", "fxy", "fyx", "fyy", "f_den")
-_LAYER_COLS = ("phi", "m", "px", "z_num", "z_den")
+_LAYER_COLS = ("phi", "m", "px", "z_num", "z_den", "my", "zy")
 
 
 @dataclass(frozen=True)
@@ -148,15 +148,19 @@ class ShearAnalysis:
         traj: an open :class:`xval.trajectory.Trajectory`.
         scene: the :class:`xval.scene.Scene` of the run.
         settings (AnalysisSettings): knobs.
+        wall_speed (float | None): the top wall's speed v (EngineResult.wall_speed) for the
+            scaled profiles [m/s]; None: the frames' mean top-wall v_x.
 
     Call :meth:`run`; results are in :attr:`summary` (a :class:`SteadySummary`),
     :attr:`frame_series` (per-frame scalars) and :attr:`profiles`.
     """
 
-    def __init__(self, traj, scene, settings: AnalysisSettings | None = None):
+    def __init__(self, traj, scene, settings: AnalysisSettings | None = None,
+                 wall_speed: float | None = None):
         self.traj = traj
         self.scene = scene
         self.settings = settings or AnalysisSettings()
+        self._v_wall = wall_speed  # the top wall's speed v [m/s]; None: from the frames
         self._done = False
 
     # ---- results guarded until run() ------------------------------------
@@ -322,8 +326,12 @@ class ShearAnalysis:
         lpx, _ = coarse.layer_mean(e, pos[:, 1], vel[:, 0], self.mass)
         keep = ~ratt
         lz, lzd = coarse.layer_mean(e, pos[keep, 1], counts_free[keep].astype(np.float64))
+        # per-bin sums for the mean heights (fit abscissae): m y over every grain, y over non-rattlers
+        lym, _ = coarse.layer_mean(e, pos[:, 1], pos[:, 1], self.mass)
+        lyz, _ = coarse.layer_mean(e, pos[keep, 1], pos[keep, 1])
         self._layers.append(np.column_stack([lphi, lm, np.nan_to_num(lpx) * lm,
-                                             np.nan_to_num(lz) * lzd, lzd]))
+                                             np.nan_to_num(lz) * lzd, lzd, np.nan_to_num(lym) * lm,
+                                             np.nan_to_num(lyz) * lzd]))
 
     # ---- conclusion -------------------------------------------------------
     def _series(self) -> dict[str, np.ndarray]:
@@ -390,6 +398,8 @@ class ShearAnalysis:
         self._profiles, self._profile_attrs = self._average_profiles(pw)
         if steady and self._profiles:
             vals.update(self._profile_fits(fs, win))
+        else:
+            vals.update(_profile_fit_defaults("not steady" if not steady else "no profiles"))
         self._profile_attrs.update(steady=steady, steady_from=start if math.isfinite(start) else None)
 
     def _averages(self, fs, ser, win, swin, steady) -> dict[str, Any]:
@@ -564,25 +574,42 @@ class ShearAnalysis:
         return out
 
     def _profile_fits(self, fs, win) -> dict[str, Any]:
-        """Wall-perturbation fits (cosh z, sinh v_x) and gammadot* of the steady profiles."""
+        """Wall-perturbation fits (cosh z, sinh v_x) of the steady layer profiles, and gammadot*.
+
+        ``compare.fits.wall_profile_fits`` on the per-frame layer sums of the window
+        (bins d / 2, y from the mean centre of the gap, bins within ``fit_margin`` d of
+        a wall row left out); errors by a block jackknife over frames, ``*_neff`` the
+        number of blocks; NaN and a ``*_status`` reason when xi is not identified.
+        """
         p = self._profiles
         h = float(np.mean(fs["h"][win]))
         y_b = float(np.mean(fs["y_bottom"][win]))
         yc = y_b + 0.5 * h
-        y = p["y"] - yc
-        m = self.settings.fit_margin * self.d
-        sel = np.abs(y) <= 0.5 * h - m
-        out: dict[str, Any] = {}
+        out: dict[str, Any] = _profile_fit_defaults("")
         lin = stats.central_shear_rate(p["layer_y"], p["layer_v_x"], y_b, y_b + h)
         out["gamma_dot_center_profile"] = lin.slope
-        rz = fits.fit_z_cosh(y[sel], p["z"][sel])
-        v0 = float(np.interp(0.0, y, p["v_x"]))
-        rv = fits.fit_vx_sinh(y[sel], p["v_x"][sel] - v0)
-        out["z_profile_fit"] = rz.to_dict()
-        out["vx_profile_fit"] = rv.to_dict()
-        out["xi_z"], out["xi_z_err"] = rz["xi"], rz.error("xi")
-        out["xi_v"], out["xi_v_err"] = rv["xi"], rv.error("xi")
-        out["gamma_dot_star_sinh"], out["gamma_dot_star_sinh_err"] = rv.derived["gamma_dot_star"]
+        lay = np.asarray(self._layers)[win]
+        frames = {"m": lay[:, :, 1], "px": lay[:, :, 2], "z_num": lay[:, :, 3], "z_den": lay[:, :, 4],
+                  "y_m": lay[:, :, 5] - yc * lay[:, :, 1], "y_z": lay[:, :, 6] - yc * lay[:, :, 4]}
+        r = fits.wall_profile_fits(p["layer_y"] - yc, frames, 0.5 * h, self.settings.fit_margin * self.d,
+                                   float(self.edges[1] - self.edges[0]))
+        rv, rz = r["v"], r["z"]
+        for dct in (rv, rz):
+            dct["method"] = _FIT_METHOD
+            dct["margin_d"] = self.settings.fit_margin
+        out["z_profile_fit"], out["vx_profile_fit"] = rz, rv
+        for key, dct, name in (("xi_z", rz, "xi"), ("xi_v", rv, "xi"),
+                               ("gamma_dot_star_sinh", rv, "gamma_dot_star")):
+            out[key], out[key + "_err"] = dct[name], dct[name + "_err"]
+            out[key + "_neff"] = float(dct["n_blocks"]) if math.isfinite(dct[name + "_err"]) else _NAN
+        out["xi_z_status"], out["xi_v_status"] = rz["status"], rv["status"]
+        if not math.isfinite(rv["gamma_dot_star"]):
+            out["gamma_dot_star_sinh_status"] = rv["status"]
+        elif rv["status"] == "ok":
+            out["gamma_dot_star_sinh_status"] = "ok"
+        else:  # the central slope of the degenerate (polynomial-like) fit
+            out["gamma_dot_star_sinh_status"] = "ok; xi " + rv["status"]
+        out["profile_fit_errors"] = rv["error_status"]
         return out
 
     def _average_profiles(self, sel) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -614,12 +641,15 @@ class ShearAnalysis:
             fxx, fxy, fyy = col["fxx"] / fd, col["fxy"] / fd, col["fyy"] / fd
         dy = float(y[1] - y[0])
         rate = coarse.centred_gradient(vx, dy)
-        la = np.mean(np.asarray(self._layers)[sel], axis=0)
         e = self.edges
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lvx = la[:, 2] / la[:, 1]
-            lz = la[:, 3] / la[:, 4]
         lay = np.asarray(self._layers)[sel]
+        # layer profiles with per-bin errors from each bin's correlated frame series
+        lvx, lvx_err, lvx_neff = fits.layer_profile(lay[:, :, 2], lay[:, :, 1])
+        lz, lz_err, lz_neff = fits.layer_profile(lay[:, :, 3], lay[:, :, 4])
+        lphi = np.full((3, lay.shape[1]), np.nan)
+        for b in range(lay.shape[1]):
+            me = stats.mean_error(lay[:, b, 0])
+            lphi[:, b] = me.mean, me.se, me.n_eff
         with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # empty bins: NaN
             lv = lay[:, :, 2] / lay[:, :, 1]  # (frames, bins) layer v_x
@@ -635,8 +665,10 @@ class ShearAnalysis:
                 "sigma_contact_xy": col["cxy"], "sigma_kinetic_xx": col["kxx"],
                 "sigma_kinetic_yy": col["kyy"], "sigma_kinetic_xy": col["kxy"],
                 "fabric_xx": fxx, "fabric_xy": fxy, "fabric_yy": fyy,
-                "layer_y": 0.5 * (e[1:] + e[:-1]), "layer_phi": la[:, 0], "layer_v_x": lvx,
-                "layer_z": lz, "velocity_correlation": corr,
+                "layer_y": 0.5 * (e[1:] + e[:-1]), "layer_phi": lphi[0], "layer_v_x": lvx,
+                "layer_z": lz, "layer_phi_err": lphi[1], "layer_v_x_err": lvx_err,
+                "layer_z_err": lz_err, "layer_phi_neff": lphi[2], "layer_v_x_neff": lvx_neff,
+                "layer_z_neff": lz_neff, "velocity_correlation": corr,
                 "map_strain": self._fs["strain"], "map_sigma_xy": mp[:, 0], "map_sigma_yy": mp[:, 1],
                 "map_z": mp[:, 2]}
         gw = np.mean(np.asarray(self._wall_fabric)[sel], axis=0)  # z <n (x) n> per wall disk
@@ -644,7 +676,64 @@ class ShearAnalysis:
         prof["wall_fabric_bottom"], prof["wall_fabric_top"] = gw[:nb], gw[nb:]
         for k in _FRAME_SERIES_OUT:
             prof["frame_" + k] = self._fs[k]
+        # common coordinate for engine comparisons: (y - y_c) / d, v_x / v_wall
+        fs = self._fs
+        y_c = float(np.mean(fs["y_bottom"][sel] + 0.5 * fs["h"][sel]))
+        v_wall, v_src = self._wall_speed()
+        prof["y_scaled"] = (prof["layer_y"] - y_c) / self.d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            prof["layer_y_mean"] = lay[:, :, 5].sum(axis=0) / lay[:, :, 1].sum(axis=0)
+        prof["v_x_scaled"] = lvx / v_wall
+        prof["v_x_scaled_err"] = lvx_err / abs(v_wall)
+        prof["y_cg_scaled"] = (y - y_c) / self.d
+        prof["v_x_cg_scaled"] = vx / v_wall
+        attrs.update(y_center=y_c, d=self.d, v_wall=v_wall, v_wall_source=v_src,
+                     bottom_wall=self.scene.walls.bottom, datasets=_PROFILE_DATASETS)
         return prof, attrs
+
+    def _wall_speed(self) -> tuple[float, str]:
+        """The top wall's speed v [m/s] and its source: the engine's (EngineResult), else the frames'."""
+        v = self._v_wall
+        if v is not None and math.isfinite(v) and v != 0:
+            return float(v), "engine result"
+        tv = np.asarray(self.traj.f["walls"]["top_velocity"][: self.traj.n_frames], np.float64)
+        tv = tv[self._frame_index, 0] if len(self._frame_index) else np.zeros(0)
+        v = float(np.mean(tv)) if len(tv) else _NAN
+        return (v if v != 0 else _NAN), "frames (top wall v_x)"
+
+
+_FIT_METHOD = ("weighted least squares of the layer-binned window profiles (per-bin errors "
+               "from each bin's correlated frame series), variable projection in xi; errors by a "
+               "delete-one-block jackknife over contiguous frame blocks of >= 5 tau")
+
+
+#: /profiles datasets of the layer profiles and the common coordinate (also in the group attrs)
+_PROFILE_DATASETS = {
+    "layer_y": "layer-bin centres (bins of layer_width = d/2 between the wall rows' extreme "
+               "centre lines over the window) [m]",
+    "layer_y_mean": "mass-weighted mean height of the grains in each bin (the v_x fit abscissa) [m]",
+    "layer_v_x": "v_x per bin: window sum of m v_x over window sum of m [m/s]",
+    "layer_z": "rattler-free coordination per bin: contacts of the non-rattlers over their number [-]",
+    "layer_phi": "packing fraction per bin (disks clipped to the bin), window mean [-]",
+    "layer_*_err": "standard error of layer_* from the bin's correlated frame series "
+                   "(compare.stats.mean_error, delta method for the ratios; NaN if shorter than 20 tau)",
+    "layer_*_neff": "effective sample count of that error [-]",
+    "y_scaled": "(layer_y - y_center) / d, y_center the window mean of y_bottom + h/2 [-]",
+    "v_x_scaled": "layer_v_x / v_wall, v_wall the top wall's speed (attr v_wall) [-]",
+    "v_x_scaled_err": "layer_v_x_err / v_wall [-]",
+    "y_cg_scaled": "(y - y_center) / d of the coarse-grained grid [-]",
+    "v_x_cg_scaled": "coarse-grained v_x / v_wall [-]",
+}
+
+
+def _profile_fit_defaults(reason: str) -> dict[str, Any]:
+    """The wall-perturbation fit keys, NaN, with ``reason`` as every status (e.g. not steady)."""
+    out: dict[str, Any] = {"z_profile_fit": {}, "vx_profile_fit": {},
+                           "gamma_dot_center_profile": _NAN, "profile_fit_errors": reason}
+    for k in ("xi_z", "xi_v", "gamma_dot_star_sinh"):
+        out[k] = out[k + "_err"] = out[k + "_neff"] = _NAN
+        out[k + "_status"] = reason
+    return out
 
 
 def _result_get(result, name, default=None):
@@ -653,6 +742,26 @@ def _result_get(result, name, default=None):
     if isinstance(result, dict):
         return result.get(name, default)
     return getattr(result, name, default)
+
+
+def _measured_rate(out: dict[str, Any], scene, v_frames: float) -> dict[str, Any]:
+    """gamma_dot_measured = 2 v / <h> (bottom "counter") or v / <h> ("fixed") and gammadot* / it.
+
+    v is the run's wall speed (EngineResult.wall_speed, else the frames' top wall v_x),
+    <h> the steady mean h; errors from h_mean_err and gamma_dot_star_sinh_err (taken independent).
+    """
+    v = out.get("wall_speed", _NAN)
+    if v is None or not math.isfinite(v):
+        v = v_frames
+    f = 2.0 if scene.walls.bottom == "counter" else 1.0
+    h, he = out.get("h_mean", _NAN), out.get("h_mean_err", _NAN)
+    g = f * v / h if h and math.isfinite(h) else _NAN
+    ge = abs(g) * he / h if math.isfinite(g) else _NAN
+    gs, gse = out.get("gamma_dot_star_sinh", _NAN), out.get("gamma_dot_star_sinh_err", _NAN)
+    r = gs / g if math.isfinite(g) and g != 0 else _NAN
+    re = abs(r) * math.hypot(gse / gs, ge / g) if math.isfinite(r) and gs != 0 else _NAN
+    return {"gamma_dot_measured": g, "gamma_dot_measured_err": ge,
+            "gamma_dot_star_ratio": r, "gamma_dot_star_ratio_err": re}
 
 
 def summarize(traj_path: str | Path, scene, result, engine: str,
@@ -676,7 +785,7 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
     with open_trajectory(traj_path, allow_incomplete=True) as traj:
         complete = traj.complete
         file_hash = traj.scene_hash
-        an = ShearAnalysis(traj, scene, settings).run()
+        an = ShearAnalysis(traj, scene, settings, wall_speed=_result_get(result, "wall_speed")).run()
         n_frames_total = len(an._frame_index)
     s = an.summary
     write_profiles(traj_path, an.profiles, an._profile_attrs)
@@ -706,6 +815,7 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
     sd = s.to_dict()
     out.update(sd)
     out["steady_from"] = s.steady_from if math.isfinite(s.steady_from) else _NAN
+    out.update(_measured_rate(out, scene, an._profile_attrs.get("v_wall", _NAN)))
     out["n_frames_shear"] = n_frames_total
     out["trajectory_complete"] = complete
     out["trajectory_scene_hash_match"] = file_hash == out["scene_hash"]

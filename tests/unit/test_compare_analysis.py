@@ -150,3 +150,54 @@ def test_same_keys_steady_or_not(sheared, tmp_path):
     s = summarize(short, scene, _result(truth["h"]), engine="synthetic")
     assert full["steady"] and not s["steady"]
     assert set(s) == set(full)
+
+
+def test_summarize_profile_fits_and_common_coordinate(tmp_path, make_scene):
+    """A sinh wall-perturbed velocity profile through the whole driver (layer sums ->
+    fits): gammadot* within 2 %, xi_v within 10 %; z uniform -> xi_z NaN with a reason;
+    scaled profiles with per-bin errors in /profiles; gamma_dot_measured = 2 v / <h>."""
+    from compare.synthetic import wall_profile_truth
+    scene = make_scene(*SETS)
+    d = scene.d
+    n_row = 29  # h = (n_row + 1) d = 30 d
+    h = (n_row + 1) * d
+    t = wall_profile_truth(h, d, 3.0 * d, gamma_star=2.0)
+
+    def vprof(y):
+        return t["c1"] * y + t["c2"] * t["xi_v"] * np.sinh(y / t["xi_v"])
+    path = tmp_path / "t.h5"
+    write_square_shear_trajectory(path, scene, n_col=4, n_row=n_row, n_frames=60, noise=0.02,
+                                  velocity_noise=1e-4 * vprof(0.5 * h), seed=7, velocity_profile=vprof)
+    v_wall = float(vprof(0.5 * h))
+    res = EngineResult(steps=500, strain=0.5, wall_time_s=2.0, compression_time_s=1.0, h0=h,
+                       wall_speed=v_wall, max_overlap=0.0, mean_overlap=0.0,
+                       overlap_sampling="every step", solver={}, versions={"xval": "0.1.0"})
+    s = summarize(path, scene, res, engine="synthetic")
+    assert s["steady"]
+    assert s["xi_v_status"] == "ok" and s["gamma_dot_star_sinh_status"] == "ok"
+    assert s["gamma_dot_star_sinh"] == pytest.approx(t["gamma_star"], rel=0.02)
+    assert s["xi_v"] == pytest.approx(t["xi_v"], rel=0.10)
+    assert s["xi_v_err"] > 0 and s["xi_v_neff"] >= 5, (s["profile_fit_errors"], s["n_frames_used"])
+    assert s["vx_profile_fit"]["n_blocks"] == s["xi_v_neff"]
+    assert math.isnan(s["xi_z"]) and math.isnan(s["xi_z_err"])
+    assert s["xi_z_status"].startswith("unidentifiable")
+    assert s["gamma_dot_measured"] == pytest.approx(2 * v_wall / h, rel=1e-9)
+    assert s["gamma_dot_star_ratio"] == pytest.approx(s["gamma_dot_star_sinh"] / s["gamma_dot_measured"])
+    with open_trajectory(path) as tr:
+        p = tr.profiles()
+        attrs = {k: json.loads(v) for k, v in tr.f["profiles"].attrs.items()}
+    assert attrs["v_wall"] == v_wall and attrs["y_center"] == pytest.approx(0.5 * h)
+    assert "v_x_scaled" in attrs["datasets"]
+    ok = np.isfinite(p["v_x_scaled"])
+    assert ok.sum() >= n_row
+    ys = p["y_scaled"][ok]
+    # rows sit on bin edges: compare at the bins' mean heights
+    ym = (p["layer_y_mean"][ok] - 0.5 * h) / d
+    assert np.allclose(p["v_x_scaled"][ok], vprof(ym * d) / v_wall, atol=1e-3)
+    assert np.all(np.abs(ys - ym) <= 0.25 + 1e-9)
+    for k in ("layer_v_x_err", "layer_z_err", "layer_phi_err", "v_x_scaled_err"):
+        assert len(p[k]) == len(p["layer_y"])
+    e = p["v_x_scaled_err"][ok]
+    fin = np.isfinite(e)  # NaN where a bin's series is too short for its tau (n < 20 tau)
+    assert fin.sum() >= 0.7 * len(e) and np.all(e[fin] > 0)
+    assert np.allclose(e[fin], p["layer_v_x_err"][ok][fin] / v_wall)
