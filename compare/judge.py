@@ -43,6 +43,9 @@ __all__ = ["CompareInputError", "Run", "Pair", "load_runs", "pair_runs", "judge"
 #: scalars judged by default (summary keys; gamma_dot_star_ratio is derived when absent)
 QUANTITIES = ("mu", "mu_wall", "phi", "z", "z_raw", "I_center", "gamma_dot_star_ratio", "xi_v")
 
+#: fewest paired samples whose scatter may stand in for runs too short for their own errors
+MIN_SCATTER_SAMPLES = 3
+
 #: engine order for "a" (tested) vs "b" (reference) in a pair
 _ORDER = {"nscd": 0, "lammps": 1, "liggghts": 2}
 
@@ -266,8 +269,16 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
         den = float(np.sum(np.where(np.isinf(dof), 0.0, w * w / dof)))
     df = var * var / den if den > 0 else (math.inf if den == 0 and np.all(dof > 0) else math.nan)
     scatter = float(d.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
-    info = {"samples": per, "n_samples": n, "diff_scatter_err": scatter}
-    return Estimate(mean, math.sqrt(var), df + 1), Estimate(0.0, 0.0, math.inf), info
+    info = {"samples": per, "n_samples": n, "diff_scatter_err": scatter,
+            "error_from": "the runs' own errors"}
+    own = Estimate(mean, math.sqrt(var), df + 1)
+    if not (math.isfinite(own.err) and own.neff > 1) and n >= MIN_SCATTER_SAMPLES \
+            and np.all(np.isfinite(d)):
+        # some run too short for its own error: the paired differences are independent
+        # across samples, so their scatter is an honest error with n - 1 degrees of freedom
+        info["error_from"] = f"the scatter of the paired differences over {n} samples"
+        own = Estimate(mean, scatter, float(n))
+    return own, Estimate(0.0, 0.0, math.inf), info
 
 
 def _material(pairs: list[Pair], q: str) -> dict[str, Any] | None:
@@ -320,7 +331,8 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
             if m is not None and math.isfinite(margin) and margin > 0:
                 mv = equivalence(m["a"], m["b"], margin, tol.level, quantity=q).to_dict()
             entry["quantities"][q] = {"method": v.to_dict(), "material": mv, **info,
-                                      "used": "method (paired differences on identical samples)"}
+                                      "used": "method (paired differences on identical samples, "
+                                              f"error from {info['error_from']})"}
             by_q_eng.setdefault((q, eng), []).append((point, v))
         points.append(entry)
     rigid = _rigid_limits(groups, qs, tolerances)

@@ -203,3 +203,20 @@ def test_rigid_limit_tells_the_sqrt_law(tmp_path):
     rl = rep["rigid_limit"][0]
     assert rl["best_form"] == "1/sqrt(kappa)"
     assert rl["fits"]["1/kappa"]["p_value"] < 1e-3 < rl["fits"]["1/sqrt(kappa)"]["p_value"]
+
+
+def test_runs_too_short_for_their_own_errors_fall_back_on_the_paired_scatter(tmp_path):
+    paths = []
+    for k, shift in enumerate([-0.004, 0.0, 0.004, 0.002]):
+        na = summary("nscd", f"s{k}", "P", phi=(0.800 + shift, None, 3.0))
+        nb = summary("lammps", f"s{k}", "P", phi=(0.830 + shift + 0.001 * (k % 2), None, 2.0))
+        paths += [write_run(tmp_path, f"n{k}", na), write_run(tmp_path, f"l{k}", nb)]
+    runs = load_runs(paths)
+    rep = judge(pair_runs(runs), {"phi": TOL["phi"]})
+    q = rep["points"][0]["quantities"]["phi"]
+    assert "scatter of the paired differences over 4 samples" in q["used"]
+    assert q["method"]["df"] == pytest.approx(3.0)
+    assert rep["table"][0]["status"] == "fail"  # -0.03 +- ~0.001: decided without own errors
+    # two samples are not enough to stand in: inconclusive
+    rep = judge(pair_runs(load_runs(paths[:4])), {"phi": TOL["phi"]})
+    assert rep["table"][0]["status"] == "inconclusive"
