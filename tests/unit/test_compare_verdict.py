@@ -191,3 +191,29 @@ def test_extrapolation_error_grows_with_excess_scatter():
         want = cov_s if r.chi2 / r.dof > 1 else cov_u
         assert r.limit.err == pytest.approx(math.sqrt(want[1, 1]), rel=1e-9)
         assert r.slope_err == pytest.approx(math.sqrt(want[0, 0]), rel=1e-9)
+
+
+def test_false_pass_rate_with_the_run_error_estimator_on_correlated_series():
+    """End to end with compare.stats.mean_error on AR(1) series (tau ~ 10): two runs whose
+    true means differ by the margin pass at most 5 % of the time."""
+    from compare.stats import mean_error
+    rng = np.random.default_rng(21)
+    phi_ar, n, trials, m = 0.82, 600, 600, 0.02  # tau = (1 + phi) / (1 - phi) ~ 10
+
+    from scipy.signal import lfilter
+
+    def ar1(mu, sd):
+        e = rng.normal(0, sd * math.sqrt(1 - phi_ar ** 2), n)
+        e[0] = rng.normal(0, sd)  # stationary start
+        return mu + lfilter([1.0], [1.0, -phi_ar], e)
+
+    passes = decided = 0
+    for _ in range(trials):
+        ea, eb = mean_error(ar1(m, 0.05)), mean_error(ar1(0.0, 0.05))
+        if ea.too_short or eb.too_short:
+            continue
+        decided += 1
+        v = equivalence(Estimate(ea.mean, ea.se, ea.n_eff), Estimate(eb.mean, eb.se, eb.n_eff), m)
+        passes += v.status == "pass"
+    assert decided > 0.9 * trials
+    assert passes / decided <= 0.05 + 3 * math.sqrt(0.05 * 0.95 / decided), passes / decided
