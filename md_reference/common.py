@@ -23,13 +23,24 @@ Public API (stable):
 * :func:`contact_stress` ``(contacts, length, h) -> (3,)``: (xx, yy, xy) of
   ``(1 / L h) sum f (x) l``, compression-positive [Pa].
 * :func:`overlaps` ``(x, radius, length, ...) -> ndarray``: overlaps of touching
-  pairs from positions (minimum image in x), for overlap statistics.
+  pairs from positions (minimum image in x; a check of the engines' own pair data).
+* :func:`pair_overlaps` ``(id1, id2, dist, radius) -> ndarray``: overlaps of the
+  touching pairs an engine lists (its own neighbour data) [m].
+* :class:`OverlapStats`: the one overlap definition of every MD engine
+  (:data:`OVERLAP_SAMPLING`): shear stage, every touching pair of a sample,
+  mean over all contact samples.
+* :func:`half_step_velocities` ``(v, omega, force, torque, ...) -> (v, omega)``:
+  the velocities the step's forces were computed with (velocity Verlet), so a
+  frame's contact forces are the step's own.
 * :func:`series_block` ``(**columns) -> dict``: checks and shapes the series
   columns for ``TrajectoryWriter.write_series``.
 * :func:`settle_check` ``(h_start, h_end, steps, dt, ke_max, ke_scale, tolerance,
   ok_windows) -> SettleCheck``: the compression settle rule of both pipelines
-  (|dh/dt| / h over a window and the window's largest KE / (N Sigma_c d^2)
+  (|dh/dt| / h over a window and the window's largest KE / :func:`settle_ke_scale`
   below ``compression.settle_tolerance``, :data:`SETTLE_WINDOWS` windows in a row).
+* :func:`settle_ke_scale` ``(scene, sample, density, h) -> float``: the KE scale of
+  the settle rule, the kinetic energy 1/2 M v^2 of the grains at the shear stage's
+  wall speed v = scene.wall_speed(h) [J/m].
 * :func:`chunk_steps` ``(strain, goal, increment, series_every, max_steps) -> int``:
   the length of the next shear chunk (whole series rows, up to the next frame).
 * :class:`SeriesReader` ``(path, tag=None, engine="MD")``: incremental reader of
@@ -54,9 +65,10 @@ from xval.engine_api import EngineError
 from xval.scene import SceneError
 
 __all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
-           "contact_stress", "overlaps", "series_block", "SETTLE_WINDOWS", "SettleCheck",
-           "settle_check", "chunk_steps", "SeriesReader", "read_dump", "CHECKPOINT_FILE",
-           "resume_checkpoint", "overlap_facts"]
+           "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "OverlapStats",
+           "half_step_velocities", "series_block", "SETTLE_WINDOWS", "SettleCheck",
+           "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
+           "CHECKPOINT_FILE", "resume_checkpoint", "overlap_facts"]
 
 #: name -> trailing shape of the time-series columns (ARCHITECTURE.md)
 SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
@@ -198,6 +210,97 @@ def overlaps(x: np.ndarray, radius: np.ndarray, length: float,
     return ov[ov > 0]
 
 
+def pair_overlaps(id1, id2, dist, radius) -> np.ndarray:
+    """Overlaps r_i + r_j - dist of the pairs an engine lists, positive ones only [m].
+
+    Args:
+        id1, id2 ((C,) int): atom ids of the pairs (body index + 1).
+        dist ((C,) float64): centre distance of each pair (the engine's) [m].
+        radius ((n,) float64): radius of every body, body-index order [m].
+    """
+    i = np.asarray(id1, np.int64).reshape(-1) - 1
+    j = np.asarray(id2, np.int64).reshape(-1) - 1
+    r = np.asarray(radius, np.float64)
+    ov = r[i] + r[j] - np.asarray(dist, np.float64).reshape(-1)
+    return ov[ov > 0]
+
+
+#: the overlap statistics every MD engine reports (summary.json ``overlap_sampling``)
+OVERLAP_SAMPLING = ("shear stage only, every {every} steps; every touching pair (grain-grain "
+                    "and grain-wall) of the engine's own pair list; mean_overlap = mean over all "
+                    "contact samples (not a mean of per-sample means), max_overlap = the largest")
+
+
+@dataclass
+class OverlapStats:
+    """Running overlap statistics of the shear stage (:data:`OVERLAP_SAMPLING`).
+
+    Attributes:
+        max (float): largest overlap seen [m].
+        total (float): sum of every sampled overlap [m].
+        count (int): contact samples added [-].
+    """
+    max: float = 0.0
+    total: float = 0.0
+    count: int = 0
+
+    def add(self, ov_max: float, ov_sum: float, n: int) -> None:
+        """Add one sample: its largest overlap, the sum and the number of its
+        touching pairs [m, m, -]."""
+        if n > 0:
+            self.max = max(self.max, float(ov_max))
+            self.total += float(ov_sum)
+            self.count += int(n)
+
+    def facts(self, d: float) -> dict[str, float]:
+        """``max_overlap`` / ``mean_overlap`` in units of d (:func:`overlap_facts`)."""
+        return overlap_facts(self.max, self.total, self.count, d)
+
+
+def half_step_velocities(v, omega_z, force, torque_z, mass, radius, inertia_factor: float,
+                         dt: float, n_grains: int, n_bottom: int, top_mass: float):
+    """The velocities a velocity-Verlet step computed its forces with.
+
+    At the end of a step LAMMPS / LIGGGHTS hold v(t + dt), but the step's
+    contact forces (and the series' virial) used v(t + dt/2) = v(t + dt) -
+    dt/2 F / m. A frame whose contact forces are recomputed from the stored
+    velocities (``compute pair/local``) gets the step's own forces when the
+    velocities are set back to these values for the recomputation: grains by
+    their force and torque; the rigid top wall (v_x imposed, free in y) by the
+    total y force on its disks over its mass; the bottom wall (imposed
+    velocity) unchanged.
+
+    Args:
+        v ((n, 2+) float64): end-of-step velocities, body-index order [m/s].
+        omega_z ((n,) float64): end-of-step angular velocities [rad/s].
+        force ((n, 2+) float64): the step's total force on every body [N/m].
+        torque_z ((n,) float64): the step's torque on every body [N].
+        mass ((n,) float64): body masses (grains used) [kg/m].
+        radius ((n,) float64): radii [m].
+        inertia_factor (float): I / (m r^2) of the grains [-].
+        dt (float): time step [s].
+        n_grains, n_bottom (int): grains, bottom-wall disks [-].
+        top_mass (float): the rigid top wall's mass M_w [kg/m].
+
+    Returns:
+        tuple: (v_half, omega_half), copies shaped like the inputs.
+    """
+    v = np.array(v, np.float64)
+    w = np.array(omega_z, np.float64)
+    f = np.asarray(force, np.float64)
+    tq = np.asarray(torque_z, np.float64)
+    m = np.asarray(mass, np.float64)
+    r = np.asarray(radius, np.float64)
+    n, nb = int(n_grains), int(n_bottom)
+    dtf = 0.5 * dt
+    v[:n, 0] -= dtf / m[:n] * f[:n, 0]
+    v[:n, 1] -= dtf / m[:n] * f[:n, 1]
+    w[:n] -= dtf / (inertia_factor * r[:n] ** 2 * m[:n]) * tq[:n]
+    top = slice(n + nb, None)
+    v[top, 1] -= dtf * float(np.sum(f[top, 1])) / top_mass
+    return v, w
+
+
 def series_block(**columns) -> dict[str, np.ndarray]:
     """Check a block of series rows against :data:`SERIES_COLUMNS`; float64 arrays."""
     if set(columns) != set(SERIES_COLUMNS):
@@ -255,8 +358,7 @@ def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: fl
         steps (int): steps of the window [-].
         dt (float): time step [s].
         ke_max (float): the largest grain kinetic energy in the window [J/m].
-        ke_scale (float): its scale N Sigma_c d^2
-            (:attr:`md_reference.mapping.ProtocolTimings.settle_ke_scale`) [J/m].
+        ke_scale (float): its scale, :func:`settle_ke_scale` [J/m].
         tolerance (float): compression.settle_tolerance [1/s and -].
         ok_windows (int): settled windows in a row before this one [-].
 
@@ -267,6 +369,28 @@ def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: fl
     ke = ke_max / ke_scale
     ok = ok_windows + 1 if (rate < tolerance and ke < tolerance) else 0
     return SettleCheck(rate=rate, ke=ke, ok_windows=ok, settled=ok >= SETTLE_WINDOWS)
+
+
+def settle_ke_scale(scene, sample, density: float, h: float) -> float:
+    """Kinetic-energy scale of the settle rule: 1/2 M v^2 [J/m], M the grains' mass,
+    v = scene.wall_speed(h) the wall speed the shear stage would start with at h.
+
+    The former scale, N Sigma_c d^2, is kappa times the packing's elastic energy
+    (about 1e4 x the kinetic energy of the shear flow on the default scene), so a
+    KE criterion on it never decided anything. Against 1/2 M v^2 the rule asks
+    that the grains' residual motion carry at most ``settle_tolerance`` of the
+    kinetic energy of the coming shear flow: a quiet start at any I_e (the
+    baseline default run ended its compression at 1.7e-3 of it, the tiny test
+    scenes at ...). The same scale is available to a rigid-body engine.
+
+    Args:
+        scene (xval.scene.Scene): the scene.
+        sample (xval.sample.Sample): its sample (grain radii).
+        density (float): grain density rho_s [kg/m^3].
+        h (float): the present gap [m].
+    """
+    m = float(np.sum(density * math.pi * np.asarray(sample.radius, np.float64) ** 2))
+    return 0.5 * m * scene.wall_speed(h) ** 2
 
 
 def chunk_steps(strain: float, goal: float, increment: float, series_every: int,
@@ -421,8 +545,8 @@ def overlap_facts(ov_max: float, ov_sum: float, ov_count: int, d: float) -> dict
 
     Args:
         ov_max (float): largest overlap seen [m].
-        ov_sum (float): sum of the sampled overlaps (or of per-sample means) [m].
-        ov_count (int): how many values ov_sum adds [-].
+        ov_sum (float): sum of every sampled overlap [m].
+        ov_count (int): contact samples in ov_sum [-].
         d (float): nominal diameter [m].
     """
     return {"max_overlap": ov_max / d, "mean_overlap": (ov_sum / ov_count / d) if ov_count else 0.0}

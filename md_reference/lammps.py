@@ -88,7 +88,7 @@ from pathlib import Path
 from xval.engine_api import EngineError, EngineResult, PhysicalFailure, RunOptions, base_versions
 from xval.scene import SceneError
 
-from .common import CHECKPOINT_FILE, resume_checkpoint
+from .common import CHECKPOINT_FILE, OVERLAP_SAMPLING, resume_checkpoint
 from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftContactParameters,
                       data_file_text, float_text, protocol_timings, soft_contact_parameters,
                       solver_facts)
@@ -340,10 +340,12 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
 
 def contact_computes() -> str:
     """Per-contact computes (touching pairs only, ``cutoff radius``): ``pid``
-    (atom ids) and ``pf`` (normal force on atom 1 (fx, fy), tangential force on
-    atom 1 (p1, p2), branch x_1 - x_2 (p10, p11), normal force magnitude)."""
+    (atom ids), ``pf`` (normal force on atom 1 (fx, fy), tangential force on
+    atom 1 (p1, p2), branch x_1 - x_2 (p10, p11), normal force magnitude) and
+    ``pdist`` (centre distance, for the overlaps; no pair recomputation)."""
     return ("compute pid all property/local patom1 patom2 cutoff radius\n"
-            "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius\n")
+            "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius\n"
+            "compute pdist all pair/local dist cutoff radius\n")
 
 
 def contact_dump_command(path: str) -> str:
@@ -543,6 +545,5 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
                         h0=float(res["h0"]), wall_speed=float(res["wall_speed"]),
                         max_overlap=float(res["max_overlap"]),
                         mean_overlap=float(res["mean_overlap"]),
-                        overlap_sampling=(f"every {timings.sample_every} steps of the shear stage "
-                                          "(from the positions)"),
+                        overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
                         solver=solver, versions=versions)

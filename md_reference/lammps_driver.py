@@ -100,6 +100,7 @@ class Driver:
         self.resume = bool(job.get("resume"))
         self.lmp = open_lammps(None)
         self.rank = int(self.lmp.extract_setting("world_rank"))
+        self.nranks = int(self.lmp.extract_setting("world_size"))
         self.root = self.rank == 0
         self.progress = Progress(quiet=bool(job.get("quiet")) or not self.root)
         self.writer: TrajectoryWriter | None = None
@@ -167,6 +168,9 @@ class Driver:
             if self.root:
                 self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
                                                       engine=ENGINE, versions=self.job.get("versions", {}))
+        # the engine's own radii and masses (body-index order; the pair data's ids index them)
+        self.radius = self.gather("radius", 1)
+        self.mass = self.gather("rmass", 1)
         self.series = common.SeriesReader(out / f"series_{st.launches}.txt", engine="LAMMPS")
         self.invh = common.SeriesReader(out / f"invh_{st.launches}.txt", engine="LAMMPS")
         self._invh_pending: dict[int, float] = {}
@@ -174,15 +178,31 @@ class Driver:
 
     # ---- per-chunk bookkeeping -------------------------------------------
     def sample_overlaps(self) -> np.ndarray:
-        """Gather positions (a collective call: also orders the file reads after
-        rank 0's writes) and return the overlaps [m]."""
-        x = self.gather("x", 3)[:, :2]
-        if not np.all(np.isfinite(x)):
-            raise BlowUp("non-finite positions")
-        r = self._radius if hasattr(self, "_radius") else None
-        if r is None:
-            self._radius = r = self.gather("radius", 1)
-        ov = common.overlaps(x, r, self.sample.length, exclude_among=self.is_wall)
+        """Overlaps of every touching pair from LAMMPS's own pair list [m]
+        (``compute pid`` ids and ``compute pdist`` centre distances, ``cutoff
+        radius``; wall-wall pairs are excluded from the neighbour list).
+
+        One rank: read from memory. Several ranks: ``write_dump local`` (rank 0
+        writes every rank's pairs) and a collective gather before the file is
+        read, which also orders the series-file reads after rank 0's writes.
+        Every rank then takes the same decision (blow-up or not).
+        """
+        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
+        if self.nranks == 1:
+            ids = self.lmp.numpy.extract_compute("pid", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+            dist = self.lmp.numpy.extract_compute("pdist", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR)
+            ids = np.zeros((0, 2)) if ids is None else np.asarray(ids).reshape(-1, 2)
+            dist = np.zeros(0) if dist is None else np.asarray(dist).reshape(-1)
+        else:
+            tmp = self.out / "pairs.tmp"
+            self.lmp.command(f"write_dump all local {tmp.name} c_pid[1] c_pid[2] c_pdist "
+                             "modify format float %.17g")
+            self.gather("radius", 1)   # collective: rank 0 has closed the file
+            c = common.read_dump(tmp)[2]
+            ids, dist = c[:, :2], c[:, 2]
+        if not np.all(np.isfinite(dist)):
+            raise BlowUp(f"non-finite pair distances at step {self.state.step}")
+        ov = common.pair_overlaps(ids[:, 0], ids[:, 1], dist, self.radius)
         if len(ov) and ov.max() > self.t.overlap_bound:
             raise BlowUp(f"overlap {ov.max() / self.scene.d:.3g} d exceeds the bound "
                          f"{self.t.overlap_bound / self.scene.d:.3g} d at step {self.state.step}")
@@ -249,18 +269,47 @@ class Driver:
         self._t_flush = time.perf_counter()
 
     def write_frame(self, stage: int) -> None:
+        """One frame: the end-of-step state and the step's own contact forces.
+
+        ``compute pair/local`` recomputes the pair forces from the stored
+        velocities. At the end of a step the owned atoms hold v(t + dt) while
+        the ghosts (periodic images, other ranks' atoms) still hold the
+        half-step v(t + dt/2) they were sent for the force computation, so a
+        plain recomputation mixes the two in image / inter-rank pairs and
+        differs from the step's forces in every pair's damping. Here the owned
+        atoms' velocities are set back to v(t + dt/2)
+        (:func:`md_reference.common.half_step_velocities`) for the dump and
+        restored bit for bit after it: the frame's forces are the step's
+        forces, and its contact stress the series' value.
+        """
         st = self.state
         if st.last_frame_step == st.step and stage == STAGE_COMPRESSION:
             return
+        v_raw = self.lmp.gather_atoms("v", 1, 3)
+        om_raw = self.lmp.gather_atoms("omega", 1, 3)
         x = self.gather("x", 3)
-        v = self.gather("v", 3)
-        om = self.gather("omega", 3)[:, 2]
+        v = np.ctypeslib.as_array(v_raw).astype(np.float64).reshape(-1, 3)
+        om3 = np.ctypeslib.as_array(om_raw).astype(np.float64).reshape(-1, 3)
         img = self.gather("c_img", 1, compute=True)
+        f = self.gather("f", 3)
+        tq = self.gather("torque", 3)
+        vh, wh = common.half_step_velocities(
+            v, om3[:, 2], f, tq[:, 2], self.mass, self.radius, self.params.inertia_factor,
+            self.params.dt, self.n, self.nb, self.params.top_mass)
+        omh = om3.copy()
+        omh[:, 2] = wh
         tmp = self.out / "contacts.tmp"
-        self.lmp.command(contact_dump_command(tmp.name))
+        self.lmp.scatter_atoms("v", 1, 3, np.ctypeslib.as_ctypes(np.ascontiguousarray(vh).reshape(-1)))
+        self.lmp.scatter_atoms("omega", 1, 3, np.ctypeslib.as_ctypes(np.ascontiguousarray(omh).reshape(-1)))
+        try:
+            self.lmp.command(contact_dump_command(tmp.name))
+        finally:
+            self.lmp.scatter_atoms("v", 1, 3, v_raw)
+            self.lmp.scatter_atoms("omega", 1, 3, om_raw)
         self.flush_series()
         if self.root:
-            fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om, img, self.sample)
+            fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om3[:, 2], img,
+                                         self.sample)
             contacts = read_contacts(tmp, self.n)
             if stage == STAGE_SHEAR:
                 st.n_contacts += len(contacts["i"])
@@ -371,7 +420,7 @@ class Driver:
                                    s, t.sample_every)
             self.run_steps(n)
             ov = self.sample_overlaps()
-            if len(ov):
+            if len(ov):   # OverlapStats rule (common.OVERLAP_SAMPLING), kept in the checkpoint
                 st.ov_max = max(st.ov_max, float(ov.max()))
                 st.ov_sum += float(ov.sum())
                 st.ov_count += len(ov)

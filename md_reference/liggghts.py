@@ -59,7 +59,7 @@ from xval.scene import SceneError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import liggghts_input as lin
-from .common import (CHECKPOINT_FILE, chunk_steps, contacts_from_pairs, frame_from_atoms,
+from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, contacts_from_pairs, frame_from_atoms,
                      overlap_facts, resume_checkpoint, series_block, settle_check)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
@@ -255,16 +255,19 @@ class _Run:
             ov = ov[ov[:, 0] > self.state.get("last_ov_step", -1)]
             if len(ov):
                 self.state["last_ov_step"] = int(ov[-1, 0])
-                touching = ov[:, 1] > -1e19
+                touching = (ov[:, 1] > -1e19) & (ov[:, 2] > 0)
                 if touching.any():
                     mx = float(ov[touching, 1].max())
                     if not math.isfinite(mx) or mx > self.timings.overlap_bound:
                         raise PhysicalFailure(
                             f"LIGGGHTS run blew up: overlap {mx / self.scene.d:.3g} d at step "
                             f"{int(ov[-1, 0])} exceeds {self.timings.overlap_bound / self.scene.d:.3g} d")
-                    self.ov_max = max(self.ov_max, mx)
-                    self.ov_sum += float(ov[touching, 2].sum())
-                    self.ov_n += int(touching.sum())
+                    if stage == STAGE_SHEAR:   # common.OVERLAP_SAMPLING: shear, every contact
+                        t = ov[touching]
+                        n = np.rint(t[:, 3] / t[:, 2])   # contacts of each sample = sum / mean
+                        self.ov_max = max(self.ov_max, mx)
+                        self.ov_sum += float(t[:, 3].sum())
+                        self.ov_n += int(n.sum())
         if rows.size == 0:
             return None
         rows = rows[rows[:, 0] > self.step]
@@ -295,7 +298,7 @@ class _Run:
 
     # ---- frames -------------------------------------------------------
     def _frame(self) -> None:
-        self.proc.run(lin.frame_dump_text("frame_atoms.dump", "frame_contacts.dump"))
+        self.proc.run(lin.frame_dump_text("frame_atoms.dump", "frame_contacts.dump", self.params.dt))
         step, a = read_atom_dump(self.out / "frame_atoms.dump")
         if step != self.step:
             raise EngineError(f"LIGGGHTS: frame dump at step {step}, expected {self.step}")
@@ -473,7 +476,7 @@ class _Run:
             compression_time_s=float(self.state.get("compression_time_s", math.nan)),
             h0=float(self.state["h0"]), wall_speed=float(self.state["wall_speed"]),
             **overlap_facts(self.ov_max, self.ov_sum, self.ov_n, sc.d),
-            overlap_sampling=f"every {self.timings.sample_every} steps",
+            overlap_sampling=OVERLAP_SAMPLING.format(every=self.timings.sample_every),
             solver=solver, versions=self.versions)
 
 

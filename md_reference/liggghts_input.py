@@ -74,6 +74,9 @@ CONTACT_MODEL = ("gran model hooke/stiffness tangential history limitForce {limi
                  "tangential_damping {tdamp}")
 #: LIGGGHTS's tangential dashpot (see the module docstring for why it is off)
 TANGENTIAL_DAMPING = False
+#: the bottom wall disks get this many times their disk mass (effectively
+#: infinite, as in the LAMMPS pipeline; see :func:`setup_text`)
+BOTTOM_MASS_FACTOR = 1e9
 
 
 def contact_model(params) -> str:
@@ -253,13 +256,20 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
         f"group bottom type {B}", f"group top type {Tt}", "group walls union bottom top",
         "group grains subtract all walls",
         "fix integr grains nve/sphere",
-        "fix bfreeze bottom freeze",
+        # the bottom wall: no integrator (fix move in the counter-moving shear) and
+        # BOTTOM_MASS_FACTOR x its disk mass (m_eff = the grain's to 1e-9), not
+        # ``fix freeze``: freeze zeroes the wall disks' torques, which the series'
+        # shear stress needs (sum f_x l_y = sum l_x f_y + sum of all torques)
+        f"set type {B} mass {BOTTOM_MASS_FACTOR * float(disk_mass(rw, params.density))!r}",
     ]
     if scene.loading.gravity > 0:
         L.append(f"fix grav grains gravity {scene.loading.gravity!r} vector 0 -1 0")
     L += [
         "compute cpl all pair/gran/local pos id force delta",
         "compute ovmax all reduce max c_cpl[13]", "compute ovave all reduce ave c_cpl[13]",
+        "compute ovsum all reduce sum c_cpl[13]",
+        "compute fb bottom reduce sum fx fy",
+        "compute tq all property/atom tqz", "compute tqs all reduce sum c_tq",
         "compute ke grains ke", "compute erot grains erotate/sphere",
         "compute tt all temp", "compute pv all pressure tt pair",
         f"variable h equal xcm(top,y)-{y_off!r}", "variable topvy equal vcm(top,y)",
@@ -285,9 +295,12 @@ def _wall_fixes(scene, timings, *, compression: bool) -> list[str]:
 
 def _print_fixes(timings, series_file: str, overlap_file: str) -> list[str]:
     s = timings.series_every
-    row = ("XS $(step) $(v_stage) $(v_h) $(v_topvy) $(f_load[1]) $(f_load[2]) $(f_bfreeze[1]) "
-           "$(f_bfreeze[2]) $(v_ekin) $(c_pv[1]*vol) $(c_pv[2]*vol) $(c_pv[4]*vol) $(f_sgam)")
-    ov = "XO $(step) $(c_ovmax) $(c_ovave)"
+    # the pair virial's xy is sum l_x f_y; + the sum of every body's torque
+    # (-sum_c (l x f)_z, contact points at r - delta/2 on both sides) gives the
+    # trajectory's sum f_x l_y
+    row = ("XS $(step) $(v_stage) $(v_h) $(v_topvy) $(f_load[1]) $(f_load[2]) $(c_fb[1]) "
+           "$(c_fb[2]) $(v_ekin) $(c_pv[1]*vol) $(c_pv[2]*vol) $(c_pv[4]*vol+c_tqs) $(f_sgam)")
+    ov = "XO $(step) $(c_ovmax) $(c_ovave) $(c_ovsum)"
     return [f'fix pseries all print {s} "{row}" file {series_file} screen no title none',
             f'fix poverlap all print {timings.sample_every} "{ov}" file {overlap_file} screen no title none']
 
@@ -325,16 +338,39 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
     return "\n".join(L) + "\n"
 
 
-def frame_dump_text(atoms_file: str, contacts_file: str) -> str:
-    """Write one frame: every atom (full precision) and every touching pair."""
+def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None) -> str:
+    """Write one frame: every atom (full precision) and every touching pair.
+
+    The pairs come from ``compute pair/gran/local``, which recomputes the
+    contact forces from the stored velocities in a ``run 0`` (whose setup also
+    re-sends the ghosts). With ``dt`` the grains' velocities are first set back
+    to the half-step values the last step's forces were computed with (v -
+    dt/2 f / m) and restored bit for bit afterwards (``fix store/state``), so
+    grain-grain and grain-bottom forces are the step's own (bottom wall:
+    imposed velocity). The top wall cannot be set back: LIGGGHTS's ``fix
+    rigid`` setup overwrites its disks' velocities with the body's internal
+    (end-of-step) v, so grain-top contacts carry the damping of the wall's
+    end-of-step v_y (off by dt/2 F_y / M_w): measured up to 6e-4 sigma_yy in the
+    frames' contact stress against the series. (Only the normal dashpot
+    depends on the velocities here: without the tangential dashpot the angular
+    velocities do not enter.)
+    """
     c = PAIR_LOCAL_COLUMNS
     cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy", "delta"))
     fmt = " ".join(["%.17g"] * 9)
-    return (f'write_dump all custom {atoms_file} id x y vx vy omegaz ix '
-            f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d"\n'
-            f"dump dcon all local 1 {contacts_file} {cols}\n"
-            f'dump_modify dcon format "{fmt}"\n'
-            "run 0\nundump dcon\n")
+    L = [f'write_dump all custom {atoms_file} id x y vx vy omegaz ix '
+         f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d"']
+    if dt is not None:
+        h = repr(0.5 * float(dt))
+        L += ["fix xv_keep all store/state 0 vx vy",
+              f"variable xv_gx atom vx-{h}*fx/mass", f"variable xv_gy atom vy-{h}*fy/mass",
+              "velocity grains set v_xv_gx v_xv_gy NULL units box"]
+    L += [f"dump dcon all local 1 {contacts_file} {cols}",
+          f'dump_modify dcon format "{fmt}"', "run 0", "undump dcon"]
+    if dt is not None:
+        L += ["variable xv_rx atom f_xv_keep[1]", "variable xv_ry atom f_xv_keep[2]",
+              "velocity all set v_xv_rx v_xv_ry NULL units box", "unfix xv_keep"]
+    return "\n".join(L) + "\n"
 
 
 def restart_text(path: str) -> str:

@@ -144,14 +144,44 @@ def test_trajectory_frames_contacts_and_series(run_dir):
             # contact stress of the frame's contacts = the series value at that step
             row = np.searchsorted(ser["step"], f.step)
             assert ser["step"][row] == f.step
-            sc = common.contact_stress(c, t.length, f.h)
-            ref = ser["stress_contact"][row]
-            # (3 % of sigma_yy: pair/local recomputes the damping forces with the
-            # end-of-step velocities, the series has the forces of the step, from
-            # half-step velocities; seen up to ~1 % on this chaotic run, so 1 % was
-            # a flaky bound. A missing wall contact or a factor error is >> 3 %.)
-            assert sc == pytest.approx(ref, abs=3e-2 * abs(ref[1]))
             assert f.h == pytest.approx(ser["h"][row], rel=1e-12)
+
+
+def frame_vs_series(t, ser):
+    """Per shear frame after the first (whose walls were set in motion after its
+    step): the frame's contact stress (xx, yy, xy) minus the series row of the
+    same step, the frame's sum l_x f_y / V minus the series xy, and the row's
+    sigma_yy [Pa]."""
+    rows = {int(s): k for k, s in enumerate(ser["step"])}
+    out = []
+    shear = [k for k in range(t.n_frames) if t.frame(k).stage == 1][1:]
+    for k in shear:
+        f = t.frame(k)
+        r = rows[f.step]
+        c = f.contacts
+        ref = ser["stress_contact"][r]
+        s_xy = common.contact_stress(c, t.length, f.h)
+        s_yx = np.sum(c["branch"][:, 0] * c["force"][:, 1]) / (t.length * f.h)
+        out.append(np.r_[s_xy - ref, s_yx - ref[2], ref[1]])
+    return np.array(out)
+
+
+def test_frame_forces_are_the_step_forces(run_dir):
+    """Each shear frame's contact stress equals the series value of its step on
+    every component, to rounding (1e-9 sigma_yy): the frame's pair forces are
+    recomputed with the velocities the step used (half-step, owned atoms and
+    ghosts alike), and the series' xy is sum f_x l_y (pair virial + torques).
+    Before: the end-of-step velocities of owned atoms against the ghosts'
+    half-step ones gave 0.4-0.8 % of sigma_yy on this run. The bound sees the
+    sigma_yx / sigma_xy mix-up (the wall disks' torques), 1e-1 sigma_yy here."""
+    out, scene = run_dir
+    with open_trajectory(out / "trajectory.h5") as t:
+        d = frame_vs_series(t, t.series())
+    assert len(d) >= 10
+    syy = np.abs(d[:, 4]).mean()
+    assert np.all(np.abs(d[:, :3]) < 1e-9 * syy), np.abs(d[:, :3]).max(axis=0) / syy
+    # power: sum l_x f_y differs from the series' sum f_x l_y far beyond the bound
+    assert np.abs(d[:, 3]).max() > 1e-2 * syy
 
 
 def test_top_wall_holds_sigma_and_contact_stress_equals_wall_stress(run_dir):

@@ -100,9 +100,10 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
     """Per frame and contact: the branch is x_i - x_j of the stored positions
     (grains and wall disks, minimum image) and the normal force is LIGGGHTS's
     law k_n delta - gamman(type pair) m_eff v_n at the stored velocities
-    (m_eff: frozen bottom wall -> m_i, rigid top wall -> M_w), |f_t| <= mu |f_n|.
-    The frames' contact stress matches the series' pair virial up to the normal
-    dashpot's half-step velocity (the series are tallied inside the step)."""
+    (m_eff: the bottom wall's huge mass -> m_i, rigid top wall -> M_w), |f_t| <= mu |f_n|,
+    with the grains' half-step velocities the step used, v - dt/2 F / m (F from
+    the frame's own contact forces; the top wall's end-of-step v, see
+    liggghts_input.frame_dump_text)."""
     scene, out, res = tiny_run
     from md_reference.mapping import soft_contact_parameters
     from xval.sample import make_sample
@@ -120,7 +121,7 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
         L = scene.length
         radius = tr.f["sample/radius"][:]
         checked = 0
-        for f in range(tr.n_frames):
+        for f in range(1, tr.n_frames):   # frame 0: walls set in motion after its step
             fr = tr.frame(f)
             c = fr.contacts
             allpos = np.vstack([fr.position, fr.wall_position])
@@ -131,6 +132,11 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
             vel = np.vstack([fr.velocity, np.repeat(fr.bottom_velocity[None], nb, 0),
                              np.repeat(fr.top_velocity[None], len(smp.top_wall), 0)])
             i, j = c["i"], c["j"]
+            # the step's velocities: v(t + dt/2) = v(t + dt) - dt/2 F / m
+            F = np.zeros((len(vel), 2))
+            np.add.at(F, i, c["force"])
+            np.add.at(F, j, -c["force"])
+            vel[:n] -= 0.5 * p.dt * F[:n] / m_grain[:, None]   # (the top wall keeps its end-of-step v)
             dist = np.hypot(d[:, 0], d[:, 1])
             nrm = d / dist[:, None]
             delta = radius[i] + radius[j] - dist
@@ -141,7 +147,11 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
                             np.where(j < n + nb, mi, mi * p.top_mass / (mi + p.top_mass)))
             gam = tb.gamman[types[i] - 1, types[j] - 1]
             fn = p.k_n * delta - gam * meff * vn
-            np.testing.assert_allclose(c["normal_force"], fn, rtol=1e-7, atol=1e-9 * p.k_n * scene.d)
+            # 1e-4 of the largest force: the offline half-step v of grains touching the
+            # top wall comes from the frame's grain-top forces, whose dashpot saw the
+            # wall's end-of-step v (1e-5 seen); end-of-step grain velocities are off
+            # by up to 1e-2 (grain-bottom pairs agree to 1e-9)
+            np.testing.assert_allclose(c["normal_force"], fn, rtol=0, atol=1e-4 * np.abs(fn).max())
             assert np.all(c["active"] == (c["normal_force"] > 0))
             # Coulomb: the (dashpot-free) tangential force is capped at mu |f_n|
             mu = np.where(j < n, scene.particles.friction, scene.wall_friction)
@@ -149,12 +159,28 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
                 assert np.all(np.abs(c["tangential_force"]) <= mu * np.abs(c["normal_force"]) * (1 + 1e-9) + 1e-9)
             k = row[fr.step]
             assert abs(fr.h - ser["h"][k]) < 1e-12
-            s_frame = contact_stress(c, L, ser["h"][k])
-            assert abs(s_frame[1] - ser["stress_contact"][k, 1]) < 0.1 * scene.pressure
             checked += len(i)
         assert checked > 100
     finally:
         tr.close()
+
+
+def test_frame_stress_is_the_series_stress(tiny_run):
+    """Each shear frame's contact stress (xx, yy, xy = sum f_x l_y) equals the
+    series row of its step within 2e-3 sigma_yy (measured: <= 6e-4, from the
+    top wall's end-of-step velocity in the frames' grain-top dashpots, see
+    liggghts_input.frame_dump_text; every other pair force is the step's own).
+    The series' xy was the pair virial's
+    sum l_x f_y until the wall disks' torques were added: 5.7e-2 sigma_yy here,
+    1.4 % of sigma_xy on the default scene; the bound sees it."""
+    from tests.integration.test_lammps_pipeline import frame_vs_series
+    scene, out, res = tiny_run
+    with open_trajectory(out / "trajectory.h5") as t:
+        d = frame_vs_series(t, t.series())
+    assert len(d) >= 5
+    syy = np.abs(d[:, 4]).mean()
+    assert np.all(np.abs(d[:, :3]) < 2e-3 * syy), np.abs(d[:, :3]).max(axis=0) / syy
+    assert np.abs(d[:, 3]).max() > 1e-2 * syy    # power: sum l_x f_y is far off
 
 
 def test_resume_after_interrupt(tmp_path, tiny_run, monkeypatch):
