@@ -177,3 +177,138 @@ def test_uniform_stress_lattice_cg_stress_is_sigma():
     assert np.allclose(prof.stress_contact[inner], sig, rtol=1e-10)
     assert np.allclose(prof.stress_kinetic, 0.0)
     assert np.allclose(prof.phi[inner], math.pi / 4, rtol=1e-10)
+
+
+# --------------------------------------------------------------------------
+# exact expectations that a sign flip, a transposition or a dropped term cannot pass
+# --------------------------------------------------------------------------
+
+def _row_gas(U, seed=0, n_col=8, n_row=6, gap=6.0):
+    """Rows of grains (rows gap d apart); in each row v = U +- w_row alternately, so every
+    row's mean velocity is U and the coarse-grained velocity is U at every y."""
+    rng = np.random.default_rng(seed)
+    pos, L = square_lattice(n_col, n_row, R, y0=0.0)
+    pos[:, 1] *= gap
+    alt = np.where(np.arange(len(pos)) % n_col % 2 == 0, 1.0, -1.0)
+    w = alt[:, None] * np.repeat(rng.normal(size=(n_row, 2)) + [0.0, 0.3], n_col, axis=0)
+    m = obs.grain_mass(np.full(len(pos), R), 2900.0)
+    return pos, U + w, w, m, L
+
+
+def test_cg_kinetic_stress_of_a_gas_integrates_to_sum_m_dv_dv():
+    U = np.array([0.8, -0.3])
+    pos, vel, w, m, L = _row_gas(U)
+    h = pos[:, 1].max()
+    grid = coarse.profile_grid(-10 * W, h + 10 * W, W, 4)
+    p = coarse.coarse_grain_profile(grid, L, W, position=pos, velocity=vel,
+                                    radius=np.full(len(pos), R), mass=m)
+    ok = p.mass > 1e-6 * p.mass.max()
+    np.testing.assert_allclose(p.velocity[ok], np.broadcast_to(U, p.velocity[ok].shape), rtol=1e-10)
+    dy = grid[1] - grid[0]
+    total = np.einsum("i,ia,ib->ab", m, w, w)
+    assert total[0, 1] != 0.0 and total[1, 1] > 0
+    np.testing.assert_allclose(np.trapezoid(p.stress_kinetic, dx=dy, axis=0) * L, total, rtol=1e-10)
+    np.testing.assert_allclose(np.trapezoid(p.momentum, dx=dy, axis=0) * L, m @ vel, rtol=1e-10)
+    # Galilean invariance: the kinetic field is the same without the drift
+    p0 = coarse.coarse_grain_profile(grid, L, W, position=pos, velocity=w,
+                                     radius=np.full(len(pos), R), mass=m)
+    np.testing.assert_allclose(p.stress_kinetic, p0.stress_kinetic, atol=1e-9 * np.abs(total).max())
+
+
+def test_cg_contact_stress_orientation_is_f_then_l():
+    # one contact with f (x) l far from symmetric: the profile and the map keep sigma[a, b] =
+    # f_a l_b (force index first), integrated over space
+    f = np.array([[3.0, -0.5]])
+    l = np.array([[0.004, 0.012]])
+    pos_i = np.array([[0.05, 0.03]])
+    fl = np.outer(f[0], l[0])
+    assert abs(fl[0, 1] - fl[1, 0]) > 1.0 * abs(fl[0, 1])
+    L = 0.2
+    grid = np.linspace(-0.17, 0.22, 781)  # 8 l beyond both ends of the branch
+    bodies = np.vstack([pos_i, pos_i - l])
+    p = coarse.coarse_grain_profile(grid, L, W, position=bodies, velocity=np.zeros((2, 2)),
+                                    radius=np.full(2, R), mass=np.ones(2), body_position=bodies,
+                                    ci=np.array([0]), force=f, branch=l)
+    dy = grid[1] - grid[0]
+    np.testing.assert_allclose(np.trapezoid(p.stress_contact, dx=dy, axis=0) * L, fl, rtol=1e-9)
+    mp = coarse.coarse_grain_map(L, 80, grid, W, position=bodies, velocity=np.zeros((2, 2)),
+                                 mass=np.ones(2), body_position=bodies, ci=np.array([0]), force=f,
+                                 branch=l)
+    np.testing.assert_allclose(mp.stress_contact.sum(axis=(0, 1)) * (L / 80) * dy, fl, rtol=1e-8)
+
+
+def test_layer_packing_fraction_of_cut_disks():
+    # disks cut by uneven bin edges: each bin gets exactly the clipped areas of its disks
+    rng = np.random.default_rng(11)
+    y = rng.uniform(0.0, 0.2, 40)
+    r = rng.uniform(0.004, 0.012, 40)
+    edges = np.array([-0.02, 0.013, 0.05, 0.061, 0.11, 0.1875, 0.23])
+    L = 0.3
+    phi = coarse.layer_packing_fraction(edges, y, r, L)
+    ref = [obs.clipped_area(y, r, a, b).sum() / (L * (b - a)) for a, b in zip(edges[:-1], edges[1:])]
+    np.testing.assert_allclose(phi, ref, rtol=1e-12)
+    # every disk inside the edges: the bins hold all the area
+    assert np.sum(phi * L * np.diff(edges)) == pytest.approx(np.sum(np.pi * r * r), rel=1e-12)
+
+
+def test_layer_mean_weighted():
+    e = np.array([0.0, 1.0, 2.0, 3.0])
+    y = np.array([0.5, 0.2, 1.5, 1.7, 9.0, -1.0])
+    v = np.array([1.0, 4.0, 2.0, 6.0, 100.0, 100.0])
+    wt = np.array([3.0, 1.0, 1.0, 3.0, 1.0, 1.0])
+    mean, wsum = coarse.layer_mean(e, y, v, wt)
+    np.testing.assert_allclose(mean[:2], [(3 + 4) / 4, (2 + 18) / 4])
+    assert math.isnan(mean[2])
+    np.testing.assert_array_equal(wsum, [4.0, 4.0, 0.0])
+    m2, _ = coarse.layer_mean(e, y, np.column_stack([v, -v]), wt)
+    np.testing.assert_allclose(m2[:2], [[1.75, -1.75], [5.0, -5.0]])
+
+
+def test_cg_coordination_and_fabric_fields():
+    # two rows far apart (beyond the Gaussian cut): row A, counts 3 (one rattler with count 1),
+    # row B, counts 5; force-bearing contacts: horizontal in A, vertical in B
+    n = 10
+    a = 2 * R
+    xa = np.arange(n) * a
+    sep = 30 * W
+    pos = np.vstack([np.column_stack([xa, np.zeros(n)]), np.column_stack([xa, np.full(n, sep)])])
+    L = n * a
+    counts = np.r_[np.full(n, 3), np.full(n, 5)]
+    counts[2] = 1
+    rattler = np.zeros(2 * n, bool)
+    rattler[2] = True
+    counts_free = counts.copy()
+    counts_free[[1, 3]] = 2  # their contacts with the rattler no longer count
+    counts_free[2] = 0
+    # row A also has vertical contacts that carry no force (not force-bearing)
+    ci = np.r_[np.arange(n), n + np.arange(n), np.arange(n)]
+    br = np.vstack([np.tile([-a, 0.0], (n, 1)), np.tile([0.0, 0.5 * a], (n, 1)),
+                    np.tile([0.0, 0.5 * a], (n, 1))])
+    bearing = np.r_[np.ones(2 * n, bool), np.zeros(n, bool)]
+    grid = coarse.profile_grid(-4 * W, sep + 4 * W, W, 4)
+    p = coarse.coarse_grain_profile(grid, L, W, position=pos, velocity=np.zeros((2 * n, 2)),
+                                    radius=np.full(2 * n, R), mass=np.ones(2 * n), body_position=pos,
+                                    ci=ci, force=np.zeros((3 * n, 2)), branch=br, bearing=bearing,
+                                    counts=counts, counts_free=counts_free, rattler=rattler)
+    at_a = np.abs(grid) < 2 * W
+    at_b = np.abs(grid - sep) < 2 * W
+    with np.errstate(invalid="ignore", divide="ignore"):  # empty between the rows
+        zf = p.z_num / p.z_den
+        zr = p.zraw_num / p.zraw_den
+        fab = p.fabric_num / p.fabric_den[:, None, None]
+    keep = ~rattler[:n]
+    np.testing.assert_allclose(zf[at_a], counts_free[:n][keep].mean(), rtol=1e-10)
+    np.testing.assert_allclose(zr[at_a], counts[:n].mean(), rtol=1e-10)
+    np.testing.assert_allclose(zf[at_b], 5.0, rtol=1e-10)
+    np.testing.assert_allclose(fab[at_a], np.broadcast_to([[1.0, 0.0], [0.0, 0.0]], fab[at_a].shape),
+                               atol=1e-12)
+    np.testing.assert_allclose(fab[at_b], np.broadcast_to([[0.0, 0.0], [0.0, 1.0]], fab[at_b].shape),
+                               atol=1e-12)
+
+
+def test_strain_rate_sign_and_centred_gradient():
+    y = np.linspace(0.0, 1.0, 11)
+    np.testing.assert_allclose(coarse.centred_gradient(3.0 * y ** 2 - y, 0.1), 6.0 * y - 1.0,
+                               atol=1e-12)
+    g = coarse.interpolate(y, np.column_stack([y, -2 * y]), np.array([0.25, 2.0]))
+    np.testing.assert_allclose(g, [[0.25, -0.5], [1.0, -2.0]])
