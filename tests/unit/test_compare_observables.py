@@ -32,9 +32,11 @@ def test_hexagonal_crystal_phi_and_z():
     phi, z_raw, z, rf = _lattice_stats(pos, L, y0, y0 + 6 * s)  # a whole number of row spacings
     assert phi == pytest.approx(math.pi / (2 * math.sqrt(3)), rel=1e-12)
     assert z_raw == 6.0 and z == 6.0 and rf == 0.0
-    # a band that is not a whole number of rows does not give the crystal value
+    # a band that is not a whole number of rows: rows at k s cut at 3.3 s (row 3, cap above a
+    # chord 0.3 s over its centre inside) and at 8.8 s (row 9, cap below a chord 0.2 s under it)
     phi_off, *_ = _lattice_stats(pos, L, y0, y0 + 5.5 * s)
-    assert abs(phi_off - math.pi / (2 * math.sqrt(3))) > 1e-3
+    cut = (5 * math.pi * R * R + _segment(0.3 * s, R) + _segment(0.2 * s, R)) * 12
+    assert phi_off == pytest.approx(cut / (L * 5.5 * s), rel=1e-12)
 
 
 def test_square_lattice_phi_and_z():
