@@ -33,11 +33,19 @@ Choices (README-ready):
   (Gaussian l = 1.5 d, grid l / 4) and of layer bins (d / 2); velocity is
   <momentum> / <mass>, mu(y) = -sigma_xy / sigma_yy of the averaged stress,
   T = <kinetic stress> / <mass>, z(y) = <z_num> / <z_den> (particle-weighted).
-* Wall-perturbation fits on the steady CG profiles, y from the centre of the
-  gap, leaving out ``fit_margin`` d next to each wall row: z(y) cosh form and
-  v_x(y) sinh form (``compare.fits``) -> xi_z, xi_v, gamma_dot_star_sinh;
+* Wall-perturbation fits on the steady layer-binned profiles (not the
+  Gaussian-smoothed ones, which bias xi), y from the centre of the gap,
+  leaving out ``fit_margin`` d next to each wall row: z(y) cosh form and
+  v_x(y) sinh form (``compare.fits.wall_profile_fits``: weighted by per-bin
+  errors from the frame series, errors by a block jackknife over frames)
+  -> xi_z, xi_v, gamma_dot_star_sinh with ``*_err``, ``*_neff`` (blocks) and
+  ``*_status`` (NaN and a reason when xi is not identified);
   ``gamma_dot_center_profile`` is the linear fit of the layer-binned steady
-  v_x over the central half (no Gaussian smoothing).
+  v_x over the central half (no Gaussian smoothing). ``gamma_dot_measured``
+  = 2 v / <h> (counter-moving bottom) or v / <h> (fixed), v the wall speed.
+* ``/profiles`` also holds per-bin errors (``layer_*_err``, ``layer_*_neff``)
+  and the common coordinate ``y_scaled`` = (y - y_c) / d, ``v_x_scaled`` =
+  v_x / v_wall (attrs ``y_center``, ``v_wall``, ``datasets``).
 * Further diagnostics in ``/profiles``: ``velocity_correlation`` (bins x bins)
   of the layer-binned v_x fluctuations over the window (method.md §5),
   and spatio-temporal maps over every shear frame: ``map_sigma_xy``,

@@ -504,11 +504,12 @@ def wall_profile_fits(y: np.ndarray, frames: dict[str, np.ndarray], half_gap: fl
     Method (README-ready):
 
     * profile of bin b: ratio of window sums (momentum / mass, contact counts / grains)
-      at the bin's mean height (mass-weighted for v_x), its error from the bin's correlated frame series (:func:`layer_profile`); bins
-      whose centre lies within ``margin`` of a wall row are left out;
+      at the bin's mean height (mass-weighted for v_x), its error from the bin's
+      correlated frame series (:func:`layer_profile`); bins whose mean height lies
+      within ``margin`` of a wall row are left out;
     * weighted least squares by variable projection: at fixed xi the model is linear
       in its amplitudes (solved exactly); chi2(xi) is minimised over log xi from a
-      quarter of the bin width to 20 half gaps (grid, then Brent);
+      quarter of the bin width to 20 half gaps (80-point grid, then Brent);
     * errors (``*_err``): delete-one-block jackknife over contiguous frame blocks,
       blocks of ``BLOCK_TAU_FACTOR`` times the median per-bin integrated
       autocorrelation time (at most ``MAX_FIT_BLOCKS`` blocks); NaN with
