@@ -379,9 +379,11 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
     (about 1e4 x the kinetic energy of the shear flow on the default scene), so a
     KE criterion on it never decided anything. Against 1/2 M v^2 the rule asks
     that the grains' residual motion carry at most ``settle_tolerance`` of the
-    kinetic energy of the coming shear flow: a quiet start at any I_e (the
-    baseline default run ended its compression at 1.7e-3 of it, the tiny test
-    scenes at ...). The same scale is available to a rigid-body engine.
+    kinetic energy of the coming shear flow: a quiet start at any I_e. It
+    decides: the tiny LAMMPS test scene (tolerance 1e-2) now settles after
+    140000 steps instead of 120000; the default scene's compression used to
+    end with KE = 9.9e-3 of this scale (tolerance 1e-3), rattlers still moving.
+    A rigid-body engine has the same scale (no elastic energy needed).
 
     Args:
         scene (xval.scene.Scene): the scene.

@@ -70,6 +70,8 @@ class State:
     window_ke_max: float = 0.0
     settled_windows: int = 0
     compression_settled: bool = False
+    settle_rate: float = math.nan   # the last window's |dh/dt| / h [1/s] and KE / scale [-]
+    settle_ke: float = math.nan
     compression_steps: int = 0
     # timings [s]
     compression_time_s: float = 0.0
@@ -374,8 +376,10 @@ class Driver:
             else:
                 h_now = float(self.lmp.extract_variable("h"))
             if st.step % W == 0:
+                ke_scale = common.settle_ke_scale(sc, self.sample, self.params.density, h_now)
                 chk = common.settle_check(st.window_h0, h_now, W, self.params.dt, st.window_ke_max,
-                                          t.settle_ke_scale, t.settle_tolerance, st.settled_windows)
+                                          ke_scale, t.settle_tolerance, st.settled_windows)
+                st.settle_rate, st.settle_ke = chk.rate, chk.ke
                 st.settled_windows = chk.ok_windows
                 st.window_h0, st.window_ke_max = h_now, 0.0
                 self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
@@ -447,6 +451,7 @@ class Driver:
                **common.overlap_facts(st.ov_max, st.ov_sum, st.ov_count, d),
                "compression_steps": st.compression_steps,
                "compression_settled": st.compression_settled,
+               "settle_rate": st.settle_rate, "settle_ke": st.settle_ke,
                "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
                "n_atoms": self.nbody, "ranks": int(self.lmp.extract_setting("world_size"))}
         self.flush_series()

@@ -60,7 +60,8 @@ from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import liggghts_input as lin
 from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, contacts_from_pairs, frame_from_atoms,
-                     overlap_facts, resume_checkpoint, series_block, settle_check)
+                     overlap_facts, resume_checkpoint, series_block, settle_check,
+                     settle_ke_scale)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
@@ -353,8 +354,10 @@ class _Run:
             r = self._consume(STAGE_COMPRESSION)
             if r is None:
                 raise EngineError("LIGGGHTS: no series rows written in compression")
-            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_raw"].max()), tm.settle_ke_scale,
+            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_raw"].max()),
+                               settle_ke_scale(sc, self.sample, self.params.density, self.h),
                                tm.settle_tolerance, ok_windows)
+            self.state.update(settle_rate=chk.rate, settle_ke=chk.ke)
             h_prev, ok_windows = self.h, chk.ok_windows
             self.progress.update("compression", self.step * tm.dt, sc.compression.max_time, self.step,
                                  extra=f"h = {self.h / sc.d:.4g} d, dh/dt/h = {chk.rate:.2e}/s, "
@@ -468,6 +471,8 @@ class _Run:
             "limit_force": bool(p.limit_damping), "inertia": "sphere", "inertia_requested": sc.md.inertia,
             "compression_settled": bool(self.state["settled"]),
             "compression_steps": int(self.state["compression_steps"]),
+            "compression_settle_rate": self.state.get("settle_rate"),
+            "compression_settle_ke": self.state.get("settle_ke"),
             "series_every": self.S, "overlap_sample_every": self.timings.sample_every,
         }
         s0 = int(self.state["shear_start_step"])

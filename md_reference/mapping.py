@@ -344,9 +344,9 @@ class ProtocolTimings:
         max_wall_speed (float): cap on the approach speed [m/s].
         overlap_bound (float): largest tolerated overlap before a run is stopped
             as blown up [m] (0.1 d, or 50 d / kappa if larger).
-        settle_tolerance (float): compression.settle_tolerance [1/s and -].
-        settle_ke_scale (float): the kinetic-energy scale of the settle rule,
-            N Sigma_c d^2 (:func:`md_reference.common.settle_check`) [J/m].
+        settle_tolerance (float): compression.settle_tolerance [1/s and -]
+            (the KE scale, which depends on h, is
+            :func:`md_reference.common.settle_ke_scale`).
     """
     dt: float
     series_every: int
@@ -359,7 +359,6 @@ class ProtocolTimings:
     max_wall_speed: float
     overlap_bound: float
     settle_tolerance: float
-    settle_ke_scale: float
 
     def shear_steps_estimate(self, scene, h0: float) -> int:
         """Steps the shear stage needs at constant h = h0 [-]."""
@@ -386,8 +385,7 @@ def protocol_timings(scene, params: SoftContactParameters) -> ProtocolTimings:
         compression_force_per_atom=Fc, shear_force_per_atom=Fs,
         top_drag_per_atom=Fc / scene.max_wall_speed, max_wall_speed=scene.max_wall_speed,
         overlap_bound=max(0.1 * scene.d, 50.0 * scene.d / params.kappa),
-        settle_tolerance=float(scene.compression.settle_tolerance),
-        settle_ke_scale=scene.particles.n * scene.compression_pressure * scene.d ** 2)
+        settle_tolerance=float(scene.compression.settle_tolerance))
 
 
 def box_bounds(scene, sample) -> tuple[float, float, float, float, float, float]:

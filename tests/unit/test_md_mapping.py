@@ -274,6 +274,29 @@ def test_settle_rule():
     assert common.settle_check(1.0, 1.0, 100, 1e-3, 2.0, 1e3, 1e-3, 1).ok_windows == 0   # KE high
 
 
+def test_settle_ke_scale_decides(scene_factory):
+    """The KE scale is the grains' kinetic energy at the shear wall speed,
+    1/2 M v(h)^2: a KE the former scale N Sigma_c d^2 (kappa x the elastic
+    energy, ~1e4 x larger here) let through keeps the compression going; a
+    quieter one ends it."""
+    s = scene_factory()
+    smp = make_sample(s)
+    rho = s.particles.density
+    h = 8 * s.d
+    M = rho * math.pi * np.sum(smp.radius ** 2)
+    scale = common.settle_ke_scale(s, smp, rho, h)
+    assert scale == pytest.approx(0.5 * M * s.wall_speed(h) ** 2, rel=1e-12)
+    old = s.particles.n * s.compression_pressure * s.d ** 2
+    assert old > 100 * scale          # the old scale could not decide anything
+    tol = s.compression.settle_tolerance
+    ke = 10 * tol * scale             # far below tol x old, ten times above tol x new
+    assert ke < tol * old
+    busy = common.settle_check(h, h, 100, 1e-4, ke, scale, tol, 1)
+    assert busy.ok_windows == 0 and not busy.settled      # keeps the compression going
+    quiet = common.settle_check(h, h, 100, 1e-4, 0.1 * tol * scale, scale, tol, 1)
+    assert quiet.settled                                  # ends it
+
+
 def test_chunk_steps():
     """Whole series rows up to the goal, at least one, capped."""
     assert common.chunk_steps(0.0, 0.05, 1e-4, 10, 10000) == 500
