@@ -597,7 +597,7 @@ def _signal_group(p: subprocess.Popen, sig) -> None:
 
 
 def _iso(t: float) -> str:
-    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="seconds")
+    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")
 
 
 def _tail(path: Path, nbytes: int = 8192) -> str:
