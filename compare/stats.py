@@ -3,7 +3,7 @@
 Errors (what summary.json quotes): :func:`mean_error`, the integrated
 autocorrelation time ``tau = 1 + 2 sum_k rho(k)`` (statistical inefficiency,
 the emcee / pymbar convention) over Sokal's self-consistent lag window
-``M >= c tau`` (c = 3), with the mean-subtraction bias removed
+``M >= c tau`` (c = 2.5), with the mean-subtraction bias removed
 (``var_mean = sum_{|k| <= M} C(k) / (n - 2 M - 1)``), made non-decreasing in
 M, and a small-sample factor ``t_0.975(nu) / t_0.975(n_eff - 1)``
 (``nu = n / (2 M + 1)``, the error estimate's own degrees of freedom) so that
@@ -184,7 +184,7 @@ class MeanError:
 
 
 #: window factor c of the self-consistent window M >= c tau (see :func:`mean_error`)
-WINDOW_C = 3.0
+WINDOW_C = 2.5
 #: a series is too short for an error when n < MIN_RATIO * tau
 MIN_RATIO = 20.0
 
@@ -243,8 +243,10 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
 
     Args:
         x ((n,) float64): the series in time order (NaNs are dropped).
-        c (float): window factor (3 with tau = 1 + 2 sum rho, i.e. 6 integrated
-            times in Sokal's 1/2 + sum rho convention).
+        c (float): window factor: 2.5 with tau = 1 + 2 sum rho is Sokal's c = 5 in his
+            tau = 1/2 + sum rho convention (he advises 4-6); on AR(1) series c = 2 ... 3
+            gives the same coverage, c = 5 (emcee's default in this convention) with the
+            running maximum covers 99 % on 100-300 samples (too wide).
         min_ratio (float): fewest samples per autocorrelation time.
 
     Returns:
