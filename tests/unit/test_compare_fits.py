@@ -121,7 +121,7 @@ def test_smoothed_profile_fit_is_biased():
     for h_d, xi_d in ((30, 3), (50, 5), (60, 8)):
         t = syn.wall_profile_truth(h_d * D, D, xi_d * D)
         grid = coarse.profile_grid(-0.5 * t["h"], 0.5 * t["h"], 1.5 * D, 4)
-        p = syn.cg_wall_profile(t, grid, 1.5 * D)
+        p = syn.cg_wall_profile(t, grid, 1.5 * D, n_points=4000)
         sel = np.abs(grid) <= 0.5 * t["h"] - D
         with np.errstate(over="ignore"):
             rv = fits.fit_vx_sinh(grid[sel], p["v_x"][sel] - np.interp(0.0, grid, p["v_x"]))
