@@ -287,7 +287,6 @@ def system_commands(scene, params: SoftContactParameters, *, data_file: str = DA
         f"neighbor {_f(0.2 * scene.particles.d_min)} bin",
         "neigh_modify delay 0 every 1 check yes",
         f"timestep {_f(params.dt)}",
-        "thermo_modify lost error",
         "fix integ grains nve/sphere" + (" disc" if params.inertia == "disc" else ""),
     ]
     return "\n".join(lines) + "\n"
@@ -333,7 +332,8 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
         f"fix inv all ave/time 1 {s} {s} v_invh format \" %.17g\" file {strain_file}",
         "thermo_style custom step atoms ke v_h v_syy",
         f"thermo {max(timings.sample_every, 1000)}",
-        "thermo_modify norm no flush yes",
+        # after thermo_style, which resets every thermo_modify setting
+        "thermo_modify norm no flush yes lost error",
     ]
     return "\n".join(lines) + "\n"
 

@@ -171,6 +171,13 @@ def contact_tables(scene, sample, params, tolerance: float = CLASS_RESTITUTION_T
         while nc < max_classes and _binning_bound((m_hi / m_lo) ** (1.0 / nc),
                                                   params.damping_factor) > tolerance:
             nc += 1
+    if params.damping != "mass_velocity" and m_hi > m_lo * (1 + 1e-12):
+        reached = _binning_bound((m_hi / m_lo) ** (1.0 / nc), params.damping_factor)
+        if reached > tolerance:
+            import warnings
+            warnings.warn(f"LIGGGHTS mass classes: {nc} classes (the cap) bound the restitution "
+                          f"spread to {reached:.3g}, above the tolerance {tolerance:g}; "
+                          "reported in not_honoured", RuntimeWarning, stacklevel=2)
     edges = m_lo * (m_hi / m_lo) ** (np.arange(nc + 1) / nc) if nc > 1 else np.array([m_lo, m_hi])
     cls = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, nc - 1)
     class_mass = np.sqrt(edges[:-1] * edges[1:])

@@ -239,3 +239,30 @@ def test_overlap_scales_as_one_over_kappa(tmp_path):
         ds, c, x, v, p = _column(sub, s, 1000.0)
         ovs.append(0.5 * (s.d_wall + ds[0]) - (x[1, 1] - x[0, 1]))
     assert ovs[0] / ovs[1] == pytest.approx(10.0, rel=1e-3)
+
+
+def test_lost_atoms_are_an_error(tmp_path):
+    """A grain that leaves the box (here: moved beyond the fixed y boundary) stops
+    the run with LAMMPS's 'Lost atoms' error: ``thermo_modify lost error`` comes
+    after the ``thermo_style`` that would reset it (seen failing with ``lost
+    ignore`` in the setup script)."""
+    s = _scene()
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    t = protocol_timings(s, p)
+    (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
+    lmp = L.open_lammps(tmp_path / "log.lammps")
+    try:
+        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+                                   series_file=str(tmp_path / "s.txt"),
+                                   strain_file=str(tmp_path / "i.txt")).splitlines():
+            lmp.command(line)
+        lmp.command("run 1")
+        # one step carries grain 1 far below the bottom wall and out of the box
+        lmp.command("group lostone id 1")
+        lmp.command(f"velocity lostone set 0.0 {-1e3 / p.dt!r} 0.0 units box")
+        lmp.command("thermo 1")
+        with pytest.raises(Exception, match="[Ll]ost atoms"):
+            lmp.command("run 2")
+    finally:
+        lmp.close()

@@ -125,3 +125,32 @@ def test_restitution_with_clipped_force_is_higher(tmp_path):
                                 which=[("grain", s.d, s.d), ("grain", s.particles.d_min, s.particles.d_max)])
     for r in res:
         assert 0.2 < r["e_measured"] < 0.3, r
+
+
+def test_lost_atoms_are_an_error(tmp_path):
+    """A grain moved beyond the fixed y boundary stops LIGGGHTS with 'Lost atoms'
+    (``thermo_modify lost error`` after ``thermo_style``); the LIGGGHTS log goes
+    to the given file, nothing is written into the caller's working directory."""
+    from xval.engine_api import EngineError
+    import os
+    s = _scene()
+    smp = make_sample(s)
+    p = soft_contact_parameters(s, "liggghts")
+    t = protocol_timings(s, p)
+    tb = lin.contact_tables(s, smp, p)
+    (tmp_path / "data.liggghts").write_text(
+        data_file_text(s, smp, p, types=lin.atom_types(tb, smp), n_types=tb.n_types))
+    caller = tmp_path / "caller"
+    caller.mkdir()
+    cwd = os.getcwd()
+    os.chdir(caller)
+    try:
+        with pytest.raises(EngineError, match="[Ll]ost atoms"):
+            with LiggghtsProcess(tmp_path, tmp_path / "in.liggghts", tmp_path / "log.liggghts") as proc:
+                proc.run(lin.setup_text(s, p, t, tb, source="read_data data.liggghts")
+                         + lin.compression_text(s, t, series_file="s.txt", overlap_file="o.txt")
+                         + f"run 1\ngroup lostone id 1\nvelocity lostone set 0.0 {-1e3 / p.dt!r} 0.0 units box\n"
+                         "thermo 1\nrun 2\n")
+    finally:
+        os.chdir(cwd)
+    assert not (caller / "log.liggghts").exists() and (tmp_path / "log.liggghts").exists()

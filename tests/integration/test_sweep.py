@@ -178,6 +178,24 @@ def test_rerun_of_a_complete_sweep_runs_nothing(pool_and_dask, capsys):
     assert sorted(str(p) for p in pool.rglob("*")) == before
 
 
+def test_a_summary_of_another_scene_is_run_again(pool_and_dask, tmp_path):
+    """Complete runs are skipped only when their summary's hashes are the planned scene's."""
+    import shutil
+    f, pool, _ = pool_and_dask
+    out = tmp_path / "copy"
+    shutil.copytree(pool, out)
+    ids = [r["id"] for r in json.loads((out / sw.INDEX).read_text())["runs"]]
+    p = out / ids[0] / "summary.json"
+    s = json.loads(p.read_text())
+    s["engine_hash"] = "0" * 16
+    p.write_text(json.dumps(s))
+    assert main(["sweep", str(f), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    runs = {r["id"]: r for r in json.loads((out / sw.INDEX).read_text())["runs"]}
+    assert runs[ids[0]]["mode"] == "force" and runs[ids[0]]["attempts"] == 2
+    assert json.loads(p.read_text())["engine_hash"] == runs[ids[0]]["engine_hash"]
+    assert all(runs[i]["mode"] == "skip" for i in ids[1:])
+
+
 def test_a_dir_of_another_sweep_is_refused(pool_and_dask, tmp_path, capsys):
     f, pool, _ = pool_and_dask
     g = sweep_file(tmp_path, "mu_of_I", 'engines = ["nscd"]\nreplicas = 3')

@@ -321,3 +321,20 @@ def test_series_reader_reads_complete_rows_once(tmp_path):
     bad.write_text("XS 1 x\n")
     with pytest.raises(Exception, match="unreadable row"):
         common.SeriesReader(bad, tag="XS", engine="LIGGGHTS").read()
+
+
+def test_liggghts_class_cap_is_not_silent(scene_factory):
+    """When the mass-class cap stops the binning before the restitution bound is
+    met, contact_tables warns (the bound is then reported in not_honoured)."""
+    import warnings
+    from md_reference import liggghts_input as lin
+    s = scene_factory()
+    smp = make_sample(s)
+    p = soft_contact_parameters(s, "liggghts")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tb = lin.contact_tables(s, smp, p)        # the default cap suffices: no warning
+    assert tb.e_bound <= lin.CLASS_RESTITUTION_TOLERANCE
+    with pytest.warns(RuntimeWarning, match="cap"):
+        capped = lin.contact_tables(s, smp, p, max_classes=2)
+    assert capped.n_classes == 2 and capped.e_bound > lin.CLASS_RESTITUTION_TOLERANCE

@@ -80,8 +80,20 @@ def test_two_disk_collision_matches_closed_form(R1, R2, bf, e, mu, spin):
     assert abs(s.w[1] - w2) <= tol * wscale
 
 
+def _slip_after(s, R1, R2):
+    """The solver's tangential relative velocity at the contact after the impact
+    (u_t = t . (v1 - v2) - R1 w1 - R2 w2 in the final frame) [m/s]."""
+    d = s.x[0] - s.x[1]
+    n = d / np.linalg.norm(d)
+    t = np.array([-n[1], n[0]])
+    return (s.v[0] - s.v[1]) @ t - (R1 * s.w[0] + R2 * s.w[1])
+
+
 def test_stick_slide_switch_with_friction():
-    """Below the critical mu the collision slides, above it sticks; both match."""
+    """Below the critical mu the solver's collision slides (the contact leaves
+    with slip), above it sticks (no slip): the regime read from the solver's
+    velocities agrees with the closed form at every mu, and the sequence
+    crosses the switch."""
     R, b, V, e = 0.01, 0.8, 1.0, 0.0
     mus = [0.05, 0.1, 0.2, 0.4, 0.8]
     sticks = []
@@ -89,10 +101,13 @@ def test_stick_slide_switch_with_friction():
         s, xt, x2 = collide(R, R, b * 2 * R, V, e, mu)
         v1, v2, w1, w2, stick = closed_form(xt, x2, [V, 0], [0, 0], 0, 0, R, R, e, mu)
         assert np.allclose(s.v[0], v1, atol=3e-3) and np.allclose(s.v[1], v2, atol=3e-3)
-        sticks.append(stick)
-    assert sticks[0] is False or sticks[0] == False  # noqa: E712
-    assert sticks[-1]  # the sequence crosses the switch
-    assert not all(sticks)
+        slip = abs(_slip_after(s, R, R))
+        solver_sticks = slip < 1e-3 * V
+        assert solver_sticks == stick, (mu, slip, stick)
+        if not stick:
+            assert slip > 0.05 * V  # a real slip, not round-off
+        sticks.append(solver_sticks)
+    assert not sticks[0] and sticks[-1]  # the solver's sequence crosses the switch
 
 
 @pytest.mark.parametrize("bf,mu", [(0.0, 0.0), (0.5, 0.3), (0.7, 0.05)])
@@ -126,9 +141,14 @@ def test_collision_error_is_first_order_in_dt():
     assert errs[-1] < 2e-3
 
 
-def test_momentum_conserved_in_a_free_gas():
-    """Frictional, inelastic collisions of many disks with no walls (periodic in x,
-    free in y): total linear momentum is conserved to round-off."""
+def test_frictional_gas_never_gains_energy_in_a_step():
+    """Frictional, plastic collisions of many disks with no walls (periodic in x,
+    free in y, no gravity, e = 0): by Signorini-Coulomb the impulses do no positive
+    work on the end-of-step velocities (r . u+ <= 0), so with theta = 1/2 the
+    kinetic energy never grows in a step, by at least the impulses' own kinetic
+    energy 1/2 r W r: KE(t) - KE(t+dt) >= KE(v(t+dt) - v(t)). A friction or a
+    normal law of the wrong sign would inject energy. (Momentum is conserved by
+    construction, +-r on the two bodies, so it is not tested.)"""
     rng = np.random.default_rng(7)
     n = 40
     L = 0.4
@@ -138,16 +158,20 @@ def test_momentum_conserved_in_a_free_gas():
     x = np.column_stack([X.ravel(), Y.ravel()])[:n]
     rad = rng.uniform(0.022, 0.028, n)
     v = rng.normal(scale=0.5, size=(n, 2))
-    p = S.Params(dt=1e-4, dver=0.003, length=L, e=0.3, mu_gg=0.4, tol=1e-6, iter_max=500)
+    p = S.Params(dt=1e-4, dver=0.003, length=L, e=0.0, mu_gg=0.4, tol=1e-10, iter_max=5000)
     s = S.make_system(x, rad, RHO, p, v=v, w=rng.normal(scale=10, size=n))
     m = 1 / s.inv_m
-    P0 = (m[:, None] * s.v).sum(0)
+    I = 1 / s.inv_I
     KE0 = s.kinetic_energy()
-    S.advance(s, 3000)
-    P1 = (m[:, None] * s.v).sum(0)
-    st = S.SolverStats.from_system(s)
-    assert st.active_mean * st.steps > 30  # collisions happened (contact-steps)
-    assert np.allclose(P1, P0, rtol=0, atol=1e-12 * np.abs(m[:, None] * v).sum())
+    hits = 0
+    for _ in range(1500):
+        v0, w0, ke0 = s.v.copy(), s.w.copy(), s.kinetic_energy()
+        S.advance(s, 1)
+        jump = 0.5 * (m @ np.sum((s.v - v0) ** 2, axis=1) + I @ (s.w - w0) ** 2)
+        loss = ke0 - s.kinetic_energy()
+        assert loss >= jump - 1e-9 * KE0, (loss, jump)
+        hits += jump > 1e-6 * KE0
+    assert hits > 30  # collisions happened
     assert s.kinetic_energy() < 0.9 * KE0  # and dissipated
 
 

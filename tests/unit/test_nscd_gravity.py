@@ -130,40 +130,40 @@ def test_frictional_pile_support_equals_its_weight(extrap_every):
 
 @pytest.mark.parametrize("extrap_every", [0, 4])
 def test_energy_balance_of_a_falling_frictional_pile(extrap_every):
-    """W_gravity = dKE + D per step, with D = -sum_c r . (u(t+dt) + u(t)) / 2 from
-    the contacts (theta = 1/2, kinematic wall at rest): closes to 1e-9 of the
-    energy scale; the cumulative dissipation is >= 0 and grows with the impacts.
-    With and without the Aitken extrapolation (the balance holds for any impulses
-    with velocities consistent with them, which the extrapolation's rebuild keeps)."""
+    """Contacts only dissipate: in every step the impulses do no positive work
+    on the end-of-step velocities (Signorini with e = 0, the gap rule's
+    u_n = -g / (theta dt) <= 0, Coulomb's r_t u_t <= 0), so the kinetic energy
+    the contacts remove from the free velocities v_f = v + dt g is at least the
+    impulses' own, KE(v_f) - KE(v+) >= KE_M(v+ - v_f) (= 1/2 r W r), computed
+    from body velocities only; and the cumulative dissipation W_gravity - dKE
+    (theta = 1/2, kinematic wall at rest) is >= 0 and grows with the impacts.
+    With and without the Aitken extrapolation. (The per-step identity
+    W_gravity - dKE = -sum r . (u+ + u-) / 2 holds for any impulses with
+    consistent velocities, so it is not tested.)"""
     s = _pile(tol=1e-10, seed=5, extrap_every=extrap_every)
     m = 1 / s.inv_m
+    I = 1 / s.inv_I
     L = s.params.length
     W_scale = (m * G0).sum() * 0.05
     Dcum = 0.0
     g = np.array(s.params.gravity)
+    dt = s.params.dt
+
+    def ke(v, w):
+        return 0.5 * (m @ np.sum(v ** 2, axis=1) + I @ w ** 2)
+
+    worst = np.inf
     for step in range(1500):
         x0, v0, w0, ke0 = s.x.copy(), s.v.copy(), s.w.copy(), s.kinetic_energy()
         S.advance(s, 1)
+        vf = v0 + dt * g
+        loss = ke(vf, w0) - ke(s.v, s.w)
+        jump = ke(s.v - vf, s.w - w0)
+        worst = min(worst, (loss - jump) / W_scale)
+        assert loss >= jump - 1e-9 * W_scale, (step, loss, jump)
         dx = s.x - x0
         dx[:, 0] -= L * np.round(dx[:, 0] / L)
         Wg = (m[:, None] * g[None, :] * dx).sum()
-        D = Wg - (s.kinetic_energy() - ke0)
-        nc = s.nc
-        Dc = 0.0
-        for c in range(nc):
-            rn, rt = s.rn[c], s.rt[c]
-            if rn == 0 and rt == 0:
-                continue
-            i, j = s.ci[c], s.cj[c]
-            n = np.array([s.cnx[c], s.cny[c]])
-            t = np.array([-n[1], n[0]])
-            for (v, w) in ((v0, w0), (s.v, s.w)):
-                if j < s.n:
-                    du, rot = v[i] - v[j], s.rad[i] * w[i] + s.rad[j] * w[j]
-                else:
-                    du, rot = v[i], s.rad[i] * w[i]
-                Dc -= 0.5 * (rn * (du @ n) + rt * (du @ t - rot))
-        assert abs(D - Dc) <= 1e-9 * W_scale, (step, D, Dc)
-        Dcum += D
+        Dcum += Wg - (s.kinetic_energy() - ke0)
         assert Dcum >= -1e-9 * W_scale
     assert Dcum > 1e-3 * W_scale  # impacts dissipated
