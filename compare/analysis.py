@@ -550,7 +550,9 @@ class ShearAnalysis:
             ef, es = stats.mean_error(w[col]), ser_e[comp]
             diff = ef.mean - es.mean
             comb = math.hypot(ef.se, es.se)
-            ratio = abs(diff) / comb if comb > 0 else (0.0 if diff == 0 else math.inf)
+            # exact series (errors 0): rounding of the two sums is not a difference
+            scale = max(comb, 1e-9 * max(abs(ef.mean), abs(es.mean)))
+            ratio = abs(diff) / scale if scale > 0 else 0.0
             ok = bool(ratio <= 3.0) if math.isfinite(comb) else None
             if ok is False:
                 bad.append(comp)
@@ -752,24 +754,31 @@ def _result_get(result, name, default=None):
     return getattr(result, name, default)
 
 
-def _measured_rate(out: dict[str, Any], scene, v_frames: float) -> dict[str, Any]:
+def _measured_rate(out: dict[str, Any], scene, v_frames: float, h_sd: float) -> dict[str, Any]:
     """gamma_dot_measured = 2 v / <h> (bottom "counter") or v / <h> ("fixed") and gammadot* / it.
 
     v is the run's wall speed (EngineResult.wall_speed, else the frames' top wall v_x),
-    <h> the steady mean h; errors from h_mean_err and gamma_dot_star_sinh_err (taken independent).
+    <h> the steady mean h. Its error: h_mean_err, or where that is NaN (series too
+    short) the window's standard deviation of the frames' h, a bound on the error of
+    the mean (tau <= n); ``*_neff`` h_mean_neff. The ratio's error combines both
+    (taken independent); its ``*_neff`` is gamma_dot_star_sinh_neff (the dominant error).
     """
     v = out.get("wall_speed", _NAN)
     if v is None or not math.isfinite(v):
         v = v_frames
     f = 2.0 if scene.walls.bottom == "counter" else 1.0
     h, he = out.get("h_mean", _NAN), out.get("h_mean_err", _NAN)
+    if he is None or not math.isfinite(he):
+        he = h_sd
     g = f * v / h if h and math.isfinite(h) else _NAN
     ge = abs(g) * he / h if math.isfinite(g) else _NAN
     gs, gse = out.get("gamma_dot_star_sinh", _NAN), out.get("gamma_dot_star_sinh_err", _NAN)
     r = gs / g if math.isfinite(g) and g != 0 else _NAN
     re = abs(r) * math.hypot(gse / gs, ge / g) if math.isfinite(r) and gs != 0 else _NAN
     return {"gamma_dot_measured": g, "gamma_dot_measured_err": ge,
-            "gamma_dot_star_ratio": r, "gamma_dot_star_ratio_err": re}
+            "gamma_dot_measured_neff": out.get("h_mean_neff", _NAN),
+            "gamma_dot_star_ratio": r, "gamma_dot_star_ratio_err": re,
+            "gamma_dot_star_ratio_neff": out.get("gamma_dot_star_sinh_neff", _NAN)}
 
 
 def summarize(traj_path: str | Path, scene, result, engine: str,
@@ -823,7 +832,9 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
     sd = s.to_dict()
     out.update(sd)
     out["steady_from"] = s.steady_from if math.isfinite(s.steady_from) else _NAN
-    out.update(_measured_rate(out, scene, an._profile_attrs.get("v_wall", _NAN)))
+    hw = an.frame_series["h"][an._win] if s.steady else np.zeros(0)
+    h_sd = float(np.std(hw, ddof=1)) if len(hw) > 1 else _NAN
+    out.update(_measured_rate(out, scene, an._profile_attrs.get("v_wall", _NAN), h_sd))
     out["n_frames_shear"] = n_frames_total
     out["trajectory_complete"] = complete
     out["trajectory_scene_hash_match"] = file_hash == out["scene_hash"]

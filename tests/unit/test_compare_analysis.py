@@ -201,3 +201,81 @@ def test_summarize_profile_fits_and_common_coordinate(tmp_path, make_scene):
     fin = np.isfinite(e)  # NaN where a bin's series is too short for its tau (n < 20 tau)
     assert fin.sum() >= 0.7 * len(e) and np.all(e[fin] > 0)
     assert np.allclose(e[fin], p["layer_v_x_err"][ok][fin] / v_wall)
+
+
+def test_every_error_has_its_effective_sample_count(sheared):
+    """issue 11 §1: every *_err comes with *_neff; errors for the stresses, z_raw and the
+    rattler fraction; the frames' stress agrees with the series within its errors."""
+    scene, path, truth = sheared
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    errs = [k for k in s if k.endswith("_err")]
+    assert len(errs) > 15
+    for k in errs:
+        assert k[:-4] + "_neff" in s, k
+        if isinstance(s[k], float) and math.isfinite(s[k]) and s[k] > 0:
+            assert s[k[:-4] + "_neff"] > 1, k
+    for k in ("sigma_xx", "sigma_yy", "sigma_xy", "z_raw", "rattler_fraction",
+              "sigma_yy_series", "sigma_xy_series"):
+        assert k + "_err" in s and k + "_neff" in s, k
+    assert s["too_short"] == [] and "integrated autocorrelation" in s["error_method"]
+    # sigma_xy carries 2 % iid noise over 40 frames: err ~ 0.02 mu syy / sqrt(n)
+    ref = 0.02 * truth["mu"] * truth["sigma_yy"] / math.sqrt(s["n_frames_used"])
+    assert s["sigma_xy_err"] == pytest.approx(ref, rel=0.5)
+    assert s["sigma_xy_neff"] == pytest.approx(s["n_frames_used"], rel=0.5)
+    assert s["sigma_yy_err"] == pytest.approx(0.0, abs=1e-9 * truth["sigma_yy"])  # exact
+    assert abs(s["sigma_xy_series"] + truth["mu"] * truth["sigma_yy"]) < 4 * s["sigma_xy_series_err"]
+    chk = s["stress_series_check"]
+    assert chk["ok"] is True and chk["differ"] == []
+    for comp in ("xx", "yy", "xy"):
+        assert {"frames", "series", "difference", "combined_err", "ratio", "ok"} <= set(chk[comp])
+    assert chk["xy"]["combined_err"] == pytest.approx(
+        math.hypot(s["sigma_xy_series_err"], chk["xy"]["frames_err"]))
+
+
+def test_short_window_gives_nan_errors_and_the_too_short_list(tmp_path, make_scene):
+    """12 frames in the window (>= min_frames, < 20 tau): means, NaN errors, listed."""
+    scene = make_scene(*SETS, "run.steady_from=0.28")
+    path = tmp_path / "t.h5"
+    truth = write_square_shear_trajectory(path, scene, n_col=10, n_row=6, n_frames=40, seed=7)
+    s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
+    assert s["steady"] and s["n_frames_used"] == 12
+    assert math.isfinite(s["mu"]) and math.isnan(s["mu_err"]) and "mu" in s["too_short"]
+    assert "sigma_xy" in s["too_short"] and math.isnan(s["sigma_xy_err"])
+    assert "z" not in s["too_short"] and s["z_err"] == 0.0  # constant: exact, not short
+    assert "mu_wall" not in s["too_short"]  # the dense series (5 rows a frame) is long enough
+
+
+def test_stress_series_check_flags_a_difference():
+    rng = np.random.default_rng(3)
+    from compare import stats
+    w = {"cxx": 1e4 + 50 * rng.standard_normal(200), "cyy": 1e4 + 50 * rng.standard_normal(200),
+         "cxy": -3e3 + 50 * rng.standard_normal(200)}
+    ser = {"xx": stats.mean_error(1e4 + 50 * rng.standard_normal(2000)),
+           "yy": stats.mean_error(1.05e4 + 50 * rng.standard_normal(2000)),  # 5 % off
+           "xy": stats.mean_error(-3e3 + 50 * rng.standard_normal(2000))}
+    chk = ShearAnalysis._stress_series_check(w, ser)
+    assert chk["ok"] is False and chk["differ"] == ["yy"]
+    assert chk["yy"]["ratio"] > 50 and chk["xx"]["ok"] and chk["xy"]["ok"]
+    assert chk["yy"]["difference"] == pytest.approx(-500, abs=30)
+
+
+@pytest.mark.parametrize("bottom,factor", [("counter", 2.0), ("fixed", 1.0)])
+def test_gamma_dot_measured_bottom_wall(make_scene, bottom, factor):
+    """gamma_e = 2 v / <h> (counter-moving bottom) or v / <h> (fixed), its error from h."""
+    from compare.analysis import _measured_rate
+    scene = make_scene(f'walls.bottom="{bottom}"')
+    out = {"wall_speed": 0.1, "h_mean": 0.2, "h_mean_err": 0.002, "h_mean_neff": 40.0,
+           "gamma_dot_star_sinh": 0.9, "gamma_dot_star_sinh_err": 0.09, "gamma_dot_star_sinh_neff": 8.0}
+    r = _measured_rate(out, scene, math.nan, math.nan)
+    g = factor * 0.1 / 0.2
+    assert r["gamma_dot_measured"] == pytest.approx(g)
+    assert r["gamma_dot_measured_err"] == pytest.approx(0.01 * g)
+    assert r["gamma_dot_star_ratio"] == pytest.approx(0.9 / g)
+    assert r["gamma_dot_star_ratio_err"] == pytest.approx(0.9 / g * math.hypot(0.1, 0.01))
+    assert r["gamma_dot_star_ratio_neff"] == 8.0 and r["gamma_dot_measured_neff"] == 40.0
+    # h_mean_err NaN (too short): the window's spread of h bounds it
+    r = _measured_rate(dict(out, h_mean_err=math.nan), scene, math.nan, 0.004)
+    assert r["gamma_dot_measured_err"] == pytest.approx(0.02 * g)
+    # no wall speed in the result: the frames' top-wall speed
+    r = _measured_rate(dict(out, wall_speed=math.nan), scene, 0.05, math.nan)
+    assert r["gamma_dot_measured"] == pytest.approx(factor * 0.05 / 0.2)
