@@ -99,8 +99,9 @@ class AnalysisSettings:
         force_fraction (float): force-bearing threshold (observables.FORCE_BEARING_FRACTION) [-].
         min_frames (int): fewest frames in the steady window [-].
         min_blocks (int): fewest blocks of a blocking level [-].
-        fit_margin (float): profile points within this distance of a wall row are
-            left out of the cosh / sinh wall-perturbation fits [d].
+        fit_margin (float): layer bins whose mean height lies within this distance of
+            a wall row's centre line are left out of the cosh / sinh wall-perturbation
+            fits [d] (grain centres are at least (d + d_w) / 2 from it).
         n_slabs (int): sub-domains along x of the spatio-temporal maps [-].
     """
     width_factor: float = coarse.DEFAULT_WIDTH_FACTOR
