@@ -290,12 +290,15 @@ def cmd_sweep(args) -> int:
     if args.dask and args.workers is not None:
         raise BadInput("--workers: only for the local pool (not with --dask)")
     workers = args.workers or len(os.sched_getaffinity(0))
-    plan = sw.load_sweep(args.sweep, args.set or [], workers=None if args.dask else workers)
-    out = Path(args.out)
-    if args.dry_run:
-        print(sw.dry_run(plan, out, workers, force=args.force))
-        return EXIT_OK
-    return sw.run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)
+    try:
+        plan = sw.load_sweep(args.sweep, args.set or [], workers=None if args.dask else workers)
+        out = Path(args.out)
+        if args.dry_run:
+            print(sw.dry_run(plan, out, workers, force=args.force))
+            return EXIT_OK
+        return sw.run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)
+    except sw.NotAvailable as e:  # xval.cli's class: another one when run as python -m xval.cli
+        raise NotAvailable(str(e)) from None
 
 
 def _read_pairs(path: str) -> list[tuple[str, str]]:

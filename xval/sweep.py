@@ -75,7 +75,7 @@ from .cli import ENGINES, BadInput, NotAvailable, check_engine
 from .engine_api import RunOptions, atomic_write_text
 from .scene import Scene, SceneError, _merge_overrides, _toml_value, parameter_docs, scene_from_dict
 
-__all__ = ["load_sweep", "Sweep", "RunSpec", "run_sweep", "run_job", "estimate_cost", "INDEX",
+__all__ = ["SweepError", "load_sweep", "Sweep", "RunSpec", "run_sweep", "run_job", "estimate_cost", "INDEX",
            "PARTIAL_INDEX", "TABLE", "MD_ENGINES"]
 
 INDEX = "sweep.json"
@@ -104,8 +104,15 @@ _ENGINE_KEYS = {"mpi"}
 _AXIS_KEYS = {"key", "values", "zip"}
 
 
-def _bad(msg: str):
-    return BadInput(msg)
+class SweepError(SceneError):
+    """A sweep that cannot be run: one line naming the file, key and reason (exit 2).
+
+    A SceneError, so that every caller of xval.cli (also ``python -m xval.cli``, where
+    xval.cli is loaded twice) maps it to exit 2."""
+
+
+def _bad(msg: str) -> SweepError:
+    return SweepError(msg)
 
 
 # --------------------------------------------------------------------------
@@ -336,12 +343,14 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
         if not any(ax.applies_to(e) for e in engines):
             raise _bad(f"{where}: axis {key}: an engine-only key that reaches no engine of this sweep "
                        f"({engines})")
-        # each value alone on the base: a wrong type or range names the axis
+        # each value alone on the base: a wrong type or range of this key names the axis
+        # (an error of the combination is reported by the run that has it, below)
         for v in values:
             try:
                 scene_from_dict(_apply(base, [(key, v)]))
             except SceneError as e:
-                raise _bad(f"{where}: axis {key}: value {v!r}: {e}") from None
+                if str(e).startswith(f"{key}:"):
+                    raise _bad(f"{where}: axis {key}: value {v!r}: {e}") from None
         axes.append(ax)
     for k in set_items + list(overrides):
         kk = k.split("=", 1)[0].strip()
@@ -1123,12 +1132,13 @@ def dry_run(sweep: Sweep, out: Path, workers: int, force: bool = False) -> str:
         for r in sweep.runs:
             r.state.update(status="pending", mode="fresh")
     rates = measured_rates(sweep.runs, out)
-    lines = [f"{'run':60s} {'mode':7s} {'n':>6s} {'strain':>7s} {'cores':>5s} {'est':>8s}"]
+    w = max([3] + [len(r.id) for r in sweep.runs])
+    lines = [f"{'run':{w}s} {'mode':7s} {'n':>6s} {'strain':>7s} {'cores':>5s} {'est':>8s}"]
     total = 0.0
     for r in sweep.runs:
         est = 0.0 if r.state["mode"] == "skip" else estimate_cost(r, rates)
         total += est * r.cores
-        lines.append(f"{r.id:60s} {r.state['mode']:7s} {r.scene.particles.n:6d} "
+        lines.append(f"{r.id:{w}s} {r.state['mode']:7s} {r.scene.particles.n:6d} "
                      f"{r.scene.run.strain:7.3g} {r.cores:5d} {_fmt_s(est):>8s}")
     todo = sum(r.state["mode"] != "skip" for r in sweep.runs)
     lines.append(f"{len(sweep.runs)} runs, {todo} to run: about {_fmt_s(total)} of core time, "

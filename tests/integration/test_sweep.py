@@ -361,6 +361,14 @@ def test_bad_sweep_files_exit_2_with_one_line_and_run_nothing(case, tmp_path, ca
     assert not out.exists()
 
 
+def test_bad_input_through_python_m(tmp_path):
+    """``python -m xval.cli`` loads xval.cli twice: the sweep's errors still exit 2."""
+    f = sweep_file(tmp_path, "bad", 'engines = ["nscd"]', '[[axis]]\nkey = "scene.seed"\nvalues = [1]\n')
+    p = subprocess.run([sys.executable, "-m", "xval.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "scene.seed" in p.stderr
+
+
 @pytest.mark.slow
 def test_nscd_and_lammps_on_pool_and_dask(tmp_path):
     """The issue's 2 engines x 2 I x 2 replicas with LAMMPS: pool and LocalCluster agree exactly
