@@ -620,7 +620,8 @@ class ShearAnalysis:
             out["gamma_dot_star_sinh_status"] = "ok"
         else:  # the central slope of the degenerate (polynomial-like) fit
             out["gamma_dot_star_sinh_status"] = "ok; xi " + rv["status"]
-        out["profile_fit_errors"] = rv["error_status"]
+        out["profile_fit_errors"] = (rv["error_status"] if rv["error_status"] == rz["error_status"]
+                                     else f"v_x: {rv['error_status']}; z: {rz['error_status']}")
         return out
 
     def _average_profiles(self, sel) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
