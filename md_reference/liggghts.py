@@ -476,13 +476,36 @@ class _Run:
             "series_every": self.S, "overlap_sample_every": self.timings.sample_every,
         }
         s0 = int(self.state["shear_start_step"])
+        physics = {
+            "engine": ENGINE, "inertia": "sphere", "inertia_factor": 0.4,
+            "dt": p.dt, "t_c": p.t_c, "dt_fraction": p.dt_fraction, "kappa": p.kappa,
+            "k_n": p.k_n, "k_t_ratio": p.k_t / p.k_n,
+            "normal_damping": solver["damping_model"],
+            "tangential_damping_ratio": solver["tangential_damping_ratio"],
+            "limit_damping": p.limit_damping, "e_target": p.restitution,
+            "e_measured": e_check, "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
+            "e_binning_bound": tb.e_bound, "grain_classes": tb.n_classes,
+            "top_wall": f"fix rigid single, mass {p.top_mass!r} kg/m, v_x imposed, free in y",
+            "bottom_wall": (f"no integrator, {lin.BOTTOM_MASS_FACTOR:g} x disk mass, "
+                            "imposed velocity"),
+        }
+        not_honoured = []
+        if sc.md.inertia != "sphere":
+            not_honoured.append({"key": "md.inertia", "asked": sc.md.inertia, "used": "sphere"})
+        if not lin.TANGENTIAL_DAMPING and p.tangential_damping_ratio > 0:
+            not_honoured.append({"key": "tangential_damping_ratio (mapping)",
+                                 "asked": p.tangential_damping_ratio, "used": 0.0})
+        if p.damping == "restitution" and tb.e_bound > lin.CLASS_RESTITUTION_TOLERANCE:
+            not_honoured.append({"key": "md.restitution", "asked": p.restitution,
+                                 "used": f"per mass class, within {tb.e_bound:.3g} relative"})
         return EngineResult(
             steps=self.step - s0, strain=self.strain, wall_time_s=shear_time,
             compression_time_s=float(self.state.get("compression_time_s", math.nan)),
             h0=float(self.state["h0"]), wall_speed=float(self.state["wall_speed"]),
             **overlap_facts(self.ov_max, self.ov_sum, self.ov_n, sc.d),
             overlap_sampling=OVERLAP_SAMPLING.format(every=self.timings.sample_every),
-            solver=solver, versions=self.versions)
+            solver=solver, versions=self.versions, engine_physics=physics,
+            not_honoured=not_honoured)
 
 
 def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:

@@ -266,3 +266,71 @@ def test_lost_atoms_are_an_error(tmp_path):
             lmp.command("run 2")
     finally:
         lmp.close()
+
+
+def test_pair_list_overlaps_are_the_geometric_ones(tmp_path):
+    """The run's overlap statistics come from LAMMPS's own pair list (``pid`` ids,
+    ``pdist`` distances): the same overlaps as from the positions (KD-tree)."""
+    from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
+    from md_reference import common
+    s = _scene()
+    p_ = s.particles
+    ds = [p_.d_max, p_.d_min, s.d, p_.d_max]
+    atoms = [(1, TYPE_BOTTOM, s.d_wall, 0.1, 0.05)]
+    y = 0.05 + 0.5 * s.d_wall
+    for k, d in enumerate(ds):
+        y += 0.5 * d - 1e-4          # overlapping column
+        atoms.append((k + 2, TYPE_GRAIN, d, 0.1, y))
+        y += 0.5 * d
+    lmp, params = _system(tmp_path, s, atoms, (0.0, 0.2, 0.0, 0.3))
+    try:
+        lmp.command("compute pdist all pair/local dist cutoff radius")
+        lmp.command("run 0")
+        ids = np.array(lmp.numpy.extract_compute("pid", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY))
+        dist = np.array(lmp.numpy.extract_compute("pdist", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR))
+        r = _arr(lmp, "radius", 1)
+        x = _arr(lmp, "x", 3)[:, :2]
+    finally:
+        lmp.close()
+    ov = np.sort(common.pair_overlaps(ids[:, 0], ids[:, 1], dist, r))
+    ref = np.sort(common.overlaps(x, r, 0.2))
+    assert len(ov) == 4
+    np.testing.assert_allclose(ov, ref, rtol=1e-9)
+
+
+def test_top_wall_mass_in_a_wall_collision(tmp_path):
+    """The rigid top wall (the pipeline's own fix rigid, load off) hit from below by
+    one grain: momentum m u = m v' + M v_wall' gives back M = walls.top_mass (3.0,
+    not the n_t disks' own mass, nor one disk's M / n_t)."""
+    s = _scene("walls.top_mass=3.0")
+    smp = make_sample(s)
+    p = soft_contact_parameters(s)
+    t = protocol_timings(s, p)
+    (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
+    lmp = L.open_lammps(tmp_path / "log.lammps")
+    try:
+        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+                                   series_file=str(tmp_path / "s.txt"),
+                                   strain_file=str(tmp_path / "i.txt")).splitlines():
+            lmp.command(line)
+        lmp.command("variable fload equal 0.0")
+        lmp.command("fix e2d all enforce2d")
+        x = _arr(lmp, "x", 3)
+        top_y = smp.top_wall[:, 1].min()
+        k = int(np.argmax(x[: smp.n, 1]))                    # the highest grain
+        gap = top_y - smp.wall_radius - (x[k, 1] + smp.radius[k])
+        u = 0.05
+        lmp.command(f"group one id {k + 1}")
+        lmp.command(f"velocity one set 0.0 {u!r} 0.0 units box")
+        t_c = p.contact_time(p.m_eff_nominal)
+        lmp.command(f"run {int((1.5 * gap / u + 20 * t_c) / p.dt)}")   # (a gap between wall disks: it rises further)
+        v = _arr(lmp, "v", 3)
+        vw = lmp.extract_variable("vy")
+    finally:
+        lmp.close()
+    m = s.particles.density * math.pi * smp.radius[k] ** 2
+    assert abs(v[k, 1]) < u and vw > 0       # it bounced, the wall moved up
+    others = np.delete(np.arange(smp.n), k)
+    assert np.abs(v[others]).max() == 0.0                    # nothing else was touched
+    M = m * (u - v[k, 1]) / vw
+    assert M == pytest.approx(3.0, rel=1e-9)

@@ -101,6 +101,37 @@ def test_run_directory_is_complete(run_dir):
     assert solver["kappa"] == scene.md.stiffness
     assert 0 < summary["max_overlap"] < 0.01   # in d, kappa = 1e4
     assert 0 < summary["mean_overlap"] < summary["max_overlap"]
+    # one overlap definition (md_reference.common.OVERLAP_SAMPLING), from LAMMPS's pair list
+    assert summary["overlap_sampling"] == common.OVERLAP_SAMPLING.format(
+        every=max(scene.run.series_every, scene.md.thermo_every))
+    assert_overlaps_match_frames(out / "trajectory.h5", summary["mean_overlap"])
+    # what LAMMPS ran: disc inertia, the measured restitution of every size pair
+    phys = summary["engine_physics"]
+    assert phys["inertia"] == "disc" and phys["inertia_factor"] == 0.5
+    assert phys["dt"] == solver["dt"] and phys["kappa"] == scene.md.stiffness
+    assert len(phys["e_measured"]) == 6
+    for r in phys["e_measured"]:
+        assert r["e_measured"] == pytest.approx(scene.md.restitution, rel=0.05), r
+        assert r["e_measured"] == pytest.approx(r["e_model"], rel=0.02), r
+    assert summary["not_honoured"] == []
+
+
+def assert_overlaps_match_frames(traj, mean_overlap: float, rel: float = 0.25) -> None:
+    """The reported mean overlap [d] (shear samples, every contact) agrees with the
+    mean over the shear frames' contacts (other steps of the same stage: within
+    ``rel``; measured 7-10 %). LIGGGHTS's former value (compression included, a
+    mean of per-sample means) was 2.6-3x low."""
+    with open_trajectory(traj) as t:
+        r = t.f["sample/radius"][:]
+        ov = []
+        for k in range(t.n_frames):
+            f = t.frame(k)
+            if f.stage == 1:
+                c = f.contacts
+                o = r[c["i"]] + r[c["j"]] - np.hypot(c["branch"][:, 0], c["branch"][:, 1])
+                ov.append(o[o > 0])
+        d = t.scene().d
+    assert mean_overlap == pytest.approx(np.concatenate(ov).mean() / d, rel=rel)
 
 
 def test_trajectory_frames_contacts_and_series(run_dir):
@@ -238,7 +269,8 @@ def test_lammps_error_surfaces_as_one_line(tmp_path):
 
 
 def test_resume_from_restart_files(tmp_path):
-    """Interrupted after a checkpoint past strain 0.3 (test hook), then --resume."""
+    """Interrupted after a checkpoint past strain 0.3 (test hook), then --resume:
+    the trajectory equals the uninterrupted run's bit for bit (series, frames)."""
     scene_path = _scene_file(tmp_path)
     s = load_scene(scene_path, ["run.strain=0.6"])
     out = tmp_path / "res"
@@ -264,6 +296,21 @@ def test_resume_from_restart_files(tmp_path):
         assert np.all(np.diff(t.step) >= 0)
         assert t.strain[-1] >= 0.6 and t.frame(t.n_frames - 1).contacts["i"].size > 0
     assert res.h0 == pytest.approx(ck["h0"])
+    # bitwise: the same run without the interruption (same checkpoint schedule)
+    ref = tmp_path / "ref"
+    env_ref = {k: v for k, v in env.items() if k != "XVAL_LAMMPS_STOP_AT_STRAIN"}
+    p = subprocess.run([sys.executable, "-c", code.replace(repr(str(out)), repr(str(ref)))],
+                       env=env_ref, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-500:]
+    with open_trajectory(out / "trajectory.h5") as a, open_trajectory(ref / "trajectory.h5") as b:
+        sa, sb = a.series(), b.series()
+        for k in sa:
+            assert np.array_equal(sa[k], sb[k]), k
+        assert a.n_frames == b.n_frames
+        for k in (a.n_frames // 2, a.n_frames - 1):
+            fa, fb = a.frame(k), b.frame(k)
+            assert np.array_equal(fa.position, fb.position) and np.array_equal(fa.velocity, fb.velocity)
+            assert np.array_equal(fa.contacts["force"], fb.contacts["force"])
 
 
 def test_same_seed_same_run_whatever_the_checkpoint_timing(run_dir, tmp_path):

@@ -73,6 +73,18 @@ def test_run_is_complete(tiny_run):
     assert res.solver["k_n"] == scene.md.stiffness * scene.pressure
     assert res.solver["compression_settled"]
     assert 0.0 < res.max_overlap < 0.05 and res.mean_overlap < res.max_overlap
+    from md_reference.common import OVERLAP_SAMPLING
+    from tests.integration.test_lammps_pipeline import assert_overlaps_match_frames
+    assert res.overlap_sampling == OVERLAP_SAMPLING.format(every=scene.md.thermo_every)
+    assert_overlaps_match_frames(out / "trajectory.h5", res.mean_overlap)
+    # what LIGGGHTS ran, and what of the scene it could not honour
+    phys = res.engine_physics
+    assert phys["inertia"] == "sphere" and phys["inertia_factor"] == 0.4
+    assert phys["tangential_damping_ratio"] == 0.0 and phys["dt"] == res.solver["dt"]
+    assert len(phys["e_measured"]) == 6
+    keys = {x["key"]: x for x in res.not_honoured}
+    assert keys["md.inertia"] == {"key": "md.inertia", "asked": "disc", "used": "sphere"}
+    assert keys["tangential_damping_ratio (mapping)"]["used"] == 0.0
 
 
 def test_wall_stress_held(tiny_run):

@@ -94,7 +94,8 @@ def pool_and_dask(tmp_path_factory):
     pool = tmp / "pool"
     assert main(["sweep", str(f), "--out", str(pool), "--workers", "2", "--quiet"]) == 0
     dask = tmp / "dask"
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+    # threads_per_worker 4 and a 'cores' resource of 2: the resource alone keeps it at 2 at once
+    with LocalCluster(n_workers=1, threads_per_worker=4, processes=False, resources={"cores": 2},
                       dashboard_address=None) as cluster:
         assert main(["sweep", str(f), "--out", str(dask), "--dask", cluster.scheduler_address,
                      "--quiet"]) == 0
@@ -151,16 +152,46 @@ def test_index_and_table_match_the_directories(pool_and_dask):
         assert run["wall_s"] > s["wall_time_s"]
 
 
-def test_the_pool_ran_two_at_a_time(pool_and_dask):
-    _, pool, _ = pool_and_dask
-    runs = json.loads((pool / sw.INDEX).read_text())["runs"]
+def peak_concurrency(out: Path) -> int:
+    runs = json.loads((out / sw.INDEX).read_text())["runs"]
     ev = sorted([(datetime.fromisoformat(r["started"]), 1) for r in runs]
                 + [(datetime.fromisoformat(r["ended"]), -1) for r in runs], key=lambda e: (e[0], e[1]))
     level, peak = 0, 0
     for _, d in ev:
         level += d
         peak = max(peak, level)
-    assert peak == 2
+    return peak
+
+
+def test_the_pool_and_the_cluster_ran_two_at_a_time(pool_and_dask):
+    _, pool, dask = pool_and_dask
+    assert peak_concurrency(pool) == 2 and peak_concurrency(dask) == 2
+
+
+def test_a_stop_file_stops_a_job_resumably(tmp_path):
+    """What a job on a Dask worker does on Ctrl-C: the sweep writes the stop file, the child
+    gets SIGINT and exits after its checkpoint; the same job with --resume completes it."""
+    f = sweep_file(tmp_path, "stop", 'engines = ["nscd"]', "")
+    r = sw.load_sweep(f).runs[0]
+    (tmp_path / "s.toml").write_text(r.scene.to_toml())
+    run_dir = tmp_path / "run"
+    job = {"id": r.id, "engine": "nscd", "run_dir": str(run_dir), "scene_file": str(tmp_path / "s.toml"),
+           "log_file": str(tmp_path / "run.log"), "mode": "fresh", "mpi": 1, "cores": 1,
+           "stop_file": str(tmp_path / "stop"), "session": "s1", "attempt": 1}
+    res = {}
+    t = threading.Thread(target=lambda: res.update(sw.run_job(job)))
+    t.start()
+    t0 = time.time()
+    while not (run_dir / "nscd_checkpoint.npz").exists():
+        assert t.is_alive() and time.time() - t0 < 120
+        time.sleep(0.01)
+    (tmp_path / "stop").write_text("stop\n")
+    t.join(120)
+    assert res["status"] == "interrupted" and res["rc"] == 130
+    assert not (run_dir / "summary.json").exists()
+    res = sw.run_job({**job, "mode": "resume", "stop_file": str(tmp_path / "stop2"), "session": "s2"})
+    assert res["status"] == "done" and (run_dir / "summary.json").exists()
+    assert json.loads((run_dir / "summary.json").read_text())["scene_hash"] == r.scene.scene_hash()
 
 
 def test_rerun_of_a_complete_sweep_runs_nothing(pool_and_dask, capsys):
