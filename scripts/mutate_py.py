@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import copy
 import json
 import os
 import random
@@ -157,8 +156,8 @@ def _sites(tree: ast.AST) -> list[tuple[int, str, str, int]]:
     return out
 
 
-def _apply(tree: ast.AST, index: int, operator: str, variant: int) -> ast.AST:
-    t = copy.deepcopy(tree)
+def _apply(src: str, index: int, operator: str, variant: int) -> ast.AST:
+    t = ast.parse(src)  # a fresh tree: ast.walk order is the same as at enumeration
     nodes = list(ast.walk(t))
     node = nodes[index]
     if operator == "binop":
@@ -193,19 +192,15 @@ def _replace(tree: ast.AST, old: ast.AST, new: ast.AST) -> None:
     raise RuntimeError("node not found")
 
 
-def enumerate_mutants(root: Path, module: str) -> tuple[list[Mutant], dict[str, str]]:
-    """Every mutant of ``module`` (path relative to ``root``) and its mutated source."""
+def enumerate_mutants(root: Path, module: str) -> list[Mutant]:
+    """Every mutation site of ``module`` (path relative to ``root``); sources: :func:`mutant_source`."""
     src = (root / module).read_text()
     tree = ast.parse(src)
-    base = ast.unparse(tree)
     owner = _enclosing_functions(tree)
     nodes = list(ast.walk(tree))
-    mutants, sources = [], {}
+    mutants = []
     for index, operator, desc, variant in _sites(tree):
         node = nodes[index]
-        new = ast.unparse(_apply(tree, index, operator, variant))
-        if new == base:
-            continue
         mid = f"{Path(module).stem}:{node.lineno}:{operator}:{index}:{variant}"
         seg = ast.get_source_segment(src, node) or ""
         seg = " ".join(seg.split())
@@ -214,8 +209,15 @@ def enumerate_mutants(root: Path, module: str) -> tuple[list[Mutant], dict[str, 
         mutants.append(Mutant(id=mid, module=module, line=node.lineno,
                               function=owner.get(id(node), "<module>"), operator=operator,
                               description=f"{desc} in `{seg}`"))
-        sources[mid] = new
-    return mutants, sources
+    return mutants
+
+
+def mutant_source(root: Path, mutant: Mutant) -> str | None:
+    """The mutated module's source, or None when it unparses to the original (equivalent)."""
+    src = (root / mutant.module).read_text()
+    _, _, _, index, variant = mutant.id.split(":")
+    new = ast.unparse(_apply(src, int(index), mutant.operator, int(variant)))
+    return None if new == ast.unparse(ast.parse(src)) else new
 
 
 def check_callees(root: Path, modules: list[str]) -> list[str]:
@@ -294,12 +296,10 @@ def main(argv=None) -> int:
 
     rng = random.Random(args.seed)
     chosen: list[Mutant] = []
-    sources: dict[str, str] = {}
     totals = {}
     for m in args.module:
-        muts, src = enumerate_mutants(wt, m)
+        muts = enumerate_mutants(wt, m)
         totals[m] = len(muts)
-        sources.update(src)
         if args.only is not None:
             pick = [x for x in muts if x.id in set(args.only)]
         elif args.sample and args.sample < len(muts):
@@ -326,7 +326,11 @@ def main(argv=None) -> int:
     try:
         for k, x in enumerate(chosen):
             target = wt / x.module
-            target.write_text(sources[x.id])
+            src = mutant_source(wt, x)
+            if src is None:
+                x.status = "equivalent"
+                continue
+            target.write_text(src)
             cache = work / f"cache_{k}"
             shutil.copytree(base_cache, cache)
             try:
@@ -341,7 +345,7 @@ def main(argv=None) -> int:
             (wt / m).write_bytes(b)
         shutil.rmtree(work, ignore_errors=True)
     counts = {s: sum(1 for x in chosen if x.status == s)
-              for s in ("killed", "timeout", "survived", "not run")}
+              for s in ("killed", "timeout", "survived", "equivalent", "not run")}
     killed = counts["killed"] + counts["timeout"]
     denom = killed + counts["survived"]
     score = killed / denom if denom else float("nan")
