@@ -198,13 +198,16 @@ def _ordered(x: Run, y: Run) -> tuple[Run, Run]:
     return (x, y) if _ORDER.get(x.engine, 9) <= _ORDER.get(y.engine, 9) else (y, x)
 
 
-def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None) -> list[Pair]:
+def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None,
+              strict: bool = True) -> list[Pair]:
     """Pairs on the identical sample, or the explicitly named ones.
 
     Args:
         runs: from :func:`load_runs`.
         pairs: explicit (label_a, label_b) pairs (a ``--pairs`` file); then
             nothing is paired automatically.
+        strict (bool): refuse a run without a partner; False leaves it out
+            (the demo, where an engine may have failed at one point).
 
     Raises:
         CompareInputError: fewer than two runs; a run with no partner on its
@@ -231,6 +234,8 @@ def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None) -> li
     out: list[Pair] = []
     for h, rs in groups.items():
         engines = {r.engine for r in rs}
+        if len(engines) < 2 and not strict:
+            continue
         if len(engines) < 2:
             names = ", ".join(r.label for r in rs)
             raise CompareInputError(
@@ -241,6 +246,8 @@ def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None) -> li
                 if x.engine != y.engine:
                     a, b = _ordered(x, y)
                     out.append(Pair(a, b))
+    if not out:
+        raise CompareInputError("compare: no two runs of different engines on one sample")
     return out
 
 

@@ -195,77 +195,95 @@ DEMO_KEYS = [("mu", "mu_err"), ("mu_wall", "mu_wall_err"), ("phi", "phi_err"), (
              ("h_mean", None), ("sigma_yy", None), ("max_overlap", None), ("wall_time_s", None)]
 
 
+#: the demo's state points: three inertial numbers between 0.003 and 0.05 (ratio 3)
+DEMO_INERTIAL_NUMBERS = (0.004, 0.012, 0.036)
+
+DEMO_SWEEP = """# xval demo: the embedded default scene in every available engine at three inertial numbers
+[sweep]
+name = "demo"
+base = {base}
+engines = {engines}
+replicas = 1
+set = {sets}
+
+[[axis]]
+key = "loading.inertial_number"
+values = {values}
+"""
+
+
 def cmd_demo(args) -> int:
-    from .engine_api import Progress  # noqa: F401  (engines show their own progress)
-    scene = load_scene(DEFAULT_SCENE_PATH, args.set or [])
+    """``xval demo``: the default scene at three I_e in every engine (one sweep), then the
+    comparison and its report. Exit 0 when the runs completed, whatever the verdict."""
+    import os
+    from . import sweep as sw
+    from compare.judge import CompareInputError, judge, load_runs, pair_runs
+    from compare.report import write_report
+    from compare.verdict import load_tolerances
     out = Path(args.out)
-    _prepare_out(out, args.resume, args.force)
-    out.mkdir(parents=True, exist_ok=True)
-    summaries = {}
+    if args.resume and args.force:
+        raise BadInput("--resume and --force exclude each other")
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a directory")
+    engines = []
     for engine in ENGINES:
         mod = _engine_module(engine)
         if mod is None or (hasattr(mod, "available") and not mod.available()):
             print(f"demo: engine {engine} not available, skipped", file=sys.stderr)
             continue
-        sub = out / engine
-        if sub.exists() and (sub / "summary.json").exists():
-            summaries[engine] = json.loads((sub / "summary.json").read_text())
-            continue
-        resume = sub.exists()
-        t0 = time.perf_counter()
-        print(f"demo: running {engine} ...", file=sys.stderr)
-        try:
-            summaries[engine] = run_scene(scene, engine, sub, RunOptions(resume=resume, quiet=args.quiet))
-        except EngineError as e:
-            print(f"demo: {engine} failed: {e}", file=sys.stderr)
-            continue
-        print(f"demo: {engine} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    if not summaries:
-        raise NotAvailable("demo: no engine is available yet")
-    table = _side_by_side(summaries)
+        engines.append(engine)
+    if len(engines) < 2:
+        raise NotAvailable("demo: needs NSCD and at least one MD engine")
+    load_scene(DEFAULT_SCENE_PATH, args.set or [])  # bad --set: exit 2 before anything is written
+    if out.exists() and args.force:
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = DEMO_SWEEP.format(base=json.dumps(str(DEFAULT_SCENE_PATH)), engines=json.dumps(engines),
+                             sets=json.dumps(list(args.set or [])),
+                             values=json.dumps(list(DEMO_INERTIAL_NUMBERS)))
+    sweep_file = out / "demo_sweep.toml"
+    sweep_file.write_text(text)
+    workers = len(os.sched_getaffinity(0))
+    plan = sw.load_sweep(sweep_file, [], workers=workers)
+    t0 = time.perf_counter()
+    rc = sw.run_sweep(plan, out / "runs", workers, quiet=args.quiet)
+    if rc == EXIT_INTERRUPTED:
+        raise KeyboardInterrupt
+    try:
+        pairs = pair_runs(load_runs([out / "runs"]), strict=False)
+    except CompareInputError as e:
+        print(f"demo: nothing to compare ({e})", file=sys.stderr)
+        return EXIT_FAIL
+    rep = judge(pairs, load_tolerances())
+    cmd = "xval demo --out " + str(out) + "".join(f" --set {s}" for s in (args.set or []))
+    page = write_report(rep, out / "report", command=cmd)
+    table = _demo_tables(pairs) + "\n\n" + _verdict_table(rep)
     print(table)
     atomic_write_text(out / "demo.txt", table + "\n")
-    try:
-        png = demo_figure({e: out / e / "trajectory.h5" for e in summaries}, out / "demo.png")
-        print(f"demo: profiles plotted in {png}", file=sys.stderr)
-    except Exception as e:  # a figure is a convenience, never a failure of the run
-        print(f"demo: no figure ({e})", file=sys.stderr)
-    return EXIT_OK
+    print(f"demo: {len(pairs)} pairs in {time.perf_counter() - t0:.0f} s; verdict {rep['verdict']}; "
+          f"report {page}", file=sys.stderr)
+    return EXIT_OK if rc == EXIT_OK else EXIT_FAIL
 
 
-def demo_figure(trajectories: dict[str, Path], png: Path) -> Path:
-    """Steady-state profiles of each engine side by side: v_x / v, phi and z against y / h."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    from .trajectory import open_trajectory
-    fig, axes = plt.subplots(1, 3, figsize=(11, 4.2), sharey=True)
-    for engine, path in trajectories.items():
-        with open_trajectory(path) as t:
-            p = t.profiles()
-            h0 = t.attr("h0") or 1.0
-            v = t.attr("wall_speed") or 1.0
-            if "y" not in p:
-                continue
-            # the profiles extend a Gaussian width past the walls; keep the gap
-            sel = (p["y"] >= 0) & (p["y"] <= h0)
-            y = p["y"][sel] / h0
-            axes[0].plot(p["v_x"][sel] / v, y, label=engine)
-            axes[1].plot(p["phi"][sel], y, label=engine)
-            axes[2].plot(p["z"][sel], y, label=engine)
-    axes[0].set_xlabel("v_x / v")
-    axes[1].set_xlabel("phi")
-    axes[2].set_xlabel("z (rattler-free)")
-    axes[0].set_ylabel("y / h0")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.suptitle("xval demo: steady-state profiles, same scene in every engine")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+def _verdict_table(rep: dict) -> str:
+    lines = [f"verdict: {rep['verdict']}"]
+    w = max([len(r["quantity"]) for r in rep["table"]] + [8])
+    for r in rep["table"]:
+        lines.append(f"  {r['quantity']:<{w}}  {r['engines']:<20} {r['status']:<13} {r['worst']['reason']}")
+    return "\n".join(lines)
+
+
+def _demo_tables(pairs) -> str:
+    """Per inertial number: every engine's summary values side by side."""
+    by_I: dict[float, dict[str, dict]] = {}
+    for p in pairs:
+        for r in (p.a, p.b):
+            by_I.setdefault(r.summary.get("I_nominal"), {})[r.engine] = r.summary
+    blocks = []
+    for I in sorted(k for k in by_I if k is not None):
+        blocks.append(f"I_e = {I:g}\n" + _side_by_side(dict(sorted(
+            by_I[I].items(), key=lambda kv: list(ENGINES).index(kv[0])))))
+    return "\n\n".join(blocks)
 
 
 def _side_by_side(summaries: dict[str, dict]) -> str:
