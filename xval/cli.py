@@ -379,7 +379,7 @@ def cmd_not_yet(name: str):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="xval", description="Cross-validate NSCD against soft-contact MD on plane shear.")
     p.add_argument("--version", action="version", version=f"xval {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="{run,sweep,compare,bench,demo}", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="{run,sweep,compare,bench,study,demo}", parser_class=_Parser)
 
     r = sub.add_parser("run", help="run one scene with one engine")
     r.add_argument("scene", help="scene file (TOML)")
@@ -419,6 +419,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True)
     b.add_argument("--quick", action="store_true")
     b.set_defaults(func=cmd_not_yet("bench"))
+
+    st = sub.add_parser("study", help="one of the source's reference studies (method.md §7)")
+    st.add_argument("name", nargs="?", help="study name (see --list)")
+    st.add_argument("--out", help="study directory")
+    st.add_argument("--scale", choices=("reduced", "full"), default="reduced")
+    st.add_argument("--list", action="store_true", help="list the studies")
+    st.set_defaults(func=cmd_not_yet("study"))
 
     d = sub.add_parser("demo", help="the main job on the small embedded default scene")
     d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
