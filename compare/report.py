@@ -67,24 +67,33 @@ def _fig_differences(rep, png):
                 if q in [r["quantity"] for r in rep["table"]] else 99)
     if not qs:
         return None
-    fig, axes = plt.subplots(1, len(qs), figsize=(2.6 * len(qs) + 1, 3.6), squeeze=False)
-    for ax, q in zip(axes[0], qs):
+    ncol = min(4, len(qs))
+    nrow = (len(qs) + ncol - 1) // ncol
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol + 0.6, 3.0 * nrow + 0.4), squeeze=False)
+    for ax in axes.flat[len(qs):]:
+        ax.axis("off")
+    short = {"nscd": "N", "lammps": "L", "liggghts": "G"}
+    for ax, q in zip(axes.flat, qs):
         pts = [(p, d) for p, qq, d in rows if qq == q]
         for k, (p, d) in enumerate(pts):
             m = d["method"]
-            lo, hi = m["ci"]
+            lo, hi = (_num(x) for x in m["ci"])
+            mg, df = _num(m["margin"]), _num(m["diff"])
             c = {"pass": "green", "fail": "red"}.get(m["status"], "orange")
-            if lo is not None and math.isfinite(lo):
-                ax.plot([k, k], [lo / m["margin"], hi / m["margin"]], color=c, lw=3)
-            ax.plot(k, m["diff"] / m["margin"] if m["margin"] else np.nan, "o", color=c)
+            if math.isfinite(lo) and mg > 0:
+                ax.plot([k, k], [lo / mg, hi / mg], color=c, lw=3)
+            ax.plot(k, df / mg if mg > 0 else np.nan, "o", color=c)
         ax.axhspan(-1, 1, color="0.9", zorder=0)
         ax.axhline(0, color="0.5", lw=0.8)
         ax.set_xticks(range(len(pts)))
-        ax.set_xticklabels([f"{p['engines'].split(' vs ')[1]}\nI={_fmt(p.get('I_nominal'), 2)}"
-                            for p, _ in pts], fontsize=7)
+        ax.set_xticklabels(["".join(short.get(e, e[:1]) for e in p["engines"].split(" vs "))
+                            + f"\n{_fmt(p.get('I_nominal'), 2)}" for p, _ in pts], fontsize=7)
         ax.set_title(q, fontsize=10)
-    axes[0][0].set_ylabel("(a - b) / margin, 90 % CI")
-    fig.suptitle("difference / margin: pass when the bar lies inside the grey band", fontsize=10)
+    for row in axes:
+        row[0].set_ylabel("(a - b) / margin")
+    fig.suptitle("difference / margin with its 90 % interval, per engine pair (N nscd, L lammps, "
+                 "G liggghts) and I_e: pass when the bar lies inside the grey band; orange = "
+                 "inconclusive, red = fail", fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
@@ -157,29 +166,31 @@ def _profile(path):
 
 
 def _fig_profiles(rep, png):
+    """One panel per state point (I_e): every engine's steady profile on the common coordinate."""
     import matplotlib.pyplot as plt
-    pts = rep["points"][:4]
-    if not pts:
-        return None
-    fig, axes = plt.subplots(1, len(pts), figsize=(3.6 * len(pts) + 0.5, 4), squeeze=False, sharey=True)
-    drawn = False
-    for ax, p in zip(axes[0], pts):
-        seen = set()
+    by_I: dict[Any, dict[str, dict]] = {}
+    for p in rep["points"]:
         for la, lb in p["labels"]:
             for lab in (la, lb):
-                r = rep["runs"][lab]
-                if lab in seen:
-                    continue
-                seen.add(lab)
-                pr = _profile(r["path"])
-                if pr is None:
-                    continue
-                y, v, e = (np.asarray(a, np.float64) if a is not None else None for a in pr)
-                ax.plot(v, y, color=_COLOURS.get(r["engine"]), lw=1, label=r["engine"])
-                if e is not None:
-                    ax.fill_betweenx(y, v - e, v + e, color=_COLOURS.get(r["engine"]), alpha=0.2)
-                drawn = True
-        ax.set_title(f"{p['engines']}, I_e = {_fmt(p.get('I_nominal'), 2)}", fontsize=9)
+                by_I.setdefault(p.get("I_nominal"), {})[lab] = rep["runs"][lab]
+    keys = sorted(by_I, key=lambda k: (k is None, k or 0))[:4]
+    if not keys:
+        return None
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys) + 0.5, 4), squeeze=False,
+                             sharey=True)
+    drawn = False
+    for ax, key in zip(axes[0], keys):
+        for lab, r in by_I[key].items():
+            pr = _profile(r["path"])
+            if pr is None:
+                continue
+            y, v, e = (np.asarray(a, np.float64) if a is not None else None for a in pr)
+            c = _COLOURS.get(r["engine"])
+            ax.plot(v, y, color=c, lw=1, label=r["engine"])
+            if e is not None:
+                ax.fill_betweenx(y, v - e, v + e, color=c, alpha=0.2)
+            drawn = True
+        ax.set_title(f"I_e = {_fmt(key, 3)}", fontsize=9)
         ax.set_xlabel("v_x / v_wall")
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -188,6 +199,8 @@ def _fig_profiles(rep, png):
     if not drawn:
         plt.close(fig)
         return None
+    fig.suptitle("steady velocity profiles (bands: per-bin standard errors where the run has them)",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
