@@ -553,7 +553,10 @@ class ShearAnalysis:
             comb = math.hypot(ef.se, es.se)
             # exact series (errors 0): rounding of the two sums is not a difference
             scale = max(comb, 1e-9 * max(abs(ef.mean), abs(es.mean)))
-            ratio = abs(diff) / scale if scale > 0 else 0.0
+            if not math.isfinite(comb):
+                ratio = _NAN  # an error is missing (too short): no verdict
+            else:
+                ratio = abs(diff) / scale if scale > 0 else 0.0
             ok = bool(ratio <= 3.0) if math.isfinite(comb) else None
             if ok is False:
                 bad.append(comp)

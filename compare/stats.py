@@ -6,7 +6,7 @@ the emcee / pymbar convention) over Sokal's self-consistent lag window
 ``M >= c tau`` (c = 2.5), with the mean-subtraction bias removed
 (``var_mean = sum_{|k| <= M} C(k) / (n - 2 M - 1)``), made non-decreasing in
 M, and a small-sample factor ``t_0.975(nu) / t_0.975(n_eff - 1)``
-(``nu = n / (2 M + 1)``, the error estimate's own degrees of freedom) so that
+(``nu = n / (2 M* + 1)``, the error estimate's own degrees of freedom) so that
 ``mean +- t_0.975(n_eff - 1) se`` is a 95 % interval. ``n_eff = n / tau``. A
 series with ``n < 20 tau`` is too short: se = NaN, ``too_short`` = True.
 Measured (AR(1), 400-2000 series per cell, tests/validation/test_error_coverage.py):
@@ -164,8 +164,10 @@ class MeanError:
             (statistical inefficiency) [samples].
         n_eff (float): effective sample count ``n / tau``.
         n (int): series length (finite samples).
-        window (int): lag window M of the autocorrelation sum [samples].
-        dof (float): degrees of freedom of the error estimate itself, ``n / (2 M + 1)``.
+        window (int): self-consistent lag window M [samples].
+        peak (int): the lag M* <= M where the running maximum of ``var_M`` was
+            attained: the quoted variance is ``var_{M*}`` [samples].
+        dof (float): degrees of freedom of the error estimate itself, ``n / (2 M* + 1)``.
         too_short (bool): ``n < min_ratio * tau``, or no self-consistent window
             below n / 2: the series cannot give an error, ``se`` is NaN.
     """
@@ -176,6 +178,7 @@ class MeanError:
     n_eff: float
     n: int
     window: int
+    peak: int
     dof: float
     too_short: bool
 
@@ -214,7 +217,7 @@ def _var_mean_curve(a: np.ndarray) -> np.ndarray:
 
 def _short(mean: float, n: int, tau: float = math.nan, window: int = 0) -> MeanError:
     return MeanError(mean, math.nan, math.nan, tau, n / tau if tau > 0 else math.nan, n, window,
-                     math.nan, True)
+                     window, math.nan, True)
 
 
 def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO) -> MeanError:
@@ -235,9 +238,10 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     one (Sokal 1997, "Monte Carlo methods in statistical mechanics"; emcee's
     ``auto_window``): the first M with ``M >= c tau_M``, ``tau_M = n var_M / s^2``.
     The quoted error is ``sqrt(var_M) * t_0.975(nu) / t_0.975(n_eff - 1)`` with
-    ``nu = n / (2 M + 1)`` the degrees of freedom of the error estimate itself
-    (the variance of a rectangular lag window sum at zero frequency,
-    ``2 (2 M + 1) / n``, Priestley 1981 §6.2): a ``t(n_eff - 1)`` 95 % interval
+    ``nu = n / (2 M* + 1)`` the degrees of freedom of the error estimate itself
+    (``var_M = var_{M*}``, M* <= M the lag of the running maximum; the relative
+    variance of a rectangular lag-window sum at zero frequency is
+    ``2 (2 M* + 1) / n``, Priestley 1981 §6.2): a ``t(n_eff - 1)`` 95 % interval
     with it is the ``t(nu)`` one. Too short (``se`` NaN): ``n < min_ratio * tau``
     or no window below n / 2.
 
@@ -263,9 +267,10 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     xc = x - mean
     a = _lag_sums(xc)
     if not a[0] > 1e-24 * n * mean * mean:  # constant series (up to rounding): exact mean
-        return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, float(n - 1), False)
+        return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, 0, float(n - 1), False)
     s2 = a[0] / (n - 1)
-    var_mean = np.maximum.accumulate(_var_mean_curve(a))
+    raw = _var_mean_curve(a)
+    var_mean = np.maximum.accumulate(raw)
     mmax = len(var_mean) - 1
     lag = np.arange(0, mmax + 1)
     tau = n * var_mean / s2
@@ -277,10 +282,11 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     n_eff = n / t
     if n < min_ratio * t:
         return _short(mean, n, t, j)
-    dof = n / (2.0 * j + 1.0)
+    peak = int(np.argmax(raw[: j + 1]))  # var_mean[j] == raw[peak]
+    dof = n / (2.0 * peak + 1.0)
     se_raw = math.sqrt(float(var_mean[j]))
     se = se_raw * float(student_t.ppf(0.975, dof) / student_t.ppf(0.975, n_eff - 1.0))
-    return MeanError(mean, se, se_raw, t, n_eff, n, j, dof, False)
+    return MeanError(mean, se, se_raw, t, n_eff, n, j, peak, dof, False)
 
 
 def mean_and_error(x: np.ndarray) -> tuple[float, float]:

@@ -260,6 +260,11 @@ def test_stress_series_check_flags_a_difference():
     assert chk["ok"] is False and chk["differ"] == ["yy"]
     assert chk["yy"]["ratio"] > 50 and chk["xx"]["ok"] and chk["xy"]["ok"]
     assert chk["yy"]["difference"] == pytest.approx(-500, abs=30)
+    # a too-short side (NaN error) gives no verdict, never ok
+    ser["xx"] = stats.mean_error(np.linspace(0.0, 1.0, 100))
+    chk = ShearAnalysis._stress_series_check(w, ser)
+    assert chk["xx"]["ok"] is None and math.isnan(chk["xx"]["ratio"])
+    assert chk["ok"] is False  # yy still differs
 
 
 @pytest.mark.parametrize("bottom,factor", [("counter", 2.0), ("fixed", 1.0)])

@@ -229,11 +229,14 @@ def test_variance_of_mean_curve_is_unbiased_about_the_sample_mean():
 
 
 def test_mean_error_small_sample_factor():
-    """The quoted error carries t_0.975(nu) / t_0.975(n_eff - 1), nu = n / (2 M + 1)
+    """The quoted error carries t_0.975(nu) / t_0.975(n_eff - 1), nu = n / (2 M* + 1)
     the error estimate's own degrees of freedom (> 1 where nu < n_eff - 1)."""
     from scipy.stats import t as student_t
-    r = stats.mean_error(_ar1_tau(10.0, 400, 1, 73)[0])
-    assert not r.too_short
-    assert r.dof == pytest.approx(400 / (2 * r.window + 1))
+    x = _ar1_tau(10.0, 400, 1, 73)[0]
+    r = stats.mean_error(x)
+    assert not r.too_short and 0 < r.peak <= r.window
+    assert r.dof == pytest.approx(400 / (2 * r.peak + 1))
+    curve = stats._var_mean_curve(stats._lag_sums(x - x.mean()))
+    assert r.se_raw ** 2 == pytest.approx(curve[: r.window + 1].max(), rel=1e-12)
     f = student_t.ppf(0.975, r.dof) / student_t.ppf(0.975, r.n_eff - 1)
     assert f > 1.03 and r.se == pytest.approx(r.se_raw * f, rel=1e-12)

@@ -128,8 +128,8 @@ def replicas(tmp_path_factory):
         base = load_scene(INPUTS / "default_quick.toml")
         ie = base.loading.inertial_number * (1 + k * 1e-6)
         scene = load_scene(INPUTS / "default_quick.toml",
-                           [f"loading.inertial_number={ie!r}", "run.strain=3.0",
-                            "run.output_every=0.01", "run.steady_from=1.0",
+                           [f"loading.inertial_number={ie!r}", "run.strain=2.5",
+                            "run.output_every=0.01", "run.steady_from=0.5",
                             "nscd.checkpoint_every=10"])
         d = tmp_path_factory.mktemp(f"rep{k}")
         res = sim.run(scene, d, RunOptions(quiet=True))
