@@ -380,3 +380,61 @@ def test_driver_total_and_band_stress_with_a_gas(tmp_path, make_scene):
     phi = n_col * ((n_row - 4) * math.pi * R * R + 2 * seg) / (L * (y1 - y0))
     np.testing.assert_allclose(fs["phi"], phi, rtol=1e-12)
     assert abs(phi - n_col * (n_row - 4) * math.pi * R * R / (L * (y1 - y0))) > 0.01
+
+
+# ---- found by mutation testing (scripts/mutate_py.py): edges of the rules
+
+def test_force_bearing_threshold_edges():
+    # the threshold is 1e-3 of the mean over active contacts with f_n > 0 (exactly zero
+    # excluded): mean (2 + 4 + 1.4e-3 + 1.6e-3) / 4, threshold 1.50075e-3 (with the zero
+    # counted it would be 1.2006e-3 and 1.4e-3 would bear)
+    fn = np.array([2.0, 4.0, 0.0, 1.4e-3, 1.6e-3])
+    act = np.ones(len(fn), np.int8)
+    assert obs.force_bearing(fn, act).tolist() == [True, True, False, False, True]
+    # a larger fraction moves the edge: 2e-3 of the mean = 3.0015e-3
+    assert obs.force_bearing(fn, act, 2e-3).tolist() == [True, True, False, False, False]
+
+
+def test_branch_fraction_half_open_band_for_flat_branches():
+    fr = obs.branch_fraction_in_band(np.array([0.25, 1.5, 1.0]), np.zeros(3), 0.25, 1.5)
+    assert fr.tolist() == [1.0, 0.0, 1.0]  # [y0, y1): on y0 in, on y1 out
+
+
+def test_coordination_with_a_wall_disk_as_body_i():
+    # contacts may list the wall disk first: it counts for the grain only
+    n = 3
+    i = np.array([n, 0, n + 1, 1])
+    j = np.array([0, 1, 2, n])
+    c = obs.coordination(i, j, np.ones(4, bool), n)
+    assert c.tolist() == [2, 2, 1]
+
+
+def _rattlers_brute(i, j, n):
+    alive = np.ones(n, bool)
+    edges = [(a, b) for a, b in zip(i, j)]
+    while True:
+        cnt = np.zeros(n, int)
+        for a, b in edges:
+            if (a >= n or alive[a]) and (b >= n or alive[b]):
+                if a < n:
+                    cnt[a] += 1
+                if b < n:
+                    cnt[b] += 1
+        drop = alive & (cnt < 2)
+        if not drop.any():
+            return ~alive
+        alive &= ~drop
+
+
+def test_rattlers_match_brute_force_on_random_networks():
+    rng = np.random.default_rng(8)
+    for trial in range(30):
+        n = int(rng.integers(5, 40))
+        nc = int(rng.integers(0, 3 * n))
+        i = rng.integers(0, n + 4, nc)  # a few wall disks (>= n) too
+        j = rng.integers(0, n + 4, nc)
+        keep = i != j
+        i, j = i[keep], j[keep]
+        bearing = rng.random(len(i)) < 0.8
+        ref = _rattlers_brute(i[bearing], j[bearing], n)
+        np.testing.assert_array_equal(obs.rattlers(i, j, bearing, n), ref, err_msg=f"trial {trial}")
