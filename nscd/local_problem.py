@@ -40,7 +40,8 @@ solve). The residual of a whole solution is::
     residual = sqrt( sum_alpha e_alpha^2 + ||u - (W r + q)||_2^2 ) / ||q_F||_2
 
 with ``q_F`` the components of q of the contacts that carry or can carry
-force (``q_n < 0`` or ``r_n > 0``), replaced by 1 when 0. The second term
+force (``q_n < 0`` or ``r_n > 0``), floored at 1e-6 ``||q||_2`` and replaced
+by 1 when 0. The second term
 makes the number also check that the given ``u`` belongs to the given ``r``.
 The engine reports the same number per step (its u is W r + q by
 construction). Why this form: the natural map and De Saxce's modified velocity
@@ -69,7 +70,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from .kernels.local import project_cone  # the one cone projection (engine and FCLIB solver)
-from .kernels.local import force_bearing, scaled_residual2  # the one residual (engine and FCLIB)
+from .kernels.local import RES_FLOOR, force_bearing, scaled_residual2  # the one residual (engine and FCLIB)
 
 __all__ = [
     "RESIDUAL_DEFINITION",
@@ -86,7 +87,7 @@ __all__ = [
 #: the residual's definition, as recorded with solved problems (FCLIB info) and summaries
 RESIDUAL_DEFINITION = (
     "sqrt(sum_a W_nn,a^2 ||r_a - proj_K(r_a - (u_a + mu_a |u_ta| e_n) / W_nn,a)||^2"
-    " + ||u - W r - q||^2) / ||q_F||, q_F: q of the contacts with q_n < 0 or r_n > 0,"
+    " + ||u - W r - q||^2) / max(||q_F||, 1e-6 ||q||), q_F: q of the contacts with q_n < 0 or r_n > 0,"
     " K = {|r_t| <= mu r_n}, 2-norms (nscd.local_problem.residual)")
 
 _REL_EPS = 1e-12  # relative slack of the branch-consistency checks (round-off level)
@@ -389,8 +390,9 @@ def residual(W, q, mu, u, r) -> float:
     correction, in velocity units: :func:`nscd.kernels.local.scaled_residual2`)
     and ``q_F`` the components of q of the contacts that carry or can carry
     force, ``q_n < 0 or r_n > 0`` (:func:`nscd.kernels.local.force_bearing`;
-    open candidates, whose q_n may hold a large activation shift, stay out);
-    ``||q_F||`` is replaced by 1 when it is 0. Independent of the unit of mass
+    open candidates, whose q_n may hold a large activation shift, stay out),
+    floored at ``RES_FLOOR ||q||`` (1e-6: a problem whose force-bearing contacts
+    have q ~ 0 would divide round-off by round-off) and replaced by 1 when 0. Independent of the unit of mass
     (W -> W / k, r -> k r leaves it unchanged).
 
     Args:
@@ -412,7 +414,7 @@ def residual(W, q, mu, u, r) -> float:
     diag = np.zeros((mu.shape[0], 4))
     diagonal_blocks(W.indptr.astype(np.int64), W.indices.astype(np.int64), W.data, diag)
     total = _scaled_natural_map_sq(u, r, mu, diag[:, 0]) + float(mismatch @ mismatch)
-    qn = np.sqrt(_force_bearing_q2(q, r))
+    qn = max(np.sqrt(_force_bearing_q2(q, r)), RES_FLOOR * float(np.linalg.norm(q)))
     return float(np.sqrt(total) / (qn if qn > 0.0 else 1.0))
 
 

@@ -434,7 +434,7 @@ def _solver_dict(st: SolverStats, scene, shear_start_step: int) -> dict:
         "criterion": "sqrt(sum|r_k - r_(k-1)|^2 / sum|r_k|^2) <= tolerance after >= iter_min sweeps",
         "residual": "natural-map Coulomb residual sqrt(sum W_nn^2 |r - P_K(r - u~/W_nn)|^2) / |q_F|, "
                     "u~ De Saxce's modified velocity, q the free local velocity (normal shifted), "
-                    "q_F its part over the contacts with q_n < 0 or r_n > 0 "
+                    "q_F its part over the contacts with q_n < 0 or r_n > 0 (floored at 1e-6 |q|) "
                     "(nscd.local_problem.residual, also the FCLIB export's)",
         "tolerance": ns.tolerance, "iter_min": ns.iter_min, "iter_max": ns.iter_max,
         "dt": ns.dt, "theta": ns.theta, "activation": ns.activation,

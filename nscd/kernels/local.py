@@ -133,6 +133,12 @@ def natural_map_residual2(rn, rt, un, ut, mu, rho):
     return dn * dn + dtt * dtt
 
 
+#: floor of the residual's normalisation, relative to |q| over every contact of the
+#: problem: |q_F| >= RES_FLOOR |q| (a step whose force-bearing contacts have q ~ 0,
+#: e.g. a grain riding the top wall at its speed cap, would divide round-off by round-off)
+RES_FLOOR = 1e-6
+
+
 @njit(cache=True)
 def scaled_residual2(rn, rt, un, ut, mu, wnn):
     """Squared natural-map residual of one contact in velocity units, the term of

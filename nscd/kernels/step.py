@@ -59,8 +59,10 @@ iterated contacts, u the shifted end-of-step local velocity, q the shifted
 free local velocity (u before any impulse), and |q_F| the norm of q over the
 contacts that carry or can carry force, ``q_n < 0 or r_n > 0``
 (:func:`nscd.kernels.local.force_bearing`): the open candidates' activation
-shifts g / (theta dt), most of |q|^2 over all candidates, stay out of it.
-Dimensionless and independent of the unit system.
+shifts g / (theta dt), most of |q|^2 over all candidates, stay out of it;
+|q_F| is floored at RES_FLOOR |q| (1e-6; a step whose force-bearing contacts
+have q ~ 0, a grain riding the top wall at its speed cap, would otherwise
+divide round-off by round-off). Dimensionless and independent of the unit system.
 """
 from __future__ import annotations
 
@@ -84,7 +86,7 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import contact_law, force_bearing, scaled_residual2
+from .local import RES_FLOOR, contact_law, force_bearing, scaled_residual2
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
@@ -704,13 +706,16 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     # residual and counts
     res2 = 0.0
     q2 = 0.0
+    q2all = 0.0
     nact = 0
     local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
     for a_ in range(niter):
         c = order[a_]
         res2 += scaled_residual2(rn[c], rt[c], ubn[a_] + cshift[c], ubt[a_], cmu[c], cwnn[c])
+        qq = qn[c] * qn[c] + qt[c] * qt[c]
+        q2all += qq
         if force_bearing(qn[c], rn[c]):
-            q2 += qn[c] * qn[c] + qt[c] * qt[c]
+            q2 += qq
         if rn[c] > 0.0:
             nact += 1
     ovmax = 0.0
@@ -738,6 +743,7 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     st[ST_CONVERGED] = 1.0 if converged else 0.0
     st[ST_CRIT] = crit
     st[ST_QNORM] = math.sqrt(q2)
+    q2 = max(q2, RES_FLOOR * RES_FLOOR * q2all)
     st[ST_RES] = math.sqrt(res2 / q2) if q2 > 0.0 else math.sqrt(res2)
     st[ST_NITER] = niter
     st[ST_NACTIVE] = nact

@@ -77,8 +77,16 @@ def test_top_wall_force_balances_the_confining_stress(quick_run):
     # own momentum change over this short window makes the looser bound)
     assert -s["wall_force_bottom"][sh, 1].mean() == pytest.approx(scene.pressure * L, rel=0.1)
     assert s["stress_contact"][sh, 1].mean() == pytest.approx(scene.pressure, rel=0.05)
-    mu = -s["stress_contact"][sh, 2].mean() / s["stress_contact"][sh, 1].mean()
-    assert 0.1 < mu < 0.6  # a frictional flow, positive effective friction
+    # the shear stress too: the contact stress's xy (every contact, branch vectors
+    # to the wall disks' centres, symmetric part) balances the top wall's traction
+    # (measured 0.3 % apart over strain 0.1-0.3), so mu from the stress is mu from
+    # the wall forces (0.266 vs 0.268)
+    sxy = s["stress_contact"][sh, 2].mean()
+    ftx = s["wall_force_top"][sh, 0].mean()
+    assert sxy == pytest.approx(ftx / L, rel=0.03)
+    assert ftx < 0  # the grains drag the top wall back
+    mu = -sxy / s["stress_contact"][sh, 1].mean()
+    assert mu == pytest.approx(-ftx / s["wall_force_top"][sh, 1].mean(), rel=0.03)
 
 
 def test_no_interpenetration_and_no_false_contacts(quick_run):

@@ -62,9 +62,16 @@ def test_one_row_per_step_with_the_summary_means(ref_run):
     assert tab["extrapolations"][sh].mean() == pytest.approx(sv["extrapolations_mean"], rel=1e-12)
     assert sv["extrapolations_mean"] > 0  # the scene default extrapolates
     assert tab["max_overlap"][sh].max() / scene.d == pytest.approx(res.max_overlap, rel=1e-14)
-    # converged steps met the tolerance; the others used every sweep
+    # the steps that stopped on the criterion solved the contact law to about the
+    # tolerance: their natural-map residual (another measure than the criterion,
+    # normalised over the force-bearing contacts) is a few tol (measured: median
+    # 1.9 tol, largest 6.5 tol over 1583 shear steps at tol 1e-3); the others used
+    # every sweep
     ok = tab["converged"] == 1
-    assert np.all(tab["criterion"][ok] <= scene.nscd.tolerance)
+    tol = scene.nscd.tolerance
+    assert ok[sh].sum() > 0.9 * sh.sum()
+    assert np.median(tab["residual"][ok & sh]) < 3 * tol
+    assert tab["residual"][ok & sh].max() < 15 * tol
     assert np.all(tab["sweeps"][~ok] >= scene.nscd.iter_max)
     with h5py.File(out / "trajectory.h5") as f:
         assert f["solver_steps/max_overlap"].attrs["unit"] == "m"

@@ -282,6 +282,20 @@ def test_residual_is_normalised_by_the_force_bearing_contacts_only():
     assert base == pytest.approx(np.sqrt(e2) / qF, rel=1e-12)
 
 
+def test_residual_of_a_problem_without_force_bearing_velocities_stays_at_round_off():
+    """Force-bearing contacts with q = 0 (a grain riding the top wall at its speed
+    cap) and an open candidate ending with a round-off penetration: the norm of
+    q_F is floored at 1e-6 of |q|, so the residual reads round-off, not round-off
+    over round-off (5 was seen in a compression step)."""
+    W = sp.csr_matrix(np.diag([2.0, 5.0, 1.0, 3.0]))
+    q = np.array([-1e-33, 0.0, 0.4, 0.1])
+    r = np.array([1e-18, 0.0, 0.0, 0.0])
+    u = W @ r + q
+    u[0] = -1e-17  # round-off
+    res = residual(W, q, [0.3, 0.3], u, r)
+    assert 0.0 < res < 1e-9
+
+
 def test_residual_does_not_depend_on_the_unit_of_mass():
     """W -> W / k, r -> k r (another unit of mass; u, q unchanged): the same residual
     (rho = 1 / W_nn per contact; a fixed rho = 1 would add impulses to velocities)."""
