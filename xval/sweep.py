@@ -627,7 +627,13 @@ def _diagnostic(log: Path, rc: int) -> str:
     for ln in reversed(lines):
         if ln.startswith("xval:"):
             return ln
-    return f"exit {rc}: " + (lines[-1] if lines else "no output")
+    how = f"exit {rc}"
+    if rc < 0:
+        try:
+            how = f"killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            pass
+    return f"{how}: " + (lines[-1] if lines else "no output")
 
 
 def read_progress(log: Path, session: str) -> tuple[str, float, float] | None:
@@ -986,6 +992,12 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, dask: str | None = None, fo
     130 interrupted (the partial index left, everything resumable).
     """
     out = Path(out).resolve()
+    if force and (out / ".sweep" / "lock").exists():  # never remove a DIR a sweep is running on
+        with open(out / ".sweep" / "lock") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise _bad(f"--out {out}: another xval sweep is running on it") from None
     prev = prepare_dir(out, sweep, force)
     out.mkdir(parents=True, exist_ok=True)
     meta = out / ".sweep"
@@ -1086,9 +1098,10 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
         else:
             kill_event.set()
 
-    old_handler = None
-    if threading.current_thread() is threading.main_thread():
+    old_handler = old_term = None
+    if threading.current_thread() is threading.main_thread():  # SIGTERM (a batch system's) alike
         old_handler = signal.signal(signal.SIGINT, on_sigint)
+        old_term = signal.signal(signal.SIGTERM, on_sigint)
     try:
         if dask:
             _dask_pool(jobs, dask, on_start, on_done, progress, stop_event, stop_file, progress.say)
@@ -1097,6 +1110,7 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
     finally:
         if old_handler is not None:
             signal.signal(signal.SIGINT, old_handler)
+            signal.signal(signal.SIGTERM, old_term)
         for r in sweep.runs:
             if r.state["status"] == "running":
                 r.state["status"] = "interrupted"

@@ -206,6 +206,8 @@ def test_rerun_of_a_complete_sweep_runs_nothing(pool_and_dask, capsys):
     assert main(["sweep", str(f), "--out", str(pool), "--dry-run"]) == 0
     text = capsys.readouterr().out
     assert text.count(" skip ") == 8 and "8 runs, 0 to run" in text
+    assert main(["sweep", str(f), "--out", str(pool), "--dry-run", "--force"]) == 0
+    assert capsys.readouterr().out.count(" fresh ") == 8  # --force would start over
     assert sorted(str(p) for p in pool.rglob("*")) == before
 
 
