@@ -420,7 +420,49 @@ def _result(s: System, meta: dict, scene, versions: dict) -> EngineResult:
         compression_time_s=float(meta["compression_time_s"]), h0=float(meta["h0"]),
         wall_speed=float(meta["wall_speed"]), max_overlap=st.max_overlap / d,
         mean_overlap=float(st.mean_overlap / d), overlap_sampling="every step",
-        solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions)
+        solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions,
+        engine_physics=engine_physics(scene), not_honoured=not_honoured(scene))
+
+
+def engine_physics(scene) -> dict:
+    """The physics this engine ran (summary.json ``engine_physics``, read by the
+    comparison): rigid disks, disc inertia, the time scheme and its solver."""
+    ns = scene.nscd
+    return {
+        "contact_model": "rigid (non-smooth): Signorini + Coulomb, impulsive",
+        "stiffness": "infinite (no kappa)",
+        "inertia": "disc", "inertia_factor": 0.5,          # I = 0.5 m r^2
+        "dt": ns.dt, "theta": ns.theta,
+        "friction": scene.particles.friction, "wall_friction": scene.wall_friction,
+        "restitution": scene.particles.restitution,
+        "restitution_model": "Newton, u_n + e min(u_n^-, 0) >= 0 on contacts closed at the "
+                             "mid-step configuration (u_n^- at the start of the step)",
+        "activation": ns.activation,
+        "activation_rule": ("gap-aware: g_h > 0 gives u_n >= -g_h / (theta dt)" if ns.activation == "gap"
+                            else "closed: only candidates with g_h <= 0 enter"),
+        "top_wall": {"mass": scene.top_mass, "x": "imposed", "y": "unknown of the solve",
+                     "rotation": "none"},
+        "solver": "nonlinear Gauss-Seidel, exact 2x2 local solves",
+        "tolerance": ns.tolerance, "iter_min": ns.iter_min, "iter_max": ns.iter_max,
+        "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
+        "list_rebuild": ns.list_rebuild, "verlet_distance_d": ns.verlet_distance,
+    }
+
+
+def not_honoured(scene) -> list[dict]:
+    """Scene keys this engine runs otherwise than asked (summary.json ``not_honoured``).
+
+    With the gap-aware activation a contact that closes within a step loses the
+    restitution of that impact (its approach is absorbed when the gap closes),
+    so e > 0 is honoured only at contacts already closed at the mid-step
+    configuration. Keys of other engines (``md.*``) are not this engine's.
+    """
+    e = scene.particles.restitution
+    if e > 0.0 and scene.nscd.activation == "gap":
+        return [{"key": "particles.restitution", "asked": e,
+                 "used": f"{e} at contacts closed at the mid-step configuration, 0 at contacts "
+                         "closing within a step (nscd.activation = \"gap\"; use \"closed\")"}]
+    return []
 
 
 def _solver_dict(st: SolverStats, scene, shear_start_step: int) -> dict:

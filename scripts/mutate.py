@@ -105,7 +105,8 @@ def _functions(tree):
     return out
 
 
-def find_mutants(path: Path, rel: str, ops=OPS, functions: str | None = None) -> list[Mutant]:
+def find_mutants(path: Path, rel: str, ops=OPS, functions: str | None = None,
+                 exclude: str | None = None) -> list[Mutant]:
     """The mutants of one file (inside functions only; docstrings, and lines
     marked ``# no mutate``, skipped)."""
     import re
@@ -114,6 +115,7 @@ def find_mutants(path: Path, rel: str, ops=OPS, functions: str | None = None) ->
     tree = ast.parse(src)
     docs = _docstring_nodes(tree)
     pat = re.compile(functions) if functions else None
+    xpat = re.compile(exclude) if exclude else None
     seen = set()
     out: list[Mutant] = []
 
@@ -138,7 +140,7 @@ def find_mutants(path: Path, rel: str, ops=OPS, functions: str | None = None) ->
         return a.end_col_offset + seg.index(sym)
 
     for fn, fname in _functions(tree):
-        if pat and not pat.search(fname):
+        if (pat and not pat.search(fname)) or (xpat and xpat.search(fname)):
             continue
         for node in ast.walk(fn):
             if getattr(node, "lineno", None) is None:
@@ -309,6 +311,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", default="tests/unit", help="pytest arguments (one string)")
     ap.add_argument("--ops", default=",".join(OPS), help="operators: " + ",".join(OPS))
     ap.add_argument("--functions", default=None, help="regex on function names to mutate")
+    ap.add_argument("--exclude", default=None, help="regex on function names not to mutate")
     ap.add_argument("--sample", type=int, default=0, help="random sample of this many (0: all)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", default=None, help="comma-separated mutant ids (see --list)")
@@ -331,7 +334,7 @@ def main(argv=None) -> int:
         if not p.is_file():
             print(f"mutate.py: no such file {f}", file=sys.stderr)
             return 2
-        muts += find_mutants(p, f, ops, a.functions)
+        muts += find_mutants(p, f, ops, a.functions, a.exclude)
     if a.custom:
         custom = []
         for f, line, original, mutant in json.loads(Path(a.custom).read_text()):
@@ -404,6 +407,7 @@ def main(argv=None) -> int:
     killed = sum(r["outcome"] == "killed" for r in results)
     survived = sum(r["outcome"] == "survived" for r in results)
     doc = {"files": a.files, "tests": a.tests, "ops": list(ops), "functions": a.functions,
+           "exclude": a.exclude,
            "seed": a.seed, "sample": a.sample, "candidates": len(muts), "run": len(results),
            "killed": killed, "survived": survived,
            "score": killed / (killed + survived) if results else None,

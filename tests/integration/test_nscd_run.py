@@ -60,7 +60,23 @@ def test_run_writes_a_complete_trajectory(quick_run):
               "contacts_mean"):
         assert np.isfinite(solver[k])
     assert res.versions["engine"] == "nscd" and res.overlap_sampling == "every step"
+    ep = res.engine_physics
+    assert ep["inertia"] == "disc" and ep["inertia_factor"] == 0.5
+    assert ep["dt"] == scene.nscd.dt and ep["theta"] == scene.nscd.theta
+    assert ep["activation"] == scene.nscd.activation and ep["iter_min"] == scene.nscd.iter_min
+    assert ep["restitution"] == scene.particles.restitution == 0.0
+    assert res.not_honoured == []
     json.dumps(res.to_dict())  # plain types only
+
+
+def test_restitution_with_the_gap_rule_is_reported_not_honoured():
+    """e > 0 with the gap-aware activation: impacts that close within a step lose
+    their restitution, a key not honoured as asked; with the closed rule it is."""
+    gap = sim.not_honoured(quick_scene("particles.restitution=0.5"))
+    assert len(gap) == 1 and gap[0]["key"] == "particles.restitution" and gap[0]["asked"] == 0.5
+    assert sim.not_honoured(quick_scene("particles.restitution=0.5",
+                                        'nscd.activation="closed"')) == []
+    assert sim.engine_physics(quick_scene())["restitution"] == 0.0
 
 
 def test_top_wall_force_balances_the_confining_stress(quick_run):
