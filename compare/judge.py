@@ -464,6 +464,24 @@ def settings_differences(p: Pair) -> list[dict[str, Any]]:
     return out
 
 
+def _restitution(r: Run) -> float | None:
+    """The restitution the run used: engine_physics, else its scene (MD: md.restitution, or
+    particles.restitution when > 0, else 0.1, as xval.scene resolves it)."""
+    e = (r.summary.get("engine_physics") or {}).get("restitution")
+    if e is not None:
+        return float(e)
+    part = r.scene.get("particles") or {}
+    if r.engine == "nscd":
+        return float(part.get("restitution", 0.0)) if r.scene else None
+    md = r.scene.get("md") or {}
+    if md.get("restitution") is not None:
+        return float(md["restitution"])
+    if not r.scene:
+        return None
+    pe = float(part.get("restitution", 0.0))
+    return pe if pe > 0 else 0.1
+
+
 def _notes(pairs: list[Pair]) -> list[str]:
     """Like-for-like warnings: restitution mismatch, keys an engine did not honour."""
     notes = []
@@ -476,8 +494,7 @@ def _notes(pairs: list[Pair]) -> list[str]:
                     seen.add(t)
                     notes.append(f"{r.engine} did not honour {nh.get('key')}: asked "
                                  f"{nh.get('asked')!r}, used {nh.get('used')!r}")
-        ea = (p.a.summary.get("engine_physics") or {}).get("restitution")
-        eb = (p.b.summary.get("engine_physics") or {}).get("restitution")
+        ea, eb = _restitution(p.a), _restitution(p.b)
         if ea is not None and eb is not None and ea != eb:
             t = ("e", p.a.engine, p.b.engine, ea, eb)
             if t not in seen:

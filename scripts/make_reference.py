@@ -9,11 +9,12 @@ OUT/reference.json (a few hundred kB, versioned in the repository):
     .venv/bin/python scripts/make_reference.py --engine liggghts --out /tmp/ref_lgt
 
 The shipped reference: compare/data/reference/default_lammps (LAMMPS, kappa 1e4,
-I_e = 0.003, 0.01, 0.03, strain 2: about 4 minutes on 2 cores). An NSCD run
-of the default scene at one of those I_e (same seed) pairs with it on sample_hash:
+the demo's I_e = 0.004, 0.012, 0.036, strain 2: a few minutes on 2 cores). An
+NSCD run of the default scene at one of those I_e (same seed) pairs with it on
+sample_hash:
 
-    .venv/bin/xval run xval/data/default.toml --engine nscd --out runs/n01
-    .venv/bin/xval compare runs/n01 compare/data/reference/default_lammps --out runs/rep
+    .venv/bin/xval run xval/data/default.toml --engine nscd --out runs/n012 --set loading.inertial_number=0.012
+    .venv/bin/xval compare runs/n012 compare/data/reference/default_lammps --out runs/rep
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from compare.reference import pack_reference  # noqa: E402
+from xval.cli import DEMO_INERTIAL_NUMBERS  # noqa: E402
 from xval.scene import DEFAULT_SCENE_PATH  # noqa: E402
 
 SWEEP = """[sweep]
@@ -46,7 +48,8 @@ values = [{values}]
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--engine", default="lammps", choices=("lammps", "liggghts"))
-    ap.add_argument("--values", default="0.003,0.01,0.03", help="inertial numbers [0.003,0.01,0.03]")
+    demo = ",".join(f"{v:g}" for v in DEMO_INERTIAL_NUMBERS)
+    ap.add_argument("--values", default=demo, help=f"inertial numbers [the demo's: {demo}]")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the default scene (e.g. run.strain=4)")
     ap.add_argument("--workers", type=int, default=None)
