@@ -360,6 +360,29 @@ def test_the_pool_schedules_by_cores(monkeypatch):
     assert dict(log)["j1"] == 2 and dict(log)["j4"] == 2  # alone
 
 
+def test_the_example_sweeps_plan_engine_only_axes_zips_and_mpi():
+    """Planning only (nothing runs): engine-only axes reach only their engines and leave the
+    physics hash alone; zipped axes pair up; mpi = N is the job's cores."""
+    sweeps = ROOT / "inputs" / "sweeps"
+    rl = sw.load_sweep(sweeps / "rigid_limit_quick.toml")
+    nscd = [r for r in rl.runs if r.engine == "nscd"]
+    md = [r for r in rl.runs if r.engine == "lammps"]
+    assert len(nscd) == 2 * 2 and len(md) == 3 * 2  # nscd.dt x seeds; md.stiffness x seeds
+    assert all(set(r.settings) == {"nscd.dt"} for r in nscd)
+    assert all(set(r.settings) == {"md.stiffness"} and r.mpi == 2 and r.cores == 2 for r in md)
+    for seed in rl.seeds:
+        same = [r for r in rl.runs if r.seed == seed]
+        assert len({r.scene.sample_hash() for r in same}) == 1
+        assert len({r.hashes()["engine_hash"] for r in same}) == 5
+    assert len({r.scene.physics_hash() for r in rl.runs}) == 1
+    ro = sw.load_sweep(sweeps / "roughness_quick.toml")
+    pairs = {(r.settings["walls.roughness_ratio"], r.settings["walls.spacing_factor"]) for r in ro.runs}
+    assert pairs == {(0.3, 1.5), (0.5, 1.7), (1.0, 1.3)} and len(ro.runs) == 3 * 2 * 3
+    assert sorted({r.seed for r in ro.runs}) == [10, 11, 12]
+    mi = sw.load_sweep(sweeps / "mu_of_I_quick.toml")
+    assert len(mi.runs) == 2 * 3 * 2 and all(r.scene.run.strain == 1.0 for r in mi.runs)
+
+
 BAD = [
     ("[foo]\nx = 1\n", "unknown table or key 'foo'"),
     ("", "engines", {"head": 'engines = ["gromacs"]'}),
