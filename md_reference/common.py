@@ -357,7 +357,8 @@ def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: fl
         h_end (float): h at its end [m].
         steps (int): steps of the window [-].
         dt (float): time step [s].
-        ke_max (float): the largest grain kinetic energy in the window [J/m].
+        ke_max (float): the largest translational kinetic energy of the grains in
+            the window [J/m].
         ke_scale (float): its scale, :func:`settle_ke_scale` [J/m].
         tolerance (float): compression.settle_tolerance [1/s and -].
         ok_windows (int): settled windows in a row before this one [-].
@@ -375,15 +376,18 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
     """Kinetic-energy scale of the settle rule: 1/2 M v^2 [J/m], M the grains' mass,
     v = scene.wall_speed(h) the wall speed the shear stage would start with at h.
 
-    The former scale, N Sigma_c d^2, is kappa times the packing's elastic energy
-    (about 1e4 x the kinetic energy of the shear flow on the default scene), so a
-    KE criterion on it never decided anything. Against 1/2 M v^2 the rule asks
-    that the grains' residual motion carry at most ``settle_tolerance`` of the
-    kinetic energy of the coming shear flow: a quiet start at any I_e. It
-    decides: the tiny LAMMPS test scene (tolerance 1e-2) now settles after
-    140000 steps instead of 120000; the default scene's compression used to
-    end with KE = 9.9e-3 of this scale (tolerance 1e-3), rattlers still moving.
-    A rigid-body engine has the same scale (no elastic energy needed).
+    The rule compares the grains' *translational* kinetic energy with it
+    (rotation is left out: a rattler without contacts keeps its spin for ever,
+    and on the default scene that rotational energy, 2.5e-3 J/m, alone held
+    the ratio above 1e-3 up to compression.max_time). The former scale, N
+    Sigma_c d^2, is kappa times the packing's elastic energy (930 x this one on
+    the default scene), so a KE criterion on it never decided anything. Against
+    1/2 M v^2 the rule asks that the grains' residual motion carry at most
+    ``settle_tolerance`` of the kinetic energy of the coming shear flow: a quiet
+    start at any I_e. It decides: the default scene's compression used to end
+    (by the h rate alone) with a translational KE of 6.4e-3 of this scale; the
+    tiny LAMMPS test scene (tolerance 1e-2) now settles 20000 steps later. A
+    rigid-body engine has the same scale (no elastic energy needed).
 
     Args:
         scene (xval.scene.Scene): the scene.

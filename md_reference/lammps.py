@@ -329,7 +329,7 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
     s = timings.series_every
     lines += [
         f"fix ser all ave/time {s} 1 {s} v_h v_vy f_load[1] f_load[2] c_fb[1] c_fb[2] v_ke "
-        f"v_sxx v_syy v_sxy format \" %.17g\" file {series_file}",
+        f"v_sxx v_syy v_sxy c_ket format \" %.17g\" file {series_file}",
         f"fix inv all ave/time 1 {s} {s} v_invh format \" %.17g\" file {strain_file}",
         "thermo_style custom step atoms ke v_h v_syy",
         f"thermo {max(timings.sample_every, 1000)}",

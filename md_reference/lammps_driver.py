@@ -176,7 +176,7 @@ class Driver:
         self.series = common.SeriesReader(out / f"series_{st.launches}.txt", engine="LAMMPS")
         self.invh = common.SeriesReader(out / f"invh_{st.launches}.txt", engine="LAMMPS")
         self._invh_pending: dict[int, float] = {}
-        self._ser_pending = np.zeros((0, 11))
+        self._ser_pending = np.zeros((0, 12))
 
     # ---- per-chunk bookkeeping -------------------------------------------
     def sample_overlaps(self) -> np.ndarray:
@@ -235,7 +235,7 @@ class Driver:
                 st.strain += s * f_incr * st.v * self._invh_pending.pop(step)
             rows.append((step, STAGE_SHEAR if shear else STAGE_COMPRESSION, st.strain, row))
             st.last_series_step = step
-        self._ser_pending = np.array(keep) if keep else np.zeros((0, 11))
+        self._ser_pending = np.array(keep) if keep else np.zeros((0, 12))
         for k in [k for k in self._invh_pending if k <= st.last_series_step]:
             self._invh_pending.pop(k)
         if not rows:
@@ -258,7 +258,7 @@ class Driver:
             self._series_buffer.append((steps, block))
             if time.perf_counter() - self._t_flush > SERIES_FLUSH_S:
                 self.flush_series()
-        return {"step": steps, **block}
+        return {"step": steps, "ke_translational": a[:, 11], **block}
 
     def flush_series(self) -> None:
         """Write the buffered series rows to the trajectory (rank 0)."""
@@ -369,7 +369,8 @@ class Driver:
             self.sample_overlaps()
             block = self.consume_series()
             if block is not None:
-                st.window_ke_max = max(st.window_ke_max, float(block["kinetic_energy"].max()))
+                # translational: spinning rattlers keep their rotation for ever
+                st.window_ke_max = max(st.window_ke_max, float(block["ke_translational"].max()))
                 h_now = float(block["h"][-1])
                 if not math.isfinite(st.window_h0):
                     st.window_h0 = float(block["h"][0])

@@ -295,7 +295,8 @@ class _Run:
         self.step = int(step[-1])
         self.strain = float(strain[-1])
         self.h = float(h[-1])
-        return {"vy": rows[:, 3], "h": h, "ke": ke, "ke_raw": rows[:, 8]}
+        return {"vy": rows[:, 3], "h": h, "ke": ke, "ke_raw": rows[:, 8],
+                "ke_translational": rows[:, 13]}
 
     # ---- frames -------------------------------------------------------
     def _frame(self) -> None:
@@ -354,7 +355,8 @@ class _Run:
             r = self._consume(STAGE_COMPRESSION)
             if r is None:
                 raise EngineError("LIGGGHTS: no series rows written in compression")
-            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_raw"].max()),
+            # translational KE: spinning rattlers keep their rotation for ever
+            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_translational"].max()),
                                settle_ke_scale(sc, self.sample, self.params.density, self.h),
                                tm.settle_tolerance, ok_windows)
             self.state.update(settle_rate=chk.rate, settle_ke=chk.ke)

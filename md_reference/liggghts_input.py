@@ -306,7 +306,8 @@ def _print_fixes(timings, series_file: str, overlap_file: str) -> list[str]:
     # (-sum_c (l x f)_z, contact points at r - delta/2 on both sides) gives the
     # trajectory's sum f_x l_y
     row = ("XS $(step) $(v_stage) $(v_h) $(v_topvy) $(f_load[1]) $(f_load[2]) $(c_fb[1]) "
-           "$(c_fb[2]) $(v_ekin) $(c_pv[1]*vol) $(c_pv[2]*vol) $(c_pv[4]*vol+c_tqs) $(f_sgam)")
+           "$(c_fb[2]) $(v_ekin) $(c_pv[1]*vol) $(c_pv[2]*vol) $(c_pv[4]*vol+c_tqs) $(f_sgam) "
+           "$(c_ke)")
     ov = "XO $(step) $(c_ovmax) $(c_ovave) $(c_ovsum)"
     return [f'fix pseries all print {s} "{row}" file {series_file} screen no title none',
             f'fix poverlap all print {timings.sample_every} "{ov}" file {overlap_file} screen no title none']

@@ -228,7 +228,15 @@ def test_top_wall_holds_sigma_and_contact_stress_equals_wall_stress(run_dir):
     assert wall_top == pytest.approx(sigma, rel=5e-3)
     # the packing's contact stress equals the wall stress (both walls)
     assert contact == pytest.approx(wall_top, rel=5e-3)
-    assert -wall_bottom == pytest.approx(wall_top, rel=5e-3)
+    # the two walls' forces differ by the grains' momentum change, and their
+    # sampled means by sampling noise: within 4 block standard errors (20 blocks)
+    # of the difference series (the former fixed 0.5 % was a third of one such
+    # error: it passed by luck and failed once the compression ended later)
+    diff = (ser["wall_force_top"][sh, 1] + ser["wall_force_bottom"][sh, 1]) / L_
+    blocks = np.array([b.mean() for b in np.array_split(diff, 20)])
+    se = blocks.std(ddof=1) / np.sqrt(len(blocks))
+    assert se < 0.03 * sigma                                   # power (1.5 % seen)
+    assert abs(diff.mean()) < 4 * se, (diff.mean(), se)
     # shear stress too: the grains drag the top wall back (-x): sigma_xy = f_x / L < 0
     sxy_wall = ser["wall_force_top"][sh, 0].mean() / L_
     assert sxy_wall < 0
@@ -268,14 +276,15 @@ def test_lammps_error_surfaces_as_one_line(tmp_path):
     assert "\n" not in msg and "ERROR" in msg and "restart" in msg.lower()
 
 
-def test_resume_from_restart_files(tmp_path):
+def test_resume_from_restart_files(tmp_path, monkeypatch):
     """Interrupted after a checkpoint past strain 0.3 (test hook), then --resume:
-    the trajectory equals the uninterrupted run's bit for bit (series, frames)."""
+    the trajectory equals the uninterrupted run's bit for bit (series, frames),
+    given the same checkpoint schedule (a checkpoint's full setup reorders the
+    force sums, so the schedule is part of the run)."""
     scene_path = _scene_file(tmp_path)
     s = load_scene(scene_path, ["run.strain=0.6"])
     out = tmp_path / "res"
-    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_STRAIN="0", XVAL_LAMMPS_CHECKPOINT_STEPS="0",
-               XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
+    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_STRAIN="0", XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
     code = ("import sys; from xval.scene import load_scene; from md_reference import lammps as L;"
             "from xval.engine_api import RunOptions;"
             f"L.run(load_scene({str(scene_path)!r}, ['run.strain=0.6']), {str(out)!r}, RunOptions(quiet=True))")
@@ -283,6 +292,7 @@ def test_resume_from_restart_files(tmp_path):
     assert p.returncode != 0 and "interrupted" in p.stderr
     ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
     assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6
+    monkeypatch.setenv("XVAL_LAMMPS_CHECKPOINT_STRAIN", "0")   # the driver inherits it
     res = L.run(s, out, RunOptions(quiet=True, resume=True))
     assert res.strain >= 0.6
     # checkpoints after every chunk must not disturb the dynamics (write_restart

@@ -30,7 +30,8 @@ def _scene(*overrides):
 
 
 def test_data_file_read_back_holds_the_scene(tmp_path):
-    """ids, types, radii and positions (bit-exact), 2D masses rho pi r^2, top wall M_w / n_t."""
+    """ids, types, radii and positions (bit-exact), 2D masses rho pi r^2, top wall M_w / n_t,
+    bottom wall BOTTOM_MASS_FACTOR x its disk mass."""
     s = _scene("walls.top_mass=3.0")
     smp = make_sample(s)
     p = soft_contact_parameters(s, "liggghts")
@@ -59,6 +60,7 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
     assert np.array_equal(types[: smp.n], tb.grain_type)
     assert np.all(types[smp.n: smp.n + nb] == LIG_TYPE_BOTTOM) and np.all(types[smp.n + nb:] == LIG_TYPE_TOP)
     m_ref, _ = body_masses(s, smp, p)
+    m_ref[smp.n:smp.n + nb] *= lin.BOTTOM_MASS_FACTOR   # the bottom wall: effectively infinite
     np.testing.assert_allclose(a["mass"][order], m_ref, rtol=1e-13)
     assert math.isclose(a["mass"][order][smp.n + nb:].sum(), 3.0, rel_tol=1e-12)
     # a 3D sphere mass would be (4/3) r rho pi r^2: off by a factor 2/3 d / 1 m

@@ -74,7 +74,9 @@ def test_ar1_coverage_grid():
             print(f"{n:6d} {tau:4d} | {flag:9.3f} {cov:6.3f} ({used:4d})      | {cov_old:6.3f}")
     for n, tau, flag, cov, used, cov_old in rows:
         if n >= 20 * tau:
-            assert 0.90 <= cov <= 0.98, (n, tau, cov, flag)
+            # the band holds the true coverage: allow 2 Monte Carlo standard errors
+            mc = 2 * math.sqrt(0.95 * 0.05 / used)
+            assert 0.90 - mc <= cov <= 0.98 + mc, (n, tau, cov, flag)
         if n <= 5 * tau:
             assert flag >= 0.95, (n, tau, flag)
         elif n < 10 * tau:
