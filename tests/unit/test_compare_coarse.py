@@ -312,3 +312,63 @@ def test_strain_rate_sign_and_centred_gradient():
                                atol=1e-12)
     g = coarse.interpolate(y, np.column_stack([y, -2 * y]), np.array([0.25, 2.0]))
     np.testing.assert_allclose(g, [[0.25, -0.5], [1.0, -2.0]])
+
+
+# ---- found by mutation testing (scripts/mutate_py.py)
+
+def test_cg_fields_are_translation_invariant():
+    # the same packing 1 m higher, on a grid 1 m higher: the same profile (the kernel loop
+    # bounds are relative to the grid's first point)
+    pos, vel, m, L = _sheared_square(n_row=12)
+    h = pos[:, 1].max()
+    grid = coarse.profile_grid(-10 * W, h + 10 * W, W, 4)
+    kw = dict(velocity=vel, radius=np.full(len(pos), R), mass=m)
+    p0 = coarse.coarse_grain_profile(grid, L, W, position=pos, **kw)
+    p1 = coarse.coarse_grain_profile(grid + 1.0, L, W, position=pos + [0.0, 1.0], **kw)
+    np.testing.assert_allclose(p1.mass, p0.mass, rtol=1e-9, atol=1e-12 * p0.mass.max())
+    dy = grid[1] - grid[0]
+    assert np.trapezoid(p1.mass, dx=dy) * L == pytest.approx(m.sum(), rel=1e-10)
+    s0 = coarse.cg_segments_1d(grid, [0.02], [0.012], [1.0], W)
+    s1 = coarse.cg_segments_1d(grid + 1.0, [1.02], [0.012], [1.0], W)
+    np.testing.assert_allclose(s1, s0, rtol=1e-9, atol=1e-12 * s0.max())
+    m0 = coarse.cg_points_2d(L, 12, grid, pos, m, W)
+    m1 = coarse.cg_points_2d(L, 12, grid + 1.0, pos + [0.0, 1.0], m, W)
+    np.testing.assert_allclose(m1, m0, rtol=1e-9, atol=1e-12 * m0.max())
+
+
+def test_cg_segment_field_sits_on_the_branch():
+    # first moments: the coarse-grained line density of a branch from x_i to x_j = x_i - l is
+    # centred on the midpoint x_i - l / 2, with the segment's second moment along it
+    L = 0.6  # wide enough that no Gaussian tail wraps around x
+    xi = np.array([[0.3, 0.05]])
+    for l in (np.array([[0.02, 0.012]]), np.array([[-0.018, 0.006]]), np.array([[0.0, -0.02]])):
+        grid = np.linspace(-0.15, 0.25, 801)
+        s = coarse.cg_segments_2d(L, 600, grid, xi, l, [1.0], W)[..., 0]
+        x = (np.arange(600) + 0.5) * L / 600
+        tot = s.sum()
+        mid = xi[0] - 0.5 * l[0]
+        assert (s.sum(axis=0) @ x) / tot == pytest.approx(mid[0], abs=1e-9)
+        assert (s.sum(axis=1) @ grid) / tot == pytest.approx(mid[1], abs=1e-9)
+        # second moment along y: Gaussian l^2 plus the uniform segment's l_y^2 / 12
+        var_y = (s.sum(axis=1) @ (grid - mid[1]) ** 2) / tot
+        assert var_y == pytest.approx(W * W + l[0, 1] ** 2 / 12.0, rel=1e-6)
+        var_x = (s.sum(axis=0) @ (x - mid[0]) ** 2) / tot
+        assert var_x == pytest.approx(W * W + l[0, 0] ** 2 / 12.0, rel=1e-4)
+
+
+def test_nearly_flat_branch_correction_is_exact():
+    # |l_y| < 1e-3 l switches to the midpoint value with its second-order correction: against
+    # the exact erf difference to 1e-11 (the correction itself is ~ 3e-8 there)
+    ly = 0.9e-3 * W
+    grid = np.linspace(-5 * W, 5 * W, 41)
+    s = coarse.cg_segments_1d(grid, [0.0], [ly], [1.0], W)[:, 0]
+    sq = math.sqrt(2.0) * W
+
+    def dphi(u):  # Phi(u + ly) - Phi(u) from the tail nearer to u (no cancellation)
+        if u + 0.5 * ly < 0:
+            return 0.5 * (math.erfc(-(u + ly) / sq) - math.erfc(-u / sq))
+        return 0.5 * (math.erfc(u / sq) - math.erfc((u + ly) / sq))
+    exact = np.array([dphi(u) for u in grid]) / ly
+    np.testing.assert_allclose(s, exact, rtol=1e-11, atol=1e-14 * exact.max())
+    mid = np.exp(-0.5 * ((grid + 0.5 * ly) / W) ** 2) / (math.sqrt(2 * math.pi) * W)
+    assert np.max(np.abs(s / mid - 1.0)) > 1e-8  # the correction matters at this tolerance

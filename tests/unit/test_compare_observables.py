@@ -438,3 +438,10 @@ def test_rattlers_match_brute_force_on_random_networks():
         bearing = rng.random(len(i)) < 0.8
         ref = _rattlers_brute(i[bearing], j[bearing], n)
         np.testing.assert_array_equal(obs.rattlers(i, j, bearing, n), ref, err_msg=f"trial {trial}")
+
+
+def test_fabric_of_one_and_of_weightless_contacts():
+    n = np.array([[0.6, 0.8]])
+    np.testing.assert_allclose(obs.fabric(n), [[0.36, 0.48], [0.48, 0.64]], rtol=1e-15)
+    assert np.isnan(obs.fabric(np.zeros((0, 2)))).all()
+    assert np.isnan(obs.force_fabric(np.array([[1.0, 0.0], [0.0, 1.0]]), np.zeros(2))).all()
