@@ -9,10 +9,11 @@ M, and a small-sample factor ``t_0.975(nu) / t_0.975(n_eff - 1)``
 (``nu = n / (2 M* + 1)``, the error estimate's own degrees of freedom) so that
 ``mean +- t_0.975(n_eff - 1) se`` is a 95 % interval. ``n_eff = n / tau``. A
 series with ``n < 20 tau`` is too short: se = NaN, ``too_short`` = True.
-Measured (AR(1), 400-2000 series per cell, tests/validation/test_error_coverage.py):
-t(n_eff - 1) 95 % intervals of the series not flagged cover the truth 94-98 %
-for n = 100 ... 10^4 wherever n >= 20 tau; the guard flags 92-100 % of the
-series with n < 10 tau. Ratios (:func:`ratio_mean`) use the delta-method
+Measured (AR(1), 1000 series per cell, tests/validation/test_error_coverage.py):
+t(n_eff - 1) 95 % intervals of the series not flagged cover the truth 91-98 %
+for n = 100 ... 10^4 wherever n >= 20 tau (91 % at n = 20 tau exactly, where
+half the series are flagged); the guard flags 93-100 % of the series with
+n <= 10 tau (the old blocking error covered 38-83 % there). Ratios (:func:`ratio_mean`) use the delta-method
 series ``u_k = (num_k - R den_k) / <den>`` with the same estimator.
 
 Block averaging (Flyvbjerg & Petersen 1989; kept for diagnostics,
