@@ -108,10 +108,9 @@ ENGINE = "lammps"
 #: torques that turn the pair virial's xy = sum l_x f_y into sum f_x l_y)
 BOTTOM_MASS_FACTOR = 1e9
 
-#: shear strain between checkpoints (restart file + checkpoint.json), as LIGGGHTS
-CHECKPOINT_STRAIN = 0.1
-#: compression steps between checkpoints
-CHECKPOINT_COMPRESSION_STEPS = 200_000
+#: shear strain / compression steps between checkpoints (restart file +
+#: checkpoint.json): the shared protocol's (md_reference.protocol)
+from .protocol import CHECKPOINT_COMPRESSION_STEPS, CHECKPOINT_STRAIN  # noqa: E402
 
 #: file names inside DIR
 DATA_FILE, INPUT_FILE, LOG_FILE = "data.lammps", "in.lammps", "log.lammps"
@@ -259,9 +258,9 @@ def pair_commands(params: SoftContactParameters) -> str:
 
 
 def _top_offset(sample) -> float:
-    """ycm of the top wall minus the y of its first row [m]."""
-    ys = sample.top_wall[:, 1]
-    return float(ys.mean() - sample.height)
+    """ycm of the top wall minus the y of its first row [m] (:func:`md_reference.protocol.top_offset`)."""
+    from .protocol import top_offset
+    return top_offset(sample)
 
 
 def system_commands(scene, params: SoftContactParameters, *, data_file: str = DATA_FILE,

@@ -45,8 +45,7 @@ _STOP_AT = os.environ.get("XVAL_LAMMPS_STOP_AT_STRAIN")
 #: wall-clock seconds between writes of buffered series rows to the trajectory
 SERIES_FLUSH_S = 5.0
 
-#: a run is stopped as blown up when KE exceeds this many times its natural scale
-KE_RUNAWAY_FACTOR = 100.0
+from .protocol import KE_RUNAWAY_FACTOR, ke_runaway, runaway_ke_scale, shear_checkpoint_due  # noqa: E402
 
 
 class BlowUp(RuntimeError):
@@ -113,9 +112,7 @@ class Driver:
         self._pre = True
         self._t_stage = time.perf_counter()
         sc = self.scene
-        m_grains = float(np.sum(self.params.density * np.pi * self.sample.radius ** 2))
-        self.ke_scale = self.n * sc.pressure * sc.d ** 2 + 0.5 * m_grains * max(
-            sc.max_wall_speed, sc.wall_speed(self.sample.height)) ** 2
+        self.ke_scale = runaway_ke_scale(sc, self.sample, self.params.density)
         self.is_wall = np.arange(self.nbody) >= self.n
         self._series_buffer: list = []
         self._t_flush = time.perf_counter()
@@ -245,7 +242,7 @@ class Driver:
         ke = a[:, 7]
         if not np.all(np.isfinite(a)):
             raise BlowUp(f"non-finite series values near step {rows[-1][0]}")
-        if ke.max() > KE_RUNAWAY_FACTOR * self.ke_scale:
+        if ke_runaway(float(ke.max()), self.ke_scale):
             raise BlowUp(f"kinetic energy runaway ({ke.max():.3g} J/m > {KE_RUNAWAY_FACTOR:g} x "
                          f"{self.ke_scale:.3g}) at step {rows[-1][0]}")
         dt = self.params.dt
@@ -326,7 +323,7 @@ class Driver:
         in compression, strain in shear): every rank decides alike."""
         st = self.state
         if st.stage == STAGE_SHEAR:
-            due = st.strain - st.last_ckpt_strain >= _CKPT_STRAIN * (1 - 1e-9)
+            due = shear_checkpoint_due(st.strain, st.last_ckpt_strain, _CKPT_STRAIN)
         else:
             due = st.step - st.last_ckpt_step >= _CKPT_STEPS
         if not (force or due):

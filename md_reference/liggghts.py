@@ -64,16 +64,14 @@ from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, contacts_fr
                      settle_ke_scale)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
+from .protocol import (CHECKPOINT_STRAIN, KE_RUNAWAY_FACTOR, ke_runaway, runaway_ke_scale,
+                       shear_checkpoint_due)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
                       solver_facts)
 
 __all__ = ["ENGINE", "available", "check", "run", "measure_restitution", "CHECKPOINT_STRAIN"]
 
 ENGINE = "liggghts"
-#: strain between restart checkpoints of the shear stage [-]
-CHECKPOINT_STRAIN = 0.1
-#: a run is stopped as blown up when KE per grain exceeds this many Sigma d^2 [-]
-KE_RUNAWAY = 10.0
 #: the shear stage is run in chunks of at most this many steps (progress, Ctrl-C)
 MAX_CHUNK = 20000
 
@@ -214,7 +212,7 @@ class _Run:
         self.progress = Progress(quiet=options.quiet)
         self.S = self.timings.series_every
         self.n_grains = scene.particles.n
-        self.ke_scale = self.n_grains * scene.pressure * scene.d ** 2
+        self.ke_scale = runaway_ke_scale(scene, self.sample, self.params.density)
         self.step = 0
         self.strain = 0.0
         self.h = scene.height0
@@ -245,7 +243,8 @@ class _Run:
         return names
 
     def _setup(self, source: str) -> str:
-        return lin.setup_text(self.scene, self.params, self.timings, self.tables, source=source)
+        return lin.setup_text(self.scene, self.params, self.timings, self.tables, source=source,
+                              sample=self.sample)
 
     # ---- reading series -----------------------------------------------
     def _consume(self, stage: int, v: float = 0.0) -> dict | None:
@@ -289,9 +288,9 @@ class _Run:
             stress_contact=rows[:, 9:12] / V[:, None])
         self.writer.write_series(step, step * self.params.dt, **cols)
         ke = rows[:, 8] / self.ke_scale
-        if ke.max() > KE_RUNAWAY:
-            raise PhysicalFailure(f"LIGGGHTS run blew up: kinetic energy {ke.max():.3g} N Sigma d^2 "
-                                  f"at step {int(step[ke.argmax()])}")
+        if ke_runaway(float(rows[:, 8].max()), self.ke_scale):
+            raise PhysicalFailure(f"LIGGGHTS run blew up: kinetic energy {ke.max():.3g} x its "
+                                  f"scale (limit {KE_RUNAWAY_FACTOR:g}) at step {int(step[ke.argmax()])}")
         self.step = int(step[-1])
         self.strain = float(strain[-1])
         self.h = float(h[-1])
@@ -324,6 +323,7 @@ class _Run:
         if getattr(self, "_t_shear", None) is not None:
             self.state["shear_wall_time_s"] = self._shear_base + time.perf_counter() - self._t_shear
         self.state.update(restart_index=k, restart=name, step=self.step, strain=self.strain,
+                          ckpt_strain=self.strain,
                           h=self.h, n_frames=self.writer.n_frames, n_series=self.writer.n_series,
                           ov_max=self.ov_max, ov_sum=self.ov_sum, ov_n=self.ov_n,
                           segment=self.segment, scene_hash=self.scene.scene_hash(),
@@ -377,7 +377,6 @@ class _Run:
         v = float(self.state["wall_speed"])
         s0 = int(self.state["shear_start_step"])
         S, oe, target = self.S, sc.run.output_every, sc.run.strain
-        ck_frames = max(1, int(round(CHECKPOINT_STRAIN / oe)))
         tiny = 1e-12 * target
         while self.strain < target - tiny:
             k = self.writer.n_frames  # frame k is due at strain k * output_every
@@ -389,10 +388,11 @@ class _Run:
                 raise EngineError("LIGGGHTS: no series rows written in shear")
             if self.strain >= goal - tiny:
                 self._frame()
-                if self.writer.n_frames % ck_frames == 0 and self.strain < target - tiny:
-                    self._checkpoint()
-                    if _STOP_AT_STRAIN is not None and self.strain >= _STOP_AT_STRAIN:
-                        raise KeyboardInterrupt
+            if (shear_checkpoint_due(self.strain, float(self.state.get("ckpt_strain", 0.0)))
+                    and self.strain < target - tiny):
+                self._checkpoint()
+                if _STOP_AT_STRAIN is not None and self.strain >= _STOP_AT_STRAIN:
+                    raise KeyboardInterrupt
             self.progress.update("shear", self.strain, target, self.step - s0,
                                  extra=f"h = {self.h / sc.d:.4f} d")
 

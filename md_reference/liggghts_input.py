@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .mapping import disk_mass
+from .protocol import top_offset
 
 #: LIGGGHTS atom types of the walls (grain classes follow, from 3)
 LIG_TYPE_BOTTOM, LIG_TYPE_TOP = 1, 2
@@ -233,7 +234,7 @@ def _table(name: str, a: np.ndarray) -> str:
 
 
 def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
-               skin: float | None = None) -> str:
+               skin: float | None = None, sample=None) -> str:
     """Everything up to the stage-specific wall fixes.
 
     Args:
@@ -241,11 +242,16 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
         tables (ContactTables): the per-type tables.
         source (str): ``read_data FILE`` or ``read_restart FILE`` line.
         skin (float | None): neighbour skin [m]; default 0.1 d.
+        sample (xval.sample.Sample | None): the sample (top-wall offset of h);
+            default ``make_sample(scene)``.
     """
     skin = 0.1 * scene.d if skin is None else skin
     B, Tt = TYPE_BOTTOM, TYPE_TOP
     rw = 0.5 * scene.d_wall
-    y_off = 0.5 * (scene.walls.rows - 1) * 2.0 * rw  # top rows' mean y minus first row y
+    if sample is None:
+        from xval.sample import make_sample
+        sample = make_sample(scene)
+    y_off = top_offset(sample)  # top rows' mean y minus first row y (shared protocol)
     s = timings.series_every
     L = [
         "# xval LIGGGHTS pipeline: " + scene.name + " scene_hash " + scene.scene_hash(),
@@ -337,6 +343,8 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
               "unfix twall"]
     L.append(f"velocity top set {v!r} NULL 0.0")
     if scene.walls.bottom == "counter":
+        if first:   # the bottom's v from the start (frame 0 as in LAMMPS), not at the next step
+            L.append(f"velocity bottom set {-v!r} 0.0 NULL units box")
         L.append(f"fix bmove bottom move linear {-v!r} 0.0 0.0")
     # the scene's strain rule, f v dt / h: its f v dt as the h = 1 increment
     L += ["variable stage equal 1",

@@ -65,6 +65,9 @@ def test_run_is_complete(tiny_run):
         assert np.all(np.diff(off) > 10)  # every frame has contacts
         assert json.loads(tr.f["xval"].attrs["h0"]) == res.h0
         assert json.loads(tr.f["xval"].attrs["wall_speed"]) == res.wall_speed == scene.wall_speed(res.h0)
+        f0 = tr.frame(0)   # frame 0 (strain 0): both walls already at their shear speeds
+        assert f0.top_velocity[0] == pytest.approx(res.wall_speed, rel=1e-12)
+        assert f0.bottom_velocity[0] == pytest.approx(-res.wall_speed, rel=1e-12)
         pos = tr.f["particles/grains/position/value"][:]
         assert pos[..., 0].min() >= 0.0 and pos[..., 0].max() < scene.length
     finally:
@@ -88,8 +91,9 @@ def test_run_is_complete(tiny_run):
 
 
 def test_wall_stress_held(tiny_run):
-    """The grains' time-averaged force on the top wall is Sigma L within 0.5 %
-    (shear stage); the contact stress yy averages to Sigma within 3 %."""
+    """The grains' time-averaged force on the top wall is Sigma L plus the wall's
+    momentum change (shear stage); the contact stress yy averages to Sigma
+    within 3 %."""
     scene, out, res = tiny_run
     tr = open_trajectory(out / "trajectory.h5")
     try:
@@ -98,7 +102,16 @@ def test_wall_stress_held(tiny_run):
         tr.close()
     sh = ser["stage"] == 1
     wall = ser["wall_force_top"][sh, 1].mean() / scene.length
-    assert abs(wall / scene.pressure - 1.0) < 0.005, wall
+    # the wall's momentum balance: <F> = Sigma L + M_w (v_end - v_start) / T, up to
+    # the sampling noise of the 10-step series (4 block errors; 2 % of Sigma here,
+    # so the former fixed 0.5 % passed by luck)
+    vy, tt = ser["top_vy"][sh], ser["time"][sh]
+    expect = scene.pressure + scene.top_mass * (vy[-1] - vy[0]) / ((tt[-1] - tt[0]) * scene.length)
+    F = ser["wall_force_top"][sh, 1] / scene.length
+    blocks = np.array([b.mean() for b in np.array_split(F, 20)])
+    se = blocks.std(ddof=1) / np.sqrt(len(blocks))
+    assert se < 0.03 * scene.pressure
+    assert abs(wall - expect) < 4 * se, (wall, expect, se)
     syy = ser["stress_contact"][sh, 1].mean()
     assert abs(syy / scene.pressure - 1.0) < 0.03, syy
     # the bottom wall carries the same load, downwards on the wall

@@ -338,3 +338,30 @@ def test_liggghts_class_cap_is_not_silent(scene_factory):
     with pytest.warns(RuntimeWarning, match="cap"):
         capped = lin.contact_tables(s, smp, p, max_classes=2)
     assert capped.n_classes == 2 and capped.e_bound > lin.CLASS_RESTITUTION_TOLERANCE
+
+
+def test_shared_protocol_rules(scene_factory):
+    """One rule per decision for both MD pipelines (md_reference.protocol): the h
+    offset of the top wall, the KE runaway limit, the shear checkpoint schedule."""
+    from md_reference import lammps as L
+    from md_reference import liggghts_input as lin
+    from md_reference import protocol
+    for rows in (1, 2):
+        s = scene_factory(f"walls.rows={rows}")
+        smp = make_sample(s)
+        off = protocol.top_offset(smp)
+        assert off == pytest.approx(smp.top_wall[:, 1].mean() - smp.height, abs=1e-15)
+        assert (off > 0) == (rows == 2)
+        assert L._top_offset(smp) == off
+        p = soft_contact_parameters(s, "liggghts")
+        text = lin.setup_text(s, p, protocol_timings(s, p), lin.contact_tables(s, smp, p),
+                              source="read_data x", sample=smp)
+        assert f"variable h equal xcm(top,y)-{off!r}" in text
+    s = scene_factory()
+    smp = make_sample(s)
+    scale = protocol.runaway_ke_scale(s, smp, s.particles.density)
+    assert scale > s.particles.n * s.pressure * s.d ** 2
+    assert not protocol.ke_runaway(0.99 * protocol.KE_RUNAWAY_FACTOR * scale, scale)
+    assert protocol.ke_runaway(1.01 * protocol.KE_RUNAWAY_FACTOR * scale, scale)
+    assert protocol.ke_runaway(float("nan"), scale)
+    assert protocol.shear_checkpoint_due(0.30, 0.20) and not protocol.shear_checkpoint_due(0.29, 0.2)

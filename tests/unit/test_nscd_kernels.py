@@ -126,10 +126,12 @@ def test_transfer_keeps_impulses_of_surviving_pairs():
     assert np.array_equal(rn, [2.0, 3.0, 0.0, 4.0]) and np.array_equal(rt, [-2.0, -3.0, 0.0, -4.0])
 
 
-def test_stale_numba_cache_is_dropped_when_a_kernel_source_changes(tmp_path):
+def test_stale_numba_cache_is_dropped_when_a_kernel_source_changes(tmp_path, monkeypatch):
     """numba keys its cache on a function's own file only: a change in a callee
-    module must remove the cached kernels (kernels.drop_stale_cache)."""
+    module must remove the cached kernels (kernels.drop_stale_cache; it leaves
+    a cache under NUMBA_CACHE_DIR alone, so that is unset here)."""
     from nscd.kernels import drop_stale_cache
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     src = [tmp_path / "a.py", tmp_path / "b.py"]
     for f in src:
         f.write_text("x = 1\n")

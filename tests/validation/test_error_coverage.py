@@ -167,3 +167,12 @@ def test_replica_spread_matches_reported_errors(replicas):
     p = float(chi2.sf(pooled, dof))
     print(f"pooled chi2 {pooled:.2f} / {dof}  p = {p:.3f}")
     assert p > 1e-3
+    # contrast (not asserted): the old blocking error, from blocking_curves
+    for key in ("phi", "z", "gamma_dot_center"):
+        m = np.array([s[key] for s in replicas])
+        e = np.array([s["blocking_curves"][key]["se"][s["blocking_curves"][key]["level"]]
+                      for s in replicas])
+        w = 1 / e ** 2
+        c2 = float(np.sum(w * (m - np.sum(w * m) / w.sum()) ** 2))
+        print(f"old blocking {key:18s} chi2 {c2:.2f} / {len(m) - 1}  "
+              f"p = {float(chi2.sf(c2, len(m) - 1)):.2g}")
