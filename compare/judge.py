@@ -94,6 +94,18 @@ class Run:
             k = (self.summary.get("solver") or {}).get("kappa")
         return math.nan if k is None else float(k)
 
+    @property
+    def dt(self) -> float:
+        """NSCD time step [s] (NaN for MD or when unknown)."""
+        if self.engine != "nscd":
+            return math.nan
+        v = (self.summary.get("engine_physics") or {}).get("dt")
+        if v is None:
+            v = (self.scene.get("nscd") or {}).get("dt")
+        if v is None:
+            v = (self.summary.get("solver") or {}).get("dt")
+        return math.nan if v is None else float(v)
+
     def estimate(self, key: str) -> Estimate:
         s = self.summary
         if key == "gamma_dot_star_ratio" and s.get(key) is None:
@@ -375,6 +387,7 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "n_particles": r.summary.get("n_particles"),
                              "version": r.summary.get("version", {})}
     return {"verdict": overall, "table": table, "points": points, "rigid_limit": rigid,
+            "dt_limit": _dt_limits(groups, qs, tolerances),
             "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
                        "settings_differ": settings_differences(p)} for p in pairs],
             "runs": runs, "notes": _notes(pairs)}
@@ -435,6 +448,52 @@ def _rigid_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
                         "note": ("two stiffnesses: both forms fit exactly; the limit shown is "
                                  f"{best.form}'s") if two else
                         f"{best.form} fits best (chi2 {best.chi2:.3g} on {best.dof} dof)"})
+    return out
+
+
+def _dt_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
+    """dt -> 0 on the NSCD side: for pairs with one reference setting and NSCD runs at >= 2
+    time steps, fit ``a + b dt`` to the NSCD values and test the limit against the reference.
+
+    Reported beside the per-dt verdicts (never replacing them): NSCD z grows
+    logarithmically in dt (method.md §5), so a poor linear fit (p < 0.01) is flagged.
+    """
+    from .verdict import extrapolate
+    fams: dict[tuple[str, str], list[tuple[float, list[Pair]]]] = {}
+    for (eng, point), ps in groups.items():
+        dt = ps[0].a.dt
+        if math.isfinite(dt):
+            ph, _, hb = point.split("/")
+            fams.setdefault((eng, f"{ph}/*/{hb}"), []).append((dt, ps))
+    out = []
+    for (eng, fam), members in fams.items():
+        if len({d for d, _ in members}) < 2:
+            continue
+        members.sort(key=lambda m: m[0])
+        for q in qs:
+            tol = tolerances[q]
+            dts, val, err, neff = [], [], [], []
+            ref: dict[str, Estimate] = {}
+            for d, ps in members:
+                e = _mean_estimate([p.a.estimate(q) for p in ps])
+                dts.append(d)
+                val.append(e.value)
+                err.append(e.err)
+                neff.append(e.neff)
+                for p in ps:
+                    ref[p.b.label] = p.b.estimate(q)
+            fit = extrapolate(dts, val, err, "dt", neff=neff)
+            b = _mean_estimate(list(ref.values()))
+            margin = tol.margin(b.value)
+            verdict = None
+            if math.isfinite(fit.limit.value) and math.isfinite(margin) and margin > 0:
+                verdict = equivalence(fit.limit, b, margin, tol.level, quantity=q).to_dict()
+            converges = not (math.isfinite(fit.p_value) and fit.p_value < 0.01)
+            out.append({"engines": eng, "family": fam, "quantity": q, "dt": dts, "values": val,
+                        "errors": err, "reference": asdict_estimate(b), "fit": fit.to_dict(),
+                        "verdict": verdict, "linear_in_dt": converges,
+                        "note": "" if converges else
+                        f"not linear in dt (p = {fit.p_value:.2g}): the limit is not trustworthy"})
     return out
 
 

@@ -220,3 +220,21 @@ def test_runs_too_short_for_their_own_errors_fall_back_on_the_paired_scatter(tmp
     # two samples are not enough to stand in: inconclusive
     rep = judge(pair_runs(load_runs(paths[:4])), {"phi": TOL["phi"]})
     assert rep["table"][0]["status"] == "inconclusive"
+
+
+def test_dt_limit_on_the_nscd_side(tmp_path):
+    """NSCD mu = 0.28 + 40 dt at dt = 5e-5 ... 4e-4 s against one MD run: the dt -> 0 limit."""
+    paths = [write_run(tmp_path, "l", summary("lammps", "s1", "P", mu=(0.280, 0.001, 80)))]
+    for dt in (5e-5, 1e-4, 2e-4, 4e-4):
+        s = summary("nscd", "s1", "P", mu=(0.28 + 40 * dt, 0.001, 80))
+        s["engine_hash"] = f"n-{dt:g}"
+        s["engine_physics"]["dt"] = dt
+        paths.append(write_run(tmp_path, f"n{dt:g}", s))
+    rep = judge(pair_runs(load_runs(paths)), {"mu": Tolerance("mu", abs=0.01)})
+    lim = rep["dt_limit"][0]
+    assert lim["dt"] == [5e-5, 1e-4, 2e-4, 4e-4] and lim["linear_in_dt"]
+    f = lim["fit"]["limit"]
+    assert abs(f["value"] - 0.28) < 3 * f["err"]
+    assert lim["verdict"]["status"] == "pass"
+    # per-dt verdicts stay in the table: the coarsest (0.296) fails the 0.01 margin
+    assert rep["table"][0]["status"] == "fail"
