@@ -207,6 +207,77 @@ def _fig_profiles(rep, png):
     return png
 
 
+def _fig_limits(rep, png):
+    """The rigid limit: each quantity against 1/kappa with both fits, the tested engine at 0."""
+    import matplotlib.pyplot as plt
+    from .verdict import FORMS
+    rl = [r for r in rep.get("rigid_limit", []) if r["quantity"] in ("mu", "phi", "z", "z_raw", "I_center")]
+    if not rl:
+        return None
+    fig, axes = plt.subplots(1, len(rl), figsize=(3.6 * len(rl) + 0.5, 3.6), squeeze=False)
+    for ax, r in zip(axes[0], rl):
+        k = np.array(r["kappa"], np.float64)
+        x = 1.0 / k
+        ax.errorbar(x, [_num(v) for v in r["values"]], yerr=[_num(e) for e in r["errors"]], fmt="o",
+                    color=_COLOURS.get(r["engines"].split(" vs ")[1]), label=r["engines"].split(" vs ")[1])
+        xs = np.linspace(0, x.max() * 1.05, 60)
+        ks = np.where(xs > 0, 1.0 / np.maximum(xs, 1e-300), np.inf)
+        for form, f in r["fits"].items():
+            a, b = _num(f["limit"]["value"]), _num(f["slope"])
+            if math.isfinite(a) and math.isfinite(b):
+                fx = FORMS[form](ks) if form != "dt" else xs
+                ax.plot(xs, a + b * fx, lw=1, ls="-" if form == r["best_form"] else ":",
+                        label=f"a + b {form}", color="0.3")
+        t = r["tested"]
+        ax.errorbar([0], [_num(t["value"])], yerr=[_num(t["err"]) if t["err"] is not None else 0],
+                    fmt="*", ms=10, color=_COLOURS.get(r["engines"].split(" vs ")[0]),
+                    label=r["engines"].split(" vs ")[0])
+        st = (r.get("verdict") or {}).get("status", "no verdict")
+        ax.set_title(f"{r['quantity']}: rigid limit {st}", fontsize=9)
+        ax.set_xlabel("1 / kappa")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
+def _fig_resolution(rep, png):
+    """z against each method's time resolution: NSCD dt, MD contact time t_c."""
+    import matplotlib.pyplot as plt
+    pts: dict[str, list[tuple[float, float, float]]] = {}
+    for lab, r in rep["runs"].items():
+        s = _summary_of(r["path"])
+        if s is None:
+            continue
+        ep = s.get("engine_physics") or {}
+        sol = s.get("solver") or {}
+        x = ep.get("dt") if r["engine"] == "nscd" else (ep.get("t_c") or sol.get("t_c"))
+        if r["engine"] == "nscd" and x is None:
+            x = sol.get("dt")
+        z, ze = _num(s.get("z")), _num(s.get("z_err"))
+        if x is not None and math.isfinite(z):
+            pts.setdefault(r["engine"], []).append((float(x), z, ze))
+    if not pts:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for eng, v in pts.items():
+        v = np.array(sorted(v))
+        ax.errorbar(v[:, 0], v[:, 1], yerr=np.nan_to_num(v[:, 2]), fmt="o",
+                    color=_COLOURS.get(eng), label=f"{eng} ({'dt' if eng == 'nscd' else 't_c'})")
+    ax.set_xscale("log")
+    ax.set_xlabel("time resolution [s]: NSCD dt, MD contact time t_c")
+    ax.set_ylabel("z (rattler-free)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("coordination against each method's time resolution", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return png
+
+
 def _fig_cost(rep, png):
     import matplotlib.pyplot as plt
     labs, cost, cols = [], [], []
@@ -332,7 +403,10 @@ def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
     f_curves = _fig_curves(runs_by_engine, figs / "curves.png")
     f_prof = _fig_profiles(rep, figs / "profiles.png")
     f_cost = _fig_cost(rep, figs / "cost.png")
-    rep["figures"] = [str(p.relative_to(out)) for p in (f_diff, f_curves, f_prof, f_cost) if p]
+    f_lim = _fig_limits(rep, figs / "rigid_limit.png")
+    f_res = _fig_resolution(rep, figs / "z_resolution.png")
+    rep["figures"] = [str(p.relative_to(out)) for p in (f_diff, f_curves, f_prof, f_cost, f_lim, f_res)
+                      if p]
     atomic_write_text(out / "report.json",
                       json.dumps(_clean(rep), indent=2, default=_json_default, allow_nan=False) + "\n")
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in rep.get("notes", [])) or "<li>none</li>"
@@ -353,6 +427,10 @@ th{{background:#eee}}img{{max-width:100%}}code{{font-size:12px}}</style></head>
 {_img(f_curves, "mu(I*), phi(I*), z(I*) per engine, errors in both variables")}
 <h2>Velocity profiles</h2>
 {_img(f_prof, "steady v_x / v_wall against (y - y_c) / d, per point")}
+<h2>Rigid limit (MD at several kappa)</h2>
+{_img(f_lim, "each quantity against 1/kappa with a + b/kappa and a + b/sqrt(kappa); NSCD at 1/kappa = 0")}
+<h2>Coordination against time resolution</h2>
+{_img(f_res, "z against NSCD dt and MD contact time t_c")}
 <h2>Every point</h2>
 {_points_html(rep)}
 <h2>Cost</h2>
