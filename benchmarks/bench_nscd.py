@@ -131,6 +131,9 @@ def bench(n: int, strain: float) -> dict:
         "contacts_iterated_mean": st.contacts_mean, "contacts_active_mean": st.active_mean,
         "candidates_mean": st.candidates_mean,
         "updates_per_s_in_run": st.updates / t_shear,
+        # local solves per force-bearing contact (r_n > 0) and step: sweeps x iterated / active
+        "updates_per_force_bearing_contact": st.updates / (st.steps * st.active_mean),
+        "load_average": _load(),
         "sweep_s_per_disk": rates["sweep_s"] / n,
         "sweep": rates, "memory_bytes_per_disk": memory_per_disk(s),
     }
@@ -166,10 +169,13 @@ def tolerance_study(n: int, strain: float, configs, steady_from: float = 0.5,
     with block standard errors (``blocks`` blocks).
     """
     rows = []
-    for tol, relax in configs:
+    for cfg in configs:
+        # (tolerance, relax) or a dict of Params attributes
+        cfg = dict(cfg) if isinstance(cfg, dict) else {"tol": cfg[0], "relax": cfg[1]}
         sc, s = compressed(n)
-        s.params.tol = tol
-        s.params.relax = relax
+        for k, val in cfg.items():
+            setattr(s.params, k, val)
+        tol, relax = s.params.tol, s.params.relax
         s.params.series_every = 10
         h0 = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
         _set_shear(s, sc, h0)
@@ -194,7 +200,9 @@ def tolerance_study(n: int, strain: float, configs, steady_from: float = 0.5,
                                                                 np.array_split(syy, blocks))])
         phi = area / (s.params.length * ser[:, K.S_H])
         st = S.SolverStats.from_system(s)
-        rows.append({"n": n, "tolerance": tol, "relax": relax, "strain": [steady_from, strain],
+        rows.append({"n": n, "config": cfg, "tolerance": tol, "relax": relax,
+                     "iter_min": s.params.iter_min, "extrap_every": s.params.extrap_every,
+                     "strain": [steady_from, strain], "load_average": _load(),
                      "wall_s_per_unit_strain": el / (s.strain - st0),
                      "sweeps_mean": st.sweeps_mean, "cap_fraction": st.cap_fraction,
                      "residual_mean": st.residual_mean,
@@ -601,6 +609,8 @@ def main(argv=None) -> int:
     ap.add_argument("--strain", type=float, default=None)
     ap.add_argument("--tolerance-study", action="store_true",
                     help="cost and mu, phi, z against (tolerance, relax) on the 600-disk scene")
+    ap.add_argument("--iter-min-study", default=None,
+                    help="comma-separated iter_min values: cost and mu, phi, z on the 600-disk scene")
     ap.add_argument("--tiled", default=None,
                     help="comma-separated tiling factors k: N = 500 k from a dense tiled start")
     ap.add_argument("--steps", type=int, default=300, help="timed steps (--tiled)")
@@ -619,6 +629,21 @@ def main(argv=None) -> int:
         global COLOURED
         COLOURED = a.coloured
         main_tiled([int(x) for x in a.tiled.split(",")], a.warm_steps, a.steps, a.threaded_steps)
+        return 0
+    if a.iter_min_study:
+        # the source used 40 sweeps at least per step; the default is 1 (method.md §3)
+        strain = a.strain if a.strain is not None else 3.0
+        base = {"tol": 1e-3, "relax": 1.0, "extrap_every": 4}
+        configs = [{**base, "iter_min": int(k)} for k in a.iter_min_study.split(",")]
+        rows = tolerance_study(600, strain, configs)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        path = RESULTS / f"nscd_iter_min_{time.strftime('%Y%m%dT%H%M%S')}.json"
+        path.write_text(json.dumps({"benchmark": "nscd_iter_min", "note":
+                                    "same compressed 600-disk packing, shear strain "
+                                    f"0.5-{strain}, means over blocks of the strain window; "
+                                    "timings on 2 shared cores",
+                                    "results": rows}, indent=2) + "\n")
+        print(path)
         return 0
     if a.tolerance_study:
         strain = a.strain if a.strain is not None else 2.5

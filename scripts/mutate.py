@@ -402,20 +402,30 @@ def main(argv=None) -> int:
                             "seconds": round(secs, 1), "tail": tail if outcome == "killed" else ""})
             print(f"[{k + 1}/{len(chosen)}] {outcome:8s} {status:7s} {secs:6.0f} s  {m.id}  "
                   f"({m.source_line})", flush=True)
+            _write(out, a, ops, muts, chosen, results, stamp, complete=False)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    doc = _write(out, a, ops, muts, chosen, results, stamp, complete=len(results) == len(chosen))
+    print(f"score {doc['killed']}/{doc['killed'] + doc['survived']}; {out}")
+    return 0
+
+
+def _write(out: Path, a, ops, muts, chosen, results, stamp, complete: bool) -> dict:
+    """The JSON report, rewritten after every mutant (``complete`` false until the
+    last one: an interrupted run keeps what it measured)."""
     killed = sum(r["outcome"] == "killed" for r in results)
     survived = sum(r["outcome"] == "survived" for r in results)
     doc = {"files": a.files, "tests": a.tests, "ops": list(ops), "functions": a.functions,
-           "exclude": a.exclude,
-           "seed": a.seed, "sample": a.sample, "candidates": len(muts), "run": len(results),
-           "killed": killed, "survived": survived,
+           "exclude": a.exclude, "custom": a.custom,
+           "seed": a.seed, "sample": a.sample, "candidates": len(muts), "chosen": len(chosen),
+           "run": len(results), "complete": complete, "killed": killed, "survived": survived,
            "score": killed / (killed + survived) if results else None,
            "when": stamp, "python": sys.version.split()[0], "results": results}
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"score {killed}/{killed + survived}; {out}")
-    return 0
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, out)
+    return doc
 
 
 if __name__ == "__main__":
