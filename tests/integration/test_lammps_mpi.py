@@ -70,3 +70,24 @@ def test_two_ranks_give_the_same_rheology(tmp_path):
         assert ea <= max_err and eb <= max_err, f"{key}: errors {ea}, {eb} too large for power"
         margin = 3.0 * math.hypot(ea, eb)
         assert abs(a[key] - b[key]) <= margin, f"{key}: {a[key]} vs {b[key]} (margin {margin})"
+
+
+def test_two_ranks_frames_carry_the_step_forces(tmp_path):
+    """On 2 ranks the frames' pair forces are the step's own too (inter-rank pairs:
+    ghosts at the half-step velocities, owned atoms set back to them for the
+    dump): contact stress = series at the same step to 1e-9 sigma_yy on every
+    component; the overlaps come from the ranks' pair lists (write_dump path)."""
+    from tests.integration.test_lammps_pipeline import (TINY, assert_overlaps_match_frames,
+                                                        frame_vs_series)
+    from xval.engine_api import RunOptions
+    from xval.scene import scene_from_toml
+    from xval.trajectory import open_trajectory
+    import numpy as np
+    s = scene_from_toml(TINY, ["run.strain=0.3"])
+    res = L.run(s, tmp_path / "mpi", RunOptions(quiet=True, mpi=2))
+    assert res.solver["mpi_ranks"] == 2
+    with open_trajectory(tmp_path / "mpi" / "trajectory.h5") as t:
+        d = frame_vs_series(t, t.series())
+    syy = np.abs(d[:, 4]).mean()
+    assert len(d) >= 4 and np.all(np.abs(d[:, :3]) < 1e-9 * syy)
+    assert_overlaps_match_frames(tmp_path / "mpi" / "trajectory.h5", res.mean_overlap)
