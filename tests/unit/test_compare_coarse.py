@@ -372,3 +372,68 @@ def test_nearly_flat_branch_correction_is_exact():
     np.testing.assert_allclose(s, exact, rtol=1e-11, atol=1e-14 * exact.max())
     mid = np.exp(-0.5 * ((grid + 0.5 * ly) / W) ** 2) / (math.sqrt(2 * math.pi) * W)
     assert np.max(np.abs(s / mid - 1.0)) > 1e-8  # the correction matters at this tolerance
+
+
+def test_map_velocity_gradient_along_x_and_columns():
+    # v_y = A sin(k x) on a square lattice: Gaussian smoothing of a lattice sum is exact to
+    # exp(-2 pi^2 l^2 / a^2) ~ 1e-19, so V_y = A exp(-k^2 l^2 / 2) sin(k x) and the centred
+    # difference along x is A exp(-k^2 l^2 / 2) cos(k x) sin(k dx) / dx
+    pos, L = square_lattice(12, 40, R, y0=0.0)
+    A, k = 0.3, 2 * math.pi / L
+    vel = np.column_stack([np.zeros(len(pos)), A * np.sin(k * pos[:, 0])])
+    m = obs.grain_mass(np.full(len(pos), R), 2900.0)
+    h = pos[:, 1].max()
+    grid = coarse.profile_grid(0.0, h, W, 4)
+    nx = 30
+    mp = coarse.coarse_grain_map(L, nx, grid, W, position=pos, velocity=vel, mass=m)
+    dx = L / nx
+    np.testing.assert_allclose(mp.x, (np.arange(nx) + 0.5) * dx, rtol=1e-15)
+    inner = (grid > 8 * W) & (grid < h - 8 * W)
+    damp = A * math.exp(-0.5 * (k * W) ** 2)
+    np.testing.assert_allclose(mp.velocity[inner, :, 1], np.broadcast_to(damp * np.sin(k * mp.x),
+                               (inner.sum(), nx)), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(mp.velocity_gradient[inner, :, 1, 0],
+                               np.broadcast_to(damp * np.cos(k * mp.x) * math.sin(k * dx) / dx,
+                                               (inner.sum(), nx)), rtol=1e-9, atol=1e-10)
+    assert np.max(np.abs(mp.velocity_gradient[inner, :, 1, 1])) < 1e-9
+
+
+def test_map_contact_stress_of_a_uniform_stress_lattice():
+    from compare.synthetic import square_shear_packing
+    sig = np.array([[1.2e4, -3.0e3], [-3.0e3, 1.0e4]])
+    p = square_shear_packing(12, 30, R, R, sig)
+    c = p["contacts"]
+    bodies = np.vstack([p["position"], p["bottom_wall"], p["top_wall"]])
+    N = len(p["position"])
+    grid = coarse.profile_grid(0.0, p["h"], W, 4)
+    mp = coarse.coarse_grain_map(p["length"], 24, grid, W, position=p["position"],
+                                 velocity=np.zeros((N, 2)), mass=np.ones(N), body_position=bodies,
+                                 ci=c["i"], force=c["force"], branch=c["branch"])
+    inner = (grid > 8 * W) & (grid < p["h"] - 8 * W)
+    assert inner.sum() > 5
+    np.testing.assert_allclose(mp.stress_contact[inner],
+                               np.broadcast_to(sig, mp.stress_contact[inner].shape), rtol=1e-9)
+
+
+def test_short_branch_2d_correction_is_exact():
+    # |l| < 1e-3 l in 2D: midpoint value plus its second-order correction, against the exact
+    # g(across) [Phi(along + |l|) - Phi(along)] / |l| (branch along x)
+    ln = 0.9e-3 * W
+    L = 1.0
+    xi = np.array([[0.5, 0.0]])
+    grid = np.linspace(-4 * W, 4 * W, 17)
+    nx = 400
+    s = coarse.cg_segments_2d(L, nx, grid, xi, np.array([[ln, 0.0]]), [1.0], W)[..., 0]
+    x = (np.arange(nx) + 0.5) * L / nx
+    sq = math.sqrt(2.0) * W
+
+    def dphi(u):
+        if u + 0.5 * ln < 0:
+            return 0.5 * (math.erfc(-(u + ln) / sq) - math.erfc(-u / sq))
+        return 0.5 * (math.erfc(u / sq) - math.erfc((u + ln) / sq))
+    # int_0^1 G(r - r_i + s l) ds with r - r_i = (ux, y): g(y) [Phi(ux + |l|) - Phi(ux)] / |l|
+    ux = x - xi[0, 0]
+    near = np.abs(ux) < 4 * W
+    gy = np.exp(-0.5 * (grid / W) ** 2) / (math.sqrt(2 * math.pi) * W)
+    exact = gy[:, None] * np.array([dphi(u) for u in ux[near]])[None, :] / ln
+    np.testing.assert_allclose(s[:, near], exact, rtol=1e-11, atol=1e-14 * exact.max())
