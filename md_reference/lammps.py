@@ -13,9 +13,10 @@ How a run goes
    md_reference.lammps_driver DIR``, or under ``mpiexec -n N`` (the mpich
    package's) for ``--mpi N``. LAMMPS writes ``log.lammps`` into DIR.
 2. The driver issues the commands through the LAMMPS Python module in chunks:
-   compression (windows of ``settle_window`` steps, until |dh/dt| / h and KE /
-   (N Sigma d^2) stay below compression.settle_tolerance for two windows, or
-   compression.max_time), then shear at v = scene.wall_speed(h0) until
+   compression (windows of ``settle_window`` steps, until |dh/dt| / h and the
+   grains' translational KE / (1/2 M v(h)^2) stay below
+   compression.settle_tolerance for two windows (:func:`md_reference.common.settle_check`),
+   or compression.max_time), then shear at v = scene.wall_speed(h0) until
    run.strain. Time series come from two ``fix ave/time`` files (instantaneous
    values every series_every steps; the exact per-step mean of 1/h over each
    block, which gives the strain sum(f v dt / h) exactly); frames are written
@@ -66,13 +67,20 @@ LAMMPS recipe (facts from shared/spec/md_engines.md, verified by the tests)
 * Contacts per frame: ``compute property/local patom1 patom2`` + ``compute
   pair/local fx fy p1 p2 p10 p11 force`` (``cutoff radius``), written with
   ``write_dump local`` at full precision. pair/local recomputes the forces
-  after the step, with the end-of-step velocities (the step itself used
-  half-step velocities): the frame's contact stress differs from the series by
-  ~0.1 % through the damping term.
-* Overlaps: sampled from the gathered positions every ``sample_every`` steps
-  (md.thermo_every rounded up to a multiple of series_every) in the shear stage;
-  a blow-up (overlap above ``overlap_bound``, KE above 100 x its scale, NaN)
-  stops the run in either stage.
+  from the stored velocities; for the dump the owned atoms are set back to the
+  half-step velocities the step used (the ghosts still hold them), so the
+  frame's forces are the step's own and its contact stress equals the series'
+  to rounding (1e-15 relative; before: 0.4-0.8 % of sigma_yy, periodic-image
+  pairs' damping 15-25 % off). See ``lammps_driver.Driver.write_frame``.
+* Overlaps: from LAMMPS's own pair list (``compute pid`` + ``compute pdist``)
+  every ``sample_every`` steps (md.thermo_every rounded up to a multiple of
+  series_every); statistics over the shear stage
+  (:data:`md_reference.common.OVERLAP_SAMPLING`); a blow-up (overlap above
+  ``overlap_bound``, KE above :data:`md_reference.protocol.KE_RUNAWAY_FACTOR` x
+  its scale, NaN) stops the run in either stage.
+* ``EngineResult.engine_physics``: the inertia, dt, kappa, damping actually run
+  and the restitution measured on two-disk collisions with the run's commands
+  (:func:`measure_restitution`); ``not_honoured`` is empty.
 """
 from __future__ import annotations
 

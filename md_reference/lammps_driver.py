@@ -3,8 +3,9 @@
 Started by :func:`md_reference.lammps.run`, which has written ``DIR/job.json``
 (scene TOML, resume flag, versions) and ``DIR/data.lammps``. Every rank runs
 this same code: the decisions (chunk lengths, stage changes, stop) use only
-values every rank holds identically (gathered positions, the ``fix ave/time``
-files written by rank 0 and read after a collective call), so the ranks stay in
+values every rank holds identically (the pair list, read from memory on one
+rank and from a ``write_dump local`` file written by rank 0 on several; the
+``fix ave/time`` files written by rank 0 and read after a collective call), so the ranks stay in
 step; only rank 0 writes the trajectory, progress and the result files.
 
 Exit status 0 and ``DIR/result.json`` on success. On a LAMMPS error (including

@@ -11,12 +11,13 @@ of :func:`md_reference.mapping.soft_contact_parameters`, the protocol of
 Protocol (driven from Python through LIGGGHTS's stdin):
 
 1. ``read_data`` of the mapping's data file (grain types = mass classes),
-   contact tables, walls: bottom frozen, top a rigid body (``fix rigid single
+   contact tables, walls: bottom without integrator and 1e9 x its mass (its
+   torques stay readable: the series' xy needs them), top a rigid body (``fix rigid single
    force * off on off torque * off off off``) loaded by ``fix addforce``.
 2. Compression under ``scene.compression_pressure`` with the speed-capping drag,
    in windows of ``settle_window`` steps, until for two windows in a row
-   ``|dh/dt| / h`` over the window and the window's largest ``KE / (N Sigma_c
-   d^2)`` (translation + rotation) stay below ``compression.settle_tolerance``
+   ``|dh/dt| / h`` over the window and the window's largest translational
+   ``KE / (1/2 M v(h)^2)`` stay below ``compression.settle_tolerance``
    (:func:`md_reference.common.settle_check`, the rule of both pipelines), or
    ``compression.max_time``; h0 = h of the last row.
 3. Shear at ``v = scene.wall_speed(h0)``: drag removed, top ``v_x = v``, bottom
@@ -42,6 +43,13 @@ Measured engine differences (see the README of the report / the tests):
   spring capped at mu |f_n| (|f_n| also in the attractive tail of a collision).
 * e per size pair comes from mass classes (liggghts_input), within
   CLASS_RESTITUTION_TOLERANCE of the mapping's law, instead of per pair.
+* All three are listed in ``EngineResult.not_honoured`` ({key, asked, used});
+  ``engine_physics`` holds what was run, with the measured e of six pairs.
+* Frames: the grains' velocities are set back to the step's half-step values
+  for the pair/gran/local recomputation (liggghts_input.frame_dump_text); the
+  top wall keeps its end-of-step v (LIGGGHTS's fix rigid setup overwrites it),
+  so frames agree with the series to 7e-5 sigma_yy (default scene; 6e-4 on
+  the 40-disk test scene) rather than to rounding as in LAMMPS.
 """
 from __future__ import annotations
 
