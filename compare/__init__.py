@@ -7,6 +7,7 @@ Modules:
     stats: steady-state detection, block averaging, central shear rate.
     fits: constitutive and wall-perturbation fits with covariances.
     analysis: the trajectory driver; ``summarize`` feeds summary.json.
+    universe: a trajectory as an MDAnalysis Universe (``to_universe``; needs MDAnalysis).
 
 ``compare`` reads only trajectory files (``xval.trajectory``), so it cannot
 tell which engine wrote one.
