@@ -140,6 +140,21 @@ class Driver:
         a = np.ctypeslib.as_array(data).astype(np.float64)
         return a.reshape(-1, count) if count > 1 else a
 
+    @property
+    def radius(self) -> np.ndarray:
+        """The engine's radii, body-index order (the pair data's ids index them) [m];
+        gathered once (a collective call: every rank reaches it at the same point)."""
+        if getattr(self, "_radius", None) is None:
+            self._radius = self.gather("radius", 1)
+        return self._radius
+
+    @property
+    def mass(self) -> np.ndarray:
+        """The engine's masses, body-index order [kg/m] (gathered once)."""
+        if getattr(self, "_mass", None) is None:
+            self._mass = self.gather("rmass", 1)
+        return self._mass
+
     # ---- setup ------------------------------------------------------------
     def start(self) -> None:
         st = self.state
@@ -168,9 +183,6 @@ class Driver:
             if self.root:
                 self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
                                                       engine=ENGINE, versions=self.job.get("versions", {}))
-        # the engine's own radii and masses (body-index order; the pair data's ids index them)
-        self.radius = self.gather("radius", 1)
-        self.mass = self.gather("rmass", 1)
         self.series = common.SeriesReader(out / f"series_{st.launches}.txt", engine="LAMMPS")
         self.invh = common.SeriesReader(out / f"invh_{st.launches}.txt", engine="LAMMPS")
         self._invh_pending: dict[int, float] = {}
