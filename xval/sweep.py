@@ -575,7 +575,7 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
                              env=env, start_new_session=True)
         while True:
             try:
-                rc = p.wait(timeout=0.25)
+                rc = p.wait(timeout=0.1)
                 break
             except subprocess.TimeoutExpired:
                 pass

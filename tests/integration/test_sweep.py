@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -71,17 +70,6 @@ def sweep_file(tmp: Path, name: str, head: str, body: str = AXES) -> Path:
 def summaries(out: Path) -> dict[str, dict]:
     idx = json.loads((out / sw.INDEX).read_text())
     return {r["id"]: json.loads((out / r["summary"]).read_text()) for r in idx["runs"]}
-
-
-def by_scene(out: Path) -> dict[tuple, dict]:
-    """(engine, scene_hash, engine_hash) -> summary, whatever the point names."""
-    idx = json.loads((out / sw.INDEX).read_text())
-    res = {}
-    for r in idx["runs"]:
-        if r["status"] == "done":
-            key = (r["engine"], r["scene_hash"], r["engine_hash"])
-            res[key] = json.loads((out / r["summary"]).read_text())
-    return res
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +159,7 @@ def test_the_pool_and_the_cluster_ran_two_at_a_time(pool_and_dask):
 def test_a_stop_file_stops_a_job_resumably(tmp_path):
     """What a job on a Dask worker does on Ctrl-C: the sweep writes the stop file, the child
     gets SIGINT and exits after its checkpoint; the same job with --resume completes it."""
-    f = sweep_file(tmp_path, "stop", 'engines = ["nscd"]', "")
+    f = sweep_file(tmp_path, "stop", 'engines = ["nscd"]\nset = ["run.strain=1.0"]', "")
     r = sw.load_sweep(f).runs[0]
     (tmp_path / "s.toml").write_text(r.scene.to_toml())
     run_dir = tmp_path / "run"
@@ -247,13 +235,12 @@ def test_dry_run_estimates_and_writes_nothing(tmp_path, capsys):
     assert text.count(" fresh ") == 8 and "on 2 cores" in text and not out.exists()
 
 
-def test_sigint_then_rerun_finishes_with_no_run_done_twice(pool_and_dask, tmp_path):
-    """Ctrl-C after the first run: the runs stop (checkpoint), the partial index does not look
-    complete; the same command continues: done runs untouched, the rest resumed, results
-    identical to the uninterrupted sweep."""
-    _, pool, _ = pool_and_dask
-    f = sweep_file(tmp_path, "cut", 'engines = ["nscd"]\nreplicas = 3',
-                   '[[axis]]\nkey = "nscd.extrapolate_every"\nvalues = [4]\n')
+def test_sigint_then_rerun_finishes_with_no_run_done_twice(tmp_path):
+    """Ctrl-C during the second run: it stops after a checkpoint, the partial index does not
+    look complete; the same command continues: the done run untouched, the other resumed
+    from its checkpoint, with the result of an uninterrupted run."""
+    # long enough a shear stage (strain 0.8) that the stop lands inside it
+    f = sweep_file(tmp_path, "cut", 'engines = ["nscd"]\nreplicas = 2\nset = ["run.strain=0.8"]', "")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "xval.cli", "sweep", str(f), "--out", str(out), "--workers", "1",
            "--quiet"]
@@ -275,7 +262,7 @@ def test_sigint_then_rerun_finishes_with_no_run_done_twice(pool_and_dask, tmp_pa
     assert part["complete"] is False
     st = {r["id"]: r["status"] for r in part["runs"]}
     done1 = [i for i, s in st.items() if s == "done"]
-    assert 1 <= len(done1) < 3 and "interrupted" in st.values()
+    assert len(done1) == 1 and "interrupted" in st.values()
     assert all(s in ("done", "interrupted", "pending") for s in st.values())
     assert len(list(out.glob("nscd/*/*/summary.json"))) == len(done1)
     mt = {i: (out / i / "summary.json").stat().st_mtime_ns for i in done1}
@@ -292,13 +279,16 @@ def test_sigint_then_rerun_finishes_with_no_run_done_twice(pool_and_dask, tmp_pa
             assert "--resume" in (out / r["log"]).read_text()
         else:
             assert r["attempts"] == 1 and r["mode"] == "fresh"
-    # the interrupted-and-resumed sweep gives the uninterrupted sweep's results
-    ref, got = by_scene(pool), by_scene(out)
-    common = set(ref) & set(got)
-    assert len(common) == 2  # seeds 3 and 4 at I = 0.01, extrapolate_every = 4
-    for k in common:
-        for key in ("steps", "h_mean", "phi", "z", "sigma_yy", "max_overlap", "sample_hash"):
-            assert got[k][key] == ref[k][key], (k, key)
+    # the interrupted-and-resumed run gives the uninterrupted run's result
+    cut = next(i for i, s in st.items() if s == "interrupted")
+    ref = tmp_path / "ref"
+    subprocess.run([sys.executable, "-m", "xval.cli", "run", str(out / "jobs" / f"{cut}.toml"),
+                    "--engine", "nscd", "--out", str(ref), "--quiet"], cwd=ROOT, check=True)
+    a = json.loads((ref / "summary.json").read_text())
+    b = json.loads((out / cut / "summary.json").read_text())
+    for key in ("steps", "strain", "h0", "h_mean", "phi", "z", "sigma_yy", "sigma_xy", "max_overlap",
+                "scene_hash", "engine_hash"):
+        assert a[key] == b[key], key
 
 
 def test_a_failing_run_is_isolated_and_reported(tmp_path, monkeypatch, capsys):
