@@ -385,9 +385,10 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
     1/2 M v^2 the rule asks that the grains' residual motion carry at most
     ``settle_tolerance`` of the kinetic energy of the coming shear flow: a quiet
     start at any I_e. It decides: the default scene's compression used to end
-    (by the h rate alone) with a translational KE of 6.4e-3 of this scale; the
-    tiny LAMMPS test scene (tolerance 1e-2) now settles 20000 steps later. A
-    rigid-body engine has the same scale (no elastic energy needed).
+    (by the h rate alone) with a translational KE of 6.4e-3 of this scale; now
+    the KE rule ends it, at 500000 steps in LAMMPS (was 455000; last window
+    8.9e-4) and 480000 in LIGGGHTS (was 460000; 9.2e-4). A rigid-body engine
+    has the same scale (no elastic energy needed).
 
     Args:
         scene (xval.scene.Scene): the scene.
