@@ -316,6 +316,7 @@ def main(argv=None) -> int:
     originals = {m: (wt / m).read_bytes() for m in args.module}
     work = Path(tempfile.mkdtemp(prefix="mutate_py_"))
     base_cache = work / "cache_base"
+    base_cache.mkdir()  # stays empty when the tests compile no kernel
     status, base_s, detail = _run_tests(wt, python, args.tests, base_cache, timeout=1800)
     if status != "survived":
         print(f"mutate_py: the tests fail on the unmutated tree ({status}: {detail})", file=sys.stderr)
