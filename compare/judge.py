@@ -134,11 +134,6 @@ class Pair:
         return f"{ph}/{self.a.summary.get('engine_hash', '')}/{self.b.summary.get('engine_hash', '')}"
 
     @property
-    def family(self) -> str:
-        """The point without the reference's engine settings (MD runs at several kappa)."""
-        return self.point.rsplit("/", 1)[0]
-
-    @property
     def engines(self) -> str:
         return f"{self.a.engine} vs {self.b.engine}"
 
@@ -401,6 +396,54 @@ def _mean_estimate(es: list[Estimate]) -> Estimate:
     return Estimate(float(v.mean()), err, min(e.neff for e in es))
 
 
+def _families(groups, vary: str):
+    """Families of points that differ only in one side's resolution parameter.
+
+    Args:
+        vary: "b" (the reference's kappa: families share physics and the tested
+            engine's settings) or "a" (the tested NSCD's dt: families share
+            physics and the reference's settings).
+
+    Yields:
+        (engines, family key, [(parameter, pairs), ...] sorted by parameter) for
+        families with >= 2 distinct parameter values.
+    """
+    fams: dict[tuple[str, str], list[tuple[float, list[Pair]]]] = {}
+    for (eng, point), ps in groups.items():
+        x = ps[0].b.kappa if vary == "b" else ps[0].a.dt
+        if not math.isfinite(x):
+            continue
+        ph, ha, hb = point.split("/")
+        fam = f"{ph}/{ha}" if vary == "b" else f"{ph}/*/{hb}"
+        fams.setdefault((eng, fam), []).append((x, ps))
+    for (eng, fam), members in fams.items():
+        if len({x for x, _ in members}) >= 2:
+            yield eng, fam, sorted(members, key=lambda m: m[0])
+
+
+def _family_data(members, q: str, vary: str):
+    """Per parameter value the varying side's mean (over replicas) and the fixed side's mean."""
+    xs, val, err, neff = [], [], [], []
+    fixed: dict[str, Estimate] = {}
+    for x, ps in members:
+        e = _mean_estimate([(p.b if vary == "b" else p.a).estimate(q) for p in ps])
+        xs.append(x)
+        val.append(e.value)
+        err.append(e.err)
+        neff.append(e.neff)
+        for p in ps:
+            r = p.a if vary == "b" else p.b
+            fixed[r.label] = r.estimate(q)
+    return xs, val, err, neff, _mean_estimate(list(fixed.values()))
+
+
+def _limit_verdict(tested: Estimate, ref: Estimate, tol: Tolerance, q: str, margin_of: float):
+    margin = tol.margin(margin_of)
+    if math.isfinite(tested.value) and math.isfinite(ref.value) and math.isfinite(margin) and margin > 0:
+        return equivalence(tested, ref, margin, tol.level, quantity=q).to_dict()
+    return None
+
+
 def _rigid_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
     """kappa -> infinity: for each family of pairs (same physics, same tested engine settings)
     whose reference runs span >= 2 stiffnesses, extrapolate the reference per quantity with
@@ -410,41 +453,17 @@ def _rigid_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
     each kappa's reference value is the mean over its runs.
     """
     from .verdict import best_extrapolation
-    fams: dict[tuple[str, str], list[tuple[float, list[Pair]]]] = {}
-    for (eng, _), ps in groups.items():
-        k = ps[0].b.kappa
-        if math.isfinite(k):
-            fams.setdefault((eng, ps[0].family), []).append((k, ps))
     out = []
-    for (eng, fam), members in fams.items():
-        if len({k for k, _ in members}) < 2:
-            continue
-        members.sort(key=lambda m: m[0])
+    for eng, fam, members in _families(groups, "b"):
         for q in qs:
-            tol = tolerances[q]
-            kap, val, err, neff = [], [], [], []
-            tested: dict[str, Estimate] = {}
-            for k, ps in members:
-                e = _mean_estimate([p.b.estimate(q) for p in ps])
-                kap.append(k)
-                val.append(e.value)
-                err.append(e.err)
-                neff.append(e.neff)
-                for p in ps:
-                    tested[p.a.label] = p.a.estimate(q)
+            kap, val, err, neff, a = _family_data(members, q, "b")
             best, fits = best_extrapolation(kap, val, err, neff=neff)
-            a = _mean_estimate(list(tested.values()))
-            margin = tol.margin(best.limit.value)
-            verdict = None
-            if math.isfinite(best.limit.value) and math.isfinite(margin) and margin > 0:
-                verdict = equivalence(a, best.limit, margin, tol.level, quantity=q).to_dict()
             two = len(kap) == 2
             out.append({"engines": eng, "family": fam, "quantity": q, "kappa": kap,
                         "values": val, "errors": err, "tested": asdict_estimate(a),
-                        "best_form": best.form,
-                        "forms_distinguishable": not two,
+                        "best_form": best.form, "forms_distinguishable": not two,
                         "fits": {f: r.to_dict() for f, r in fits.items()},
-                        "verdict": verdict,
+                        "verdict": _limit_verdict(a, best.limit, tolerances[q], q, best.limit.value),
                         "note": ("two stiffnesses: both forms fit exactly; the limit shown is "
                                  f"{best.form}'s") if two else
                         f"{best.form} fits best (chi2 {best.chi2:.3g} on {best.dof} dof)"})
@@ -459,40 +478,17 @@ def _dt_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
     logarithmically in dt (method.md §5), so a poor linear fit (p < 0.01) is flagged.
     """
     from .verdict import extrapolate
-    fams: dict[tuple[str, str], list[tuple[float, list[Pair]]]] = {}
-    for (eng, point), ps in groups.items():
-        dt = ps[0].a.dt
-        if math.isfinite(dt):
-            ph, _, hb = point.split("/")
-            fams.setdefault((eng, f"{ph}/*/{hb}"), []).append((dt, ps))
     out = []
-    for (eng, fam), members in fams.items():
-        if len({d for d, _ in members}) < 2:
-            continue
-        members.sort(key=lambda m: m[0])
+    for eng, fam, members in _families(groups, "a"):
         for q in qs:
-            tol = tolerances[q]
-            dts, val, err, neff = [], [], [], []
-            ref: dict[str, Estimate] = {}
-            for d, ps in members:
-                e = _mean_estimate([p.a.estimate(q) for p in ps])
-                dts.append(d)
-                val.append(e.value)
-                err.append(e.err)
-                neff.append(e.neff)
-                for p in ps:
-                    ref[p.b.label] = p.b.estimate(q)
+            dts, val, err, neff, b = _family_data(members, q, "a")
             fit = extrapolate(dts, val, err, "dt", neff=neff)
-            b = _mean_estimate(list(ref.values()))
-            margin = tol.margin(b.value)
-            verdict = None
-            if math.isfinite(fit.limit.value) and math.isfinite(margin) and margin > 0:
-                verdict = equivalence(fit.limit, b, margin, tol.level, quantity=q).to_dict()
-            converges = not (math.isfinite(fit.p_value) and fit.p_value < 0.01)
+            linear = not (math.isfinite(fit.p_value) and fit.p_value < 0.01)
             out.append({"engines": eng, "family": fam, "quantity": q, "dt": dts, "values": val,
                         "errors": err, "reference": asdict_estimate(b), "fit": fit.to_dict(),
-                        "verdict": verdict, "linear_in_dt": converges,
-                        "note": "" if converges else
+                        "verdict": _limit_verdict(fit.limit, b, tolerances[q], q, b.value),
+                        "linear_in_dt": linear,
+                        "note": "" if linear else
                         f"not linear in dt (p = {fit.p_value:.2g}): the limit is not trustworthy"})
     return out
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from xval.engine_api import atomic_write_text
+from xval.engine_api import atomic_write_text, json_text
 
 __all__ = ["pack_reference", "PROFILE_KEYS", "read_reference_profile"]
 
@@ -82,7 +82,7 @@ def pack_reference(sweep_dir: str | Path, out_dir: str | Path, command: str,
            "runs": runs}
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "reference.json"
-    atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    atomic_write_text(path, json_text(doc, indent=1))
     return path
 
 

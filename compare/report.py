@@ -18,34 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from xval.engine_api import atomic_write_text
+from xval.engine_api import atomic_write_text, json_text
 
 __all__ = ["write_report"]
 
 _COLOURS = {"nscd": "#1f77b4", "lammps": "#d62728", "liggghts": "#2ca02c"}
 _STATUS_BG = {"pass": "#c8f7c5", "fail": "#f7c5c5", "inconclusive": "#f7ebc5"}
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(repr(o))
-
-
-def _clean(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
 
 
 def _fmt(v, digits=4):
@@ -407,8 +385,7 @@ def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
     f_res = _fig_resolution(rep, figs / "z_resolution.png")
     rep["figures"] = [str(p.relative_to(out)) for p in (f_diff, f_curves, f_prof, f_cost, f_lim, f_res)
                       if p]
-    atomic_write_text(out / "report.json",
-                      json.dumps(_clean(rep), indent=2, default=_json_default, allow_nan=False) + "\n")
+    atomic_write_text(out / "report.json", json_text(rep))
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in rep.get("notes", [])) or "<li>none</li>"
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>xval comparison: {rep['verdict']}</title>

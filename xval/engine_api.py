@@ -147,3 +147,42 @@ def atomic_write_text(path: Path, text: str) -> None:
         import os
         os.fsync(fh.fileno())
     tmp.replace(path)
+
+
+def _json_default(o):
+    import numpy as np
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(repr(o))
+
+
+def json_nan_to_null(obj):
+    """A copy of ``obj`` with NaN / inf floats (numpy's included) as None: JSON has no NaN."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: json_nan_to_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_nan_to_null(v) for v in obj]
+    try:
+        import numpy as np
+        if isinstance(obj, np.floating):
+            return json_nan_to_null(float(obj))
+        if isinstance(obj, np.ndarray):
+            return json_nan_to_null(obj.tolist())
+    except ImportError:  # pragma: no cover
+        pass
+    return obj
+
+
+def json_text(obj, indent: int | None = 2) -> str:
+    """Strict JSON text of ``obj`` (NaN as null, numpy scalars and arrays as Python), newline-ended."""
+    import json
+    return json.dumps(json_nan_to_null(obj), indent=indent, default=_json_default,
+                      allow_nan=False) + "\n"
