@@ -202,3 +202,12 @@ def test_solver_facts_exact():
     assert solver_facts(p) == {"dt": p.dt, "t_c": p.t_c, "dt_fraction": p.dt_fraction,
                                "kappa": p.kappa, "k_n": p.k_n, "k_t": p.k_t,
                                "e_target": p.restitution, "damping": p.damping}
+
+
+def test_steps_per_frame_is_at_least_one():
+    # a frame interval below half a step's strain still writes a frame every step
+    s = _scene("run.output_every=1e-9")
+    t = protocol_timings(s, soft_contact_parameters(s))
+    h = 8 * s.d
+    assert s.run.output_every < 0.5 * s.strain_increment(s.wall_speed(h), t.dt, h)
+    assert t.steps_per_frame(s, h) == 1
