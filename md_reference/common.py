@@ -26,9 +26,10 @@ Public API (stable):
   pairs from positions (minimum image in x; a check of the engines' own pair data).
 * :func:`pair_overlaps` ``(id1, id2, dist, radius) -> ndarray``: overlaps of the
   touching pairs an engine lists (its own neighbour data) [m].
-* :class:`OverlapStats`: the one overlap definition of every MD engine
-  (:data:`OVERLAP_SAMPLING`): shear stage, every touching pair of a sample,
-  mean over all contact samples.
+* :data:`OVERLAP_SAMPLING`: the one overlap definition of every MD engine
+  (shear stage, every touching pair of a sample, mean over all contact
+  samples); :func:`reduced_overlap_samples` turns per-sample engine
+  reductions (max, mean, sum) into it.
 * :func:`half_step_velocities` ``(v, omega, force, torque, ...) -> (v, omega)``:
   the velocities the step's forces were computed with (velocity Verlet), so a
   frame's contact forces are the step's own.
@@ -65,7 +66,7 @@ from xval.engine_api import EngineError
 from xval.scene import SceneError
 
 __all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
-           "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "OverlapStats",
+           "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "reduced_overlap_samples",
            "half_step_velocities", "series_block", "SETTLE_WINDOWS", "SettleCheck",
            "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
            "CHECKPOINT_FILE", "resume_checkpoint", "overlap_facts"]
@@ -231,30 +232,28 @@ OVERLAP_SAMPLING = ("shear stage only, every {every} steps; every touching pair 
                     "contact samples (not a mean of per-sample means), max_overlap = the largest")
 
 
-@dataclass
-class OverlapStats:
-    """Running overlap statistics of the shear stage (:data:`OVERLAP_SAMPLING`).
+def reduced_overlap_samples(ov_max, ov_mean, ov_sum) -> tuple[float, float, int]:
+    """Overlap samples given as an engine's reductions over each sample's touching
+    pairs (LIGGGHTS: ``compute reduce max / ave / sum`` of pair/gran/local's
+    delta) -> (largest overlap, sum of all overlaps, number of contact samples)
+    for :data:`OVERLAP_SAMPLING`: the mean is sum / count over every contact,
+    not the mean of per-sample means. Samples without a touching pair (mean or
+    sum <= 0) are skipped.
 
-    Attributes:
-        max (float): largest overlap seen [m].
-        total (float): sum of every sampled overlap [m].
-        count (int): contact samples added [-].
+    Args:
+        ov_max, ov_mean, ov_sum ((S,) float64): per sample [m].
+
+    Returns:
+        tuple: (max [m], total [m], count [-]).
     """
-    max: float = 0.0
-    total: float = 0.0
-    count: int = 0
-
-    def add(self, ov_max: float, ov_sum: float, n: int) -> None:
-        """Add one sample: its largest overlap, the sum and the number of its
-        touching pairs [m, m, -]."""
-        if n > 0:
-            self.max = max(self.max, float(ov_max))
-            self.total += float(ov_sum)
-            self.count += int(n)
-
-    def facts(self, d: float) -> dict[str, float]:
-        """``max_overlap`` / ``mean_overlap`` in units of d (:func:`overlap_facts`)."""
-        return overlap_facts(self.max, self.total, self.count, d)
+    mx = np.asarray(ov_max, np.float64).reshape(-1)
+    mean = np.asarray(ov_mean, np.float64).reshape(-1)
+    tot = np.asarray(ov_sum, np.float64).reshape(-1)
+    ok = (mean > 0) & (tot > 0)
+    if not ok.any():
+        return 0.0, 0.0, 0
+    count = np.rint(tot[ok] / mean[ok])
+    return float(mx[ok].max()), float(tot[ok].sum()), int(count.sum())
 
 
 def half_step_velocities(v, omega_z, force, torque_z, mass, radius, inertia_factor: float,

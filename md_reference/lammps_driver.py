@@ -435,7 +435,7 @@ class Driver:
                                    s, t.sample_every)
             self.run_steps(n)
             ov = self.sample_overlaps()
-            if len(ov):   # OverlapStats rule (common.OVERLAP_SAMPLING), kept in the checkpoint
+            if len(ov):   # common.OVERLAP_SAMPLING (every contact sample), kept in the checkpoint
                 st.ov_max = max(st.ov_max, float(ov.max()))
                 st.ov_sum += float(ov.sum())
                 st.ov_count += len(ov)

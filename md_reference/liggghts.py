@@ -67,7 +67,7 @@ from xval.scene import SceneError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import liggghts_input as lin
-from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, contacts_from_pairs, frame_from_atoms,
+from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, reduced_overlap_samples, contacts_from_pairs, frame_from_atoms,
                      overlap_facts, resume_checkpoint, series_block, settle_check,
                      settle_ke_scale)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
@@ -272,10 +272,10 @@ class _Run:
                             f"{int(ov[-1, 0])} exceeds {self.timings.overlap_bound / self.scene.d:.3g} d")
                     if stage == STAGE_SHEAR:   # common.OVERLAP_SAMPLING: shear, every contact
                         t = ov[touching]
-                        n = np.rint(t[:, 3] / t[:, 2])   # contacts of each sample = sum / mean
-                        self.ov_max = max(self.ov_max, mx)
-                        self.ov_sum += float(t[:, 3].sum())
-                        self.ov_n += int(n.sum())
+                        smax, ssum, scount = reduced_overlap_samples(t[:, 1], t[:, 2], t[:, 3])
+                        self.ov_max = max(self.ov_max, smax)
+                        self.ov_sum += ssum
+                        self.ov_n += scount
         if rows.size == 0:
             return None
         rows = rows[rows[:, 0] > self.step]

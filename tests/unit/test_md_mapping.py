@@ -365,3 +365,13 @@ def test_shared_protocol_rules(scene_factory):
     assert protocol.ke_runaway(1.01 * protocol.KE_RUNAWAY_FACTOR * scale, scale)
     assert protocol.ke_runaway(float("nan"), scale)
     assert protocol.shear_checkpoint_due(0.30, 0.20) and not protocol.shear_checkpoint_due(0.29, 0.2)
+
+
+def test_overlap_mean_is_over_every_contact():
+    """Per-sample reductions (max, mean, sum) -> one mean over all contact samples:
+    10 contacts of mean 1 and 2 of mean 4 give 18 / 12 = 1.5, not (1 + 4) / 2;
+    empty samples are skipped."""
+    mx, tot, n = common.reduced_overlap_samples([2.0, 5.0, -1e20], [1.0, 4.0, 0.0], [10.0, 8.0, 0.0])
+    assert (mx, n) == (5.0, 12) and tot / n == pytest.approx(1.5)
+    assert common.overlap_facts(mx, tot, n, 1.0)["mean_overlap"] == pytest.approx(1.5)
+    assert common.reduced_overlap_samples([], [], []) == (0.0, 0.0, 0)
