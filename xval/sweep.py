@@ -931,17 +931,16 @@ def _connect_dask(address: str):
         raise NotAvailable("--dask: the distributed package is not installed (pip install distributed)") from None
     try:
         if address.endswith(".json") and Path(address).exists():
-            return Client(scheduler_file=address, timeout="20s")
-        return Client(address, timeout="20s")
+            return Client(scheduler_file=address, timeout="10s")
+        return Client(address, timeout="10s")
     except (OSError, TimeoutError, ValueError) as e:
         raise _bad(f"--dask {address}: cannot connect to a Dask scheduler ({e})") from None
 
 
-def _dask_pool(jobs: list[tuple[RunSpec, dict]], address: str, on_start, on_done, progress,
+def _dask_pool(jobs: list[tuple[RunSpec, dict]], client, on_start, on_done, progress,
                stop_event: threading.Event, stop_file: Path, say) -> None:
     """Submit every job to a Dask scheduler; ``cores`` is a worker resource where declared."""
     from distributed import wait
-    client = _connect_dask(address)
     try:
         workers = client.scheduler_info().get("workers", {})
         use_res = bool(workers) and all("cores" in (w.get("resources") or {}) for w in workers.values())
@@ -998,7 +997,13 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, dask: str | None = None, fo
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 raise _bad(f"--out {out}: another xval sweep is running on it") from None
-    prev = prepare_dir(out, sweep, force)
+    client = _connect_dask(dask) if dask else None  # an unreachable scheduler: nothing written
+    try:
+        prev = prepare_dir(out, sweep, force)
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     out.mkdir(parents=True, exist_ok=True)
     meta = out / ".sweep"
     meta.mkdir(exist_ok=True)
@@ -1006,16 +1011,18 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, dask: str | None = None, fo
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
+        if client is not None:
+            client.close()
         raise _bad(f"--out {out}: another xval sweep is running on it") from None
     try:
-        return _run_locked(sweep, out, prev, workers, dask, quiet)
+        return _run_locked(sweep, out, prev, workers, dask, client, quiet)
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
 
 
 def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: str | None,
-                quiet: bool) -> int:
+                client, quiet: bool) -> int:
     session = uuid.uuid4().hex[:12]
     stop_file = out / ".sweep" / f"stop-{session}"
     if not (out / "sweep.toml").exists():
@@ -1104,7 +1111,7 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
         old_term = signal.signal(signal.SIGTERM, on_sigint)
     try:
         if dask:
-            _dask_pool(jobs, dask, on_start, on_done, progress, stop_event, stop_file, progress.say)
+            _dask_pool(jobs, client, on_start, on_done, progress, stop_event, stop_file, progress.say)
         else:
             _local_pool(jobs, workers, on_start, on_done, progress, stop_event, kill_event)
     finally:
