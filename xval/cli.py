@@ -370,6 +370,75 @@ def cmd_compare(args) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args) -> int:
+    """``xval bench``: a sweep over solver / contact-model settings on one scene (xval.bench),
+    then cost and error of every setting against one reference (compare.bench). Exit 0 when
+    every run completed, 1 when some failed (the analysis uses the rest), 2 bad input."""
+    import os
+    import tempfile
+    from . import bench as bn
+    from . import sweep as sw
+    from compare.bench import BenchInputError, analyse, write_outputs
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a directory")
+    if args.workers < 1:
+        raise BadInput("--workers: must be >= 1")
+    engines = None
+    if args.engines:
+        engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+        for e in engines:
+            if e not in ENGINES:
+                raise BadInput(f"--engines: unknown engine {e!r} (known: {', '.join(ENGINES)})")
+    if args.replicas is not None and args.replicas < 1:
+        raise BadInput("--replicas: must be >= 1")
+    grid = bn.bench_grid(args.scene, args.quick, args.set or [], args.axis or [], engines)
+    if args.replicas is not None:
+        grid["replicas"] = args.replicas
+    avail = []
+    for e in grid["engines"]:
+        mod = _engine_module(e)
+        if mod is None or (hasattr(mod, "available") and not mod.available()):
+            if engines:
+                raise NotAvailable(f"bench: engine {e} is not available")
+            print(f"bench: engine {e} not available, skipped", file=sys.stderr)
+            continue
+        avail.append(e)
+    grid["engines"] = avail
+    if "nscd" not in avail and args.reference == "nscd":
+        raise BadInput("--reference nscd: the bench has no nscd engine")
+    text = bn.sweep_text(args.scene, grid, args.set or [])
+    with tempfile.TemporaryDirectory() as td:  # validate the whole grid before DIR is touched
+        tmp = Path(td) / "bench_sweep.toml"
+        tmp.write_text(text)
+        sw.load_sweep(tmp, [], workers=args.workers)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").unlink(missing_ok=True)  # never a stale result beside a new sweep
+    atomic_write_text(out / "bench_sweep.toml", text)
+    plan = sw.load_sweep(out / "bench_sweep.toml", [], workers=args.workers)
+    before = bn.machine_facts()
+    t0 = time.perf_counter()
+    rc = sw.run_sweep(plan, out / "sweep", args.workers, force=args.force, quiet=args.quiet)
+    if rc == EXIT_INTERRUPTED:
+        raise KeyboardInterrupt
+    after = bn.machine_facts()
+    try:
+        rep = analyse(out / "sweep", reference=args.reference)
+    except BenchInputError as e:
+        print(f"xval bench: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    rep["scene"] = str(Path(args.scene).resolve())
+    rep["grid"] = grid
+    rep["machine"] = {**{k: v for k, v in before.items() if k != "loadavg"},
+                      "loadavg_before": before["loadavg"], "loadavg_after": after["loadavg"],
+                      "workers": args.workers, "sweep_wall_s": time.perf_counter() - t0}
+    write_outputs(rep, out)
+    if not args.quiet:
+        print((out / "bench.md").read_text())
+    print(f"bench: {len(rep['points'])} settings; {out / 'bench.json'}", file=sys.stderr)
+    return EXIT_OK if rc == EXIT_OK else EXIT_FAIL
+
+
 def cmd_not_yet(name: str):
     def f(args) -> int:
         raise NotAvailable(f"xval {name}: not available yet")
@@ -415,10 +484,21 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_compare)
 
     b = sub.add_parser("bench", help="run time against error (work-precision)")
-    b.add_argument("scene")
-    b.add_argument("--out", required=True)
-    b.add_argument("--quick", action="store_true")
-    b.set_defaults(func=cmd_not_yet("bench"))
+    b.add_argument("scene", help="scene file (TOML)")
+    b.add_argument("--out", required=True, help="bench directory (rerun the command to continue it)")
+    b.add_argument("--quick", action="store_true", help="the small grid (8 runs) instead of the full one")
+    b.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the scene")
+    b.add_argument("--axis", action="append", metavar="KEY=V1,V2",
+                   help="replace a grid axis (nscd.dt, nscd.tolerance, nscd.iter_max, "
+                        "nscd.extrapolate_every, md.stiffness, md.dt_fraction; absolute values)")
+    b.add_argument("--engines", help="comma-separated engines [the grid's: quick nscd,lammps]")
+    b.add_argument("--replicas", type=int, help="samples per setting [the grid's: quick 1, full 2]")
+    b.add_argument("--reference", choices=("nscd", "md_rigid"), default="nscd",
+                   help="the reference the errors are measured against [nscd: tightest NSCD setting]")
+    b.add_argument("--workers", type=int, default=1, help="cores of the pool [1: cost is one core's]")
+    b.add_argument("--force", action="store_true", help="start the bench directory over")
+    b.add_argument("--quiet", action="store_true", help="no progress output")
+    b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("study", help="one of the source's reference studies (method.md §7)")
     st.add_argument("name", nargs="?", help="study name (see --list)")

@@ -1,0 +1,158 @@
+"""``xval bench SCENE --out DIR [--quick]``: run time against error (work-precision).
+
+Orchestration only, like :mod:`xval.sweep`: the settings grid is an ordinary
+``xval sweep`` over engine-only axes (so every run has the same sample and
+physics hash: only solver or contact-model settings move), run on one core
+(``--workers 1``) so that a run's wall time is its single-core cost. The
+analysis (reference, errors, Pareto front, table) lives in :mod:`compare.bench`,
+which reads only the sweep's summaries and trajectories; ``xval.cli.cmd_bench``
+calls both.
+
+Grids (factors on the scene's own ``nscd.dt``; every other value absolute):
+
+* ``QUICK_GRID``: NSCD ``nscd.dt`` x {0.5, 2} x ``nscd.tolerance`` {1e-4, 1e-2}
+  (4 points, the tightest is the NSCD reference); LAMMPS ``md.stiffness``
+  {1e3, 1e4} x ``md.dt_fraction`` {0.02, 0.05} (4 points; two kappa per
+  dt_fraction give the rigid-limit extrapolation). 8 runs.
+* ``FULL_GRID``: ``nscd.dt`` x {0.25, 0.5, 1, 2, 4} x ``nscd.tolerance``
+  {1e-4, 1e-3, 1e-2} x ``nscd.iter_max`` {10, 200} x ``nscd.extrapolate_every``
+  {0 (Aitken off), 4} (60 points); ``md.stiffness`` {1e3, 3e3, 1e4, 3e4} x
+  ``md.dt_fraction`` {0.01, 0.02, 0.05} on LAMMPS and LIGGGHTS (24 points);
+  2 replicas. Days on 2 cores at 600 disks: run it with ``--workers`` of a
+  bigger machine only if the cost per core is what you want (it is measured per
+  run, but a loaded machine slows every run).
+
+Layout of DIR::
+
+    DIR/bench_sweep.toml   the generated sweep file
+    DIR/sweep/             the sweep directory (rerun the command to continue it)
+    DIR/bench.json         points, reference, machine facts (written last, atomic)
+    DIR/bench.png          error against cost (log-log), one curve per engine, Pareto front
+    DIR/bench.md           settings for a target accuracy, MD/NSCD cost ratio
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+from .scene import SceneError, load_scene, parameter_docs
+
+__all__ = ["QUICK_GRID", "FULL_GRID", "BenchError", "bench_grid", "sweep_text", "machine_facts",
+           "BENCH_AXES"]
+
+#: the axes a bench may vary (engine-only keys: the sample and physics hash never change)
+BENCH_AXES = ("nscd.dt", "nscd.tolerance", "nscd.iter_max", "nscd.extrapolate_every",
+              "md.stiffness", "md.dt_fraction")
+
+#: quick grid: ``nscd.dt`` values are factors on the scene's dt
+QUICK_GRID: dict[str, Any] = {
+    "engines": ["nscd", "lammps"],
+    "replicas": 1,
+    "axes": {"nscd.dt": [0.5, 2.0], "nscd.tolerance": [1e-4, 1e-2],
+             "md.stiffness": [1e3, 1e4], "md.dt_fraction": [0.02, 0.05]},
+}
+
+#: full grid (documented; runnable, long)
+FULL_GRID: dict[str, Any] = {
+    "engines": ["nscd", "lammps", "liggghts"],
+    "replicas": 2,
+    "axes": {"nscd.dt": [0.25, 0.5, 1.0, 2.0, 4.0], "nscd.tolerance": [1e-4, 1e-3, 1e-2],
+             "nscd.iter_max": [10, 200], "nscd.extrapolate_every": [0, 4],
+             "md.stiffness": [1e3, 3e3, 1e4, 3e4], "md.dt_fraction": [0.01, 0.02, 0.05]},
+}
+
+
+class BenchError(SceneError):
+    """Bad bench input (one line, exit 2)."""
+
+
+def _parse_axis(item: str) -> tuple[str, list]:
+    """``KEY=V1,V2,...`` -> (key, values); values parsed as numbers where they are."""
+    if "=" not in item:
+        raise BenchError(f"--axis {item!r}: expected KEY=V1,V2,...")
+    key, text = (x.strip() for x in item.split("=", 1))
+    if key not in BENCH_AXES:
+        raise BenchError(f"--axis {key}: not a bench axis (known: {', '.join(BENCH_AXES)})")
+    vals: list = []
+    for t in text.split(","):
+        t = t.strip()
+        try:
+            v: Any = int(t) if key in ("nscd.iter_max", "nscd.extrapolate_every") else float(t)
+        except ValueError:
+            raise BenchError(f"--axis {key}: value {t!r} is not a number") from None
+        vals.append(v)
+    if not vals:
+        raise BenchError(f"--axis {key}: no values")
+    return key, vals
+
+
+def bench_grid(scene_path: str | Path, quick: bool, overrides: list[str] = (),
+               axes: list[str] = (), engines: list[str] | None = None) -> dict[str, Any]:
+    """The grid of one bench: engines, replicas and absolute axis values on this scene.
+
+    Args:
+        scene_path: the scene file.
+        quick: the quick grid (else the full one).
+        overrides: ``--set`` items on the scene.
+        axes: ``--axis KEY=V1,V2`` items replacing a grid axis (absolute values, also dt).
+        engines: engines to use (None: the grid's).
+
+    Returns:
+        dict: {"engines", "replicas", "axes": {key: [values]}, "scene_dt"}.
+
+    Raises:
+        SceneError: a scene that does not load, a bad axis (exit 2).
+    """
+    scene = load_scene(scene_path, list(overrides))
+    g = QUICK_GRID if quick else FULL_GRID
+    out_axes = {}
+    for k, v in g["axes"].items():
+        out_axes[k] = [f * scene.nscd.dt for f in v] if k == "nscd.dt" else list(v)
+    docs = parameter_docs()
+    for item in axes:
+        k, v = _parse_axis(item)
+        if k not in docs:
+            raise BenchError(f"--axis {k}: unknown scene key")
+        out_axes[k] = v
+    eng = list(engines) if engines else list(g["engines"])
+    return {"engines": eng, "replicas": g["replicas"], "axes": out_axes, "scene_dt": scene.nscd.dt,
+            "grid": "quick" if quick else "full"}
+
+
+def _toml(v) -> str:
+    return json.dumps(v)
+
+
+def sweep_text(scene_path: str | Path, grid: dict[str, Any], overrides: list[str] = ()) -> str:
+    """The ``xval sweep`` file of this bench (base = the scene, the grid's axes)."""
+    lines = ["# generated by xval bench: engine-only axes, every run on the same sample",
+             "[sweep]", 'name = "bench"', f"base = {_toml(str(Path(scene_path).resolve()))}",
+             f"engines = {_toml(grid['engines'])}", f"replicas = {grid['replicas']}",
+             f"set = {_toml(list(overrides))}", ""]
+    for k, vals in grid["axes"].items():
+        section = k.split(".")[0]
+        if section == "nscd" and "nscd" not in grid["engines"]:
+            continue
+        if section == "md" and not any(e in grid["engines"] for e in ("lammps", "liggghts")):
+            continue
+        lines += ["[[axis]]", f"key = {_toml(k)}", f"values = [{', '.join(repr(v) for v in vals)}]", ""]
+    return "\n".join(lines)
+
+
+def machine_facts() -> dict[str, Any]:
+    """Cores, load average, platform, CPU model: what a cost figure depends on."""
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cores_available": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
+            "cpu_model": cpu, "platform": platform.platform(), "python": platform.python_version(),
+            "loadavg": list(os.getloadavg()), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
