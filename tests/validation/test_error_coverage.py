@@ -81,9 +81,10 @@ def test_ar1_coverage_grid():
             assert flag >= 0.95, (n, tau, flag)
         elif n < 10 * tau:
             assert flag >= 0.85, (n, tau, flag)
-        # whatever the cell, a confident wrong interval stays rare over all series
-        if math.isfinite(cov):
-            assert (1 - flag) * (1 - cov) <= 0.06, (n, tau, cov, flag)
+        # series too short by the truth: a confident wrong interval (not flagged, not
+        # covering) is no more frequent over all of them than the nominal 5 %
+        if n < 20 * tau and math.isfinite(cov):
+            assert (1 - flag) * (1 - cov) <= 0.05, (n, tau, cov, flag)
     # the old plateau rule undercovers at the run lengths the engines give
     old_short = [r[5] for r in rows if r[0] <= 300 and r[1] >= 10]
     assert max(old_short) < 0.85
