@@ -142,13 +142,13 @@ def _summary(engine, mu, phi, err, wall=10.0, n=100, strain=2.0, kappa=None, dtf
 
 
 def test_analysis_reference_biases_rigid_limit_and_ratio(tmp_path):
-    """NSCD: mu = 0.30 at the tightest setting, 0.31 and 0.34 at coarser ones; LAMMPS:
+    """NSCD: mu = 0.30 at the tightest setting, 0.309 and 0.34 at coarser ones; LAMMPS:
     mu = 0.30 + 50/kappa exactly (rigid limit 0.30, agreeing with NSCD's), costs known."""
     nscd_scene = "[loading]\npressure = 10000.0\n[nscd]\ndt = {dt}\ntolerance = {tol}\niter_max = 200\n" \
                  "extrapolate_every = 4\n"
     md_scene = "[loading]\npressure = 10000.0\n[md]\nstiffness = {k}\ndt_fraction = 0.02\n"
     runs = []
-    for i, (dt, tol, mu, wall) in enumerate([(5e-5, 1e-4, 0.30, 40.0), (1e-4, 1e-3, 0.31, 10.0),
+    for i, (dt, tol, mu, wall) in enumerate([(5e-5, 1e-4, 0.30, 40.0), (1e-4, 1e-3, 0.309, 10.0),
                                              (2e-4, 1e-2, 0.34, 4.0)]):
         runs.append({"engine": "nscd", "point": f"p{i}", "settings": {"nscd.dt": dt, "nscd.tolerance": tol},
                      "summary": _summary("nscd", mu, 0.80 + (mu - 0.30), 0.001, wall=wall),
@@ -162,7 +162,7 @@ def test_analysis_reference_biases_rigid_limit_and_ratio(tmp_path):
     pts = {(p["engine"], p["point"]): p for p in rep["points"]}
     assert rep["reference"]["used"] == "nscd" and rep["reference"]["point"] == "p0"
     assert pts[("nscd", "p0")]["is_reference"]
-    assert pts[("nscd", "p1")]["errors"]["mu"]["bias"] == pytest.approx(0.01)
+    assert pts[("nscd", "p1")]["errors"]["mu"]["bias"] == pytest.approx(0.009)
     assert pts[("nscd", "p1")]["errors"]["mu"]["err"] == pytest.approx(math.sqrt(2) * 0.001)
     assert pts[("lammps", "p0")]["errors"]["mu"]["bias"] == pytest.approx(0.05)
     assert pts[("nscd", "p1")]["cost"] == pytest.approx(10.0 / (100 * 2.0))
@@ -174,11 +174,14 @@ def test_analysis_reference_biases_rigid_limit_and_ratio(tmp_path):
     # closures: mu_wall = mu, sigma_yy = P + 0: both closed
     assert pts[("nscd", "p1")]["closure"]["mu_minus_mu_wall"]["value"] == pytest.approx(0.0)
     assert pts[("nscd", "p1")]["closure"]["sigma_yy_minus_pressure"]["value"] == pytest.approx(0.0)
-    # target 0.02 on mu: NSCD p1 (|0.01| + 2 sqrt2 0.001 = 0.0128), MD kappa 1e4 (0.005 + 0.0028):
+    # target 0.02 on mu: NSCD p1 (|0.009| + 2 sqrt2 0.001 = 0.0118), MD kappa 1e4 (0.005 + 0.0028):
     # costs 0.05 and 0.45 s per disk per strain -> ratio 9
     row = next(r for r in rep["targets"]["mu"] if r["target"] == 0.02)
     assert row["engines"]["nscd"]["point"] == "p1" and row["engines"]["lammps"]["point"] == "p1"
     assert row["ratio_md_over_nscd"]["lammps"] == pytest.approx(9.0)
+    # target 0.01: NSCD p1's bias alone (0.009) is below it, not with its error bars
+    row = next(r for r in rep["targets"]["mu"] if r["target"] == 0.01)
+    assert row["engines"]["nscd"] is None and row["ratio_md_over_nscd"]["lammps"] is None
     row = next(r for r in rep["targets"]["mu"] if r["target"] == 0.005)
     assert row["engines"]["nscd"] is None and row["engines"]["lammps"]["point"] == "p2"
     # the other reference: the MD rigid limit
