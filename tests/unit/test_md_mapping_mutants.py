@@ -211,3 +211,13 @@ def test_steps_per_frame_is_at_least_one():
     h = 8 * s.d
     assert s.run.output_every < 0.5 * s.strain_increment(s.wall_speed(h), t.dt, h)
     assert t.steps_per_frame(s, h) == 1
+
+
+def test_sampling_and_settle_window_floors():
+    # thermo_every below series_every: sample every series row; a settle window shorter than
+    # half a series interval: one series interval
+    s = _scene("run.series_every=20000", "md.thermo_every=100")
+    p = soft_contact_parameters(s)
+    t = protocol_timings(s, p)
+    assert 100.0 * p.t_c / p.dt < 0.5 * 20000
+    assert t.sample_every == 20000 and t.settle_window == 20000
