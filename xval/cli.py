@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .engine_api import EngineError, PhysicalFailure, RunOptions, atomic_write_text
+from .engine_api import EngineError, PhysicalFailure, RunOptions, atomic_write_text, json_text
 from .scene import DEFAULT_SCENE_PATH, SceneError, load_scene
 
 ENGINES = {
@@ -69,30 +69,6 @@ def _prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> Non
         raise BadInput(f"--out {out}: nothing to resume (directory does not exist)")
 
 
-def _json_default(o):
-    import numpy as np
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(repr(o))
-
-
-def _clean_nan(obj):
-    """JSON has no NaN: write NaN/inf as null."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _clean_nan(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean_nan(v) for v in obj]
-    return obj
-
-
 def check_engine(scene, engine: str, options: RunOptions):
     """The engine module, after its input checks (before anything is written)."""
     mod = _engine_module(engine)
@@ -119,8 +95,7 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     result = mod.run(scene, out, options)
     from compare.analysis import summarize
     summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
-    text = json.dumps(_clean_nan(summary), indent=2, default=_json_default, allow_nan=False)
-    atomic_write_text(out / "summary.json", text + "\n")
+    atomic_write_text(out / "summary.json", json_text(summary))
     return summary
 
 
@@ -176,18 +151,25 @@ def _parse_steps(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(steps)))
 
 
-def _fmt(v, err=None, digits=4):
+_NO_ERR = object()
+
+
+def _fmt(v, err=_NO_ERR, digits=4):
+    """``v +- err``; a quantity whose error is expected but NaN (series too short for an
+    honest error, summary.json's ``too_short``) shows ``(no error: too short)``."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "nan"
-    if err is None or not isinstance(err, (int, float)) or not math.isfinite(err):
+    if err is _NO_ERR:
         return f"{v:.{digits}g}"
+    if err is None or not isinstance(err, (int, float)) or not math.isfinite(err):
+        return f"{v:.{digits}g} (too short)"
     return f"{v:.{digits}g} +- {err:.2g}"
 
 
 def _summary_line(s: dict) -> str:
     return (f"{s['engine']}: mu = {_fmt(s.get('mu'), s.get('mu_err'))}, "
             f"phi = {_fmt(s.get('phi'), s.get('phi_err'))}, z = {_fmt(s.get('z'), s.get('z_err'))}, "
-            f"I* = {_fmt(s.get('I_center'))}, wall time {s.get('wall_time_s', 0):.1f} s")
+            f"I* = {_fmt(s.get('I_center'), s.get('I_center_err'))}, wall time {s.get('wall_time_s', 0):.1f} s")
 
 
 DEMO_KEYS = [("mu", "mu_err"), ("mu_wall", "mu_wall_err"), ("phi", "phi_err"), ("z", "z_err"),
@@ -294,7 +276,7 @@ def _side_by_side(summaries: dict[str, dict]) -> str:
         row = key.ljust(18)
         for n in names:
             s = summaries[n]
-            row += _fmt(s.get(key), s.get(err) if err else None).ljust(w)
+            row += (_fmt(s.get(key), s.get(err)) if err else _fmt(s.get(key))).ljust(w)
         lines.append(row)
     return "\n".join(lines)
 

@@ -60,8 +60,8 @@ def test_summarize_keys_values_and_profiles(sheared):
     assert s["h_mean"] == pytest.approx(truth["h"])
     assert s["solver"] == {"sweeps_mean": 3.0} and s["version"]["engine"] == "synthetic"
     # JSON-able the way the CLI writes it
-    from xval.cli import _clean_nan, _json_default
-    json.dumps(_clean_nan(s), default=_json_default, allow_nan=False)
+    from xval.engine_api import json_text
+    json.loads(json_text(s))
     with open_trajectory(path) as tr:
         p = tr.profiles()
     for k in ("y", "v_x", "phi", "z", "mu", "T"):
