@@ -254,17 +254,22 @@ def _with_open_candidate(W, q, mu, shift=50.0):
     return W2, np.concatenate([q, [shift, 0.3]]), np.concatenate([mu, [0.5]]), n
 
 
-def test_residual_is_normalised_by_the_force_bearing_contacts_only():
+@pytest.mark.parametrize("shift", [50.0, 1e-4])
+def test_residual_is_normalised_by_the_force_bearing_contacts_only(shift):
     """An open candidate (q_n > 0, r_n = 0) adds nothing to the residual, however
     large its activation shift: the norm of q is taken over the contacts that
-    carry or can carry force (q_n < 0 or r_n > 0). Normalised by all of q the
-    residual of the same (u, r) would read several times small."""
+    carry or can carry force (q_n < 0 or r_n > 0; an open candidate barely
+    separating, q_n = 1e-4, is out too). Normalised by all of q the residual of
+    the same (u, r) would read several times small."""
     W, q, mu, _ = random_disk_problem(seed=5)
     _, r, _ = solve(W, q, mu, tol=1e-2)  # an inexact solution: a residual to compare
+    # a separating contact (q_n > 0) given a tiny normal impulse: it carries force
+    a0 = int(np.nonzero((q[0::2] > 0) & (r[0::2] == 0))[0][0])
+    r[2 * a0] = 1e-7
     u = W @ r + q
     base = residual(W, q, mu, u, r)
     assert 1e-6 < base < 1.0
-    W2, q2, mu2, n = _with_open_candidate(W, q, mu)
+    W2, q2, mu2, n = _with_open_candidate(W, q, mu, shift)
     r2 = np.concatenate([r, [0.0, 0.0]])
     u2 = W2 @ r2 + q2
     assert residual(W2, q2, mu2, u2, r2) == pytest.approx(base, rel=1e-12)
