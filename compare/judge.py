@@ -69,6 +69,7 @@ class Run:
     path: str
     summary: dict[str, Any]
     scene: dict[str, Any] = field(default_factory=dict)
+    from_reference: bool = False
 
     @property
     def engine(self) -> str:
@@ -188,7 +189,7 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
             ref = _read_json(p / "reference.json")
             for r in ref.get("runs", []):
                 runs.append(Run(f"{p.name}:{r['label']}", f"{p}/reference.json#{r['label']}",
-                                r["summary"], r.get("scene", {})))
+                                r["summary"], r.get("scene", {}), from_reference=True))
             if not ref.get("runs"):
                 raise CompareInputError(f"{p}/reference.json: holds no run")
         else:
@@ -241,8 +242,8 @@ def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None,
     out: list[Pair] = []
     for h, rs in groups.items():
         engines = {r.engine for r in rs}
-        if len(engines) < 2 and not strict:
-            continue
+        if len(engines) < 2 and (not strict or all(r.from_reference for r in rs)):
+            continue  # a stored reference is a library: its other points may go unused
         if len(engines) < 2:
             names = ", ".join(r.label for r in rs)
             raise CompareInputError(

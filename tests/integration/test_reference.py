@@ -18,11 +18,13 @@ def test_reference_matches_the_current_default_scene():
     regenerate it (scripts/make_reference.py)."""
     runs = load_runs([REF])
     assert sorted(r.summary["I_nominal"] for r in runs) == pytest.approx(sorted(DEMO_INERTIAL_NUMBERS))
+    hashes = {r.sample_hash for r in runs}
+    for I in DEMO_INERTIAL_NUMBERS:
+        sc = load_scene(DEFAULT_SCENE_PATH, [f"loading.inertial_number={I!r}"])
+        assert sc.sample_hash() in hashes, "stale reference: run scripts/make_reference.py"
     for r in runs:
         assert r.engine == "lammps"
-        sc = load_scene(DEFAULT_SCENE_PATH, [f"loading.inertial_number={r.summary['I_nominal']!r}"])
-        assert r.sample_hash == sc.sample_hash(), "stale reference: run scripts/make_reference.py"
-        for k in ("mu", "phi", "z", "mu_err", "phi_neff", "version"):
+        for k in ("mu", "phi", "z", "mu_err", "phi_neff", "version", "engine_physics"):
             assert k in r.summary, k
     doc = json.loads((REF / "reference.json").read_text())
     assert doc["command"].startswith("scripts/make_reference.py")
