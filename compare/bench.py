@@ -345,9 +345,11 @@ def analyse(sweep_dir: str | Path, reference: str = "nscd") -> dict[str, Any]:
     rep = {"format": "xval-bench/1", "reference": {"used": ref_key, **refs[ref_key]},
            "references": refs, "reference_agreement": agreement, "points": out_points,
            "failed": failed, "versions": versions}
+    # the Pareto front of the settings measured against the reference (the reference excluded)
     rep["pareto"] = {q: [out_points[i]["point"] + "@" + out_points[i]["engine"]
                          for i in pareto_front([p["cost"] for p in out_points],
-                                               [_bound(p["errors"][q])[0] for p in out_points])]
+                                               [math.nan if p["is_reference"] else _bound(p["errors"][q])[0]
+                                                for p in out_points])]
                      for q in ("mu", "phi")}
     rep["targets"] = target_table(out_points)
     return rep
