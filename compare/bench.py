@@ -430,12 +430,14 @@ def _plot(rep: dict[str, Any], png: Path) -> None:
             if not ps:
                 continue
             c = [p["cost"] for p in ps]
-            b = [abs(p["errors"][q]["bias"]) if p["errors"][q]["bias"] is not None and
-                 math.isfinite(p["errors"][q]["bias"]) else math.nan for p in ps]
-            er = [p["errors"][q]["err"] if math.isfinite(p["errors"][q]["err"]) else 0.0 for p in ps]
+            bnd = [_bound(p["errors"][q])[0] for p in ps]  # |bias| + 2 err, as the table and bench.json
+            bias = [abs(p["errors"][q]["bias"]) if p["errors"][q]["bias"] is not None else math.nan
+                    for p in ps]
+            b = [x if math.isfinite(x) else math.nan for x in bnd]
             bb = [max(x, 1e-6) if math.isfinite(x) else math.nan for x in b]
-            ax.errorbar(c, bb, yerr=[[min(r, 0.9 * y) if math.isfinite(y) else 0 for r, y in zip(er, bb)], er],
-                        fmt="o", color=colors[e], alpha=0.6, label=e)
+            ax.plot(c, bb, "o", color=colors[e], alpha=0.7, label=f"{e}: |bias| + 2 err")
+            ax.plot(c, [max(x, 1e-6) if math.isfinite(x) else math.nan for x in bias], "_", color=colors[e],
+                    ms=10, label=f"{e}: |bias|")
             fr = pareto_front(c, b)
             ax.plot([c[i] for i in fr], [bb[i] for i in fr], "-", color=colors[e])
             allc += c
@@ -450,7 +452,8 @@ def _plot(rep: dict[str, Any], png: Path) -> None:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("cost [s per disk per unit strain, one core]")
-        ax.set_ylabel(f"|error| of {q} vs reference" if q != "v_x_profile_L2" else "L2 of v_x/v_wall profile")
+        ax.set_ylabel(f"error of {q} vs reference" if q != "v_x_profile_L2"
+                      else "L2 of v_x/v_wall profile (+ 2 noise)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"work-precision; reference: {rep['reference']['kind']}")
