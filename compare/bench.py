@@ -13,7 +13,9 @@ the MD rigid limit is :func:`compare.verdict.best_extrapolation`.
   error, ``too_short`` in its summary).
 * **Cost** [s per disk per unit strain]: shear-stage wall time
   (``wall_time_s``) / (``n_particles`` * shear ``strain``), mean over replicas;
-  one core (the bench runs ``--workers 1``), the machine's load recorded.
+  one core (the bench runs ``--workers 1``), the machine's load recorded per point
+  (mean load1 and runnable threads over its runs, ``load``): on a shared machine a
+  run's wall time grows with the others' load, so compare costs at like loads.
 * **Reference** (one per scene, shared by both methods): ``"nscd"`` (default)
   the tightest NSCD setting (smallest dt, then tolerance, then largest
   iter_max), or ``"md_rigid"`` the MD rigid limit kappa -> infinity fitted per
@@ -119,7 +121,8 @@ def load_points(sweep_dir: str | Path) -> list[dict[str, Any]]:
             scene = tomllib.loads((run_dir / "scene.toml").read_text())
         except (OSError, tomllib.TOMLDecodeError):
             scene = {}
-        p["runs"].append({"id": r["id"], "dir": run_dir, "summary": s, "scene": scene})
+        p["runs"].append({"id": r["id"], "dir": run_dir, "summary": s, "scene": scene,
+                          "started": r.get("started"), "ended": r.get("ended")})
     out = [p for p in points.values()]
     if not any(p["runs"] for p in out):
         raise BenchInputError(f"{d}: no completed run")
@@ -267,12 +270,35 @@ def _bound(b: dict) -> tuple[float, bool]:
     return abs(bias), False
 
 
-def analyse(sweep_dir: str | Path, reference: str = "nscd") -> dict[str, Any]:
+def _run_load(runs: list[dict], samples) -> dict[str, Any]:
+    """Mean load1 and runnable count over each run's [started, ended] (NaN where not sampled)."""
+    from datetime import datetime
+    per = []
+    for r in runs:
+        try:
+            t0 = datetime.fromisoformat(r["started"]).timestamp()
+            t1 = datetime.fromisoformat(r["ended"]).timestamp()
+        except (TypeError, ValueError, KeyError):
+            per.append({"load1": math.nan, "runnable": math.nan})
+            continue
+        sel = [x for x in samples if t0 <= x[0] <= t1]
+        per.append({"load1": float(np.mean([x[1] for x in sel])) if sel else math.nan,
+                    "runnable": float(np.mean([x[2] for x in sel])) if sel and all(x[2] >= 0 for x in sel)
+                    else math.nan})
+    fin = [x["load1"] for x in per if math.isfinite(x["load1"])]
+    run = [x["runnable"] for x in per if math.isfinite(x["runnable"])]
+    return {"load1_mean": float(np.mean(fin)) if fin else math.nan,
+            "runnable_mean": float(np.mean(run)) if run else math.nan, "per_run": per}
+
+
+def analyse(sweep_dir: str | Path, reference: str = "nscd", load_samples=None) -> dict[str, Any]:
     """Cost and error of every setting of a bench sweep (the dict of bench.json, less machine facts).
 
     Args:
         sweep_dir: the bench's sweep directory.
         reference: "nscd" (tightest NSCD setting) or "md_rigid" (MD rigid limit, first MD engine).
+        load_samples: ``(time [s], load1, runnable)`` readings taken while the sweep ran
+            (xval.bench.LoadSampler); each point gets the mean over its runs' intervals.
 
     Raises:
         BenchInputError: nothing to analyse, or the reference is not available.
@@ -337,7 +363,8 @@ def analyse(sweep_dir: str | Path, reference: str = "nscd") -> dict[str, Any]:
             "n_particles": p["n_particles"], "strain": p["strain"], "replicas": p["replicas"],
             "values": p["values"], "errors": errs, "max_overlap": p["max_overlap"],
             "max_overlap_per_d": p["max_overlap_per_d"], "closure": p["closure"],
-            "too_short": p["too_short"], "failed": p["failed"]})
+            "too_short": p["too_short"], "failed": p["failed"],
+            "load": _run_load(p["runs"], load_samples or [])})
     failed = [f for p in points for f in p["failed"]]
     versions = {}
     for p in done:
@@ -492,7 +519,7 @@ def _markdown(rep: dict[str, Any]) -> str:
         lines.append("")
     lines += ["## Every setting", "",
               "| engine | settings | cost | mu | phi | z | z_raw | gd*/ge | I* | L2 v_x | max ovl/d | "
-              "mu-mu_wall [err] | (s_yy-P)/P |", "|" + "---|" * 13]
+              "mu-mu_wall [err] | (s_yy-P)/P | load1 / runnable |", "|" + "---|" * 14]
     for p in sorted(rep["points"], key=lambda p: (p["engine"], p["cost"])):
         e = p["errors"]
         def be(q):
@@ -502,7 +529,8 @@ def _markdown(rep: dict[str, Any]) -> str:
         lines.append(f"| {p['engine']}{' (ref)' if p['is_reference'] else ''} | {_settings_text(p['settings'])} | "
                      f"{_g(p['cost'])} | " + " | ".join(be(q) for q in QUANTITIES + ("v_x_profile_L2",))
                      + f" | {_g(p['max_overlap_per_d'], 2)} | {_g(c['mu_minus_mu_wall']['n_err'], 2)} | "
-                     f"{_g(c['sigma_yy_minus_pressure'].get('relative'), 2)} |")
+                     f"{_g(c['sigma_yy_minus_pressure'].get('relative'), 2)} | "
+                     f"{_g(p['load']['load1_mean'], 2)} / {_g(p['load']['runnable_mean'], 2)} |")
     lines += ["", "## Reference agreement (NSCD tightest vs MD rigid limit, in combined errors)", ""]
     for k, a in rep["reference_agreement"].items():
         lines.append(f"- {k}: " + ", ".join(f"{q} {_g(v['diff'], 2)} ({_g(v['n_err'], 2)} err)"

@@ -41,7 +41,7 @@ from typing import Any
 
 from .scene import SceneError, load_scene, parameter_docs
 
-__all__ = ["QUICK_GRID", "FULL_GRID", "BenchError", "bench_grid", "sweep_text", "machine_facts",
+__all__ = ["QUICK_GRID", "FULL_GRID", "BenchError", "bench_grid", "sweep_text", "machine_facts", "LoadSampler",
            "BENCH_AXES"]
 
 #: the axes a bench may vary (engine-only keys: the sample and physics hash never change)
@@ -156,3 +156,42 @@ def machine_facts() -> dict[str, Any]:
     return {"cores_available": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
             "cpu_model": cpu, "platform": platform.platform(), "python": platform.python_version(),
             "loadavg": list(os.getloadavg()), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+class LoadSampler:
+    """Samples the machine's load while a bench runs: ``(time [s since the epoch], load1,
+    runnable)`` every ``every`` seconds, runnable = the instantaneous count of runnable
+    threads of /proc/loadavg less the sampler itself (a run shares its core when this
+    exceeds the cores). Use as a context manager; ``samples`` holds the readings."""
+
+    def __init__(self, every: float = 1.0):
+        import threading
+        self.every = every
+        self.samples: list[tuple[float, float, int]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="bench-load")
+
+    def _read(self) -> tuple[float, float, int] | None:
+        try:
+            f = Path("/proc/loadavg").read_text().split()
+            return time.time(), float(f[0]), max(0, int(f[3].split("/")[0]) - 1)
+        except (OSError, ValueError, IndexError):
+            try:
+                return time.time(), os.getloadavg()[0], -1
+            except OSError:
+                return None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            s = self._read()
+            if s is not None:
+                self.samples.append(s)
+            self._stop.wait(self.every)
+
+    def __enter__(self) -> "LoadSampler":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)

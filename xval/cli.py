@@ -400,12 +400,13 @@ def cmd_bench(args) -> int:
     plan = sw.load_sweep(out / "bench_sweep.toml", [], workers=args.workers)
     before = bn.machine_facts()
     t0 = time.perf_counter()
-    rc = sw.run_sweep(plan, out / "sweep", args.workers, force=args.force, quiet=args.quiet)
+    with bn.LoadSampler() as load:
+        rc = sw.run_sweep(plan, out / "sweep", args.workers, force=args.force, quiet=args.quiet)
     if rc == EXIT_INTERRUPTED:
         raise KeyboardInterrupt
     after = bn.machine_facts()
     try:
-        rep = analyse(out / "sweep", reference=args.reference)
+        rep = analyse(out / "sweep", reference=args.reference, load_samples=load.samples)
     except BenchInputError as e:
         print(f"xval bench: {e}", file=sys.stderr)
         return EXIT_FAIL
@@ -413,7 +414,9 @@ def cmd_bench(args) -> int:
     rep["grid"] = grid
     rep["machine"] = {**{k: v for k, v in before.items() if k != "loadavg"},
                       "loadavg_before": before["loadavg"], "loadavg_after": after["loadavg"],
-                      "workers": args.workers, "sweep_wall_s": time.perf_counter() - t0}
+                      "workers": args.workers, "sweep_wall_s": time.perf_counter() - t0,
+                      "load1_during": [min((x[1] for x in load.samples), default=None),
+                                       max((x[1] for x in load.samples), default=None)]}
     write_outputs(rep, out)
     if not args.quiet:
         print((out / "bench.md").read_text())

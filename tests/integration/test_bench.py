@@ -47,6 +47,7 @@ def test_quick_bench_writes_points_of_both_methods(quick):
         for q in ("mu", "phi", "z", "z_raw"):
             assert p["errors"][q]["bias"] is not None, (p["point"], q)
         assert p["max_overlap"] > 0
+        assert p["load"]["load1_mean"] is not None and p["load"]["runnable_mean"] is not None
     assert (out / "bench.png").stat().st_size > 10_000
     md = (out / "bench.md").read_text()
     assert "## Settings for a target accuracy" in md and "target on mu" in md and "target on phi" in md
@@ -212,3 +213,13 @@ def test_pareto_front():
     costs = [1.0, 2.0, 3.0, 0.5, 4.0, math.nan]
     errs = [0.1, 0.05, 0.07, 0.2, 0.01, 0.0]
     assert cb.pareto_front(costs, errs) == [3, 0, 1, 4]
+
+
+def test_load_of_a_run_is_the_mean_over_its_interval():
+    from datetime import datetime, timezone
+    iso = lambda t: datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")
+    samples = [(100.0 + i, float(i), i % 3) for i in range(20)]
+    runs = [{"started": iso(102.0), "ended": iso(105.0)}, {"started": None, "ended": None}]
+    ld = cb._run_load(runs, samples)
+    assert ld["per_run"][0]["load1"] == pytest.approx(3.5) and ld["per_run"][0]["runnable"] == pytest.approx(1.25)
+    assert math.isnan(ld["per_run"][1]["load1"]) and ld["load1_mean"] == pytest.approx(3.5)
