@@ -393,7 +393,10 @@ def cmd_bench(args) -> int:
     with tempfile.TemporaryDirectory() as td:  # validate the whole grid before DIR is touched
         tmp = Path(td) / "bench_sweep.toml"
         tmp.write_text(text)
-        sw.load_sweep(tmp, [], workers=args.workers)
+        checked = sw.load_sweep(tmp, [], workers=args.workers)
+    if args.dry_run:  # the runs and their estimated cost; nothing written
+        print(sw.dry_run(checked, out / "sweep", args.workers, force=args.force))
+        return EXIT_OK
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").unlink(missing_ok=True)  # never a stale result beside a new sweep
     atomic_write_text(out / "bench_sweep.toml", text)
@@ -482,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the reference the errors are measured against [nscd: tightest NSCD setting]")
     b.add_argument("--workers", type=int, default=1, help="cores of the pool [1: cost is one core's]")
     b.add_argument("--force", action="store_true", help="start the bench directory over")
+    b.add_argument("--dry-run", action="store_true", help="list the runs and their estimated cost; run nothing")
     b.add_argument("--quiet", action="store_true", help="no progress output")
     b.set_defaults(func=cmd_bench)
 

@@ -223,3 +223,11 @@ def test_load_of_a_run_is_the_mean_over_its_interval():
     ld = cb._run_load(runs, samples)
     assert ld["per_run"][0]["load1"] == pytest.approx(3.5) and ld["per_run"][0]["runnable"] == pytest.approx(1.25)
     assert math.isnan(ld["per_run"][1]["load1"]) and ld["load1_mean"] == pytest.approx(3.5)
+
+
+def test_dry_run_lists_the_quick_grid_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["bench", str(TINY), "--out", str(out), "--quick", "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert text.count(" fresh ") == 8 and "nscd/p000_dt-5e-05_tolerance-0.0001/seed1" in text
+    assert "lammps/p003_stiffness-10000_dt_fraction-0.05/seed1" in text and not out.exists()
