@@ -242,8 +242,11 @@ def check_callees(root: Path, modules: list[str]) -> list[str]:
     return bad
 
 
-def _run_tests(worktree: Path, python: str, tests: list[str], cache: Path, timeout: float):
+def _run_tests(worktree: Path, python: str, tests: list[str], cache: Path, timeout: float,
+               boundscheck: bool = False):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1")
+    if boundscheck:  # numba then raises IndexError on out-of-bounds accesses
+        env["NUMBA_BOUNDSCHECK"] = "1"
     cmd = [python, "-m", "pytest", *tests, "-x", "-q", "-p", "no:cacheprovider"]
     t0 = time.perf_counter()
     try:
@@ -272,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="mutant ids to run (overrides --sample)")
     ap.add_argument("--out", type=Path, help="results JSON")
     ap.add_argument("--list", action="store_true", help="print the mutants, run nothing")
+    ap.add_argument("--boundscheck", action="store_true",
+                    help="NUMBA_BOUNDSCHECK=1: out-of-bounds writes of a mutated kernel raise")
     ap.add_argument("--python", default=None, help="interpreter (default: WORKTREE/.venv/bin/python)")
     args = ap.parse_args(argv)
 
@@ -317,7 +322,8 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix="mutate_py_"))
     base_cache = work / "cache_base"
     base_cache.mkdir()  # stays empty when the tests compile no kernel
-    status, base_s, detail = _run_tests(wt, python, args.tests, base_cache, timeout=1800)
+    status, base_s, detail = _run_tests(wt, python, args.tests, base_cache, timeout=1800,
+                                        boundscheck=args.boundscheck)
     if status != "survived":
         print(f"mutate_py: the tests fail on the unmutated tree ({status}: {detail})", file=sys.stderr)
         return 1
@@ -335,7 +341,8 @@ def main(argv=None) -> int:
             cache = work / f"cache_{k}"
             shutil.copytree(base_cache, cache)
             try:
-                x.status, x.seconds, x.detail = _run_tests(wt, python, args.tests, cache, timeout)
+                x.status, x.seconds, x.detail = _run_tests(wt, python, args.tests, cache, timeout,
+                                                           args.boundscheck)
             finally:
                 target.write_bytes(originals[x.module])
                 shutil.rmtree(cache, ignore_errors=True)
@@ -352,7 +359,7 @@ def main(argv=None) -> int:
     score = killed / denom if denom else float("nan")
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=wt, capture_output=True, text=True).stdout.strip()
     result = {"tool": "scripts/mutate_py.py", "commit": head, "modules": args.module,
-              "tests": args.tests, "seed": args.seed, "sample_per_module": args.sample,
+              "tests": args.tests, "seed": args.seed, "boundscheck": args.boundscheck, "sample_per_module": args.sample,
               "mutants_total": totals, "mutants_run": len(chosen), "counts": counts,
               "score": score, "baseline_test_s": base_s,
               "wall_s": time.perf_counter() - t_start,

@@ -437,3 +437,27 @@ def test_short_branch_2d_correction_is_exact():
     gy = np.exp(-0.5 * (grid / W) ** 2) / (math.sqrt(2 * math.pi) * W)
     exact = gy[:, None] * np.array([dphi(u) for u in ux[near]])[None, :] / ln
     np.testing.assert_allclose(s[:, near], exact, rtol=1e-11, atol=1e-14 * exact.max())
+
+
+def test_cg_points_at_the_grid_ends_by_direct_sum():
+    # a grid that ends inside the packing: every grid point, the two ends included, holds the
+    # direct sum over every point within the cutoff
+    rng = np.random.default_rng(5)
+    y = rng.uniform(0.0, 0.3, 60)
+    w = rng.uniform(0.5, 2.0, 60)
+    grid = np.linspace(0.05, 0.25, 37)
+    s = coarse.cg_points_1d(grid, y, w, W)[:, 0]
+    g = np.exp(-0.5 * ((grid[:, None] - y[None, :]) / W) ** 2) / (math.sqrt(2 * math.pi) * W)
+    g[np.abs(grid[:, None] - y[None, :]) > coarse.DEFAULT_CUTOFF * W] = 0.0
+    np.testing.assert_allclose(s, g @ w, rtol=1e-13)
+
+
+def test_2d_segments_translation_invariant_and_layer_edges_offset():
+    grid = np.linspace(-0.1, 0.2, 121)
+    pos_i = np.array([[0.05, 0.03], [0.1, 0.06]])
+    br = np.array([[0.01, 0.012], [-0.006, -0.014]])
+    s0 = coarse.cg_segments_2d(0.3, 30, grid, pos_i, br, [1.0, 2.0], W)
+    s1 = coarse.cg_segments_2d(0.3, 30, grid + 1.0, pos_i + [0.0, 1.0], br, [1.0, 2.0], W)
+    np.testing.assert_allclose(s1, s0, rtol=1e-9, atol=1e-12 * s0.max())
+    e = coarse.layer_edges(1.0, 1.1, 0.02)
+    np.testing.assert_allclose(e, np.linspace(1.0, 1.1, 6), rtol=1e-15)

@@ -445,3 +445,15 @@ def test_fabric_of_one_and_of_weightless_contacts():
     np.testing.assert_allclose(obs.fabric(n), [[0.36, 0.48], [0.48, 0.64]], rtol=1e-15)
     assert np.isnan(obs.fabric(np.zeros((0, 2)))).all()
     assert np.isnan(obs.force_fabric(np.array([[1.0, 0.0], [0.0, 1.0]]), np.zeros(2))).all()
+
+
+def test_anisotropy_direction_at_a_general_angle():
+    for q in (math.radians(30.0), math.radians(110.0)):
+        n = np.array([[math.cos(q), math.sin(q)]])
+        a, th = obs.anisotropy(obs.fabric(n))
+        assert a == pytest.approx(2.0) and th == pytest.approx(q, abs=1e-12)
+    # a symmetric tensor with eigenvalues 0.7, 0.3 along 20 deg
+    q = math.radians(20.0)
+    rot = np.array([[math.cos(q), -math.sin(q)], [math.sin(q), math.cos(q)]])
+    a, th = obs.anisotropy(rot @ np.diag([0.7, 0.3]) @ rot.T)
+    assert a == pytest.approx(0.8) and th == pytest.approx(q, abs=1e-12)
