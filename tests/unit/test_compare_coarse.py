@@ -461,3 +461,8 @@ def test_2d_segments_translation_invariant_and_layer_edges_offset():
     np.testing.assert_allclose(s1, s0, rtol=1e-9, atol=1e-12 * s0.max())
     e = coarse.layer_edges(1.0, 1.1, 0.02)
     np.testing.assert_allclose(e, np.linspace(1.0, 1.1, 6), rtol=1e-15)
+
+
+def test_exponential_filter_starts_from_the_first_sample():
+    out = coarse.exponential_filter(np.array([1.0, 0.0, 0.0, 3.0]), dt=1.0, tau=1.0)
+    np.testing.assert_allclose(out, [1.0, 0.5, 0.25, 1.625])
