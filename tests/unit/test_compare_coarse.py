@@ -466,3 +466,5 @@ def test_2d_segments_translation_invariant_and_layer_edges_offset():
 def test_exponential_filter_starts_from_the_first_sample():
     out = coarse.exponential_filter(np.array([1.0, 0.0, 0.0, 3.0]), dt=1.0, tau=1.0)
     np.testing.assert_allclose(out, [1.0, 0.5, 0.25, 1.625])
+    np.testing.assert_array_equal(coarse.exponential_filter(np.array([2.5]), 1.0, 1.0), [2.5])
+    assert coarse.exponential_filter(np.zeros(0), 1.0, 1.0).shape == (0,)
