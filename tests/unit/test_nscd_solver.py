@@ -33,6 +33,15 @@ def test_nan_stops_with_a_diagnostic():
         S.advance(s, 10)
 
 
+def test_nan_of_the_top_wall_is_named_in_the_diagnostic():
+    p = S.Params(dt=1e-3, dver=0.002, length=10.0, top_mass=1.0, top_force_y=-1.0)
+    s = S.make_system([[1.0, 0.5]], [0.01], RHO, p, wall_centres=[[1.0, 0.7]],
+                      wall_radius=0.01, wall_id=[1])
+    s.wvel[1, 1] = np.nan
+    with pytest.raises(PhysicalFailure, match=r"non-finite .* of the top wall at step 1"):
+        S.advance(s, 10)
+
+
 def _packing(seed=0):
     """A loaded frictional packing between rough walls (a few hundred steps of
     compression of a small random sample)."""
