@@ -251,3 +251,16 @@ def test_verification_pass_sweeps_every_candidate_it_adds():
     gaps = np.diff(s.x[2:, 1]) - 2 * r
     assert gaps.min() >= -1e-6 * g, gaps
     assert s.st[K.ST_RES] < 1e-6
+
+
+def test_series_kinetic_energy_is_the_bodies_translation_and_rotation():
+    """The series' kinetic_energy column (kernel) is 1/2 m v^2 + 1/2 I w^2 of the
+    grains, computed here from the masses of the disks."""
+    s, n, R, _ = three_isolated_contacts()
+    s.params.series_every = 1
+    res = S.advance(s, 3)
+    m = np.array([_disk(r)[0] for r in R])
+    I = np.array([_disk(r)[1] for r in R])
+    ke = 0.5 * (m @ np.sum(s.v ** 2, axis=1) + I @ s.w ** 2)
+    assert abs(s.w).max() > 1.0  # rotation carries part of it
+    assert res.series[-1, K.S_KE] == pytest.approx(ke, rel=1e-12)

@@ -63,9 +63,14 @@ def test_packed_serial_sweep_is_bitwise_the_reference_sweep(packing, relax, orde
     common, ref = _soa(s)
     for k in range(30):
         back = order_mode == "backward" or (order_mode == "alternating" and k % 2 == 1)
+        r_old = cf[:, [SW.CF_RN, SW.CF_RT]].copy()
         a = ST.gs_sweep(seq, m, *common, back, relax)
         b = SW.sweep_serial(cf, cij, body, m, back, relax)
         assert a == b  # the convergence sums too
+        # which are sum |r_new - r_old|^2 and sum |r_new|^2, normal and tangential
+        r_new = cf[:, [SW.CF_RN, SW.CF_RT]]
+        assert b[0] == pytest.approx(np.sum((r_new - r_old) ** 2), rel=1e-9, abs=1e-300)
+        assert b[1] == pytest.approx(np.sum(r_new ** 2), rel=1e-9)
     got = _unpack(s, seq, cf, body)
     for x, y in zip(ref, got):
         assert np.array_equal(x, y)
@@ -119,3 +124,24 @@ def test_contact_law_is_the_exact_local_solve_at_relax_one():
             assert np.allclose(got, want, rtol=1e-14, atol=0)  # mu = 0: -u0_n (1/W_nn)
         rn, rt = contact_law(un, ut, r0n, r0t, shift, wnn, wnt, wtt, 1.0 / wnn, 1.0 / wtt, mu, 1.7)
         assert rn >= 0.0 and abs(rt) <= mu * rn
+
+
+@pytest.mark.parametrize("mode", [1, 2])
+def test_backward_recording_sweep_stays_within_its_rows(packing, mode):
+    """The recording sweep run backward (sweep order reversed / alternating with the
+    extrapolation) visits rows m-1 .. 0 only, as the plain backward sweep: rows
+    past m (the engine's buffers hold stale rows there) are never touched."""
+    s = packing
+    seq = _iterated(s)
+    m = len(seq)
+    cf, cij, body = _packed(s, seq)
+    extra = 3  # stale rows past m
+    cf2 = np.vstack([cf, np.full((extra, SW.NCF), 7.0)])
+    cij2 = np.vstack([cij, np.zeros((extra, 2), np.uint32)])
+    body2 = body.copy()
+    dn, dt = np.zeros(m + extra), np.zeros(m + extra)
+    ref = SW.sweep_serial(cf, cij, body, m, True, 1.0)
+    got = SW.sweep_serial_record(cf2, cij2, body2, m, True, 1.0, mode, dn, dt)
+    assert got[:2] == ref
+    assert np.array_equal(cf2[:m], cf) and np.array_equal(body2, body)
+    assert np.all(cf2[m:] == 7.0) and np.all(dn[m:] == 0.0)
