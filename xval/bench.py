@@ -18,9 +18,15 @@ Grids (factors on the scene's own ``nscd.dt``; every other value absolute):
   {1e-4, 1e-3, 1e-2} x ``nscd.iter_max`` {10, 200} x ``nscd.extrapolate_every``
   {0 (Aitken off), 4} (60 points); ``md.stiffness`` {1e3, 3e3, 1e4, 3e4} x
   ``md.dt_fraction`` {0.01, 0.02, 0.05} on LAMMPS and LIGGGHTS (24 points);
-  2 replicas. Days on 2 cores at 600 disks: run it with ``--workers`` of a
-  bigger machine only if the cost per core is what you want (it is measured per
-  run, but a loaded machine slows every run).
+  2 replicas: 168 runs, at least 3h20m of core time on the 300-disk default scene
+  by the sweep's cost model (which ignores dt and kappa: more in practice;
+  ``xval bench inputs/default.toml --out DIR --dry-run`` lists them). ``--workers
+  N`` runs N at a time, but every run's wall time then shares the machine.
+
+Measured (2-core machine, load 3-8 from other work): the quick grid on
+inputs/bench/tiny.toml (60 disks, I_e = 0.05, strain 0.6) takes about 2 minutes;
+on inputs/default_quick.toml with ``--replicas 2 --set run.strain=1.2 --set
+run.steady_from=0.3`` (16 runs) 5-10 minutes (benchmarks/results/xval_bench_default_quick*.json).
 
 Layout of DIR::
 
