@@ -557,7 +557,8 @@ def layer_mean(edges: np.ndarray, y: np.ndarray, values: np.ndarray,
     k = np.searchsorted(edges, y, side="right") - 1
     ok = (k >= 0) & (k < nb)
     wsum = np.bincount(k[ok], weights=w[ok], minlength=nb)
-    v2 = vals.reshape(len(y), -1)
+    # (P, k) columns; an empty selection (e.g. every grain a rattler) keeps its column count
+    v2 = vals.reshape(len(y), -1) if len(y) else vals.reshape(0, vals.shape[1] if vals.ndim == 2 else 1)
     num = np.column_stack([np.bincount(k[ok], weights=(w * v2[:, q])[ok], minlength=nb)
                            for q in range(v2.shape[1])])
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -468,3 +468,13 @@ def test_exponential_filter_starts_from_the_first_sample():
     np.testing.assert_allclose(out, [1.0, 0.5, 0.25, 1.625])
     np.testing.assert_array_equal(coarse.exponential_filter(np.array([2.5]), 1.0, 1.0), [2.5])
     assert coarse.exponential_filter(np.zeros(0), 1.0, 1.0).shape == (0,)
+
+
+def test_layer_mean_of_no_points():
+    """A frame whose grains are all rattlers selects no point: NaN means, zero weights."""
+    from compare.coarse import layer_mean
+    edges = np.linspace(0.0, 1.0, 5)
+    m, w = layer_mean(edges, np.zeros(0), np.zeros(0))
+    assert m.shape == (4,) and np.all(np.isnan(m)) and np.all(w == 0)
+    m, w = layer_mean(edges, np.zeros(0), np.zeros((0, 3)))
+    assert m.shape == (4, 3) and np.all(np.isnan(m))
