@@ -267,14 +267,24 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
     per-sample details and the scatter of the differences across samples.
     """
     d, v, dof, per = [], [], [], []
+    dropped = 0
     for p in pairs:
         ea, eb = p.a.estimate(q), p.b.estimate(q)
         per.append({"a": ea.value, "a_err": ea.err, "b": eb.value, "b_err": eb.err,
                     "sample_hash": p.a.sample_hash})
+        if not (math.isfinite(ea.value) and math.isfinite(eb.value)) and len(pairs) > 1:
+            dropped += 1  # a run without a steady value cannot contribute; the others still can
+            continue
         d.append(ea.value - eb.value)
         v.append(ea.err ** 2 + eb.err ** 2)
         dof.append(welch_df(ea, eb))
     n = len(d)
+    if n == 0:
+        nan = Estimate(math.nan, math.nan, math.nan)
+        return nan, Estimate(0.0, 0.0, math.inf), {"samples": per, "n_samples": 0,
+                                                    "dropped_samples": dropped,
+                                                    "diff_scatter_err": math.nan,
+                                                    "error_from": "no sample with values"}
     d, v, dof = np.array(d), np.array(v), np.array(dof)
     mean = float(d.mean())
     w = v / n ** 2  # variance contribution of each pair to the mean difference
@@ -284,8 +294,8 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
         den = float(np.sum(np.where(np.isinf(dof), 0.0, w * w / dof)))
     df = var * var / den if den > 0 else (math.inf if den == 0 and np.all(dof > 0) else math.nan)
     scatter = float(d.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
-    info = {"samples": per, "n_samples": n, "diff_scatter_err": scatter,
-            "error_from": "the runs' own errors"}
+    info = {"samples": per, "n_samples": n, "dropped_samples": dropped,
+            "diff_scatter_err": scatter, "error_from": "the runs' own errors"}
     own = Estimate(mean, math.sqrt(var), df + 1)
     if not (math.isfinite(own.err) and own.neff > 1) and n >= MIN_SCATTER_SAMPLES \
             and np.all(np.isfinite(d)):

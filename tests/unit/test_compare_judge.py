@@ -238,3 +238,15 @@ def test_dt_limit_on_the_nscd_side(tmp_path):
     assert lim["verdict"]["status"] == "pass"
     # per-dt verdicts stay in the table: the coarsest (0.296) fails the 0.01 margin
     assert rep["table"][0]["status"] == "fail"
+
+
+def test_a_sample_without_a_steady_value_is_left_out(tmp_path):
+    paths = []
+    for k in range(4):
+        na = summary("nscd", f"s{k}", "P", phi=(0.800 + 0.002 * k, None, 3.0))
+        nb = summary("lammps", f"s{k}", "P", phi=(None if k == 0 else 0.830 + 0.002 * k, None, 2.0))
+        paths += [write_run(tmp_path, f"n{k}", na), write_run(tmp_path, f"l{k}", nb)]
+    rep = judge(pair_runs(load_runs(paths)), {"phi": TOL["phi"]})
+    q = rep["points"][0]["quantities"]["phi"]
+    assert q["n_samples"] == 3 and q["dropped_samples"] == 1
+    assert q["method"]["diff"] == pytest.approx(-0.03)
