@@ -45,6 +45,8 @@ from typing import Any
 
 import numpy as np
 
+from xval.engine_api import atomic_write_text, json_text
+
 from .verdict import best_extrapolation, estimate_from_summary
 
 __all__ = ["QUANTITIES", "TARGETS", "BenchInputError", "load_points", "analyse", "write_outputs",
@@ -413,26 +415,6 @@ def target_table(points: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]
 # outputs
 # --------------------------------------------------------------------------
 
-def _json_default(o):
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(repr(o))
-
-
-def _clean(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
 def _g(v, d=3) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "nan"
@@ -543,11 +525,7 @@ def _markdown(rep: dict[str, Any]) -> str:
 
 def write_outputs(rep: dict[str, Any], out: str | Path) -> None:
     """DIR/bench.png, DIR/bench.md, then DIR/bench.json (atomic, last)."""
-    import os
     out = Path(out)
     _plot(rep, out / "bench.png")
     (out / "bench.md").write_text(_markdown(rep))
-    text = json.dumps(_clean(rep), indent=2, default=_json_default, allow_nan=False)
-    tmp = out / "bench.json.tmp"
-    tmp.write_text(text + "\n")
-    os.replace(tmp, out / "bench.json")
+    atomic_write_text(out / "bench.json", json_text(rep))
