@@ -1,11 +1,14 @@
 """`xval compare` on real engines: softer MD contacts and a wrong friction are caught.
 
-Three samples (seeds) of one small fast scene (100 disks, I_e = 0.05, strain 2)
-run in NSCD and in LAMMPS at kappa = 100 (same sample and physics hashes,
-much softer contacts), and in LAMMPS with twice the friction (another physics:
-paired on purpose with --pairs). Runs this short are too short for their own
-error of phi (n < 20 tau): the verdict then uses the scatter of the paired
-differences over the three samples (compare.judge), which is what decides.
+Five samples (seeds) of one small scene (100 disks, I_e = 0.05, strain 3,
+averages from strain 1) run in NSCD and in LAMMPS at kappa = 100 (same sample
+and physics hashes, much softer contacts), and in frictionless LAMMPS (another
+physics: paired on purpose with --pairs). Runs this short are too short for
+their own error of phi (n < 20 tau): the verdict then uses the scatter of the
+paired differences over the samples (compare.judge), which is what decides.
+Slow tier (15 runs, about 3 minutes on 2 cores): the default tier judges a real
+NSCD run against the stored LAMMPS reference (test_reference.py) and the
+verdict logic on synthetic summaries (tests/unit/test_compare_judge.py).
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ import pytest
 
 from md_reference import lammps as L
 
-pytestmark = [pytest.mark.needs_lammps,
+pytestmark = [pytest.mark.slow, pytest.mark.needs_lammps,
               pytest.mark.skipif(not L.available(), reason="PyPI lammps (with mpich) not importable")]
 
 SCENE = """
@@ -41,7 +44,8 @@ settle_tolerance = 1e-2
 pressure = 10000.0
 inertial_number = 0.05
 [run]
-strain = 2.0
+strain = 3.0
+steady_from = 1.0
 output_every = 0.02
 [md]
 stiffness = 1e3
@@ -53,7 +57,7 @@ SWEEP = """
 name = "{name}"
 base = "scene.toml"
 engines = {engines}
-replicas = 3
+replicas = 5
 set = {sets}
 """
 
@@ -70,7 +74,7 @@ def sweeps(tmp_path_factory):
     (tmp / "soft.toml").write_text(SWEEP.format(name="soft", engines='["nscd", "lammps"]',
                                                 sets='["md.stiffness=100.0"]'))
     (tmp / "rough.toml").write_text(SWEEP.format(name="rough", engines='["lammps"]',
-                                                 sets='["particles.friction=0.6"]'))
+                                                 sets='["particles.friction=0.0"]'))
     for name in ("soft", "rough"):
         rc = _main(["sweep", tmp / f"{name}.toml", "--out", tmp / name, "--quiet"])
         assert rc == 0, name
@@ -90,19 +94,19 @@ def test_softer_md_contacts_fail_on_phi(sweeps, capsys):
     assert rc == 1 and st["phi"] == "fail", st
     assert "phi (nscd vs lammps) fail" in err
     q = rep["points"][0]["quantities"]["phi"]
-    assert q["n_samples"] == 3
+    assert q["n_samples"] == 5
     # the kappa = 100 packing is denser: overlaps of ~1 % of d
     assert q["method"]["diff"] < -0.01
     # like-for-like notes: MD e = 0.1 against NSCD e = 0
     assert any("restitution" in n for n in rep["notes"])
 
 
-def test_wrong_md_friction_paired_on_purpose_fails_on_mu(sweeps, capsys):
+def test_frictionless_md_paired_on_purpose_fails_on_mu(sweeps, capsys):
     idx_n = json.loads((sweeps / "soft" / "sweep.json").read_text())
     idx_r = json.loads((sweeps / "rough" / "sweep.json").read_text())
     nscd = sorted(str(sweeps / "soft" / r["dir"]) for r in idx_n["runs"] if r["engine"] == "nscd")
     rough = sorted(str(sweeps / "rough" / r["dir"]) for r in idx_r["runs"])
-    assert len(nscd) == len(rough) == 3
+    assert len(nscd) == len(rough) == 5
     dirs = nscd + rough  # run directories; their labels are these paths (names repeat)
     # without --pairs: different physics, refused with one line
     rc = _main(["compare", *dirs, "--out", sweeps / "rep_refused"])
@@ -114,4 +118,5 @@ def test_wrong_md_friction_paired_on_purpose_fails_on_mu(sweeps, capsys):
     rep = _report(out)
     st = {r["quantity"]: r["status"] for r in rep["table"]}
     assert rc == 1 and st["mu"] == "fail", st
-    assert rep["points"][0]["quantities"]["mu"]["method"]["diff"] < -0.03
+    # frictionless disks flow at a much lower mu than frictional ones (NSCD - MD > 0)
+    assert rep["points"][0]["quantities"]["mu"]["method"]["diff"] > 0.05
