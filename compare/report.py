@@ -267,14 +267,15 @@ def _fig_cost(rep, png):
             cols.append(_COLOURS.get(r["engine"], "0.5"))
     if not labs:
         return None
-    fig, ax = plt.subplots(figsize=(max(5, 0.5 * len(labs) + 2), 3.6))
+    # run labels can be long paths: keep their last three parts (engine/point/seed)
+    short = ["/".join(str(lb).replace(":", "/").split("/")[-3:]) for lb in labs]
+    fig, ax = plt.subplots(figsize=(max(5, 0.45 * len(labs) + 2), 4.6), layout="constrained")
     ax.bar(range(len(labs)), cost, color=cols)
     ax.set_xticks(range(len(labs)))
-    ax.set_xticklabels(labs, rotation=60, ha="right", fontsize=7)
+    ax.set_xticklabels(short, rotation=60, ha="right", fontsize=6)
     ax.set_yscale("log")
     ax.set_ylabel("wall s per disk per unit strain")
     ax.set_title("cost of every run (shear stage)", fontsize=10)
-    fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
     return png
