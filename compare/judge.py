@@ -375,6 +375,7 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         st = combine(vs)
         worst = _worst(vs)
         table.append({"quantity": q, "engines": eng, "status": st, "points": len(vs),
+                      "counts": {k: sum(v.status == k for v in vs) for k in (PASS, FAIL, INCONCLUSIVE)},
                       "margin": worst["margin"],
                       "tolerance": {"abs": tolerances[q].abs, "rel": tolerances[q].rel,
                                     "level": tolerances[q].level, "applies": tolerances[q].applies},

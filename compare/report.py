@@ -306,17 +306,23 @@ grow. Over several points a quantity passes only if every point passes.</p>"""
 
 def _table_html(rep):
     rows = ["<tr><th>quantity</th><th>engines</th><th>verdict</th><th>points</th>"
-            "<th>margin &Delta;</th><th>deciding point: a &minus; b [90 % CI]</th><th>why</th></tr>"]
+            "<th>margin &Delta;</th><th>deciding point: a &minus; b [90 % CI]</th><th>why (deciding point)</th></tr>"]
     for r in rep["table"]:
         w = r["worst"]
         ci = w.get("ci") or [None, None]
         rows.append(
             f"<tr style='background:{_STATUS_BG.get(r['status'], '#fff')}'>"
             f"<td>{html.escape(r['quantity'])}</td><td>{html.escape(r['engines'])}</td>"
-            f"<td><b>{r['status']}</b></td><td>{r['points']}</td><td>{_fmt(r['margin'], 3)}</td>"
+            f"<td><b>{r['status']}</b></td><td>{_counts(r)}</td><td>{_fmt(r['margin'], 3)}</td>"
             f"<td>{_fmt(w.get('diff'), 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
             f"<td>{html.escape(w.get('reason', ''))}</td></tr>")
     return "<table id='verdict-table'>" + "".join(rows) + "</table>"
+
+
+def _counts(r) -> str:
+    c = r.get("counts") or {}
+    parts = [f"{c[k]} {k}" for k in ("pass", "fail", "inconclusive") if c.get(k)]
+    return f"{r['points']}" + (f"<br><small>{', '.join(parts)}</small>" if parts else "")
 
 
 def _runs_html(rep):
