@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xval.engine_api import Progress
+from xval.engine_api import Progress, install_interrupt_flag, raise_if_interrupted
 from xval.sample import make_sample
 from xval.scene import scene_from_toml
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
@@ -127,6 +127,7 @@ class Driver:
                 self._pre = True
 
     def run_steps(self, n: int) -> None:
+        raise_if_interrupted()  # a Ctrl-C whose KeyboardInterrupt was swallowed somewhere
         t0 = time.perf_counter()
         self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
         if self.state.stage == STAGE_SHEAR:
@@ -480,6 +481,7 @@ def _lammps_message(e: BaseException) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    install_interrupt_flag()
     out = Path(argv[0]).resolve()
     os.chdir(out)
     job = json.loads((out / JOB_FILE).read_text())

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from xval.engine_api import (EngineError, EngineResult, PhysicalFailure, Progress, RunOptions,
-                             atomic_write_text, base_versions)
+                             atomic_write_text, base_versions, raise_if_interrupted)
 from xval.sample import make_sample
 from xval.scene import SceneError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
@@ -360,6 +360,7 @@ class _Run:
         while self.step < tm.compression_max_steps:
             n = min(tm.settle_window, self.S * math.ceil((tm.compression_max_steps - self.step) / self.S))
             self.proc.run(f"run {n}")
+            raise_if_interrupted()
             r = self._consume(STAGE_COMPRESSION)
             if r is None:
                 raise EngineError("LIGGGHTS: no series rows written in compression")
@@ -392,6 +393,7 @@ class _Run:
             n = chunk_steps(self.strain, goal, sc.strain_increment(v, tm.dt, self.h), S,
                             S * max(1, MAX_CHUNK // S))
             self.proc.run(f"run {n}")
+            raise_if_interrupted()
             if self._consume(STAGE_SHEAR, v) is None:
                 raise EngineError("LIGGGHTS: no series rows written in shear")
             if self.strain >= goal - tiny:

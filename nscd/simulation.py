@@ -40,7 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from xval.engine_api import EngineResult, PhysicalFailure, Progress, RunOptions, base_versions
+from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions, base_versions,
+                             raise_if_interrupted)
 from xval.sample import make_sample
 from xval.scene import SceneError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
@@ -322,6 +323,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         rate[:] = [res.steps, time.perf_counter() - t]
         _write_series(writer, res)
         _write_solver_steps(writer, res, stage)
+        raise_if_interrupted()  # a Ctrl-C whose KeyboardInterrupt was swallowed somewhere
         return res
 
     try:

@@ -507,6 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .engine_api import install_interrupt_flag
+    install_interrupt_flag()  # Ctrl-C reaches the engines even if an exception swallowed it
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

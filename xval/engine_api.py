@@ -186,3 +186,40 @@ def json_text(obj, indent: int | None = 2) -> str:
     import json
     return json.dumps(json_nan_to_null(obj), indent=indent, default=_json_default,
                       allow_nan=False) + "\n"
+
+
+# --------------------------------------------------------------------------
+# Ctrl-C that cannot be lost
+# --------------------------------------------------------------------------
+
+_INTERRUPT = {"requested": False}
+
+
+def install_interrupt_flag() -> None:
+    """SIGINT sets a flag and raises KeyboardInterrupt, as Python's default does.
+
+    Python raises KeyboardInterrupt in whatever Python code runs next, and a
+    weakref or ``__del__`` callback that runs then swallows it ("Exception
+    ignored in ..."; seen in NSCD runs stopped by ``xval sweep``): the run
+    went on to the end. The flag survives that: :func:`raise_if_interrupted`,
+    called by the engines between kernel calls, raises it again.
+    Only from the main thread, and not when SIGINT is ignored (inherited).
+    """
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        return
+
+    def handler(signum, frame):
+        _INTERRUPT["requested"] = True
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt if a SIGINT arrived (even one whose exception was swallowed)."""
+    if _INTERRUPT["requested"]:
+        raise KeyboardInterrupt("interrupted (SIGINT)")

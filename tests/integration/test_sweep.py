@@ -159,7 +159,9 @@ def test_the_pool_and_the_cluster_ran_two_at_a_time(pool_and_dask):
 def test_a_stop_file_stops_a_job_resumably(tmp_path):
     """What a job on a Dask worker does on Ctrl-C: the sweep writes the stop file, the child
     gets SIGINT and exits after its checkpoint; the same job with --resume completes it."""
-    f = sweep_file(tmp_path, "stop", 'engines = ["nscd"]\nset = ["run.strain=1.0"]', "")
+    # long enough that the stop lands mid-shear on an idle machine too (at strain 1 the
+    # 60-disk shear can finish inside one kernel chunk, before SIGINT is seen)
+    f = sweep_file(tmp_path, "stop", 'engines = ["nscd"]\nset = ["run.strain=6.0"]', "")
     r = sw.load_sweep(f).runs[0]
     (tmp_path / "s.toml").write_text(r.scene.to_toml())
     run_dir = tmp_path / "run"
