@@ -203,13 +203,17 @@ def install_interrupt_flag() -> None:
     ignored in ..."; seen in NSCD runs stopped by ``xval sweep``): the run
     went on to the end. The flag survives that: :func:`raise_if_interrupted`,
     called by the engines between kernel calls, raises it again.
-    Only from the main thread, and not when SIGINT is ignored (inherited).
+    Only from the main thread, and not when SIGINT is ignored (inherited, as
+    for a background job of a non-interactive shell) unless ``XVAL_HANDLE_SIGINT``
+    is "1": ``xval sweep`` sets it for its jobs, which it stops by SIGINT.
     """
+    import os
     import signal
     import threading
     if threading.current_thread() is not threading.main_thread():
         return
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    if (signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            and os.environ.get("XVAL_HANDLE_SIGINT") != "1"):
         return
 
     def handler(signum, frame):

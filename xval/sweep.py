@@ -561,7 +561,10 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
     env = dict(os.environ)
     threads = str(job["cores"] if job["engine"] == "nscd" else 1)
     env.update({"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                "PYTHONUNBUFFERED": "1"})
+                "PYTHONUNBUFFERED": "1",
+                # the sweep stops its jobs by SIGINT: they must handle it even when this
+                # process inherited SIGINT ignored (a background job of a non-interactive shell)
+                "XVAL_HANDLE_SIGINT": "1"})
     log = Path(job["log_file"])
     log.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()

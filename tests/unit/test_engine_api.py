@@ -25,6 +25,7 @@ def test_a_swallowed_keyboard_interrupt_is_raised_again():
     old = signal.getsignal(signal.SIGINT)
     try:
         api._INTERRUPT["requested"] = False
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # not as inherited (maybe ignored)
         api.install_interrupt_flag()
         api.raise_if_interrupted()  # nothing yet
         try:
@@ -35,6 +36,21 @@ def test_a_swallowed_keyboard_interrupt_is_raised_again():
             pass  # swallowed, as a __del__ or weakref callback would
         with pytest.raises(KeyboardInterrupt):
             api.raise_if_interrupted()
+    finally:
+        api._INTERRUPT["requested"] = False
+        signal.signal(signal.SIGINT, old)
+
+
+def test_an_inherited_ignored_sigint_is_kept_unless_a_sweep_asks(monkeypatch):
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        monkeypatch.delenv("XVAL_HANDLE_SIGINT", raising=False)
+        api.install_interrupt_flag()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        monkeypatch.setenv("XVAL_HANDLE_SIGINT", "1")  # what xval sweep sets for its jobs
+        api.install_interrupt_flag()
+        assert callable(signal.getsignal(signal.SIGINT))
     finally:
         api._INTERRUPT["requested"] = False
         signal.signal(signal.SIGINT, old)
