@@ -713,17 +713,24 @@ def _validate_cross(s: Scene) -> None:
             f"({ncol} x {nrow}), fewer than particles.n = {p.n}; raise geometry.height or geometry.length")
 
 
-def _read_toml(path: Path) -> dict:
+def read_toml_file(path: Path, what: str = "scene file",
+                   error: type[SceneError] = SceneError) -> tuple[str, dict]:
+    """(text, parsed dict) of a TOML file; a missing, unreadable or malformed file raises
+    ``error`` with one line naming the path (exit 2 at the command line)."""
     try:
         text = path.read_text()
     except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
+        raise error(f"{path}: {what} not found") from None
     except OSError as e:
-        raise SceneError(f"{path}: cannot read ({e.strerror})") from None
+        raise error(f"{path}: cannot read ({e.strerror})") from None
     try:
-        return tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: malformed TOML: {e}") from None
+        raise error(f"{path}: malformed TOML: {e}") from None
+
+
+def _read_toml(path: Path) -> dict:
+    return read_toml_file(path)[1]
 
 
 def _parse_override(item: str) -> tuple[list[str], Any]:

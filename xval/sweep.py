@@ -73,7 +73,8 @@ from typing import Any
 
 from .cli import ENGINES, BadInput, NotAvailable, check_engine
 from .engine_api import RunOptions, atomic_write_text
-from .scene import Scene, SceneError, _merge_overrides, _toml_value, parameter_docs, scene_from_dict
+from .scene import (Scene, SceneError, _merge_overrides, _toml_value, parameter_docs, read_toml_file,
+                    scene_from_dict)
 
 __all__ = ["SweepError", "load_sweep", "Sweep", "RunSpec", "run_sweep", "run_job", "estimate_cost", "INDEX",
            "PARTIAL_INDEX", "TABLE", "MD_ENGINES"]
@@ -178,16 +179,7 @@ class Sweep:
 
 
 def _read_sweep_toml(path: Path) -> tuple[str, dict]:
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise _bad(f"{path}: sweep file not found") from None
-    except OSError as e:
-        raise _bad(f"{path}: cannot read ({e.strerror})") from None
-    try:
-        return text, tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise _bad(f"{path}: malformed TOML: {e}") from None
+    return read_toml_file(path, "sweep file", SweepError)
 
 
 def _scalar(v) -> bool:
