@@ -239,11 +239,17 @@ class RunSettings:
         steady_from (str | float): "auto" or the strain where averaging starts.
         output_every (float): strain between stored frames [-].
         series_every (int): steps between time-series samples [-].
+        z_window (float): strain of the window over which each engine records, before
+            every shear frame, the distinct pairs that carried force at some step
+            (the coordination measured alike, ``/window_contacts``) [-]. The default
+            0.005 is 0.5 inertial times d sqrt(rho/P) at I_e = 0.01, 25-40 times the
+            default NSCD dt and the MD contact time at kappa = 1e4.
     """
     strain: float = _req("strain of the shear stage [-]")
     steady_from: str | float = _opt("auto", '"auto" or a strain [-]')
     output_every: float = _opt(0.01, "strain between frames [-]")
     series_every: int = _opt(10, "steps between time-series samples [-]")
+    z_window: float = _opt(0.005, "strain of the force-carried window before each frame [-]")
 
     def validate(self):
         if self.strain <= 0:
@@ -257,6 +263,8 @@ class RunSettings:
             raise SceneError("run.output_every: must be > 0")
         if self.series_every < 1:
             raise SceneError("run.series_every: must be >= 1")
+        if not 0 < self.z_window <= self.strain:
+            raise SceneError("run.z_window: must be in (0, run.strain]")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,15 @@ Layout (schema ``SCHEMA_VERSION``)::
     /contacts/tangential_force  (C,) f . t, t = (-n_y, n_x) [N/m]
     /contacts/branch            (C, 2) x_i - x_j, minimum image in x [m]
     /contacts/active            (C,) int8 the engine's own flag: the contact carried force
+    /window_contacts/offset     (F + 1,) int64: frame f's window pairs are [offset[f], offset[f+1])
+    /window_contacts/{i,j}      (W,) int64 the distinct pairs (i < j, body indices as above)
+                                whose engine flag ``active`` was set at some engine step
+                                within the window of strain ``run.z_window`` ending at the
+                                frame (every step in NSCD; MD: sampled at most t_c / 4
+                                apart, see the engine). The coordination "measured alike"
+                                by every engine is computed from these by compare.
+    /frames/window_measured     (F,) int8 1 when the frame's window was observed whole
+                                (shear stage, no restart inside it), else 0 (no pairs)
     /observables/step,time      (S,) time-series sampling instants
     /observables/<name>         (S,) or (S, k) series (strain, stage, h, wall forces, energies, ...)
     /profiles/<name>            steady-state profiles, written by compare
@@ -143,6 +152,7 @@ class TrajectoryWriter:
         _extendable(fr, "time", (), unit="s")
         _extendable(fr, "strain", ())
         _extendable(fr, "stage", (), np.int8)
+        _extendable(fr, "window_measured", (), np.int8)
         w = f.create_group("walls")
         for name, unit in (("bottom_shift", "m"), ("top_shift", "m"),
                            ("bottom_velocity", "m/s"), ("top_velocity", "m/s")):
@@ -156,6 +166,11 @@ class TrajectoryWriter:
         _extendable(ct, "tangential_force", (), unit="N/m")
         _extendable(ct, "branch", (2,), unit="m", chunk_rows=4096)
         _extendable(ct, "active", (), np.int8)
+        wc = f.create_group("window_contacts")
+        wc.attrs["window_strain"] = float(scene.run.z_window)
+        wc.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        _extendable(wc, "i", (), np.int64)
+        _extendable(wc, "j", (), np.int64)
         ob = f.create_group("observables")
         _extendable(ob, "step", (), np.int64)
         _extendable(ob, "time", (), unit="s")
@@ -186,6 +201,12 @@ class TrajectoryWriter:
         off.resize(n_frames + 1, axis=0)
         for k in ("i", "j", "force", "normal_force", "tangential_force", "branch", "active"):
             f[f"contacts/{k}"].resize(nc, axis=0)
+        if "window_contacts" in f:
+            woff = f["window_contacts/offset"]
+            nw = int(woff[n_frames])
+            woff.resize(n_frames + 1, axis=0)
+            for k in ("i", "j"):
+                f[f"window_contacts/{k}"].resize(nw, axis=0)
         for ds in f["observables"].values():
             ds.resize(n_series, axis=0)
         for k in list(f["profiles"].keys()):
@@ -220,10 +241,15 @@ class TrajectoryWriter:
     def write_frame(self, *, step: int, time: float, strain: float, stage: int,
                     position: np.ndarray, velocity: np.ndarray, angular_velocity: np.ndarray,
                     bottom_shift, top_shift, bottom_velocity, top_velocity,
-                    contacts: dict[str, np.ndarray]) -> None:
+                    contacts: dict[str, np.ndarray],
+                    window_pairs: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Append one frame. ``contacts`` has keys i, j, force (C,2), branch (C,2),
         active; normal_force and tangential_force are computed here from force and
-        branch unless given."""
+        branch unless given. ``window_pairs`` = (i, j): the distinct body pairs
+        that carried force at some engine step within the ``run.z_window``
+        strain ending at this frame (stored with i < j, duplicates removed), or
+        None when the window was not observed whole (compression, a restart
+        inside it)."""
         f = self.f
         g = f["particles/grains"]
         for name, val in (("position", position), ("velocity", velocity),
@@ -236,6 +262,7 @@ class TrajectoryWriter:
         _append(fr["time"], [time])
         _append(fr["strain"], [strain])
         _append(fr["stage"], [stage])
+        _append(fr["window_measured"], [0 if window_pairs is None else 1])
         w = f["walls"]
         for name, val in (("bottom_shift", bottom_shift), ("top_shift", top_shift),
                           ("bottom_velocity", bottom_velocity), ("top_velocity", top_velocity)):
@@ -246,6 +273,11 @@ class TrajectoryWriter:
             _append(ct[k], v)
         off = ct["offset"]
         _append(off, [int(off[-1]) + len(c["i"])])
+        wi, wj = _pair_set(window_pairs)
+        wc = f["window_contacts"]
+        _append(wc["i"], wi)
+        _append(wc["j"], wj)
+        _append(wc["offset"], [int(wc["offset"][-1]) + len(wi)])
         f["xval"].attrs["n_frames"] = self.n_frames + 1
         f.flush()
 
@@ -326,6 +358,21 @@ class TrajectoryWriter:
             self.f.close()
 
 
+def _pair_set(pairs) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) as sorted distinct pairs with i < j (empty for None)."""
+    if pairs is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    i, j = (np.asarray(a, np.int64).ravel() for a in pairs)
+    if i.shape != j.shape:
+        raise ValueError(f"window pairs: {i.size} i for {j.size} j")
+    if np.any(i == j):
+        raise ValueError("window pairs: a body paired with itself")
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    key = np.unique(lo * (int(hi.max(initial=0)) + 1) + hi) if lo.size else np.zeros(0, np.int64)
+    m = int(hi.max(initial=0)) + 1
+    return key // m, key % m
+
+
 def contact_arrays(i, j, force, branch, active, normal_force=None,
                    tangential_force=None) -> dict[str, np.ndarray]:
     """Normalise a frame's contact arrays (computing f_n, f_t from force and branch)."""
@@ -366,6 +413,7 @@ class Frame:
     top_velocity: np.ndarray      # (2,)
     wall_position: np.ndarray     # (n_b + n_t, 2) wall-disk centres
     contacts: dict[str, np.ndarray]
+    window_pairs: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def h(self) -> float:
@@ -419,6 +467,14 @@ class Trajectory:
         self.strain = fr["strain"][: self.n_frames]
         self.stage = fr["stage"][: self.n_frames]
         self._offset = self.f["contacts/offset"][: self.n_frames + 1]
+        if "window_contacts" in self.f and "window_measured" in fr:
+            self.window_strain = float(self.f["window_contacts"].attrs["window_strain"])
+            self.window_measured = fr["window_measured"][: self.n_frames].astype(bool)
+            self._woffset = self.f["window_contacts/offset"][: self.n_frames + 1]
+        else:                                   # written before the window record existed
+            self.window_strain = float("nan")
+            self.window_measured = np.zeros(self.n_frames, bool)
+            self._woffset = None
 
     def __enter__(self):
         return self
@@ -461,13 +517,18 @@ class Trajectory:
         contacts = {name: ct[name][lo:hi] for name in
                     ("i", "j", "force", "normal_force", "tangential_force", "branch", "active")}
         h0 = float(self.wall_reference[nb, 1] - self.wall_reference[0, 1]) if self.n_top else 0.0
+        window = None
+        if self.window_measured[k]:
+            wlo, whi = int(self._woffset[k]), int(self._woffset[k + 1])
+            wc = self.f["window_contacts"]
+            window = (wc["i"][wlo:whi], wc["j"][wlo:whi])
         return Frame(index=k, step=int(self.step[k]), time=float(self.time[k]),
                      strain=float(self.strain[k]), stage=int(self.stage[k]),
                      position=g["position/value"][k], velocity=g["velocity/value"][k],
                      angular_velocity=g["angular_velocity/value"][k],
                      bottom_shift=bs, top_shift=ts,
                      bottom_velocity=w["bottom_velocity"][k], top_velocity=w["top_velocity"][k],
-                     wall_position=wall, contacts=contacts,
+                     wall_position=wall, contacts=contacts, window_pairs=window,
                      _h=h0 + float(ts[1] - bs[1]))
 
     def frames(self, stage: int | None = None):

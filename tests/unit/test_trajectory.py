@@ -131,3 +131,32 @@ def test_not_a_trajectory(tmp_path):
     (tmp_path / "y.h5").write_text("garbage")
     with pytest.raises(TrajectoryError, match="cannot open"):
         open_trajectory(tmp_path / "y.h5")
+
+
+def test_window_pairs_round_trip_and_resume(tmp_path, make_scene):
+    # the coordination record: distinct pairs, stored i < j, None = window not observed
+    scene = make_scene()
+    path = tmp_path / "t.h5"
+    sample = make_sample(scene)
+    rng = np.random.default_rng(3)
+    n, nb, nt = sample.n, len(sample.bottom_wall), len(sample.top_wall)
+    w = TrajectoryWriter.create(path, scene, sample, engine="test", versions={"xval": "0"})
+    w.write_frame(**_frame(rng, n, nb, nt, 0))                        # compression: no window
+    w.write_frame(**_frame(rng, n, nb, nt, 10), window_pairs=([3, 1, 1, 5], [1, 3, 3, 0]))
+    w.write_frame(**_frame(rng, n, nb, nt, 20), window_pairs=([], []))
+    w.close()
+    w = TrajectoryWriter.reopen(path, n_frames=2, n_series=0)        # drop the third frame
+    w.write_frame(**_frame(rng, n, nb, nt, 30), window_pairs=([7], [n + 1]))
+    w.finish()
+    with open_trajectory(path) as t:
+        assert t.window_strain == scene.run.z_window
+        assert list(t.window_measured) == [False, True, True]
+        assert t.frame(0).window_pairs is None
+        i, j = t.frame(1).window_pairs
+        assert list(zip(i, j)) == [(0, 5), (1, 3)]
+        i, j = t.frame(2).window_pairs
+        assert list(zip(i, j)) == [(7, n + 1)]
+    with pytest.raises(ValueError, match="itself"):
+        TrajectoryWriter.create(tmp_path / "u.h5", scene, sample, engine="test",
+                                versions={}).write_frame(**_frame(rng, n, nb, nt, 0),
+                                                         window_pairs=([2], [2]))
