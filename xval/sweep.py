@@ -812,8 +812,10 @@ class SweepProgress:
     def __init__(self, sweep: Sweep, out: Path, session: str, capacity: int, quiet: bool):
         self.sweep, self.out, self.session, self.capacity, self.quiet = sweep, out, session, capacity, quiet
         self.tty = sys.stderr.isatty()
-        self.every = 1.0 if self.tty else 30.0
+        # a log (not a terminal) gets a line when the counts change, else every 2 minutes
+        self.every = 1.0 if self.tty else 120.0
         self._last = 0.0
+        self._last_head = ""
         self.rates = measured_rates(sweep.runs, out)
 
     def refresh_rates(self):
@@ -850,10 +852,13 @@ class SweepProgress:
         if self.quiet:
             return
         now = time.time()
-        if not force and now - self._last < self.every:
+        if self.tty and not force and now - self._last < self.every:
             return
-        self._last = now
         text = self.line(running)
+        head = text.split(" | ", 1)[0]
+        if not self.tty and head == self._last_head and now - self._last < self.every:
+            return
+        self._last, self._last_head = now, head
         if self.tty:
             width = shutil.get_terminal_size((160, 20)).columns - 1
             sys.stderr.write("\r" + text[:width].ljust(width))
