@@ -54,4 +54,3 @@ def test_an_inherited_ignored_sigint_is_kept_unless_a_sweep_asks(monkeypatch):
     finally:
         api._INTERRUPT["requested"] = False
         signal.signal(signal.SIGINT, old)
-
