@@ -691,6 +691,9 @@ class ShearAnalysis:
         prof["wall_fabric_bottom"], prof["wall_fabric_top"] = gw[:nb], gw[nb:]
         for k in _FRAME_SERIES_OUT:
             prof["frame_" + k] = self._fs[k]
+        # per-frame layer sums of every shear frame (compare.profiles: the L2 distance's bootstrap)
+        lay_all = np.asarray(self._layers)
+        prof["frame_layer_mass"], prof["frame_layer_momentum"] = lay_all[:, :, 1], lay_all[:, :, 2]
         # common coordinate for engine comparisons: (y - y_c) / d, v_x / v_wall
         fs = self._fs
         y_c = float(np.mean(fs["y_bottom"][sel] + 0.5 * fs["h"][sel]))
@@ -737,6 +740,8 @@ _PROFILE_DATASETS = {
     "v_x_scaled": "layer_v_x / v_wall, v_wall the top wall's speed (attr v_wall) [-]",
     "v_x_scaled_err": "layer_v_x_err / v_wall [-]",
     "y_cg_scaled": "(y - y_center) / d of the coarse-grained grid [-]",
+    "frame_layer_mass": "(every shear frame, layer bin) grains' mass per bin [kg/m]",
+    "frame_layer_momentum": "(every shear frame, layer bin) sum of m v_x per bin [kg/s]",
     "v_x_cg_scaled": "coarse-grained v_x / v_wall [-]",
 }
 

@@ -41,7 +41,17 @@ from .verdict import (FAIL, INCONCLUSIVE, PASS, Estimate, Tolerance, Verdict, co
 __all__ = ["CompareInputError", "Run", "Pair", "load_runs", "pair_runs", "judge", "QUANTITIES"]
 
 #: scalars judged by default (summary keys; gamma_dot_star_ratio is derived when absent)
-QUANTITIES = ("mu", "mu_wall", "phi", "z", "z_raw", "I_center", "gamma_dot_star_ratio", "xi_v")
+SCALARS = ("mu", "mu_wall", "phi", "z", "z_raw", "z_window", "z_window_raw", "I_center",
+           "gamma_dot_star_ratio", "xi_v")
+#: the velocity profiles' L2 distance (a property of a pair, not of a run: compare.profiles)
+L2_KEY = "v_x_profile_L2"
+#: constitutive-curve rows: (quantity, observable, parameter index or None for matched I*, sign)
+CURVE_ROWS = (("curve_mu_0", "mu", 0, 1.0), ("curve_mu_b", "mu", 1, 1.0),
+              ("curve_mu_at_I", "mu", None, 1.0), ("curve_phi_0", "phi", 0, 1.0),
+              ("curve_phi_a", "phi", 1, -1.0), ("curve_phi_at_I", "phi", None, 1.0))
+CURVE_KEYS = tuple(r[0] for r in CURVE_ROWS)
+#: every judged quantity, in table order
+QUANTITIES = SCALARS + (L2_KEY,) + CURVE_KEYS
 
 #: fewest paired samples whose scatter may stand in for runs too short for their own errors
 MIN_SCATTER_SAMPLES = 3
@@ -319,6 +329,45 @@ def _material(pairs: list[Pair], q: str) -> dict[str, Any] | None:
     return {"a": est(a), "b": est(b)}
 
 
+def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[str, Any]]:
+    """The profile L2 distance over the samples of one point (compare.profiles)."""
+    from .profiles import l2_verdict, mean_l2, profile_l2
+    res, per = [], []
+    for p in ps:
+        fa, wa = frames_of(p.a)
+        fb, wb = frames_of(p.b)
+        if fa is None or fb is None:
+            r = {"Q": math.nan, "Q_err": math.nan, "L2": math.nan, "L2_raw": math.nan,
+                 "status": f"{p.a.label if fa is None else p.b.label}: {wa or wb}"}
+        else:
+            r = profile_l2(fa, fb)
+        res.append(r)
+        per.append({"a": r.get("L2"), "a_err": math.nan, "b": None, "b_err": None,
+                    "sample_hash": p.a.sample_hash})
+    q, info = mean_l2(res)
+    margin = tol.margin(1.0)  # v_x / v_wall is O(1): rel and abs are both of v_wall
+    why = "; ".join(info["reasons"]) if not info["n_samples"] else ""
+    v = l2_verdict(q, margin, tol.level, quantity=L2_KEY, reason=why)
+    keep = ("L2", "L2_raw", "noise_floor", "Q", "Q_err", "Q_neff", "y_scaled", "diff", "diff_err",
+            "n_bins", "n_frames", "tau_frames", "block_frames", "status")
+    return v, {"samples": per, "n_samples": info["n_samples"],
+               "dropped_samples": info["dropped_samples"], "diff_scatter_err": math.nan,
+               "error_from": "a moving-block bootstrap over each run's frames",
+               "profiles": [{k: r.get(k) for k in keep} | {"a": p.a.label, "b": p.b.label}
+                            for r, p in zip(res, ps)]}
+
+
+def _frames_loader():
+    from .profiles import load_layer_frames
+    cache: dict[str, Any] = {}
+
+    def get(r: Run):
+        if r.path not in cache:
+            cache[r.path] = load_layer_frames(r.path)
+        return cache[r.path]
+    return get
+
+
 def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
           quantities: Iterable[str] = QUANTITIES) -> dict[str, Any]:
     """Verdicts per quantity, per engine pair and point, and overall (intersection-union).
@@ -330,7 +379,10 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         replicas allow, per-sample values), ``pairs``, ``settings``
         (engine_physics and not_honoured of every run), ``restitution`` notes.
     """
-    qs = [q for q in quantities if q in tolerances]
+    qs_all = [q for q in quantities if q in tolerances]
+    qs = [q for q in qs_all if q not in CURVE_KEYS]
+    scalar_qs = [q for q in qs if q != L2_KEY]
+    frames_of = _frames_loader()
     groups: dict[tuple[str, str], list[Pair]] = {}
     for p in pairs:
         groups.setdefault((p.engines, p.point), []).append(p)
@@ -342,6 +394,13 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                  "quantities": {}}
         for q in qs:
             tol = tolerances[q]
+            if q == L2_KEY:
+                v, info = _l2_point(ps, tol, frames_of)
+                entry["quantities"][q] = {"method": v.to_dict(), "material": None, **info,
+                                          "used": "method (L2 of the paired runs' profiles, "
+                                                  f"error from {info['error_from']})"}
+                by_q_eng.setdefault((q, eng), []).append((point, v))
+                continue
             a, b, info = _paired(ps, q)
             bv = np.array([p.b.estimate(q).value for p in ps])
             ref = float(bv[np.isfinite(bv)].mean()) if np.isfinite(bv).any() else math.nan
@@ -360,7 +419,12 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                                               f"error from {info['error_from']})"}
             by_q_eng.setdefault((q, eng), []).append((point, v))
         points.append(entry)
-    rigid = _rigid_limits(groups, qs, tolerances)
+    rigid = _rigid_limits(groups, scalar_qs, tolerances)
+    curves = _curves(groups, [q for q in qs_all if q in CURVE_KEYS], tolerances)
+    for c in curves:
+        for q, pvs in c["verdicts"].items():
+            by_q_eng.setdefault((q, c["engines"]), []).extend(
+                (c["family"] + "/" + pt, Verdict(**{**v, "ci": tuple(v["ci"])})) for pt, v in pvs)
     for r in rigid:
         if tolerances[r["quantity"]].applies == "rigid_limit" and r["verdict"] is not None:
             # the family's per-kappa verdicts give way to the one rigid-limit verdict
@@ -370,7 +434,8 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
             by_q_eng[key] = keep + [(r["family"] + "/rigid-limit",
                                      Verdict(**{**r["verdict"], "ci": tuple(r["verdict"]["ci"])}))]
     table = []
-    for (q, eng), pvs in by_q_eng.items():
+    order = {q: k for k, q in enumerate(qs_all)}
+    for (q, eng), pvs in sorted(by_q_eng.items(), key=lambda kv: (order.get(kv[0][0], 99), kv[0][1])):
         vs = [v for _, v in pvs]
         st = combine(vs)
         worst = _worst(vs)
@@ -394,7 +459,7 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "n_particles": r.summary.get("n_particles"),
                              "version": r.summary.get("version", {})}
     return {"verdict": overall, "table": table, "points": points, "rigid_limit": rigid,
-            "dt_limit": _dt_limits(groups, qs, tolerances),
+            "dt_limit": _dt_limits(groups, scalar_qs, tolerances), "curves": curves,
             "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
                        "settings_differ": settings_differences(p)} for p in pairs],
             "runs": runs, "notes": _notes(pairs)}
@@ -503,6 +568,119 @@ def _dt_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
                         "note": "" if linear else
                         f"not linear in dt (p = {fit.p_value:.2g}): the limit is not trustworthy"})
     return out
+
+
+def _curve_family(p: Pair) -> str:
+    """Pairs whose physics differs only in the shear rate, with the same engine settings:
+    the points of one constitutive curve per engine."""
+    import hashlib
+    sc = p.a.scene or p.b.scene
+    if sc:
+        d = {k: sc.get(k) for k in ("particles", "walls", "geometry", "compression")}
+        d["loading"] = {k: v for k, v in (sc.get("loading") or {}).items()
+                        if k not in ("inertial_number", "shear_rate")}
+        ph = hashlib.sha256(json.dumps(d, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+    else:
+        ph = "?"
+    return f"{ph}/{p.a.summary.get('engine_hash', '')}/{p.b.summary.get('engine_hash', '')}"
+
+
+def _curve_estimate(fit, k: int | None, sign: float, I: float | None = None) -> Estimate:
+    """A parameter (k) or the curve's value at I, with its error and effective count.
+
+    The count: the fit's residual dof + 1 when the residual scatter set the errors
+    (chi2 / dof > 1), else the smallest of the points' counts.
+    """
+    if not fit.success or not np.all(np.isfinite(fit.beta)):
+        return Estimate(math.nan, math.nan, math.nan)
+    scaled = fit.dof > 0 and fit.chi2 / fit.dof > 1.0
+    neff = float(fit.dof + 1) if scaled else fit.neff
+    if k is not None:
+        return Estimate(sign * float(fit.beta[k]), float(math.sqrt(fit.cov[k, k])), neff)
+    y, se = fit.predict(I)
+    return Estimate(float(y[0]), float(se[0]), neff)
+
+
+def _curves(groups, qs, tolerances) -> list[dict[str, Any]]:
+    """mu(I*) and phi(I*) per engine over the points of a curve family (compare.curves), compared
+    through the parameters (mu_0, b; phi_0, a) and point by point at matched I*.
+
+    Each engine's curve is an ODR fit of its runs' (I_center, y) with errors in both
+    (runs as points: replicas are independent samples). Matched I*: at each point (one
+    I_e) the mean of both engines' I_center there; both curves are read at it
+    (CurveFit.predict, the full parameter covariance), so the engines' different I* for
+    one I_e do not enter the difference. Verdicts: compare.verdict.equivalence on
+    each engine's estimate (Welch-Satterthwaite from the counts of _curve_estimate).
+    """
+    from .curves import fit_curve, parameter_difference
+    if not qs:
+        return []
+    fams: dict[tuple[str, str], list[list[Pair]]] = {}
+    for (eng, point), ps in groups.items():
+        fams.setdefault((eng, _curve_family(ps[0])), []).append(ps)
+    out = []
+    for (eng, fam), members in fams.items():
+        if len(members) < 2:
+            continue
+        fits, data = {}, {}
+        for obs_key in sorted({r[1] for r in CURVE_ROWS if r[0] in qs}):
+            for side in ("a", "b"):
+                runs = {getattr(p, side).label: getattr(p, side) for ps in members for p in ps}
+                e_I = [r.estimate("I_center") for r in runs.values()]
+                e_y = [r.estimate(obs_key) for r in runs.values()]
+                neff = [min(a.neff, b.neff) for a, b in zip(e_I, e_y)]
+                fits[(obs_key, side)] = fit_curve([e.value for e in e_I], [e.value for e in e_y],
+                                                  [e.err for e in e_I], [e.err for e in e_y], neff=neff)
+                data[(obs_key, side)] = {"runs": list(runs), "I": [e.value for e in e_I],
+                                         "I_err": [e.err for e in e_I], "y": [e.value for e in e_y],
+                                         "y_err": [e.err for e in e_y]}
+        verdicts: dict[str, list[tuple[str, dict]]] = {}
+        params: dict[str, dict[str, Any]] = {}
+        matched = []
+        for q, obs_key, k, sign in CURVE_ROWS:
+            if q not in qs:
+                continue
+            tol = tolerances[q]
+            fa, fb = fits[(obs_key, "a")], fits[(obs_key, "b")]
+            if k is not None:
+                ea, eb = _curve_estimate(fa, k, sign), _curve_estimate(fb, k, sign)
+                verdicts[q] = [("parameters", _curve_verdict(ea, eb, tol, q, fa, fb))]
+                params[q] = {"a": asdict_estimate(ea), "b": asdict_estimate(eb)}
+                continue
+            pts = []
+            for ps in members:
+                Is = [x.estimate("I_center").value for p in ps for x in (p.a, p.b)]
+                Is = [v for v in Is if math.isfinite(v)]
+                if not Is:
+                    continue
+                Im = float(np.mean(Is))
+                ea, eb = _curve_estimate(fa, None, 1.0, Im), _curve_estimate(fb, None, 1.0, Im)
+                v = _curve_verdict(ea, eb, tol, q, fa, fb)
+                pts.append((f"I*={Im:.4g}", v))
+                matched.append({"quantity": q, "I": Im, "I_nominal": ps[0].a.summary.get("I_nominal"),
+                                "a": asdict_estimate(ea), "b": asdict_estimate(eb), "verdict": v})
+            if pts:
+                verdicts[q] = pts
+        pdiff = {}
+        for obs_key in sorted({r[1] for r in CURVE_ROWS if r[0] in qs}):
+            fa, fb = fits[(obs_key, "a")], fits[(obs_key, "b")]
+            pdiff[obs_key] = (parameter_difference(fa, fb) if fa.success and fb.success
+                              and np.all(np.isfinite(fa.beta)) and np.all(np.isfinite(fb.beta)) else None)
+        out.append({"engines": eng, "family": fam, "points": len(members),
+                    "fits": {f"{o}:{side}": f.to_dict() for (o, side), f in fits.items()},
+                    "data": {f"{o}:{side}": d for (o, side), d in data.items()},
+                    "parameters": params, "parameter_difference": pdiff, "matched": matched,
+                    "verdicts": verdicts})
+    return out
+
+
+def _curve_verdict(ea: Estimate, eb: Estimate, tol: Tolerance, q: str, fa, fb) -> dict[str, Any]:
+    margin = tol.margin(eb.value)
+    if not (math.isfinite(ea.value) and math.isfinite(eb.value)):
+        why = "; ".join(x for x in (fa.reason, fb.reason) if x) or "a curve fit failed"
+        return Verdict(q, INCONCLUSIVE, math.nan, math.nan, math.nan, (math.nan, math.nan),
+                       margin, tol.level, math.inf, f"no curve: {why}").to_dict()
+    return equivalence(ea, eb, margin, tol.level, quantity=q).to_dict()
 
 
 def asdict_estimate(e: Estimate) -> dict[str, float]:

@@ -250,3 +250,82 @@ def test_a_sample_without_a_steady_value_is_left_out(tmp_path):
     q = rep["points"][0]["quantities"]["phi"]
     assert q["n_samples"] == 3 and q["dropped_samples"] == 1
     assert q["method"]["diff"] == pytest.approx(-0.03)
+
+
+CURVE_TOL = {q: Tolerance(q, abs=m) for q, m in (("curve_mu_0", 0.02), ("curve_mu_b", 0.4),
+                                                 ("curve_mu_at_I", 0.02), ("curve_phi_0", 0.003),
+                                                 ("curve_phi_a", 0.06), ("curve_phi_at_I", 0.003))}
+
+
+def _curve_runs(root, mu0_b, phi0_b=0.815, I_e=(0.005, 0.015, 0.03, 0.045)):
+    """NSCD lands at I* = 0.8 I_e, LAMMPS at 1.2 I_e; both on exact lines mu0 + 1.5 I*,
+    phi0 - 0.3 I*: a pointwise difference at one I_e mixes in the slope, the curves do not."""
+    paths = []
+    for k, I in enumerate(I_e):
+        for eng, f, mu0, phi0 in (("nscd", 0.8, 0.26, 0.815), ("lammps", 1.2, mu0_b, phi0_b)):
+            Is = f * I
+            s = summary(eng, f"s{k}", f"P{k}", mu=(mu0 + 1.5 * Is, 0.002, 60),
+                        phi=(phi0 - 0.3 * Is, 0.0004, 60), I_center=(Is, 0.02 * Is, 60))
+            s["I_nominal"] = I
+            paths.append(write_run(root, f"{eng}{k}", s))
+    return paths
+
+
+def test_curves_are_judged_through_parameters_and_matched_I(tmp_path):
+    rep = judge(pair_runs(load_runs(_curve_runs(tmp_path / "same", 0.26))), CURVE_TOL)
+    st = {r["quantity"]: r["status"] for r in rep["table"]}
+    assert st == {q: "pass" for q in CURVE_TOL}, rep["table"]
+    c = rep["curves"][0]
+    assert c["points"] == 4 and c["engines"] == "nscd vs lammps"
+    assert c["fits"]["mu:a"]["params"]["c0"] == pytest.approx(0.26, abs=1e-6)
+    assert c["fits"]["mu:b"]["params"]["c1"] == pytest.approx(1.5, rel=1e-4)
+    row = {r["quantity"]: r for r in rep["table"]}
+    assert row["curve_mu_at_I"]["points"] == 4
+    # the matched I* is the mean of both engines' I* at each point: 1.0 I_e
+    assert sorted(m["I"] for m in c["matched"] if m["quantity"] == "curve_mu_at_I") == \
+        pytest.approx([0.005, 0.015, 0.03, 0.045])
+    # phi's slope a is reported with its sign (phi_0 - a I): +0.3
+    assert row["curve_phi_a"]["worst"]["diff"] == pytest.approx(0.0, abs=1e-6)
+    assert c["parameters"]["curve_phi_a"]["a"]["value"] == pytest.approx(0.3, rel=1e-4)
+    assert c["parameters"]["curve_mu_b"]["b"]["value"] == pytest.approx(1.5, rel=1e-4)
+    assert c["parameters"]["curve_mu_0"]["a"]["neff"] == 60  # exact lines: the points' counts
+    # LAMMPS mu_0 higher by 0.04, phi_0 lower by 0.01: those parameters and the matched values fail
+    rep = judge(pair_runs(load_runs(_curve_runs(tmp_path / "off", 0.30, 0.805))), CURVE_TOL)
+    st = {r["quantity"]: r["status"] for r in rep["table"]}
+    assert st["curve_mu_0"] == "fail" and st["curve_mu_at_I"] == "fail"
+    assert st["curve_phi_0"] == "fail" and st["curve_phi_at_I"] == "fail"
+    assert st["curve_mu_b"] == "pass" and st["curve_phi_a"] == "pass"
+    assert {r["quantity"]: r for r in rep["table"]}["curve_mu_0"]["worst"]["diff"] == pytest.approx(-0.04, abs=1e-4)
+    assert rep["curves"][0]["parameter_difference"]["mu"]["p_value"] < 1e-6
+
+
+def test_curves_with_a_slope_off_by_its_margin_are_inconclusive_or_fail(tmp_path):
+    # noisy slope: two points only have no residual dof; a doubled slope on wide errors
+    paths = []
+    for k, I in enumerate((0.01, 0.04)):
+        for eng, b in (("nscd", 1.5), ("lammps", 1.9)):
+            s = summary(eng, f"s{k}", f"P{k}", mu=(0.26 + b * I, 0.006, 30), I_center=(I, 0.05 * I, 30))
+            paths.append(write_run(tmp_path, f"{eng}{k}", s))
+    rep = judge(pair_runs(load_runs(paths)), {"curve_mu_b": CURVE_TOL["curve_mu_b"]})
+    r = rep["table"][0]
+    assert r["quantity"] == "curve_mu_b" and r["status"] == "inconclusive"
+    assert r["worst"]["diff"] == pytest.approx(-0.4, abs=1e-3)
+
+
+def test_a_single_point_has_no_curve(tmp_path):
+    paths = _curve_runs(tmp_path, 0.26, I_e=(0.01,))
+    rep = judge(pair_runs(load_runs(paths)), CURVE_TOL)
+    assert rep["curves"] == [] and rep["table"] == []
+
+
+def test_curve_scatter_beyond_the_error_bars_sets_the_degrees_of_freedom(tmp_path):
+    # points scattering 5x their errors: parameter errors from the residuals, count dof + 1 = 3
+    paths = []
+    for k, (I, off) in enumerate(((0.005, 0.01), (0.015, -0.01), (0.03, -0.01), (0.045, 0.01))):
+        for eng in ("nscd", "lammps"):
+            s = summary(eng, f"s{k}", f"P{k}", mu=(0.26 + 1.5 * I + off, 0.002, 60), I_center=(I, 0.02 * I, 60))
+            paths.append(write_run(tmp_path, f"{eng}{k}", s))
+    rep = judge(pair_runs(load_runs(paths)), {"curve_mu_0": CURVE_TOL["curve_mu_0"]})
+    c = rep["curves"][0]
+    assert c["parameters"]["curve_mu_0"]["a"]["neff"] == 3
+    assert rep["table"][0]["worst"]["df"] == pytest.approx(4.0, rel=1e-6)

@@ -1,0 +1,116 @@
+"""Profile L2 distance between two runs: debiasing, block-bootstrap error, verdicts, storage."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from compare.profiles import (LayerFrames, l2_verdict, layer_frames_from_reference, mean_l2,
+                              pack_layer_frames, profile_l2)
+from compare.verdict import Estimate
+
+Y = np.linspace(-20, 20, 81)  # bins of d/2 over a gap of 40 d
+
+
+def _ar1(rng, shape, tau):
+    """AR(1) noise along axis 0 with integrated autocorrelation time tau, unit variance."""
+    phi = (tau - 1) / (tau + 1)
+    e = rng.standard_normal(shape)
+    x = np.empty(shape)
+    x[0] = e[0]
+    for k in range(1, shape[0]):
+        x[k] = phi * x[k - 1] + math.sqrt(1 - phi * phi) * e[k]
+    return x
+
+
+def frames(rng, v_true, y=Y, n=300, noise=0.05, tau=4.0, v_wall=2.0):
+    """Layer sums whose window profile is v_true(y) (v_x / v_wall) plus AR(1) frame noise."""
+    m = np.full((n, len(y)), 3.0)
+    v = v_true(y)[None, :] + noise * _ar1(rng, (n, len(y)), tau)
+    return LayerFrames(y, m, m * v * v_wall, v_wall, np.linspace(0, 3, n))
+
+
+def tanh(y):
+    return np.tanh(y / 8.0)
+
+
+def test_identical_physics_gives_a_debiased_distance_near_zero():
+    rng = np.random.default_rng(1)
+    r = profile_l2(frames(rng, tanh), frames(rng, tanh))
+    assert r["status"] == "ok" and r["n_bins"] == len(Y)
+    # the raw distance is all noise; the debiased square is zero within its error
+    assert r["L2_raw"] == pytest.approx(r["noise_floor"], rel=0.3)
+    assert abs(r["Q"]) < 3 * r["Q_err"]
+    # tau = 4 frames: blocks of 20, 15 blocks per run
+    assert 2.5 < r["tau_frames"][0] < 6 and r["Q_neff"] == pytest.approx(300 / r["block_frames"][1])
+
+
+def test_known_distance_is_recovered_and_its_interval_covers():
+    """b = a + 0.03 sin(...): true L2 = 0.03 / sqrt(2); 90 % intervals of Q cover ~90 %."""
+    rng = np.random.default_rng(2)
+    true = 0.03 / math.sqrt(2)
+    hits, vals = 0, []
+    trials = 60
+    for k in range(trials):
+        r = profile_l2(frames(rng, tanh), frames(rng, lambda y: tanh(y) + 0.03 * np.sin(y * 2 * np.pi / 10)),
+                       n_boot=200, seed=k)
+        vals.append(r["L2"])
+        from scipy import stats
+        t = stats.t.ppf(0.95, r["Q_neff"] - 1)
+        hits += abs(r["Q"] - true ** 2) <= t * r["Q_err"]
+    assert np.mean(vals) == pytest.approx(true, rel=0.1)
+    assert 0.78 <= hits / trials <= 1.0, hits / trials
+
+
+def test_other_bins_are_interpolated():
+    # noise-free: a linear profile on bins shifted by a quarter bin is the same profile
+    rng = np.random.default_rng(3)
+    a = frames(rng, lambda y: y / 20, y=Y + 0.125, noise=0.0)
+    b = frames(rng, lambda y: y / 20, noise=0.0)
+    r = profile_l2(a, b)
+    assert r["L2_raw"] < 1e-12 and r["n_bins"] == len(Y) - 1  # b's last bin lies beyond a's
+    c = frames(rng, lambda y: y / 20 + 0.01, noise=0.0)
+    assert profile_l2(c, b)["L2_raw"] == pytest.approx(0.01, rel=1e-9)
+
+
+def test_verdicts_on_known_distances():
+    rng = np.random.default_rng(4)
+    base = frames(rng, tanh, noise=0.02)
+    same = profile_l2(frames(rng, tanh, noise=0.02), base)
+    off = profile_l2(frames(rng, lambda y: tanh(y) + 0.08, noise=0.02), base)
+    q_same, _ = mean_l2([same])
+    q_off, _ = mean_l2([off])
+    assert l2_verdict(q_same, 0.03).status == "pass"
+    v = l2_verdict(q_off, 0.03)
+    assert v.status == "fail" and v.diff == pytest.approx(0.08, rel=0.05) and v.margin == 0.03
+    assert v.ci[0] > 0.03
+    # a distance on the margin: inconclusive, with a factor on the strain
+    v = l2_verdict(Estimate(0.03 ** 2, 2e-4, 20), 0.03)
+    assert v.status == "inconclusive" and "straddles" in v.reason
+    assert l2_verdict(Estimate(math.nan, math.nan, math.nan), 0.03, reason="not steady").reason == "not steady"
+
+
+def test_short_runs_have_no_error():
+    rng = np.random.default_rng(5)
+    r = profile_l2(frames(rng, tanh, n=40, tau=4.0), frames(rng, tanh, n=40, tau=4.0))
+    assert r["status"].startswith("too short") and math.isnan(r["Q"]) and math.isfinite(r["L2_raw"])
+    q, info = mean_l2([r])
+    assert math.isnan(q.value) and info["dropped_samples"] == 1
+
+
+def test_samples_are_averaged():
+    rs = [{"Q": 1e-4, "Q_err": 2e-5, "Q_neff": 11.0}, {"Q": 3e-4, "Q_err": 2e-5, "Q_neff": 11.0}]
+    q, info = mean_l2(rs)
+    assert q.value == pytest.approx(2e-4) and q.err == pytest.approx(math.sqrt(2) * 2e-5 / 2)
+    assert q.neff == pytest.approx(21.0) and info["n_samples"] == 2
+
+
+def test_reference_packing_round_trip():
+    rng = np.random.default_rng(6)
+    a = frames(rng, tanh, n=50)
+    a.mass[:, 0] = 0.0  # an empty bin
+    b, why = layer_frames_from_reference(pack_layer_frames(a))
+    assert why == "" and b.v_wall == a.v_wall
+    assert np.allclose(b.profile(), a.profile(), rtol=1e-5, atol=1e-6, equal_nan=True)
+    assert layer_frames_from_reference(None)[0] is None
