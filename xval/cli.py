@@ -427,6 +427,26 @@ def cmd_bench(args) -> int:
     return EXIT_OK if rc == EXIT_OK else EXIT_FAIL
 
 
+def cmd_study(args) -> int:
+    """``xval study``: one study of method.md §7 (xval.study), its report by compare.study_report."""
+    import shlex
+    from . import study
+    from compare.study_report import write_study_report
+    if args.list:
+        print(study.list_text())
+        return EXIT_OK
+    if not args.out:
+        study.check_args(args.name, args.scale)  # a bad NAME or scale is named first
+        raise BadInput("study: --out DIR is required")
+    cmd = shlex.join(["xval", "study", args.name or "", "--out", args.out, "--scale", args.scale])
+    from . import sweep as sw
+    try:  # bad input is a SceneError (exit 2), nothing written
+        return study.run_study(args.name, args.out, args.scale, args.workers, args.quiet, args.force,
+                               report=write_study_report, command=cmd)
+    except sw.NotAvailable as e:  # xval.cli's class: another one when run as python -m xval.cli
+        raise NotAvailable(str(e)) from None
+
+
 def cmd_not_yet(name: str):
     def f(args) -> int:
         raise NotAvailable(f"xval {name}: not available yet")
@@ -492,9 +512,12 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="one of the source's reference studies (method.md §7)")
     st.add_argument("name", nargs="?", help="study name (see --list)")
     st.add_argument("--out", help="study directory")
-    st.add_argument("--scale", choices=("reduced", "full"), default="reduced")
+    st.add_argument("--scale", default="reduced", help="reduced (about an hour on 2 cores) | full (a cluster's)")
     st.add_argument("--list", action="store_true", help="list the studies")
-    st.set_defaults(func=cmd_not_yet("study"))
+    st.add_argument("--workers", type=int, default=None, help="cores of the local pool [all]")
+    st.add_argument("--force", action="store_true", help="start the study directory over")
+    st.add_argument("--quiet", action="store_true", help="no progress output")
+    st.set_defaults(func=cmd_study)
 
     d = sub.add_parser("demo", help="the main job on the small embedded default scene")
     d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
