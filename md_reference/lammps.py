@@ -349,11 +349,13 @@ def setup_script(scene, sample, params: SoftContactParameters, timings: Protocol
 def contact_computes() -> str:
     """Per-contact computes (touching pairs only, ``cutoff radius``): ``pid``
     (atom ids), ``pf`` (normal force on atom 1 (fx, fy), tangential force on
-    atom 1 (p1, p2), branch x_1 - x_2 (p10, p11), normal force magnitude) and
-    ``pdist`` (centre distance, for the overlaps; no pair recomputation)."""
+    atom 1 (p1, p2), branch x_1 - x_2 (p10, p11), normal force magnitude),
+    ``pdist`` (centre distance, for the overlaps; no pair recomputation) and
+    ``pfn`` (the normal force alone, for the window record's samples)."""
     return ("compute pid all property/local patom1 patom2 cutoff radius\n"
             "compute pf all pair/local fx fy p1 p2 p10 p11 force cutoff radius\n"
-            "compute pdist all pair/local dist cutoff radius\n")
+            "compute pdist all pair/local dist cutoff radius\n"
+            "compute pfn all pair/local force cutoff radius\n")
 
 
 def contact_dump_command(path: str) -> str:

@@ -1,139 +1,80 @@
 """The LAMMPS run driver: ``python -m md_reference.lammps_driver DIR`` (under mpiexec for N ranks).
 
 Started by :func:`md_reference.lammps.run`, which has written ``DIR/job.json``
-(scene TOML, resume flag, versions) and ``DIR/data.lammps``. Every rank runs
-this same code: the decisions (chunk lengths, stage changes, stop) use only
-values every rank holds identically (the pair list, read from memory on one
-rank and from a ``write_dump local`` file written by rank 0 on several; the
-``fix ave/time`` files written by rank 0 and read after a collective call), so the ranks stay in
-step; only rank 0 writes the trajectory, progress and the result files.
+(scene TOML, resume flag, versions) and ``DIR/data.lammps``. It runs the one MD
+protocol (:class:`md_reference.protocol.Protocol`) with the LAMMPS adapter
+:class:`LammpsEngine` (commands through the LAMMPS Python module, in this
+process, on every rank). Every rank runs this same code: the decisions (chunk
+lengths, stage changes, stop) use only values every rank holds identically
+(the pair list, read from memory on one rank and from a ``write_dump local``
+file written by rank 0 on several; the ``fix ave/time`` files written by rank 0
+and read after a collective call), so the ranks stay in step; only rank 0
+writes the trajectory, progress and the result files.
 
 Exit status 0 and ``DIR/result.json`` on success. On a LAMMPS error (including
 lost atoms) or a blow-up: ``DIR/error.txt`` holds one line (the LAMMPS message;
 blow-ups start with ``physical:``), the trajectory stays marked incomplete,
-and the exit status is 1.
+and the exit status is 1 (130 when interrupted).
 """
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
-import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from xval.engine_api import Progress, install_interrupt_flag, raise_if_interrupted
+from xval.engine_api import PhysicalFailure, install_interrupt_flag, atomic_write_text
 from xval.sample import make_sample
 from xval.scene import scene_from_toml
-from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+from xval.trajectory import STAGE_COMPRESSION
 
 from . import common
-from .lammps import (CHECKPOINT_COMPRESSION_STEPS, CHECKPOINT_FILE, CHECKPOINT_STRAIN, ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE,
-                     RESULT_FILE, compression_script, contact_dump_command, open_lammps,
-                     read_contacts, setup_script, shear_script)
+from .lammps import (ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE, RESULT_FILE, compression_script,
+                     contact_dump_command, open_lammps, read_contacts, setup_script, shear_script)
 from .mapping import protocol_timings, soft_contact_parameters
+from .protocol import BlowUp, Engine, OverlapSample, Protocol, SeriesRows, State
 
-#: test hooks (environment): checkpoint intervals (shear strain, compression
-#: steps; 0 = at every chunk end), and "stop like an interruption right after the
-#: first checkpoint past this shear strain"
-_CKPT_STRAIN = float(os.environ.get("XVAL_LAMMPS_CHECKPOINT_STRAIN", CHECKPOINT_STRAIN))
-_CKPT_STEPS = int(os.environ.get("XVAL_LAMMPS_CHECKPOINT_STEPS", CHECKPOINT_COMPRESSION_STEPS))
-_STOP_AT = os.environ.get("XVAL_LAMMPS_STOP_AT_STRAIN")
+__all__ = ["LammpsEngine", "State", "BlowUp", "force_carrying", "main"]
 
-#: wall-clock seconds between writes of buffered series rows to the trajectory
-SERIES_FLUSH_S = 5.0
-
-from .protocol import KE_RUNAWAY_FACTOR, ke_runaway, runaway_ke_scale, shear_checkpoint_due  # noqa: E402
+#: columns of the ``fix ave/time`` series file (after the step column)
+_SERIES_NCOL = 12
 
 
-class BlowUp(RuntimeError):
-    """A physically failed run (overlap or kinetic-energy runaway, NaN)."""
+class LammpsEngine(Engine):
+    """The LAMMPS adapter of the MD protocol (this process, every MPI rank).
 
+    Args:
+        out (Path): the run directory (the working directory).
+        scene, sample, params, timings: the scene, its sample, mapping and timings.
+    """
+    name, key = "LAMMPS", ENGINE
 
-@dataclass
-class State:
-    """Everything a checkpoint must restore besides the LAMMPS restart file."""
-    stage: int = STAGE_COMPRESSION
-    step: int = 0
-    strain: float = 0.0
-    last_series_step: int = -1
-    shear_start_step: int = -1
-    h0: float = math.nan
-    v: float = math.nan
-    next_frame_strain: float = 0.0
-    last_frame_step: int = -1
-    # compression settling
-    window_h0: float = math.nan
-    window_ke_max: float = 0.0
-    settled_windows: int = 0
-    compression_settled: bool = False
-    settle_rate: float = math.nan   # the last window's |dh/dt| / h [1/s] and KE / scale [-]
-    settle_ke: float = math.nan
-    compression_steps: int = 0
-    # timings [s]
-    compression_time_s: float = 0.0
-    shear_time_s: float = 0.0
-    shear_lammps_s: float = 0.0   # of which inside LAMMPS ``run``
-    # overlap statistics of the shear stage [m]
-    ov_max: float = 0.0
-    ov_sum: float = 0.0
-    ov_count: int = 0
-    n_contacts: int = 0        # touching pairs in the shear frames
-    n_attractive: int = 0      # of which with normal force <= 0
-    launches: int = 0
-    restart_file: str = ""
-    last_ckpt_step: int = 0      # step and shear strain of the last checkpoint
-    last_ckpt_strain: float = 0.0
-    n_frames: int = 0
-    n_series: int = 0
-
-
-class Driver:
-    def __init__(self, out: Path, job: dict):
-        self.out = out
-        self.job = job
-        self.scene = scene_from_toml(job["scene_toml"])
-        self.sample = make_sample(self.scene)
-        self.params = soft_contact_parameters(self.scene, ENGINE)
-        self.t = protocol_timings(self.scene, self.params)
-        self.resume = bool(job.get("resume"))
+    def __init__(self, out: Path, scene, sample, params, timings):
+        self.out, self.scene, self.sample, self.params, self.t = out, scene, sample, params, timings
         self.lmp = open_lammps(None)
         self.rank = int(self.lmp.extract_setting("world_rank"))
         self.nranks = int(self.lmp.extract_setting("world_size"))
         self.root = self.rank == 0
-        self.progress = Progress(quiet=bool(job.get("quiet")) or not self.root)
-        self.writer: TrajectoryWriter | None = None
-        self.state = State()
-        self.n = self.sample.n
-        self.nb = len(self.sample.bottom_wall)
-        self.nbody = self.n + self.nb + len(self.sample.top_wall)
+        self.n = sample.n
+        self.nb = len(sample.bottom_wall)
+        self.nbody = self.n + self.nb + len(sample.top_wall)
+        self.step = 0
         self._pre = True
-        self._t_stage = time.perf_counter()
-        sc = self.scene
-        self.ke_scale = runaway_ke_scale(sc, self.sample, self.params.density)
-        self.is_wall = np.arange(self.nbody) >= self.n
-        self._series_buffer: list = []
-        self._t_flush = time.perf_counter()
+        self._radius = None
+        self._mass = None
+        self._win_every = 0
+        self._win: list = []
 
     # ---- LAMMPS helpers -----------------------------------------------
     def cmd(self, text: str) -> None:
+        """Issue commands (one per line); the next run does its full setup."""
         for line in text.splitlines():
             line = line.strip()
             if line and not line.startswith("#"):
                 self.lmp.command(line)
                 self._pre = True
-
-    def run_steps(self, n: int) -> None:
-        raise_if_interrupted()  # a Ctrl-C whose KeyboardInterrupt was swallowed somewhere
-        t0 = time.perf_counter()
-        self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
-        if self.state.stage == STAGE_SHEAR:
-            self.state.shear_lammps_s += time.perf_counter() - t0
-        self._pre = False
-        self.state.step = int(self.lmp.extract_global("ntimestep"))
 
     def gather(self, name: str, count: int, dtype: int = 1, compute: bool = False) -> np.ndarray:
         data = (self.lmp.gather(name, dtype, count) if compute
@@ -145,67 +86,121 @@ class Driver:
     def radius(self) -> np.ndarray:
         """The engine's radii, body-index order (the pair data's ids index them) [m];
         gathered once (a collective call: every rank reaches it at the same point)."""
-        if getattr(self, "_radius", None) is None:
+        if self._radius is None:
             self._radius = self.gather("radius", 1)
         return self._radius
 
     @property
     def mass(self) -> np.ndarray:
         """The engine's masses, body-index order [kg/m] (gathered once)."""
-        if getattr(self, "_mass", None) is None:
+        if self._mass is None:
             self._mass = self.gather("rmass", 1)
         return self._mass
 
-    # ---- setup ------------------------------------------------------------
-    def start(self) -> None:
-        st = self.state
-        out = self.out
-        if self.resume:
-            ck = json.loads((out / CHECKPOINT_FILE).read_text())
-            self.state = st = State(**ck)
-            st.launches += 1
-            self.lmp.command(f"log {LOG_FILE} append")
-            self.cmd(setup_script(self.scene, self.sample, self.params, self.t,
-                                  restart_file=st.restart_file,
-                                  series_file=f"series_{st.launches}.txt",
-                                  strain_file=f"invh_{st.launches}.txt"))
-            if st.stage == STAGE_COMPRESSION:
-                self.cmd(compression_script(self.t))
-            else:
-                self.cmd(shear_script(self.scene, st.v, self.t, resumed=True))
-            if self.root:
-                self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series)
-        else:
-            st.launches = 0
-            self.lmp.command(f"log {LOG_FILE}")
-            self.cmd(setup_script(self.scene, self.sample, self.params, self.t,
-                                  series_file="series_0.txt", strain_file="invh_0.txt"))
-            self.cmd(compression_script(self.t))
-            if self.root:
-                self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
-                                                      engine=ENGINE, versions=self.job.get("versions", {}))
-        self.series = common.SeriesReader(out / f"series_{st.launches}.txt", engine="LAMMPS")
-        self.invh = common.SeriesReader(out / f"invh_{st.launches}.txt", engine="LAMMPS")
-        self._invh_pending: dict[int, float] = {}
-        self._ser_pending = np.zeros((0, 12))
+    def sync(self) -> None:
+        self.gather("radius", 1)   # collective: every rank waits for the others
 
-    # ---- per-chunk bookkeeping -------------------------------------------
-    def sample_overlaps(self) -> np.ndarray:
-        """Overlaps of every touching pair from LAMMPS's own pair list [m]
-        (``compute pid`` ids and ``compute pdist`` centre distances, ``cutoff
-        radius``; wall-wall pairs are excluded from the neighbour list).
+    # ---- the adapter --------------------------------------------------
+    def setup(self, st: State, resumed: bool) -> None:
+        sc, smp, p, t = self.scene, self.sample, self.params, self.t
+        k = st.launches
+        if resumed:
+            self.lmp.command(f"log {LOG_FILE} append")
+            self.cmd(setup_script(sc, smp, p, t, restart_file=st.restart_file,
+                                  series_file=f"series_{k}.txt", strain_file=f"invh_{k}.txt"))
+            if st.stage == STAGE_COMPRESSION:
+                self.cmd(compression_script(t))
+            else:
+                self.cmd(shear_script(sc, st.v, t, resumed=True))
+        else:
+            self.lmp.command(f"log {LOG_FILE}")
+            self.cmd(setup_script(sc, smp, p, t, series_file="series_0.txt", strain_file="invh_0.txt"))
+            self.cmd(compression_script(t))
+        self.step = int(self.lmp.extract_global("ntimestep"))
+        self._series = common.SeriesReader(self.out / f"series_{k}.txt", engine="LAMMPS")
+        self._invh = common.SeriesReader(self.out / f"invh_{k}.txt", engine="LAMMPS")
+        self._invh_pending: dict[int, float] = {}
+        self._ser_pending = np.zeros((0, _SERIES_NCOL))
+
+    def _run(self, n: int) -> None:
+        self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
+        self._pre = False
+        self.step = int(self.lmp.extract_global("ntimestep"))
+
+    def run(self, n: int) -> int:
+        """``run n`` (``pre no`` unless a command came since the last run); while a
+        window is open, in pieces ending on the sampled steps (``pre no`` pieces:
+        the same dynamics, bit for bit)."""
+        k = self._win_every
+        if k <= 0:
+            self._run(n)
+            return self.step
+        left = int(n)
+        while left > 0:
+            m = min(k - self.step % k, left)
+            self._run(m)
+            left -= m
+            if self.step % k == 0:
+                self._sample_window()
+        return self.step
+
+    def series(self, after_step: int, shear_start_step: int, v: float) -> SeriesRows | None:
+        """Rows of the two ``fix ave/time`` files: instantaneous values, and the
+        block mean of 1/h that gives each row's strain exactly (a shear row waits
+        for it)."""
+        ser = self._series.read()
+        for row in self._invh.read():
+            self._invh_pending[int(row[0])] = float(row[1])
+        if ser.size:
+            self._ser_pending = np.vstack([self._ser_pending, ser]) if self._ser_pending.size else ser
+        f_incr = self.scene.strain_increment(1.0, self.params.dt, 1.0)  # f dt (v = h = 1)
+        s = self.t.series_every
+        rows, dstrain, keep = [], [], []
+        last = after_step
+        for row in self._ser_pending:
+            step = int(row[0])
+            if step <= last:
+                continue
+            d = 0.0
+            if shear_start_step >= 0 and step > shear_start_step:
+                if step not in self._invh_pending:
+                    keep.append(row)
+                    continue
+                d = s * f_incr * v * self._invh_pending.pop(step)
+            rows.append(row)
+            dstrain.append(d)
+            last = step
+        self._ser_pending = np.array(keep) if keep else np.zeros((0, _SERIES_NCOL))
+        for k in [k for k in self._invh_pending if k <= last]:
+            self._invh_pending.pop(k)
+        if not rows:
+            return None
+        a = np.array(rows)
+        return SeriesRows(step=a[:, 0].astype(np.int64), h=a[:, 1], top_vy=a[:, 2],
+                          wall_force_top=a[:, 3:5], wall_force_bottom=a[:, 5:7],
+                          kinetic_energy=a[:, 7], stress_contact=a[:, 8:11],
+                          ke_translational=a[:, 11], dstrain=np.array(dstrain))
+
+    def _local(self, name: str, array: bool):
+        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
+        a = self.lmp.numpy.extract_compute(name, LMP_STYLE_LOCAL,
+                                           LMP_TYPE_ARRAY if array else LMP_TYPE_VECTOR)
+        if a is None:
+            return np.zeros((0, 2)) if array else np.zeros(0)
+        return np.asarray(a).reshape(-1, 2) if array else np.asarray(a).reshape(-1)
+
+    def overlaps(self) -> OverlapSample:
+        """Overlaps of every touching pair from LAMMPS's own pair list (``compute
+        pid`` ids and ``compute pdist`` centre distances, ``cutoff radius``;
+        wall-wall pairs are excluded from the neighbour list).
 
         One rank: read from memory. Several ranks: ``write_dump local`` (rank 0
         writes every rank's pairs) and a collective gather before the file is
         read, which also orders the series-file reads after rank 0's writes.
         Every rank then takes the same decision (blow-up or not).
         """
-        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
         if self.nranks == 1:
-            ids = self.lmp.numpy.extract_compute("pid", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
-            dist = self.lmp.numpy.extract_compute("pdist", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR)
-            ids = np.zeros((0, 2)) if ids is None else np.asarray(ids).reshape(-1, 2)
-            dist = np.zeros(0) if dist is None else np.asarray(dist).reshape(-1)
+            ids, dist = self._local("pid", True), self._local("pdist", False)
         else:
             tmp = self.out / "pairs.tmp"
             self.lmp.command(f"write_dump all local {tmp.name} c_pid[1] c_pid[2] c_pdist "
@@ -214,75 +209,20 @@ class Driver:
             c = common.read_dump(tmp)[2]
             ids, dist = c[:, :2], c[:, 2]
         if not np.all(np.isfinite(dist)):
-            raise BlowUp(f"non-finite pair distances at step {self.state.step}")
+            return OverlapSample(finite=False)
         ov = common.pair_overlaps(ids[:, 0], ids[:, 1], dist, self.radius)
-        if len(ov) and ov.max() > self.t.overlap_bound:
-            raise BlowUp(f"overlap {ov.max() / self.scene.d:.3g} d exceeds the bound "
-                         f"{self.t.overlap_bound / self.scene.d:.3g} d at step {self.state.step}")
-        return ov
+        if not len(ov):
+            return OverlapSample()
+        return OverlapSample(max=float(ov.max()), total=float(ov.sum()), count=len(ov))
 
-    def consume_series(self) -> dict | None:
-        """New rows of the two series files -> a series block (written on rank 0)."""
-        st = self.state
-        ser = self.series.read()
-        inv = self.invh.read()
-        for row in inv:
-            self._invh_pending[int(row[0])] = float(row[1])
-        if ser.size:
-            self._ser_pending = np.vstack([self._ser_pending, ser]) if self._ser_pending.size else ser
-        rows = []
-        keep = []
-        f_incr = self.scene.strain_increment(1.0, self.params.dt, 1.0)  # f dt (v = h = 1)
-        s = self.t.series_every
-        for row in self._ser_pending:
-            step = int(row[0])
-            if step <= st.last_series_step:
-                continue
-            shear = st.shear_start_step >= 0 and step > st.shear_start_step
-            if shear:
-                if step not in self._invh_pending:
-                    keep.append(row)
-                    continue
-                st.strain += s * f_incr * st.v * self._invh_pending.pop(step)
-            rows.append((step, STAGE_SHEAR if shear else STAGE_COMPRESSION, st.strain, row))
-            st.last_series_step = step
-        self._ser_pending = np.array(keep) if keep else np.zeros((0, 12))
-        for k in [k for k in self._invh_pending if k <= st.last_series_step]:
-            self._invh_pending.pop(k)
-        if not rows:
-            return None
-        a = np.array([r[3] for r in rows])
-        h = a[:, 1]
-        ke = a[:, 7]
-        if not np.all(np.isfinite(a)):
-            raise BlowUp(f"non-finite series values near step {rows[-1][0]}")
-        if ke_runaway(float(ke.max()), self.ke_scale):
-            raise BlowUp(f"kinetic energy runaway ({ke.max():.3g} J/m > {KE_RUNAWAY_FACTOR:g} x "
-                         f"{self.ke_scale:.3g}) at step {rows[-1][0]}")
-        dt = self.params.dt
-        block = common.series_block(
-            stage=[r[1] for r in rows], strain=[r[2] for r in rows], h=h, top_y=h, top_vy=a[:, 2],
-            wall_force_top=a[:, 3:5], wall_force_bottom=a[:, 5:7], kinetic_energy=ke,
-            stress_contact=a[:, 8:11])
-        steps = np.array([r[0] for r in rows], np.int64)
-        if self.root:
-            self._series_buffer.append((steps, block))
-            if time.perf_counter() - self._t_flush > SERIES_FLUSH_S:
-                self.flush_series()
-        return {"step": steps, "ke_translational": a[:, 11], **block}
+    def h(self) -> float:
+        return float(self.lmp.extract_variable("h"))
 
-    def flush_series(self) -> None:
-        """Write the buffered series rows to the trajectory (rank 0)."""
-        if self.root and self._series_buffer:
-            steps = np.concatenate([b[0] for b in self._series_buffer])
-            cols = {k: np.concatenate([b[1][k] for b in self._series_buffer])
-                    for k in self._series_buffer[0][1]}
-            self.writer.write_series(steps, steps * self.params.dt, **cols)
-            self._series_buffer = []
-        self._t_flush = time.perf_counter()
+    def start_shear(self, v: float) -> None:
+        self.cmd(shear_script(self.scene, v, self.t))
 
-    def write_frame(self, stage: int) -> None:
-        """One frame: the end-of-step state and the step's own contact forces.
+    def frame(self):
+        """The end-of-step state and the step's own contact forces.
 
         ``compute pair/local`` recomputes the pair forces from the stored
         velocities. At the end of a step the owned atoms hold v(t + dt) while
@@ -295,9 +235,6 @@ class Driver:
         restored bit for bit after it: the frame's forces are the step's
         forces, and its contact stress the series' value.
         """
-        st = self.state
-        if st.last_frame_step == st.step and stage == STAGE_COMPRESSION:
-            return
         v_raw = self.lmp.gather_atoms("v", 1, 3)
         om_raw = self.lmp.gather_atoms("omega", 1, 3)
         x = self.gather("x", 3)
@@ -319,159 +256,142 @@ class Driver:
         finally:
             self.lmp.scatter_atoms("v", 1, 3, v_raw)
             self.lmp.scatter_atoms("omega", 1, 3, om_raw)
-        self.flush_series()
-        if self.root:
-            fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om3[:, 2], img,
-                                         self.sample)
-            contacts = read_contacts(tmp, self.n)
-            if stage == STAGE_SHEAR:
-                st.n_contacts += len(contacts["i"])
-                st.n_attractive += int(np.sum(contacts["active"] == 0))
-            self.writer.write_frame(step=st.step, time=st.step * self.params.dt, strain=st.strain,
-                                    stage=stage, contacts=contacts, **fr)
-        st.last_frame_step = st.step
-        st.n_frames += 1
+        if not self.root:
+            return None, None
+        fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om3[:, 2], img, self.sample)
+        return fr, read_contacts(tmp, self.n)
 
-    def checkpoint(self, force: bool = False) -> None:
-        """A checkpoint when forced or due by the simulation's own schedule (steps
-        in compression, strain in shear): every rank decides alike."""
-        st = self.state
-        if st.stage == STAGE_SHEAR:
-            due = shear_checkpoint_due(st.strain, st.last_ckpt_strain, _CKPT_STRAIN)
-        else:
-            due = st.step - st.last_ckpt_step >= _CKPT_STEPS
-        if not (force or due):
-            return
-        st.last_ckpt_step, st.last_ckpt_strain = st.step, st.strain
-        self._accumulate_time()
-        self.flush_series()
-        old = st.restart_file
-        st.restart_file = f"restart_{st.step}.lmp"
-        self.lmp.command(f"write_restart {st.restart_file}")
+    def write_restart(self, step: int) -> str:
+        name = f"restart_{step}.lmp"
+        self.lmp.command(f"write_restart {name}")
         # write_restart migrates atoms and rebuilds ghosts without a new neighbour
         # list: the next run must do its full setup ("pre no" would use a stale list)
         self._pre = True
-        st.n_series = self.writer.n_series if self.root else st.n_series
-        if self.root:
-            from xval.engine_api import atomic_write_text
-            atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
-            if old and old != st.restart_file:
-                (self.out / old).unlink(missing_ok=True)
-        if (_STOP_AT is not None and st.stage == STAGE_SHEAR and st.strain >= float(_STOP_AT)
-                and not force):
-            raise KeyboardInterrupt
+        return name
 
-    def _accumulate_time(self) -> None:
-        now = time.perf_counter()
-        if self.state.stage == STAGE_COMPRESSION:
-            self.state.compression_time_s += now - self._t_stage
-        else:
-            self.state.shear_time_s += now - self._t_stage
-        self._t_stage = now
+    # ---- the window record --------------------------------------------
+    def window_open(self, every: int) -> None:
+        self._win_every = int(every)
 
-    # ---- stages -----------------------------------------------------------
-    def compress(self) -> None:
-        st, t, sc = self.state, self.t, self.scene
-        W = t.settle_window
-        chunk = min(t.sample_every, W)
-        while st.stage == STAGE_COMPRESSION:
-            n = min(chunk, W - (st.step % W))
-            self.run_steps(n)
-            self.sample_overlaps()
-            block = self.consume_series()
-            if block is not None:
-                # translational: spinning rattlers keep their rotation for ever
-                st.window_ke_max = max(st.window_ke_max, float(block["ke_translational"].max()))
-                h_now = float(block["h"][-1])
-                if not math.isfinite(st.window_h0):
-                    st.window_h0 = float(block["h"][0])
-            else:
-                h_now = float(self.lmp.extract_variable("h"))
-            if st.step % W == 0:
-                ke_scale = common.settle_ke_scale(sc, self.sample, self.params.density, h_now)
-                chk = common.settle_check(st.window_h0, h_now, W, self.params.dt, st.window_ke_max,
-                                          ke_scale, t.settle_tolerance, st.settled_windows)
-                st.settle_rate, st.settle_ke = chk.rate, chk.ke
-                st.settled_windows = chk.ok_windows
-                st.window_h0, st.window_ke_max = h_now, 0.0
-                self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
-                                     st.step, extra=f"h = {h_now / sc.d:.4g} d, "
-                                     f"dh/dt/h = {chk.rate:.2e}/s, KE* = {chk.ke:.2e}")
-                done = chk.settled
-                if done or st.step >= t.compression_max_steps:
-                    st.compression_settled = done
-                    self.start_shear(h_now)
-                    return
-            self.checkpoint()
+    def window_close(self) -> None:
+        self._win_every = 0
 
-    def start_shear(self, h0: float) -> None:
-        st = self.state
-        self.write_frame(STAGE_COMPRESSION)
-        self._accumulate_time()
-        st.compression_steps = st.step
-        st.h0 = h0
-        st.v = self.scene.wall_speed(h0)
-        st.stage = STAGE_SHEAR
-        st.shear_start_step = st.step
-        st.strain = 0.0
-        if self.root:
-            self.writer.set_attrs(h0=h0, wall_speed=st.v, compression_steps=st.step,
-                                  compression_settled=st.compression_settled)
-        self.cmd(shear_script(self.scene, st.v, self.t))
-        self.write_frame(STAGE_SHEAR)
-        st.next_frame_strain = self.scene.run.output_every
-        self.progress.done()
-        self.progress.reset()
-        self.checkpoint(force=True)
+    def _sample_window(self) -> None:
+        """This rank's force-carrying pairs now (:func:`force_carrying` on LAMMPS's
+        own pair list: ``compute pid`` ids, ``compute pdist`` distances, and the
+        atoms' positions and velocities from memory, ghosts included).
 
-    def shear(self) -> None:
-        st, t, sc = self.state, self.t, self.scene
-        target = sc.run.strain
-        s = t.series_every
-        h = st.h0
-        eps = 1e-12
-        while st.strain < target * (1 - eps):
-            goal = min(st.next_frame_strain, target)
-            n = common.chunk_steps(st.strain, goal, sc.strain_increment(st.v, self.params.dt, h),
-                                   s, t.sample_every)
-            self.run_steps(n)
-            ov = self.sample_overlaps()
-            if len(ov):   # common.OVERLAP_SAMPLING (every contact sample), kept in the checkpoint
-                st.ov_max = max(st.ov_max, float(ov.max()))
-                st.ov_sum += float(ov.sum())
-                st.ov_count += len(ov)
-            block = self.consume_series()
-            if block is not None:
-                h = float(block["h"][-1])
-            if st.strain >= st.next_frame_strain * (1 - eps) or st.strain >= target * (1 - eps):
-                self.write_frame(STAGE_SHEAR)
-                while st.next_frame_strain <= st.strain * (1 + eps):
-                    st.next_frame_strain += sc.run.output_every
-            self.progress.update("shear", st.strain, target, st.step - st.shear_start_step,
-                                 extra=f"h = {h / sc.d:.4g} d")
-            self.checkpoint()
-        self._accumulate_time()
-        self.progress.done()
+        Not from ``compute pair/local force``: its recomputation (the granular
+        pair style's ``single``) changes the run (measured: invoked every step of
+        a window, the series left the uninterrupted run's bits within 10 steps;
+        ``pid`` / ``pdist`` alone leave them unchanged)."""
+        lmp = self.lmp
+        ids, dist = self._local("pid", True), self._local("pdist", False)
+        nall = int(lmp.extract_setting("nlocal")) + int(lmp.extract_setting("nghost"))
+        nloc = int(lmp.extract_setting("nlocal"))
+        tag = np.asarray(lmp.numpy.extract_atom("id", nelem=nall)).reshape(-1).astype(np.int64)
+        x = np.asarray(lmp.numpy.extract_atom("x", nelem=nall, dim=3))[:, :2]
+        v = np.asarray(lmp.numpy.extract_atom("v", nelem=nall, dim=3))[:, :2]
+        where = np.full(self.nbody + 1, -1, np.int64)
+        where[tag[nloc:]] = np.arange(nloc, nall)
+        where[tag[:nloc]] = np.arange(nloc)          # owned copies first
+        a = ids[:, 0].astype(np.int64)
+        b = ids[:, 1].astype(np.int64)
+        ia, ib = where[a], where[b]
+        if np.any(ia < 0) or np.any(ib < 0):
+            raise RuntimeError("LAMMPS: a pair atom is neither owned nor a ghost on its rank")
+        ok = force_carrying(x[ia], x[ib], v[ia], v[ib], dist, a - 1, b - 1, self.radius,
+                            self._pair_mass, self.params, self.scene.length)
+        a, b = a[ok] - 1, b[ok] - 1
+        self._win.append((self.step, np.minimum(a, b) * self.nbody + np.maximum(a, b)))
 
-    def finish(self) -> dict:
-        st = self.state
-        d = self.scene.d
-        res = {"steps": st.step - st.shear_start_step, "strain": st.strain,
-               "wall_time_s": st.shear_time_s, "lammps_run_time_s": st.shear_lammps_s,
-               "compression_time_s": st.compression_time_s,
-               "h0": st.h0, "wall_speed": st.v,
-               **common.overlap_facts(st.ov_max, st.ov_sum, st.ov_count, d),
-               "compression_steps": st.compression_steps,
-               "compression_settled": st.compression_settled,
-               "settle_rate": st.settle_rate, "settle_ke": st.settle_ke,
-               "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
-               "n_atoms": self.nbody, "ranks": int(self.lmp.extract_setting("world_size"))}
-        self.flush_series()
-        if self.root:
-            self.writer.finish()
-            from xval.engine_api import atomic_write_text
-            atomic_write_text(self.out / RESULT_FILE, json.dumps(res))
-        return res
+    @property
+    def _pair_mass(self) -> np.ndarray:
+        """The mass each body has in a pair's m_eff [kg/m]: its own, the rigid top
+        wall's M_w for a top-wall disk (LAMMPS takes the body's mass)."""
+        if getattr(self, "_pm", None) is None:
+            m = self.mass.copy()
+            m[self.n + self.nb:] = self.params.top_mass
+            self._pm = m
+        return self._pm
+
+    def window_samples(self) -> list[tuple[int, np.ndarray]]:
+        out, self._win = self._win, []
+        if self.nranks == 1:
+            return out
+        path = self.out / f"window_{self.rank}.npz"
+        steps = np.array([s for s, _ in out], np.int64)
+        sizes = np.array([len(k) for _, k in out], np.int64)
+        keys = np.concatenate([k for _, k in out]) if out else np.zeros(0, np.int64)
+        np.savez(path, steps=steps, sizes=sizes, keys=keys)
+        self.sync()
+        if not self.root:
+            self.sync()
+            return [(int(s), np.zeros(0, np.int64)) for s in steps]
+        merged = [[k] for _, k in out]
+        for r in range(1, self.nranks):
+            p = self.out / f"window_{r}.npz"
+            with np.load(p) as z:
+                parts = np.split(z["keys"], np.cumsum(z["sizes"])[:-1]) if len(z["sizes"]) else []
+                if not np.array_equal(z["steps"], steps):
+                    raise RuntimeError("LAMMPS ranks sampled the window at different steps")
+            for m, k in zip(merged, parts):
+                m.append(k)
+        self.sync()   # the other ranks may overwrite their files only now
+        return [(int(s), np.concatenate(m)) for s, m in zip(steps, merged)]
+
+    def close(self) -> None:
+        self.sync()
+        self.lmp.close()
+
+
+def force_carrying(xa, xb, va, vb, dist, ia, ib, radius, mass, params, length: float) -> np.ndarray:
+    """Which touching pairs carry force: f_n = k_n delta - eta(m_eff) v_n > 0, the
+    mapping's linear spring-dashpot (LAMMPS ``hooke`` with ``damping
+    coeff_restitution`` or ``mass_velocity``: eta =
+    ``params.damping_coefficient(m_eff)``), v_n = (v_a - v_b) . n the separation
+    rate along n = (x_a - x_b) / |x_a - x_b| (minimum image in x) — the frames'
+    ``active`` (there from LAMMPS's own f_n).
+
+    Args:
+        xa, xb, va, vb ((C, 2) float64): positions [m], velocities [m/s] of both atoms.
+        dist ((C,) float64): the engine's centre distances [m].
+        ia, ib ((C,) int): body indices.
+        radius, mass ((n_bodies,) float64): radii [m], pair masses [kg/m].
+        params (md_reference.mapping.SoftContactParameters): the mapping.
+        length (float): periodic length L [m].
+
+    Returns:
+        (C,) bool.
+    """
+    d = np.asarray(xa, np.float64) - np.asarray(xb, np.float64)
+    d[:, 0] -= length * np.round(d[:, 0] / length)
+    r = np.hypot(d[:, 0], d[:, 1])
+    r = np.where(r > 0, r, 1.0)
+    vn = np.sum((np.asarray(va) - np.asarray(vb)) * d, axis=1) / r
+    delta = radius[ia] + radius[ib] - np.asarray(dist, np.float64)
+    mi, mj = mass[ia], mass[ib]
+    meff = mi * mj / (mi + mj)
+    if params.damping == "restitution":
+        eta = params.damping_factor * np.sqrt(meff * params.k_n)
+    else:
+        eta = params.eta_n0 * meff
+    return (delta > 0) & (params.k_n * delta - eta * vn > 0)
+
+
+def result_dict(st: State, scene, nbody: int, ranks: int) -> dict:
+    """``DIR/result.json`` from the protocol's final state."""
+    return {"steps": st.step - st.shear_start_step, "strain": st.strain,
+            "wall_time_s": st.shear_time_s, "lammps_run_time_s": st.shear_lammps_s,
+            "compression_time_s": st.compression_time_s,
+            "h0": st.h0, "wall_speed": st.v,
+            **common.overlap_facts(st.ov_max, st.ov_sum, st.ov_count, scene.d),
+            "compression_steps": st.compression_steps,
+            "compression_settled": st.compression_settled,
+            "settle_rate": st.settle_rate, "settle_ke": st.settle_ke,
+            "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
+            "window_samples": st.window_samples, "window_time_s": st.window_time_s,
+            "n_atoms": nbody, "ranks": ranks}
 
 
 def _lammps_message(e: BaseException) -> str:
@@ -479,29 +399,38 @@ def _lammps_message(e: BaseException) -> str:
     return " ".join(msg.split()) or type(e).__name__
 
 
-def main(argv: list[str] | None = None) -> int:
+def make_protocol(out: Path, job: dict, engine_cls=LammpsEngine) -> Protocol:
+    """The protocol with the LAMMPS adapter for the run in ``out`` (job.json's scene)."""
+    scene = scene_from_toml(job["scene_toml"])
+    sample = make_sample(scene)
+    params = soft_contact_parameters(scene, ENGINE)
+    timings = protocol_timings(scene, params)
+    eng = engine_cls(out, scene, sample, params, timings)
+    return Protocol(eng, scene, sample, params, timings, out, resume=bool(job.get("resume")),
+                    versions=job.get("versions", {}), quiet=bool(job.get("quiet")))
+
+
+def main(argv: list[str] | None = None, engine_cls=LammpsEngine) -> int:
     argv = sys.argv[1:] if argv is None else argv
     install_interrupt_flag()
     out = Path(argv[0]).resolve()
     os.chdir(out)
     job = json.loads((out / JOB_FILE).read_text())
-    drv = None
+    proto = None
     rank = 0
     try:
-        drv = Driver(out, job)
-        rank = drv.rank
-        drv.start()
-        if drv.state.stage == STAGE_COMPRESSION:
-            drv.compress()
-        drv.shear()
-        drv.finish()
+        proto = make_protocol(out, job, engine_cls)
+        rank = proto.engine.rank
+        st = proto.run()
+        res = result_dict(st, proto.scene, proto.nbody, proto.engine.nranks)
+        if proto.root:
+            atomic_write_text(out / RESULT_FILE, json.dumps(res))
         # a collective call: no rank may exit (and have mpiexec stop the others)
         # before rank 0 has written the trajectory's end and result.json
-        drv.gather("x", 3)
-        drv.lmp.close()
+        proto.engine.close()
         return 0
     except BaseException as e:  # noqa: BLE001 - every failure becomes one line
-        if isinstance(e, BlowUp):
+        if isinstance(e, PhysicalFailure):
             msg = "physical: " + str(e)
         elif isinstance(e, KeyboardInterrupt):
             msg = "interrupted"
@@ -512,8 +441,8 @@ def main(argv: list[str] | None = None) -> int:
                 (out / ERROR_FILE).write_text(msg + "\n")
             except OSError:
                 pass
-            if drv is not None and drv.writer is not None:
-                drv.writer.close()
+            if proto is not None and proto.writer is not None:
+                proto.writer.close()
         sys.stderr.write(f"\nlammps driver (rank {rank}): {msg}\n")
         sys.stderr.flush()
         os._exit(130 if isinstance(e, KeyboardInterrupt) else 1)

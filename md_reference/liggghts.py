@@ -60,34 +60,27 @@ from pathlib import Path
 
 import numpy as np
 
-from xval.engine_api import (EngineError, EngineResult, PhysicalFailure, Progress, RunOptions,
-                             atomic_write_text, base_versions, raise_if_interrupted)
+from xval.engine_api import EngineError, EngineResult, PhysicalFailure, RunOptions, base_versions
 from xval.sample import make_sample
 from xval.scene import SceneError
-from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR
 
 from . import liggghts_input as lin
-from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, chunk_steps, reduced_overlap_samples, contacts_from_pairs, frame_from_atoms,
-                     overlap_facts, resume_checkpoint, series_block, settle_check,
-                     settle_ke_scale)
+from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, contacts_from_pairs, frame_from_atoms,
+                     overlap_facts, reduced_overlap_samples, resume_checkpoint)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
-from .protocol import (CHECKPOINT_STRAIN, KE_RUNAWAY_FACTOR, ke_runaway, runaway_ke_scale,
-                       shear_checkpoint_due)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
                       solver_facts)
+from .protocol import CHECKPOINT_STRAIN, Engine, OverlapSample, Protocol, SeriesRows, State
 
-__all__ = ["ENGINE", "available", "check", "run", "measure_restitution", "CHECKPOINT_STRAIN"]
+__all__ = ["ENGINE", "available", "check", "run", "measure_restitution", "CHECKPOINT_STRAIN",
+           "LiggghtsEngine", "parse_window_dump"]
 
 ENGINE = "liggghts"
-#: the shear stage is run in chunks of at most this many steps (progress, Ctrl-C)
-MAX_CHUNK = 20000
 
 #: phases of the step grid at first touch averaged in the restitution check [-]
 RESTITUTION_PHASES = 8
-
-#: test hook: interrupt (KeyboardInterrupt) after the first checkpoint at or past this strain
-_STOP_AT_STRAIN: float | None = None
 
 SERIES_FILE = "series.{seg}.{stage}.txt"
 OVERLAP_FILE = "overlaps.{seg}.{stage}.txt"
@@ -205,40 +198,46 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
 
 
 # --------------------------------------------------------------------------
-# the run
+# the run: the shared protocol with the LIGGGHTS adapter
 # --------------------------------------------------------------------------
 
-class _Run:
-    """State of one run (the loop reads like the protocol)."""
+#: columns of the ``fix print`` series rows (after the tag; liggghts_input._print_fixes)
+_S_STEP, _S_H, _S_VY, _S_FT, _S_FB, _S_KE, _S_VIR, _S_DGAM, _S_KET = 0, 2, 3, 4, 6, 8, 9, 12, 13
+#: the window record's dump: id1 id2 x1 y1 x2 y2 fx fy of pair/gran/local
+WINDOW_COLUMNS = ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy")
 
-    def __init__(self, scene, out: Path, options: RunOptions):
-        self.scene, self.out, self.options = scene, Path(out), options
-        self.params = soft_contact_parameters(scene, ENGINE)
-        self.timings = protocol_timings(scene, self.params)
-        self.sample = make_sample(scene)
-        self.tables = lin.contact_tables(scene, self.sample, self.params)
-        self.progress = Progress(quiet=options.quiet)
-        self.S = self.timings.series_every
-        self.n_grains = scene.particles.n
-        self.ke_scale = runaway_ke_scale(scene, self.sample, self.params.density)
-        self.step = 0
-        self.strain = 0.0
-        self.h = scene.height0
-        self.ov_max = 0.0
-        self.ov_sum = 0.0
-        self.ov_n = 0
-        self.segment = 0
-        self.writer: TrajectoryWriter | None = None
+
+class LiggghtsEngine(Engine):
+    """The LIGGGHTS adapter of the MD protocol (a LIGGGHTS process fed through stdin).
+
+    Args:
+        out (Path): the run directory.
+        scene, sample, params, timings: the scene, its sample, mapping and timings.
+        tables (liggghts_input.ContactTables): the per-type contact tables.
+        mpi (int): LIGGGHTS ranks.
+    """
+    name, key = "LIGGGHTS", ENGINE
+
+    def __init__(self, out: Path, scene, sample, params, timings, tables, mpi: int = 1):
+        self.out, self.scene, self.sample, self.params, self.t = out, scene, sample, params, timings
+        self.tables, self.mpi = tables, mpi
         self.proc: LiggghtsProcess | None = None
-        self.versions = base_versions()
-        self.state: dict = {}
-        self._t_shear: float | None = None
-        self._shear_base = 0.0
+        self.n = sample.n
+        self.nbody = sample.n + len(sample.bottom_wall) + len(sample.top_wall)
+        self.step = 0
+        self.segment = 0
+        self._pre = True
+        self._h = scene.height0
+        self._last_ov_step = -1
+        self._win_file: Path | None = None
+        self._win_offset = 0
+        self._win_count = 0
 
-    # ---- files --------------------------------------------------------
-    def _start_process(self) -> None:
-        log = self.out / ("log.liggghts" if self.segment == 0 else f"log.{self.segment}.liggghts")
-        self.proc = LiggghtsProcess(self.out, self.out / "in.liggghts", log, mpi=self.options.mpi)
+    # ---- process ------------------------------------------------------
+    def send(self, text: str) -> None:
+        """Commands (then wait for them); the next run does its full setup."""
+        self.proc.run(text)
+        self._pre = True
 
     def _files(self, stage: int) -> dict[str, str]:
         """Series / overlap file names of this segment and stage (new readers)."""
@@ -246,68 +245,89 @@ class _Run:
                  "overlap_file": OVERLAP_FILE.format(seg=self.segment, stage=stage)}
         for f in names.values():
             (self.out / f).unlink(missing_ok=True)
-        self.series = SeriesReader(self.out / names["series_file"], "XS")
-        self.overlaps = SeriesReader(self.out / names["overlap_file"], "XO")
+        self._series = SeriesReader(self.out / names["series_file"], "XS")
+        self._ov = SeriesReader(self.out / names["overlap_file"], "XO")
         return names
 
-    def _setup(self, source: str) -> str:
-        return lin.setup_text(self.scene, self.params, self.timings, self.tables, source=source,
+    def _setup_text(self, source: str) -> str:
+        return lin.setup_text(self.scene, self.params, self.t, self.tables, source=source,
                               sample=self.sample)
 
-    # ---- reading series -----------------------------------------------
-    def _consume(self, stage: int, v: float = 0.0) -> dict | None:
-        """Read new series and overlap rows, write them, check for blow-ups."""
-        rows = self.series.read()
-        ov = self.overlaps.read()
-        if ov.size:
-            ov = ov[ov[:, 0] > self.state.get("last_ov_step", -1)]
-            if len(ov):
-                self.state["last_ov_step"] = int(ov[-1, 0])
-                touching = (ov[:, 1] > -1e19) & (ov[:, 2] > 0)
-                if touching.any():
-                    mx = float(ov[touching, 1].max())
-                    if not math.isfinite(mx) or mx > self.timings.overlap_bound:
-                        raise PhysicalFailure(
-                            f"LIGGGHTS run blew up: overlap {mx / self.scene.d:.3g} d at step "
-                            f"{int(ov[-1, 0])} exceeds {self.timings.overlap_bound / self.scene.d:.3g} d")
-                    if stage == STAGE_SHEAR:   # common.OVERLAP_SAMPLING: shear, every contact
-                        t = ov[touching]
-                        smax, ssum, scount = reduced_overlap_samples(t[:, 1], t[:, 2], t[:, 3])
-                        self.ov_max = max(self.ov_max, smax)
-                        self.ov_sum += ssum
-                        self.ov_n += scount
+    # ---- the adapter --------------------------------------------------
+    def setup(self, st: State, resumed: bool) -> None:
+        sc, t = self.scene, self.t
+        self.segment = st.launches
+        log = self.out / ("log.liggghts" if self.segment == 0 else f"log.{self.segment}.liggghts")
+        self.proc = LiggghtsProcess(self.out, self.out / "in.liggghts", log, mpi=self.mpi)
+        if not resumed:
+            text = self._setup_text("read_data data.liggghts") + lin.compression_text(
+                sc, t, **self._files(STAGE_COMPRESSION))
+        elif st.stage == STAGE_COMPRESSION:
+            text = self._setup_text(f"read_restart {st.restart_file}") + lin.compression_text(
+                sc, t, first=False, **self._files(STAGE_COMPRESSION))
+        else:
+            text = self._setup_text(f"read_restart {st.restart_file}") + lin.shear_text(
+                sc, t, st.v, first=False, **self._files(STAGE_SHEAR))
+        self.send(text)
+        self.step = st.step
+        self._last_ov_step = st.step
+
+    def versions(self) -> dict:
+        return {"engine": ENGINE, "engine_version": liggghts_version(self.proc.banner),
+                "liggghts_binary": str(liggghts_binary())}
+
+    def run(self, n: int) -> int:
+        """``run n`` (``pre no post no`` unless a command came since the last run)."""
+        self.proc.run(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
+        self._pre = False
+        self.step += int(n)
+        return self.step
+
+    def series(self, after_step: int, shear_start_step: int, v: float) -> SeriesRows | None:
+        rows = self._series.read()
         if rows.size == 0:
             return None
-        rows = rows[rows[:, 0] > self.step]
+        rows = rows[rows[:, _S_STEP] > after_step]
         if len(rows) == 0:
             return None
-        if not np.all(np.isfinite(rows)):
-            raise PhysicalFailure(f"LIGGGHTS run blew up: non-finite values near step {int(rows[-1, 0])}")
-        step = rows[:, 0].astype(np.int64)
-        h = rows[:, 2]
-        if stage == STAGE_SHEAR:
-            strain = self.strain + np.cumsum(self.S * rows[:, 12])
-        else:
-            strain = np.zeros(len(rows))
-        V = self.scene.length * h
-        cols = series_block(
-            stage=np.full(len(rows), stage), strain=strain, h=h, top_y=h, top_vy=rows[:, 3],
-            wall_force_top=rows[:, 4:6], wall_force_bottom=rows[:, 6:8], kinetic_energy=rows[:, 8],
-            stress_contact=rows[:, 9:12] / V[:, None])
-        self.writer.write_series(step, step * self.params.dt, **cols)
-        ke = rows[:, 8] / self.ke_scale
-        if ke_runaway(float(rows[:, 8].max()), self.ke_scale):
-            raise PhysicalFailure(f"LIGGGHTS run blew up: kinetic energy {ke.max():.3g} x its "
-                                  f"scale (limit {KE_RUNAWAY_FACTOR:g}) at step {int(step[ke.argmax()])}")
-        self.step = int(step[-1])
-        self.strain = float(strain[-1])
-        self.h = float(h[-1])
-        return {"vy": rows[:, 3], "h": h, "ke": ke, "ke_raw": rows[:, 8],
-                "ke_translational": rows[:, 13]}
+        step = rows[:, _S_STEP].astype(np.int64)
+        h = rows[:, _S_H]
+        self._h = float(h[-1])
+        shear = (shear_start_step >= 0) & (step > shear_start_step)
+        return SeriesRows(step=step, h=h, top_vy=rows[:, _S_VY],
+                          wall_force_top=rows[:, _S_FT:_S_FT + 2],
+                          wall_force_bottom=rows[:, _S_FB:_S_FB + 2],
+                          kinetic_energy=rows[:, _S_KE],
+                          stress_contact=rows[:, _S_VIR:_S_VIR + 3] / (self.scene.length * h)[:, None],
+                          ke_translational=rows[:, _S_KET],
+                          dstrain=np.where(shear, self.t.series_every * rows[:, _S_DGAM], 0.0))
 
-    # ---- frames -------------------------------------------------------
-    def _frame(self) -> None:
-        self.proc.run(lin.frame_dump_text("frame_atoms.dump", "frame_contacts.dump", self.params.dt))
+    def overlaps(self) -> OverlapSample:
+        """The ``fix print`` rows of pair/gran/local's delta reduced per sample
+        (max, mean, sum) since the last call (LIGGGHTS's own pair data)."""
+        ov = self._ov.read()
+        if ov.size == 0:
+            return OverlapSample()
+        ov = ov[ov[:, 0] > self._last_ov_step]
+        if len(ov) == 0:
+            return OverlapSample()
+        self._last_ov_step = int(ov[-1, 0])
+        if not np.all(np.isfinite(ov[:, 1:4])):
+            return OverlapSample(finite=False)
+        touching = (ov[:, 1] > -1e19) & (ov[:, 2] > 0)
+        if not touching.any():
+            return OverlapSample()
+        mx, tot, cnt = reduced_overlap_samples(ov[touching, 1], ov[touching, 2], ov[touching, 3])
+        return OverlapSample(max=mx, total=tot, count=cnt)
+
+    def h(self) -> float:
+        return self._h
+
+    def start_shear(self, v: float) -> None:
+        self.send(lin.shear_text(self.scene, self.t, v, **self._files(STAGE_SHEAR)))
+
+    def frame(self):
+        self.send(lin.frame_dump_text("frame_atoms.dump", "frame_contacts.dump", self.params.dt))
         step, a = read_atom_dump(self.out / "frame_atoms.dump")
         if step != self.step:
             raise EngineError(f"LIGGGHTS: frame dump at step {step}, expected {self.step}")
@@ -318,206 +338,69 @@ class _Run:
         L = self.scene.length
         br = np.column_stack([c[:, 2] - c[:, 4], c[:, 3] - c[:, 5]])
         br[:, 0] -= L * np.round(br[:, 0] / L)
-        contacts = contacts_from_pairs(c[:, 0].astype(np.int64), c[:, 1].astype(np.int64),
-                                       c[:, 6:8], br, self.n_grains)
-        self.writer.write_frame(step=self.step, time=self.step * self.params.dt, strain=self.strain,
-                                stage=STAGE_SHEAR, contacts=contacts, **fr)
+        return fr, contacts_from_pairs(c[:, 0].astype(np.int64), c[:, 1].astype(np.int64),
+                                       c[:, 6:8], br, self.n)
 
-    # ---- checkpoints --------------------------------------------------
-    def _checkpoint(self) -> None:
-        k = int(self.state.get("restart_index", 0)) + 1
-        name = f"restart.{k % 2}.liggghts"
-        self.proc.run(lin.restart_text(name))
-        if getattr(self, "_t_shear", None) is not None:
-            self.state["shear_wall_time_s"] = self._shear_base + time.perf_counter() - self._t_shear
-        self.state.update(restart_index=k, restart=name, step=self.step, strain=self.strain,
-                          ckpt_strain=self.strain,
-                          h=self.h, n_frames=self.writer.n_frames, n_series=self.writer.n_series,
-                          ov_max=self.ov_max, ov_sum=self.ov_sum, ov_n=self.ov_n,
-                          segment=self.segment, scene_hash=self.scene.scene_hash(),
-                          engine_hash=self.scene.engine_hash(ENGINE))
-        atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(self.state, indent=1))
+    def write_restart(self, step: int) -> str:
+        name = f"restart_{step}.liggghts"
+        self.send(lin.restart_text(name))
+        return name
 
-    def _load_checkpoint(self) -> bool:
-        st = resume_checkpoint(self.out, self.scene, ENGINE, "restart") if self.options.resume else None
-        if st is None:
-            return False
-        self.state = st
-        self.step, self.strain, self.h = int(st["step"]), float(st["strain"]), float(st["h"])
-        self.ov_max, self.ov_sum, self.ov_n = st["ov_max"], st["ov_sum"], int(st["ov_n"])
-        self.segment = int(st["segment"]) + 1
-        self.writer = TrajectoryWriter.reopen(self.out / "trajectory.h5", int(st["n_frames"]),
-                                              int(st["n_series"]))
-        return True
+    # ---- the window record --------------------------------------------
+    def window_open(self, every: int) -> None:
+        """``dump local`` of the touching pairs every ``every`` steps (ids, both
+        positions, force on the first) into a new file."""
+        self._win_count += 1
+        self._win_file = self.out / f"window.{self.segment}.{self._win_count}.txt"
+        self._win_file.unlink(missing_ok=True)
+        self._win_offset = 0
+        self.send(lin.window_dump_text(self._win_file.name, int(every)))
 
-    # ---- stages -------------------------------------------------------
-    def compress(self) -> None:
-        sc, tm = self.scene, self.timings
-        self.proc.run(self._setup("read_data data.liggghts") + lin.compression_text(
-            sc, tm, **self._files(STAGE_COMPRESSION)))
-        settled, ok_windows = False, 0
-        h_prev = self.h
-        while self.step < tm.compression_max_steps:
-            n = min(tm.settle_window, self.S * math.ceil((tm.compression_max_steps - self.step) / self.S))
-            self.proc.run(f"run {n}")
-            raise_if_interrupted()
-            r = self._consume(STAGE_COMPRESSION)
-            if r is None:
-                raise EngineError("LIGGGHTS: no series rows written in compression")
-            # translational KE: spinning rattlers keep their rotation for ever
-            chk = settle_check(h_prev, self.h, n, tm.dt, float(r["ke_translational"].max()),
-                               settle_ke_scale(sc, self.sample, self.params.density, self.h),
-                               tm.settle_tolerance, ok_windows)
-            self.state.update(settle_rate=chk.rate, settle_ke=chk.ke)
-            h_prev, ok_windows = self.h, chk.ok_windows
-            self.progress.update("compression", self.step * tm.dt, sc.compression.max_time, self.step,
-                                 extra=f"h = {self.h / sc.d:.4g} d, dh/dt/h = {chk.rate:.2e}/s, "
-                                 f"KE* = {chk.ke:.2e}")
-            if chk.settled:
-                settled = True
-                break
-        self.state.update(h0=self.h, settled=settled, compression_steps=self.step,
-                          shear_start_step=self.step, wall_speed=sc.wall_speed(self.h))
+    def window_close(self) -> None:
+        self.send("undump xwin\n")
+        if self._win_file is not None:
+            self._win_file.unlink(missing_ok=True)
+        self._win_file = None
 
-    def shear(self) -> None:
-        """Shear to run.strain; a frame at the first series row past each multiple
-        of run.output_every (frame 0, at strain 0, is written before)."""
-        sc, tm = self.scene, self.timings
-        v = float(self.state["wall_speed"])
-        s0 = int(self.state["shear_start_step"])
-        S, oe, target = self.S, sc.run.output_every, sc.run.strain
-        tiny = 1e-12 * target
-        while self.strain < target - tiny:
-            k = self.writer.n_frames  # frame k is due at strain k * output_every
-            goal = min(k * oe, target)
-            n = chunk_steps(self.strain, goal, sc.strain_increment(v, tm.dt, self.h), S,
-                            S * max(1, MAX_CHUNK // S))
-            self.proc.run(f"run {n}")
-            raise_if_interrupted()
-            if self._consume(STAGE_SHEAR, v) is None:
-                raise EngineError("LIGGGHTS: no series rows written in shear")
-            if self.strain >= goal - tiny:
-                self._frame()
-            if (shear_checkpoint_due(self.strain, float(self.state.get("ckpt_strain", 0.0)))
-                    and self.strain < target - tiny):
-                self._checkpoint()
-                if _STOP_AT_STRAIN is not None and self.strain >= _STOP_AT_STRAIN:
-                    raise KeyboardInterrupt
-            self.progress.update("shear", self.strain, target, self.step - s0,
-                                 extra=f"h = {self.h / sc.d:.4f} d")
+    def window_samples(self) -> list[tuple[int, np.ndarray]]:
+        if self._win_file is None or not self._win_file.exists():
+            return []
+        with open(self._win_file, "rb") as fh:
+            fh.seek(self._win_offset)
+            text = fh.read()
+        self._win_offset += len(text)
+        return parse_window_dump(text.decode(), self.scene.length, self.nbody)
 
-    # ---- driver -------------------------------------------------------
-    def execute(self) -> EngineResult:
-        sc, out = self.scene, self.out
-        out.mkdir(parents=True, exist_ok=True)
-        resumed = self._load_checkpoint()
-        e_check = measure_restitution(sc, out / "restitution", params=self.params,
-                                      tables=self.tables, sample=self.sample)
-        t0 = time.perf_counter()
-        try:
-            if not resumed:
-                for f in out.glob("restart.*.liggghts"):
-                    f.unlink()
-                for name in (CHECKPOINT_FILE, "in.liggghts"):
-                    (out / name).unlink(missing_ok=True)
-                data = data_file_text(sc, self.sample, self.params,
-                                      types=lin.atom_types(self.tables, self.sample),
-                                      n_types=self.tables.n_types)
-                (out / "data.liggghts").write_text(data)
-                self.writer = TrajectoryWriter.create(out / "trajectory.h5", sc, self.sample,
-                                                      engine=ENGINE, versions=self.versions)
-                self._start_process()
-                self.compress()
-                self.state["compression_time_s"] = time.perf_counter() - t0
-                self.proc.run(lin.shear_text(sc, self.timings, self.state["wall_speed"],
-                                             **self._files(STAGE_SHEAR)))
-                self._frame()  # the state at the start of shear (strain 0)
-                self._checkpoint()
-            else:
-                self._start_process()
-                self.proc.run(self._setup(f"read_restart {self.state['restart']}") + lin.shear_text(
-                    sc, self.timings, self.state["wall_speed"], first=False,
-                    **self._files(STAGE_SHEAR)))
-            self.versions.update(engine=ENGINE, engine_version=liggghts_version(self.proc.banner),
-                                 liggghts_binary=str(liggghts_binary()))
-            self.progress.done()
-            self.progress.reset()
-            self._shear_base = float(self.state.get("shear_wall_time_s", 0.0))
-            self._t_shear = time.perf_counter()
-            self.shear()
-            shear_time = self._shear_base + time.perf_counter() - self._t_shear
-            proc, self.proc = self.proc, None
-            if proc.close() != 0:
-                raise proc.failure()
-        except BaseException:
-            if self.proc is not None:
-                self.proc.kill()
-            if self.writer is not None:
-                self.writer.close()
-            raise
-        finally:
-            self.progress.done()
-        w = self.writer
-        w.set_attrs(h0=self.state["h0"], wall_speed=self.state["wall_speed"],
-                    compression_settled=bool(self.state["settled"]), engine_versions=self.versions)
-        w.finish()
-        # the series / overlap text and the frame dumps are in the trajectory now
-        for pattern in ("series.*.txt", "overlaps.*.txt", "frame_*.dump"):
-            for f in out.glob(pattern):
-                f.unlink()
-        return self._result(shear_time, e_check)
+    def close(self) -> None:
+        proc, self.proc = self.proc, None
+        if proc is not None and proc.close() != 0:
+            raise proc.failure()
 
-    def _result(self, shear_time: float, e_check: list[dict]) -> EngineResult:
-        sc, p, tb = self.scene, self.params, self.tables
-        e_meas = [r["e_measured"] for r in e_check]
-        solver = {
-            **solver_facts(p), "friction": p.friction, "wall_friction": p.wall_friction,
-            "contact_model": f"pair_style {lin.contact_model(p)}",
-            "damping_model": ("gamman per mass-class pair = damping_factor sqrt(k_n / m_eff)"
-                              if p.damping == "restitution" else "gamman = eta_n0 for every pair"),
-            "grain_classes": tb.n_classes, "e_binning_bound": tb.e_bound,
-            "e_measured": e_check,
-            "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
-            "tangential_damping": bool(lin.TANGENTIAL_DAMPING),
-            "tangential_damping_ratio": p.tangential_damping_ratio if lin.TANGENTIAL_DAMPING else 0.0,
-            "limit_force": bool(p.limit_damping), "inertia": "sphere", "inertia_requested": sc.md.inertia,
-            "compression_settled": bool(self.state["settled"]),
-            "compression_steps": int(self.state["compression_steps"]),
-            "compression_settle_rate": self.state.get("settle_rate"),
-            "compression_settle_ke": self.state.get("settle_ke"),
-            "series_every": self.S, "overlap_sample_every": self.timings.sample_every,
-        }
-        s0 = int(self.state["shear_start_step"])
-        physics = {
-            "engine": ENGINE, "inertia": "sphere", "inertia_factor": 0.4,
-            "dt": p.dt, "t_c": p.t_c, "dt_fraction": p.dt_fraction, "kappa": p.kappa,
-            "k_n": p.k_n, "k_t_ratio": p.k_t / p.k_n,
-            "normal_damping": solver["damping_model"],
-            "tangential_damping_ratio": solver["tangential_damping_ratio"],
-            "limit_damping": p.limit_damping, "e_target": p.restitution,
-            "e_measured": e_check, "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
-            "e_binning_bound": tb.e_bound, "grain_classes": tb.n_classes,
-            "top_wall": f"fix rigid single, mass {p.top_mass!r} kg/m, v_x imposed, free in y",
-            "bottom_wall": (f"no integrator, {lin.BOTTOM_MASS_FACTOR:g} x disk mass, "
-                            "imposed velocity"),
-        }
-        not_honoured = []
-        if sc.md.inertia != "sphere":
-            not_honoured.append({"key": "md.inertia", "asked": sc.md.inertia, "used": "sphere"})
-        if not lin.TANGENTIAL_DAMPING and p.tangential_damping_ratio > 0:
-            not_honoured.append({"key": "tangential_damping_ratio (mapping)",
-                                 "asked": p.tangential_damping_ratio, "used": 0.0})
-        if p.damping == "restitution" and tb.e_bound > lin.CLASS_RESTITUTION_TOLERANCE:
-            not_honoured.append({"key": "md.restitution", "asked": p.restitution,
-                                 "used": f"per mass class, within {tb.e_bound:.3g} relative"})
-        return EngineResult(
-            steps=self.step - s0, strain=self.strain, wall_time_s=shear_time,
-            compression_time_s=float(self.state.get("compression_time_s", math.nan)),
-            h0=float(self.state["h0"]), wall_speed=float(self.state["wall_speed"]),
-            **overlap_facts(self.ov_max, self.ov_sum, self.ov_n, sc.d),
-            overlap_sampling=OVERLAP_SAMPLING.format(every=self.timings.sample_every),
-            solver=solver, versions=self.versions, engine_physics=physics,
-            not_honoured=not_honoured)
+    def kill(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+
+
+def parse_window_dump(text: str, length: float, nbody: int) -> list[tuple[int, np.ndarray]]:
+    """Samples of the window dump (:func:`liggghts_input.window_dump_text`) ->
+    [(step, keys)] of the force-carrying pairs: f . (x_1 - x_2) > 0 (minimum
+    image in x), keys lo * nbody + hi of the body indices (atom id - 1)."""
+    out = []
+    ncol = len(WINDOW_COLUMNS)
+    for block in text.split("ITEM: TIMESTEP\n")[1:]:
+        head, _, body = block.partition("ITEM: ENTRIES")
+        step = int(head.split("\n", 1)[0])
+        body = body.split("\n", 1)[1] if "\n" in body else ""
+        a = np.array(body.split(), dtype=np.float64)
+        a = a.reshape(-1, ncol) if a.size else np.zeros((0, ncol))
+        bx = a[:, 2] - a[:, 4]
+        bx -= length * np.round(bx / length)
+        fn = a[:, 6] * bx + a[:, 7] * (a[:, 3] - a[:, 5])
+        sel = fn > 0
+        i = a[sel, 0].astype(np.int64) - 1
+        j = a[sel, 1].astype(np.int64) - 1
+        out.append((step, np.minimum(i, j) * nbody + np.maximum(i, j)))
+    return out
 
 
 def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
@@ -537,4 +420,95 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
         PhysicalFailure: the run blew up.
     """
     check(scene, options)
-    return _Run(scene, Path(out_dir), options).execute()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    params = soft_contact_parameters(scene, ENGINE)
+    timings = protocol_timings(scene, params)
+    sample = make_sample(scene)
+    tables = lin.contact_tables(scene, sample, params)
+    resume = bool(options.resume) and resume_checkpoint(out, scene, ENGINE, "restart_file") is not None
+    e_check = measure_restitution(scene, out / "restitution", params=params, tables=tables,
+                                  sample=sample)
+    if not resume:
+        for pattern in ("restart*.liggghts", "window.*.txt"):
+            for f in out.glob(pattern):
+                f.unlink()
+        for name in (CHECKPOINT_FILE, "in.liggghts"):
+            (out / name).unlink(missing_ok=True)
+        (out / "data.liggghts").write_text(data_file_text(
+            scene, sample, params, types=lin.atom_types(tables, sample), n_types=tables.n_types))
+    eng = LiggghtsEngine(out, scene, sample, params, timings, tables, mpi=options.mpi)
+    versions = base_versions()
+    proto = Protocol(eng, scene, sample, params, timings, out, resume=resume, versions=versions,
+                     quiet=options.quiet)
+    try:
+        st = proto.run()
+        eng.close()
+    except BaseException as e:
+        eng.kill()
+        if proto.writer is not None:
+            proto.writer.close()
+        if isinstance(e, PhysicalFailure):
+            raise PhysicalFailure(f"LIGGGHTS run blew up: {e}") from None
+        raise
+    # the series / overlap text and the frame dumps are in the trajectory now
+    for pattern in ("series.*.txt", "overlaps.*.txt", "frame_*.dump", "window.*.txt",
+                    "restart_*.liggghts", CHECKPOINT_FILE):
+        for f in out.glob(pattern):
+            f.unlink()
+    return _result(scene, params, timings, tables, st, proto.versions, e_check)
+
+
+def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict]) -> EngineResult:
+    """The EngineResult of a finished run (its protocol state ``st``)."""
+    e_meas = [r["e_measured"] for r in e_check]
+    solver = {
+        **solver_facts(p), "friction": p.friction, "wall_friction": p.wall_friction,
+        "contact_model": f"pair_style {lin.contact_model(p)}",
+        "damping_model": ("gamman per mass-class pair = damping_factor sqrt(k_n / m_eff)"
+                          if p.damping == "restitution" else "gamman = eta_n0 for every pair"),
+        "grain_classes": tb.n_classes, "e_binning_bound": tb.e_bound,
+        "e_measured": e_check,
+        "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
+        "tangential_damping": bool(lin.TANGENTIAL_DAMPING),
+        "tangential_damping_ratio": p.tangential_damping_ratio if lin.TANGENTIAL_DAMPING else 0.0,
+        "limit_force": bool(p.limit_damping), "inertia": "sphere", "inertia_requested": sc.md.inertia,
+        "compression_settled": bool(st.compression_settled),
+        "compression_steps": int(st.compression_steps),
+        "compression_settle_rate": st.settle_rate,
+        "compression_settle_ke": st.settle_ke,
+        "series_every": timings.series_every, "overlap_sample_every": timings.sample_every,
+        "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
+        "mpi_ranks": None,
+        "window_every": None, "window_samples": st.window_samples,
+        "shear_engine_run_time_s": st.shear_lammps_s,
+    }
+    physics = {
+        "engine": ENGINE, "inertia": "sphere", "inertia_factor": 0.4,
+        "dt": p.dt, "t_c": p.t_c, "dt_fraction": p.dt_fraction, "kappa": p.kappa,
+        "k_n": p.k_n, "k_t_ratio": p.k_t / p.k_n,
+        "normal_damping": solver["damping_model"],
+        "tangential_damping_ratio": solver["tangential_damping_ratio"],
+        "limit_damping": p.limit_damping, "e_target": p.restitution,
+        "e_measured": e_check, "e_measured_min": min(e_meas), "e_measured_max": max(e_meas),
+        "e_binning_bound": tb.e_bound, "grain_classes": tb.n_classes,
+        "top_wall": f"fix rigid single, mass {p.top_mass!r} kg/m, v_x imposed, free in y",
+        "bottom_wall": (f"no integrator, {lin.BOTTOM_MASS_FACTOR:g} x disk mass, "
+                        "imposed velocity"),
+    }
+    not_honoured = []
+    if sc.md.inertia != "sphere":
+        not_honoured.append({"key": "md.inertia", "asked": sc.md.inertia, "used": "sphere"})
+    if not lin.TANGENTIAL_DAMPING and p.tangential_damping_ratio > 0:
+        not_honoured.append({"key": "tangential_damping_ratio (mapping)",
+                             "asked": p.tangential_damping_ratio, "used": 0.0})
+    if p.damping == "restitution" and tb.e_bound > lin.CLASS_RESTITUTION_TOLERANCE:
+        not_honoured.append({"key": "md.restitution", "asked": p.restitution,
+                             "used": f"per mass class, within {tb.e_bound:.3g} relative"})
+    return EngineResult(
+        steps=st.step - st.shear_start_step, strain=st.strain, wall_time_s=st.shear_time_s,
+        compression_time_s=st.compression_time_s, h0=float(st.h0), wall_speed=float(st.v),
+        **overlap_facts(st.ov_max, st.ov_sum, st.ov_count, sc.d),
+        overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
+        solver=solver, versions=versions, engine_physics=physics,
+        not_honoured=not_honoured)

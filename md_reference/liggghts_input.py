@@ -62,6 +62,7 @@ __all__ = [
     "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "contact_model", "ContactTables",
     "grain_type_of_class", "contact_tables", "linear_restitution", "atom_types",
     "setup_text", "compression_text", "shear_text", "frame_dump_text", "restart_text",
+    "window_dump_text",
     "type_of_mass", "two_disk_data_text", "two_disk_text",
     "PAIR_LOCAL_COLUMNS",
 ]
@@ -319,10 +320,17 @@ def _print_fixes(timings, series_file: str, overlap_file: str) -> list[str]:
             f'fix poverlap all print {timings.sample_every} "{ov}" file {overlap_file} screen no title none']
 
 
-def compression_text(scene, timings, *, series_file: str, overlap_file: str) -> str:
+def compression_text(scene, timings, *, series_file: str, overlap_file: str,
+                     first: bool = True) -> str:
     """Compression stage: top wall under -Sigma_c L with the speed-capping drag,
-    bottom at rest, vx of the top wall 0."""
-    L = ["velocity top set 0.0 0.0 0.0", "variable stage equal 0", "variable dgam equal 0"]
+    bottom at rest, vx of the top wall 0.
+
+    Args:
+        first (bool): True at the start (the top wall starts at rest); False
+            after a restart (its velocity is kept).
+    """
+    L = (["velocity top set 0.0 0.0 0.0"] if first else []) + [
+        "variable stage equal 0", "variable dgam equal 0"]
     L += _wall_fixes(scene, timings, compression=True)
     L += _print_fixes(timings, series_file, overlap_file)
     return "\n".join(L) + "\n"
@@ -391,6 +399,18 @@ def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None
 
 def restart_text(path: str) -> str:
     return f"write_restart {path}\n"
+
+
+def window_dump_text(path: str, every: int) -> str:
+    """The window record's samples: every ``every`` steps a ``dump local`` (id
+    ``xwin``) of the touching pairs' ids, both positions and the force on the
+    first (columns of ``md_reference.liggghts.WINDOW_COLUMNS``), from which
+    f . (x_1 - x_2) > 0 (force-carrying) is decided; 9 significant digits."""
+    c = PAIR_LOCAL_COLUMNS
+    cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy"))
+    fmt = "%d %d " + " ".join(["%.9g"] * 6)
+    return (f"dump xwin all local {int(every)} {path} {cols}\n"
+            f'dump_modify xwin format "{fmt}"\n')
 
 
 

@@ -1,46 +1,94 @@
-"""Protocol rules both MD pipelines (LAMMPS, LIGGGHTS) share, beyond the mapping.
+"""The one MD protocol (LAMMPS and LIGGGHTS): compression, shear, frames, series,
+checkpoints, resume, blow-up checks, the force-carried window — driving a thin
+engine adapter that only does what differs between the engines.
 
-The two drivers (:class:`md_reference.lammps_driver.Driver`,
-``md_reference.liggghts._Run``) talk to their engines differently (library
-calls under MPI vs. a stdin pipe), but what they decide must be the same. The
-rules live here; the drivers call them:
+The loop (:class:`Protocol`, read :meth:`Protocol.run` first) decides; the
+adapter (a subclass of :class:`Engine`: :class:`md_reference.lammps_driver.LammpsEngine`,
+:class:`md_reference.liggghts.LiggghtsEngine`) issues commands, reads state
+and writes restart files. What the loop decides is therefore the same for both
+engines:
 
-* :func:`runaway_ke_scale` / :data:`KE_RUNAWAY_FACTOR` / :func:`ke_runaway`:
-  when a run is stopped as blown up by its kinetic energy (was 100 x one scale
-  in LAMMPS, 10 x another in LIGGGHTS).
-* :func:`top_offset`: the top wall's centre of mass above its first row, so h
-  is the distance between the two first rows in both engines.
-* :data:`CHECKPOINT_STRAIN` / :func:`shear_checkpoint_due`: restart checkpoints
-  of the shear stage at the first chunk end 0.1 strain past the last one (was
-  every round(0.1 / output_every) frames in LIGGGHTS).
-* The settle rule (:func:`md_reference.common.settle_check` with
-  :func:`md_reference.common.settle_ke_scale`), the overlap statistics
-  (:class:`md_reference.common.OverlapStats`) and the chunking
-  (:func:`md_reference.common.chunk_steps`) are in :mod:`md_reference.common`.
+* Chunks: every ``run`` is at most ``timings.sample_every`` steps
+  (md.thermo_every rounded up to whole series rows; 100 by default), cut at
+  each compression settle window's end and, in shear, at the series row that
+  reaches the next frame's strain (:func:`md_reference.common.chunk_steps`).
+  Each chunk end reads the new series rows, checks for a blow-up (overlap bound,
+  KE runaway, NaN) and for Ctrl-C (:func:`xval.engine_api.raise_if_interrupted`),
+  and may write a frame or a checkpoint. Both engines continue a chunk with
+  ``run N pre no post no`` (no new setup) unless a command was issued since the
+  last run. Measured on the 600-disk bench scene (benchmarks/bench_md.py
+  ``--chunks``): a LIGGGHTS chunk with a full setup costs about 1.5-3 ms more
+  than one with ``pre no`` (10-15 % of a 100-step chunk), the Python side of a
+  chunk (series, overlaps) well under 1 ms; 100 steps is 1/38 of a frame
+  interval at the default I_e = 0.01 and 10-25 ms of wall time (interrupts).
+* Compression: windows of ``settle_window`` steps; the settle rule
+  (:func:`md_reference.common.settle_check` against
+  :func:`md_reference.common.settle_ke_scale`) at each window end; checkpoints
+  every :data:`CHECKPOINT_COMPRESSION_STEPS`; at its end a frame (stage 0).
+* Shear: frame at strain 0 (walls at their speeds), then at the first series
+  row past each multiple of run.output_every; checkpoints at the first chunk
+  end :data:`CHECKPOINT_STRAIN` past the last (:func:`shear_checkpoint_due`).
+* The window record (issue 13 item 6): for every shear frame at strain s_f the
+  distinct pairs that carried force (touching, normal force > 0, as the frames'
+  ``active``) at some sampled step whose strain lies in (s_f - run.z_window,
+  s_f]; sampled every :func:`window_every` steps from the engine's own pair
+  data, only while a window is open (plus the frame's own contacts), and None
+  for a window not observed whole (frame 0, a resume inside it).
+* Overlap statistics of the shear stage over every contact sample
+  (:data:`md_reference.common.OVERLAP_SAMPLING`), blow-up in both stages.
+* Checkpoint = the engine's restart file + ``checkpoint.json`` (the
+  :class:`State`); ``--resume`` reopens the trajectory at the checkpoint's
+  frame and series counts.
 
-Differences that remain (engine adapters, see each module): LAMMPS checkpoints
-the compression too (every :data:`CHECKPOINT_COMPRESSION_STEPS`), LIGGGHTS
-resumes only in the shear stage; the test hooks (LAMMPS: environment variables
-read by the driver subprocess; LIGGGHTS: module attributes); LAMMPS runs
-between checkpoints with ``run N pre no`` (no new setup), LIGGGHTS does a full
-setup at every chunk.
+Test hooks (environment variables, read when a :class:`Protocol` is made; the
+LAMMPS driver subprocess inherits them): :data:`HOOK_CHECKPOINT_STRAIN`,
+:data:`HOOK_CHECKPOINT_STEPS` (0: at every chunk end), :data:`HOOK_STOP_AT_STRAIN`
+/ :data:`HOOK_STOP_AT_STEP` (stop as if interrupted right after the first
+scheduled checkpoint past that shear strain / step, either stage),
+:data:`HOOK_WINDOW_EVERY` (the window sampling interval in steps).
+
+Rules also used on their own: :func:`runaway_ke_scale` / :data:`KE_RUNAWAY_FACTOR`
+/ :func:`ke_runaway` (blow-up by kinetic energy), :func:`top_offset` (h is the
+distance between the walls' first rows), :func:`shear_checkpoint_due`.
 """
 from __future__ import annotations
 
+import json
 import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from xval.engine_api import PhysicalFailure, Progress, atomic_write_text, raise_if_interrupted
+from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+
 __all__ = ["KE_RUNAWAY_FACTOR", "runaway_ke_scale", "ke_runaway", "top_offset",
-           "CHECKPOINT_STRAIN", "CHECKPOINT_COMPRESSION_STEPS", "shear_checkpoint_due"]
+           "CHECKPOINT_STRAIN", "CHECKPOINT_COMPRESSION_STEPS", "shear_checkpoint_due",
+           "window_every", "BlowUp", "State", "SeriesRows", "OverlapSample", "Engine",
+           "Hooks", "Protocol", "CHECKPOINT_FILE", "SERIES_FLUSH_S"]
 
 #: a run is stopped as blown up when the grains' KE exceeds this many runaway_ke_scale
 KE_RUNAWAY_FACTOR = 100.0
 
 #: shear strain between restart checkpoints [-]
 CHECKPOINT_STRAIN = 0.1
-#: compression steps between restart checkpoints (LAMMPS only) [-]
+#: compression steps between restart checkpoints [-]
 CHECKPOINT_COMPRESSION_STEPS = 200_000
+
+from .common import CHECKPOINT_FILE  # noqa: E402  (the checkpoint of both pipelines in DIR)
+
+#: wall-clock seconds between writes of buffered series rows to the trajectory
+SERIES_FLUSH_S = 5.0
+
+#: test hooks (environment variable names)
+HOOK_CHECKPOINT_STRAIN = "XVAL_MD_CHECKPOINT_STRAIN"
+HOOK_CHECKPOINT_STEPS = "XVAL_MD_CHECKPOINT_STEPS"
+HOOK_STOP_AT_STRAIN = "XVAL_MD_STOP_AT_STRAIN"
+HOOK_STOP_AT_STEP = "XVAL_MD_STOP_AT_STEP"
+HOOK_WINDOW_EVERY = "XVAL_MD_WINDOW_EVERY"
 
 
 def runaway_ke_scale(scene, sample, density: float) -> float:
@@ -70,3 +118,528 @@ def shear_checkpoint_due(strain: float, last_strain: float,
     """A shear checkpoint is due at a chunk end once the strain has grown by
     ``every`` since the last one [-]."""
     return strain - last_strain >= every * (1 - 1e-9)
+
+
+def window_every(params) -> int:
+    """Steps between the window record's pair samples: max(1, floor(t_c / (4 dt)))
+    with t_c the mapping's contact time (smallest pair) [-]: every contact, which
+    lasts about t_c or longer, is seen at about 4 sampled steps or more."""
+    return max(1, int(math.floor(params.t_c / (4.0 * params.dt) + 1e-9)))
+
+
+class BlowUp(PhysicalFailure):
+    """A physically failed run (overlap or kinetic-energy runaway, NaN)."""
+
+
+@dataclass
+class State:
+    """Everything a checkpoint must restore besides the engine's restart file
+    (``checkpoint.json``)."""
+    stage: int = STAGE_COMPRESSION
+    step: int = 0
+    strain: float = 0.0
+    last_series_step: int = -1
+    shear_start_step: int = -1
+    h0: float = math.nan
+    v: float = math.nan
+    next_frame_strain: float = 0.0
+    last_frame_step: int = -1
+    # compression settling
+    window_h0: float = math.nan
+    window_ke_max: float = 0.0
+    settled_windows: int = 0
+    compression_settled: bool = False
+    settle_rate: float = math.nan   # the last window's |dh/dt| / h [1/s] and KE / scale [-]
+    settle_ke: float = math.nan
+    compression_steps: int = 0
+    # timings [s]
+    compression_time_s: float = 0.0
+    shear_time_s: float = 0.0
+    shear_lammps_s: float = 0.0   # of which inside the engine's ``run`` (name kept from LAMMPS)
+    # overlap statistics of the shear stage [m]
+    ov_max: float = 0.0
+    ov_sum: float = 0.0
+    ov_count: int = 0
+    n_contacts: int = 0        # touching pairs in the shear frames
+    n_attractive: int = 0      # of which with normal force <= 0
+    launches: int = 0
+    restart_file: str = ""
+    last_ckpt_step: int = 0      # step and shear strain of the last checkpoint
+    last_ckpt_strain: float = 0.0
+    n_frames: int = 0
+    n_series: int = 0
+    # window record [s]: time spent sampling pairs (inside the engine runs too)
+    window_samples: int = 0
+    window_time_s: float = 0.0
+
+
+@dataclass
+class SeriesRows:
+    """New complete series rows of an engine (one per series_every steps).
+
+    Attributes:
+        step ((R,) int64): step of each row.
+        h, top_vy ((R,) float64): gap [m], top wall v_y [m/s].
+        wall_force_top, wall_force_bottom ((R, 2) float64): grains' force on the walls [N/m].
+        kinetic_energy ((R,) float64): grains' KE, translation + rotation [J/m].
+        ke_translational ((R,) float64): its translational part [J/m].
+        stress_contact ((R, 3) float64): (xx, yy, xy) over L h [Pa].
+        dstrain ((R,) float64): shear strain of each row's block (0 in compression) [-].
+    """
+    step: np.ndarray
+    h: np.ndarray
+    top_vy: np.ndarray
+    wall_force_top: np.ndarray
+    wall_force_bottom: np.ndarray
+    kinetic_energy: np.ndarray
+    ke_translational: np.ndarray
+    stress_contact: np.ndarray
+    dstrain: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.step)
+
+
+@dataclass(frozen=True)
+class OverlapSample:
+    """Overlap samples an engine took since the last call (its own pair data).
+
+    Attributes:
+        max (float): largest overlap [m] (0 without touching pairs).
+        total (float): sum of the overlaps of every touching pair of every sample [m].
+        count (int): contact samples in ``total`` [-].
+        finite (bool): False when a pair distance was not finite.
+    """
+    max: float = 0.0
+    total: float = 0.0
+    count: int = 0
+    finite: bool = True
+
+
+class Engine:
+    """The engine adapter the :class:`Protocol` drives (what differs between engines).
+
+    Attributes:
+        name (str): "LAMMPS" / "LIGGGHTS" (messages).
+        key (str): "lammps" / "liggghts" (trajectory engine name).
+        root (bool): this process writes the trajectory and files (MPI rank 0).
+    """
+    name = "MD"
+    key = "md"
+    root = True
+
+    def setup(self, state: State, resumed: bool) -> None:
+        """Build the system: fresh from the data file with the compression fixes,
+        or from ``state.restart_file`` with the fixes of ``state.stage``."""
+        raise NotImplementedError
+
+    def run(self, n: int) -> int:
+        """Advance ``n`` steps (window samples every ``window_every`` steps while
+        a window is open); returns the step reached."""
+        raise NotImplementedError
+
+    def series(self, after_step: int, shear_start_step: int, v: float) -> SeriesRows | None:
+        """The complete series rows with step > ``after_step`` (None if none)."""
+        raise NotImplementedError
+
+    def overlaps(self) -> OverlapSample:
+        """Overlap samples since the last call."""
+        raise NotImplementedError
+
+    def h(self) -> float:
+        """The gap h now [m] (when no series row came with the chunk)."""
+        raise NotImplementedError
+
+    def start_shear(self, v: float) -> None:
+        """Switch the fixes from compression to shear at wall speed v [m/s]."""
+        raise NotImplementedError
+
+    def frame(self) -> tuple[dict | None, dict | None]:
+        """(frame arrays, contacts) at the present step (None, None off the root)."""
+        raise NotImplementedError
+
+    def write_restart(self, step: int) -> str:
+        """Write the engine's restart file; returns its name (in the run directory)."""
+        raise NotImplementedError
+
+    def window_open(self, every: int) -> None:
+        """Start sampling force-carrying pairs every ``every`` steps (step % every == 0)."""
+        raise NotImplementedError
+
+    def window_close(self) -> None:
+        """Stop sampling (the samples taken stay readable)."""
+        raise NotImplementedError
+
+    def window_samples(self) -> list[tuple[int, np.ndarray]]:
+        """The samples taken since the last call [(step, pair keys)], keys = lo *
+        n_bodies + hi of the force-carrying pairs (body indices), in step order
+        (root: every rank's pairs; other ranks: [(step, empty)]). Collective."""
+        raise NotImplementedError
+
+    def sync(self) -> None:
+        """A point every rank reaches together (MPI engines; no-op otherwise)."""
+
+    def versions(self) -> dict:
+        return {}
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """The test hooks (environment variables, module docstring)."""
+    checkpoint_strain: float = CHECKPOINT_STRAIN
+    checkpoint_steps: int = CHECKPOINT_COMPRESSION_STEPS
+    stop_at_strain: float | None = None
+    stop_at_step: int | None = None
+    window_every: int | None = None
+
+    @classmethod
+    def from_env(cls) -> "Hooks":
+        e = os.environ
+        stop = e.get(HOOK_STOP_AT_STRAIN)
+        stop_step = e.get(HOOK_STOP_AT_STEP)
+        every = e.get(HOOK_WINDOW_EVERY)
+        return cls(checkpoint_strain=float(e.get(HOOK_CHECKPOINT_STRAIN, CHECKPOINT_STRAIN)),
+                   checkpoint_steps=int(e.get(HOOK_CHECKPOINT_STEPS, CHECKPOINT_COMPRESSION_STEPS)),
+                   stop_at_strain=float(stop) if stop else None,
+                   stop_at_step=int(stop_step) if stop_step else None,
+                   window_every=int(every) if every else None)
+
+
+@dataclass
+class _Window:
+    """Pair samples of the open window(s): (step, keys) in step order."""
+    begin_strain: float = math.inf     # strain at which sampling began (inf: not sampling)
+    samples: list = field(default_factory=list)
+    strain_of: list = field(default_factory=list)   # (step, strain) of series rows, shear
+
+
+class Protocol:
+    """The one MD run loop (module docstring).
+
+    Args:
+        engine (Engine): the adapter.
+        scene, sample, params, timings: the scene, its sample, mapping and timings.
+        out (Path): the run directory.
+        resume (bool): continue from ``out/checkpoint.json``.
+        versions (dict): for a new trajectory.
+        quiet (bool): no progress line.
+    """
+
+    def __init__(self, engine: Engine, scene, sample, params, timings, out: Path, *,
+                 resume: bool, versions: dict, quiet: bool):
+        self.engine = engine
+        self.scene, self.sample, self.params, self.t = scene, sample, params, timings
+        self.out = Path(out)
+        self.resume = resume
+        self.versions = versions
+        self.root = engine.root
+        self.hooks = Hooks.from_env()
+        self.progress = Progress(quiet=quiet or not self.root)
+        self.writer: TrajectoryWriter | None = None
+        self.state = State()
+        self.n = sample.n
+        self.nbody = sample.n + len(sample.bottom_wall) + len(sample.top_wall)
+        self.ke_scale = runaway_ke_scale(scene, sample, params.density)
+        self.every = (window_every(params) if self.hooks.window_every is None
+                      else self.hooks.window_every)   # 0: no window record
+        self.zw = float(scene.run.z_window)
+        self.win = _Window()
+        self._series_buffer: list = []
+        self._t_flush = time.perf_counter()
+        self._t_stage = time.perf_counter()
+
+    # ---- the run ------------------------------------------------------
+    def run(self) -> State:
+        """Compression (unless resumed past it), shear, finish; returns the state."""
+        self.begin()
+        if self.state.stage == STAGE_COMPRESSION:
+            self.compress()
+        self.shear()
+        self.finish()
+        return self.state
+
+    def begin(self) -> None:
+        out, eng = self.out, self.engine
+        if self.resume:
+            self.state = st = State(**json.loads((out / CHECKPOINT_FILE).read_text()))
+            st.launches += 1
+            eng.setup(st, resumed=True)
+            if self.root:
+                self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series)
+        else:
+            self.state.launches = 0
+            eng.setup(self.state, resumed=False)
+            self.versions.update(eng.versions())
+            if self.root:
+                self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
+                                                      engine=eng.key, versions=self.versions)
+        self._t_stage = time.perf_counter()
+
+    def run_chunk(self, n: int) -> None:
+        raise_if_interrupted()  # a Ctrl-C whose KeyboardInterrupt was swallowed somewhere
+        t0 = time.perf_counter()
+        self.state.step = self.engine.run(int(n))
+        if self.state.stage == STAGE_SHEAR:
+            self.state.shear_lammps_s += time.perf_counter() - t0
+
+    def compress(self) -> None:
+        st, t, sc = self.state, self.t, self.scene
+        from .common import settle_check, settle_ke_scale
+        W = t.settle_window
+        chunk = min(t.sample_every, W)
+        while st.stage == STAGE_COMPRESSION:
+            self.run_chunk(min(chunk, W - (st.step % W)))
+            self.check_overlaps()
+            rows = self.consume_series()
+            if rows is not None:
+                # translational: spinning rattlers keep their rotation for ever
+                st.window_ke_max = max(st.window_ke_max, float(rows.ke_translational.max()))
+                h_now = float(rows.h[-1])
+                if not math.isfinite(st.window_h0):
+                    st.window_h0 = float(rows.h[0])
+            else:
+                h_now = float(self.engine.h())
+            if st.step % W == 0:
+                ke_scale = settle_ke_scale(sc, self.sample, self.params.density, h_now)
+                chk = settle_check(st.window_h0, h_now, W, self.params.dt, st.window_ke_max,
+                                   ke_scale, t.settle_tolerance, st.settled_windows)
+                st.settle_rate, st.settle_ke = chk.rate, chk.ke
+                st.settled_windows = chk.ok_windows
+                st.window_h0, st.window_ke_max = h_now, 0.0
+                self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
+                                     st.step, extra=f"h = {h_now / sc.d:.4g} d, "
+                                     f"dh/dt/h = {chk.rate:.2e}/s, KE* = {chk.ke:.2e}")
+                if chk.settled or st.step >= t.compression_max_steps:
+                    st.compression_settled = chk.settled
+                    self.start_shear(h_now)
+                    return
+            self.checkpoint()
+
+    def start_shear(self, h0: float) -> None:
+        st = self.state
+        self.write_frame(STAGE_COMPRESSION)
+        self._accumulate_time()
+        st.compression_steps = st.step
+        st.h0 = h0
+        st.v = self.scene.wall_speed(h0)
+        st.stage = STAGE_SHEAR
+        st.shear_start_step = st.step
+        st.strain = 0.0
+        if self.root:
+            self.writer.set_attrs(h0=h0, wall_speed=st.v, compression_steps=st.step,
+                                  compression_settled=st.compression_settled)
+        self.engine.start_shear(st.v)
+        self.write_frame(STAGE_SHEAR)
+        st.next_frame_strain = self.scene.run.output_every
+        self.progress.done()
+        self.progress.reset()
+        self.checkpoint(force=True)
+
+    def shear(self) -> None:
+        st, t, sc = self.state, self.t, self.scene
+        from .common import chunk_steps
+        target = sc.run.strain
+        s = t.series_every
+        h = st.h0
+        eps = 1e-12
+        while st.strain < target * (1 - eps):
+            goal = min(st.next_frame_strain, target)
+            incr = sc.strain_increment(st.v, self.params.dt, h)
+            n = chunk_steps(st.strain, goal, incr, s, t.sample_every)
+            self.window_schedule(st.strain + n * incr)
+            self.run_chunk(n)
+            self.check_overlaps()
+            rows = self.consume_series()
+            if rows is not None:
+                h = float(rows.h[-1])
+            if st.strain >= st.next_frame_strain * (1 - eps) or st.strain >= target * (1 - eps):
+                self.write_frame(STAGE_SHEAR)
+                while st.next_frame_strain <= st.strain * (1 + eps):
+                    st.next_frame_strain += sc.run.output_every
+            self.progress.update("shear", st.strain, target, st.step - st.shear_start_step,
+                                 extra=f"h = {h / sc.d:.4g} d")
+            self.checkpoint()
+        self._accumulate_time()
+        self.progress.done()
+
+    def finish(self) -> None:
+        self.flush_series()
+        if self.root:
+            self.writer.finish()
+
+    # ---- chunk-end bookkeeping ------------------------------------------
+    def check_overlaps(self) -> None:
+        """Blow-up by overlap / NaN (both stages); shear statistics."""
+        st = self.state
+        ov = self.engine.overlaps()
+        if not ov.finite:
+            raise BlowUp(f"non-finite pair distances at step {st.step}")
+        if ov.count and ov.max > self.t.overlap_bound:
+            d = self.scene.d
+            raise BlowUp(f"overlap {ov.max / d:.3g} d exceeds the bound "
+                         f"{self.t.overlap_bound / d:.3g} d at step {st.step}")
+        if st.stage == STAGE_SHEAR and ov.count:   # common.OVERLAP_SAMPLING
+            st.ov_max = max(st.ov_max, ov.max)
+            st.ov_sum += ov.total
+            st.ov_count += ov.count
+
+    def consume_series(self) -> SeriesRows | None:
+        """New series rows -> strain, blow-up check, trajectory (buffered)."""
+        from .common import series_block
+        st = self.state
+        rows = self.engine.series(st.last_series_step, st.shear_start_step, st.v)
+        if rows is None or len(rows) == 0:
+            return None
+        keep = rows.step > st.last_series_step
+        if not keep.all():
+            rows = SeriesRows(**{k: v[keep] for k, v in rows.__dict__.items()})
+            if len(rows) == 0:
+                return None
+        stage = np.empty(len(rows))
+        strain = np.empty(len(rows))
+        for k in range(len(rows)):
+            step = int(rows.step[k])
+            shear = st.shear_start_step >= 0 and step > st.shear_start_step
+            if shear:
+                st.strain += float(rows.dstrain[k])
+                self.win.strain_of.append((step, st.strain))
+            stage[k] = STAGE_SHEAR if shear else STAGE_COMPRESSION
+            strain[k] = st.strain
+            st.last_series_step = step
+        a = np.column_stack([rows.h, rows.top_vy, rows.wall_force_top, rows.wall_force_bottom,
+                             rows.kinetic_energy, rows.stress_contact])
+        if not np.all(np.isfinite(a)):
+            raise BlowUp(f"non-finite series values near step {int(rows.step[-1])}")
+        ke = float(rows.kinetic_energy.max())
+        if ke_runaway(ke, self.ke_scale):
+            raise BlowUp(f"kinetic energy runaway ({ke:.3g} J/m > {KE_RUNAWAY_FACTOR:g} x "
+                         f"{self.ke_scale:.3g}) at step {int(rows.step[-1])}")
+        block = series_block(stage=stage, strain=strain, h=rows.h, top_y=rows.h, top_vy=rows.top_vy,
+                             wall_force_top=rows.wall_force_top,
+                             wall_force_bottom=rows.wall_force_bottom,
+                             kinetic_energy=rows.kinetic_energy, stress_contact=rows.stress_contact)
+        if self.root:
+            self._series_buffer.append((np.asarray(rows.step, np.int64), block))
+            if time.perf_counter() - self._t_flush > SERIES_FLUSH_S:
+                self.flush_series()
+        return rows
+
+    def flush_series(self) -> None:
+        """Write the buffered series rows to the trajectory (root)."""
+        if self.root and self._series_buffer:
+            steps = np.concatenate([b[0] for b in self._series_buffer])
+            cols = {k: np.concatenate([b[1][k] for b in self._series_buffer])
+                    for k in self._series_buffer[0][1]}
+            self.writer.write_series(steps, steps * self.params.dt, **cols)
+            self._series_buffer = []
+        self._t_flush = time.perf_counter()
+
+    # ---- the force-carried window -----------------------------------------
+    def window_schedule(self, strain_next: float) -> None:
+        """Open sampling before the chunk that may reach the next window's start
+        (next frame strain - z_window); ``strain_next`` is the chunk's predicted end."""
+        st = self.state
+        if math.isfinite(self.win.begin_strain) or self.every <= 0:
+            return
+        start = min(st.next_frame_strain, self.scene.run.strain) - self.zw
+        if strain_next >= start * (1 - 1e-9):
+            self.win.begin_strain = st.strain
+            self.win.samples = []
+            self.win.strain_of = [(st.step, st.strain)]
+            self.engine.window_open(self.every)
+
+    def window_pairs(self, contacts: dict | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The frame's window pairs (i, j), or None when the window was not observed
+        whole; then closes the sampling, or trims it when the next frame's window
+        has begun already (run.z_window > run.output_every)."""
+        st, win = self.state, self.win
+        if not math.isfinite(win.begin_strain):
+            return None
+        t0 = time.perf_counter()
+        lo = st.strain - self.zw
+        whole = win.begin_strain <= lo + 1e-12 * max(1.0, abs(lo))
+        win.samples += self.engine.window_samples()
+        ss, sv = np.array(win.strain_of, np.float64).reshape(-1, 2).T
+        steps = np.array([s for s, _ in win.samples], np.int64)
+        strain_at = np.interp(steps, ss, sv) if len(steps) else np.zeros(0)
+        pairs = None
+        if whole and self.root:
+            sel = (strain_at > lo) & (steps <= st.step)
+            keys = [k for (_, k), m in zip(win.samples, sel) if m]
+            if contacts is not None and len(contacts["i"]):
+                act = np.asarray(contacts["active"]).astype(bool)
+                i, j = np.asarray(contacts["i"])[act], np.asarray(contacts["j"])[act]
+                keys.append(np.minimum(i, j) * self.nbody + np.maximum(i, j))
+            u = np.unique(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
+            pairs = (u // self.nbody, u % self.nbody)
+            st.window_samples += int(sel.sum())
+        nxt = min(self._next_goal(), self.scene.run.strain) - self.zw
+        if st.strain >= nxt * (1 - 1e-9):     # the next window is open already: trim
+            win.samples = [x for x, s in zip(win.samples, strain_at) if s > nxt]
+            first = max(0, int(np.searchsorted(sv, nxt, side="right")) - 1)
+            win.strain_of = win.strain_of[first:]
+        else:
+            self.engine.window_close()
+            self.win = _Window()
+        st.window_time_s += time.perf_counter() - t0
+        return pairs if whole else None
+
+    def _next_goal(self) -> float:
+        """The strain of the frame after the one being written [-]."""
+        st, oe = self.state, self.scene.run.output_every
+        g = st.next_frame_strain
+        while g <= st.strain * (1 + 1e-12):
+            g += oe
+        return g
+
+    # ---- frames and checkpoints -------------------------------------------
+    def write_frame(self, stage: int) -> None:
+        """One frame at the present step (the adapter gives the step's own forces)."""
+        st = self.state
+        if st.last_frame_step == st.step and stage == STAGE_COMPRESSION:
+            return
+        fr, contacts = self.engine.frame()
+        self.flush_series()
+        window = self.window_pairs(contacts) if stage == STAGE_SHEAR else None
+        if self.root:
+            if stage == STAGE_SHEAR:
+                st.n_contacts += len(contacts["i"])
+                st.n_attractive += int(np.sum(contacts["active"] == 0))
+            self.writer.write_frame(step=st.step, time=st.step * self.params.dt, strain=st.strain,
+                                    stage=stage, contacts=contacts, window_pairs=window, **fr)
+        st.last_frame_step = st.step
+        st.n_frames += 1
+
+    def checkpoint(self, force: bool = False) -> None:
+        """A checkpoint when forced or due by the simulation's own schedule (steps
+        in compression, strain in shear): every rank decides alike."""
+        st = self.state
+        if st.stage == STAGE_SHEAR:
+            due = shear_checkpoint_due(st.strain, st.last_ckpt_strain, self.hooks.checkpoint_strain)
+        else:
+            due = st.step - st.last_ckpt_step >= self.hooks.checkpoint_steps
+        if not (force or due):
+            return
+        st.last_ckpt_step, st.last_ckpt_strain = st.step, st.strain
+        self._accumulate_time()
+        self.flush_series()
+        old = st.restart_file
+        st.restart_file = self.engine.write_restart(st.step)
+        st.n_series = self.writer.n_series if self.root else st.n_series
+        if self.root:
+            atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
+            if old and old != st.restart_file:
+                (self.out / old).unlink(missing_ok=True)
+        h = self.hooks
+        if not force and ((h.stop_at_strain is not None and st.stage == STAGE_SHEAR
+                           and st.strain >= h.stop_at_strain)
+                          or (h.stop_at_step is not None and st.step >= h.stop_at_step)):
+            raise KeyboardInterrupt
+
+    def _accumulate_time(self) -> None:
+        now = time.perf_counter()
+        if self.state.stage == STAGE_COMPRESSION:
+            self.state.compression_time_s += now - self._t_stage
+        else:
+            self.state.shear_time_s += now - self._t_stage
+        self._t_stage = now

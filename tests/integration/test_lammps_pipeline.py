@@ -276,41 +276,50 @@ def test_lammps_error_surfaces_as_one_line(tmp_path):
     assert "\n" not in msg and "ERROR" in msg and "restart" in msg.lower()
 
 
-def test_resume_from_restart_files(tmp_path, monkeypatch):
-    """Interrupted after a checkpoint past strain 0.3 (test hook), then --resume:
-    the trajectory equals the uninterrupted run's bit for bit (series, frames),
-    given the same checkpoint schedule (a checkpoint's full setup reorders the
-    force sums, so the schedule is part of the run)."""
+def test_resume_from_restart_files(tmp_path):
+    """Interrupted after a compression checkpoint, resumed and interrupted again
+    after a shear checkpoint past strain 0.3 (the protocol's test hooks), then
+    --resume: the trajectory equals the uninterrupted run's bit for bit (series,
+    frames, window pairs), given the same checkpoint schedule (a checkpoint's
+    full setup reorders the force sums, so the schedule is part of the run)."""
     scene_path = _scene_file(tmp_path)
     s = load_scene(scene_path, ["run.strain=0.6"])
     out = tmp_path / "res"
-    env = dict(os.environ, XVAL_LAMMPS_CHECKPOINT_STRAIN="0", XVAL_LAMMPS_STOP_AT_STRAIN="0.3")
+    sched = dict(os.environ, XVAL_MD_CHECKPOINT_STRAIN="0", XVAL_MD_CHECKPOINT_STEPS="50000")
     code = ("import sys; from xval.scene import load_scene; from md_reference import lammps as L;"
             "from xval.engine_api import RunOptions;"
-            f"L.run(load_scene({str(scene_path)!r}, ['run.strain=0.6']), {str(out)!r}, RunOptions(quiet=True))")
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+            f"L.run(load_scene({str(scene_path)!r}, ['run.strain=0.6']), {str(out)!r}, "
+            "RunOptions(quiet=True, resume=len(sys.argv) > 1))")
+
+    def launch(*args, **env):
+        return subprocess.run([sys.executable, "-c", code, *args], env=dict(sched, **env),
+                              capture_output=True, text=True)
+
+    p = launch(XVAL_MD_STOP_AT_STEP="60000")
     assert p.returncode != 0 and "interrupted" in p.stderr
     ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
-    assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6
-    monkeypatch.setenv("XVAL_LAMMPS_CHECKPOINT_STRAIN", "0")   # the driver inherits it
-    res = L.run(s, out, RunOptions(quiet=True, resume=True))
-    assert res.strain >= 0.6
+    assert ck["stage"] == 0 and ck["step"] == 100000
+    p = launch("resume", XVAL_MD_STOP_AT_STRAIN="0.3")
+    assert p.returncode != 0 and "interrupted" in p.stderr
+    ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
+    assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6 and ck["launches"] == 1
+    p = launch("resume")
+    assert p.returncode == 0, p.stderr[-500:]
     # checkpoints after every chunk must not disturb the dynamics (write_restart
     # rebuilds ghosts: a following "run pre no" on the stale neighbour list once
     # injected overlaps of ~0.02 d); normal runs of this scene stay below 0.003 d
-    assert res.max_overlap < 0.005
+    assert json.loads((out / L.RESULT_FILE).read_text())["max_overlap"] < 0.005
     with open_trajectory(out / "trajectory.h5") as t:
         ser = t.series()
         assert np.all(np.diff(ser["step"]) == s.run.series_every)   # no gap, no repeat
         assert np.all(np.diff(ser["strain"]) >= 0)
         assert np.all(np.diff(t.step) >= 0)
         assert t.strain[-1] >= 0.6 and t.frame(t.n_frames - 1).contacts["i"].size > 0
-    assert res.h0 == pytest.approx(ck["h0"])
-    # bitwise: the same run without the interruption (same checkpoint schedule)
+        assert t.attr("h0") == pytest.approx(ck["h0"])
+    # bitwise: the same run without the interruptions (same checkpoint schedule)
     ref = tmp_path / "ref"
-    env_ref = {k: v for k, v in env.items() if k != "XVAL_LAMMPS_STOP_AT_STRAIN"}
     p = subprocess.run([sys.executable, "-c", code.replace(repr(str(out)), repr(str(ref)))],
-                       env=env_ref, capture_output=True, text=True)
+                       env=sched, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-500:]
     with open_trajectory(out / "trajectory.h5") as a, open_trajectory(ref / "trajectory.h5") as b:
         sa, sb = a.series(), b.series()
@@ -321,6 +330,13 @@ def test_resume_from_restart_files(tmp_path, monkeypatch):
             fa, fb = a.frame(k), b.frame(k)
             assert np.array_equal(fa.position, fb.position) and np.array_equal(fa.velocity, fb.velocity)
             assert np.array_equal(fa.contacts["force"], fb.contacts["force"])
+        # the window record: the same pairs, except the windows a resume cut into (None)
+        wa, wb = a.window_measured, b.window_measured
+        assert np.all(wa <= wb) and wb.sum() >= a.n_frames - 3 and wa.sum() >= wb.sum() - 1
+        for k in np.nonzero(wa)[0]:
+            ia, ja = a.frame(int(k)).window_pairs
+            ib, jb = b.frame(int(k)).window_pairs
+            assert np.array_equal(ia, ib) and np.array_equal(ja, jb)
 
 
 def test_same_seed_same_run_whatever_the_checkpoint_timing(run_dir, tmp_path):

@@ -58,14 +58,16 @@ def test_run_is_complete(tiny_run):
         assert res.strain >= scene.run.strain
         assert abs(ser["strain"][-1] - res.strain) < 1e-12
         fr = tr.f["frames"]
-        strains = fr["strain"][:]
-        assert len(strains) == 7 and np.all(fr["stage"][:] == 1)
+        stage = fr["stage"][:]
+        # the shared protocol: a frame at the end of compression, then the shear frames
+        assert list(stage) == [0] + [1] * 7
+        strains = fr["strain"][:][stage == 1]
         np.testing.assert_allclose(np.diff(strains), scene.run.output_every, rtol=0.05)
         off = tr.f["contacts/offset"][:]
         assert np.all(np.diff(off) > 10)  # every frame has contacts
         assert json.loads(tr.f["xval"].attrs["h0"]) == res.h0
         assert json.loads(tr.f["xval"].attrs["wall_speed"]) == res.wall_speed == scene.wall_speed(res.h0)
-        f0 = tr.frame(0)   # frame 0 (strain 0): both walls already at their shear speeds
+        f0 = tr.frame(1)   # the first shear frame (strain 0): both walls at their shear speeds
         assert f0.top_velocity[0] == pytest.approx(res.wall_speed, rel=1e-12)
         assert f0.bottom_velocity[0] == pytest.approx(-res.wall_speed, rel=1e-12)
         pos = tr.f["particles/grains/position/value"][:]
@@ -146,7 +148,7 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
         L = scene.length
         radius = tr.f["sample/radius"][:]
         checked = 0
-        for f in range(1, tr.n_frames):   # frame 0: walls set in motion after its step
+        for f in range(2, tr.n_frames):   # 0: compression; 1: walls set in motion after its step
             fr = tr.frame(f)
             c = fr.contacts
             allpos = np.vstack([fr.position, fr.wall_position])
@@ -208,31 +210,49 @@ def test_frame_stress_is_the_series_stress(tiny_run):
     assert np.abs(d[:, 3]).max() > 1e-2 * syy    # power: sum l_x f_y is far off
 
 
-def test_resume_after_interrupt(tmp_path, tiny_run, monkeypatch):
-    """Interrupted after a checkpoint, the directory holds no complete trajectory;
-    --resume continues from the LIGGGHTS restart file to the same frames."""
-    scene, _, ref = tiny_run
+def test_resume_after_interrupts_in_both_stages(tmp_path, tiny_run, monkeypatch):
+    """Interrupted after a compression checkpoint, then after a shear checkpoint
+    (the protocol's test hooks), each time without a complete trajectory;
+    --resume twice continues from the LIGGGHTS restart files to the frames and
+    series of an uninterrupted run. LIGGGHTS resumes are not bitwise: the
+    series up to the first checkpoint equal the reference run's bit for bit,
+    later rows differ (read_restart reorders the atoms, so the force sums' order
+    changes and the chaotic flow drifts away), so the resumed run is checked for
+    continuity and against the reference run's mean stresses."""
+    scene, ref_dir, ref = tiny_run
     out = tmp_path / "run"
-    monkeypatch.setattr(G, "_STOP_AT_STRAIN", 0.25)
+    monkeypatch.setenv("XVAL_MD_CHECKPOINT_STEPS", "20000")
+    monkeypatch.setenv("XVAL_MD_STOP_AT_STEP", "20000")
     with pytest.raises(KeyboardInterrupt):
         G.run(scene, out, RunOptions(quiet=True))
+    ck = json.loads((out / "checkpoint.json").read_text())
+    assert ck["stage"] == 0 and ck["step"] >= 20000
     with pytest.raises(TrajectoryError):
         open_trajectory(out / "trajectory.h5")
+    monkeypatch.delenv("XVAL_MD_STOP_AT_STEP")
+    monkeypatch.setenv("XVAL_MD_STOP_AT_STRAIN", "0.25")
+    with pytest.raises(KeyboardInterrupt):
+        G.run(scene, out, RunOptions(quiet=True, resume=True))
     ck = json.loads((out / "checkpoint.json").read_text())
-    assert ck["strain"] >= 0.25
-    monkeypatch.setattr(G, "_STOP_AT_STRAIN", None)
+    assert ck["stage"] == 1 and ck["strain"] >= 0.25 and ck["launches"] == 1
+    monkeypatch.delenv("XVAL_MD_STOP_AT_STRAIN")
     res = G.run(scene, out, RunOptions(quiet=True, resume=True))
-    assert (out / "log.1.liggghts").exists()
+    assert (out / "log.1.liggghts").exists() and (out / "log.2.liggghts").exists()
     assert res.h0 == ck["h0"] and res.strain >= scene.run.strain
-    tr = open_trajectory(out / "trajectory.h5")
-    try:
-        assert tr.n_frames == 7
-        step = tr.f["observables/step"][:]
-        assert np.all(np.diff(step) == scene.run.series_every)
-        fs = tr.f["frames/strain"][:]
+    with open_trajectory(out / "trajectory.h5") as tr, open_trajectory(ref_dir / "trajectory.h5") as rf:
+        assert tr.n_frames == rf.n_frames == 8
+        ser, sref = tr.series(), rf.series()
+        assert np.all(np.diff(ser["step"]) == scene.run.series_every)   # no gap, no repeat
+        fs = tr.strain[tr.stage == 1]
         np.testing.assert_allclose(np.diff(fs), scene.run.output_every, rtol=0.05)
-    finally:
-        tr.close()
+        first = int(np.searchsorted(ser["step"], 20000, side="right"))
+        for k in ("h", "stress_contact", "kinetic_energy"):
+            assert np.array_equal(ser[k][:first], sref[k][:first]), k
+        sh, shr = ser["stage"] == 1, sref["stage"] == 1
+        for c in (1, 2):   # sigma_yy, sigma_xy: the same flow (5 % of Sigma; noise 2 %)
+            assert abs(ser["stress_contact"][sh, c].mean() - sref["stress_contact"][shr, c].mean()) \
+                < 0.05 * scene.pressure
+        assert tr.window_measured.sum() >= 5
 
 
 def test_liggghts_error_is_one_clear_line(tmp_path, monkeypatch):
