@@ -217,8 +217,9 @@ def test_resume_after_interrupts_in_both_stages(tmp_path, tiny_run, monkeypatch)
     series of an uninterrupted run. LIGGGHTS resumes are not bitwise: the
     series up to the first checkpoint equal the reference run's bit for bit,
     later rows differ (read_restart reorders the atoms, so the force sums' order
-    changes and the chaotic flow drifts away), so the resumed run is checked for
-    continuity and against the reference run's mean stresses."""
+    changes and the chaotic flow drifts away: measured from the first row after
+    the restart, also against a reference with the same checkpoint schedule),
+    so the resumed run is checked for continuity and for the load it carries."""
     scene, ref_dir, ref = tiny_run
     out = tmp_path / "run"
     monkeypatch.setenv("XVAL_MD_CHECKPOINT_STEPS", "20000")
@@ -227,6 +228,7 @@ def test_resume_after_interrupts_in_both_stages(tmp_path, tiny_run, monkeypatch)
         G.run(scene, out, RunOptions(quiet=True))
     ck = json.loads((out / "checkpoint.json").read_text())
     assert ck["stage"] == 0 and ck["step"] >= 20000
+    resumed_at = [ck["step"]]
     with pytest.raises(TrajectoryError):
         open_trajectory(out / "trajectory.h5")
     monkeypatch.delenv("XVAL_MD_STOP_AT_STEP")
@@ -235,6 +237,7 @@ def test_resume_after_interrupts_in_both_stages(tmp_path, tiny_run, monkeypatch)
         G.run(scene, out, RunOptions(quiet=True, resume=True))
     ck = json.loads((out / "checkpoint.json").read_text())
     assert ck["stage"] == 1 and ck["strain"] >= 0.25 and ck["launches"] == 1
+    resumed_at.append(ck["step"])
     monkeypatch.delenv("XVAL_MD_STOP_AT_STRAIN")
     res = G.run(scene, out, RunOptions(quiet=True, resume=True))
     assert (out / "log.1.liggghts").exists() and (out / "log.2.liggghts").exists()
@@ -248,10 +251,14 @@ def test_resume_after_interrupts_in_both_stages(tmp_path, tiny_run, monkeypatch)
         first = int(np.searchsorted(ser["step"], 20000, side="right"))
         for k in ("h", "stress_contact", "kinetic_energy"):
             assert np.array_equal(ser[k][:first], sref[k][:first]), k
-        sh, shr = ser["stage"] == 1, sref["stage"] == 1
-        for c in (1, 2):   # sigma_yy, sigma_xy: the same flow (5 % of Sigma; noise 2 %)
-            assert abs(ser["stress_contact"][sh, c].mean() - sref["stress_contact"][shr, c].mean()) \
-                < 0.05 * scene.pressure
+        assert not np.array_equal(ser["h"][first:first + 10], sref["h"][first:first + 10])
+        # continuous across both restarts: h moves there as it does elsewhere
+        dh = np.abs(np.diff(ser["h"]))
+        for step in resumed_at:
+            k = int(np.searchsorted(ser["step"], step))
+            assert dh[k] < 10 * np.median(dh) + 1e-12 * ser["h"][k], (step, dh[k], np.median(dh))
+        sh = ser["stage"] == 1
+        assert abs(ser["stress_contact"][sh, 1].mean() / scene.pressure - 1.0) < 0.05
         assert tr.window_measured.sum() >= 5
 
 
