@@ -119,11 +119,13 @@ class AnalysisSettings:
 _FRAME_KEYS = ("strain", "time", "h", "sxx", "syy", "sxy", "syx", "cxx", "cyy", "cxy", "kxx", "kyy",
                "kxy", "phi", "z", "z_raw", "rattler_fraction", "a_c", "theta_c", "a_f", "theta_f",
                "T_xx", "T_yy", "T_xy", "gamma_dot_center", "wall_fx", "wall_fy", "n_contacts",
-               "n_bearing", "fn_threshold", "y_bottom", "bxx", "byy", "bxy", "mxy", "myy")
+               "n_bearing", "fn_threshold", "y_bottom", "bxx", "byy", "bxy", "mxy", "myy",
+               "z_window", "z_window_raw", "rattler_fraction_window")
 
 # per-frame series stored in /profiles as frame_<key> (every shear frame)
 _FRAME_SERIES_OUT = ("strain", "h", "mu", "sxy", "syy", "phi", "z", "z_raw", "rattler_fraction",
-                     "a_c", "theta_c", "a_f", "theta_f", "gamma_dot_center", "T_xx", "T_yy")
+                     "a_c", "theta_c", "a_f", "theta_f", "gamma_dot_center", "T_xx", "T_yy",
+                     "z_window", "z_window_raw")
 
 # columns of the per-frame CG accumulator (see _single_frame)
 _CG_COLS = ("mass", "px", "py", "phi", "cxx", "cxy", "cyx", "cyy", "kxx", "kxy", "kyx", "kyy",
@@ -280,6 +282,7 @@ class ShearAnalysis:
         else:
             s_b = s_m = np.full((2, 2), np.nan)
         z_raw, z, rf = obs.coordination_stats(counts, ratt, in_band, counts_free)
+        zw_raw, zw, rfw = _window_coordination(fr.window_pairs, N, in_band)
         nrm = obs.contact_normals(l)
         mid_y = bodies[ci, 1] - 0.5 * l[:, 1]
         sel = bearing & (mid_y >= y0) & (mid_y < y1)
@@ -300,7 +303,8 @@ class ShearAnalysis:
                    T_xy=T[0, 1], gamma_dot_center=gd, wall_fx=wf[0], wall_fy=wf[1],
                    n_contacts=len(ci), n_bearing=int(bearing.sum()), fn_threshold=thr,
                    y_bottom=y_b, bxx=s_b[0, 0], byy=s_b[1, 1], bxy=s_b[0, 1],
-                   mxy=s_m[0, 1], myy=s_m[1, 1])
+                   mxy=s_m[0, 1], myy=s_m[1, 1], z_window=zw, z_window_raw=zw_raw,
+                   rattler_fraction_window=rfw)
         for k in _FRAME_KEYS:
             self._rows[k].append(float(row[k]))
         ny = len(self.grid)
@@ -418,11 +422,13 @@ class ShearAnalysis:
         sc = self.scene
         out: dict[str, Any] = {}
         rho, sigma = sc.particles.density, sc.pressure
-        keys_err = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "gamma_dot_center",
+        keys_err = ("mu", "mu_wall", "phi", "z", "z_raw", "z_window", "z_window_raw",
+                    "rattler_fraction_window", "rattler_fraction", "gamma_dot_center",
                     "h_mean", "mu_contact_series", "a_c", "I_center", "mu_center", "sigma_xx",
                     "sigma_yy", "sigma_xy", "sigma_yx", "sigma_xx_series", "sigma_yy_series",
                     "sigma_xy_series", "xi_z", "xi_v", "gamma_dot_star_sinh")
-        nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "rattler_fraction", "I_center",
+        nan_keys = ("mu", "mu_wall", "phi", "z", "z_raw", "z_window", "z_window_raw",
+                    "rattler_fraction_window", "rattler_fraction", "I_center",
                     "gamma_dot_center", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_yx",
                     "sigma_kinetic_xx", "sigma_kinetic_yy", "sigma_kinetic_xy", "h_mean",
                     "mu_contact_series", "mu_wall_frames", "a_c", "theta_c", "a_f", "theta_f",
@@ -446,6 +452,9 @@ class ShearAnalysis:
         out["mu_wall_source"] = ""
         out["gamma_dot_nominal"] = sc.shear_rate
         out["I_nominal"] = sc.inertial_number
+        out["z_window_strain"] = float(getattr(self.traj, "window_strain", _NAN))
+        out["z_window_frames"] = 0
+        out["z_window_status"] = "not steady"
         if not steady:
             return out
 
@@ -489,6 +498,7 @@ class ShearAnalysis:
         for key in ("phi", "z", "gamma_dot_center", "a_c"):
             put_mean(key, w[key])
             plateau[key] = stats.blocking(w[key], self.settings.min_blocks).plateau
+        out.update(self._window_averages(w, put_mean))
         fac = sc.d * math.sqrt(rho / sigma)
         out["I_center"] = out["gamma_dot_center"] * fac
         out["I_center_err"] = out["gamma_dot_center_err"] * fac
@@ -534,6 +544,23 @@ class ShearAnalysis:
             put_mean("h_mean", w["h"])
         out["blocking_plateau"] = plateau
         return out
+
+    def _window_averages(self, w, put_mean) -> dict[str, Any]:
+        """z_window, z_window_raw (with errors) over the steady frames whose window was recorded."""
+        wz = w["z_window"]
+        has = np.isfinite(wz)
+        ws = float(getattr(self.traj, "window_strain", _NAN))
+        info = {"z_window_strain": ws, "z_window_frames": int(has.sum())}
+        if has.any():
+            for key in ("z_window", "z_window_raw", "rattler_fraction_window"):
+                put_mean(key, w[key][has])
+            info["z_window_status"] = ("ok" if has.all() else
+                                       f"ok ({int(has.sum())} of {len(has)} steady frames recorded)")
+        elif not math.isfinite(ws):
+            info["z_window_status"] = "no window record (trajectory written before /window_contacts)"
+        else:
+            info["z_window_status"] = "no steady frame has its window recorded (the engine did not fill it)"
+        return info
 
     @staticmethod
     def _stress_series_check(w, ser_e) -> dict[str, Any]:
@@ -718,6 +745,27 @@ class ShearAnalysis:
         tv = tv[self._frame_index, 0] if len(self._frame_index) else np.zeros(0)
         v = float(np.mean(tv)) if len(tv) else _NAN
         return (v if v != 0 else _NAN), "frames (top wall v_x)"
+
+
+def _window_coordination(pairs, n_grains: int, in_band: np.ndarray) -> tuple[float, float, float]:
+    """z_window_raw, z_window and its rattler fraction of one frame from its window pairs.
+
+    The pairs (``Frame.window_pairs``: distinct body pairs that carried force at some
+    engine step within ``run.z_window`` strain before the frame) are counted exactly as
+    the frame's force-bearing contacts are for z_raw and z: per grain (wall pairs
+    count for the grain), rattlers removed recursively (fewer than 2 pairs), over the
+    grains of the central band at the frame. NaN when the window was not recorded.
+    """
+    if pairs is None:
+        return _NAN, _NAN, _NAN
+    wi, wj = (np.asarray(a, np.int64).ravel() for a in pairs)
+    on = np.ones(len(wi), bool)
+    counts = obs.coordination(wi, wj, on, n_grains)
+    ratt = obs.rattlers(wi, wj, on, n_grains)
+    nb = int(max(wi.max(initial=-1), wj.max(initial=-1), n_grains - 1)) + 1
+    r_body = np.concatenate([ratt, np.zeros(nb - n_grains, bool)])
+    free = obs.coordination(wi, wj, ~r_body[wi] & ~r_body[wj], n_grains)
+    return obs.coordination_stats(counts, ratt, in_band, free)
 
 
 _FIT_METHOD = ("weighted least squares of the layer-binned window profiles (per-bin errors "

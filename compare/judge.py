@@ -329,6 +329,20 @@ def _material(pairs: list[Pair], q: str) -> dict[str, Any] | None:
     return {"a": est(a), "b": est(b)}
 
 
+def _why_missing(ps: list[Pair], q: str) -> str:
+    """The runs' own reasons for a missing value (``<key>_status`` in summary.json), or ""."""
+    key = "z_window_status" if q.startswith("z_window") else q + "_status"
+    out = []
+    for p in ps:
+        for r in (p.a, p.b):
+            if not math.isfinite(r.estimate(q).value):
+                st = r.summary.get(key) or ("not in the summary (a run made before the key "
+                                            "existed)" if q not in r.summary else "")
+                if st and f"{r.engine}: {st}" not in out:
+                    out.append(f"{r.engine}: {st}")
+    return "; ".join(out)
+
+
 def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[str, Any]]:
     """The profile L2 distance over the samples of one point (compare.profiles)."""
     from .profiles import l2_verdict, mean_l2, profile_l2
@@ -410,6 +424,10 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                             margin, tol.level, math.inf, "no margin (reference value undefined)")
             else:
                 v = equivalence(a, b, margin, tol.level, quantity=q)
+            if not math.isfinite(v.diff):
+                why = _why_missing(ps, q)
+                if why:
+                    v = Verdict(**{**v.to_dict(), "ci": v.ci, "reason": f"{v.reason}: {why}"})
             m = _material(ps, q)
             mv = None
             if m is not None and math.isfinite(margin) and margin > 0:

@@ -6,7 +6,10 @@ MD (the CI use). A reference holds, per run: a label, the summary (every key
 of summary.json, hashes included, so pairing on ``sample_hash`` works as for
 live runs), the scene as a dict, and the steady profiles on the common
 coordinate ((y - y_c) / d, v_x / v_wall, with per-bin errors where the run
-stored them). ``scripts/make_reference.py`` regenerates the shipped one.
+stored them) and ``frame_layers``, the steady window's per-frame layer sums
+(``compare.profiles.pack_layer_frames``, 6 significant digits) from which the
+profile L2 distance and its bootstrap error are computed against a live run.
+``scripts/make_reference.py`` regenerates the shipped one.
 """
 from __future__ import annotations
 
@@ -44,6 +47,10 @@ def _profiles(run_dir: Path) -> dict[str, Any]:
             v = t.attr(k)
             if v is not None:
                 out[k] = float(v)
+    from .profiles import load_layer_frames, pack_layer_frames
+    lf, _ = load_layer_frames(run_dir)
+    if lf is not None:  # the steady window's per-frame layer sums: the profile L2's bootstrap
+        out["frame_layers"] = pack_layer_frames(lf)
     return out
 
 

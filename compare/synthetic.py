@@ -132,7 +132,8 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
                                   noise: float = 0.02, velocity_noise: float = 0.0,
                                   series_per_frame: int = 5, seed: int = 0,
                                   compression_frames: int = 1, transient: float = 0.0,
-                                  transient_strain: float = 0.05, velocity_profile=None) -> dict:
+                                  transient_strain: float = 0.05, velocity_profile=None,
+                                  window_pairs=None) -> dict:
     """Write a trajectory of a statically stressed square lattice with an affine shear flow.
 
     Each frame's stress is ``sigma_yy = scene.pressure``, ``sigma_xy = -mu
@@ -158,6 +159,9 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
         transient_strain (float): decay strain of the overshoot [-].
         velocity_profile (callable | None): ``v_x(y - h/2)`` [m/s] in place of the affine
             field (e.g. a sinh wall-perturbed profile); the walls move at its value at +-h/2.
+        window_pairs (callable | None): ``window_pairs(k, contacts)`` -> (i, j) or None, the
+            shear frame k's ``/window_contacts`` record (None: not recorded; compression
+            frames never have one).
 
     Returns:
         dict: the truth (mu, phi, z, h, length, sigma_yy, shear_rate, n).
@@ -194,7 +198,9 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
         w.write_frame(step=step, time=t, strain=strain, stage=stage, position=base["position"],
                       velocity=vel, angular_velocity=np.zeros(N), bottom_shift=[0.0, 0.0],
                       top_shift=[0.0, 0.0], bottom_velocity=[-v_top, 0.0], top_velocity=[v_top, 0.0],
-                      contacts=pk["contacts"])
+                      contacts=pk["contacts"],
+                      window_pairs=(None if window_pairs is None or stage != STAGE_SHEAR
+                                    else window_pairs(kk, pk["contacts"])))
         m = series_per_frame
         t += dt_frame
         if m == 0:

@@ -329,3 +329,70 @@ def test_curve_scatter_beyond_the_error_bars_sets_the_degrees_of_freedom(tmp_pat
     c = rep["curves"][0]
     assert c["parameters"]["curve_mu_0"]["a"]["neff"] == 3
     assert rep["table"][0]["worst"]["df"] == pytest.approx(4.0, rel=1e-6)
+
+
+def test_old_summaries_without_z_window_are_inconclusive_with_the_reason(tmp_path):
+    a = summary("nscd", "s1", "P", z_window=(3.2, 0.01, 50))
+    a["z_window_status"] = "ok"
+    b = summary("lammps", "s1", "P")  # made before the key existed
+    rep = judge(pair_runs(load_runs([write_run(tmp_path, "n", a), write_run(tmp_path, "l", b)])),
+                {"z_window": Tolerance("z_window", abs=0.05)})
+    r = rep["table"][0]
+    assert r["status"] == "inconclusive" and "lammps: not in the summary" in r["worst"]["reason"]
+    b["z_window"], b["z_window_status"] = None, "no window record (trajectory written before /window_contacts)"
+    rep = judge(pair_runs(load_runs([write_run(tmp_path, "n2", a), write_run(tmp_path, "l2", b)])),
+                {"z_window": Tolerance("z_window", abs=0.05)})
+    assert "before /window_contacts" in rep["table"][0]["worst"]["reason"]
+
+
+def _profile_run(root, name, engine, scene, profile, seed):
+    from compare.analysis import summarize
+    from compare.synthetic import write_square_shear_trajectory
+    from tests.unit.test_compare_analysis import _result
+    d = root / name
+    d.mkdir(parents=True)
+    truth = write_square_shear_trajectory(d / "trajectory.h5", scene, n_col=4, n_row=24, n_frames=40,
+                                          velocity_profile=profile, velocity_noise=2e-3, seed=seed)
+    s = summarize(d / "trajectory.h5", scene, _result(truth["h"]), engine="synthetic")
+    s.update(engine=engine, sample_hash="s1", physics_hash="P", engine_hash=engine + "-h")
+    (d / "summary.json").write_text(json.dumps(s, default=float).replace("NaN", "null"))
+    return d
+
+
+def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
+    """A run against a copy of itself passes the L2 margin (distance 0); a profile 20 % steeper
+    (v_x / v_wall with the engine's wall speed) fails it; a stored reference of the steeper run
+    carries what the L2 needs and gives the same distance."""
+    import shutil
+    from compare.reference import pack_reference
+    from tests.unit.test_compare_analysis import SETS
+    scene = make_scene(*SETS[:2], "geometry.height=24", "run.output_every=0.01", "run.strain=0.4",
+                       "run.steady_from=0.0")
+    n = _profile_run(tmp_path, "n", "nscd", scene, lambda y: 0.5 * y, 1)
+    steep = _profile_run(tmp_path / "sw", "l2", "lammps", scene, lambda y: 0.6 * y, 3)
+    same = tmp_path / "l"
+    shutil.copytree(n, same)
+    s = json.loads((same / "summary.json").read_text())
+    (same / "summary.json").write_text(json.dumps({**s, "engine": "lammps", "engine_hash": "lammps-h"}))
+    tol = {"v_x_profile_L2": Tolerance("v_x_profile_L2", abs=0.05)}
+    rep = judge(pair_runs(load_runs([n, same])), tol)
+    q = rep["points"][0]["quantities"]["v_x_profile_L2"]
+    assert rep["table"][0]["status"] == "pass", q["method"]["reason"]
+    pr = q["profiles"][0]
+    assert pr["status"] == "ok" and pr["n_bins"] > 20 and len(pr["diff"]) == pr["n_bins"]
+    assert pr["L2_raw"] == 0.0
+    rep = judge(pair_runs(load_runs([n, steep])), tol)
+    q = rep["points"][0]["quantities"]["v_x_profile_L2"]
+    m, pr = q["method"], q["profiles"][0]
+    y = np.array(pr["y_scaled"])
+    want = np.sqrt(np.mean((0.1 * y * scene.d / 0.05) ** 2))  # wall speed 0.05 m/s (_result)
+    assert m["status"] == "fail" and m["diff"] == pytest.approx(want, rel=0.05)
+    assert pr["L2_raw"] > pr["L2"]  # noise made the raw distance larger
+    # the stored reference: the same distance
+    (tmp_path / "sw" / "sweep.json").write_text(json.dumps({"runs": [
+        {"status": "done", "summary": str(steep / "summary.json")}]}))
+    pack_reference(tmp_path / "sw", tmp_path / "ref", command="test")
+    rep_ref = judge(pair_runs(load_runs([n, tmp_path / "ref"])), tol)
+    a = rep_ref["points"][0]["quantities"]["v_x_profile_L2"]["profiles"][0]
+    assert a["L2_raw"] == pytest.approx(pr["L2_raw"], rel=1e-4)
+    assert a["Q"] == pytest.approx(pr["Q"], rel=1e-3)

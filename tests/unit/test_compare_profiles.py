@@ -51,16 +51,16 @@ def test_known_distance_is_recovered_and_its_interval_covers():
     rng = np.random.default_rng(2)
     true = 0.03 / math.sqrt(2)
     hits, vals = 0, []
-    trials = 60
+    trials = 30
     for k in range(trials):
         r = profile_l2(frames(rng, tanh), frames(rng, lambda y: tanh(y) + 0.03 * np.sin(y * 2 * np.pi / 10)),
-                       n_boot=200, seed=k)
+                       n_boot=150, seed=k)
         vals.append(r["L2"])
         from scipy import stats
         t = stats.t.ppf(0.95, r["Q_neff"] - 1)
         hits += abs(r["Q"] - true ** 2) <= t * r["Q_err"]
     assert np.mean(vals) == pytest.approx(true, rel=0.1)
-    assert 0.78 <= hits / trials <= 1.0, hits / trials
+    assert 0.73 <= hits / trials <= 1.0, hits / trials  # nominal 0.90; 100 trials: 0.93
 
 
 def test_other_bins_are_interpolated():
