@@ -144,18 +144,26 @@ def _profile(path):
 
 
 def _fig_profiles(rep, png):
-    """One panel per state point (I_e): every engine's steady profile on the common coordinate."""
+    """One column per state point (I_e): every engine's steady profile on the common coordinate,
+    and below it the bin-by-bin differences a - b of each pair with their bootstrap errors
+    (shown, not tested: the L2 distance is the tested number)."""
     import matplotlib.pyplot as plt
     by_I: dict[Any, dict[str, dict]] = {}
+    resid: dict[Any, list[dict]] = {}
     for p in rep["points"]:
         for la, lb in p["labels"]:
             for lab in (la, lb):
                 by_I.setdefault(p.get("I_nominal"), {})[lab] = rep["runs"][lab]
+        l2 = p["quantities"].get("v_x_profile_L2")
+        if l2:
+            resid.setdefault(p.get("I_nominal"), []).extend(
+                dict(pr, engines=p["engines"]) for pr in l2.get("profiles", []) if pr.get("diff"))
     keys = sorted(by_I, key=lambda k: (k is None, k or 0))[:4]
     if not keys:
         return None
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys) + 0.5, 4), squeeze=False,
-                             sharey=True)
+    rows = 2 if resid else 1
+    fig, axes = plt.subplots(rows, len(keys), figsize=(3.6 * len(keys) + 0.5, 4 + 2.6 * (rows - 1)),
+                             squeeze=False, sharey=True, gridspec_kw={"height_ratios": [3, 2][:rows]})
     drawn = False
     for ax, key in zip(axes[0], keys):
         for lab, r in by_I[key].items():
@@ -174,11 +182,28 @@ def _fig_profiles(rep, png):
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     axes[0][0].set_ylabel("(y - y_c) / d")
+    if rows == 2:
+        for ax, key in zip(axes[1], keys):
+            for k, pr in enumerate(resid.get(key, [])):
+                y = np.asarray(pr["y_scaled"], np.float64)
+                d = np.asarray([_num(x) for x in pr["diff"]])
+                e = np.asarray([_num(x) for x in pr.get("diff_err") or [None] * len(d)])
+                c = f"C{k}"
+                ax.plot(d, y, color=c, lw=1,
+                        label=f"{pr['engines']}: L2 {_fmt(_num(pr.get('L2')), 2)} (raw {_fmt(_num(pr.get('L2_raw')), 2)})")
+                if np.isfinite(e).any():
+                    ax.fill_betweenx(y, d - e, d + e, color=c, alpha=0.2)
+            ax.axvline(0, color="0.5", lw=0.8)
+            ax.set_xlabel("a - b of v_x / v_wall per bin")
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=6)
+        axes[1][0].set_ylabel("(y - y_c) / d")
     if not drawn:
         plt.close(fig)
         return None
-    fig.suptitle("steady velocity profiles (bands: per-bin standard errors where the run has them)",
-                 fontsize=10)
+    fig.suptitle("steady velocity profiles (bands: per-bin standard errors where the run has them); "
+                 "below: bin-by-bin differences with bootstrap errors (not tested)", fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
@@ -235,21 +260,27 @@ def _fig_resolution(rep, png):
         if r["engine"] == "nscd" and x is None:
             x = sol.get("dt")
         z, ze = _num(s.get("z")), _num(s.get("z_err"))
-        if x is not None and math.isfinite(z):
-            pts.setdefault(r["engine"], []).append((float(x), z, ze))
+        zw, zwe = _num(s.get("z_window")), _num(s.get("z_window_err"))
+        if x is not None and (math.isfinite(z) or math.isfinite(zw)):
+            pts.setdefault(r["engine"], []).append((float(x), z, ze, zw, zwe))
     if not pts:
         return None
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    fig, ax = plt.subplots(figsize=(6.2, 4.0))
     for eng, v in pts.items():
-        v = np.array(sorted(v))
-        ax.errorbar(v[:, 0], v[:, 1], yerr=np.nan_to_num(v[:, 2]), fmt="o",
-                    color=_COLOURS.get(eng), label=f"{eng} ({'dt' if eng == 'nscd' else 't_c'})")
+        v = np.array(sorted(v), np.float64)
+        name = "dt" if eng == "nscd" else "t_c"
+        ax.errorbar(v[:, 0], v[:, 1], yerr=np.nan_to_num(v[:, 2]), fmt="o", ls="-", lw=0.8,
+                    color=_COLOURS.get(eng), label=f"{eng} z (frame contacts; x = {name})")
+        if np.isfinite(v[:, 3]).any():
+            ax.errorbar(v[:, 0], v[:, 3], yerr=np.nan_to_num(v[:, 4]), fmt="s", ls="--", lw=0.8,
+                        mfc="none", color=_COLOURS.get(eng), label=f"{eng} z_window (force within the window)")
     ax.set_xscale("log")
     ax.set_xlabel("time resolution [s]: NSCD dt, MD contact time t_c")
-    ax.set_ylabel("z (rattler-free)")
+    ax.set_ylabel("rattler-free coordination")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title("coordination against each method's time resolution", fontsize=10)
+    ax.set_title("z and z_window against each method's time resolution\n(z_window is measured "
+                 "alike by every engine: it should not depend on dt or t_c)", fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
@@ -359,6 +390,34 @@ def _points_html(rep):
     return "<table>" + "".join(rows) + "</table>"
 
 
+def _curves_html(rep) -> str:
+    """Per curve family: each engine's parameters with errors, and the difference's verdicts."""
+    fams = rep.get("curves") or []
+    if not fams:
+        return "<p><i>No curve: the comparison has fewer than two state points per engine pair.</i></p>"
+    rows = ["<tr><th>engines</th><th>points</th><th>quantity</th><th>a</th><th>b</th>"
+            "<th>a &minus; b [90 % CI]</th><th>verdict</th></tr>"]
+    for c in fams:
+        for q, pvs in c["verdicts"].items():
+            for pt, v in pvs:
+                par = (c.get("parameters") or {}).get(q)
+                if par:
+                    a = f"{_fmt(par['a']['value'])} &plusmn; {_fmt(par['a']['err'], 2)}"
+                    b = f"{_fmt(par['b']['value'])} &plusmn; {_fmt(par['b']['err'], 2)}"
+                else:
+                    a = b = html.escape(pt)
+                ci = v["ci"]
+                rows.append(f"<tr style='background:{_STATUS_BG.get(v['status'], '#fff')}'>"
+                            f"<td>{html.escape(c['engines'])}</td><td>{c['points']}</td><td>{q}</td>"
+                            f"<td>{a}</td><td>{b}</td>"
+                            f"<td>{_fmt(v['diff'], 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
+                            f"<td>{v['status']}</td></tr>")
+    return ("<p>Each engine's mu(I*) = mu_0 + b I* and phi(I*) = phi_0 &minus; a I* (orthogonal "
+            "distance regression below I* = 0.05, errors in both variables); rows <code>*_at_I</code> "
+            "read both curves at the mean I* of the two engines at each point.</p>"
+            "<table id='curve-table'>" + "".join(rows) + "</table>")
+
+
 def _img(png: Path | None, alt: str) -> str:
     if png is None or not Path(png).exists():
         return f"<p><i>{html.escape(alt)}: no data for this figure.</i></p>"
@@ -409,12 +468,18 @@ th{{background:#eee}}img{{max-width:100%}}code{{font-size:12px}}</style></head>
 <h2>Notes on like-for-like physics</h2><ul id="notes">{notes}</ul>
 <h2>Constitutive curves</h2>
 {_img(f_curves, "mu(I*), phi(I*), z(I*) per engine, errors in both variables")}
+{_curves_html(rep)}
 <h2>Velocity profiles</h2>
-{_img(f_prof, "steady v_x / v_wall against (y - y_c) / d, per point")}
+{_img(f_prof, "steady v_x / v_wall against (y - y_c) / d per point; below, bin-by-bin differences")}
+<p>The tested number is the L2 distance of the two profiles on the bins of run b (run a
+interpolated onto them), debiased for the runs' noise (<code>v_x_profile_L2</code> in the verdict
+table; error by a moving-block bootstrap over each run's frames). The bin-by-bin differences are
+shown, not tested: dozens of correlated bins would make a bin-wise test nearly always
+inconclusive.</p>
 <h2>Rigid limit (MD at several kappa)</h2>
 {_img(f_lim, "each quantity against 1/kappa with a + b/kappa and a + b/sqrt(kappa); NSCD at 1/kappa = 0")}
 <h2>Coordination against time resolution</h2>
-{_img(f_res, "z against NSCD dt and MD contact time t_c")}
+{_img(f_res, "z (frame contacts) and z_window (pairs that carried force within the window) against NSCD dt and MD contact time t_c")}
 <h2>Every point</h2>
 {_points_html(rep)}
 <h2>Cost</h2>

@@ -43,6 +43,9 @@ def test_report_renders_in_headless_chromium(tmp_path):
         assert drv.find_element(By.ID, "verdict").text in ("pass", "fail", "inconclusive")
         rows = drv.find_elements(By.CSS_SELECTOR, "#verdict-table tr")
         assert len(rows) >= 5  # header + a row per judged quantity
+        # the constitutive curves are judged: parameters and matched-I* rows
+        assert drv.find_elements(By.CSS_SELECTOR, "#curve-table tr")
+        assert "curve_mu_0" in drv.find_element(By.ID, "verdict-table").text
         imgs = drv.find_elements(By.TAG_NAME, "img")
         assert len(imgs) >= 3  # differences, curves, cost (no trajectories: no profile figure)
         for im in imgs:
