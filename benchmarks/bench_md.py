@@ -26,8 +26,8 @@ The N = 500 bench scene is run once through the LAMMPS pipeline (compression,
 shear to strain 0.05; kept in ``--source``, default ``$TMPDIR/xval_bench_md_source_n500``,
 and reused); its last frame (positions, radii, velocities, spins, wall shifts,
 h) is tiled k times in x (L -> k L, N = 500 k) and sheared for ``--steps``
-steps by the pipelines' own shear stage (LAMMPS: the ``lammps_driver.Driver``
-loop under mpiexec, 1 and 2 ranks; LIGGGHTS: ``liggghts._Run``, 1 rank), with
+steps by the pipelines' own shear stage (the shared ``protocol.Protocol`` with
+the LAMMPS adapter under mpiexec, 1 and 2 ranks, and the LIGGGHTS adapter, 1 rank), with
 the pipelines' own data file (``mapping.data_file_text`` + a Velocities
 section), input text and fixes. Before timing: the tiled start's overlaps
 (equal to the source frame's, none beyond the blow-up bound); over the timed
@@ -80,15 +80,25 @@ def bench_scene(n: int, strain: float):
         "compression.settle_tolerance=0.05", "compression.max_time=0.4"])
 
 
-def bench_one(engine: str, n: int, ranks: int, strain: float) -> dict:
-    """One shear run of ``engine`` on the n-disk scene -> a benchmark record."""
+def bench_one(engine: str, n: int, ranks: int, strain: float, window: bool = True) -> dict:
+    """One shear run of ``engine`` on the n-disk scene -> a benchmark record
+    (``window=False``: without the window record, XVAL_MD_WINDOW_EVERY=0)."""
     mod = ENGINES[engine]
     scene = bench_scene(n, strain)
     load = os.getloadavg()
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = mod.run(scene, Path(tmp) / "run", RunOptions(quiet=True, mpi=ranks))
-        total = time.perf_counter() - t0
+    old = os.environ.get("XVAL_MD_WINDOW_EVERY")
+    if not window:
+        os.environ["XVAL_MD_WINDOW_EVERY"] = "0"
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            res = mod.run(scene, Path(tmp) / "run", RunOptions(quiet=True, mpi=ranks))
+            total = time.perf_counter() - t0
+    finally:
+        if old is None:
+            os.environ.pop("XVAL_MD_WINDOW_EVERY", None)
+        else:
+            os.environ["XVAL_MD_WINDOW_EVERY"] = old
     n_atoms = n + 2 * scene.n_wall * scene.walls.rows
     engine_s = res.solver.get("shear_lammps_run_time_s")
     return {
@@ -104,7 +114,39 @@ def bench_one(engine: str, n: int, ranks: int, strain: float) -> dict:
         "machine": {"cpus": os.cpu_count(), "loadavg_before": load,
                     "platform": platform.platform()},
         "engine_version": res.versions.get("engine_version"),
+        "window": bool(window), "window_samples": res.solver.get("window_samples"),
     }
+
+
+def main_window(args, engines) -> int:
+    """``--window``: the window record's cost, runs with and without it alternated
+    (``--repeat`` pairs) on the N-disk bench scene (first of ``--sizes``), one rank;
+    writes ``benchmarks/results/bench_md_window.json`` (records, and per engine the
+    median shear wall time both ways and the overhead)."""
+    n = args.sizes[0]
+    records, table = [], []
+    for engine in engines:
+        if not ENGINES[engine].available():
+            continue
+        for rep in range(args.repeat):
+            for window in (False, True):
+                rec = bench_one(engine, n, 1, args.strain, window=window)
+                records.append(rec)
+                print(f"{engine:8s} N = {n} window {window!s:5s}: shear {rec['shear_wall_s']:.2f} s "
+                      f"({rec['atom_steps_per_s']:.3g} atom-steps/s, {rec['window_samples']} samples; "
+                      f"load {rec['machine']['loadavg_before'][0]:.1f})", flush=True)
+        on = [r["shear_wall_s"] / r["shear_steps"] for r in records if r["engine"] == engine and r["window"]]
+        off = [r["shear_wall_s"] / r["shear_steps"] for r in records if r["engine"] == engine and not r["window"]]
+        if on and off:
+            table.append({"engine": engine, "n": n, "s_per_step_window": float(np.median(on)),
+                          "s_per_step_without": float(np.median(off)),
+                          "overhead": float(np.median(on) / np.median(off) - 1.0)})
+            print(f"{engine}: window record overhead {100 * table[-1]['overhead']:+.1f} % of the shear "
+                  "wall time (medians per step)", flush=True)
+    out = Path(args.out) if args.out else ROOT / "benchmarks" / "results" / "bench_md_window.json"
+    out.write_text(json.dumps({"benchmark": "bench_md --window", "strain": args.strain,
+                               "records": records, "table": table}, indent=1))
+    return 0
 
 
 # --------------------------------------------------------------------------
@@ -116,8 +158,8 @@ def bench_one(engine: str, n: int, ranks: int, strain: float) -> dict:
 # sheared state (the last frame of its trajectory.h5), replicated k times along
 # x (L -> k L; grains and wall disks shifted by multiples of L, velocities and
 # spins copied), then sheared for a fixed number of steps by the pipelines' own
-# shear stage: the LAMMPS driver (md_reference.lammps_driver.Driver) and the
-# LIGGGHTS run (md_reference.liggghts._Run) with only the compression replaced
+# shear stage: the shared protocol (md_reference.protocol.Protocol) with the
+# LAMMPS and LIGGGHTS adapters, only the compression replaced
 # by "start from this state". Input text, data file, contact law and fixes are
 # the pipelines' own (setup_script / setup_text, data_file_text, shear_script /
 # shear_text); the data file gets a Velocities section. The tangential spring
@@ -248,63 +290,58 @@ def window_checks(traj_path: Path, scene) -> dict:
             "end_velocity_finite": bool(np.all(np.isfinite(last.velocity)))}
 
 
+class TiledProtocol:
+    """The shared MD protocol with the compression replaced by a zero-step start
+    at the tiled state (h = the sample's height): made on first use, so that the
+    import stays light."""
+
+    def __new__(cls, *args, **kwargs):
+        from md_reference.protocol import Protocol
+
+        class _Tiled(Protocol):
+            def compress(self):
+                self.run_chunk(0)   # force / compute setup at the tiled state (no steps)
+                self.consume_series()
+                self.state.compression_settled = True
+                self.start_shear(float(self.sample.height))
+        return _Tiled(*args, **kwargs)
+
+
 def _lammps_tiled_driver(out: Path) -> int:
     """Body of ``bench_md.py --lammps-tiled-driver DIR`` (every MPI rank): the
     pipeline's LAMMPS driver with the tiled sample and no compression stage."""
     from md_reference import lammps_driver as D
-    from md_reference.common import SeriesReader
     from xval.sample import Sample
-    from xval.trajectory import TrajectoryWriter
 
     z = np.load(out / TILED_STATE)
     sample = Sample(position=z["position"], radius=z["radius"], bottom_wall=z["bottom_wall"],
                     top_wall=z["top_wall"], wall_radius=float(z["wall_radius"]),
                     length=float(z["length"]), height=float(z["height"]))
 
-    class TiledDriver(D.Driver):
-        def __init__(self, out, job):
-            super().__init__(out, job)
-            self.sample = sample
-            self.n = sample.n
-            self.nb = len(sample.bottom_wall)
-            self.nbody = self.n + self.nb + len(sample.top_wall)
-            self.is_wall = np.arange(self.nbody) >= self.n
-
-        def start(self):
-            st = self.state
-            st.launches = 0
-            self.lmp.command(f"log {D.LOG_FILE}")
-            self.cmd(D.setup_script(self.scene, self.sample, self.params, self.t,
-                                    series_file="series_0.txt", strain_file="invh_0.txt"))
-            self.cmd(D.compression_script(self.t))  # its fixes are what shear_script removes
-            if self.root:
-                self.writer = TrajectoryWriter.create(out / "trajectory.h5", self.scene, self.sample,
-                                                      engine=D.ENGINE, versions=self.job.get("versions", {}))
-            self.series = SeriesReader(out / "series_0.txt", engine="LAMMPS")
-            self.invh = SeriesReader(out / "invh_0.txt", engine="LAMMPS")
-            self._invh_pending = {}
-            self._ser_pending = np.zeros((0, 11))
-            self.run_steps(0)  # force/compute setup at the tiled state (no steps)
-            self.consume_series()
-            st.compression_settled = True
-            self.start_shear(float(sample.height))
-
+    from md_reference.mapping import protocol_timings as _pt
+    from xval.engine_api import atomic_write_text
+    from xval.scene import scene_from_toml
     os.chdir(out)
     job = json.loads((out / L.JOB_FILE).read_text())
-    drv = None
+    eng = None
     try:
-        drv = TiledDriver(out, job)
-        drv.start()
-        drv.shear()
-        drv.finish()
+        scene = scene_from_toml(job["scene_toml"])
+        params = soft_contact_parameters(scene, "lammps")
+        timings = _pt(scene, params)
+        eng = D.LammpsEngine(out, scene, sample, params, timings)
+        proto = TiledProtocol(eng, scene, sample, params, timings, out, resume=False,
+                              versions=job.get("versions", {}), quiet=True)
+        st = proto.run()
+        if eng.root:
+            atomic_write_text(out / L.RESULT_FILE,
+                              json.dumps(D.result_dict(st, scene, proto.nbody, eng.nranks)))
         # a collective call after rank 0's last frame and result.json: without it
         # rank 1 exits first and mpiexec ends rank 0 mid-write (seen at N = 16000)
-        drv.gather("x", 3)
-        drv.lmp.close()
+        eng.close()
         return 0
     except BaseException as e:  # noqa: BLE001
         msg = ("physical: " + str(e)) if isinstance(e, D.BlowUp) else D._lammps_message(e)
-        if drv is None or drv.root:
+        if eng is None or eng.root:
             (out / L.ERROR_FILE).write_text(msg + "\n")
         sys.stderr.write(f"bench_md tiled driver: {msg}\n")
         sys.stderr.flush()
@@ -361,30 +398,33 @@ def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
     s = state["sample"]
     vel, om = state["velocity"], state["omega"]
 
-    class TiledRun(G._Run):
-        def __init__(self, scene, out, options):
-            super().__init__(scene, out, options)
-            self.sample = s
-            self.tables = lin.contact_tables(scene, s, self.params)
-            self.h = s.height
+    from md_reference.mapping import protocol_timings as _pt
+    from xval.engine_api import base_versions
 
-        def _start_process(self):
-            # the data file (written by execute from self.sample) gets the velocities
-            p = self.out / "data.liggghts"
-            p.write_text(p.read_text() + velocities_section(vel, om))
-            super()._start_process()
-
-        def compress(self):
-            sc, tm = self.scene, self.timings
-            self.proc.run(self._setup("read_data data.liggghts") + lin.compression_text(
-                sc, tm, **self._files(STAGE_COMPRESSION)))
-            self.proc.run("run 0")
-            self.state.update(h0=self.h, settled=True, compression_steps=0, shear_start_step=0,
-                              wall_speed=sc.wall_speed(self.h))
+    def run_tiled():
+        params = soft_contact_parameters(scene, "liggghts")
+        timings = _pt(scene, params)
+        tables = lin.contact_tables(scene, s, params)
+        e_check = G.measure_restitution(scene, out / "restitution", params=params, tables=tables,
+                                        sample=s)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "data.liggghts").write_text(data_file_text(
+            scene, s, params, types=lin.atom_types(tables, s), n_types=tables.n_types)
+            + velocities_section(vel, om))
+        eng = G.LiggghtsEngine(out, scene, s, params, timings, tables, mpi=ranks)
+        proto = TiledProtocol(eng, scene, s, params, timings, out, resume=False,
+                              versions=base_versions(), quiet=True)
+        try:
+            st = proto.run()
+            eng.close()
+        except BaseException:
+            eng.kill()
+            raise
+        return G._result(scene, params, timings, tables, st, proto.versions, e_check)
 
     params = soft_contact_parameters(scene, "liggghts")
     t0 = time.perf_counter()
-    res = TiledRun(scene, out, RunOptions(quiet=True, mpi=ranks)).execute()
+    res = run_tiled()
     total = time.perf_counter() - t0
     return {"steps": res.steps, "strain": res.strain, "shear_wall_s": res.wall_time_s,
             "engine_run_s": None, "setup_wall_s": res.compression_time_s, "total_wall_s": total,
@@ -510,10 +550,14 @@ def main(argv=None) -> int:
     ap.add_argument("--source", default=None, help="--tiled: folder of the N = 500 source run")
     ap.add_argument("--repeat", type=int, default=1, help="--tiled: passes over all cases")
     ap.add_argument("--append", action="store_true", help="--tiled: add to the existing JSON")
+    ap.add_argument("--window", action="store_true",
+                    help="cost of the window record: runs with and without it (--sizes[0], --repeat)")
     ap.add_argument("--lammps-tiled-driver", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.lammps_tiled_driver:
         return _lammps_tiled_driver(Path(args.lammps_tiled_driver).resolve())
+    if args.window:
+        return main_window(args, ["lammps", "liggghts"] if args.engine == "both" else [args.engine])
     if args.tiled:
         return main_tiled(args, ["lammps", "liggghts"] if args.engine == "both" else [args.engine])
     if args.quick:

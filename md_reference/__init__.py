@@ -6,7 +6,11 @@
   per-contact arrays into :class:`xval.trajectory.TrajectoryWriter` frames/series,
   the shared protocol rules (settling, shear chunks), readers of the dump and
   series files, and the resume check.
-* :mod:`md_reference.lammps`: the LAMMPS pipeline (PyPI ``lammps``).
+* :mod:`md_reference.protocol`: the one MD protocol (compression, shear, frames,
+  series, checkpoints, resume, blow-up checks, the window record) driving an
+  engine adapter.
+* :mod:`md_reference.lammps`: the LAMMPS pipeline (PyPI ``lammps``; adapter in
+  :mod:`md_reference.lammps_driver`).
 * :mod:`md_reference.liggghts`: the LIGGGHTS pipeline.
 
 Imports the xval core only (ARCHITECTURE.md).

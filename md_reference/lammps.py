@@ -645,7 +645,8 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
               "compression_settled": res["compression_settled"],
               "compression_settle_rate": res.get("settle_rate"),
               "compression_settle_ke": res.get("settle_ke"),
-              "driver_wall_time_s": wall, "shear_lammps_run_time_s": res.get("lammps_run_time_s")}
+              "driver_wall_time_s": wall, "shear_lammps_run_time_s": res.get("lammps_run_time_s"),
+              "window_samples": res.get("window_samples")}
     return EngineResult(steps=int(res["steps"]), strain=float(res["strain"]),
                         wall_time_s=float(res["wall_time_s"]),
                         compression_time_s=float(res["compression_time_s"]),

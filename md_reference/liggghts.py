@@ -8,31 +8,32 @@ of :func:`md_reference.mapping.soft_contact_parameters`, the protocol of
 :mod:`md_reference.liggghts_input`, the process driver and file readers in
 :mod:`md_reference.liggghts_io`.
 
-Protocol (driven from Python through LIGGGHTS's stdin):
-
-1. ``read_data`` of the mapping's data file (grain types = mass classes),
-   contact tables, walls: bottom without integrator and 1e9 x its mass (its
-   torques stay readable: the series' xy needs them), top a rigid body (``fix rigid single
-   force * off on off torque * off off off``) loaded by ``fix addforce``.
-2. Compression under ``scene.compression_pressure`` with the speed-capping drag,
-   in windows of ``settle_window`` steps, until for two windows in a row
-   ``|dh/dt| / h`` over the window and the window's largest translational
-   ``KE / (1/2 M v(h)^2)`` stay below ``compression.settle_tolerance``
-   (:func:`md_reference.common.settle_check`, the rule of both pipelines), or
-   ``compression.max_time``; h0 = h of the last row.
-3. Shear at ``v = scene.wall_speed(h0)``: drag removed, top ``v_x = v``, bottom
-   at rest or ``fix move`` at ``-v``; strain = sum over steps of
-   ``scene.strain_increment(v, dt, h)`` (exactly: ``fix ave/time`` over each
-   series window of ``v_dgam``); a frame at strain 0 and at the first series
-   row past each multiple of ``run.output_every`` (the last at >= run.strain);
-   restart files every
-   :data:`CHECKPOINT_STRAIN` for ``--resume``.
+Protocol: the shared one (:class:`md_reference.protocol.Protocol`: compression
+windows with the settle rule, shear chunks, frames, series, checkpoints in both
+stages, resume, blow-up checks, the window record) driving
+:class:`LiggghtsEngine`, the adapter that issues LIGGGHTS commands through its
+stdin: ``read_data`` of the mapping's data file (grain types = mass classes),
+contact tables, walls (bottom without integrator and 1e9 x its mass, so its
+torques stay readable for the series' xy; top a rigid body, ``fix rigid single
+force * off on off torque * off off off``, loaded by ``fix addforce``); the
+compression drag; at the switch to shear the drag removed, top ``v_x = v``,
+bottom at rest or ``fix move`` at ``-v``, strain = sum over steps of
+``scene.strain_increment(v, dt, h)`` (``fix ave/time`` over each series window
+of ``v_dgam``). Chunks continue with ``run N pre no post no`` unless a command
+came since the last run (the full setup of a plain ``run`` cost 1.5-3 ms per
+chunk on 600 disks). Series and overlaps come from ``fix print`` files, frames
+from ``write_dump`` / ``dump local``, the window record's samples from a ``dump
+local`` every k steps while a window is open (:func:`parse_window_dump`).
+Resume: ``read_restart`` of ``restart_<step>.liggghts`` in a new LIGGGHTS
+process (``log.<k>.liggghts``); bitwise for some 10^4 steps after the restart,
+then the run drifts away at 1e-14 relative (a full-precision restart, but not
+all of LIGGGHTS's state is kept: measured in tests/integration/test_liggghts_run.py).
 
 Kept in DIR: ``data.liggghts``, ``in.liggghts`` (every command sent; replays the
 run with ``liggghts -in``), ``log.liggghts`` (and ``log.<k>.liggghts`` after a
-resume), ``restitution/`` (the two-disk check with the run's tables),
-``checkpoint.json`` and ``restart.*.liggghts``. The ``fix print`` series files
-and frame dumps are deleted once their content is in ``trajectory.h5``.
+resume), ``restitution/`` (the two-disk check with the run's tables). The
+``fix print`` series files, frame and window dumps, restart files and
+``checkpoint.json`` are deleted once the run is complete.
 
 Measured engine differences (see the README of the report / the tests):
 
@@ -479,8 +480,7 @@ def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict]) 
         "compression_settle_ke": st.settle_ke,
         "series_every": timings.series_every, "overlap_sample_every": timings.sample_every,
         "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
-        "mpi_ranks": None,
-        "window_every": None, "window_samples": st.window_samples,
+        "window_samples": st.window_samples,
         "shear_engine_run_time_s": st.shear_lammps_s,
     }
     physics = {

@@ -76,7 +76,8 @@ def test_two_ranks_frames_carry_the_step_forces(tmp_path):
     """On 2 ranks the frames' pair forces are the step's own too (inter-rank pairs:
     ghosts at the half-step velocities, owned atoms set back to them for the
     dump): contact stress = series at the same step to 1e-9 sigma_yy on every
-    component; the overlaps come from the ranks' pair lists (write_dump path)."""
+    component; the overlaps come from the ranks' pair lists (write_dump path),
+    and the window record from both ranks' pair samples."""
     from tests.integration.test_lammps_pipeline import (TINY, assert_overlaps_match_frames,
                                                         frame_vs_series)
     from xval.engine_api import RunOptions
@@ -86,8 +87,16 @@ def test_two_ranks_frames_carry_the_step_forces(tmp_path):
     s = scene_from_toml(TINY, ["run.strain=0.3"])
     res = L.run(s, tmp_path / "mpi", RunOptions(quiet=True, mpi=2))
     assert res.solver["mpi_ranks"] == 2
+    from tests.integration.test_lammps_pipeline import assert_window_record
     with open_trajectory(tmp_path / "mpi" / "trajectory.h5") as t:
         d = frame_vs_series(t, t.series())
+        # the window record merges both ranks' pair samples: valid, and nearly every
+        # grain has a window pair (one rank's pairs alone would leave half of them out)
+        assert_window_record(t, s)
+        for k in np.nonzero(t.window_measured)[0]:
+            i, j = t.frame(int(k)).window_pairs
+            seen = np.unique(np.concatenate([i[i < t.n_grains], j[j < t.n_grains]]))
+            assert len(seen) >= 0.9 * t.n_grains, (k, len(seen))
     syy = np.abs(d[:, 4]).mean()
     assert len(d) >= 4 and np.all(np.abs(d[:, :3]) < 1e-9 * syy)
     assert_overlaps_match_frames(tmp_path / "mpi" / "trajectory.h5", res.mean_overlap)

@@ -357,3 +357,104 @@ def test_same_seed_same_run_whatever_the_checkpoint_timing(run_dir, tmp_path):
         for k in sa:
             assert np.array_equal(sa[k], sb[k]), k
         assert np.array_equal(a.frame(a.n_frames - 1).position, b.frame(b.n_frames - 1).position)
+
+
+# --------------------------------------------------------------------------
+# the window record (/window_contacts): the coordination measured alike
+# --------------------------------------------------------------------------
+
+def window_coordination(t, k: int) -> float:
+    """Mean number of window pairs per grain at frame k (walls included) [-]."""
+    i, j = t.frame(k).window_pairs
+    n = t.n_grains
+    return (np.sum(i < n) + np.sum(j < n)) / n
+
+
+def assert_window_record(t, scene) -> None:
+    """Every shear frame after strain 0 observed whole; its window pairs are
+    distinct (i < j), include the frame's force-carrying contacts, and carry
+    more contacts than one instant does (z_window > z_raw)."""
+    shear = np.nonzero(t.stage == 1)[0]
+    assert not t.window_measured[shear[0]] and not t.window_measured[t.stage == 0].any()
+    assert t.window_measured[shear[1:]].all()
+    assert t.window_strain == scene.run.z_window
+    n = t.n_grains
+    for k in shear[1:]:
+        f = t.frame(int(k))
+        i, j = f.window_pairs
+        assert np.all(i < j) and len(np.unique(i * 10 ** 6 + j)) == len(i)
+        c = f.contacts
+        act = c["active"].astype(bool)
+        lo, hi = np.minimum(c["i"], c["j"])[act], np.maximum(c["i"], c["j"])[act]
+        assert np.isin(lo * 10 ** 6 + hi, i * 10 ** 6 + j).all()
+        z_raw = (np.sum(lo < n) + np.sum(hi < n)) / n
+        assert window_coordination(t, int(k)) > z_raw
+
+
+def test_window_record_at_its_sampling_interval_against_every_step(run_dir, tmp_path):
+    """The window pairs sampled every k = floor(t_c / 4 dt) = 12 steps against every
+    step (k = 1; LAMMPS's sampling leaves the run bit for bit unchanged, so both
+    runs are the same flow): the pairs at k are a subset of those at k = 1, and
+    the window coordination misses at most 0.05 of 3 (measured here: 0.011 on
+    average, 0.03 at most: contacts shorter than k steps)."""
+    out, scene = run_dir
+    from md_reference.protocol import window_every
+    from md_reference.mapping import soft_contact_parameters
+    assert window_every(soft_contact_parameters(scene)) == 12
+    fine = tmp_path / "fine"
+    p = subprocess.run(
+        [sys.executable, "-m", "xval.cli", "run", str(_scene_file(tmp_path)), "--engine", "lammps",
+         "--out", str(fine), "--quiet", "--set", "run.strain=0.3"],
+        env=dict(os.environ, XVAL_MD_WINDOW_EVERY="1"), capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-800:]
+    with open_trajectory(out / "trajectory.h5") as a, open_trajectory(fine / "trajectory.h5") as b:
+        assert_window_record(a, scene)
+        assert_window_record(b, load_scene(fine / "scene.toml"))
+        gaps = []
+        for k in np.nonzero(b.window_measured)[0]:
+            assert a.step[k] == b.step[k]
+            assert np.array_equal(a.frame(int(k)).position, b.frame(int(k)).position)
+            ia, ja = a.frame(int(k)).window_pairs
+            ib, jb = b.frame(int(k)).window_pairs
+            assert np.isin(ia * 10 ** 6 + ja, ib * 10 ** 6 + jb).all()
+            gaps.append(window_coordination(b, int(k)) - window_coordination(a, int(k)))
+    gaps = np.array(gaps)
+    assert len(gaps) >= 5 and gaps.min() >= 0
+    assert gaps.max() < 0.05, gaps
+    assert gaps.max() > 0     # power: some contact is shorter than the sampling interval
+
+
+def test_window_criterion_is_the_frames_active_flag(run_dir):
+    """md_reference.lammps_driver.force_carrying (the window samples' f_n > 0, from
+    positions, end-of-step velocities and the mapping's spring-dashpot) agrees
+    with LAMMPS's own f_n > 0 of the frames' contacts for >= 99 % of them
+    (frames: half-step velocities; the difference is dt/2 of acceleration in
+    the damping)."""
+    out, scene = run_dir
+    from md_reference.lammps_driver import force_carrying
+    from md_reference.mapping import body_masses, soft_contact_parameters
+    from xval.sample import make_sample
+    p = soft_contact_parameters(scene)
+    smp = make_sample(scene)
+    m, _ = body_masses(scene, smp, p)
+    n, nb = smp.n, len(smp.bottom_wall)
+    m[n + nb:] = p.top_mass
+    agree = total = caught = attractive = 0
+    with open_trajectory(out / "trajectory.h5") as t:
+        r = t.f["sample/radius"][:]
+        for k in np.nonzero(t.stage == 1)[0][1:]:
+            f = t.frame(int(k))
+            c = f.contacts
+            vel = np.vstack([f.velocity, np.repeat(f.bottom_velocity[None], nb, 0),
+                             np.repeat(f.top_velocity[None], len(smp.top_wall), 0)])
+            b = c["branch"]
+            ok = force_carrying(b, np.zeros_like(b), vel[c["i"]], vel[c["j"]],
+                                np.hypot(b[:, 0], b[:, 1]), c["i"], c["j"], r, m, p, t.length)
+            agree += int(np.sum(ok == c["active"].astype(bool)))
+            total += len(ok)
+            tail = c["active"] == 0       # overlapping, attractive: not force-carrying
+            attractive += int(tail.sum())
+            caught += int(np.sum(~ok[tail]))
+    assert total > 500 and agree / total >= 0.99, agree / total
+    # power: the attractive tail (overlap alone would call it force-carrying) is seen
+    assert attractive > 0 and caught >= 0.8 * attractive, (caught, attractive)
