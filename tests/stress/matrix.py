@@ -27,14 +27,53 @@ def outcome(m: dict) -> str:
     return {0: "stable", 1: "stopped (exit 1)", 2: "refused (exit 2)"}.get(m["rc"], f"exit {m['rc']}")
 
 
+def _fmt(v, nd=3):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.{nd}g}"
+    return str(v)
+
+
+def markdown(rows: list[dict]) -> str:
+    """README-ready table: case, engine, outcome, key numbers, cost."""
+    out = ["| case | engine | what | outcome | key numbers | cost [s] |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if r["outcome"] == "stable":
+            keys = (f"F/ΣL−1−MΔv {_fmt(r.get('force_balance'), 2)}; "
+                    f"σ_yy−F/L {_fmt(r.get('yy_vs_wall'), 2)} Σ; σ_xy−F_x/L {_fmt(r.get('xy_vs_wall'), 2)} Σ; "
+                    f"max ov {_fmt(r.get('max_overlap'), 2)} d; mu {_fmt(r.get('mu'), 3)}")
+            if r["engine"] == "nscd":
+                keys += f"; sweeps {_fmt(r.get('sweeps_mean'), 3)}, cap {_fmt(r.get('cap_fraction'), 2)}"
+            if r.get("neg_xy_fraction") and r["neg_xy_fraction"] > 0.1:
+                keys += f"; σ_xy > 0 in {100 * r['neg_xy_fraction']:.0f} % of samples"
+            if r["case"].endswith("strain100"):
+                keys += (f"; h blocks {_fmt(r.get('h_block_range'), 2)}, "
+                         f"block balance {_fmt(r.get('block_force_balance'), 2)}")
+        else:
+            keys = r["message"].replace("xval: ", "").replace("|", "/")[:160]
+        flag = "" if r["holds"] else (" **(xfail: defect)**" if r["xfail"] else " **(violates)**")
+        out.append(f"| {r['case']} | {r['engine']} | {r['what']} | {r['outcome']}{flag} | {keys} | "
+                   f"{r['cost_s']:.1f} |")
+    return "\n".join(out) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", default="")
     ap.add_argument("--engine", default="")
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "stress_matrix.json"))
     ap.add_argument("--merge", action="store_true")
+    ap.add_argument("--markdown", default="", help="write the README table here")
+    ap.add_argument("--render", action="store_true", help="no runs: the table of --json to --markdown")
     a = ap.parse_args(argv)
     only = set(filter(None, a.only.split(",")))
+    if a.render:
+        Path(a.markdown).write_text(markdown(json.loads(Path(a.json).read_text())["rows"]))
+        return 0
     cases = [c for c in CASES if (not only or c.id in only) and (not a.engine or c.engine == a.engine)]
     path = Path(a.json)
     rows = {}
@@ -60,6 +99,9 @@ def main(argv=None) -> int:
                                "load_1min before/after each case"},
                    "rows": [rows[k] for k in [x.id for x in CASES] if k in rows]}
             path.write_text(json.dumps(doc, indent=1, default=float) + "\n")
+    if a.markdown:
+        doc = json.loads(path.read_text())
+        Path(a.markdown).write_text(markdown(doc["rows"]))
     return 0
 
 

@@ -278,10 +278,12 @@ def verdict(case: Case, m: dict) -> list[str]:
 # the matrix
 # --------------------------------------------------------------------------
 
-#: collisional flows: the kinetic stress (not in the series) is part of the wall stress, so the
-#: contact-only series gets a looser bound; the summary's contact + kinetic sigma_yy (frames)
-#: is held to "summary_vs_wall"
-COLLISIONAL = {"stress_vs_wall": 0.15, "summary_vs_wall": 0.1}
+#: collisional flows (I = 0.1 - 0.3): the kinetic stress (not in the series) is part of the
+#: wall stress, so the contact-only series gets a looser bound; the summary's contact + kinetic
+#: sigma_yy (sampled on the frames only, 15-40 of them: single frames scatter by tens of
+#: percent) is held to "summary_vs_wall"; MD impacts at the collisional speeds overlap more
+#: than the static d / kappa (LAMMPS at I = 0.3: 58 / kappa)
+COLLISIONAL = {"stress_vs_wall": 0.15, "summary_vs_wall": 0.15, "overlap_md_kappa": 100.0}
 
 
 def _c(*a, **k) -> Case:
@@ -360,7 +362,8 @@ CASES: list[Case] = [
        match=r"walls\.spacing_factor: single-row wall gap .* lets the smallest disk",
        what="size ratio 5 with single-row walls: the smallest disk fits through the wall"),
     _c("nscd-ratio5", "nscd", ("particles.d_min=0.005", "particles.d_max=0.025",
-                               "geometry.height=30", "walls.rows=2"),
+                               "geometry.height=30", "walls.rows=2",
+                               "compression.max_time=3"),
        what="size ratio 5 (d_min 5 mm, d_max 25 mm), two-row walls"),
     # ---- restitution ----
     _c("nscd-e0.5-closed", "nscd", ("particles.restitution=0.5", 'nscd.activation="closed"'),
@@ -395,7 +398,8 @@ CASES: list[Case] = [
     _c("lammps-base", "lammps", (), what="base scene, kappa 1e4, dt_fraction 0.02"),
     _c("lammps-kappa1e2", "lammps", ("md.stiffness=1e2",), what="kappa = 1e2"),
     _c("lammps-kappa1e6", "lammps", ("md.stiffness=1e6", "loading.inertial_number=0.1",
-                                     "run.strain=0.1", "compression.max_wall_speed=1.0"),
+                                     "run.strain=0.1", "run.steady_from=0.03",
+                                     "run.output_every=0.01", "compression.max_wall_speed=1.0"),
        slow=True, what="kappa = 1e6, I = 0.1, strain 0.1"),
     _c("lammps-dtf0.1", "lammps", ("md.dt_fraction=0.1",), what="dt_fraction 0.1 (the bound)"),
     _c("lammps-dtf0.11", "lammps", ("md.dt_fraction=0.11",), expect="refused",
@@ -408,9 +412,21 @@ CASES: list[Case] = [
                                  "run.steady_from=0.3", "run.output_every=0.05"),
        bounds=COLLISIONAL, what="I = 0.3, strain 1"),
     _c("lammps-ratio5", "lammps", ("particles.d_min=0.005", "particles.d_max=0.025",
-                                   "geometry.height=30", "walls.rows=2"), what="size ratio 5"),
+                                   "geometry.height=30", "walls.rows=2",
+                                   "compression.max_time=3"), what="size ratio 5"),
     _c("lammps-mu0", "lammps", ("particles.friction=0.0",), what="frictionless"),
-    _c("lammps-wall-light", "lammps", ("walls.top_mass=@light",), what="top wall 1e3 x lighter"),
+    _c("lammps-wall-light", "lammps", ("walls.top_mass=@light",), expect="refused",
+       match=r"walls\.top_mass",
+       xfail="md_reference: dt = dt_fraction t_c of the smallest grain pair ignores the "
+             "grain-top-wall contact (m_eff ~ M_w): at M_w 1e-3 x default dt / t_c,wall = 0.21 "
+             "> 0.1 and LAMMPS stops with 'ERROR: Lost atoms' (exit 1) naming neither cause "
+             "nor limit; the input check should refuse walls.top_mass (or bound dt by it)",
+       what="top wall 1e3 x lighter"),
+    _c("liggghts-wall-light", "liggghts", ("walls.top_mass=@light",), expect="refused",
+       match=r"walls\.top_mass", slow=True,
+       xfail="md_reference: as lammps-wall-light (the MD dt ignores the light top wall's "
+             "contact time)",
+       what="top wall 1e3 x lighter"),
     _c("lammps-wall-heavy", "lammps", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s)"),
     _c("lammps-wall-heavy-unsettled", "lammps", ("walls.top_mass=@heavy",),
