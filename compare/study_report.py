@@ -290,10 +290,11 @@ def _errorbar(ax, x, y, e, **kw):
     m = kw.pop("marker", "o")
     order = np.argsort(x)
     ax.plot(x[order], y[order], "-", color=c, lw=0.8, alpha=0.6)
-    ax.errorbar(x[has], y[has], yerr=e[has], fmt=m, color=c, capsize=2, label=lab, **kw)
+    if has.any():
+        ax.errorbar(x[has], y[has], yerr=e[has], fmt=m, color=c, capsize=2, label=lab, **kw)
     if (~has).any():
         ax.plot(x[~has], y[~has], m, mfc="none", color=c,
-                label=None if has.any() else f"{lab} (no honest error)")
+                label=None if has.any() or lab is None else f"{lab} (no honest error)")
 
 
 def _try(rec: dict, fn, *args, **kw):
@@ -902,7 +903,8 @@ def _thickness(rows, figs, rec):
                 r["rate_achieved"] = g / tgt
         if ach:
             F.append(f"achieved 2 v / <h> over the target gamma_e: {np.mean(ach):.4f} (range {min(ach):.4f} ... "
-                     f"{max(ach):.4f}, {len(ach)} runs; 1 = exactly readjusted).")
+                     f"{max(ach):.4f}, {len(ach)} runs; 1 = exactly readjusted; without the readjustment "
+                     f"about h0/h1 = {1 / max(fac):.4f} ... {1 / min(fac):.4f}).")
     return out, F
 
 

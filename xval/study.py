@@ -147,9 +147,10 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "full": "NSCD and LAMMPS", "tiny": "NSCD and LAMMPS (exercises the comparison)"},
           {"reduced": "N = 500 in L = 22 d (h ~ 20 d) instead of 6000 in 110 d (h ~ 50 d): the wall "
                       "layers are a larger share of the gap, the central half-gap for gammadot* is 10 d "
-                      "wide instead of 25 d; frames every 0.006 strain instead of every 10 steps",
+                      "wide instead of 25 d; frames every 0.006 strain instead of every 10 steps"
+                      "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 45-60 min of core time, LAMMPS 80 % of it"}),
+          {"reduced": "about 50-60 min of core time on a quiet 2-core machine (LAMMPS ~90 %: ~600 s per run)"}),
     Study("roughness_sweep", "steady shear against roughness: velocity profiles, gammadot*/gamma_e against R "
           "and delta_w for two spacings k, z profiles, xi, wall-contact orientations",
           "roughness_sweep.toml", "walls.roughness_ratio R = 0.25 ... 0.65 x walls.spacing_factor k = 1.7, 1.85",
@@ -175,9 +176,10 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "NSCD and LAMMPS: 1.7 s of shear per point, 0.5-2.4M LAMMPS steps of 400 disks",
            "full": "NSCD and LAMMPS", "tiny": "NSCD and LAMMPS (exercises the comparison)"},
           {"reduced": "N = 400 (h ~ 17 d) instead of 6000; strain 5 (statistics over 3.5) instead of 10: "
-                      "phi is usually too short for an honest error; four pressures instead of six",
+                      "phi is usually too short for an honest error; four pressures instead of six"
+                      "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 45 min of core time, LAMMPS 85 % of it"}),
+          {"reduced": "about 45-50 min of core time (LAMMPS ~90 %: 5M shear steps of 400 disks in all)"}),
     Study("thickness", "gammadot*/gamma_e against the gap h at fixed I_e = 0.01, the wall speed readjusted "
           "to the gap after the transient", "thickness.toml",
           "the thickness h (particles.n with the loose box) at L fixed; plus the readjusted "
@@ -185,9 +187,10 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "NSCD and LAMMPS (the pilot in NSCD only; its correction applied to both)",
            "full": "NSCD and LAMMPS", "tiny": "NSCD only"},
           {"reduced": "L = 10 d instead of 40 d, h/d = 12, 24, 48 instead of 50 ... 150: the narrow cell "
-                      "correlates the flow across x; strain 5 (statistics over 3.5) instead of 10",
+                      "correlates the flow across x; strain 5 (statistics over 3.5) instead of 10"
+                      "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes (up to ~7000 disks)", "tiny": _TINY},
-          {"reduced": "about 45-50 min of core time (pilot 2 min)"},
+          {"reduced": "about 50-60 min of core time (LAMMPS ~80 %; the NSCD pilot 2-3 min)"},
           pilot_strain={"tiny": 0.15, "reduced": 1.0, "full": 2.0}),
 )}
 
