@@ -373,12 +373,14 @@ def window_coordination(t, k: int) -> float:
 def assert_window_record(t, scene) -> None:
     """Every shear frame after strain 0 observed whole; its window pairs are
     distinct (i < j), include the frame's force-carrying contacts, and carry
-    more contacts than one instant does (z_window > z_raw)."""
+    more contacts than one instant does (z_window >= z_raw, > on average; equal
+    at a frame whose contacts did not change over the window, seen once)."""
     shear = np.nonzero(t.stage == 1)[0]
     assert not t.window_measured[shear[0]] and not t.window_measured[t.stage == 0].any()
     assert t.window_measured[shear[1:]].all()
     assert t.window_strain == scene.run.z_window
     n = t.n_grains
+    zw, zr = [], []
     for k in shear[1:]:
         f = t.frame(int(k))
         i, j = f.window_pairs
@@ -387,16 +389,18 @@ def assert_window_record(t, scene) -> None:
         act = c["active"].astype(bool)
         lo, hi = np.minimum(c["i"], c["j"])[act], np.maximum(c["i"], c["j"])[act]
         assert np.isin(lo * 10 ** 6 + hi, i * 10 ** 6 + j).all()
-        z_raw = (np.sum(lo < n) + np.sum(hi < n)) / n
-        assert window_coordination(t, int(k)) > z_raw
+        zr.append((np.sum(lo < n) + np.sum(hi < n)) / n)
+        zw.append(window_coordination(t, int(k)))
+    assert np.all(np.array(zw) >= np.array(zr)) and np.mean(zw) > np.mean(zr) + 0.05, (zw, zr)
 
 
 def test_window_record_at_its_sampling_interval_against_every_step(run_dir, tmp_path):
     """The window pairs sampled every k = floor(t_c / 4 dt) = 12 steps against every
     step (k = 1; LAMMPS's sampling leaves the run bit for bit unchanged, so both
     runs are the same flow): the pairs at k are a subset of those at k = 1, and
-    the window coordination misses at most 0.05 of 3 (measured here: 0.011 on
-    average, 0.03 at most: contacts shorter than k steps)."""
+    the window coordination misses at most 0.05 (of 2-3; measured here: 0.004
+    on average over 6 frames, 0.025 at most = one pair of 40 grains: a contact
+    shorter than k steps)."""
     out, scene = run_dir
     from md_reference.protocol import window_every
     from md_reference.mapping import soft_contact_parameters
