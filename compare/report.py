@@ -171,6 +171,8 @@ def _fig_profiles(rep, png):
             if pr is None:
                 continue
             y, v, e = (np.asarray(a, np.float64) if a is not None else None for a in pr)
+            ok = np.isfinite(y) & np.isfinite(v)  # empty bins would break the line
+            y, v, e = y[ok], v[ok], (None if e is None else e[ok])
             c = _COLOURS.get(r["engine"])
             ax.plot(v, y, color=c, lw=1, label=r["engine"])
             if e is not None:
@@ -202,8 +204,9 @@ def _fig_profiles(rep, png):
     if not drawn:
         plt.close(fig)
         return None
-    fig.suptitle("steady velocity profiles (bands: per-bin standard errors where the run has them); "
-                 "below: bin-by-bin differences with bootstrap errors (not tested)", fontsize=9)
+    fig.suptitle("steady velocity profiles (bands: per-bin standard errors)"
+                 + ("\nbelow: bin-by-bin differences a - b,\nbootstrap errors (not tested)" if rows == 2 else ""),
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)

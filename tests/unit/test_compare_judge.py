@@ -388,6 +388,11 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     want = np.sqrt(np.mean((0.1 * y * scene.d / 0.05) ** 2))  # wall speed 0.05 m/s (_result)
     assert m["status"] == "fail" and m["diff"] == pytest.approx(want, rel=0.05)
     assert pr["L2_raw"] > pr["L2"]  # noise made the raw distance larger
+    # the report draws the overlays and the bin-by-bin differences
+    from compare.report import write_report
+    write_report(rep, tmp_path / "rep")
+    out = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert "figures/profiles.png" in out["figures"] and out["table"][0]["quantity"] == "v_x_profile_L2"
     # the stored reference: the same distance
     (tmp_path / "sw" / "sweep.json").write_text(json.dumps({"runs": [
         {"status": "done", "summary": str(steep / "summary.json")}]}))
