@@ -97,6 +97,9 @@ def _est(s: dict, key: str) -> tuple[float, float]:
         if not math.isfinite(m) or m == 0:
             m = _num(s.get("gamma_dot_nominal"))
         return (g / m, ge / abs(m)) if math.isfinite(m) and m != 0 else (math.nan, math.nan)
+    if key == "z_A":  # amplitude A of the cosh fit of z(y) (method.md §6)
+        f = s.get("z_profile_fit") or {}
+        return _num(f.get("A")), _num(f.get("A_err"))
     if key == "h_d":
         d = _num(s.get("d_nominal"))
         return _num(s.get("h_mean")) / d, _num(s.get("h_mean_err")) / d
@@ -477,8 +480,9 @@ def _directions_fig(run_rows, png, title):
 # the studies
 # --------------------------------------------------------------------------
 
-_KEYS = ("mu", "phi", "z", "z_raw", "I_center", "gd_ratio", "h_d", "xi_v", "xi_z", "gamma_dot_measured")
-_LAB = {"gd_ratio": "gammadot* / gamma_e", "h_d": "h / d", "I_center": "I*"}
+_KEYS = ("mu", "phi", "z", "z_raw", "I_center", "gd_ratio", "h_d", "xi_v", "xi_z", "z_A", "gamma_dot_measured")
+_LAB = {"gd_ratio": "gammadot* / gamma_e", "h_d": "h / d", "I_center": "I*", "xi_z": "xi_z [m]",
+        "xi_v": "xi_v [m]", "z_A": "A (cosh amplitude of z)"}
 
 
 def _add_geometry(rows):
@@ -669,12 +673,13 @@ def _roughness(rows, figs, rec, transition: bool):
                      "range with errors on both.")
     if not transition:
         out.append(_try(rec, _z_profiles_fig, rows, figs / "rough_z_profiles.png"))
-        out.append(_try(rec, _vs_panels, rows, "delta_w", ["xi_z", "xi_v"], "k", figs / "rough_xi.png", "delta_w [rad]",
-                              "wall-perturbation lengths xi (z: cosh fit, v_x: sinh fit), NaN where not identified"))
+        out.append(_try(rec, _vs_panels, rows, "delta_w", ["xi_z", "xi_v", "z_A"], "k", figs / "rough_xi.png",
+                        "delta_w [rad]", "wall-perturbation lengths xi (z: cosh fit, v_x: sinh fit) and the z "
+                        "amplitude A, against delta_w (absent where not identified)", _LAB))
         oks = [r for r in rows if math.isfinite(r["xi_z"])]
         F.append(f"xi_z identified in {len(oks)} of {len(rows)} points"
-                 + (": " + "; ".join(f"{r['engine']} {r['label']}: {_pm(r['xi_z'] / r['d'], r['xi_z_err'] / r['d'])} d"
-                                     for r in oks[:6]) if oks else
+                 + (": " + "; ".join(f"{r['engine']} {r['label']}: {_pm(r['xi_z'] / r['d'], r['xi_z_err'] / r['d'])} d, "
+                                     f"A = {_pm(r['z_A'], r['z_A_err'])}" for r in oks[:6]) if oks else
                     " (" + str(rows[0]["summary"].get("xi_z_status")) + " in the first point)") + ".")
     else:
         out.append(_try(rec, _transient_fig, rows, figs / "rough_transient.png"))
@@ -819,7 +824,8 @@ def _rheology(rows, figs, rec, what: str):
                  + ", ".join(f"{f['z0']:.3g} +- {f['z0_err']:.2g} ({f['label']})" for f in okv[:4])
                  + " (fit errors are lower bounds: the profile points are correlated).")
     else:
-        F.append("local viscosity against z: no point with enough profile points for the fit.")
+        F.append(f"local viscosity against z: z_0 identified in none of {len(fv)} fitted points "
+                 "(eta nearly flat in z over the central band, or too few profile points).")
     return out, F
 
 
@@ -852,11 +858,13 @@ def _viscosity_fig(rows, png):
             continue
         f = fit(lambda zz, es, z0: local_viscosity(zz, es, z0, zs), z[ok], eta[ok],
                 (float(np.median(eta[ok])), zs + 0.5), ("eta_star", "z0"))
-        if np.all(np.isfinite(f.params)):
+        z0, z0e = float(f.params[1]), float(f.error("z0"))
+        if np.all(np.isfinite(f.params)) and math.isfinite(z0e) and z0 > zs and z0e < 0.5 * (z0 - zs):
             fits.append({"label": f"{r['engine']} {r['label']}", "eta_star": float(f.params[0]),
-                         "z0": float(f.params[1]), "z0_err": float(f.error("z0")), "status": "ok"})
-        else:
-            fits.append({"label": f"{r['engine']} {r['label']}", "status": "fit failed"})
+                         "z0": z0, "z0_err": z0e, "status": "ok"})
+        else:  # eta flat in z (z0 -> infinity) or the fit failed: z_0 not identified
+            fits.append({"label": f"{r['engine']} {r['label']}", "z0": z0, "z0_err": z0e,
+                         "status": "not identified (z_0 undetermined: eta nearly flat in z, or no fit)"})
     if not drawn:
         plt.close(fig)
         return None, fits
@@ -937,14 +945,19 @@ def _comparison(runs_dir: Path, out: Path, command: str) -> tuple[dict | None, l
     label_of = {}
     for lab, r in rep["runs"].items():
         label_of[lab] = Path(r["path"]).parent.name
-    for row in rep["table"]:
-        c = row.get("counts", {})
-        w = row["worst"]
-        ci = w.get("ci") or [None, None]
-        lines.append(f"{row['engines']}: {row['quantity']} {row['status']} "
-                     f"({c.get('pass', 0)} pass, {c.get('fail', 0)} fail, {c.get('inconclusive', 0)} inconclusive "
-                     f"of {row['points']} points); deciding point: difference {_num(w.get('diff')):.3g} "
-                     f"[CI90 {_num(ci[0]):.3g}, {_num(ci[1]):.3g}] against +-{_num(row['margin']):.3g}")
+    for eng, rows in _by(rep["table"], "engines").items():
+        parts = []
+        for st in ("pass", "fail", "inconclusive"):
+            qs = [r for r in rows if r["status"] == st]
+            if not qs:
+                continue
+            if st == "inconclusive":
+                parts.append("inconclusive: " + ", ".join(r["quantity"] for r in qs))
+            else:
+                parts.append(f"{st}: " + ", ".join(
+                    f"{r['quantity']} (difference {_num(r['worst'].get('diff')):.3g}, {_ci(r['worst'].get('ci'))}, "
+                    f"margin +-{_num(r['margin']):.3g}, {r['points']} points)" for r in qs))
+        lines.append(f"{eng[0]}: " + "; ".join(parts) + ".")
     for p in rep["points"]:  # where they disagree, say so point by point
         where = label_of.get(p["labels"][0][0], "?")
         for q, d in p["quantities"].items():
@@ -952,9 +965,14 @@ def _comparison(runs_dir: Path, out: Path, command: str) -> tuple[dict | None, l
             if m["status"] == "fail":
                 s0 = d["samples"][0]
                 lines.append(f"disagreement at {where} ({p['engines']}): {q} = {_pm(_num(s0['a']), _num(s0['a_err']))} "
-                             f"vs {_pm(_num(s0['b']), _num(s0['b_err']))}, difference {_num(m['diff']):.3g} "
-                             f"[CI90 {_num(m['ci'][0]):.3g}, {_num(m['ci'][1]):.3g}] outside +-{_num(m['margin']):.3g}")
+                             f"vs {_pm(_num(s0['b']), _num(s0['b_err']))}, difference {_num(m['diff']):.3g}, "
+                             f"{_ci(m['ci'])} outside +-{_num(m['margin']):.3g}")
     return rep, lines
+
+
+def _ci(c) -> str:
+    lo, hi = (_num(x) for x in (c or [None, None]))
+    return f"CI90 [{lo:.3g}, {hi:.3g}]" if math.isfinite(lo) and math.isfinite(hi) else "no interval (no honest error)"
 
 
 def _cost_lines(runs: list[dict]) -> list[str]:

@@ -105,12 +105,14 @@ def test_hinge_fit_finds_the_breakpoint():
 
 
 def test_thickness_pilot_and_production_sweep_files(tmp_path):
-    src = study.sweep_file("thickness", "tiny")
+    red = study.sweep_file("thickness", "reduced")  # NSCD and LAMMPS: the pilot runs NSCD only
+    assert "lammps" in tomllib.loads(red.read_text())["sweep"]["engines"]
     pilot = tmp_path / "pilot.toml"
-    pilot.write_text(study.pilot_sweep_text(src, 0.15))
+    pilot.write_text(study.pilot_sweep_text(red, 0.15))
     doc = tomllib.loads(pilot.read_text())
     assert doc["sweep"]["engines"] == ["nscd"]
-    assert "run.strain=0.15" in doc["sweep"]["set"]
+    assert "run.strain=0.15" in doc["sweep"]["set"] and not any(x.startswith("run.strain=5") for x in doc["sweep"]["set"])
+    src = study.sweep_file("thickness", "tiny")
     prod = tmp_path / "prod.toml"
     prod.write_text(study.readjusted_sweep_text(src, [1.25, 1.2345678]))
     pd = tomllib.loads(prod.read_text())
