@@ -64,6 +64,7 @@ import numpy as np
 
 from xval.engine_api import EngineError
 from xval.scene import SceneError
+from xval.settle import settle_ke_scale  # noqa: F401 (moved to the core: NSCD uses it too)
 
 __all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
            "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "reduced_overlap_samples",
@@ -369,34 +370,6 @@ def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: fl
     ke = ke_max / ke_scale
     ok = ok_windows + 1 if (rate < tolerance and ke < tolerance) else 0
     return SettleCheck(rate=rate, ke=ke, ok_windows=ok, settled=ok >= SETTLE_WINDOWS)
-
-
-def settle_ke_scale(scene, sample, density: float, h: float) -> float:
-    """Kinetic-energy scale of the settle rule: 1/2 M v^2 [J/m], M the grains' mass,
-    v = scene.wall_speed(h) the wall speed the shear stage would start with at h.
-
-    The rule compares the grains' *translational* kinetic energy with it
-    (rotation is left out: a rattler without contacts keeps its spin for ever,
-    and on the default scene that rotational energy, 2.5e-3 J/m, alone held
-    the ratio above 1e-3 up to compression.max_time). The former scale, N
-    Sigma_c d^2, is kappa times the packing's elastic energy (930 x this one on
-    the default scene), so a KE criterion on it never decided anything. Against
-    1/2 M v^2 the rule asks that the grains' residual motion carry at most
-    ``settle_tolerance`` of the kinetic energy of the coming shear flow: a quiet
-    start at any I_e. It decides: the default scene's compression used to end
-    (by the h rate alone) with a translational KE of 6.4e-3 of this scale; now
-    the KE rule ends it, at 500000 steps in LAMMPS (was 455000; last window
-    8.9e-4) and 480000 in LIGGGHTS (was 460000; 9.2e-4). A rigid-body engine
-    has the same scale (no elastic energy needed).
-
-    Args:
-        scene (xval.scene.Scene): the scene.
-        sample (xval.sample.Sample): its sample (grain radii).
-        density (float): grain density rho_s [kg/m^3].
-        h (float): the present gap [m].
-    """
-    m = float(np.sum(density * math.pi * np.asarray(sample.radius, np.float64) ** 2))
-    return 0.5 * m * scene.wall_speed(h) ** 2
 
 
 def chunk_steps(strain: float, goal: float, increment: float, series_every: int,

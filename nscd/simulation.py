@@ -44,6 +44,7 @@ from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions
                              raise_if_interrupted)
 from xval.sample import make_sample
 from xval.scene import SceneError
+from xval.settle import settle_ke_scale
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import solver
@@ -145,7 +146,9 @@ def scene_params(scene, sample) -> Params:
         vel_limit=100.0 * (math.sqrt(p / rho) + vmax
                            + math.sqrt(2.0 * scene.loading.gravity * scene.height0)),
         settle_tol=scene.compression.settle_tolerance,
-        settle_scale=scene.particles.n * scene.compression_pressure * d * d,
+        # the settle rule of every engine: translational KE against 1/2 M v(h)^2,
+        # v proportional to h, so the kernel takes the scale at h = 1 m times h^2
+        settle_scale=settle_ke_scale(scene, sample, rho, 1.0),
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
         max_time=scene.compression.max_time, series_every=scene.run.series_every,
         relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,

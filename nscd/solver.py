@@ -66,7 +66,10 @@ class Params:
         overlap_limit (float): overlap that stops the run [m].
         vel_limit (float): speed that stops the run [m/s].
         settle_tol (float): compression settle tolerance [1/s, -].
-        settle_scale (float): N Sigma d^2 [J/m].
+        settle_scale (float): the settle rule's kinetic-energy scale over h^2,
+            1/2 M (v(h) / h)^2 (:func:`xval.settle.settle_ke_scale` at h = 1 m);
+            compression settles when the grains' translational KE over
+            settle_scale h^2 and |dh/dt| / h stay below settle_tol [J/m^3].
         settle_steps (int): consecutive settled steps ending compression [-].
         max_time (float): longest compression [s].
         series_every (int): steps between series rows [-].

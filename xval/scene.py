@@ -181,12 +181,16 @@ class Compression:
         max_wall_speed (float | None): cap on the top wall's approach speed
             [m/s]; default 0.05 sqrt(Sigma / rho_s).
         settle_tolerance (float): compression ends when |dh/dt| / h and the
-            kinetic energy per grain over Sigma d^2 both stay below it [1/s, -].
+            grains' translational kinetic energy over 1/2 M v(h)^2 (M the grains'
+            mass, v(h) the shear stage's wall speed at the present gap h;
+            :func:`xval.settle.settle_ke_scale`, every engine) both stay below
+            it: MD over consecutive windows of steps, NSCD at every step of
+            0.01 s [1/s, -].
         max_time (float): longest compression [s].
     """
     pressure: float | None = _opt(None, "compaction stress [Pa]")
     max_wall_speed: float | None = _opt(None, "cap on the top wall speed [m/s]")
-    settle_tolerance: float = _opt(1e-3, "relative change of h per unit time [1/s] and KE/(N Sigma d^2)")
+    settle_tolerance: float = _opt(1e-3, "relative change of h per unit time [1/s] and translational KE / (M v(h)^2 / 2) [-]")
     max_time: float = _opt(5.0, "longest compression [s]")
 
     def validate(self):

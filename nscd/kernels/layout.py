@@ -25,7 +25,7 @@ P_OVERLAP_LIMIT = 16  # interpenetration that stops the run [m]
 P_VEL_LIMIT = 17      # speed that stops the run [m/s]
 P_STRAIN_STOP = 18    # stage 1: return once the strain reaches this [-]
 P_SETTLE_TOL = 19     # stage 0: settle tolerance [1/s and -]
-P_SETTLE_SCALE = 20   # stage 0: N Sigma d^2 [J/m]
+P_SETTLE_SCALE = 20   # stage 0: KE scale / h^2, xval.settle.settle_ke_scale(h=1) [J/m^3]
 P_MAX_TIME = 21       # stage 0: longest compression [s]
 P_RELAX = 22          # over-relaxation of the NLGS update [-]
 N_P = 23

@@ -766,6 +766,16 @@ def kinetic_energy(v, w, inv_m, inv_I):
 
 
 @njit(cache=True)
+def translational_kinetic_energy(v, inv_m):
+    """Translational kinetic energy of the grains, sum m |v|^2 / 2 [J/m] (the
+    settle rule's, :mod:`xval.settle`)."""
+    ke = 0.0
+    for i in range(v.shape[0]):
+        ke += 0.5 * (v[i, 0] ** 2 + v[i, 1] ** 2) / inv_m[i]
+    return ke
+
+
+@njit(cache=True)
 def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn, rt, P, row):
     """One time-series row from the last step's impulses (layout S_* columns).
 
@@ -1023,8 +1033,10 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             if FS[FS_STRAIN] >= P[P_STRAIN_STOP]:
                 return RC_STOP, s + 1, nrows
         elif stage == STAGE_COMPRESSION:
+            # the settle rule of every engine (xval.settle): the grains' translational
+            # KE against 1/2 M v(h)^2 = P_SETTLE_SCALE h^2 (v proportional to h)
             rate = abs(wvel[1, 1] - wvel[0, 1]) / h
-            ke = kinetic_energy(v, w, inv_m, inv_I) / P[P_SETTLE_SCALE]
+            ke = translational_kinetic_energy(v, inv_m) / (P[P_SETTLE_SCALE] * h * h)
             if rate < P[P_SETTLE_TOL] and ke < P[P_SETTLE_TOL]:
                 IS[IS_SETTLE] += 1
             else:
