@@ -278,15 +278,15 @@ class LammpsEngine(Engine):
 
     def _sample_window(self) -> None:
         """This rank's force-carrying pairs now (:func:`force_carrying` on LAMMPS's
-        own pair list: ``compute pid`` ids, ``compute pdist`` distances, and the
-        atoms' positions and velocities from memory, ghosts included).
+        own pair list, ``compute pid`` ids of the touching pairs, with the atoms'
+        positions and velocities from memory, ghosts included).
 
         Not from ``compute pair/local force``: its recomputation (the granular
         pair style's ``single``) changes the run (measured: invoked every step of
         a window, the series left the uninterrupted run's bits within 10 steps;
         ``pid`` / ``pdist`` alone leave them unchanged)."""
         lmp = self.lmp
-        ids, dist = self._local("pid", True), self._local("pdist", False)
+        ids = self._local("pid", True)
         nall = int(lmp.extract_setting("nlocal")) + int(lmp.extract_setting("nghost"))
         nloc = int(lmp.extract_setting("nlocal"))
         tag = np.asarray(lmp.numpy.extract_atom("id", nelem=nall)).reshape(-1).astype(np.int64)
@@ -300,7 +300,7 @@ class LammpsEngine(Engine):
         ia, ib = where[a], where[b]
         if np.any(ia < 0) or np.any(ib < 0):
             raise RuntimeError("LAMMPS: a pair atom is neither owned nor a ghost on its rank")
-        ok = force_carrying(x[ia], x[ib], v[ia], v[ib], dist, a - 1, b - 1, self.radius,
+        ok = force_carrying(x[ia], x[ib], v[ia], v[ib], None, a - 1, b - 1, self.radius,
                             self._pair_mass, self.params, self.scene.length)
         a, b = a[ok] - 1, b[ok] - 1
         self._win.append((self.step, np.minimum(a, b) * self.nbody + np.maximum(a, b)))
@@ -355,7 +355,8 @@ def force_carrying(xa, xb, va, vb, dist, ia, ib, radius, mass, params, length: f
 
     Args:
         xa, xb, va, vb ((C, 2) float64): positions [m], velocities [m/s] of both atoms.
-        dist ((C,) float64): the engine's centre distances [m].
+        dist ((C,) float64 | None): the engine's centre distances [m]; None: from
+            the positions.
         ia, ib ((C,) int): body indices.
         radius, mass ((n_bodies,) float64): radii [m], pair masses [kg/m].
         params (md_reference.mapping.SoftContactParameters): the mapping.
@@ -365,18 +366,19 @@ def force_carrying(xa, xb, va, vb, dist, ia, ib, radius, mass, params, length: f
         (C,) bool.
     """
     d = np.asarray(xa, np.float64) - np.asarray(xb, np.float64)
-    d[:, 0] -= length * np.round(d[:, 0] / length)
-    r = np.hypot(d[:, 0], d[:, 1])
-    r = np.where(r > 0, r, 1.0)
-    vn = np.sum((np.asarray(va) - np.asarray(vb)) * d, axis=1) / r
-    delta = radius[ia] + radius[ib] - np.asarray(dist, np.float64)
+    dx = d[:, 0] - length * np.round(d[:, 0] / length)
+    dy = d[:, 1]
+    r = np.sqrt(dx * dx + dy * dy)
+    dv = np.asarray(va, np.float64) - np.asarray(vb, np.float64)
+    vn = (dv[:, 0] * dx + dv[:, 1] * dy) / np.where(r > 0, r, 1.0)
+    delta = radius[ia] + radius[ib] - (r if dist is None else np.asarray(dist, np.float64))
     mi, mj = mass[ia], mass[ib]
     meff = mi * mj / (mi + mj)
     if params.damping == "restitution":
         eta = params.damping_factor * np.sqrt(meff * params.k_n)
     else:
         eta = params.eta_n0 * meff
-    return (delta > 0) & (params.k_n * delta - eta * vn > 0)
+    return (delta > 0) & (params.k_n * delta > eta * vn)
 
 
 def result_dict(st: State, scene, nbody: int, ranks: int) -> dict:

@@ -452,8 +452,10 @@ def test_window_criterion_is_the_frames_active_flag(run_dir):
             vel = np.vstack([f.velocity, np.repeat(f.bottom_velocity[None], nb, 0),
                              np.repeat(f.top_velocity[None], len(smp.top_wall), 0)])
             b = c["branch"]
-            ok = force_carrying(b, np.zeros_like(b), vel[c["i"]], vel[c["j"]],
-                                np.hypot(b[:, 0], b[:, 1]), c["i"], c["j"], r, m, p, t.length)
+            xa = b.copy()
+            xa[::2, 0] += t.length       # positions one period apart: the minimum image
+            ok = force_carrying(xa, np.zeros_like(b), vel[c["i"]], vel[c["j"]], None,
+                                c["i"], c["j"], r, m, p, t.length)
             agree += int(np.sum(ok == c["active"].astype(bool)))
             total += len(ok)
             tail = c["active"] == 0       # overlapping, attractive: not force-carrying
