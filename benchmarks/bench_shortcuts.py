@@ -17,17 +17,20 @@ is sampled before and after each run.
 Variants (what "unchanged" means for each):
 
 * ``frictionless`` (particles.friction = 0): other physics; the cost is what is measured.
-* ``summary_only`` (run.output_every = run.strain / 2: the fewest frames the analysis takes is
-  its min_frames, so this keeps 3 frames and the summary's frame-based averages lose their
-  steady window): the dynamics must be bitwise the same (identical series); the frames are
-  the only cost.
+* ``summary_only`` (run.output_every = (strain - steady_from) / 6: the fewest frames that
+  still leave the analysis its min_frames = 5 in the steady window): the dynamics must be
+  bitwise the same (identical series); frame-based averages move within their noise.
+* ``no_summary_frames`` (run.output_every = strain / 2: 3 frames): the same dynamics, but the
+  summary's averages are lost (steady = false): output_every has a ceiling.
 * ``fixed_lists`` (nscd.list_rebuild = "fixed", n_ver 10, n_super 20, d_super 0.5 d, the
   source's schedule) against the adaptive rebuild: other candidate lists, the same physics
   within the standard errors.
 * ``no_extrapolation`` (nscd.extrapolate_every = 0) against Aitken every 4 sweeps: the same
   converged problem, results within the standard errors.
-* ``threads2`` (nscd.threads = 2, the threaded block sweep): deterministic for a given k but
-  another sweep order; results within the standard errors.
+* ``threads2`` (nscd.threads = 2, the threaded block sweep): below
+  ``nscd.solver.Params.threaded_min_contacts`` (8000 iterated contacts, about 4000 disks) a
+  step uses the serial sweep, so on a small scene the series must be bitwise the reference's
+  and the time the same (the threaded sweep's gain at scale is in the nscd_threaded_* results).
 * ``warm_start_off`` (nscd.warm_start = false): only if the key exists in the scene model
   (H1 is adding it); otherwise the JSON says it was not available.
 """
@@ -54,9 +57,10 @@ sys.path.insert(0, str(ROOT))
 QUANTITIES = ("mu", "phi", "z", "h_mean", "mu_wall")
 
 
-def variants(strain: float, warm_start: bool) -> list[tuple[str, list[str]]]:
+def variants(strain: float, summary_every: float, warm_start: bool) -> list[tuple[str, list[str]]]:
     v = [("frictionless", ["particles.friction=0.0"]),
-         ("summary_only", [f"run.output_every={strain / 2!r}"]),
+         ("summary_only", [f"run.output_every={summary_every!r}"]),
+         ("no_summary_frames", [f"run.output_every={strain / 2!r}"]),
          ("fixed_lists", ['nscd.list_rebuild="fixed"', "nscd.n_ver=10", "nscd.n_super=20",
                           "nscd.super_distance=0.5"]),
          ("no_extrapolation", ["nscd.extrapolate_every=0"]),
@@ -119,6 +123,10 @@ def compare_rows(ref: dict, row: dict) -> dict:
             continue
         se = math.hypot(ea, eb)
         d[q] = round((b - a) / se, 3) if se > 0 else (0.0 if a == b else float("inf"))
+    for q in QUANTITIES:
+        a, b = ref.get(q), row.get(q)
+        d[q + "_rel"] = (round((b - a) / abs(a), 5) if None not in (a, b) and a != 0
+                         and math.isfinite(a) and math.isfinite(b) else None)
     sa, sb = ref.get("_series"), row.get("_series")
     d["series_bitwise_equal"] = bool(
         sa is not None and sb is not None and sa.keys() == sb.keys()
@@ -144,7 +152,10 @@ def main(argv=None) -> int:
         # warm the kernels (numba cache load) so the first timed run is not charged for it
         run_one(Path(a.scene), [*base[:0], "run.strain=0.02", "run.steady_from=0.0",
                                 "run.output_every=0.005"], Path(tmp) / "warmup")
-        plan = [("reference", [])] + variants(a.strain, warm) + [("reference_again", [])]
+        # the fewest frames that still give a summary: min_frames (5) in the steady window
+        summary_every = round((a.strain - a.steady_from) / 6, 6)
+        plan = ([("reference", [])] + variants(a.strain, summary_every, warm)
+                + [("reference_again", [])])
         for name, sets in plan:
             r = run_one(Path(a.scene), base + sets, Path(tmp) / name)
             runs[name] = r

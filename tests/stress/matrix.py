@@ -18,7 +18,7 @@ from pathlib import Path
 from .stress_cases import BOUNDS, CASES, ROOT, measure, resolve_sets, run_case, verdict
 
 KEYS = ("force_ratio", "wall_momentum", "force_balance", "yy_vs_wall", "xy_vs_wall", "mu",
-        "mu_wall", "neg_xy_fraction", "h_drift", "block_force_balance", "h_block_range", "summary_yy_vs_wall", "steady", "max_overlap", "mean_overlap", "sweeps_mean",
+        "mu_wall", "neg_xy_fraction", "h_drift", "block_force_balance", "h_block_range", "summary_yy_vs_wall", "summary_yy_z", "steady", "max_overlap", "mean_overlap", "sweeps_mean",
         "cap_fraction", "residual_mean", "max_step_dver", "dt", "compression_time_s",
         "shear_wall_s", "steps", "strain")
 

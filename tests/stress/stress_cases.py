@@ -48,6 +48,10 @@ BOUNDS = {
     # largest MD overlap: a few times the static d / kappa, and never a large part of d
     "overlap_md_kappa": 50.0,
     "overlap_md_abs": 0.2,
+    # the summary's sigma_yy (contact + kinetic, sampled on the frames only: single frames
+    # scatter by tens of percent, so it is held to its own standard error, when it has one)
+    # against the wall stress <F_top,y> / L of every step
+    "summary_z": 4.0,
 }
 
 
@@ -206,6 +210,9 @@ def measure(case: Case, run: dict) -> dict:
         "h_block_range": (float((max(blocks_h) - min(blocks_h)) / np.mean(blocks_h))
                           if blocks_h else float("nan")),
         "summary_yy_vs_wall": abs(sy - fy / L) / scene.pressure if _finite(sy) else None,
+        "summary_yy_z": (abs(sy - fy / L) / s["sigma_yy_err"]
+                         if _finite(sy) and _finite(s.get("sigma_yy_err")) and s["sigma_yy_err"] > 0
+                         else None),
         "steady": s.get("steady"),
         "max_overlap": s.get("max_overlap"),
         "mean_overlap": s.get("mean_overlap"),
@@ -264,8 +271,10 @@ def verdict(case: Case, m: dict) -> list[str]:
         lim = min(b["overlap_md_abs"], b["overlap_md_kappa"] / m["kappa"])
     if not (_finite(ov) and ov <= lim):
         bad.append(f"max_overlap = {ov} d > {lim:.3g} d")
-    if "summary_vs_wall" in b and not (m["summary_yy_vs_wall"] or float("inf")) <= b["summary_vs_wall"]:
-        bad.append(f"summary_yy_vs_wall = {m['summary_yy_vs_wall']} > {b['summary_vs_wall']}")
+    z = m.get("summary_yy_z")
+    if z is not None and not z <= b["summary_z"]:
+        bad.append(f"summary sigma_yy is {z:.2g} of its standard errors off the wall stress "
+                   f"(bound {b['summary_z']})")
     if "drift" in b:
         if not m["h_block_range"] <= b["drift"]:
             bad.append(f"h_block_range = {m['h_block_range']:.3g} > {b['drift']}")
@@ -278,12 +287,12 @@ def verdict(case: Case, m: dict) -> list[str]:
 # the matrix
 # --------------------------------------------------------------------------
 
-#: collisional flows (I = 0.1 - 0.3): the kinetic stress (not in the series) is part of the
-#: wall stress, so the contact-only series gets a looser bound; the summary's contact + kinetic
-#: sigma_yy (sampled on the frames only, 15-40 of them: single frames scatter by tens of
-#: percent) is held to "summary_vs_wall"; MD impacts at the collisional speeds overlap more
-#: than the static d / kappa (LAMMPS at I = 0.3: 58 / kappa)
-COLLISIONAL = {"stress_vs_wall": 0.15, "summary_vs_wall": 0.15, "overlap_md_kappa": 100.0}
+#: collisional flows (I = 0.1 - 0.3): the contact-stress series departs from the wall stress
+#: by more than the kinetic stress explains (measured at I = 0.3: NSCD 7 %, LAMMPS 15 % at
+#: strain 1, kinetic part 2 %; reported, not explained), so it gets a looser bound; MD impacts
+#: at the collisional speeds overlap more than the static d / kappa (LAMMPS at I = 0.3:
+#: 58 / kappa)
+COLLISIONAL = {"stress_vs_wall": 0.15, "overlap_md_kappa": 100.0}
 
 
 def _c(*a, **k) -> Case:

@@ -74,7 +74,7 @@ def test_case_ids_unique_and_quick_subset_known():
 def _m(**kw):
     base = {"rc": 0, "message": "", "cost_s": 1.0, "written": True, "summary": True, "nan": False,
             "force_balance": 0.0, "yy_vs_wall": 0.0, "xy_vs_wall": 0.0, "max_overlap": 0.001,
-            "kappa": 1e4, "summary_yy_vs_wall": 0.0, "h_block_range": 0.0,
+            "kappa": 1e4, "summary_yy_vs_wall": 0.0, "summary_yy_z": 1.0, "h_block_range": 0.0,
             "block_force_balance": 0.0}
     base.update(kw)
     return base
@@ -89,6 +89,7 @@ def _m(**kw):
     ({"max_overlap": 0.04}, "max_overlap"),
     ({"max_overlap": float("nan")}, "max_overlap"),
     ({"rc": 1, "message": "xval: run failed: x"}, "exit 1"),
+    ({"summary_yy_z": 5.0}, "standard errors"),
 ])
 def test_verdict_flags_garbage(kw, expect):
     """The verdict itself: each violated bound of a stable case is named."""
