@@ -405,10 +405,13 @@ def window_dump_text(path: str, every: int) -> str:
     """The window record's samples: every ``every`` steps a ``dump local`` (id
     ``xwin``) of the touching pairs' ids, both positions and the force on the
     first (columns of ``md_reference.liggghts.WINDOW_COLUMNS``), from which
-    f . (x_1 - x_2) > 0 (force-carrying) is decided; 9 significant digits."""
+    f . (x_1 - x_2) > 0 (force-carrying) is decided. Positions with 7
+    significant digits (branch vectors to 1e-5 d), forces with 3 (the sign of
+    f . l is wrong only for |f_n| below ~1e-3 |f|, pairs at the edge of the
+    criterion): the text volume is what this record costs in LIGGGHTS."""
     c = PAIR_LOCAL_COLUMNS
     cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy"))
-    fmt = "%d %d " + " ".join(["%.9g"] * 6)
+    fmt = "%d %d " + " ".join(["%.7g"] * 4 + ["%.3g"] * 2)
     return (f"dump xwin all local {int(every)} {path} {cols}\n"
             f'dump_modify xwin format "{fmt}"\n')
 
