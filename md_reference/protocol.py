@@ -16,11 +16,18 @@ engines:
   KE runaway, NaN) and for Ctrl-C (:func:`xval.engine_api.raise_if_interrupted`),
   and may write a frame or a checkpoint. Both engines continue a chunk with
   ``run N pre no post no`` (no new setup) unless a command was issued since the
-  last run. Measured on the 600-disk bench scene (benchmarks/bench_md.py
-  ``--chunks``): a LIGGGHTS chunk with a full setup costs about 1.5-3 ms more
-  than one with ``pre no`` (10-15 % of a 100-step chunk), the Python side of a
-  chunk (series, overlaps) well under 1 ms; 100 steps is 1/38 of a frame
-  interval at the default I_e = 0.01 and 10-25 ms of wall time (interrupts).
+  last run. Why 100 steps for both (measured on 658 atoms, 2 loaded cores):
+  a LIGGGHTS ``run`` with its full setup costs 1.4-3 ms more than one with
+  ``pre no`` (10-15 % of a 100-step chunk of 18-27 ms, so LIGGGHTS's former
+  full setup per chunk forced chunks of up to 20000 steps), a ``pre no`` round
+  trip through its stdin about 0.3-1 ms; the LAMMPS chunk boundary is the
+  overlap sample (``compute pdist`` from memory) and cannot move without
+  changing its checkpoint steps, hence its bits. 100 steps is 1/38 of a frame
+  interval at the default I_e = 0.01, and 10-25 ms of wall time between two
+  Ctrl-C checks. End to end (benchmarks/bench_md_native.py, 552 atoms,
+  20000 shear steps, without the window record): the pipeline runs 8 %
+  (LAMMPS) and 26 % (LIGGGHTS) slower than the bare engine reading the same
+  input with the same dumps.
 * Compression: windows of ``settle_window`` steps; the settle rule
   (:func:`md_reference.common.settle_check` against
   :func:`md_reference.common.settle_ke_scale`) at each window end; checkpoints
@@ -33,7 +40,12 @@ engines:
   ``active``) at some sampled step whose strain lies in (s_f - run.z_window,
   s_f]; sampled every :func:`window_every` steps from the engine's own pair
   data, only while a window is open (plus the frame's own contacts), and None
-  for a window not observed whole (frame 0, a resume inside it).
+  for a window not observed whole (frame 0, a resume inside it). Its cost
+  (bench_md_native.py, the same run): +31 % of the shear wall time in LAMMPS
+  (a ``run`` break and a pair-list read every 12 steps while the windows, half
+  of the shear at the defaults, are open), +126 % in LIGGGHTS (the text of a
+  ``dump local`` of ~1000 pairs every 12 steps, formatted by LIGGGHTS and
+  parsed here). XVAL_MD_WINDOW_EVERY=0 turns it off.
 * Overlap statistics of the shear stage over every contact sample
   (:data:`md_reference.common.OVERLAP_SAMPLING`), blow-up in both stages.
 * Checkpoint = the engine's restart file + ``checkpoint.json`` (the
