@@ -12,7 +12,9 @@ How a run goes
    (:mod:`md_reference.lammps_driver`) in a subprocess: ``python -m
    md_reference.lammps_driver DIR``, or under ``mpiexec -n N`` (the mpich
    package's) for ``--mpi N``. LAMMPS writes ``log.lammps`` into DIR.
-2. The driver issues the commands through the LAMMPS Python module in chunks:
+2. The driver runs the shared MD protocol (:class:`md_reference.protocol.Protocol`)
+   with the LAMMPS adapter (:class:`md_reference.lammps_driver.LammpsEngine`),
+   which issues the commands through the LAMMPS Python module in chunks:
    compression (windows of ``settle_window`` steps, until |dh/dt| / h and the
    grains' translational KE / (1/2 M v(h)^2) stay below
    compression.settle_tolerance for two windows (:func:`md_reference.common.settle_check`),
