@@ -108,7 +108,7 @@ def _draw_pile(ax, geom, r, title, colour):
 def run(out: Path, quick: bool = False) -> dict:
     plt = mpl()
     n_starts = 4 if quick else 15
-    md_settings = [(1e4, 0.25), (1e4, 0.5), (1e4, 1.0)] if quick else \
+    md_settings = [(1e3, 0.5), (1e4, 0.25), (1e4, 0.5), (1e4, 1.0)] if quick else \
         [(1e3, 0.5), (1e4, 0.25), (1e4, 0.5), (1e4, 1.0), (1e5, 0.5)]
     ns2, md2 = two_supports(n_starts, md_settings)
     W = ns2[0]["weight"]
@@ -136,7 +136,7 @@ def run(out: Path, quick: bool = False) -> dict:
                 mfc="none", ms=8, label=f"NSCD, warm starts, sweep {names[order]}")
     for r in md2:
         ax.plot(r["T"][0] / W, r["N"][0] / W, "*", color=MD_C, ms=13)
-        ax.annotate(f"k_t/k_n={r["kt_ratio"]:g}", (r["T"][0] / W, r["N"][0] / W),
+        ax.annotate(f"k_t/k_n={r['kt_ratio']:g}", (r["T"][0] / W, r["N"][0] / W),
                     fontsize=7, xytext=(6, -10), textcoords="offset points", color=MD_C)
     ax.plot([], [], "*", color=MD_C, ms=13, label="MD (LAMMPS) after settling")
     ax.set(xlabel="T1 / W (tangential force of the left support)", ylabel="N1 / W",

@@ -180,12 +180,20 @@ class MDCollision:
 
 def collision(scene, r1: float, r2: float, speed: float, *, angle: float = 0.0,
               support: bool = False, gravity: float = 0.0, phase: float = 0.3,
-              spin: float = 0.0) -> MDCollision:
+              spin: float = 0.0, dt_over_tc: float | None = None) -> MDCollision:
     """Disk 1 hits disk 2 (at rest, or a support) in LAMMPS; geometry of
     :func:`nscd.probes.collision` (disk 1 falls along -y, impact normal
     (sin angle, cos angle)); the touch falls ``phase`` of a step after a whole
-    number of steps. Friction: particles.friction (walls.friction on a support)."""
+    number of steps. Friction: particles.friction (walls.friction on a support).
+
+    ``dt_over_tc`` replaces the time step by that fraction of t_c (of two d_min
+    disks) keeping the mapping's dashpot (calibrated at the scene's md.dt_fraction):
+    a probe past the scene's stability bound (md.dt_fraction <= 0.1 is enforced
+    for runs), to show what the bound protects against."""
     p = soft_contact_parameters(scene)
+    if dt_over_tc is not None:
+        import dataclasses
+        p = dataclasses.replace(p, dt=float(dt_over_tc) * p.t_c, dt_fraction=float(dt_over_tc))
     c = r1 + r2
     n0 = np.array([math.sin(angle), math.cos(angle)])
     x_touch = c * n0

@@ -106,6 +106,7 @@ class CollisionResult:
         exact (dict): :func:`closed_form_collision` at the touch configuration.
         dt (float): time step [s].
         n_impact ((2,) float): contact normal at first touch (from 2 to 1).
+        max_overlap (float): largest overlap r1 + r2 - |x1 - x2| at the end of a step [m].
     """
     time: np.ndarray
     impulse: np.ndarray
@@ -117,17 +118,19 @@ class CollisionResult:
     exact: dict
     dt: float
     n_impact: np.ndarray
+    max_overlap: float = 0.0
 
 
 def collision(r1: float, r2: float, density: float, speed: float, *, angle: float = 0.0,
               e: float = 0.0, mu: float = 0.0, support: bool = False, gravity: float = 0.0,
-              dt: float = 1e-5, spin: float = 0.0, tol: float = 1e-12) -> CollisionResult:
+              dt: float = 1e-5, spin: float = 0.0, tol: float = 1e-12,
+              activation: str | None = None, phase: float = 0.3) -> CollisionResult:
     """Disk 1 hits disk 2 (at rest, or a fixed support disk when ``support``).
 
     Disk 2 sits at the origin; disk 1 approaches it along -n_0 with
     n_0 = (sin angle, cos angle) (the normal at impact, from 2 to 1; angle 0:
     disk 1 falls vertically onto disk 2), its velocity (0, -speed), so ``angle``
-    is the obliquity of the impact. It starts 5.3 steps of travel before touch
+    is the obliquity of the impact. It starts 5 + ``phase`` steps of travel before touch
     (the touch falls inside a step, as in any run). With ``gravity`` > 0 the
     free disks fall along -y at that acceleration [m/s^2]; the start velocity is
     then the one giving ``speed`` at touch.
@@ -147,13 +150,15 @@ def collision(r1: float, r2: float, density: float, speed: float, *, angle: floa
         dt (float): time step [s].
         spin (float): initial angular velocity of disk 1 [rad/s].
         tol (float): NLGS tolerance [-].
+        activation (str | None): "closed" or "gap" (default: as said above).
+        phase (float): fraction of a step at which the touch falls, in (0, 1) [-].
     """
     if speed <= 0 or not abs(angle) < 0.5 * math.pi:
         raise ValueError("collision: speed must be > 0 and |angle| < pi/2")
     n0 = np.array([math.sin(angle), math.cos(angle)])
     x_touch = (r1 + r2) * n0
     vel = np.array([0.0, -speed])
-    travel = 5.3 * speed * dt
+    travel = (5.0 + phase) * speed * dt
     # distance along -y to the touch point so that the gap closes after `travel` of path
     x1 = x_touch + np.array([0.0, travel])
     v_start = np.array([0.0, -math.sqrt(max(speed ** 2 - 2.0 * gravity * travel, 0.0))]) \
@@ -161,7 +166,7 @@ def collision(r1: float, r2: float, density: float, speed: float, *, angle: floa
     L = 1000.0 * (r1 + r2)
     shift = np.array([0.5 * L, 0.0])
     p = Params(dt=dt, dver=0.5 * r1, length=L, e=e, mu_gg=mu, mu_gw=mu,
-               activation="closed" if e > 0 else "gap", tol=tol, iter_max=10000,
+               activation=activation or ("closed" if e > 0 else "gap"), tol=tol, iter_max=10000,
                gravity=(0.0, -gravity), series_every=10 ** 9)
     if support:
         s = make_system([x1 + shift], [r1], density, p, v=[v_start], w=[spin],
@@ -175,9 +180,13 @@ def collision(r1: float, r2: float, density: float, speed: float, *, angle: floa
     m2 = math.inf if support else 1.0 / s.inv_m[1]
     n_steps = int(math.ceil(travel / (speed * dt))) + 12
     times, imps = [], []
+    ov = 0.0
+    other = (s.wall_positions()[0] if support else None)
     for _ in range(n_steps):
         v0 = s.v[0].copy()
         advance(s, 1)
+        x2 = other if support else s.x[1]
+        ov = max(ov, r1 + r2 - float(np.linalg.norm(s.x[0] - x2)))
         imps.append(m1 * (s.v[0] - v0) - m1 * np.array([0.0, -gravity]) * dt)
         times.append(s.time)
     t_touch = travel / speed  # (with gravity: to O(g dt / speed))
@@ -186,7 +195,8 @@ def collision(r1: float, r2: float, density: float, speed: float, *, angle: floa
     return CollisionResult(time=np.array(times) - t_touch, impulse=imp,
                            v1=s.v[0].copy(), v2=np.zeros(2) if support else s.v[1].copy(),
                            w1=float(s.w[0]), w2=0.0 if support else float(s.w[1]),
-                           total_impulse=imp.sum(axis=0), exact=exact, dt=dt, n_impact=n0)
+                           total_impulse=imp.sum(axis=0), exact=exact, dt=dt, n_impact=n0,
+                           max_overlap=ov)
 
 
 # --------------------------------------------------------------------------- resting scenes
