@@ -138,7 +138,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "strain 30 (statistics over 25) instead of 60: about half as many blocking events "
                       "per rate, so the period's error is about 1.4x larger; four rates instead of five",
            "full": "the source's cell and strain", "tiny": _TINY},
-          {"reduced": "about 5-10 min of core time (1.1M NSCD steps of 40 disks)"}),
+          {"reduced": "measured: 21.7 core-min (1304 s with --workers 1 at load 9-10 on this 2-core "
+                      "machine; 1.1M NSCD steps of 40 disks)"}),
     Study("roughness_transition", "the start of shear from rest: velocity profiles and gammadot*/gamma_e "
           "against the wall roughness", "roughness_transition.toml",
           "walls.roughness_ratio R = 0.25 ... 0.65 at k = 1.7",
