@@ -411,7 +411,7 @@ def window_dump_text(path: str, every: int) -> str:
     criterion): the text volume is what this record costs in LIGGGHTS."""
     c = PAIR_LOCAL_COLUMNS
     cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy"))
-    fmt = "%d %d " + " ".join(["%.7g"] * 4 + ["%.3g"] * 2)
+    fmt = "%.10g %.10g " + " ".join(["%.7g"] * 4 + ["%.3g"] * 2)   # ids are doubles here
     return (f"dump xwin all local {int(every)} {path} {cols}\n"
             f'dump_modify xwin format "{fmt}"\n')
 

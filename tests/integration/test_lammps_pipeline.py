@@ -381,10 +381,18 @@ def assert_window_record(t, scene) -> None:
     assert t.window_strain == scene.run.z_window
     n = t.n_grains
     zw, zr = [], []
+    r = t.f["sample/radius"][:]
     for k in shear[1:]:
         f = t.frame(int(k))
         i, j = f.window_pairs
         assert np.all(i < j) and len(np.unique(i * 10 ** 6 + j)) == len(i)
+        assert np.all(i >= 0) and np.all(j < len(r)) and not np.any((i >= n) & (j >= n))
+        # pairs that touched within the window are neighbours at its end
+        # (relative displacements over z_window strain are far below d)
+        pos = np.vstack([f.position, f.wall_position])
+        b = pos[i] - pos[j]
+        b[:, 0] -= t.length * np.round(b[:, 0] / t.length)
+        assert np.all(np.hypot(b[:, 0], b[:, 1]) < r[i] + r[j] + 0.5 * scene.d)
         c = f.contacts
         act = c["active"].astype(bool)
         lo, hi = np.minimum(c["i"], c["j"])[act], np.maximum(c["i"], c["j"])[act]
