@@ -24,7 +24,8 @@ KEYS = ("force_ratio", "wall_momentum", "force_balance", "yy_vs_wall", "xy_vs_wa
 
 
 def outcome(m: dict) -> str:
-    return {0: "stable", 1: "stopped (exit 1)", 2: "refused (exit 2)"}.get(m["rc"], f"exit {m['rc']}")
+    return {0: "stable", 1: "stopped (exit 1)", 2: "refused (exit 2)",
+            -1: "crashed (uncaught exception)"}.get(m["rc"], f"exit {m['rc']}")
 
 
 def _fmt(v, nd=3):

@@ -45,8 +45,13 @@ BOUNDS = {
     "stress_vs_wall": 0.05,
     # largest overlap of a rigid-contact run (the engine stops at 0.05 d)
     "overlap_nscd": 0.03,
-    # largest MD overlap: a few times the static d / kappa, and never a large part of d
+    # largest MD overlap [d] <= A / kappa + B I / sqrt(kappa), never above overlap_md_abs: the
+    # static part (a force chain's force ~ 10 Sigma d on k_n = kappa Sigma) and the impact part
+    # (an approach speed c gamma_e d stopped by the spring: c I sqrt(pi / 8) / sqrt(kappa) for
+    # an m_eff of two nominal disks; c = 2.4 - 3 measured at I = 0.1, kappa 1e6 and I = 0.3,
+    # kappa 1e4, so B = 3 allows c = 4.8)
     "overlap_md_kappa": 50.0,
+    "overlap_md_impact": 3.0,
     "overlap_md_abs": 0.2,
     # the summary's sigma_yy (contact + kinetic, sampled on the frames only: single frames
     # scatter by tens of percent, so it is held to its own standard error, when it has one)
@@ -103,8 +108,9 @@ def run_case(case: Case, out: Path) -> dict:
         out (Path): run directory (must not exist).
 
     Returns:
-        dict: rc (exit code), message (the last stderr line), cost_s (wall seconds of the
-        whole ``xval run``), out (the directory).
+        dict: rc (exit code; -1 for an exception that escaped ``xval.cli.main``, a traceback
+        instead of a diagnostic line), message (the last stderr line), cost_s (wall seconds
+        of the whole ``xval run``), out (the directory).
     """
     from xval.cli import main
     argv = ["run", str(BASE), "--engine", case.engine, "--out", str(out), "--quiet"]
@@ -113,7 +119,11 @@ def run_case(case: Case, out: Path) -> dict:
     err = io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stderr(err):
-        rc = main(argv)
+        try:
+            rc = main(argv)
+        except Exception as e:  # an uncaught error is a traceback, not a diagnostic line
+            rc = -1
+            print(f"uncaught {type(e).__name__}: {e}", file=err)
     cost = time.perf_counter() - t0
     lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
     return {"rc": rc, "message": lines[-1] if lines else "", "cost_s": cost, "out": out}
@@ -228,6 +238,7 @@ def measure(case: Case, run: dict) -> dict:
         m["max_step_dver"] = vmax * scene.nscd.dt / dver
     else:
         m.update({"dt": sol.get("dt"), "kappa": sol.get("kappa")})
+    m["I_nominal"] = scene.inertial_number
     return m
 
 
@@ -268,7 +279,8 @@ def verdict(case: Case, m: dict) -> list[str]:
     if case.engine == "nscd":
         lim = b["overlap_nscd"]
     else:
-        lim = min(b["overlap_md_abs"], b["overlap_md_kappa"] / m["kappa"])
+        lim = min(b["overlap_md_abs"], b["overlap_md_kappa"] / m["kappa"]
+                  + b["overlap_md_impact"] * m.get("I_nominal", 0.0) / math.sqrt(m["kappa"]))
     if not (_finite(ov) and ov <= lim):
         bad.append(f"max_overlap = {ov} d > {lim:.3g} d")
     z = m.get("summary_yy_z")
@@ -289,10 +301,9 @@ def verdict(case: Case, m: dict) -> list[str]:
 
 #: collisional flows (I = 0.1 - 0.3): the contact-stress series departs from the wall stress
 #: by more than the kinetic stress explains (measured at I = 0.3: NSCD 7 %, LAMMPS 15 % at
-#: strain 1, kinetic part 2 %; reported, not explained), so it gets a looser bound; MD impacts
-#: at the collisional speeds overlap more than the static d / kappa (LAMMPS at I = 0.3:
-#: 58 / kappa)
-COLLISIONAL = {"stress_vs_wall": 0.15, "overlap_md_kappa": 100.0}
+#: strain 1, kinetic part 2 %; at I = 0.1 over strain 10-100 NSCD is 0.6 % off: the short
+#: windows' transients), so it gets a looser bound
+COLLISIONAL = {"stress_vs_wall": 0.15}
 
 
 def _c(*a, **k) -> Case:
@@ -407,9 +418,9 @@ CASES: list[Case] = [
     _c("lammps-base", "lammps", (), what="base scene, kappa 1e4, dt_fraction 0.02"),
     _c("lammps-kappa1e2", "lammps", ("md.stiffness=1e2",), what="kappa = 1e2"),
     _c("lammps-kappa1e6", "lammps", ("md.stiffness=1e6", "loading.inertial_number=0.1",
-                                     "run.strain=0.1", "run.steady_from=0.03",
-                                     "run.output_every=0.01", "compression.max_wall_speed=1.0"),
-       slow=True, what="kappa = 1e6, I = 0.1, strain 0.1"),
+                                     "run.strain=0.5", "run.steady_from=0.2",
+                                     "run.output_every=0.02", "compression.max_wall_speed=1.0"),
+       slow=True, bounds=COLLISIONAL, what="kappa = 1e6, I = 0.1, strain 0.5"),
     _c("lammps-dtf0.1", "lammps", ("md.dt_fraction=0.1",), what="dt_fraction 0.1 (the bound)"),
     _c("lammps-dtf0.11", "lammps", ("md.dt_fraction=0.11",), expect="refused",
        match=r"md\.dt_fraction: 0\.11 exceeds the stability bound 0\.1",

@@ -111,3 +111,6 @@ def test_verdict_of_stops_checks_code_message_and_leftovers():
     md = Case("z", "lammps")
     assert verdict(md, _m(max_overlap=0.004, kappa=1e4)) == []      # 40 / kappa
     assert verdict(md, _m(max_overlap=0.006, kappa=1e4)) != []      # 60 / kappa
+    # at I = 0.3 the impacts add 3 I / sqrt(kappa) = 0.009 d
+    assert verdict(md, _m(max_overlap=0.012, kappa=1e4, I_nominal=0.3)) == []
+    assert verdict(md, _m(max_overlap=0.016, kappa=1e4, I_nominal=0.3)) != []
