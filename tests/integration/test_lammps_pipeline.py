@@ -402,13 +402,15 @@ def assert_window_record(t, scene) -> None:
     assert np.all(np.array(zw) >= np.array(zr)) and np.mean(zw) > np.mean(zr) + 0.05, (zw, zr)
 
 
+@pytest.mark.slow
 def test_window_record_at_its_sampling_interval_against_every_step(run_dir, tmp_path):
     """The window pairs sampled every k = floor(t_c / 4 dt) = 12 steps against every
     step (k = 1; LAMMPS's sampling leaves the run bit for bit unchanged, so both
     runs are the same flow): the pairs at k are a subset of those at k = 1, and
     the window coordination misses at most 0.05 (of 2-3; measured here: 0.004
     on average over 6 frames, 0.025 at most = one pair of 40 grains: a contact
-    shorter than k steps)."""
+    shorter than k steps). Slow tier: a second run of the tiny scene (15 s on a
+    quiet core, 43 s at load 10)."""
     out, scene = run_dir
     from md_reference.protocol import window_every
     from md_reference.mapping import soft_contact_parameters
