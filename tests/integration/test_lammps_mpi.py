@@ -90,13 +90,14 @@ def test_two_ranks_frames_carry_the_step_forces(tmp_path):
     from tests.integration.test_lammps_pipeline import assert_window_record
     with open_trajectory(tmp_path / "mpi" / "trajectory.h5") as t:
         d = frame_vs_series(t, t.series())
-        # the window record merges both ranks' pair samples: valid, and nearly every
-        # grain has a window pair (one rank's pairs alone would leave half of them out)
+        # the window record merges both ranks' pair samples: valid, and most grains
+        # have a window pair (1 rank, strain 1: 33-39 of 40 per frame; one rank's
+        # pairs alone would leave the grains of the other rank's domain out)
         assert_window_record(t, s)
         for k in np.nonzero(t.window_measured)[0]:
             i, j = t.frame(int(k)).window_pairs
             seen = np.unique(np.concatenate([i[i < t.n_grains], j[j < t.n_grains]]))
-            assert len(seen) >= 0.9 * t.n_grains, (k, len(seen))
+            assert len(seen) >= 0.75 * t.n_grains, (k, len(seen))
     syy = np.abs(d[:, 4]).mean()
     assert len(d) >= 4 and np.all(np.abs(d[:, :3]) < 1e-9 * syy)
     assert_overlaps_match_frames(tmp_path / "mpi" / "trajectory.h5", res.mean_overlap)
