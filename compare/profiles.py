@@ -312,7 +312,8 @@ def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int =
     out.update(tau_frames=taus, block_frames=blens)
     if min(nblk) < MIN_BLOCKS:
         out["status"] = (f"too short for a bootstrap error: {min(nblk):.1f} < {MIN_BLOCKS} blocks of "
-                         f"{BLOCK_TAU_FACTOR:g} tau")
+                         f"{BLOCK_TAU_FACTOR:g} tau (tau {max(taus):.3g} frames; L2_raw "
+                         f"{out['L2_raw']:.3g}, noise not removed)")
         out["diff_err"] = [math.nan] * len(d)
         return out
     rng = np.random.default_rng(seed)

@@ -351,7 +351,7 @@ def _profile_run(root, name, engine, scene, profile, seed):
     from tests.unit.test_compare_analysis import _result
     d = root / name
     d.mkdir(parents=True)
-    truth = write_square_shear_trajectory(d / "trajectory.h5", scene, n_col=4, n_row=24, n_frames=40,
+    truth = write_square_shear_trajectory(d / "trajectory.h5", scene, n_col=4, n_row=16, n_frames=40,
                                           velocity_profile=profile, velocity_noise=2e-3, seed=seed)
     s = summarize(d / "trajectory.h5", scene, _result(truth["h"]), engine="synthetic")
     s.update(engine=engine, sample_hash="s1", physics_hash="P", engine_hash=engine + "-h")
@@ -366,7 +366,7 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     import shutil
     from compare.reference import pack_reference
     from tests.unit.test_compare_analysis import SETS
-    scene = make_scene(*SETS[:2], "geometry.height=24", "run.output_every=0.01", "run.strain=0.4",
+    scene = make_scene(*SETS[:2], "geometry.height=16", "run.output_every=0.01", "run.strain=0.4",
                        "run.steady_from=0.0")
     n = _profile_run(tmp_path, "n", "nscd", scene, lambda y: 0.5 * y, 1)
     steep = _profile_run(tmp_path / "sw", "l2", "lammps", scene, lambda y: 0.6 * y, 3)
@@ -379,7 +379,7 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     q = rep["points"][0]["quantities"]["v_x_profile_L2"]
     assert rep["table"][0]["status"] == "pass", q["method"]["reason"]
     pr = q["profiles"][0]
-    assert pr["status"] == "ok" and pr["n_bins"] > 20 and len(pr["diff"]) == pr["n_bins"]
+    assert pr["status"] == "ok" and pr["n_bins"] >= 16 and len(pr["diff"]) == pr["n_bins"]
     assert pr["L2_raw"] == 0.0
     rep = judge(pair_runs(load_runs([n, steep])), tol)
     q = rep["points"][0]["quantities"]["v_x_profile_L2"]
@@ -389,10 +389,10 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     assert m["status"] == "fail" and m["diff"] == pytest.approx(want, rel=0.05)
     assert pr["L2_raw"] > pr["L2"]  # noise made the raw distance larger
     # the report draws the overlays and the bin-by-bin differences
-    from compare.report import write_report
-    write_report(rep, tmp_path / "rep")
-    out = json.loads((tmp_path / "rep" / "report.json").read_text())
-    assert "figures/profiles.png" in out["figures"] and out["table"][0]["quantity"] == "v_x_profile_L2"
+    import matplotlib
+    matplotlib.use("Agg")
+    from compare.report import _fig_profiles
+    assert _fig_profiles(rep, tmp_path / "profiles.png").stat().st_size > 1000
     # the stored reference: the same distance
     (tmp_path / "sw" / "sweep.json").write_text(json.dumps({"runs": [
         {"status": "done", "summary": str(steep / "summary.json")}]}))

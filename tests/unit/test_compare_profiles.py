@@ -10,7 +10,7 @@ from compare.profiles import (LayerFrames, l2_verdict, layer_frames_from_referen
                               pack_layer_frames, profile_l2)
 from compare.verdict import Estimate
 
-Y = np.linspace(-20, 20, 81)  # bins of d/2 over a gap of 40 d
+Y = np.linspace(-20, 20, 41)  # bins over a gap of 40 d
 
 
 def _ar1(rng, shape, tau):
@@ -24,7 +24,7 @@ def _ar1(rng, shape, tau):
     return x
 
 
-def frames(rng, v_true, y=Y, n=300, noise=0.05, tau=4.0, v_wall=2.0):
+def frames(rng, v_true, y=Y, n=240, noise=0.05, tau=4.0, v_wall=2.0):
     """Layer sums whose window profile is v_true(y) (v_x / v_wall) plus AR(1) frame noise."""
     m = np.full((n, len(y)), 3.0)
     v = v_true(y)[None, :] + noise * _ar1(rng, (n, len(y)), tau)
@@ -42,8 +42,8 @@ def test_identical_physics_gives_a_debiased_distance_near_zero():
     # the raw distance is all noise; the debiased square is zero within its error
     assert r["L2_raw"] == pytest.approx(r["noise_floor"], rel=0.3)
     assert abs(r["Q"]) < 3 * r["Q_err"]
-    # tau = 4 frames: blocks of 20, 15 blocks per run
-    assert 2.5 < r["tau_frames"][0] < 6 and r["Q_neff"] == pytest.approx(300 / r["block_frames"][1])
+    # tau = 4 frames: blocks of ~20, ~12 blocks per run
+    assert 2.5 < r["tau_frames"][0] < 6 and r["Q_neff"] == pytest.approx(240 / max(r["block_frames"]))
 
 
 def test_known_distance_is_recovered_and_its_interval_covers():

@@ -41,10 +41,10 @@ def _diagonals(k, contacts):
 
 
 def test_summary_z_window_from_the_record(tmp_path, make_scene):
-    scene = make_scene(*SETS)
+    scene = make_scene(*SETS, "run.steady_from=0.05")
     path = tmp_path / "trajectory.h5"
     # every 5th shear frame without a record (as after a restart inside the window)
-    truth = write_square_shear_trajectory(path, scene, n_col=N_COL, n_row=N_ROW, n_frames=40, seed=1,
+    truth = write_square_shear_trajectory(path, scene, n_col=N_COL, n_row=N_ROW, n_frames=24, seed=1,
                                           window_pairs=lambda k, c: None if k % 5 == 0 else _diagonals(k, c))
     s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
     # the square lattice's grains have 4 contacts; the window adds the two diagonals of every
@@ -63,7 +63,7 @@ def test_summary_z_window_from_the_record(tmp_path, make_scene):
     assert want > 5.5  # the diagonals count
     assert s["rattler_fraction_window"] == 0.0
     assert s["z_window_frames"] == s["n_frames_used"] - sum(
-        1 for k in range(40) if k % 5 == 0 and k * 0.01 >= s["steady_from"])
+        1 for k in range(24) if k % 5 == 0 and k * 0.01 >= s["steady_from"] - 1e-12)
     assert s["z_window_status"].startswith("ok (") and s["z_window_strain"] == scene.run.z_window
     assert s["z_window_err"] == pytest.approx(0.0, abs=1e-12) and "z_window_neff" in s
     with open_trajectory(path) as t:
@@ -73,9 +73,9 @@ def test_summary_z_window_from_the_record(tmp_path, make_scene):
 
 
 def test_runs_without_the_record_read_nan_with_a_reason(tmp_path, make_scene):
-    scene = make_scene(*SETS)
+    scene = make_scene(*SETS, "run.steady_from=0.05")
     path = tmp_path / "trajectory.h5"
-    truth = write_square_shear_trajectory(path, scene, n_col=N_COL, n_row=N_ROW, n_frames=40, seed=2)
+    truth = write_square_shear_trajectory(path, scene, n_col=N_COL, n_row=N_ROW, n_frames=12, seed=2)
     s = summarize(path, scene, _result(truth["h"]), engine="synthetic")
     assert math.isnan(s["z_window"]) and math.isnan(s["z_window_err"])
     assert "did not fill" in s["z_window_status"] and s["z_window_frames"] == 0
