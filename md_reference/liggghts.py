@@ -54,9 +54,7 @@ Measured engine differences (see the README of the report / the tests):
 """
 from __future__ import annotations
 
-import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np

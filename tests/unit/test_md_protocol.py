@@ -6,7 +6,6 @@ whole), the frames' schedule, and the LIGGGHTS window-dump parser.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
