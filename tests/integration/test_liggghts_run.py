@@ -294,3 +294,14 @@ def test_cli_run_writes_summary(tmp_path):
     assert s["solver"]["inertia"] == "sphere"
     for key in ("mu", "phi", "z", "h_mean", "sigma_yy"):
         assert key in s
+
+
+def test_window_record(tiny_run):
+    """The LIGGGHTS window record (dump local every k steps inside each window):
+    every shear frame after strain 0 observed whole, distinct pairs including the
+    frame's force-carrying contacts, z_window above the frame's z_raw."""
+    from tests.integration.test_lammps_pipeline import assert_window_record
+    scene, out, res = tiny_run
+    with open_trajectory(out / "trajectory.h5") as t:
+        assert_window_record(t, scene)
+    assert res.solver["window_samples"] > 0
