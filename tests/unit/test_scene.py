@@ -241,3 +241,16 @@ def test_console_script_help_lists_subcommands():
     out = subprocess.run(exe, capture_output=True, text=True, check=True).stdout
     for sub in ("run", "sweep", "compare", "bench", "study", "demo"):
         assert sub in out
+
+
+def test_every_shipped_scene_passes_every_engine_input_check():
+    # a shipped scene that an engine refuses at input is a defect of the scene file
+    # (the full-size studies once moved the walls 0.03-0.06 d per step with d_ver = 0.1 d)
+    from md_reference import lammps, liggghts
+    from nscd import simulation
+    from xval.engine_api import RunOptions
+    for f in sorted(INPUTS.glob("*.toml")):
+        s = load_scene(f)
+        simulation.check(s, RunOptions())
+        lammps.check(s, RunOptions())
+        liggghts.check(s, RunOptions())
