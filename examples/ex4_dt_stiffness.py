@@ -159,7 +159,11 @@ def run(out: Path, quick: bool = False, bench=STORED_BENCH, stress=STORED_STRESS
     srows = read_stress(stress)
     res["stress"] = stress_series(srows) if srows else None
 
-    fig, ax = plt.subplots(1, 5, figsize=(22, 4.4))
+    fig, axs = plt.subplots(2, 3, figsize=(16, 9))
+    ax = axs.ravel()
+    ax[5].axis("off")
+    ax[5].text(0.0, 0.95, __doc__.split("Panels:")[1].split("Run:")[0].strip(), va="top", fontsize=8,
+               family="monospace", transform=ax[5].transAxes)
     f = np.array([r["dt_over_tc"] for r in md_rows])
     for k, ph in enumerate(phases):
         ax[0].plot(f, [r["e"][k] for r in md_rows], ".", color=MD_C, alpha=0.5)
