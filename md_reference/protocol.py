@@ -553,7 +553,7 @@ class Protocol:
         st = self.state
         if math.isfinite(self.win.begin_strain) or self.every <= 0:
             return
-        start = min(st.next_frame_strain, self.scene.run.strain) - self.zw
+        start = self._recorded_from(st.next_frame_strain) - self.zw
         if strain_next >= start * (1 - 1e-9):
             self.win.begin_strain = st.strain
             self.win.samples = []
@@ -567,6 +567,8 @@ class Protocol:
         st, win = self.state, self.win
         if not math.isfinite(win.begin_strain):
             return None
+        if not self._recorded(min(st.next_frame_strain, self.scene.run.strain)):
+            return None          # not a recorded frame: a later frame's window may be open
         t0 = time.perf_counter()
         lo = st.strain - self.zw
         whole = win.begin_strain <= lo + 1e-12 * max(1.0, abs(lo))
@@ -585,7 +587,7 @@ class Protocol:
             u = np.unique(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
             pairs = (u // self.nbody, u % self.nbody)
             st.window_samples += int(sel.sum())
-        nxt = min(self._next_goal(), self.scene.run.strain) - self.zw
+        nxt = self._recorded_from(self._next_goal()) - self.zw
         if st.strain >= nxt * (1 - 1e-9):     # the next window is open already: trim
             win.samples = [x for x, s in zip(win.samples, strain_at) if s > nxt]
             first = max(0, int(np.searchsorted(sv, nxt, side="right")) - 1)
@@ -595,6 +597,25 @@ class Protocol:
             self.win = _Window()
         st.window_time_s += time.perf_counter() - t0
         return pairs if whole else None
+
+    def _recorded(self, g: float) -> bool:
+        """Whether the frame of target strain ``g`` gets a window record: every
+        ``run.z_window_every``-th frame of the output grid (k output_every, k a
+        multiple of it)."""
+        m, oe = self.scene.run.z_window_every, self.scene.run.output_every
+        return m <= 1 or round(g / oe) % m == 0
+
+    def _recorded_from(self, g: float) -> float:
+        """The target strain of the first recorded frame at or after target ``g``
+        (inf when none is left in the run) [-]."""
+        run = self.scene.run
+        m, oe = run.z_window_every, run.output_every
+        k = round(g / oe)
+        k = -(-k // m) * m if m > 1 else k
+        gk = k * oe
+        if gk <= run.strain * (1 + 1e-9):
+            return gk
+        return run.strain if self._recorded(run.strain) and g <= run.strain * (1 + 1e-9) else math.inf
 
     def _next_goal(self) -> float:
         """The strain of the frame after the one being written [-]."""

@@ -248,12 +248,18 @@ class RunSettings:
             (the coordination measured alike, ``/window_contacts``) [-]. The default
             0.005 is 0.5 inertial times d sqrt(rho/P) at I_e = 0.01, 25-40 times the
             default NSCD dt and the MD contact time at kappa = 1e4.
+        z_window_every (int): the window is recorded before every z_window_every-th
+            shear frame (frames k output_every with k a multiple of it; 1: every
+            frame) [-]. The default 10 (every 0.1 strain with the default
+            output_every) keeps the MD engines' pair sampling to 5 % of the shear
+            (the record costs MD a run break and a pair-list read every t_c / 4).
     """
     strain: float = _req("strain of the shear stage [-]")
     steady_from: str | float = _opt("auto", '"auto" or a strain [-]')
     output_every: float = _opt(0.01, "strain between frames [-]")
     series_every: int = _opt(10, "steps between time-series samples [-]")
     z_window: float = _opt(0.005, "strain of the force-carried window before each frame [-]")
+    z_window_every: int = _opt(10, "record the window before every n-th shear frame [-]")
 
     def validate(self):
         if self.strain <= 0:
@@ -269,6 +275,8 @@ class RunSettings:
             raise SceneError("run.series_every: must be >= 1")
         if not 0 < self.z_window <= self.strain:
             raise SceneError("run.z_window: must be in (0, run.strain]")
+        if self.z_window_every < 1:
+            raise SceneError("run.z_window_every: must be >= 1")
 
 
 @dataclass(frozen=True)

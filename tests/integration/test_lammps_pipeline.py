@@ -49,6 +49,7 @@ inertial_number = 0.05
 [run]
 strain = 1.0
 output_every = 0.05
+z_window_every = 1
 [md]
 stiffness = 1e4
 restitution = 0.1

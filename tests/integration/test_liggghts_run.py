@@ -22,7 +22,7 @@ pytestmark = [pytest.mark.needs_liggghts,
 
 TINY = ["particles.n=40", "geometry.length=8", "geometry.height=12", "md.stiffness=1e3",
         "loading.inertial_number=0.1", "run.strain=0.6", "run.output_every=0.1",
-        "compression.max_time=1.0"]
+        "compression.max_time=1.0", "run.z_window_every=1"]
 
 
 def _tiny(*more):

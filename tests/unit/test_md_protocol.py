@@ -118,7 +118,7 @@ class ScriptedEngine(P.Engine):
 def scripted(tmp_path_factory):
     sc = load_scene(DEFAULT_SCENE_PATH, ["particles.n=40", "geometry.length=8", "geometry.height=12",
                                          "run.strain=0.04", "run.output_every=0.01",
-                                         "run.z_window=0.004"])
+                                         "run.z_window=0.004", "run.z_window_every=1"])
     smp = make_sample(sc)
     p = soft_contact_parameters(sc)
     t = protocol_timings(sc, p)
@@ -211,7 +211,7 @@ def test_overlapping_windows_and_a_window_that_starts_before_shear(tmp_path):
     reaching back before the shear stage: not observed whole (None)."""
     sc = load_scene(DEFAULT_SCENE_PATH, ["particles.n=40", "geometry.length=8", "geometry.height=12",
                                          "run.strain=0.04", "run.output_every=0.01",
-                                         "run.z_window=0.015"])
+                                         "run.z_window=0.015", "run.z_window_every=1"])
     smp = make_sample(sc)
     p = soft_contact_parameters(sc)
     t = protocol_timings(sc, p)
@@ -233,3 +233,37 @@ def test_overlapping_windows_and_a_window_that_starts_before_shear(tmp_path):
     # sampling never stopped once the first window opened
     steps = np.array(eng.sampled_steps)
     assert np.all(np.diff(steps) == P.window_every(p))
+
+
+@pytest.mark.parametrize("zw", [0.004, 0.015])
+def test_window_before_every_second_frame_only(tmp_path, zw):
+    """run.z_window_every = 2: only the frames at 0.02 and 0.04 get a record (the
+    same pairs as with every frame recorded), and no pair is sampled outside
+    their windows (the MD cost of the record)."""
+    common = ["particles.n=40", "geometry.length=8", "geometry.height=12", "run.strain=0.04",
+              "run.output_every=0.01", f"run.z_window={zw}"]
+    got = {}
+    for m in (1, 2):
+        sc = load_scene(DEFAULT_SCENE_PATH, common + [f"run.z_window_every={m}"])
+        smp = make_sample(sc)
+        p = soft_contact_parameters(sc)
+        t = protocol_timings(sc, p)
+        eng = ScriptedEngine(sc, smp, p, t)
+        eng.bursts = BURSTS[:1]
+        out = tmp_path / f"m{m}"
+        out.mkdir()
+        st = P.Protocol(eng, sc, smp, p, t, out, resume=False, versions={}, quiet=True).run()
+        with open_trajectory(out / "trajectory.h5") as tr:
+            meas = list(tr.window_measured)
+            rec = tr.strain[tr.window_measured]          # the recorded frames' own strains
+            got[m] = {round(float(tr.strain[k]), 3): set(zip(*[a.tolist() for a in tr.frame(int(k)).window_pairs]))
+                      for k in np.nonzero(tr.window_measured)[0]}
+        if m == 2:
+            assert meas == [False, False, False, True, False, True]
+            chunk = t.sample_every * sc.strain_increment(st.v, p.dt, smp.height)
+            for s in eng.sampled_steps:
+                x = eng.strain_of(s)
+                assert any(-1e-15 <= g - x <= zw + chunk + 1e-12 for g in rec), (s, x, rec)
+    assert set(got[2]) == {0.02, 0.04}
+    for g in got[2]:
+        assert got[2][g] == got[1][g]
