@@ -101,7 +101,7 @@ from xval.scene import SceneError
 from .common import CHECKPOINT_FILE, OVERLAP_SAMPLING, resume_checkpoint
 from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftContactParameters,
                       data_file_text, float_text, protocol_timings, soft_contact_parameters,
-                      solver_facts)
+                      solver_facts, check_top_wall_time_step)
 
 __all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
            "pair_commands", "system_commands", "setup_script", "contact_computes",
@@ -541,6 +541,7 @@ def check(scene, options: RunOptions) -> None:
     params = soft_contact_parameters(scene, ENGINE)  # raises for md.model = hertz
     if not math.isfinite(params.dt) or params.dt <= 0:
         raise SceneError("md.dt_fraction: gives no finite time step")
+    check_top_wall_time_step(scene, params)
     if options.mpi < 1:
         raise SceneError("--mpi: must be >= 1")
     if options.mpi > 1:

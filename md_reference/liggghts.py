@@ -70,7 +70,7 @@ from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, contacts_from_pairs, fra
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
-                      solver_facts)
+                      solver_facts, check_top_wall_time_step)
 from .protocol import CHECKPOINT_STRAIN, Engine, OverlapSample, Protocol, SeriesRows, State
 
 __all__ = ["ENGINE", "available", "check", "run", "measure_restitution", "CHECKPOINT_STRAIN",
@@ -97,7 +97,7 @@ def check(scene, options: RunOptions = RunOptions()) -> None:
         SceneError: a scene this pipeline cannot run (e.g. md.model = "hertz"),
             or ``--mpi`` without ``mpirun``.
     """
-    soft_contact_parameters(scene, ENGINE)
+    check_top_wall_time_step(scene, soft_contact_parameters(scene, ENGINE))
     if options.mpi > 1:
         import shutil
         if shutil.which("mpirun") is None:

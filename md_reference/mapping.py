@@ -476,3 +476,34 @@ def solver_facts(params: SoftContactParameters) -> dict:
             "kappa": params.kappa, "k_n": params.k_n, "k_t": params.k_t,
             "e_target": params.restitution, "damping": params.damping}
 
+
+
+def top_wall_period(scene, params: SoftContactParameters) -> float:
+    """Half-period of the top wall bouncing on its contacts, t_w = pi sqrt(M_w / (n_t k_n)),
+    with every top wall disk on one grain spring in parallel (the stiffest case) [s].
+
+    The time step is set from the stiffest grain pair (``params.t_c``); a light top
+    wall on many springs oscillates faster than a grain pair collides, and the
+    explicit integrator then loses it (LAMMPS: "Lost atoms", naming no cause).
+    """
+    from xval.sample import make_sample
+    n_t = max(1, len(make_sample(scene).top_wall))
+    return math.pi * math.sqrt(scene.top_mass / (n_t * params.k_n))
+
+
+def check_top_wall_time_step(scene, params: SoftContactParameters) -> None:
+    """Refuse a top wall too light for the time step: dt / t_w above the bound
+    MD_MAX_DT_FRACTION of a contact time (:func:`top_wall_period`).
+
+    Raises:
+        SceneError: naming walls.top_mass, t_w, dt / t_w and the limit.
+    """
+    from xval.scene import MD_MAX_DT_FRACTION
+    t_w = top_wall_period(scene, params)
+    if params.dt / t_w > MD_MAX_DT_FRACTION:
+        raise SceneError(
+            f"walls.top_mass: {scene.top_mass:.3g} kg/m on its wall contacts oscillates with "
+            f"t_w = {t_w:.3g} s; dt = {params.dt:.3g} s is {params.dt / t_w:.2g} t_w, above the "
+            f"stability bound {MD_MAX_DT_FRACTION}: raise walls.top_mass (at least "
+            f"{scene.top_mass * (params.dt / t_w / MD_MAX_DT_FRACTION) ** 2:.3g} kg/m) or lower "
+            f"md.dt_fraction")

@@ -436,17 +436,11 @@ CASES: list[Case] = [
                                    "compression.max_time=3"), what="size ratio 5"),
     _c("lammps-mu0", "lammps", ("particles.friction=0.0",), what="frictionless"),
     _c("lammps-wall-light", "lammps", ("walls.top_mass=@light",), expect="refused",
-       match=r"walls\.top_mass",
-       xfail="md_reference: dt = dt_fraction t_c of the smallest grain pair ignores the "
-             "grain-top-wall contact (m_eff ~ M_w): at M_w 1e-3 x default dt / t_c,wall = 0.21 "
-             "> 0.1 and LAMMPS stops with 'ERROR: Lost atoms' (exit 1) naming neither cause "
-             "nor limit; the input check should refuse walls.top_mass (or bound dt by it)",
-       what="top wall 1e3 x lighter"),
+       match=r"walls\.top_mass.*t_w.*stability bound",
+       what="top wall 1e3 x lighter (refused: dt against the wall's period on its contacts)"),
     _c("liggghts-wall-light", "liggghts", ("walls.top_mass=@light",), expect="refused",
-       match=r"walls\.top_mass", slow=True,
-       xfail="md_reference: as lammps-wall-light (the MD dt ignores the light top wall's "
-             "contact time)",
-       what="top wall 1e3 x lighter"),
+       match=r"walls\.top_mass.*t_w.*stability bound",
+       what="top wall 1e3 x lighter (refused at input)"),
     _c("lammps-wall-heavy", "lammps", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s)"),
     _c("lammps-wall-heavy-unsettled", "lammps", ("walls.top_mass=@heavy",),

@@ -375,3 +375,22 @@ def test_overlap_mean_is_over_every_contact():
     assert (mx, n) == (5.0, 12) and tot / n == pytest.approx(1.5)
     assert common.overlap_facts(mx, tot, n, 1.0)["mean_overlap"] == pytest.approx(1.5)
     assert common.reduced_overlap_samples([], [], []) == (0.0, 0.0, 0)
+
+
+def test_top_wall_period_bounds_the_time_step():
+    # t_w = pi sqrt(M_w / (n_t k_n)): the default wall is 0.023 t_w per step, far inside
+    # the bound; a wall 100x lighter is 0.23 t_w and is refused naming walls.top_mass
+    import math
+
+    from md_reference.mapping import check_top_wall_time_step, top_wall_period
+    from xval.sample import make_sample
+    from xval.scene import DEFAULT_SCENE_PATH, SceneError, load_scene
+    s = load_scene(DEFAULT_SCENE_PATH)
+    p = soft_contact_parameters(s)
+    n_t = len(make_sample(s).top_wall)
+    assert top_wall_period(s, p) == pytest.approx(math.pi * math.sqrt(s.top_mass / (n_t * p.k_n)))
+    assert p.dt / top_wall_period(s, p) == pytest.approx(0.0232, rel=0.01)
+    check_top_wall_time_step(s, p)
+    light = s.replace(**{"walls.top_mass": s.top_mass / 100})
+    with pytest.raises(SceneError, match=r"walls\.top_mass.*0\.23 t_w"):
+        check_top_wall_time_step(light, soft_contact_parameters(light))
