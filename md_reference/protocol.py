@@ -423,6 +423,10 @@ class Protocol:
                                      f"dh/dt/h = {chk.rate:.2e}/s, KE* = {chk.ke:.2e}")
                 if chk.settled or st.step >= t.compression_max_steps:
                     st.compression_settled = chk.settled
+                    if not chk.settled and sc.run.unsettled == "stop":
+                        from xval.settle import unsettled_message
+                        raise PhysicalFailure(unsettled_message(self.engine.name, sc, h_now,
+                                                                chk.rate, chk.ke))
                     self.start_shear(h_now)
                     return
             self.checkpoint()

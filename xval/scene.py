@@ -253,6 +253,10 @@ class RunSettings:
             frame) [-]. The default 10 (every 0.1 strain with the default
             output_every) keeps the MD engines' pair sampling to 5 % of the shear
             (the record costs MD a run break and a pair-list read every t_c / 4).
+        unsettled (str): what a compression that reaches compression.max_time without
+            settling does: "stop" (the run fails, exit 1, naming the limit) or "shear"
+            (it shears the unsettled packing; summary.json says compression_settled
+            false).
     """
     strain: float = _req("strain of the shear stage [-]")
     steady_from: str | float = _opt("auto", '"auto" or a strain [-]')
@@ -260,6 +264,7 @@ class RunSettings:
     series_every: int = _opt(10, "steps between time-series samples [-]")
     z_window: float = _opt(0.005, "strain of the force-carried window before each frame [-]")
     z_window_every: int = _opt(10, "record the window before every n-th shear frame [-]")
+    unsettled: str = _opt("stop", '"stop" or "shear" when compression.max_time ends it unsettled')
 
     def validate(self):
         if self.strain <= 0:
@@ -277,6 +282,8 @@ class RunSettings:
             raise SceneError("run.z_window: must be in (0, run.strain]")
         if self.z_window_every < 1:
             raise SceneError("run.z_window_every: must be >= 1")
+        if self.unsettled not in ("stop", "shear"):
+            raise SceneError('run.unsettled: must be "stop" or "shear"')
 
 
 @dataclass(frozen=True)

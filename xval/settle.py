@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-__all__ = ["settle_ke_scale"]
+__all__ = ["settle_ke_scale", "unsettled_message"]
 
 
 def settle_ke_scale(scene, sample, density: float, h: float) -> float:
@@ -45,3 +45,12 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
     """
     m = float(np.sum(density * math.pi * np.asarray(sample.radius, np.float64) ** 2))
     return 0.5 * m * scene.wall_speed(h) ** 2
+
+
+def unsettled_message(engine: str, scene, h: float, rate: float, ke: float) -> str:
+    """The one line of a compression that reached compression.max_time unsettled."""
+    c = scene.compression
+    return (f"{engine}: compression did not settle within compression.max_time = {c.max_time:g} s "
+            f"(h = {h / scene.d:.4g} d, |dh/dt|/h = {rate:.2e} 1/s, KE/(M v(h)^2/2) = {ke:.2e}; "
+            f"tolerance {c.settle_tolerance:g}): raise compression.max_time or "
+            f"compression.max_wall_speed, or set run.unsettled = \"shear\"")

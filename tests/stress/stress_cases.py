@@ -444,10 +444,8 @@ CASES: list[Case] = [
     _c("lammps-wall-heavy", "lammps", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s)"),
     _c("lammps-wall-heavy-unsettled", "lammps", ("walls.top_mass=@heavy",),
-       expect="failed", match=r"compression.*max_time", slow=True,
-       xfail="md_reference: a compression that reaches compression.max_time unsettled "
-             "goes on to the shear (compression_settled false is only recorded)",
-       what="top wall 1e3 x heavier, default compression.max_time: not settled"),
+       expect="failed", match=r"compression did not settle within compression\.max_time", slow=True,
+       what="top wall 1e3 x heavier, default compression.max_time: not settled (stops, exit 1)"),
     _c("liggghts-kappa1e2", "liggghts", ("md.stiffness=1e2",), what="kappa = 1e2"),
     _c("liggghts-base", "liggghts", (), what="base scene, kappa 1e4"),
     _c("liggghts-dtf0.11", "liggghts", ("md.dt_fraction=0.11",), expect="refused",

@@ -267,3 +267,31 @@ def test_window_before_every_second_frame_only(tmp_path, zw):
     assert set(got[2]) == {0.02, 0.04}
     for g in got[2]:
         assert got[2][g] == got[1][g]
+
+
+
+def test_unsettled_compression_stops_unless_asked_to_shear(tmp_path, monkeypatch):
+    """compression.max_time reached unsettled: run.unsettled = "stop" fails naming the
+    limit; "shear" shears the packing and says compression_settled false."""
+    from md_reference import common
+    from xval.engine_api import PhysicalFailure
+    monkeypatch.setattr(common, "settle_check", lambda *a, **k: common.SettleCheck(
+        rate=1.0, ke=1.0, ok_windows=0, settled=False))
+    for mode in ("stop", "shear"):
+        sc = load_scene(DEFAULT_SCENE_PATH, ["particles.n=40", "geometry.length=8", "geometry.height=12",
+                                             "run.strain=0.02", "compression.max_time=0.02",
+                                             f"run.unsettled={mode}"])
+        smp = make_sample(sc)
+        p = soft_contact_parameters(sc)
+        t = protocol_timings(sc, p)
+        out = tmp_path / mode
+        out.mkdir()
+        proto = P.Protocol(ScriptedEngine(sc, smp, p, t), sc, smp, p, t, out, resume=False,
+                           versions={}, quiet=True)
+        if mode == "stop":
+            with pytest.raises(PhysicalFailure, match=r"did not settle within compression\.max_time = 0\.02 s"):
+                proto.run()
+            assert not (out / "summary.json").exists()
+        else:
+            st = proto.run()
+            assert st.compression_settled is False and st.strain >= 0.02 * (1 - 1e-9)
