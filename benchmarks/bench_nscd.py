@@ -139,6 +139,44 @@ def bench(n: int, strain: float) -> dict:
     }
 
 
+def window_overhead(n: int, strain: float, reps: int = 3, out_every: float = 0.01) -> dict:
+    """Cost of the window-pair records (the coordination measured alike): the same
+    sheared packing advanced by ``strain`` with every step recorded (track_from =
+    -inf, the records cut back after every ``out_every`` strain as the run loop
+    does after a frame) and with none (track_from = inf), alternately, ``reps``
+    times each. In a run only the steps of the windows record (z_window /
+    output_every of the shear steps, 0.5 at the defaults), so its overhead is that
+    fraction of the one measured here."""
+    import copy
+    sc, s = compressed(n)
+    h0 = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+    _set_shear(s, sc, h0)
+    s.FS[K.FS_STRAIN] = 0.0
+    S.advance(s, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=0.05)
+    times = {"on": [], "off": []}
+    records = 0
+    for _ in range(reps):
+        for mode in ("on", "off"):
+            t = copy.deepcopy(s)
+            track = -math.inf if mode == "on" else math.inf
+            target = t.strain
+            t0 = time.perf_counter()
+            while t.strain < 0.05 + strain:
+                target = min(target + out_every, 0.05 + strain)
+                S.advance(t, 10 ** 9, stage=K.STAGE_SHEAR, strain_stop=target, track_from=track)
+                if mode == "on":
+                    records = max(records, int(t.wcount[0]))
+                    t.window_records()
+                    t.keep_window_records(math.inf)
+            times[mode].append(time.perf_counter() - t0)
+    on, off = np.median(times["on"]), np.median(times["off"])
+    return {"n": n, "strain": strain, "reps": reps, "seconds_on": times["on"],
+            "seconds_off": times["off"], "median_ratio_all_steps": float(on / off),
+            "overhead_all_steps": float(on / off - 1.0),
+            "overhead_default_run": float(0.5 * (on / off - 1.0)),
+            "records_per_window_of_out_every_max": records, "load_average": _load()}
+
+
 def compressed(n: int):
     """(scene, system) of n disks compressed to the settled state (cached in /tmp)."""
     import pickle
@@ -621,7 +659,18 @@ def main(argv=None) -> int:
                     help="also time the graph-coloured sweep (--tiled; spoils later threaded timings)")
     ap.add_argument("--threaded-steps", type=int, default=0,
                     help="also time this many full threaded steps (--tiled)")
+    ap.add_argument("--window-overhead", action="store_true",
+                    help="cost of the window-pair records (every step recorded vs none)")
     a = ap.parse_args(argv)
+    if a.window_overhead:
+        r = window_overhead(int(a.n or 600), a.strain if a.strain is not None else 0.2)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        path = RESULTS / f"nscd_window_overhead_{time.strftime('%Y%m%dT%H%M%S')}.json"
+        path.write_text(json.dumps({"benchmark": "nscd_window_overhead", "results": r},
+                                   indent=2) + "\n")
+        print(json.dumps(r))
+        print(path)
+        return 0
     if a.threaded_probe is not None:
         print(json.dumps(threaded_probe(a.threaded_probe)))
         return 0

@@ -152,7 +152,8 @@ def scene_params(scene, sample) -> Params:
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
         max_time=scene.compression.max_time, series_every=scene.run.series_every,
         relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,
-        threaded=scene.nscd.threads > 1, threads=scene.nscd.threads)
+        threaded=scene.nscd.threads > 1, threads=scene.nscd.threads,
+        warm_start=scene.nscd.warm_start)
 
 
 def build_system(scene, sample=None) -> System:
@@ -204,14 +205,29 @@ def chunk_steps(prev_steps: int, prev_seconds: float, target_s: float | None = N
     return max(1, min(most, int(prev_steps * target_s / prev_seconds)))
 
 
-def _write_frame(writer: TrajectoryWriter, s: System, stage: int) -> None:
+def window_pairs(s: System, strain: float, z_window: float, observed_from: float,
+                 eps: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """The frame's window pairs (``TrajectoryWriter.write_frame``): the distinct pairs
+    with r_n > 0 at some step whose strain lies in (strain - z_window, strain], from
+    the system's window records; None when the window starts before
+    ``observed_from`` (the shear start or the resume strain of this process, less
+    ``eps``, the frame schedule's round-off) [-]."""
+    if observed_from > strain - z_window + eps:
+        return None
+    i, j, at = s.window_records()
+    keep = at > strain - z_window
+    return i[keep], j[keep]
+
+
+def _write_frame(writer: TrajectoryWriter, s: System, stage: int,
+                 window: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     c = s.contacts()
     writer.write_frame(
         step=s.step, time=s.time, strain=s.strain, stage=stage, position=s.x, velocity=s.v,
         angular_velocity=s.w, bottom_shift=s.wshift[0], top_shift=s.wshift[1],
         bottom_velocity=s.wvel[0], top_velocity=s.wvel[1],
         contacts={"i": c["i"], "j": c["j"], "force": c["force"], "branch": c["branch"],
-                  "active": c["active"]})
+                  "active": c["active"]}, window_pairs=window)
 
 
 def _save_checkpoint(path: Path, s: System, meta: dict) -> None:
@@ -367,11 +383,16 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         out_every = scene.run.output_every
         ck_every = ns.checkpoint_every
         eps = 1e-9 * out_every
+        z_window = scene.run.z_window
+        observed_from = s.strain  # the window records start here (shear start or resume)
         t0 = time.perf_counter() - float(meta["wall_time_s"])
         prog.reset()
         steps0 = s.IS[K.IS_STAGE_STEPS]
         while s.strain < total:
             next_frame = meta["k_frame"] * out_every - eps
+            # the steps of the next frame's window record their force-carrying pairs
+            # (a frame is written at the first step at or past min(k out_every, total) - eps)
+            track_from = min(meta["k_frame"] * out_every, total) - eps - z_window
             next_ckpt = meta["k_ckpt"] * ck_every - eps
             stop = min(next_frame, next_ckpt, total)
             nsteps = CHUNK_STEPS  # at most; advance() sizes the call
@@ -383,16 +404,21 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 nxt = [e for e in pending if e > k_stage]
                 if nxt:
                     nsteps = min(nsteps, nxt[0] - k_stage)
-            res = advance(nsteps, stage=K.STAGE_SHEAR, strain_stop=stop)
+            res = advance(nsteps, stage=K.STAGE_SHEAR, strain_stop=stop, track_from=track_from)
             meta["wall_time_s"] = time.perf_counter() - t0
             done_frame = False
             while s.strain >= meta["k_frame"] * out_every - eps:
                 if not done_frame:
-                    _write_frame(writer, s, STAGE_SHEAR)
+                    _write_frame(writer, s, STAGE_SHEAR,
+                                 window_pairs(s, s.strain, z_window, observed_from, eps))
                     done_frame = True
                 meta["k_frame"] += 1
             if s.strain >= total and not done_frame:
-                _write_frame(writer, s, STAGE_SHEAR)
+                _write_frame(writer, s, STAGE_SHEAR,
+                             window_pairs(s, s.strain, z_window, observed_from, eps))
+                done_frame = True
+            if done_frame:  # keep only what the next frame's window may need
+                s.keep_window_records(min(meta["k_frame"] * out_every, total) - eps - z_window)
             ck = False
             while s.strain >= meta["k_ckpt"] * ck_every - eps:
                 meta["k_ckpt"] += 1
@@ -450,6 +476,7 @@ def engine_physics(scene) -> dict:
         "solver": "nonlinear Gauss-Seidel, exact 2x2 local solves",
         "tolerance": ns.tolerance, "iter_min": ns.iter_min, "iter_max": ns.iter_max,
         "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
+        "warm_start": ns.warm_start,
         "list_rebuild": ns.list_rebuild, "verlet_distance_d": ns.verlet_distance,
     }
 
@@ -487,6 +514,7 @@ def _solver_dict(st: SolverStats, scene, shear_start_step: int) -> dict:
         "dt": ns.dt, "theta": ns.theta, "activation": ns.activation,
         "list_rebuild": ns.list_rebuild, "compression_steps": shear_start_step,
         "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
+        "warm_start": ns.warm_start,
     })
     return d
 

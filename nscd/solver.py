@@ -82,6 +82,8 @@ class Params:
         threaded_min_contacts (int): a step with fewer iterated contacts uses the
             serial sweep even when ``threaded`` (in the engine a fork/join per
             sweep cost more than it saved below about 4000 disks) [-].
+        warm_start (bool): start each step's NLGS from the previous step's impulses
+            (False: from zero, every step).
         threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
             instead of the serial reference (not bitwise reproducible across
             thread counts).
@@ -121,9 +123,12 @@ class Params:
     threaded: bool = False
     threads: int = 0
     threaded_min_contacts: int = 8000
+    warm_start: bool = True
 
-    def to_arrays(self, stage: int, strain_stop: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
-        """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*)."""
+    def to_arrays(self, stage: int, strain_stop: float = math.inf,
+                  track_from: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Flatten to the kernel's (P, IP) arrays for a stage (layout.STAGE_*); the
+        shear steps whose strain exceeds ``track_from`` record their active pairs."""
         P = np.zeros(K.N_P)
         P[K.P_DT] = self.dt
         P[K.P_THETA] = self.theta
@@ -148,6 +153,7 @@ class Params:
         P[K.P_MAX_TIME] = self.max_time
         P[K.P_RELAX] = self.relax
         P[K.P_DSUPER] = self.dsuper
+        P[K.P_TRACK_FROM] = track_from
         IP = np.zeros(K.N_IP, np.int64)
         IP[K.IP_ITER_MIN] = self.iter_min
         IP[K.IP_ITER_MAX] = self.iter_max
@@ -160,6 +166,7 @@ class Params:
         IP[K.IP_SETTLE_STEPS] = self.settle_steps
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
         IP[K.IP_EXTRAP_EVERY] = self.extrap_every
+        IP[K.IP_WARM_START] = 1 if self.warm_start else 0
         # threaded: the number of parts of the block sweep (numba's thread count unless set)
         if self.threaded:
             use_threads(self.threads)
@@ -197,7 +204,11 @@ class System:
     Contacts (capacity C): ci, cj int64, rn, rt [N s/m] (warm start), plus
     the per-step geometry and blocks. Super-list of the fixed mode (capacity
     scap): si, sj int64. Counters IS, FS and per-stage accumulators ACC
-    (layout).
+    (layout). Window-pair records (shear steps past ``track_from`` of
+    :func:`advance`; :meth:`window_records`): wpi, wpj int64, wps [-] (the
+    latest strain at which the record's pair carried force), wcount (1,) int64
+    the number of records, wmark (C,) int64 the record of each list slot + 1;
+    not checkpointed (a resumed run starts them empty).
     """
     x: np.ndarray
     v: np.ndarray
@@ -229,6 +240,8 @@ class System:
         if self.cap <= 0:
             self.cap = max(64, 4 * n + 2 * len(self.wrad))
         self._alloc_contacts(self.cap)
+        self.wcount = np.zeros(1, np.int64)
+        self._alloc_window(0)
         if self.scap <= 0:
             self.scap = 2 * self.cap if self.params.n_super > 0 else 16
         self._alloc_super(self.scap)
@@ -245,6 +258,37 @@ class System:
         """Grow the super-list capacity to at least ``needed`` (keeping the list)."""
         self._alloc_super(max(needed + needed // 4 + 16, 2 * self.scap),
                           keep=int(self.IS[K.IS_NS]))
+
+    def _alloc_window(self, wcap: int) -> None:
+        k = int(self.wcount[0])
+        old = (self.wpi[:k].copy(), self.wpj[:k].copy(), self.wps[:k].copy()) if k else None
+        self.wpi = np.zeros(wcap, np.int64)
+        self.wpj = np.zeros(wcap, np.int64)
+        self.wps = np.zeros(wcap)
+        if old:
+            self.wpi[:k], self.wpj[:k], self.wps[:k] = old
+
+    def grow_window(self, needed: int) -> None:
+        """Grow the window-pair buffer to at least ``needed`` records (keeping them)."""
+        self._alloc_window(max(needed + needed // 2 + 16, 2 * len(self.wpi)))
+
+    def window_records(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The window-pair records (i, j, latest strain at which the pair carried
+        force) [-, -, -], copies; a pair may appear in more than one record."""
+        k = int(self.wcount[0])
+        return self.wpi[:k].copy(), self.wpj[:k].copy(), self.wps[:k].copy()
+
+    def keep_window_records(self, after: float) -> None:
+        """Drop the records whose strain is <= ``after`` (and forget the list slots'
+        records, so a pair seen again gets a new one)."""
+        k = int(self.wcount[0])
+        keep = np.flatnonzero(self.wps[:k] > after)
+        m = len(keep)
+        self.wpi[:m] = self.wpi[keep]
+        self.wpj[:m] = self.wpj[keep]
+        self.wps[:m] = self.wps[keep]
+        self.wcount[0] = m
+        self.wmark[:] = 0
 
     def _alloc_contacts(self, cap: int, keep: int = 0) -> None:
         old = {k: getattr(self, k) for k in ("ci", "cj", "rn", "rt")} if keep else None
@@ -265,6 +309,7 @@ class System:
         self.ctype = np.zeros(cap, np.int8)
         self.cflag = np.zeros(cap, np.int8)
         self.order = np.zeros(cap, np.int64)
+        self.wmark = np.zeros(cap, np.int64)  # window records of the new slots: none
 
     def grow(self, needed: int) -> None:
         """Grow the contact capacity to at least ``needed`` (keeping the list)."""
@@ -486,15 +531,18 @@ MAX_CALL_STEPS = 100_000
 
 
 def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
-            strain_stop: float = math.inf) -> AdvanceResult:
+            strain_stop: float = math.inf, track_from: float = math.inf) -> AdvanceResult:
     """Advance ``s`` by up to ``nsteps`` steps in one kernel call (or a few, on growth).
+
+    In the shear stage every step whose strain exceeds ``track_from`` records the
+    pairs of its contacts with r_n > 0 (:meth:`System.window_records`).
 
     Raises:
         PhysicalFailure: NaN, runaway speed or interpenetration beyond the limits;
             its ``partial`` attribute is the :class:`AdvanceResult` of the steps
             done (series rows and solver record up to the failed step).
     """
-    P, IP = s.params.to_arrays(stage, strain_stop)
+    P, IP = s.params.to_arrays(stage, strain_stop, track_from)
     every = max(1, s.params.series_every)
     rows_all, steps_all, rec_all = [], [], []
     done = 0
@@ -514,7 +562,7 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
             s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
             s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu,
             s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
-            todo, info, finfo, s.si, s.sj, sst)
+            todo, info, finfo, s.si, s.sj, sst, s.wpi, s.wpj, s.wps, s.wmark, s.wcount)
         done += k
         rows_all.append(ser[:nr])
         steps_all.append(ser_step[:nr])
@@ -524,6 +572,9 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
             continue
         if code == K.RC_GROW_SUPER:
             s.grow_super(int(info[3]))
+            continue
+        if code == K.RC_GROW_WINDOW:
+            s.grow_window(int(info[3]))
             continue
         if code in (K.RC_NAN, K.RC_RUNAWAY, K.RC_OVERLAP, K.RC_NEIGHBOURS):
             err = PhysicalFailure(_failure_message(s, int(code), info, float(finfo[0])))

@@ -302,6 +302,10 @@ class NSCDSettings:
             concurrently by k threads (numba's OpenMP layer preferred), then the
             contacts spanning two slabs and the top wall's serially. Pays from
             about 16000 disks (1.7-1.8x on 2 idle cores); deterministic for a given k.
+        warm_start (bool): true (default): each step's NLGS starts from the
+            previous step's impulses of the contacts still in the list (carried
+            over list rebuilds); false: every contact's impulse starts at zero
+            each step (the same converged law, more sweeps).
     """
     dt: float = _opt(1e-4, "time step [s]")
     tolerance: float = _opt(1e-3, "relative impulse change [-]")
@@ -318,8 +322,11 @@ class NSCDSettings:
     relax: float = _opt(1.0, "NLGS over-relaxation, in (0, 2) [-]")
     extrapolate_every: int = _opt(4, "Aitken extrapolation of the NLGS iterates every k sweeps, 0 off [-]")
     threads: int = _opt(1, "1: the serial sweep (reference); k >= 2: the threaded block sweep in k x-slabs [-]")
+    warm_start: bool = _opt(True, "start each step's NLGS from the last step's impulses (false: from zero)")
 
     def validate(self):
+        if not isinstance(self.warm_start, bool):
+            raise SceneError("nscd.warm_start: must be true or false")
         if self.threads < 1:
             raise SceneError("nscd.threads: must be >= 1")
         if self.extrapolate_every != 0 and self.extrapolate_every < 2:
@@ -655,6 +662,10 @@ def _coerce(key: str, tp: Any, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, (str, int, float)):
             raise SceneError(f"{key}: expected a string or a number, got {type(value).__name__}")
         return float(value) if isinstance(value, int) else value
+    if t.startswith("bool"):
+        if not isinstance(value, bool):
+            raise SceneError(f"{key}: expected true or false, got {type(value).__name__} {value!r}")
+        return value
     if t.startswith("float"):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(f"{key}: expected a number, got {type(value).__name__} {value!r}")

@@ -148,3 +148,12 @@ A_EXTRAP = N_ACC      # Aitken extrapolations summed over steps
 N_ACC = A_EXTRAP + 1
 SS_EXTRAP = N_SS      # Aitken extrapolations of the step [-]
 N_SS = SS_EXTRAP + 1
+
+# ---- appended: warm start -------------------------------------------------
+IP_WARM_START = N_IP  # 1: start each step's NLGS from the last impulses; 0: from zero
+N_IP = IP_WARM_START + 1
+
+# ---- appended: window pairs (the coordination measured alike, xval.trajectory) --
+P_TRACK_FROM = N_P    # stage 1: record the active pairs of the steps whose strain exceeds this [-]
+N_P = P_TRACK_FROM + 1
+RC_GROW_WINDOW = 9    # window-pair buffer too small: grow to info[3] and call again

@@ -93,7 +93,8 @@ from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sw
 from .accel import aitken_gain, extrapolate, extrapolate_blocks
 from .sweep import sweep_blocks_record, sweep_serial_record
 from .detection import filter_list
-from .layout import A_EXTRAP, IP_EXTRAP_EVERY, IP_PAR_MIN, SS_EXTRAP, ST_EXTRAP
+from .layout import A_EXTRAP, IP_EXTRAP_EVERY, IP_PAR_MIN, IP_WARM_START, SS_EXTRAP, ST_EXTRAP
+from .layout import P_TRACK_FROM, RC_GROW_WINDOW
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
@@ -584,6 +585,10 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         vf = v[:1]
         wf = w[:1]
         wvf = wvel
+    if IP[IP_WARM_START] == 0:  # cold start: every impulse from zero
+        for c in range(nc):
+            rn[c] = 0.0
+            rt[c] = 0.0
     apply_impulses(order, niter, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
                    wvel, top_inv)
     it_min = IP[IP_ITER_MIN]
@@ -830,6 +835,26 @@ def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn,
 
 
 @njit(cache=True)
+def record_window_pairs(nc, ci, cj, rn, strain, wpi, wpj, wps, wmark, wcount):
+    """Record the pairs of the contacts with r_n > 0 of the step just done (strain
+    after it [-]): a new record per contact slot, the strain updated when the
+    slot already has one (see :func:`advance`)."""
+    k = wcount[0]
+    for c in range(nc):
+        if rn[c] > 0.0:
+            m = wmark[c]
+            if m > 0:
+                wps[m - 1] = strain
+            else:
+                wpi[k] = ci[c]
+                wpj[k] = cj[c]
+                wps[k] = strain
+                k += 1
+                wmark[c] = k
+    wcount[0] = k
+
+
+@njit(cache=True)
 def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
     """Adaptive rule: rebuild when the displacements since the last build
     (plus a two-step reach) could close a gap of d_ver; fixed rule: every n_ver steps."""
@@ -863,7 +888,8 @@ def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
 def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
             ci, cj, rn, rt, ci2, cj2, rn2, rt2, xref, sref, wpos,
             xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, ctype, cflag, order,
-            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo, si, sj, sst):
+            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo, si, sj, sst,
+            wpi, wpj, wps, wmark, wcount):
     """Advance up to nsteps steps; the hot path of a run (no Python per step).
 
     Returns when the steps are done (RC_NSTEPS), the strain reaches
@@ -882,6 +908,15 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     (:func:`filter_list`); RC_GROW_SUPER: the super-list needs capacity
     info[3] (nothing of the step was done).
 
+    Window pairs (stage 1): after every step whose strain exceeds P_TRACK_FROM,
+    the pairs (ci, cj) of the contacts with r_n > 0 (the frames' ``active``) go
+    to (wpi, wpj)[:wcount[0]] with the strain of the step in wps; a pair seen
+    again while its contact keeps its list slot (wmark[c] = record + 1, reset at
+    every list build) only updates that strain, so wps holds the latest strain
+    at which the record's pair carried force (a pair in two records after a
+    rebuild: the caller merges). RC_GROW_WINDOW: the buffer needs capacity
+    info[3] (checked before the step: nothing of it was done).
+
     Returns:
         tuple[int, int, int]: (return code, steps done, series rows written).
     """
@@ -892,7 +927,11 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     stage = IP[IP_STAGE]
     every = IP[IP_SERIES_EVERY]
     nrows = 0
+    track_from = P[P_TRACK_FROM]
     for s in range(nsteps):
+        if stage == STAGE_SHEAR and wcount[0] + cap > wpi.shape[0]:
+            info[3] = wcount[0] + cap
+            return RC_GROW_WINDOW, s, nrows
         if IS[IS_NEED_BUILD] == 1 or needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP,
                                                     IS[IS_SINCE]):
             for k in range(nw):
@@ -932,6 +971,7 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
                 cj[c] = cj2[c]
                 rn[c] = rn2[c]
                 rt[c] = rt2[c]
+                wmark[c] = 0
             IS[IS_NC] = cnt
             for i in range(n):
                 xref[i, 0] = x[i, 0]
@@ -955,6 +995,8 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         h = P[P_H_REF] + wshift[1, 1] - wshift[0, 1]
         if stage == STAGE_SHEAR:
             FS[FS_STRAIN] += P[P_STRAIN_FACTOR] * P[P_VWALL] * dt / h
+            if FS[FS_STRAIN] > track_from:
+                record_window_pairs(nc, ci, cj, rn, FS[FS_STRAIN], wpi, wpj, wps, wmark, wcount)
         # statistics
         ACC[A_STEPS] += 1.0
         ACC[A_SWEEPS] += st[ST_SWEEPS]
