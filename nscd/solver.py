@@ -21,6 +21,7 @@ import numpy as np
 from xval.engine_api import PhysicalFailure
 
 from .kernels import layout as K
+from .kernels import state as KS
 from .kernels.step import advance as _advance_kernel
 
 __all__ = ["Params", "System", "SolverStats", "make_system", "advance", "disk_mass"]
@@ -315,6 +316,22 @@ class System:
         """Grow the contact capacity to at least ``needed`` (keeping the list)."""
         self._alloc_contacts(max(needed + needed // 4 + 16, 2 * self.cap // 1), keep=int(self.IS[K.IS_NC]))
 
+    def kernel_state(self, P: np.ndarray, IP: np.ndarray) -> tuple:
+        """The kernels' grouped views of this system's arrays (nscd/kernels/state.py):
+        (Grains, Walls, ContactList, Geometry, Control) for parameters P, IP."""
+        return (KS.Grains(self.x, self.v, self.w, self.rad, self.inv_m, self.inv_I),
+                KS.Walls(self.wref, self.wrad, self.wwall, self.wshift, self.wvel, self.wpos),
+                KS.ContactList(self.ci, self.cj, self.rn, self.rt, self.ci2, self.cj2, self.rn2,
+                               self.rt2, self.xref, self.sref, self.si, self.sj),
+                KS.Geometry(self.xh, self.cnx, self.cny, self.cdist, self.cgap, self.cwnn,
+                            self.cwnt, self.cwtt, self.cinn, self.citt, self.cshift, self.cmu,
+                            self.ctype, self.cflag, self.order),
+                KS.Control(P, IP, self.IS, self.FS, self.ACC, self.st))
+
+    def window_state(self) -> "KS.Window":
+        """The window-pair records as the kernels' Window."""
+        return KS.Window(self.wpi, self.wpj, self.wps, self.wmark, self.wcount)
+
     @property
     def n(self) -> int:
         return len(self.rad)
@@ -557,12 +574,9 @@ def advance(s: System, nsteps: int, stage: int = K.STAGE_PLAIN,
         ser = np.zeros((nrow, K.N_S))
         ser_step = np.zeros(nrow, np.int64)
         sst = np.empty((todo, K.N_SS))
-        code, k, nr = _advance_kernel(
-            s.x, s.v, s.w, s.rad, s.inv_m, s.inv_I, s.wref, s.wrad, s.wwall, s.wshift, s.wvel,
-            s.ci, s.cj, s.rn, s.rt, s.ci2, s.cj2, s.rn2, s.rt2, s.xref, s.sref, s.wpos,
-            s.xh, s.cnx, s.cny, s.cdist, s.cgap, s.cwnn, s.cwnt, s.cwtt, s.cinn, s.citt, s.cshift, s.cmu,
-            s.ctype, s.cflag, s.order, P, IP, s.IS, s.FS, s.ACC, s.st, ser, ser_step,
-            todo, info, finfo, s.si, s.sj, sst, s.wpi, s.wpj, s.wps, s.wmark, s.wcount)
+        code, k, nr = _advance_kernel(*s.kernel_state(P, IP),
+                                      KS.Records(ser, ser_step, sst, info, finfo),
+                                      s.window_state(), todo)
         done += k
         rows_all.append(ser[:nr])
         steps_all.append(ser_step[:nr])

@@ -20,7 +20,7 @@ import math
 
 from numba import njit, prange
 
-from .local import project_cone
+from .local import project_cone, world_impulse
 from .sweep import B_II, B_IMX, B_IMY, B_RAD, B_VX, B_VY, B_W, CF_MU, CF_NX, CF_NY, CF_RN, CF_RT
 
 EXTRAP_COS = 0.95
@@ -56,10 +56,7 @@ def _jump_rows(cf, cij, lo, hi, dn, dt, gain, body):
             continue
         i = cij[a, 0]
         j = cij[a, 1]
-        nx = cf[a, CF_NX]
-        ny = cf[a, CF_NY]
-        px = rn * nx - rt * ny
-        py = rn * ny + rt * nx
+        px, py = world_impulse(rn, rt, cf[a, CF_NX], cf[a, CF_NY])
         body[i, B_VX] += body[i, B_IMX] * px
         body[i, B_VY] += body[i, B_IMY] * py
         body[j, B_VX] -= body[j, B_IMX] * px

@@ -12,6 +12,27 @@ from __future__ import annotations
 from numba import njit
 
 
+# ---- the two contact operations (one copy each; inlined in numba IR, scalars only) ----
+
+@njit(cache=True, inline="always")
+def local_velocity(dvx, dvy, rot, nx, ny):
+    """Relative velocity at a contact in its local frame (n, t = (-n_y, n_x)):
+    ``u_n = dv . n``, ``u_t = dv . t - rot`` from the bodies' velocity difference
+    dv = v_1 - v_2 [m/s] and rot = R_1 w_1 + R_2 w_2 [m/s]. Returns (u_n, u_t).
+    Every kernel that reads a contact's velocity (SoA and packed sweeps, the
+    verification pass, the residual, restitution) goes through it."""
+    return dvx * nx + dvy * ny, -dvx * ny + dvy * nx - rot
+
+
+@njit(cache=True, inline="always")
+def world_impulse(rn, rt, nx, ny):
+    """The impulse r_n n + r_t t in the global frame (on body 1; -it on body 2)
+    [N s/m]; every kernel that applies an impulse to its bodies (sweeps, warm
+    start, extrapolation) or turns one into a force (series) goes through it.
+    A body's angular velocity changes by ``-R r_t / I`` (either body)."""
+    return rn * nx - rt * ny, rn * ny + rt * nx
+
+
 @njit(cache=True)
 def solve_diagonal(un0, ut0, wnn, wtt, mu):
     """Exact solve of a diagonal block (disk-disk, or a disk on a kinematic wall).

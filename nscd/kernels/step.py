@@ -1,5 +1,18 @@
 """One Moreau--Jean theta step with NLGS, and a driver advancing many steps.
 
+The state comes grouped (nscd/kernels/state.py: Grains, Walls, ContactList,
+Geometry, Control, Records, Window, named tuples of arrays); the step is split
+into the stages of method.md §3, one kernel each: detection / list update
+(:func:`update_list`), the local problem at the mid-step configuration
+(:func:`prepare_contacts`: frames, Delassus blocks, activation), prediction
+(:func:`free_velocities`), the iterated / skipped sets, free local velocities
+and warm start, the NLGS solve with its verification pass
+(:func:`nlgs_solve`), the step's record (:func:`step_statistics`) and
+integration (:func:`integrate_positions`); :func:`theta_step` runs them and
+:func:`advance` loops over steps (:func:`record_step`, :func:`check_failures`,
+series, stage end). Results are bitwise those of the former single-function
+step (a quick-scene run and a threaded solver run compared array by array).
+
 Frames and conventions (method.md §3): a contact alpha joins grain i (body 1)
 and body j (a grain or a wall disk, body 2); n = (x_i - x_j) / |x_i - x_j|
 (minimum image), t = (-n_y, n_x); the impulse r = r_n n + r_t t acts on i and
@@ -86,7 +99,8 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import RES_FLOOR, contact_law, force_bearing, scaled_residual2
+from .local import (RES_FLOOR, contact_law, force_bearing, local_velocity, scaled_residual2,
+                    world_impulse)
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
@@ -124,9 +138,7 @@ def relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel):
         dvx = v[i, 0] - wvel[k, 0]
         dvy = v[i, 1] - wvel[k, 1]
         rot = rad[i] * w[i]
-    un = dvx * nx + dvy * ny
-    ut = -dvx * ny + dvy * nx - rot
-    return un, ut
+    return local_velocity(dvx, dvy, rot, nx, ny)
 
 
 @njit(cache=True)
@@ -149,10 +161,7 @@ def apply_impulses(idx, m, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v
         if drn == 0.0 and drt == 0.0:
             continue
         i = ci[c]
-        nx = cnx[c]
-        ny = cny[c]
-        px = drn * nx - drt * ny
-        py = drn * ny + drt * nx
+        px, py = world_impulse(drn, drt, cnx[c], cny[c])
         v[i, 0] += inv_m[i] * px
         v[i, 1] += inv_m[i] * py
         w[i] -= rad[i] * drt * inv_I[i]
@@ -166,11 +175,17 @@ def apply_impulses(idx, m, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v
             wvel[1, 1] -= top_inv_m * py
 
 
-# The local solve + over-relaxation is one scalar function shared by every sweep
-# (local.contact_law, inlined in numba IR); the gathers and the velocity update are
-# written out inside each sweep kernel: a call to a separate njit function with array
-# arguments costs reference counting per call (measured 5-25x slower per update; an
-# inline='always' function with array arguments measured 2x slower, 12/2026).
+# One copy of each contact operation: the relative velocity (local.local_velocity),
+# the impulse in the global frame (local.world_impulse) and the local solve with the
+# over-relaxation (local.contact_law) are scalar functions inlined in numba IR and
+# shared by every kernel. What stays written out per kernel is the gather of the two
+# bodies' velocities and the scatter of the velocity change, because the layouts
+# differ (structure of arrays here and in apply_impulses, packed rows in
+# kernels/sweep.py and kernels/accel.py) and because a helper taking the arrays costs
+# reference counting per call (measured 5-25x slower per update; an inline='always'
+# function with array arguments measured 2x slower, 12/2026). gs_sweep and the
+# coloured / block sweeps below are the structure-of-arrays reference kernels (tests,
+# benchmark); the engine sweeps on packed rows (kernels/sweep.py), bitwise equal.
 @njit(cache=True)
 def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu,
              rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, backward, relax):
@@ -205,8 +220,7 @@ def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt
             dvx = v[i, 0] - wvel[k, 0]
             dvy = v[i, 1] - wvel[k, 1]
             rot = rad[i] * w[i]
-        un = dvx * nx + dvy * ny
-        ut = -dvx * ny + dvy * nx - rot
+        un, ut = local_velocity(dvx, dvy, rot, nx, ny)
         r0n = rn[c]
         r0t = rt[c]
         mu = cmu[c]
@@ -214,8 +228,7 @@ def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt
                                citt[c], mu, relax)
         drn = r1n - r0n
         drt = r1t - r0t
-        px = drn * nx - drt * ny
-        py = drn * ny + drt * nx
+        px, py = world_impulse(drn, drt, nx, ny)
         mi = inv_m[i]
         v[i, 0] += mi * px
         v[i, 1] += mi * py
@@ -410,15 +423,27 @@ def gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx, cny, c
     return nums.sum() + x, dens.sum() + y
 
 
+
+# --------------------------------------------------------------------------
+# the stages of one step (method.md §3), each a kernel on the grouped state
+# (nscd/kernels/state.py); theta_step runs them in order
+# --------------------------------------------------------------------------
+
 @njit(cache=True)
-def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
-                     cshift, cmu, ctype, cflag, P, IP):
-    """Mid-step geometry, Delassus blocks and activation of every candidate.
+def prepare_contacts(g, wl, cl, geo, nc, P, IP):
+    """Local problem of the step: mid-step geometry, Delassus blocks and
+    activation of every candidate (the stage after the list update).
 
     Must run before the external forces update v (restitution uses v(t)).
-    Fills xh (mid-step grain centres) and the per-contact arrays.
+    Fills geo.xh (mid-step grain centres) and the per-contact arrays; the impulses
+    of candidates that are not iterated are set to zero.
     """
+    x, v, w, rad, inv_m, inv_I = g.x, g.v, g.w, g.rad, g.inv_m, g.inv_I
+    wref, wrad, wwall, wshift, wvel = wl.ref, wl.rad, wl.wall, wl.shift, wl.vel
+    ci, cj, rn, rt = cl.ci, cl.cj, cl.rn, cl.rt
+    xh, cnx, cny, cdist, cgap = geo.xh, geo.nx, geo.ny, geo.dist, geo.gap
+    cwnn, cwnt, cwtt, cinn, citt = geo.wnn, geo.wnt, geo.wtt, geo.inn, geo.itt
+    cshift, cmu, ctype, cflag = geo.shift, geo.mu, geo.type, geo.flag
     n = x.shape[0]
     dt = P[P_DT]
     th = P[P_THETA]
@@ -437,9 +462,9 @@ def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel
     vw = 0.0
     for k in range(2):
         vw = max(vw, math.sqrt(wvel[k, 0] ** 2 + wvel[k, 1] ** 2))
-    g = math.sqrt(P[P_GX] ** 2 + P[P_GY] ** 2)
+    gmag = math.sqrt(P[P_GX] ** 2 + P[P_GY] ** 2)
     # bound on the relative approach speed within the step (x2 safety; verified after)
-    vbound = 2.0 * (2.0 * vmax + vw + 2.0 * g * dt + abs(P[P_TOP_FY]) * top_inv * dt) + 1e-300
+    vbound = 2.0 * (2.0 * vmax + vw + 2.0 * gmag * dt + abs(P[P_TOP_FY]) * top_inv * dt) + 1e-300
     reach = th * dt * vbound
     closed_rule = IP[IP_ACTIVATION] == ACT_CLOSED
     sh00 = wshift[0, 0] + a * wvel[0, 0]
@@ -516,30 +541,23 @@ def prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel
             rt[c] = 0.0
 
 
-@njit(cache=True)
-def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-               ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
-               cshift, cmu, ctype, cflag, order, P, IP, st):
-    """One Moreau--Jean step (method.md §3) solved by NLGS; fills st (ST_*).
 
-    x_h = x + (1 - theta) dt v;  v_free = v + dt M^-1 F_ext;  solve at x_h;
-    v(t+dt) = v_free + M^-1 H r;  x(t+dt) = x_h + theta dt v(t+dt)
-    (= x + dt [(1 - theta) v(t) + theta v(t+dt)]). Grain x is wrapped into [0, L).
-    """
-    n = x.shape[0]
+
+@njit(cache=True)
+def free_velocities(g, wl, P):
+    """Prediction of the velocities: v_free = v + dt M^-1 F_ext (gravity; the top
+    wall's load, its downward free speed capped at P_VCAP). Returns the walls'
+    mid-step shifts sh (2, 2) [m] (from the velocities of the start of the step)."""
+    v, wshift, wvel = g.v, wl.shift, wl.vel
+    n = v.shape[0]
     dt = P[P_DT]
     th = P[P_THETA]
-    L = P[P_L]
     top_inv = P[P_TOP_INV_MASS]
-    prepare_contacts(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                     ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
-                     cshift, cmu, ctype, cflag, P, IP)
     a = (1.0 - th) * dt
     sh = np.empty((2, 2))
     for k in range(2):
         sh[k, 0] = wshift[k, 0] + a * wvel[k, 0]
         sh[k, 1] = wshift[k, 1] + a * wvel[k, 1]
-    # free velocities
     gx = P[P_GX]
     gy = P[P_GY]
     if gx != 0.0 or gy != 0.0:
@@ -550,12 +568,15 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         wvel[1, 1] += dt * (gy + P[P_TOP_FY] * top_inv)
         if wvel[1, 1] < -P[P_VCAP]:
             wvel[1, 1] = -P[P_VCAP]
-    # iterated and skipped sets, |q|^2, warm start
+    return sh
+
+
+@njit(cache=True)
+def split_candidates(cflag, nc, order, skip):
+    """The iterated candidates into order[:niter], the skipped gap-rule ones into
+    skip[:nskip], in list order. Returns (niter, nskip)."""
     niter = 0
     nskip = 0
-    skip = np.empty(nc, np.int64)
-    ubn = np.empty(nc)
-    ubt = np.empty(nc)
     for c in range(nc):
         if cflag[c] == F_ITERATED:
             order[niter] = c
@@ -563,34 +584,57 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         elif cflag[c] == F_SKIPPED:
             skip[nskip] = c
             nskip += 1
-    # the free local velocities q (u before any impulse, normal shifted) of every
-    # candidate that may be iterated, for the residual's normalisation
-    qn = np.empty(nc)
-    qt = np.empty(nc)
-    local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
-    for a_ in range(niter):
-        c = order[a_]
+    return niter, nskip
+
+
+@njit(cache=True)
+def free_local_velocities(g, wl, cl, geo, idx, m, ubn, ubt, qn, qt):
+    """q = the local velocity before any impulse, normal shifted, of the contacts
+    idx[:m], into qn[c], qt[c] (the residual's normalisation) [m/s]."""
+    cshift = geo.shift
+    local_velocities(idx, m, cl.ci, cl.cj, geo.type, geo.nx, geo.ny, g.rad, g.v, g.w, wl.vel,
+                     ubn, ubt)
+    for a_ in range(m):
+        c = idx[a_]
         qn[c] = ubn[a_] + cshift[c]
         qt[c] = ubt[a_]
-    local_velocities(skip, nskip, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
-    for a_ in range(nskip):
-        c = skip[a_]
-        qn[c] = ubn[a_] + cshift[c]
-        qt[c] = ubt[a_]
-    if IP[IP_EXTRAP_EVERY] > 0:  # the free velocities, for the extrapolation's rebuild
-        vf = v.copy()
-        wf = w.copy()
-        wvf = wvel.copy()
-    else:
-        vf = v[:1]
-        wf = w[:1]
-        wvf = wvel
+
+
+@njit(cache=True)
+def warm_start(g, wl, cl, geo, nc, niter, P, IP):
+    """The iterated contacts' impulses from the last step applied to the bodies
+    (or every impulse set to zero, IP_WARM_START = 0: a cold start)."""
+    rn, rt = cl.rn, cl.rt
     if IP[IP_WARM_START] == 0:  # cold start: every impulse from zero
         for c in range(nc):
             rn[c] = 0.0
             rt[c] = 0.0
-    apply_impulses(order, niter, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v, w,
-                   wvel, top_inv)
+    apply_impulses(geo.order, niter, rn, rt, cl.ci, cl.cj, geo.type, geo.nx, geo.ny, g.rad,
+                   g.inv_m, g.inv_I, g.v, g.w, wl.vel, P[P_TOP_INV_MASS])
+
+
+@njit(cache=True)
+def nlgs_solve(g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P, IP):
+    """NLGS with the verification pass: rounds of sweeps (serial or threaded block
+    sweep on packed copies, Aitken extrapolation every IP_EXTRAP_EVERY sweeps)
+    until the criterion holds or IP_ITER_MAX; after each round the skipped gap-rule
+    candidates that would violate their law join the iterated ones (geo.order)
+    and the next round sweeps them too; the rounds end when one adds none.
+
+    vf, wf, wvf: the free velocities (for the extrapolation's rebuild).
+
+    Returns:
+        tuple: (sweeps, converged, criterion, added, extrapolations, niter).
+    """
+    x, v, w, rad, inv_m, inv_I = g.x, g.v, g.w, g.rad, g.inv_m, g.inv_I
+    wvel = wl.vel
+    ci, cj, rn, rt = cl.ci, cl.cj, cl.rn, cl.rt
+    xh, cnx, cny = geo.xh, geo.nx, geo.ny
+    cwnn, cwnt, cwtt, cinn, citt = geo.wnn, geo.wnt, geo.wtt, geo.inn, geo.itt
+    cshift, cmu, ctype, cflag, order = geo.shift, geo.mu, geo.type, geo.flag, geo.order
+    n = x.shape[0]
+    L = P[P_L]
+    top_inv = P[P_TOP_INV_MASS]
     it_min = IP[IP_ITER_MIN]
     it_max = IP[IP_ITER_MAX]
     sweeps = 0
@@ -708,12 +752,23 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         rounds += 1
         if new == 0:
             break
+    return sweeps, converged, crit, added, n_extrap, niter
+
+
+@njit(cache=True)
+def step_statistics(g, wl, cl, geo, nc, niter, qn, qt, ubn, ubt, st):
+    """The step's record (ST_*) but the solve's own counts: the natural-map
+    residual over |q_F|, force-carrying contacts, overlaps at the mid-step
+    configuration."""
+    rn, rt = cl.rn, cl.rt
+    cgap, cshift, cmu, cwnn, order = geo.gap, geo.shift, geo.mu, geo.wnn, geo.order
     # residual and counts
     res2 = 0.0
     q2 = 0.0
     q2all = 0.0
     nact = 0
-    local_velocities(order, niter, ci, cj, ctype, cnx, cny, rad, v, w, wvel, ubn, ubt)
+    local_velocities(order, niter, cl.ci, cl.cj, geo.type, geo.nx, geo.ny, g.rad, g.v, g.w,
+                     wl.vel, ubn, ubt)
     for a_ in range(niter):
         c = order[a_]
         res2 += scaled_residual2(rn[c], rt[c], ubn[a_] + cshift[c], ubt[a_], cmu[c], cwnn[c])
@@ -727,13 +782,31 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     ovsum = 0.0
     ovcount = 0
     for c in range(nc):
-        g = cgap[c]
-        if g < 0.0:
-            ovsum -= g
+        gc = cgap[c]
+        if gc < 0.0:
+            ovsum -= gc
             ovcount += 1
-            if -g > ovmax:
-                ovmax = -g
-    # positions
+            if -gc > ovmax:
+                ovmax = -gc
+    st[ST_QNORM] = math.sqrt(q2)
+    q2 = max(q2, RES_FLOOR * RES_FLOOR * q2all)
+    st[ST_RES] = math.sqrt(res2 / q2) if q2 > 0.0 else math.sqrt(res2)
+    st[ST_NITER] = niter
+    st[ST_NACTIVE] = nact
+    st[ST_OV_MAX] = ovmax
+    st[ST_OV_SUM] = ovsum
+    st[ST_OV_COUNT] = ovcount
+
+
+@njit(cache=True)
+def integrate_positions(g, wl, xh, sh, P):
+    """x(t+dt) = x_h + theta dt v(t+dt) (grain x wrapped into [0, L)); the walls'
+    shifts alike from their mid-step shifts sh."""
+    x, v, wshift, wvel = g.x, g.v, wl.shift, wl.vel
+    n = x.shape[0]
+    dt = P[P_DT]
+    th = P[P_THETA]
+    L = P[P_L]
     b = th * dt
     for i in range(n):
         xi = xh[i, 0] + b * v[i, 0]
@@ -744,17 +817,50 @@ def theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     for k in range(2):
         wshift[k, 0] = sh[k, 0] + b * wvel[k, 0]
         wshift[k, 1] = sh[k, 1] + b * wvel[k, 1]
+
+
+@njit(cache=True)
+def theta_step(g, wl, cl, geo, ctl, nc):
+    """One Moreau--Jean step (method.md §3) solved by NLGS; fills ctl.st (ST_*).
+
+    x_h = x + (1 - theta) dt v;  v_free = v + dt M^-1 F_ext;  solve at x_h;
+    v(t+dt) = v_free + M^-1 H r;  x(t+dt) = x_h + theta dt v(t+dt)
+    (= x + dt [(1 - theta) v(t) + theta v(t+dt)]). Grain x is wrapped into [0, L).
+
+    Stages: local problem at x_h (:func:`prepare_contacts`; before the free
+    velocities, restitution reads v(t)), prediction (:func:`free_velocities`),
+    iterated / skipped sets and the free local velocities q, warm start, the NLGS
+    solve with its verification pass (:func:`nlgs_solve`), the step's record
+    (:func:`step_statistics`), integration (:func:`integrate_positions`).
+    """
+    P, IP, st = ctl.P, ctl.IP, ctl.st
+    v, w, wvel = g.v, g.w, wl.vel
+    prepare_contacts(g, wl, cl, geo, nc, P, IP)
+    sh = free_velocities(g, wl, P)
+    skip = np.empty(nc, np.int64)
+    ubn = np.empty(nc)
+    ubt = np.empty(nc)
+    niter, nskip = split_candidates(geo.flag, nc, geo.order, skip)
+    qn = np.empty(nc)
+    qt = np.empty(nc)
+    free_local_velocities(g, wl, cl, geo, geo.order, niter, ubn, ubt, qn, qt)
+    free_local_velocities(g, wl, cl, geo, skip, nskip, ubn, ubt, qn, qt)
+    if IP[IP_EXTRAP_EVERY] > 0:  # the free velocities, for the extrapolation's rebuild
+        vf = v.copy()
+        wf = w.copy()
+        wvf = wvel.copy()
+    else:
+        vf = v[:1]
+        wf = w[:1]
+        wvf = wvel
+    warm_start(g, wl, cl, geo, nc, niter, P, IP)
+    sweeps, converged, crit, added, n_extrap, niter = nlgs_solve(
+        g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P, IP)
+    step_statistics(g, wl, cl, geo, nc, niter, qn, qt, ubn, ubt, st)
+    integrate_positions(g, wl, geo.xh, sh, P)
     st[ST_SWEEPS] = sweeps
     st[ST_CONVERGED] = 1.0 if converged else 0.0
     st[ST_CRIT] = crit
-    st[ST_QNORM] = math.sqrt(q2)
-    q2 = max(q2, RES_FLOOR * RES_FLOOR * q2all)
-    st[ST_RES] = math.sqrt(res2 / q2) if q2 > 0.0 else math.sqrt(res2)
-    st[ST_NITER] = niter
-    st[ST_NACTIVE] = nact
-    st[ST_OV_MAX] = ovmax
-    st[ST_OV_SUM] = ovsum
-    st[ST_OV_COUNT] = ovcount
     st[ST_ADDED] = added
     st[ST_EXTRAP] = n_extrap
 
@@ -781,13 +887,15 @@ def translational_kinetic_energy(v, inv_m):
 
 
 @njit(cache=True)
-def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn, rt, P, row):
+def series_row(g, wl, cl, geo, nc, P, row):
     """One time-series row from the last step's impulses (layout S_* columns).
 
     Forces are impulse / dt; the contact stress is ``(1 / (L h)) sum f (x) l``
     with f on grain i and l = x_i - x_j at the mid-step configuration
     (compression-positive), xy = the symmetric part (f_x l_y + f_y l_x) / 2.
     """
+    v, w, inv_m, inv_I, wshift, wvel = g.v, g.w, g.inv_m, g.inv_I, wl.shift, wl.vel
+    rn, rt, ctype, cnx, cny, cdist = cl.rn, cl.rt, geo.type, geo.nx, geo.ny, geo.dist
     dt = P[P_DT]
     L = P[P_L]
     h = P[P_H_REF] + wshift[1, 1] - wshift[0, 1]
@@ -805,8 +913,9 @@ def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn,
             continue
         nx = cnx[c]
         ny = cny[c]
-        fx = (r_n * nx - r_t * ny) / dt
-        fy = (r_n * ny + r_t * nx) / dt
+        px, py = world_impulse(r_n, r_t, nx, ny)
+        fx = px / dt
+        fy = py / dt
         lx = cdist[c] * nx
         ly = cdist[c] * ny
         sxx += fx * lx
@@ -835,10 +944,11 @@ def series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn,
 
 
 @njit(cache=True)
-def record_window_pairs(nc, ci, cj, rn, strain, wpi, wpj, wps, wmark, wcount):
+def record_window_pairs(nc, ci, cj, rn, strain, win):
     """Record the pairs of the contacts with r_n > 0 of the step just done (strain
     after it [-]): a new record per contact slot, the strain updated when the
     slot already has one (see :func:`advance`)."""
+    wpi, wpj, wps, wmark, wcount = win.i, win.j, win.strain, win.mark, win.count
     k = wcount[0]
     for c in range(nc):
         if rn[c] > 0.0:
@@ -885,12 +995,166 @@ def needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP, since):
 
 
 @njit(cache=True)
-def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-            ci, cj, rn, rt, ci2, cj2, rn2, rt2, xref, sref, wpos,
-            xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu, ctype, cflag, order,
-            P, IP, IS, FS, ACC, st, ser, ser_step, nsteps, info, finfo, si, sj, sst,
-            wpi, wpj, wps, wmark, wcount):
+def update_list(g, wl, cl, win, ctl, info):
+    """Detection stage: rebuild the candidate list when due (adaptive or every
+    IP_N_VER steps, :func:`needs_rebuild`; in the fixed mode with IP_N_SUPER > 0
+    the list is filtered from the super-list, itself rebuilt from the cell grid
+    every IP_N_SUPER steps), carrying the warm-start impulses over.
+
+    Returns:
+        int: 0, or the return code of :func:`advance` that ends the call before the
+        step (RC_NEIGHBOURS, RC_GROW, RC_GROW_SUPER; info filled).
+    """
+    x, v, rad = g.x, g.v, g.rad
+    wref, wrad, wwall, wshift, wvel, wpos = wl.ref, wl.rad, wl.wall, wl.shift, wl.vel, wl.pos
+    ci, cj, rn, rt, ci2, cj2, rn2, rt2 = cl.ci, cl.cj, cl.rn, cl.rt, cl.ci2, cl.cj2, cl.rn2, cl.rt2
+    xref, sref, si, sj = cl.xref, cl.sref, cl.si, cl.sj
+    P, IP, IS = ctl.P, ctl.IP, ctl.IS
+    wmark = win.mark
+    n = x.shape[0]
+    nw = wref.shape[0]
+    cap = ci.shape[0]
+    if not (IS[IS_NEED_BUILD] == 1 or needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP,
+                                                     IS[IS_SINCE])):
+        return 0
+    for k in range(nw):
+        q = wwall[k]
+        wpos[k, 0] = wref[k, 0] + wshift[q, 0]
+        wpos[k, 1] = wref[k, 1] + wshift[q, 1]
+    if IP[IP_REBUILD] == 1 and IP[IP_N_SUPER] > 0:
+        if IS[IS_NEED_SUPER] == 1 or IS[IS_SINCE_SUPER] >= IP[IP_N_SUPER]:
+            cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DSUPER], si, sj)
+            if cnt < 0:
+                info[0] = RC_NEIGHBOURS
+                info[1] = IS[IS_STEP]
+                return RC_NEIGHBOURS
+            if cnt > si.shape[0]:
+                IS[IS_NEED_SUPER] = 1  # (si, sj) were overwritten
+                info[3] = cnt
+                return RC_GROW_SUPER
+            IS[IS_NS] = cnt
+            IS[IS_SINCE_SUPER] = 0
+            IS[IS_NEED_SUPER] = 0
+            IS[IS_SUPER_BUILDS] += 1
+        cnt = filter_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], si, sj, IS[IS_NS], ci2, cj2)
+    else:
+        cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], ci2, cj2)
+    if cnt < 0:
+        info[0] = RC_NEIGHBOURS
+        info[1] = IS[IS_STEP]
+        return RC_NEIGHBOURS
+    if cnt > cap:
+        info[3] = cnt
+        return RC_GROW
+    nc_old = IS[IS_NC]
+    transfer_impulses(ci, cj, rn, rt, nc_old, ci2, cj2, rn2, rt2, cnt)
+    for c in range(cnt):
+        ci[c] = ci2[c]
+        cj[c] = cj2[c]
+        rn[c] = rn2[c]
+        rt[c] = rt2[c]
+        wmark[c] = 0
+    IS[IS_NC] = cnt
+    for i in range(n):
+        xref[i, 0] = x[i, 0]
+        xref[i, 1] = x[i, 1]
+    for k in range(2):
+        sref[k, 0] = wshift[k, 0]
+        sref[k, 1] = wshift[k, 1]
+    IS[IS_SINCE] = 0
+    IS[IS_REBUILDS] += 1
+    IS[IS_NEED_BUILD] = 0
+    return 0
+
+
+@njit(cache=True)
+def record_step(ctl, nc, rec):
+    """Output stage: the step's statistics into the stage accumulators (ACC) and
+    its row of the per-step solver record (rec, layout SS_*)."""
+    IS, FS, ACC, st = ctl.IS, ctl.FS, ctl.ACC, ctl.st
+    ACC[A_STEPS] += 1.0
+    ACC[A_SWEEPS] += st[ST_SWEEPS]
+    ACC[A_SWEEPS_MAX] = max(ACC[A_SWEEPS_MAX], st[ST_SWEEPS])
+    if st[ST_CONVERGED] == 0.0:
+        ACC[A_CAP] += 1.0
+    ACC[A_RES] += st[ST_RES]
+    ACC[A_RES_MAX] = max(ACC[A_RES_MAX], st[ST_RES])
+    ACC[A_ITER] += st[ST_NITER]
+    ACC[A_ACTIVE] += st[ST_NACTIVE]
+    ACC[A_OV_MAX] = max(ACC[A_OV_MAX], st[ST_OV_MAX])
+    ACC[A_OV_SUM] += st[ST_OV_SUM]
+    ACC[A_OV_COUNT] += st[ST_OV_COUNT]
+    ACC[A_CAND] += nc
+    ACC[A_UPDATES] += st[ST_SWEEPS] * st[ST_NITER]
+    ACC[A_CRIT] += st[ST_CRIT]
+    ACC[A_EXTRAP] += st[ST_EXTRAP]
+    rec[SS_STEP] = IS[IS_STEP]
+    rec[SS_TIME] = FS[FS_TIME]
+    rec[SS_SWEEPS] = st[ST_SWEEPS]
+    rec[SS_CONVERGED] = st[ST_CONVERGED]
+    rec[SS_CRIT] = st[ST_CRIT]
+    rec[SS_RES] = st[ST_RES]
+    rec[SS_NITER] = st[ST_NITER]
+    rec[SS_NACTIVE] = st[ST_NACTIVE]
+    rec[SS_CAND] = nc
+    rec[SS_OV_MAX] = st[ST_OV_MAX]
+    rec[SS_ADDED] = st[ST_ADDED]
+    rec[SS_EXTRAP] = st[ST_EXTRAP]
+
+
+@njit(cache=True)
+def check_failures(g, wl, cl, geo, ctl, nc, info, finfo):
+    """A NaN, a runaway speed or an interpenetration beyond the limits after the
+    step: the return code (RC_NAN, RC_RUNAWAY, RC_OVERLAP; info = [code, step,
+    body_i, body_j], finfo[0] the offending value), else 0."""
+    x, v, w, wshift, wvel = g.x, g.v, g.w, wl.shift, wl.vel
+    P, IS, st = ctl.P, ctl.IS, ctl.st
+    cgap = geo.gap
+    n = x.shape[0]
+    vlim2 = P[P_VEL_LIMIT] * P[P_VEL_LIMIT]
+    for i in range(n):
+        s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if not (math.isfinite(s2) and math.isfinite(w[i]) and math.isfinite(x[i, 0])
+                and math.isfinite(x[i, 1])):
+            info[0] = RC_NAN
+            info[1] = IS[IS_STEP]
+            info[2] = i
+            finfo[0] = s2
+            return RC_NAN
+        if s2 > vlim2:
+            info[0] = RC_RUNAWAY
+            info[1] = IS[IS_STEP]
+            info[2] = i
+            finfo[0] = math.sqrt(s2)
+            return RC_RUNAWAY
+    if not (math.isfinite(wvel[1, 1]) and math.isfinite(wshift[1, 1])):
+        info[0] = RC_NAN
+        info[1] = IS[IS_STEP]
+        info[2] = -2
+        finfo[0] = wvel[1, 1]
+        return RC_NAN
+    if st[ST_OV_MAX] > P[P_OVERLAP_LIMIT]:
+        worst = 0
+        for c in range(nc):
+            if cgap[c] < cgap[worst]:
+                worst = c
+        info[0] = RC_OVERLAP
+        info[1] = IS[IS_STEP]
+        info[2] = cl.ci[worst]
+        info[3] = cl.cj[worst]
+        finfo[0] = -cgap[worst]
+        return RC_OVERLAP
+    return 0
+
+
+@njit(cache=True)
+def advance(g, wl, cl, geo, ctl, rec, win, nsteps):
     """Advance up to nsteps steps; the hot path of a run (no Python per step).
+
+    Each step: the list update (:func:`update_list`), the theta step
+    (:func:`theta_step`), the clocks and strain, the window pairs, the step's
+    record (:func:`record_step`), the failure checks (:func:`check_failures`),
+    a series row when due, and the stage's end (strain stop, settled compression).
 
     Returns when the steps are done (RC_NSTEPS), the strain reaches
     P_STRAIN_STOP in stage 1 (RC_STOP), stage 0 settles or reaches P_MAX_TIME
@@ -898,8 +1162,8 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
     step was done; grow to info[3] and call again) or on a failure (RC_NAN,
     RC_RUNAWAY, RC_OVERLAP, RC_NEIGHBOURS; info = [code, step, body_i, body_j],
     finfo[0] = the offending value). Time-series rows (every IP_SERIES_EVERY
-    global steps) go to ser / ser_step; every step done writes its row of
-    sst ((>= nsteps, N_SS), layout SS_*: the solver record of that step).
+    global steps) go to rec.ser / rec.ser_step; every step done writes its row of
+    rec.sst ((>= nsteps, N_SS), layout SS_*: the solver record of that step).
 
     Lists: adaptive or every IP_N_VER steps (:func:`needs_rebuild`); in the
     fixed mode with IP_N_SUPER > 0 the super-list (si, sj)[:IS_NS] of gap <
@@ -910,166 +1174,56 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
 
     Window pairs (stage 1): after every step whose strain exceeds P_TRACK_FROM,
     the pairs (ci, cj) of the contacts with r_n > 0 (the frames' ``active``) go
-    to (wpi, wpj)[:wcount[0]] with the strain of the step in wps; a pair seen
-    again while its contact keeps its list slot (wmark[c] = record + 1, reset at
-    every list build) only updates that strain, so wps holds the latest strain
-    at which the record's pair carried force (a pair in two records after a
-    rebuild: the caller merges). RC_GROW_WINDOW: the buffer needs capacity
-    info[3] (checked before the step: nothing of it was done).
+    to (win.i, win.j)[:win.count[0]] with the strain of the step in win.strain; a
+    pair seen again while its contact keeps its list slot (win.mark[c] = record
+    + 1, reset at every list build) only updates that strain, so win.strain holds
+    the latest strain at which the record's pair carried force (a pair in two
+    records after a rebuild: the caller merges). RC_GROW_WINDOW: the buffer needs
+    capacity info[3] (checked before the step: nothing of it was done).
 
     Returns:
         tuple[int, int, int]: (return code, steps done, series rows written).
     """
-    n = x.shape[0]
-    nw = wref.shape[0]
-    cap = ci.shape[0]
+    P, IP, IS, FS = ctl.P, ctl.IP, ctl.IS, ctl.FS
+    info, finfo = rec.info, rec.finfo
+    cap = cl.ci.shape[0]
     dt = P[P_DT]
     stage = IP[IP_STAGE]
     every = IP[IP_SERIES_EVERY]
     nrows = 0
     track_from = P[P_TRACK_FROM]
     for s in range(nsteps):
-        if stage == STAGE_SHEAR and wcount[0] + cap > wpi.shape[0]:
-            info[3] = wcount[0] + cap
+        if stage == STAGE_SHEAR and win.count[0] + cap > win.i.shape[0]:
+            info[3] = win.count[0] + cap
             return RC_GROW_WINDOW, s, nrows
-        if IS[IS_NEED_BUILD] == 1 or needs_rebuild(x, v, xref, wshift, wvel, sref, P, IP,
-                                                    IS[IS_SINCE]):
-            for k in range(nw):
-                q = wwall[k]
-                wpos[k, 0] = wref[k, 0] + wshift[q, 0]
-                wpos[k, 1] = wref[k, 1] + wshift[q, 1]
-            if IP[IP_REBUILD] == 1 and IP[IP_N_SUPER] > 0:
-                if IS[IS_NEED_SUPER] == 1 or IS[IS_SINCE_SUPER] >= IP[IP_N_SUPER]:
-                    cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DSUPER], si, sj)
-                    if cnt < 0:
-                        info[0] = RC_NEIGHBOURS
-                        info[1] = IS[IS_STEP]
-                        return RC_NEIGHBOURS, s, nrows
-                    if cnt > si.shape[0]:
-                        IS[IS_NEED_SUPER] = 1  # (si, sj) were overwritten
-                        info[3] = cnt
-                        return RC_GROW_SUPER, s, nrows
-                    IS[IS_NS] = cnt
-                    IS[IS_SINCE_SUPER] = 0
-                    IS[IS_NEED_SUPER] = 0
-                    IS[IS_SUPER_BUILDS] += 1
-                cnt = filter_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], si, sj, IS[IS_NS],
-                                  ci2, cj2)
-            else:
-                cnt = build_list(x, rad, wpos, wrad, P[P_L], P[P_DVER], ci2, cj2)
-            if cnt < 0:
-                info[0] = RC_NEIGHBOURS
-                info[1] = IS[IS_STEP]
-                return RC_NEIGHBOURS, s, nrows
-            if cnt > cap:
-                info[3] = cnt
-                return RC_GROW, s, nrows
-            nc_old = IS[IS_NC]
-            transfer_impulses(ci, cj, rn, rt, nc_old, ci2, cj2, rn2, rt2, cnt)
-            for c in range(cnt):
-                ci[c] = ci2[c]
-                cj[c] = cj2[c]
-                rn[c] = rn2[c]
-                rt[c] = rt2[c]
-                wmark[c] = 0
-            IS[IS_NC] = cnt
-            for i in range(n):
-                xref[i, 0] = x[i, 0]
-                xref[i, 1] = x[i, 1]
-            for k in range(2):
-                sref[k, 0] = wshift[k, 0]
-                sref[k, 1] = wshift[k, 1]
-            IS[IS_SINCE] = 0
-            IS[IS_REBUILDS] += 1
-            IS[IS_NEED_BUILD] = 0
+        code = update_list(g, wl, cl, win, ctl, info)
+        if code != 0:
+            return code, s, nrows
         nc = IS[IS_NC]
-        theta_step(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
-                   ci, cj, rn, rt, nc, xh, cnx, cny, cdist, cgap, cwnn, cwnt, cwtt, cinn, citt,
-                   cshift, cmu, ctype, cflag, order, P, IP, st)
+        theta_step(g, wl, cl, geo, ctl, nc)
         IS[IS_STEP] += 1
         IS[IS_SINCE] += 1
         IS[IS_SINCE_SUPER] += 1
         IS[IS_STAGE_STEPS] += 1
         FS[FS_TIME] += dt
         FS[FS_STAGE_TIME] += dt
-        h = P[P_H_REF] + wshift[1, 1] - wshift[0, 1]
+        h = P[P_H_REF] + wl.shift[1, 1] - wl.shift[0, 1]
         if stage == STAGE_SHEAR:
             FS[FS_STRAIN] += P[P_STRAIN_FACTOR] * P[P_VWALL] * dt / h
             if FS[FS_STRAIN] > track_from:
-                record_window_pairs(nc, ci, cj, rn, FS[FS_STRAIN], wpi, wpj, wps, wmark, wcount)
-        # statistics
-        ACC[A_STEPS] += 1.0
-        ACC[A_SWEEPS] += st[ST_SWEEPS]
-        ACC[A_SWEEPS_MAX] = max(ACC[A_SWEEPS_MAX], st[ST_SWEEPS])
-        if st[ST_CONVERGED] == 0.0:
-            ACC[A_CAP] += 1.0
-        ACC[A_RES] += st[ST_RES]
-        ACC[A_RES_MAX] = max(ACC[A_RES_MAX], st[ST_RES])
-        ACC[A_ITER] += st[ST_NITER]
-        ACC[A_ACTIVE] += st[ST_NACTIVE]
-        ACC[A_OV_MAX] = max(ACC[A_OV_MAX], st[ST_OV_MAX])
-        ACC[A_OV_SUM] += st[ST_OV_SUM]
-        ACC[A_OV_COUNT] += st[ST_OV_COUNT]
-        ACC[A_CAND] += nc
-        ACC[A_UPDATES] += st[ST_SWEEPS] * st[ST_NITER]
-        ACC[A_CRIT] += st[ST_CRIT]
-        ACC[A_EXTRAP] += st[ST_EXTRAP]
-        rec = sst[s]
-        rec[SS_STEP] = IS[IS_STEP]
-        rec[SS_TIME] = FS[FS_TIME]
-        rec[SS_SWEEPS] = st[ST_SWEEPS]
-        rec[SS_CONVERGED] = st[ST_CONVERGED]
-        rec[SS_CRIT] = st[ST_CRIT]
-        rec[SS_RES] = st[ST_RES]
-        rec[SS_NITER] = st[ST_NITER]
-        rec[SS_NACTIVE] = st[ST_NACTIVE]
-        rec[SS_CAND] = nc
-        rec[SS_OV_MAX] = st[ST_OV_MAX]
-        rec[SS_ADDED] = st[ST_ADDED]
-        rec[SS_EXTRAP] = st[ST_EXTRAP]
-        # failures
-        vlim2 = P[P_VEL_LIMIT] * P[P_VEL_LIMIT]
-        for i in range(n):
-            s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
-            if not (math.isfinite(s2) and math.isfinite(w[i]) and math.isfinite(x[i, 0])
-                    and math.isfinite(x[i, 1])):
-                info[0] = RC_NAN
-                info[1] = IS[IS_STEP]
-                info[2] = i
-                finfo[0] = s2
-                return RC_NAN, s + 1, nrows
-            if s2 > vlim2:
-                info[0] = RC_RUNAWAY
-                info[1] = IS[IS_STEP]
-                info[2] = i
-                finfo[0] = math.sqrt(s2)
-                return RC_RUNAWAY, s + 1, nrows
-        if not (math.isfinite(wvel[1, 1]) and math.isfinite(wshift[1, 1])):
-            info[0] = RC_NAN
-            info[1] = IS[IS_STEP]
-            info[2] = -2
-            finfo[0] = wvel[1, 1]
-            return RC_NAN, s + 1, nrows
-        if st[ST_OV_MAX] > P[P_OVERLAP_LIMIT]:
-            worst = 0
-            for c in range(nc):
-                if cgap[c] < cgap[worst]:
-                    worst = c
-            info[0] = RC_OVERLAP
-            info[1] = IS[IS_STEP]
-            info[2] = ci[worst]
-            info[3] = cj[worst]
-            finfo[0] = -cgap[worst]
-            return RC_OVERLAP, s + 1, nrows
+                record_window_pairs(nc, cl.ci, cl.cj, cl.rn, FS[FS_STRAIN], win)
+        record_step(ctl, nc, rec.sst[s])
+        code = check_failures(g, wl, cl, geo, ctl, nc, info, finfo)
+        if code != 0:
+            return code, s + 1, nrows
         # series
         if IS[IS_STEP] % every == 0:
-            row = ser[nrows]
-            series_row(v, w, inv_m, inv_I, wshift, wvel, nc, ctype, cnx, cny, cdist, rn, rt, P,
-                       row)
+            row = rec.ser[nrows]
+            series_row(g, wl, cl, geo, nc, P, row)
             row[S_STAGE] = stage
             row[S_STRAIN] = FS[FS_STRAIN]
             row[S_TIME] = FS[FS_TIME]
-            ser_step[nrows] = IS[IS_STEP]
+            rec.ser_step[nrows] = IS[IS_STEP]
             nrows += 1
         if stage == STAGE_SHEAR:
             if FS[FS_STRAIN] >= P[P_STRAIN_STOP]:
@@ -1077,8 +1231,8 @@ def advance(x, v, w, rad, inv_m, inv_I, wref, wrad, wwall, wshift, wvel,
         elif stage == STAGE_COMPRESSION:
             # the settle rule of every engine (xval.settle): the grains' translational
             # KE against 1/2 M v(h)^2 = P_SETTLE_SCALE h^2 (v proportional to h)
-            rate = abs(wvel[1, 1] - wvel[0, 1]) / h
-            ke = translational_kinetic_energy(v, inv_m) / (P[P_SETTLE_SCALE] * h * h)
+            rate = abs(wl.vel[1, 1] - wl.vel[0, 1]) / h
+            ke = translational_kinetic_energy(g.v, g.inv_m) / (P[P_SETTLE_SCALE] * h * h)
             if rate < P[P_SETTLE_TOL] and ke < P[P_SETTLE_TOL]:
                 IS[IS_SETTLE] += 1
             else:

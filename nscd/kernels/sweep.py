@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .local import contact_law
+from .local import contact_law, local_velocity, world_impulse
 
 # contact types as in nscd.kernels.step (T_GRAIN, T_BOTTOM, T_TOP; tested equal)
 _T_GRAIN, _T_TOP = 0, 2
@@ -148,8 +148,7 @@ def sweep_record(cf, cij, body, relax, mode, dn, dt):
         dvx = body[i, B_VX] - body[j, B_VX]
         dvy = body[i, B_VY] - body[j, B_VY]
         rot = body[i, B_RAD] * body[i, B_W] + body[j, B_RAD] * body[j, B_W]
-        un = dvx * nx + dvy * ny
-        ut = -dvx * ny + dvy * nx - rot
+        un, ut = local_velocity(dvx, dvy, rot, nx, ny)
         r0n = cf[a, CF_RN]
         r0t = cf[a, CF_RT]
         mu = cf[a, CF_MU]
@@ -157,8 +156,7 @@ def sweep_record(cf, cij, body, relax, mode, dn, dt):
                                cf[a, CF_WTT], cf[a, CF_INN], cf[a, CF_ITT], mu, relax)
         drn = r1n - r0n
         drt = r1t - r0t
-        px = drn * nx - drt * ny
-        py = drn * ny + drt * nx
+        px, py = world_impulse(drn, drt, nx, ny)
         body[i, B_VX] += body[i, B_IMX] * px
         body[i, B_VY] += body[i, B_IMY] * py
         body[j, B_VX] -= body[j, B_IMX] * px
