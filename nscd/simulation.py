@@ -385,14 +385,31 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         eps = 1e-9 * out_every
         z_window = scene.run.z_window
         observed_from = s.strain  # the window records start here (shear start or resume)
+        every = scene.run.z_window_every
+
+        def recorded(k: int) -> bool:
+            """Whether frame k (target strain k output_every) gets a window record
+            (every run.z_window_every-th frame of the grid, as in the MD protocol)."""
+            return every <= 1 or k % every == 0
+
+        def window_start(k: int) -> float:
+            """The strain after which steps record, for the first recorded frame at or
+            after frame k (the end frame at run.strain when it is recorded; inf when
+            none is left) [-]."""
+            kk = k if every <= 1 else -(-k // every) * every
+            if kk * out_every <= total + eps:
+                return kk * out_every - eps - z_window
+            k_end = round(total / out_every)
+            return total - eps - z_window if k >= k_end and recorded(k_end) else math.inf
         t0 = time.perf_counter() - float(meta["wall_time_s"])
         prog.reset()
         steps0 = s.IS[K.IS_STAGE_STEPS]
         while s.strain < total:
             next_frame = meta["k_frame"] * out_every - eps
-            # the steps of the next frame's window record their force-carrying pairs
-            # (a frame is written at the first step at or past min(k out_every, total) - eps)
-            track_from = min(meta["k_frame"] * out_every, total) - eps - z_window
+            # the steps of the next recorded frame's window record their force-carrying
+            # pairs (a frame is written at the first step at or past min(k out_every,
+            # total) - eps)
+            track_from = window_start(meta["k_frame"])
             next_ckpt = meta["k_ckpt"] * ck_every - eps
             stop = min(next_frame, next_ckpt, total)
             nsteps = CHUNK_STEPS  # at most; advance() sizes the call
@@ -409,16 +426,18 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             done_frame = False
             while s.strain >= meta["k_frame"] * out_every - eps:
                 if not done_frame:
-                    _write_frame(writer, s, STAGE_SHEAR,
-                                 window_pairs(s, s.strain, z_window, observed_from, eps))
+                    win = (window_pairs(s, s.strain, z_window, observed_from, eps)
+                           if recorded(meta["k_frame"]) else None)
+                    _write_frame(writer, s, STAGE_SHEAR, win)
                     done_frame = True
                 meta["k_frame"] += 1
             if s.strain >= total and not done_frame:
-                _write_frame(writer, s, STAGE_SHEAR,
-                             window_pairs(s, s.strain, z_window, observed_from, eps))
+                win = (window_pairs(s, s.strain, z_window, observed_from, eps)
+                       if recorded(round(total / out_every)) else None)
+                _write_frame(writer, s, STAGE_SHEAR, win)
                 done_frame = True
-            if done_frame:  # keep only what the next frame's window may need
-                s.keep_window_records(min(meta["k_frame"] * out_every, total) - eps - z_window)
+            if done_frame:  # keep only what the next recorded frame's window may need
+                s.keep_window_records(window_start(meta["k_frame"]))
             ck = False
             while s.strain >= meta["k_ckpt"] * ck_every - eps:
                 meta["k_ckpt"] += 1

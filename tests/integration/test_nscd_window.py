@@ -23,11 +23,11 @@ OUT_EVERY = 0.005
 CKPT = 0.0135
 
 
-def _scene():
+def _scene(every=1):
     return load_scene(INPUTS / "default_quick.toml",
                       ["particles.n=60", "geometry.height=10", "run.strain=0.03",
                        f"run.output_every={OUT_EVERY}", f"run.z_window={Z_WINDOW}",
-                       f"nscd.checkpoint_every={CKPT}"])
+                       f"run.z_window_every={every}", f"nscd.checkpoint_every={CKPT}"])
 
 
 def _pairs(i, j):
@@ -95,25 +95,33 @@ def test_window_pairs_are_the_union_of_the_steps_active_pairs(stepwise_run):
 
 def test_resume_gives_the_same_record_after_the_first_post_resume_window(stepwise_run, tmp_path,
                                                                            monkeypatch):
+    """Interrupted after the checkpoint at CKPT and resumed, with run.z_window_every = 2:
+    the frames k = 2, 4, 6 have the reference run's records (every frame recorded)
+    unless the resume lies in their window, the odd ones none."""
     ref, _ = stepwise_run
     out = tmp_path / "run"
     monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", 2)  # after compression, after CKPT
     with pytest.raises(KeyboardInterrupt):
-        sim.run(_scene(), out, RunOptions(quiet=True))
+        sim.run(_scene(every=2), out, RunOptions(quiet=True))
     monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", None)
-    sim.run(_scene(), out, RunOptions(resume=True, quiet=True))
+    sim.run(_scene(every=2), out, RunOptions(resume=True, quiet=True))
     fa, _ = _frames(out)
     fb, _ = _frames(ref)
     assert len(fa) == len(fb)
-    for a, b in zip(fa, fb):
+    for k, (a, b) in enumerate(zip(fa, fb)):
         assert a.step == b.step
-        if a.strain - Z_WINDOW < CKPT and a.strain > CKPT:  # the resume lies in the window
+        if k % 2 == 1:  # not a recorded frame
+            assert a.window_pairs is None, a.strain
+        elif a.strain - Z_WINDOW < CKPT and a.strain > CKPT:  # the resume lies in the window
             assert a.window_pairs is None and b.window_pairs is not None, a.strain
         elif b.window_pairs is None:
             assert a.window_pairs is None
         else:
             assert np.array_equal(a.window_pairs[0], b.window_pairs[0]), a.strain
             assert np.array_equal(a.window_pairs[1], b.window_pairs[1]), a.strain
+    # recorded: 0.01 (before the interruption) and 0.03; 0.02's window holds the resume
+    assert [f.window_pairs is not None for f in fa] == [False, False, True, False, False,
+                                                        False, True]
     # the rest of the trajectory is bitwise the uninterrupted one
     with h5py.File(out / "trajectory.h5") as ha, h5py.File(ref / "trajectory.h5") as hb:
         for n in ("particles/grains/position/value", "contacts/force", "observables/h"):
