@@ -229,13 +229,6 @@ def test_missing_file_unknown_engine_existing_dir(tmp_path, capsys):
     assert rc == 2 and "KEY=VALUE" in err
 
 
-def test_not_yet_subcommands_exit_3(tmp_path, capsys):
-    for argv in (["study", "thin_films", "--out", str(tmp_path / "a")],):
-        rc, err = _run_cli(capsys, argv)
-        assert rc == 3 and "not available yet" in err and len(err.splitlines()) == 1
-    assert not (tmp_path / "a").exists()
-
-
 def test_console_script_help_lists_subcommands():
     exe = [sys.executable, "-m", "xval.cli", "--help"]
     out = subprocess.run(exe, capture_output=True, text=True, check=True).stdout
