@@ -44,7 +44,7 @@ from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions
                              raise_if_interrupted)
 from xval.sample import make_sample
 from xval.scene import SceneError
-from xval.settle import settle_ke_scale
+from xval.settle import settle_ke_scale, unsettled_message
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 from . import solver
@@ -365,6 +365,14 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                     checkpoint()
             prog.done()
             h0 = float(s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1])
+            # the kernel ends the stage when settled or at compression.max_time
+            settled = bool(s.IS[K.IS_SETTLE] >= s.params.settle_steps)
+            meta["compression_settled"] = settled
+            if not settled and scene.run.unsettled == "stop":
+                ke = 0.5 * float(np.sum(s.v * s.v / s.inv_m[:, None]))
+                raise PhysicalFailure(unsettled_message(
+                    "nscd", scene, h0, abs(float(s.wvel[1, 1])) / h0,
+                    ke / (s.params.settle_scale * h0 * h0)))
             meta["h0"] = h0
             meta["wall_speed"] = _set_shear(s, scene, h0)
             meta["stage"] = STAGE_SHEAR
@@ -373,7 +381,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             s.FS[K.FS_STAGE_TIME] = 0.0
             s.IS[K.IS_STAGE_STEPS] = 0
             s.ACC[:] = 0.0
-            writer.set_attrs(h0=h0, wall_speed=meta["wall_speed"], nscd_compression_steps=s.step)
+            writer.set_attrs(h0=h0, wall_speed=meta["wall_speed"], nscd_compression_steps=s.step,
+                             compression_settled=settled)
             _write_frame(writer, s, STAGE_SHEAR)
             meta["k_frame"] = 1
             checkpoint()

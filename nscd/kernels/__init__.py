@@ -11,47 +11,58 @@ _HERE = _Path(__file__).resolve().parent
 #: is loaded stale. Seen here: a segfault, and a fixed bug still firing.
 _SOURCES = sorted(_HERE.glob("*.py")) + [_HERE.parent / "local_problem.py"]
 _CACHE_DIRS = (_HERE / "__pycache__", _HERE.parent / "__pycache__")
-_STAMP = "xval_kernel_sources.sha256"
 
 
-def drop_stale_cache(sources=_SOURCES, cache_dirs=_CACHE_DIRS, stamp=_STAMP) -> bool:
-    """Remove numba's cached kernels (``*.nbi``, ``*.nbc``) from ``cache_dirs``
-    when any of ``sources`` changed since the cache was stamped, then stamp it.
-
-    Runs at import, before any kernel is loaded. With ``NUMBA_CACHE_DIR`` set
-    the cache lives elsewhere and is not touched. Returns whether it removed.
-    """
-    if _os.environ.get("NUMBA_CACHE_DIR"):
-        return False
+def sources_digest(sources=_SOURCES) -> str | None:
+    """sha256 over the kernel sources (names and bytes); None if one is unreadable."""
     h = _hashlib.sha256()
     for f in sources:
         try:
             h.update(f.name.encode() + b"\0" + f.read_bytes())
         except OSError:
-            return False
-    digest = h.hexdigest()
-    first = _Path(cache_dirs[0]) / stamp
+            return None
+    return h.hexdigest()
+
+
+def use_versioned_cache(sources=_SOURCES, root=_HERE / "__pycache__",
+                        legacy_dirs=_CACHE_DIRS) -> _Path | None:
+    """Point numba's on-disk cache at ``root/numba-<digest of the kernel sources>``.
+
+    numba keys a cached kernel on its own file only, so a kernel whose callee in
+    another module changed would load stale (seen: segfaults, a fixed bug still
+    firing). A cache directory per version of the sources makes that impossible,
+    also for a process that was started before an edit and writes its (old)
+    kernels after it: it writes into the old version's directory. Other
+    versions' directories and the former flat cache files (``*.nbi``, ``*.nbc``
+    in ``legacy_dirs``) are removed, best effort. Runs at import, before any
+    kernel is loaded; it sets ``numba.config.CACHE_DIR`` for the process. With
+    ``NUMBA_CACHE_DIR`` set the user's choice stands. Returns the directory, or
+    None (user's cache dir, unreadable sources, read-only install).
+    """
+    if _os.environ.get("NUMBA_CACHE_DIR"):
+        return None
+    digest = sources_digest(sources)
+    if digest is None:
+        return None
+    root = _Path(root)
+    here = root / f"numba-{digest[:16]}"
     try:
-        if first.read_text().strip() == digest:
-            return False
-    except OSError:
-        pass
-    removed = False
-    for d in cache_dirs:
-        for f in list(_Path(d).glob("*.nbi")) + list(_Path(d).glob("*.nbc")):
+        here.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only install: numba then does not cache there either
+        return None
+    _numba.config.CACHE_DIR = str(here)
+    import shutil as _shutil
+    for old in root.glob("numba-*"):
+        if old != here and old.is_dir():
+            _shutil.rmtree(old, ignore_errors=True)
+    for d in legacy_dirs:
+        legacy = list(_Path(d).glob("*.nbi")) + list(_Path(d).glob("*.nbc"))
+        for f in legacy + [_Path(d) / "xval_kernel_sources.sha256"]:
             try:
                 f.unlink()
-                removed = True
             except OSError:
                 pass
-    try:
-        first.parent.mkdir(exist_ok=True)
-        tmp = first.with_name(f"{stamp}.{_os.getpid()}.tmp")
-        tmp.write_text(digest + "\n")
-        _os.replace(tmp, first)
-    except OSError:  # a read-only install: numba then does not cache here either
-        pass
-    return removed
+    return here
 
 
 def prefer_omp_layer() -> str:
@@ -74,5 +85,5 @@ def prefer_omp_layer() -> str:
     return _numba.config.THREADING_LAYER
 
 
-drop_stale_cache()
+use_versioned_cache()
 prefer_omp_layer()

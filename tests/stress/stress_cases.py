@@ -361,11 +361,8 @@ CASES: list[Case] = [
             "needs 5 s to reach the packing)"),
     _c("nscd-Sigma1e2-unsettled", "nscd", ("loading.pressure=1e2", "nscd.dt=1e-3",
                                            "compression.max_wall_speed=0.03"),
-       expect="failed", match=r"compression.*max_time",
-       xfail="nscd: a compression that reaches compression.max_time unsettled goes on to "
-             "the shear silently (nscd/simulation.py, the RC_SETTLED break also ends at "
-             "max_time); here the wall is still 10 d above the packing when the shear starts",
-       what="Sigma = 1e2 Pa with the default compression.max_time 0.5 s: not settled"),
+       expect="failed", match=r"compression did not settle within compression\.max_time",
+       what="Sigma = 1e2 Pa with the default compression.max_time 0.5 s: not settled (stops)"),
     _c("nscd-Sigma1e6", "nscd", ("loading.pressure=1e6", "nscd.dt=1e-5",
                                  "compression.max_wall_speed=3.0"),
        what="Sigma = 1e6 Pa, dt = 1e-5 s"),
@@ -404,11 +401,8 @@ CASES: list[Case] = [
     _c("nscd-wall-heavy", "nscd", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s to settle)"),
     _c("nscd-wall-heavy-unsettled", "nscd", ("walls.top_mass=@heavy",),
-       expect="failed", match=r"compression.*max_time",
-       xfail="nscd: a compression that reaches compression.max_time unsettled goes on to "
-             "the shear silently (nscd/simulation.py, the RC_SETTLED break also ends at "
-             "max_time); exit 0 with averages of a packing still being compacted",
-       what="top wall 1e3 x heavier, default compression.max_time 0.5 s: not settled"),
+       expect="failed", match=r"compression did not settle within compression\.max_time",
+       what="top wall 1e3 x heavier, default compression.max_time 0.5 s: not settled (stops)"),
     # ---- long run ----
     _c("nscd-strain100", "nscd", ("loading.inertial_number=0.1", "run.strain=100",
                                   "run.output_every=1", "run.steady_from=10",

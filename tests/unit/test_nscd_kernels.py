@@ -126,27 +126,32 @@ def test_transfer_keeps_impulses_of_surviving_pairs():
     assert np.array_equal(rn, [2.0, 3.0, 0.0, 4.0]) and np.array_equal(rt, [-2.0, -3.0, 0.0, -4.0])
 
 
-def test_stale_numba_cache_is_dropped_when_a_kernel_source_changes(tmp_path, monkeypatch):
+def test_numba_cache_is_versioned_by_the_kernel_sources(tmp_path, monkeypatch):
     """numba keys its cache on a function's own file only: a change in a callee
-    module must remove the cached kernels (kernels.drop_stale_cache; it leaves
-    a cache under NUMBA_CACHE_DIR alone, so that is unset here)."""
-    from nscd.kernels import drop_stale_cache
+    module must never let an old kernel load. kernels.use_versioned_cache points
+    the cache at a directory per version of the sources (and leaves a cache under
+    NUMBA_CACHE_DIR alone, so that is unset here)."""
+    import numba
+
+    from nscd.kernels import use_versioned_cache
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)
     src = [tmp_path / "a.py", tmp_path / "b.py"]
     for f in src:
         f.write_text("x = 1\n")
-    cache = tmp_path / "__pycache__"
-    cache.mkdir()
-    (cache / "a.f-3.py311.nbi").write_text("i")
-    (cache / "a.f-3.py311.1.nbc").write_text("c")
-    (cache / "a.cpython-311.pyc").write_text("p")
-    assert drop_stale_cache(src, (cache,)) is True          # no stamp yet: dropped
-    assert sorted(p.name for p in cache.iterdir()) == ["a.cpython-311.pyc",
-                                                        "xval_kernel_sources.sha256"]
-    (cache / "a.f-3.py311.nbi").write_text("i")
-    assert drop_stale_cache(src, (cache,)) is False         # unchanged sources: kept
-    assert (cache / "a.f-3.py311.nbi").exists()
-    src[1].write_text("x = 2\n")                            # the callee changed
-    assert drop_stale_cache(src, (cache,)) is True
-    assert not (cache / "a.f-3.py311.nbi").exists()
-    assert (cache / "a.cpython-311.pyc").exists()
+    root = tmp_path / "__pycache__"
+    root.mkdir()
+    (root / "a.f-3.py311.nbi").write_text("i")                 # the former flat cache
+    (root / "a.cpython-311.pyc").write_text("p")
+    d1 = use_versioned_cache(src, root, (root,))
+    assert d1.parent == root and d1.name.startswith("numba-") and numba.config.CACHE_DIR == str(d1)
+    assert sorted(p.name for p in root.iterdir()) == ["a.cpython-311.pyc", d1.name]
+    (d1 / "a.f-3.py311.nbi").write_text("i")
+    assert use_versioned_cache(src, root, (root,)) == d1          # unchanged sources: kept
+    assert (d1 / "a.f-3.py311.nbi").exists()
+    src[1].write_text("x = 2\n")                                 # the callee changed
+    d2 = use_versioned_cache(src, root, (root,))
+    assert d2 != d1 and not d1.exists() and numba.config.CACHE_DIR == str(d2)
+    assert (root / "a.cpython-311.pyc").exists()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert use_versioned_cache(src, root, (root,)) is None
