@@ -70,6 +70,12 @@ CHUNK_FIRST = 10
 SOLVER_STEPS_TABLE = "solver_steps"
 #: compression checkpoints every this many steps
 COMPRESSION_CHECKPOINT_STEPS = 20000
+#: factor on gamma_e d in the fixed-rebuild bounds: at I = 0.3 (stress matrix,
+#: 80 disks) n_ver = 50, 0.37 d_ver by the plain bound n_ver dt gamma_e d, let
+#: grains close gaps between rebuilds (max overlap 0.041 d), n_ver = 20 (0.15)
+#: did not (0.0011 d, as adaptive lists); 4 puts the limit at 0.25 of the plain bound
+FIXED_LIST_SAFETY = 4.0
+
 #: largest top-wall or imposed displacement per step, as a fraction of d_ver
 MAX_STEP_FRACTION = 0.25
 #: measured on the 600-disk benchmark scene (I_e = 0.01, tol 1e-3), the record behind the
@@ -114,14 +120,20 @@ def check(scene, options: RunOptions | None = None) -> None:
     if p * dt * dt / (scene.particles.density * d) >= dver:
         raise SceneError(f"nscd.dt: Sigma dt^2 / (rho_s d) = "
                          f"{p * dt * dt / (scene.particles.density * d):.3g} m >= d_ver")
-    if ns.list_rebuild == "fixed" and ns.n_ver * dt * scene.shear_rate * d >= dver:
-        raise SceneError(f"nscd.n_ver: n_ver dt gamma_e d = {ns.n_ver * dt * scene.shear_rate * d:.3g} m "
-                         f">= d_ver = {dver:.3g} m")
+    # fixed mode: neighbours approach at about gamma_e d on average, faster in
+    # collisional flow (the velocity fluctuations exceed the mean shear there):
+    # the bound carries FIXED_LIST_SAFETY on gamma_e d
+    approach = FIXED_LIST_SAFETY * dt * scene.shear_rate * d    # per step [m]
+    if ns.list_rebuild == "fixed" and ns.n_ver * approach >= dver:
+        raise SceneError(f"nscd.n_ver: {FIXED_LIST_SAFETY:g} n_ver dt gamma_e d = "
+                         f"{ns.n_ver * approach:.3g} m >= d_ver = {dver:.3g} m; lower nscd.n_ver "
+                         "or use nscd.list_rebuild = \"adaptive\"")
     n_sup = -(-ns.n_super // ns.n_ver) * ns.n_ver  # super-list interval actually used
     if (ns.list_rebuild == "fixed"
-            and n_sup * dt * scene.shear_rate * d >= (ns.super_distance - ns.verlet_distance) * d):
-        raise SceneError(f"nscd.n_super: n_super dt gamma_e d = {n_sup * dt * scene.shear_rate * d:.3g} m "
-                         f">= d_super - d_ver = {(ns.super_distance - ns.verlet_distance) * d:.3g} m")
+            and n_sup * approach >= (ns.super_distance - ns.verlet_distance) * d):
+        raise SceneError(f"nscd.n_super: {FIXED_LIST_SAFETY:g} n_super dt gamma_e d = "
+                         f"{n_sup * approach:.3g} m >= d_super - d_ver = "
+                         f"{(ns.super_distance - ns.verlet_distance) * d:.3g} m")
     if options is not None and any(s < 0 for s in options.export_fclib):
         raise SceneError("--export-fclib: steps must be >= 0")
 

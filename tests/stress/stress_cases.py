@@ -332,12 +332,15 @@ CASES: list[Case] = [
        ("loading.inertial_number=0.3", "nscd.dt=2e-5", 'nscd.list_rebuild="fixed"',
         "nscd.n_ver=50", "nscd.n_super=50", "nscd.super_distance=1.0", "run.strain=3",
         "run.steady_from=1", "run.output_every=0.05"),
-       bounds=COLLISIONAL,
-       xfail="nscd: the fixed-list bound n_ver dt gamma_e d < d_ver (nscd/simulation.py check) "
-             "passes n_ver = 50 at I = 0.3 (0.37 d_ver) but collisional grains close gaps "
-             "between rebuilds: max overlap 0.041 d (n_ver = 20 or adaptive: 0.0011 d)",
-       what="fixed rebuilds every 50 steps at I = 0.3: the n_ver bound uses gamma_e d, "
-            "collisional grains move faster"),
+       expect="refused", match=r"nscd\.n_ver: 4 n_ver dt gamma_e d = .* >= d_ver",
+       what="fixed rebuilds every 50 steps at I = 0.3 (0.37 d_ver by the plain bound, max overlap "
+            "0.041 d when it ran): refused by the bound with the safety factor 4"),
+    _c("nscd-fixed-nver20", "nscd",
+       ("loading.inertial_number=0.3", "nscd.dt=2e-5", 'nscd.list_rebuild="fixed"',
+        "nscd.n_ver=20", "nscd.n_super=20", "nscd.super_distance=1.0", "run.strain=3",
+        "run.steady_from=1", "run.output_every=0.05"),
+       bounds=COLLISIONAL, slow=True,
+       what="fixed rebuilds every 20 steps at I = 0.3 (0.6 of the bound with the factor 4)"),
     # ---- inertial number ----
     _c("nscd-I1e-4", "nscd", ("loading.inertial_number=1e-4", "nscd.dt=5e-4", "run.strain=0.1",
                               "run.steady_from=0.03", "run.output_every=0.01"),

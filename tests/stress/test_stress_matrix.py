@@ -21,7 +21,7 @@ QUICK = {
     "nscd-Sigma1e2-unsettled", "nscd-Sigma1e6", "nscd-film4d", "nscd-ratio5-1row",
     "nscd-e0.9-closed", "nscd-mu0", "nscd-cap1", "nscd-wall-light",
     "nscd-wall-heavy-unsettled", "lammps-dtf0.11", "lammps-e0", "lammps-kappa1e2",
-    "liggghts-dtf0.11", "lammps-wall-light", "liggghts-wall-light",
+    "liggghts-dtf0.11", "lammps-wall-light", "liggghts-wall-light", "nscd-fixed-nver-edge",
 }
 
 
