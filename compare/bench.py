@@ -53,7 +53,7 @@ __all__ = ["QUANTITIES", "TARGETS", "BenchInputError", "load_points", "analyse",
            "pareto_front", "target_table"]
 
 #: scalar errors measured for every setting (summary keys)
-QUANTITIES = ("mu", "phi", "z", "z_raw", "gamma_dot_star_ratio", "I_center")
+QUANTITIES = ("mu", "phi", "z", "z_raw", "z_window", "gamma_dot_star_ratio", "I_center")
 #: target absolute errors of the "settings for a target accuracy" table
 TARGETS = {"mu": (0.005, 0.01, 0.02, 0.05), "phi": (0.002, 0.005, 0.01, 0.02)}
 MD = ("lammps", "liggghts")
@@ -153,9 +153,10 @@ def _point_stats(p: dict[str, Any]) -> None:
     p["n_particles"] = _num(runs[0]["summary"].get("n_particles")) if runs else math.nan
     p["strain"] = _num(runs[0]["summary"].get("strain")) if runs else math.nan
     d = _num(runs[0]["summary"].get("d_nominal")) if runs else math.nan
+    # summary.json's max_overlap is in units of d (interfaces.md); max_overlap here in m
     mo = [_num(r["summary"].get("max_overlap")) for r in runs]
-    p["max_overlap"] = max(mo) if mo else math.nan
-    p["max_overlap_per_d"] = p["max_overlap"] / d if d > 0 else math.nan
+    p["max_overlap_per_d"] = max(mo) if mo else math.nan
+    p["max_overlap"] = p["max_overlap_per_d"] * d if d > 0 else math.nan
     p["replicas"] = len(runs)
     p["too_short"] = sorted({q for r in runs for q in (r["summary"].get("too_short") or [])
                              if q in QUANTITIES})
@@ -478,7 +479,8 @@ def _markdown(rep: dict[str, Any]) -> str:
              + (f" ({rep['reference'].get('point')})" if rep['reference'].get('point') else "") + ".",
              f"Machine: {m.get('cpu_model', '?')}, {m.get('cores_available', '?')} cores; load average "
              f"{_g((m.get('loadavg_before') or [math.nan])[0])} before, "
-             f"{_g((m.get('loadavg_after') or [math.nan])[0])} after; every run on one core (--workers 1).",
+             f"{_g((m.get('loadavg_after') or [math.nan])[0])} after; every run on one core, "
+             f"{m.get('workers', 1)} at a time (--workers {m.get('workers', 1)}).",
              "", "Cost: shear-stage wall seconds per disk per unit strain. Error: value - reference +- "
              "combined standard error (nan: run too short for its own error).", "",
              "## Settings for a target accuracy", "",
@@ -500,8 +502,8 @@ def _markdown(rep: dict[str, Any]) -> str:
             lines.append(f"| {r['target']:g} | " + " | ".join(cells) + " | " + " | ".join(ratios) + " |")
         lines.append("")
     lines += ["## Every setting", "",
-              "| engine | settings | cost | mu | phi | z | z_raw | gd*/ge | I* | L2 v_x | max ovl/d | "
-              "mu-mu_wall [err] | (s_yy-P)/P | load1 / runnable |", "|" + "---|" * 14]
+              "| engine | settings | cost | mu | phi | z | z_raw | z_window | gd*/ge | I* | L2 v_x | "
+              "max ovl/d | mu-mu_wall [err] | (s_yy-P)/P | load1 / runnable |", "|" + "---|" * 15]
     for p in sorted(rep["points"], key=lambda p: (p["engine"], p["cost"])):
         e = p["errors"]
         def be(q):

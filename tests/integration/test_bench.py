@@ -47,6 +47,9 @@ def test_quick_bench_writes_points_of_both_methods(quick):
         for q in ("mu", "phi", "z", "z_raw"):
             assert p["errors"][q]["bias"] is not None, (p["point"], q)
         assert p["max_overlap"] > 0
+        # summary.json's max_overlap is already in d: a few per cent at most at kappa >= 1e3
+        # (divided by d once more it read 0.56-0.64 "d" at kappa 1e3)
+        assert 0 < p["max_overlap_per_d"] < 0.05, (p["point"], p["max_overlap_per_d"])
         assert p["load"]["load1_mean"] is not None and p["load"]["runnable_mean"] is not None
     assert (out / "bench.png").stat().st_size > 10_000
     md = (out / "bench.md").read_text()

@@ -181,15 +181,16 @@ def test_mdanalysis_rdf_of_an_nscd_run(nscd_run):
             own += 2 * np.histogram(r, bins=edges)[0]
     np.testing.assert_array_equal(count, own)
     # physics: no weight inside the smallest contact distance beyond the engine's overlap
-    assert 0.0 < result.max_overlap < 0.1 * d_min
-    assert count[edges[1:] <= d_min - result.max_overlap].sum() == 0
+    ov = result.max_overlap * scene.d          # EngineResult.max_overlap is in units of d
+    assert 0.0 < ov < 0.1 * d_min
+    assert count[edges[1:] <= d_min - ov].sum() == 0
     # ... while the first shell (contacts) is populated: weight right above d_min
-    assert count[(edges[:-1] >= d_min - result.max_overlap) & (edges[1:] <= d_max + 1e-3)].sum() > 0
+    assert count[(edges[:-1] >= d_min - ov) & (edges[1:] <= d_max + 1e-3)].sum() > 0
     # pairwise: no two grains closer than r_i + r_j minus that overlap (float32 positions)
     for ts in u.trajectory:
         pairs, dist = self_capped_distance(g.positions, d_max * 1.05, box=ts.dimensions)
         gap = dist - g.radii[pairs[:, 0]] - g.radii[pairs[:, 1]]
-        assert gap.min() >= -result.max_overlap - 1e-6
+        assert gap.min() >= -ov - 1e-6
 
 
 def test_mdanalysis_contacts_and_msd_of_an_nscd_run(nscd_run):
