@@ -320,9 +320,9 @@ CASES: list[Case] = [
     _c("nscd-dt1.3e-3", "nscd", ("nscd.dt=1.3e-3",), expect="refused",
        match=r"nscd\.dt: .* more than 0\.25 d_ver", what="dt = 1.3e-3 s, past the wall bound"),
     _c("nscd-dt3e-3-dver1", "nscd", ("nscd.dt=3e-3", "nscd.verlet_distance=1.0"),
-       expect="failed", match=r"nscd: interpenetration .* m between bodies .* \(limit 0\.00075 m\)",
        what="dt = 3e-3 s, d_ver = 1 d (passes the input bounds): the compaction wall moves "
-            "0.06 d per step and the overlap limit 0.05 d stops the run"),
+            "0.06 d per step; settled before the shear it runs (when the shear started on the "
+            "still-falling wall, the overlap limit 0.05 d stopped it)"),
     _c("nscd-dt9e-3-dver1", "nscd", ("nscd.dt=9e-3", "nscd.verlet_distance=1.0"),
        expect="refused", match=r"nscd\.dt: Sigma dt\^2 / \(rho_s d\) = .* >= d_ver",
        what="dt = 9e-3 s with d_ver = 1 d: the confining-stress bound"),
@@ -342,12 +342,17 @@ CASES: list[Case] = [
        bounds=COLLISIONAL, slow=True,
        what="fixed rebuilds every 20 steps at I = 0.3 (0.6 of the bound with the factor 4)"),
     # ---- inertial number ----
-    _c("nscd-I1e-4", "nscd", ("loading.inertial_number=1e-4", "nscd.dt=5e-4", "run.strain=0.1",
-                              "run.steady_from=0.03", "run.output_every=0.01"),
-       what="I = 1e-4 (quasi-static, intermittent), dt = 5e-4 s, strain 0.1"),
+    # I = 1e-4: the packing settles geometrically (|dh/dt|/h ~ 3e-7 1/s) but its residual KE stays
+    # 0.04-0.1 of the quasi-static shear's 1/2 M v(h)^2 (the settle rule's scale, 1e4 x smaller
+    # than at I = 0.01): these cases shear the packing as it is (run.unsettled = "shear")
+    _c("nscd-I1e-4", "nscd", ("loading.inertial_number=1e-4", "nscd.dt=2.5e-4", "run.strain=0.1",
+                              "run.steady_from=0.03", "run.output_every=0.01",
+                              'run.unsettled="shear"'),
+       what="I = 1e-4 (quasi-static, intermittent), dt = 2.5e-4 s, strain 0.1 (at 5e-4 s the "
+            "max overlap is 0.036 d, past the 0.03 d bound)"),
     _c("nscd-I1e-4-dt1e-3", "nscd", ("loading.inertial_number=1e-4", "nscd.dt=1e-3",
                                      "run.strain=0.1", "run.steady_from=0.03",
-                                     "run.output_every=0.01"),
+                                     "run.output_every=0.01", 'run.unsettled="shear"'),
        expect="failed", match=r"nscd: interpenetration .* \(limit 0\.00075 m\)",
        what="I = 1e-4 at dt = 1e-3 s (inside the input bounds): the overlap limit stops it"),
     _c("nscd-I0.3-dt1e-4", "nscd", ("loading.inertial_number=0.3",), expect="refused",
@@ -363,9 +368,10 @@ CASES: list[Case] = [
        what="Sigma = 1e2 Pa, dt = 1e-3 s (compression.max_time 10 s: the wall at 0.03 m/s "
             "needs 5 s to reach the packing)"),
     _c("nscd-Sigma1e2-unsettled", "nscd", ("loading.pressure=1e2", "nscd.dt=1e-3",
-                                           "compression.max_wall_speed=0.03"),
+                                           "compression.max_wall_speed=0.03",
+                                           "compression.max_time=0.5"),
        expect="failed", match=r"compression did not settle within compression\.max_time",
-       what="Sigma = 1e2 Pa with the default compression.max_time 0.5 s: not settled (stops)"),
+       what="Sigma = 1e2 Pa with compression.max_time 0.5 s: not settled (stops)"),
     _c("nscd-Sigma1e6", "nscd", ("loading.pressure=1e6", "nscd.dt=1e-5",
                                  "compression.max_wall_speed=3.0"),
        what="Sigma = 1e6 Pa, dt = 1e-5 s"),
@@ -388,8 +394,10 @@ CASES: list[Case] = [
     # ---- restitution ----
     _c("nscd-e0.5-closed", "nscd", ("particles.restitution=0.5", 'nscd.activation="closed"'),
        what="e = 0.5 (closed-gap activation, which honours e)"),
-    _c("nscd-e0.9-closed", "nscd", ("particles.restitution=0.9", 'nscd.activation="closed"'),
-       what="e = 0.9 (closed-gap activation)"),
+    _c("nscd-e0.9-closed", "nscd", ("particles.restitution=0.9", 'nscd.activation="closed"',
+                                    'run.unsettled="shear"'),
+       what="e = 0.9 (closed-gap activation; its packing never gets quiet enough for the settle "
+            "rule within 3 s, KE 0.5 of the scale: sheared as it is)"),
     _c("nscd-e0.9-gap", "nscd", ("particles.restitution=0.9",),
        what="e = 0.9 with the gap rule (reported not honoured)"),
     # ---- friction ----
@@ -403,9 +411,9 @@ CASES: list[Case] = [
     _c("nscd-wall-light", "nscd", ("walls.top_mass=@light",), what="top wall 1e3 x lighter"),
     _c("nscd-wall-heavy", "nscd", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s to settle)"),
-    _c("nscd-wall-heavy-unsettled", "nscd", ("walls.top_mass=@heavy",),
+    _c("nscd-wall-heavy-unsettled", "nscd", ("walls.top_mass=@heavy", "compression.max_time=0.5"),
        expect="failed", match=r"compression did not settle within compression\.max_time",
-       what="top wall 1e3 x heavier, default compression.max_time 0.5 s: not settled (stops)"),
+       what="top wall 1e3 x heavier, compression.max_time 0.5 s: not settled (stops)"),
     # ---- long run ----
     _c("nscd-strain100", "nscd", ("loading.inertial_number=0.1", "run.strain=100",
                                   "run.output_every=1", "run.steady_from=10",
@@ -440,9 +448,9 @@ CASES: list[Case] = [
        what="top wall 1e3 x lighter (refused at input)"),
     _c("lammps-wall-heavy", "lammps", ("walls.top_mass=@heavy", "compression.max_time=3"),
        what="top wall 1e3 x heavier (compression.max_time 3 s)"),
-    _c("lammps-wall-heavy-unsettled", "lammps", ("walls.top_mass=@heavy",),
+    _c("lammps-wall-heavy-unsettled", "lammps", ("walls.top_mass=@heavy", "compression.max_time=0.5"),
        expect="failed", match=r"compression did not settle within compression\.max_time", slow=True,
-       what="top wall 1e3 x heavier, default compression.max_time: not settled (stops, exit 1)"),
+       what="top wall 1e3 x heavier, compression.max_time 0.5 s: not settled (stops, exit 1)"),
     _c("liggghts-kappa1e2", "liggghts", ("md.stiffness=1e2",), what="kappa = 1e2"),
     _c("liggghts-base", "liggghts", (), what="base scene, kappa 1e4"),
     _c("liggghts-dtf0.11", "liggghts", ("md.dt_fraction=0.11",), expect="refused",
