@@ -447,12 +447,6 @@ def cmd_study(args) -> int:
         raise NotAvailable(str(e)) from None
 
 
-def cmd_not_yet(name: str):
-    def f(args) -> int:
-        raise NotAvailable(f"xval {name}: not available yet")
-    return f
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="xval", description="Cross-validate NSCD against soft-contact MD on plane shear.")
     p.add_argument("--version", action="version", version=f"xval {__version__}")
