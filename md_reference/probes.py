@@ -381,15 +381,6 @@ class MDResting:
     settle_time: float
     max_overlap: float
 
-    def pair_force(self, a: int, b: int) -> np.ndarray:
-        """Force on a from b [N/m] (zero if they do not touch)."""
-        for i, j, f in zip(self.i, self.j, self.force):
-            if (i, j) == (a, b):
-                return f.copy()
-            if (i, j) == (b, a):
-                return -f
-        return np.zeros(2)
-
 
 def _settle(scene, grains, radii, supports, support_radius, gravity, settle_tc, n_grains):
     p = soft_contact_parameters(scene)

@@ -229,15 +229,6 @@ class RestingResult:
     sweeps: int
     n_grains: int
 
-    def pair_force(self, a: int, b: int) -> np.ndarray:
-        """Force on a from b [N/m] (zero if they do not touch)."""
-        for i, j, f in zip(self.i, self.j, self.force):
-            if (i, j) == (a, b):
-                return f.copy()
-            if (i, j) == (b, a):
-                return -f
-        return np.zeros(2)
-
 
 def two_supports_geometry(radius: float, support_radius: float, half_angle: float,
                           asymmetry: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
