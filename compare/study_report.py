@@ -278,6 +278,20 @@ def _plt():
     return plt
 
 
+def _finish(fig, ax, png, drawn: bool, xlabel: str, ylabel: str, title: str):
+    """Label, grid, legend and save a one-axes figure; None (figure closed) if nothing was drawn."""
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    ax.set_title(title, fontsize=8)
+    fig.tight_layout()
+    return _save(fig, png)
+
+
 def _save(fig, png: Path) -> Path:
     fig.savefig(png, dpi=90)
     _plt().close(fig)
@@ -710,16 +724,8 @@ def _z_profiles_fig(rows, png):
             ys = np.linspace(y.min(), y.max(), 100)
             ax.plot(ys, zs - 2 * A * (np.cosh(ys * d / xi) - 1), "-", color=c, lw=1)
         drawn = True
-    if not drawn:
-        plt.close(fig)
-        return None
-    ax.set_xlabel("(y - y_c) / d")
-    ax.set_ylabel("z (layer bins)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
-    ax.set_title(f"{eng}: coordination profiles with cosh fits (lines where xi was identified)", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, png)
+    return _finish(fig, ax, png, drawn, "(y - y_c) / d", "z (layer bins)",
+                   f"{eng}: coordination profiles with cosh fits (lines where xi was identified)")
 
 
 def _transient_fig(rows, png):
@@ -765,16 +771,8 @@ def _wall_orientation_fig(rows, png):
         th = np.degrees(0.5 * np.arctan2(2 * G[ok, 1], G[ok, 0] - G[ok, 2]) % np.pi)
         ax.hist(th, bins=bins, histtype="step", density=True, label=r["label"])
         drawn = True
-    if not drawn:
-        plt.close(fig)
-        return None
-    ax.set_xlabel("major direction of the wall disk's contact fabric [deg from +x]")
-    ax.set_ylabel("density")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
-    ax.set_title(f"{eng}: wall-disk contact orientations (both walls)", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, png)
+    return _finish(fig, ax, png, drawn, "major direction of the wall disk's contact fabric [deg from +x]",
+                   "density", f"{eng}: wall-disk contact orientations (both walls)")
 
 
 def _rheology(rows, figs, rec, what: str):
