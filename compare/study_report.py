@@ -281,7 +281,7 @@ def _plt():
 def _finish(fig, ax, png, drawn: bool, xlabel: str, ylabel: str, title: str):
     """Label, grid, legend and save a one-axes figure; None (figure closed) if nothing was drawn."""
     if not drawn:
-        plt.close(fig)
+        _plt().close(fig)
         return None
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
