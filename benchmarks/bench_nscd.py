@@ -512,16 +512,29 @@ def bench_tiled(k: int, warm_steps: int = 300, steps: int = 300, base_n: int = 5
     return row
 
 
-def threaded_probe(k: int, warm_steps: int = 300, steps: int = 30, pairs: int = 3) -> dict:
+def _rss_bytes() -> int:
+    """This process's resident set now (/proc/self/statm)."""
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def threaded_probe(k: int, warm_steps: int = 300, steps: int = 30, pairs: int = 3,
+                   base_n: int = 500) -> dict:
     """Whole engine steps, serial vs threaded (nscd.threads = 2), alternately on
     copies of one tiled state, in a fresh process: within a benchmark process
     that had timed other kernels the threaded figures came out 0.8-0.9x while a
     fresh process gave 1.3-1.65x at 16000 disks (05:10), so run_tiled calls this
     through a subprocess. Returns ms per step of each and the paired ratios."""
     import copy
-    sc, s, _ = tiled_system(500, k)
+    rss0 = _rss_bytes()
+    sc, s, _ = tiled_system(base_n, k)
     S.advance(s, warm_steps, stage=K.STAGE_SHEAR)
-    out = {"n": s.n, "serial_ms": [], "threaded_ms": [], "ratio": []}
+    # one system with its contact lists, after the warm steps, in a fresh process
+    # (the compressed base state and numba's compiled code are in rss0)
+    rss1 = _rss_bytes()
+    out = {"n": s.n, "serial_ms": [], "threaded_ms": [], "ratio": [],
+           "rss_before_bytes": rss0, "rss_system_bytes": rss1 - rss0,
+           "rss_bytes_per_disk": (rss1 - rss0) / s.n,
+           "array_bytes_per_disk": memory_per_disk(s)}
     for _ in range(pairs):
         ms = []
         for threaded in (False, True):
@@ -541,11 +554,11 @@ def threaded_probe(k: int, warm_steps: int = 300, steps: int = 30, pairs: int = 
     return out
 
 
-def _threaded_probe_subprocess(k: int) -> dict:
+def _threaded_probe_subprocess(k: int, base_n: int = 500) -> dict:
     import subprocess
     import sys
-    p = subprocess.run([sys.executable, __file__, "--threaded-probe", str(k)], capture_output=True,
-                       text=True, check=True)
+    p = subprocess.run([sys.executable, __file__, "--threaded-probe", str(k), "--base-n", str(base_n)],
+                       capture_output=True, text=True, check=True)
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -598,22 +611,27 @@ def interleaved_sweep_times(rounds: int = 15, sweeps: int = 20) -> dict:
             "rounds": rounds, "sweeps_per_timing": sweeps}
 
 
-def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
+def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None, base_n: int = 500,
+               note: str = "2 cores, other jobs beside it") -> Path:
     rows = []
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = out_path or RESULTS / f"nscd_tiled_{time.strftime('%Y%m%dT%H%M%S')}.json"
     for k in ks:
-        r = bench_tiled(k, warm_steps, steps, threaded_steps=threaded_steps)
+        r = bench_tiled(k, warm_steps, steps, base_n=base_n, threaded_steps=threaded_steps)
+        r["wall_s_per_disk_strain"] = r["wall_s_per_unit_strain"] / r["n"]
+        if "threaded_run" in r:
+            r["threaded_run"]["wall_s_per_disk_strain"] = r["threaded_run"]["wall_s_per_unit_strain"] / r["n"]
         if threaded_steps:
-            r["threaded_probe"] = _threaded_probe_subprocess(k)
+            r["threaded_probe"] = _threaded_probe_subprocess(k, base_n)
         rows.append(r)
-        print(json.dumps({x: r[x] for x in ("n", "steps_per_s", "wall_s_per_unit_strain", "sweeps_mean",
+        print(json.dumps({x: r[x] for x in ("n", "steps_per_s", "wall_s_per_unit_strain",
+                                            "wall_s_per_disk_strain", "sweeps_mean",
                                             "cap_fraction", "sweep_s_per_disk",
                                             "threaded_sweep_s_per_disk", "block_sweep_s_per_disk",
                                             "memory_bytes_per_disk")}),
               flush=True)
         out = {"benchmark": "nscd_tiled",
-               "start_method": "dense start: the 500-disk scene_for(500) state compressed by the normal "
+               "start_method": f"dense start: the {base_n}-disk scene_for({base_n}) state compressed by the normal "
                                "protocol (cached), sheared to strain 0.02, tiled k times in x "
                                "(L -> kL, grains and wall disks shifted by multiples of L, velocities "
                                "copied, top-wall mass and load x k, warm start zero), then "
@@ -621,8 +639,7 @@ def main_tiled(ks, warm_steps, steps, threaded_steps, out_path=None) -> Path:
                "machine": {"platform": platform.platform(), "cpu_count": __import__("os").cpu_count(),
                            "threading_env": {k: os.environ.get(k) for k in ("NUMBA_THREADING_LAYER",
                                                                             "OMP_WAIT_POLICY")},
-                           "note": "2 cores shared with another helper's LAMMPS/LIGGGHTS runs and the lead; "
-                                   "load averages recorded with each timing; sweep timings are minima"},
+                           "note": note + "; load averages recorded with each timing; sweep timings are minima"},
                "results": rows}
         if len(rows) >= 2:
             nn = np.array([r["n"] for r in rows], float)
@@ -653,6 +670,10 @@ def main(argv=None) -> int:
                     help="comma-separated tiling factors k: N = 500 k from a dense tiled start")
     ap.add_argument("--steps", type=int, default=300, help="timed steps (--tiled)")
     ap.add_argument("--warm-steps", type=int, default=300, help="unmeasured steps (--tiled)")
+    ap.add_argument("--note", default="2 cores, other jobs beside it",
+                    help="what else ran on the machine (written with the results)")
+    ap.add_argument("--base-n", type=int, default=500,
+                    help="disks of the tiled base state (--tiled, --threaded-probe)")
     ap.add_argument("--threaded-probe", type=int, default=None,
                     help="internal: serial vs threaded engine steps on the tiled state k (JSON line)")
     ap.add_argument("--coloured", action="store_true",
@@ -672,12 +693,13 @@ def main(argv=None) -> int:
         print(path)
         return 0
     if a.threaded_probe is not None:
-        print(json.dumps(threaded_probe(a.threaded_probe)))
+        print(json.dumps(threaded_probe(a.threaded_probe, base_n=a.base_n)))
         return 0
     if a.tiled:
         global COLOURED
         COLOURED = a.coloured
-        main_tiled([int(x) for x in a.tiled.split(",")], a.warm_steps, a.steps, a.threaded_steps)
+        main_tiled([int(x) for x in a.tiled.split(",")], a.warm_steps, a.steps, a.threaded_steps,
+                   base_n=a.base_n, note=a.note)
         return 0
     if a.iter_min_study:
         # the source used 40 sweeps at least per step; the default is 1 (method.md §3)

@@ -70,7 +70,7 @@ import numpy as np
 
 from xval.trajectory import STAGE_SHEAR, open_trajectory, write_profiles
 
-from . import coarse, fits, observables as obs, stats
+from . import coarse, energy, fits, observables as obs, stats
 
 __all__ = ["AnalysisSettings", "ShearAnalysis", "SteadySummary", "summarize", "SUMMARY_KEYS"]
 
@@ -401,6 +401,11 @@ class ShearAnalysis:
         self._win = win
         vals = self._averages(fs, ser, win, swin, steady)
         vals["steady_start_by_series"] = starts
+        # the energy balance over the whole shear stage (steady or not)
+        v_top, _ = self._wall_speed()
+        v_top = v_top if math.isfinite(v_top) else 0.0
+        v_bot = -v_top if sc.walls.bottom == "counter" else 0.0
+        vals["energy_balance"] = energy.balance(ser, v_top, v_bot)
         vals.update(self._last_half(fs, ser))
         self._summary = SteadySummary(steady_from=start, steady_detected=detected, steady=steady,
                                       n_frames_used=int(win.sum()) if steady else 0,

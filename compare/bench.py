@@ -167,6 +167,17 @@ def _point_stats(p: dict[str, Any]) -> None:
     P = press[0] if press else math.nan
     sy = vals["sigma_yy"]
     p["closure"]["sigma_yy_minus_pressure"] = _closure(sy[0] - P, sy[1], scale=P)
+    # energy balance over the shear stage (compare.energy): the largest |residual| /
+    # work put in over the replicas, NaN with the reason where the engine records none
+    ebs = [r["summary"].get("energy_balance") or {} for r in runs]
+    cl = [_num(b.get("closure")) for b in ebs]
+    cl = [abs(c) for c in cl if math.isfinite(c)]
+    p["closure"]["energy"] = {"relative": max(cl) if cl else math.nan,
+                              "status": "ok" if cl else next((b.get("status") for b in ebs if b.get("status")),
+                                                             "no energy_balance in the summaries"),
+                              "dissipation_min_increment": min(
+                                  (_num(b.get("dissipation_min_increment")) for b in ebs), default=math.nan),
+                              "drive_ratio_to_forces": [_num(b.get("drive_ratio_to_forces")) for b in ebs]}
     # settings read back (the defaults where a setting is not an axis)
     sc = runs[0]["scene"] if runs else {}
     if p["engine"] == "nscd":
@@ -503,7 +514,7 @@ def _markdown(rep: dict[str, Any]) -> str:
         lines.append("")
     lines += ["## Every setting", "",
               "| engine | settings | cost | mu | phi | z | z_raw | z_window | gd*/ge | I* | L2 v_x | "
-              "max ovl/d | mu-mu_wall [err] | (s_yy-P)/P | load1 / runnable |", "|" + "---|" * 15]
+              "max ovl/d | mu-mu_wall [err] | (s_yy-P)/P | energy closure | load1 / runnable |", "|" + "---|" * 16]
     for p in sorted(rep["points"], key=lambda p: (p["engine"], p["cost"])):
         e = p["errors"]
         def be(q):
@@ -514,6 +525,7 @@ def _markdown(rep: dict[str, Any]) -> str:
                      f"{_g(p['cost'])} | " + " | ".join(be(q) for q in QUANTITIES + ("v_x_profile_L2",))
                      + f" | {_g(p['max_overlap_per_d'], 2)} | {_g(c['mu_minus_mu_wall']['n_err'], 2)} | "
                      f"{_g(c['sigma_yy_minus_pressure'].get('relative'), 2)} | "
+                     f"{_g(c.get('energy', {}).get('relative'), 2)} | "
                      f"{_g(p['load']['load1_mean'], 2)} / {_g(p['load']['runnable_mean'], 2)} |")
     lines += ["", "## Reference agreement (NSCD tightest vs MD rigid limit, in combined errors)", ""]
     for k, a in rep["reference_agreement"].items():

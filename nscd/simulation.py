@@ -192,7 +192,10 @@ def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
         stage=S[:, K.S_STAGE], strain=S[:, K.S_STRAIN], h=S[:, K.S_H], top_y=S[:, K.S_TOP_Y],
         top_vy=S[:, K.S_TOP_VY], wall_force_top=S[:, [K.S_WFT_X, K.S_WFT_Y]],
         wall_force_bottom=S[:, [K.S_WFB_X, K.S_WFB_Y]], kinetic_energy=S[:, K.S_KE],
-        stress_contact=S[:, [K.S_SXX, K.S_SYY, K.S_SXY]])
+        stress_contact=S[:, [K.S_SXX, K.S_SYY, K.S_SXY]],
+        kinetic_energy_total=S[:, K.S_KE_TOT], work_drive=S[:, K.S_W_DRIVE],
+        work_external=S[:, K.S_W_EXT], energy_dissipated=S[:, K.S_DISS],
+        energy_elastic=np.zeros(len(S)))
 
 
 def _write_solver_steps(writer: TrajectoryWriter, res: solver.AdvanceResult, stage: int) -> None:

@@ -157,3 +157,17 @@ N_IP = IP_WARM_START + 1
 P_TRACK_FROM = N_P    # stage 1: record the active pairs of the steps whose strain exceeds this [-]
 N_P = P_TRACK_FROM + 1
 RC_GROW_WINDOW = 9    # window-pair buffer too small: grow to info[3] and call again
+
+# ---- appended: energy balance (method.md §3's theta scheme, issue 14) -------------
+# cumulative since the run's start [J/m]: the walls' imposed motion's work on the
+# grains, the external forces' work (the load on the top wall, gravity, the
+# compression's speed cap), the energy the contacts dissipated (-sum r . u_mid)
+FS_W_DRIVE = N_FS
+FS_W_EXT = N_FS + 1
+FS_DISS = N_FS + 2
+N_FS = FS_DISS + 1
+S_W_DRIVE = N_S       # FS_W_DRIVE at the row [J/m]
+S_W_EXT = N_S + 1     # FS_W_EXT at the row [J/m]
+S_DISS = N_S + 2      # FS_DISS at the row [J/m]
+S_KE_TOT = N_S + 3    # grains' KE + the top wall's 1/2 M_w v_y^2 [J/m]
+N_S = S_KE_TOT + 1

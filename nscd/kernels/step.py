@@ -109,6 +109,7 @@ from .sweep import sweep_blocks_record, sweep_serial_record
 from .detection import filter_list
 from .layout import A_EXTRAP, IP_EXTRAP_EVERY, IP_PAR_MIN, IP_WARM_START, SS_EXTRAP, ST_EXTRAP
 from .layout import P_TRACK_FROM, RC_GROW_WINDOW
+from .layout import FS_DISS, FS_W_DRIVE, FS_W_EXT, S_DISS, S_KE_TOT, S_W_DRIVE, S_W_EXT
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
@@ -820,6 +821,56 @@ def integrate_positions(g, wl, xh, sh, P):
 
 
 @njit(cache=True)
+def energy_balance(g, wl, cl, geo, nc, v0, w0, wv0, vy_free, P, FS):
+    """Add the step's work and dissipation to FS (FS_W_DRIVE, FS_W_EXT, FS_DISS) [J/m].
+
+    With v(t+dt) = v_free + M^-1 H r and the mean velocities vbar = (v(t) +
+    v(t+dt)) / 2 of every body (grains, the top wall in y), the change of the
+    kinetic energy is exactly  W_ext + W_drive - D:
+      W_ext   = sum M (v_free - v(t)) . vbar  (gravity, the load on the top wall
+                and, in compression, the cap on its free speed);
+      W_drive = sum over wall contacts of the impulse on the grain . the wall's
+                imposed velocity (x; and y where the wall does not move in y freely);
+      D       = - sum_c r_c . (u_c(t) + u_c(t+dt)) / 2,  u the contact's relative
+                velocity (unshifted), >= 0 for the contact laws of method.md §3.
+    D is summed from the contacts, the kinetic energy from the bodies: a scatter
+    inconsistent with the local velocities (a wrong lever arm, sign or wall term)
+    breaks the balance, which compare checks (compare.energy)."""
+    v, w, wvel, inv_m = g.v, g.w, wl.vel, g.inv_m
+    rn, rt, ci, cj, ctype, cnx, cny, rad = cl.rn, cl.rt, cl.ci, cl.cj, geo.type, geo.nx, geo.ny, g.rad
+    dt = P[P_DT]
+    gx = P[P_GX]
+    gy = P[P_GY]
+    top_inv = P[P_TOP_INV_MASS]
+    wext = 0.0
+    if gx != 0.0 or gy != 0.0:
+        for i in range(v.shape[0]):
+            wext += dt * (gx * (v0[i, 0] + v[i, 0]) + gy * (v0[i, 1] + v[i, 1])) / (2.0 * inv_m[i])
+    if top_inv > 0.0:
+        wext += (vy_free - wv0[1, 1]) * (wv0[1, 1] + wvel[1, 1]) / (2.0 * top_inv)
+    diss = 0.0
+    wdrive = 0.0
+    for c in range(nc):
+        r_n = rn[c]
+        r_t = rt[c]
+        if r_n == 0.0 and r_t == 0.0:
+            continue
+        un1, ut1 = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v, w, wvel)
+        un0, ut0 = relative_velocity(c, ci, cj, ctype, cnx, cny, rad, v0, w0, wv0)
+        diss -= 0.5 * (r_n * (un0 + un1) + r_t * (ut0 + ut1))
+        typ = ctype[c]
+        if typ != T_GRAIN:
+            k = typ - 1
+            px, py = world_impulse(r_n, r_t, cnx[c], cny[c])
+            wdrive += px * wvel[k, 0]
+            if typ == T_BOTTOM or top_inv == 0.0:
+                wdrive += py * wvel[k, 1]
+    FS[FS_W_DRIVE] += wdrive
+    FS[FS_W_EXT] += wext
+    FS[FS_DISS] += diss
+
+
+@njit(cache=True)
 def theta_step(g, wl, cl, geo, ctl, nc):
     """One Moreau--Jean step (method.md §3) solved by NLGS; fills ctl.st (ST_*).
 
@@ -836,7 +887,11 @@ def theta_step(g, wl, cl, geo, ctl, nc):
     P, IP, st = ctl.P, ctl.IP, ctl.st
     v, w, wvel = g.v, g.w, wl.vel
     prepare_contacts(g, wl, cl, geo, nc, P, IP)
+    v0 = v.copy()      # v(t), for the step's energy balance
+    w0 = w.copy()
+    wv0 = wvel.copy()
     sh = free_velocities(g, wl, P)
+    vy_free = wvel[1, 1]
     skip = np.empty(nc, np.int64)
     ubn = np.empty(nc)
     ubt = np.empty(nc)
@@ -857,6 +912,7 @@ def theta_step(g, wl, cl, geo, ctl, nc):
     sweeps, converged, crit, added, n_extrap, niter = nlgs_solve(
         g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P, IP)
     step_statistics(g, wl, cl, geo, nc, niter, qn, qt, ubn, ubt, st)
+    energy_balance(g, wl, cl, geo, nc, v0, w0, wv0, vy_free, P, ctl.FS)
     integrate_positions(g, wl, geo.xh, sh, P)
     st[ST_SWEEPS] = sweeps
     st[ST_CONVERGED] = 1.0 if converged else 0.0
@@ -938,6 +994,8 @@ def series_row(g, wl, cl, geo, nc, P, row):
     row[S_WFB_X] = fbx
     row[S_WFB_Y] = fby
     row[S_KE] = kinetic_energy(v, w, inv_m, inv_I)
+    top_inv = P[P_TOP_INV_MASS]
+    row[S_KE_TOT] = row[S_KE] + (0.5 * wvel[1, 1] ** 2 / top_inv if top_inv > 0.0 else 0.0)
     row[S_SXX] = sxx / V
     row[S_SYY] = syy / V
     row[S_SXY] = sxy / V
@@ -1223,6 +1281,9 @@ def advance(g, wl, cl, geo, ctl, rec, win, nsteps):
             row[S_STAGE] = stage
             row[S_STRAIN] = FS[FS_STRAIN]
             row[S_TIME] = FS[FS_TIME]
+            row[S_W_DRIVE] = FS[FS_W_DRIVE]
+            row[S_W_EXT] = FS[FS_W_EXT]
+            row[S_DISS] = FS[FS_DISS]
             rec.ser_step[nrows] = IS[IS_STEP]
             nrows += 1
         if stage == STAGE_SHEAR:

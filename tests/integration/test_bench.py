@@ -78,6 +78,12 @@ def test_quick_bench_cost_and_bias_read_back_from_the_summaries(quick):
         if not p["is_reference"]:
             assert p["errors"]["mu"]["bias"] == pytest.approx(s["mu"] - sr["mu"], abs=1e-12)
             assert p["errors"]["phi"]["bias"] == pytest.approx(s["phi"] - sr["phi"], abs=1e-12)
+        # the energy balance: NSCD closes it to rounding; MD records none yet (said so)
+        ec = p["closure"]["energy"]
+        if p["engine"] == "nscd":
+            assert ec["status"] == "ok" and ec["relative"] < 1e-10
+        else:
+            assert ec["relative"] != ec["relative"] and "records no energy balance" in ec["status"]
         # the MD runs really ran at the grid's kappa and dt_fraction
         if p["engine"] == "lammps":
             assert s["engine_physics"]["kappa"] == p["settings"]["md.stiffness"]

@@ -13,7 +13,10 @@ from xval.trajectory import open_trajectory
 from ..conftest import INPUTS
 
 SERIES_COLUMNS = {"step", "time", "stage", "strain", "h", "top_y", "top_vy", "wall_force_top",
-                  "wall_force_bottom", "kinetic_energy", "stress_contact"}
+                  "wall_force_bottom", "kinetic_energy", "stress_contact",
+                  # the energy balance (compare.energy)
+                  "kinetic_energy_total", "work_drive", "work_external", "energy_dissipated",
+                  "energy_elastic"}
 
 
 def quick_scene(*extra):
@@ -103,6 +106,40 @@ def test_top_wall_force_balances_the_confining_stress(quick_run):
     assert ftx < 0  # the grains drag the top wall back
     mu = -sxy / s["stress_contact"][sh, 1].mean()
     assert mu == pytest.approx(-ftx / s["wall_force_top"][sh, 1].mean(), rel=0.03)
+
+
+def test_energy_balance_closes_and_the_contacts_dissipate(quick_run):
+    """Work in = dissipation + change of kinetic energy, in each stage, to rounding:
+    the dissipation is summed from the contacts (-r . u_mid), the kinetic energy
+    from the bodies, the drive work from the wall contacts' impulses; in shear the
+    contacts dissipate over every series interval and the drive work is the time
+    integral of the sampled wall forces times the walls' speeds."""
+    from compare import energy
+    scene, out, res = quick_run
+    with open_trajectory(out / "trajectory.h5") as t:
+        s = t.series()
+    for stage in (0, 1):
+        m = s["stage"] == stage
+        W = s["work_drive"][m] + s["work_external"][m]
+        D, K = s["energy_dissipated"][m], s["kinetic_energy_total"][m]
+        resid = (W - W[0]) - (D - D[0]) - (K - K[0])
+        assert np.abs(resid).max() <= 1e-9 * (abs(W[-1] - W[0]) + abs(D[-1] - D[0]))
+        assert D[-1] - D[0] > 0
+    sh = s["stage"] == 1
+    assert np.all(np.diff(s["energy_dissipated"][sh]) > 0)
+    assert np.all(s["energy_elastic"] == 0)
+    # compression: no drive (the walls do not move in x); shear: the walls drive
+    c = s["stage"] == 0
+    assert np.all(s["work_drive"][c] == 0)
+    v = res.wall_speed
+    eb = energy.balance({k: a[sh] for k, a in s.items()}, v, -v)
+    assert eb["status"] == "ok" and abs(eb["closure"]) < 1e-12
+    assert eb["work_drive"] > 0 and eb["dissipated"] > 0
+    assert eb["drive_ratio_to_forces"] == pytest.approx(1.0, abs=0.05)
+    from compare.analysis import summarize
+    summ = summarize(out / "trajectory.h5", scene, res, "nscd")
+    assert summ["energy_balance"]["status"] == "ok"
+    assert abs(summ["energy_balance"]["closure"]) < 1e-12
 
 
 def test_no_interpenetration_and_no_false_contacts(quick_run):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from nscd import solver as S
+from nscd.kernels import layout as K
 
 RHO = 1000.0
 
@@ -78,6 +79,26 @@ def test_two_disk_collision_matches_closed_form(R1, R2, bf, e, mu, spin):
     wscale = V / R1
     assert abs(s.w[0] - w1) <= tol * wscale + 1e-3 * abs(spin)
     assert abs(s.w[1] - w2) <= tol * wscale
+
+
+@pytest.mark.parametrize("R1,R2,bf,e,mu,spin", CASES)
+def test_dissipation_summed_from_the_contacts_is_the_collision_loss(R1, R2, bf, e, mu, spin):
+    """The engine's dissipation D = -sum r . (u(t) + u(t+dt)) / 2 over the steps
+    (summed from the contact, not from the bodies) is the kinetic energy lost,
+    to rounding, and the closed-form loss of the impulsive collision (to the
+    mid-step normal's O(V dt / R)); 0 for the elastic frictionless cases."""
+    V = 1.0
+    m1, m2 = RHO * np.pi * R1 ** 2, RHO * np.pi * R2 ** 2
+    I1 = 0.5 * m1 * R1 ** 2
+    ke0 = 0.5 * m1 * V ** 2 + 0.5 * I1 * spin ** 2
+    s, xt, x2 = collide(R1, R2, bf * (R1 + R2), V, e, mu, spin=spin)
+    D = s.FS[K.FS_DISS]
+    assert D == pytest.approx(ke0 - s.kinetic_energy(), abs=1e-12 * ke0)
+    v1, v2, w1, w2, _ = closed_form(xt, x2, [V, 0.0], [0.0, 0.0], spin, 0.0, R1, R2, e, mu)
+    ke1 = 0.5 * (m1 * v1 @ v1 + m2 * v2 @ v2 + I1 * w1 ** 2 + 0.5 * m2 * R2 ** 2 * w2 ** 2)
+    assert D == pytest.approx(ke0 - ke1, abs=3e-3 * ke0)
+    assert D >= -1e-12 * ke0
+    assert s.FS[K.FS_W_DRIVE] == 0.0 and s.FS[K.FS_W_EXT] == 0.0
 
 
 def _slip_after(s, R1, R2):
@@ -164,12 +185,16 @@ def test_frictional_gas_never_gains_energy_in_a_step():
     I = 1 / s.inv_I
     KE0 = s.kinetic_energy()
     hits = 0
+    d0 = s.FS[K.FS_DISS]
     for _ in range(1500):
         v0, w0, ke0 = s.v.copy(), s.w.copy(), s.kinetic_energy()
         S.advance(s, 1)
         jump = 0.5 * (m @ np.sum((s.v - v0) ** 2, axis=1) + I @ (s.w - w0) ** 2)
         loss = ke0 - s.kinetic_energy()
         assert loss >= jump - 1e-9 * KE0, (loss, jump)
+        # the dissipation summed from the contacts is that loss
+        assert s.FS[K.FS_DISS] - d0 == pytest.approx(loss, abs=1e-9 * KE0)
+        d0 = s.FS[K.FS_DISS]
         hits += jump > 1e-6 * KE0
     assert hits > 30  # collisions happened
     assert s.kinetic_energy() < 0.9 * KE0  # and dissipated
