@@ -85,5 +85,21 @@ def prefer_omp_layer() -> str:
     return _numba.config.THREADING_LAYER
 
 
+def launch_threading_layer() -> None:
+    """Start numba's threading layer now, before any kernel is loaded from the cache.
+
+    A cached kernel that is not itself parallel but calls one that is (advance ->
+    nlgs_solve -> the block sweep's prange) links against the layer's symbols
+    when it is loaded, and loading it does not start the layer: a process that
+    never asked for the thread count (nscd.threads = 1, as every sweep job of one
+    core writes) died loading such a kernel ("LLVM ERROR: Symbol not found:
+    allocate_sched", or a segfault; seen in sweeps and benches, 12/2026), while a
+    process that compiled the kernels itself, or asked numba.get_num_threads(),
+    did not. Starting the layer costs the idle thread pool only."""
+    from numba.np.ufunc import parallel as par
+    par._launch_threads()
+
+
 use_versioned_cache()
 prefer_omp_layer()
+launch_threading_layer()
