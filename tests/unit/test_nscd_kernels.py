@@ -155,3 +155,20 @@ def test_numba_cache_is_versioned_by_the_kernel_sources(tmp_path, monkeypatch):
     assert (root / "a.cpython-311.pyc").exists()
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
     assert use_versioned_cache(src, root, (root,)) is None
+
+
+def test_importing_the_kernels_starts_the_threading_layer():
+    """A cached serial kernel that calls a parallel one (advance -> the block
+    sweep) links against the threading layer's symbols when it is loaded, and
+    loading it does not start the layer: one-core sweep jobs (nscd.threads = 1,
+    never asking for the thread count) died loading the cached engine ("Symbol
+    not found: allocate_sched" / SIGSEGV). Importing nscd.kernels starts it, in
+    a fresh process (this one may have started it already)."""
+    import subprocess
+    import sys
+    code = ("import nscd.kernels\n"
+            "from numba.np.ufunc import parallel as par\n"
+            "print(par._is_initialized)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "True"
