@@ -83,7 +83,7 @@ def test_quick_bench_cost_and_bias_read_back_from_the_summaries(quick):
         if p["engine"] == "nscd":
             assert ec["status"] == "ok" and ec["relative"] < 1e-10
         else:
-            assert ec["relative"] != ec["relative"] and "records no energy balance" in ec["status"]
+            assert ec["relative"] is None and "records no energy balance" in ec["status"]  # NaN -> null
         # the MD runs really ran at the grid's kappa and dt_fraction
         if p["engine"] == "lammps":
             assert s["engine_physics"]["kappa"] == p["settings"]["md.stiffness"]
