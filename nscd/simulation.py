@@ -183,6 +183,25 @@ def build_system(scene, sample=None) -> System:
 # outputs
 # --------------------------------------------------------------------------
 
+#: shear steps before the share of steps at the sweep cap is judged
+CAP_CHECK_MIN_STEPS = 500
+
+
+def check_cap_fraction(s: solver.System, ns) -> None:
+    """Stop (PhysicalFailure: exit 1) when more than ``nscd.cap_fraction_limit`` of
+    the shear steps so far ended at ``nscd.iter_max`` unconverged (from
+    CAP_CHECK_MIN_STEPS shear steps on): such a run's impulses are not the
+    contact law's (interfaces.md: non-convergence beyond an allowed bound)."""
+    n = float(s.ACC[K.A_STEPS])
+    cap = float(s.ACC[K.A_CAP])
+    if n >= CAP_CHECK_MIN_STEPS and cap > ns.cap_fraction_limit * n:
+        raise PhysicalFailure(
+            f"nscd: {cap / n:.0%} of the {int(n)} shear steps so far ended unconverged at "
+            f"nscd.iter_max = {ns.iter_max} (tolerance {ns.tolerance:g}), more than "
+            f"nscd.cap_fraction_limit = {ns.cap_fraction_limit:g}: raise nscd.iter_max or "
+            f"nscd.tolerance (nscd.cap_fraction_limit = 1 shears on regardless)")
+
+
 def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
     S = res.series
     if len(S) == 0:
@@ -447,6 +466,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                     nsteps = min(nsteps, nxt[0] - k_stage)
             res = advance(nsteps, stage=K.STAGE_SHEAR, strain_stop=stop, track_from=track_from)
             meta["wall_time_s"] = time.perf_counter() - t0
+            check_cap_fraction(s, ns)
             done_frame = False
             while s.strain >= meta["k_frame"] * out_every - eps:
                 if not done_frame:

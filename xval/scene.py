@@ -321,6 +321,12 @@ class NSCDSettings:
             previous step's impulses of the contacts still in the list (carried
             over list rebuilds); false: every contact's impulse starts at zero
             each step (the same converged law, more sweeps).
+        cap_fraction_limit (float): the share of shear steps that may end at
+            iter_max unconverged, in (0, 1] [-]; beyond it (checked from 500
+            shear steps on) the run stops, exit 1, naming the limit. Default
+            0.25: runs at the defaults end 0-2 % of their steps at the cap; a
+            cap of 1-5 sweeps ends every step there (mu 0.21-0.23 against 0.28
+            converged on the stress scene). 1 shears on whatever the cap does.
     """
     dt: float = _opt(1e-4, "time step [s]")
     tolerance: float = _opt(1e-3, "relative impulse change [-]")
@@ -338,8 +344,11 @@ class NSCDSettings:
     extrapolate_every: int = _opt(4, "Aitken extrapolation of the NLGS iterates every k sweeps, 0 off [-]")
     threads: int = _opt(1, "1: the serial sweep (reference); k >= 2: the threaded block sweep in k x-slabs [-]")
     warm_start: bool = _opt(True, "start each step's NLGS from the last step's impulses (false: from zero)")
+    cap_fraction_limit: float = _opt(0.25, "share of shear steps that may end at iter_max unconverged, in (0, 1] [-]")
 
     def validate(self):
+        if not 0.0 < self.cap_fraction_limit <= 1.0:
+            raise SceneError("nscd.cap_fraction_limit: must be in (0, 1]")
         if not isinstance(self.warm_start, bool):
             raise SceneError("nscd.warm_start: must be true or false")
         if self.threads < 1:

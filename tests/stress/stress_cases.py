@@ -404,9 +404,16 @@ CASES: list[Case] = [
     _c("nscd-mu0", "nscd", ("particles.friction=0.0",), what="frictionless"),
     _c("nscd-mu1", "nscd", ("particles.friction=1.0",), what="friction 1"),
     # ---- sweep cap ----
-    _c("nscd-cap1", "nscd", ("nscd.iter_max=1",), what="sweep cap 1"),
-    _c("nscd-cap3", "nscd", ("nscd.iter_max=3",), what="sweep cap 3"),
-    _c("nscd-cap5", "nscd", ("nscd.iter_max=5",), what="sweep cap 5"),
+    # every step ends at a cap of 1-5 sweeps: past nscd.cap_fraction_limit (0.25) the run
+    # stops naming it; with the limit at 1 it shears on (mu 0.21-0.23 against 0.28)
+    _c("nscd-cap1", "nscd", ("nscd.iter_max=1",), expect="failed",
+       match=r"ended unconverged at nscd\.iter_max = 1 .* more than nscd\.cap_fraction_limit = 0\.25",
+       what="sweep cap 1: every step at the cap, stopped by nscd.cap_fraction_limit"),
+    _c("nscd-cap3", "nscd", ("nscd.iter_max=3", "nscd.cap_fraction_limit=1"),
+       what="sweep cap 3 with nscd.cap_fraction_limit = 1 (shears on, every step at the cap)"),
+    _c("nscd-cap5", "nscd", ("nscd.iter_max=5",), expect="failed",
+       match=r"ended unconverged at nscd\.iter_max = 5 .* more than nscd\.cap_fraction_limit",
+       what="sweep cap 5: stopped by nscd.cap_fraction_limit"),
     # ---- top-wall mass ----
     _c("nscd-wall-light", "nscd", ("walls.top_mass=@light",), what="top wall 1e3 x lighter"),
     _c("nscd-wall-heavy", "nscd", ("walls.top_mass=@heavy", "compression.max_time=3"),

@@ -19,7 +19,7 @@ QUICK = {
     "nscd-dt1e-4", "nscd-dt1.1e-3", "nscd-dt1.3e-3", "nscd-dt3e-3-dver1", "nscd-dt9e-3-dver1",
     "nscd-dver0.02", "nscd-I1e-4", "nscd-I1e-4-dt1e-3", "nscd-I0.3-dt1e-4",
     "nscd-Sigma1e2-unsettled", "nscd-Sigma1e6", "nscd-film4d", "nscd-ratio5-1row",
-    "nscd-e0.9-closed", "nscd-mu0", "nscd-cap1", "nscd-wall-light",
+    "nscd-e0.9-closed", "nscd-mu0", "nscd-cap1", "nscd-cap3", "nscd-wall-light",
     "nscd-wall-heavy-unsettled", "lammps-dtf0.11", "lammps-e0", "lammps-kappa1e2",
     "liggghts-dtf0.11", "lammps-wall-light", "liggghts-wall-light", "nscd-fixed-nver-edge",
 }
@@ -60,9 +60,9 @@ def test_stress_case(case: Case, tmp_path):
     if case.id == "nscd-film4d":
         # force columns: the shear stress changes sign for part of the time (measured 35 %)
         assert 0.05 < m["neg_xy_fraction"] < 0.95
-    if case.id == "nscd-cap1":
+    if case.id == "nscd-cap3":
         # every step at the cap, and the summary says so
-        assert m["cap_fraction"] == 1.0 and m["sweeps_mean"] == 1.0
+        assert m["cap_fraction"] == 1.0 and m["sweeps_mean"] == 3.0
 
 
 def test_case_ids_unique_and_quick_subset_known():
