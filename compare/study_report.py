@@ -698,7 +698,73 @@ def _roughness(rows, figs, rec, transition: bool):
     else:
         out.append(_try(rec, _transient_fig, rows, figs / "rough_transient.png"))
     out.append(_try(rec, _wall_orientation_fig, rows, figs / "rough_wall_orientation.png"))
+    if not transition:
+        out.append(_try(rec, _temperature_fig, rows, figs / "rough_temperature.png"))
+        out.append(_try(rec, _correlation_fig, rows, figs / "rough_velocity_correlation.png"))
     return out, F
+
+
+def _centred(p, d: float, key: str = "y") -> np.ndarray:
+    """A profile's y grid as (y - y_c) / d (y_c the gap's centre, 0 when unknown)."""
+    yc = _num(p["_attrs"].get("y_center")) if "_attrs" in p else math.nan
+    return (np.asarray(p[key], np.float64) - (yc if math.isfinite(yc) else 0.0)) / d
+
+
+def _temperature_fig(rows, png):
+    """T_xx and T_yy (coarse-grained, about the local mean velocity) against y near the
+    walls, in units of (gamma_e d)^2, one line per point of the first engine."""
+    plt = _plt()
+    eng = _first_engine(rows)
+    rs = sorted((r for r in rows if r["engine"] == eng), key=lambda r: (r["k"], r["R"]))
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
+    cmap = plt.get_cmap("viridis")
+    drawn = False
+    for i, r in enumerate(rs):
+        p = _profiles(r["runs"][0])
+        g = _num(r["summary"].get("gamma_dot_nominal"))
+        if p is None or "T_xx" not in p or not math.isfinite(g) or g <= 0:
+            continue
+        y, scale = _centred(p, r["d"]), (g * r["d"]) ** 2
+        for ax, key in zip(axs, ("T_xx", "T_yy")):
+            ax.plot(np.asarray(p[key], np.float64) / scale, y, color=cmap(i / max(1, len(rs) - 1)), lw=0.9,
+                    label=r["label"])
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    for ax, key in zip(axs, ("T_xx", "T_yy")):
+        ax.set_xlabel(f"{key} / (gamma_e d)^2")
+        ax.grid(alpha=0.3)
+    axs[0].set_ylabel("(y - y_c) / d")
+    axs[1].legend(fontsize=5)
+    fig.suptitle(f"{eng}: velocity fluctuations near the walls (steady window)", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, png)
+
+
+def _correlation_fig(rows, png):
+    """The correlation of the layers' v_x fluctuations (frame to frame) with the
+    central layer's, against the layer's y: how far a fluctuation of the middle
+    reaches, per point of the first engine (profiles' ``velocity_correlation``)."""
+    plt = _plt()
+    eng = _first_engine(rows)
+    rs = sorted((r for r in rows if r["engine"] == eng), key=lambda r: (r["k"], r["R"]))
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    cmap = plt.get_cmap("viridis")
+    drawn = False
+    for i, r in enumerate(rs):
+        p = _profiles(r["runs"][0])
+        if p is None or "velocity_correlation" not in p or "layer_y" not in p:
+            continue
+        C = np.asarray(p["velocity_correlation"], np.float64)
+        y = _centred(p, r["d"], "layer_y_mean" if "layer_y_mean" in p else "layer_y")
+        if C.ndim != 2 or C.shape[0] != len(y) or not np.isfinite(C).any():
+            continue
+        c = int(np.nanargmin(np.abs(y)))
+        ax.plot(y, C[c], ".-", ms=3, lw=0.7, color=cmap(i / max(1, len(rs) - 1)), label=r["label"])
+        drawn = True
+    return _finish(fig, ax, png, drawn, "(y - y_c) / d", "corr(dv_x(y), dv_x(y_c))",
+                   f"{eng}: correlation of the layers' velocity fluctuations with the central layer's")
 
 
 def _z_profiles_fig(rows, png):
