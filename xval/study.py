@@ -114,6 +114,12 @@ _MD_COST = ("LAMMPS costs per unit strain about 5x NSCD at Sigma = 1e4 Pa and 10
             "(kappa = 1e4: dt = 0.02 t_c, t_c ~ 1/sqrt(kappa Sigma); a compression of a few hundred "
             "disks alone takes 1-3 min)")
 _TINY = "tests only: 2-4 points of 40-110 disks over 0.3-0.5 strain; the numbers carry no physics"
+#: why no study runs LIGGGHTS (said in every study record and page)
+LIGGGHTS_WHY = ("LIGGGHTS in no study: it has no disc inertia (spheres, 2/5 m r^2: on the default scene "
+                "LAMMPS with sphere inertia moved mu by -0.012 +- 0.005 and gammadot* by -10 %), so its "
+                "points would differ from NSCD's disks by that model difference, not by the method; LAMMPS "
+                "(disc inertia) is the MD reference, and LIGGGHTS is checked against it on the same scene "
+                "(tests/integration/test_liggghts_control.py)")
 
 STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("thin_films", "thin films: mu, phi, z against h/d for two roughnesses (R = 2/3, 1/3)",
@@ -129,8 +135,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "one strain, so errors are about 2x the source's and phi is often too short for an "
                       "honest error; h/d = 4, 6, 8, 12 instead of 4 ... 14",
            "full": "the source's sizes (N = 1000, strain 60, statistics over 25)", "tiny": _TINY},
-          {"reduced": "about 40 min of core time on this machine (estimated from 8.6 us per disk "
-                      "and NSCD step; 1030 disks x 200k steps)"}),
+          {"reduced": "measured: 10.6 core-min (8 NSCD runs, 625 s of CPU with --workers 1 beside one "
+                      "other job, load 2; estimated 40 min before)"}),
     Study("tiny_periodic", "the 40-disk periodic cell: blocking events and their period against 1/gamma_e",
           "tiny_periodic.toml", "loading.shear_rate (reduced 0.5, 1, 2, 4 1/s)",
           {"reduced": "NSCD only: 112 s of shear in all; LAMMPS (dt ~ 1.1e-6 s at Sigma = 3.5e4 Pa, "
@@ -162,7 +168,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "fewer layers and the two wall zones overlap more; strain 8 with profiles from 2 "
                       "instead of 33 / 30",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 25-35 min of core time"}),
+          {"reduced": "measured: 16.3 core-min (10 NSCD runs, --workers 1 beside one other job, load 2)"}),
     Study("shear_rate_sweep", "the shear-rate sweep at Sigma = 6e4 Pa: mu(I*), phi(I*), z(I*), xi against I*, "
           "local viscosity against z", "shear_rate_sweep.toml",
           "loading.inertial_number I_e = 0.002 ... 0.02 (gamma_e = 0.6 ... 6 1/s)",
@@ -171,7 +177,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "N = 500 instead of 6000; strain 6 (statistics over 4.5) instead of 10; at "
                       "I_e = 0.002 the flow is intermittent and its errors are the largest",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 25-30 min of core time"}),
+          {"reduced": "measured: 4.6 core-min (4 NSCD runs, 274 s of CPU with --workers 1, load 1)"}),
     Study("pressure_sweep", "the pressure sweep at gamma_e = 3 1/s: mu(I*), phi(I*), z(I*), xi against I*",
           "pressure_sweep.toml", "loading.pressure Sigma = 3.5e3 ... 9e4 Pa (I_e ~ 0.008 ... 0.04)",
           {"reduced": "NSCD and LAMMPS: 1.7 s of shear per point, 0.5-2.4M LAMMPS steps of 400 disks",
@@ -432,7 +438,8 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
         raise KeyboardInterrupt
     wall = time.perf_counter() - t0
     info = {"study": study.name, "title": study.title, "scale": scale, "scene": study.scene,
-            "varies": study.varies, "engines": plan.engines, "engines_why": study.engines[scale],
+            "varies": study.varies, "engines": plan.engines,
+            "engines_why": study.engines[scale] + "; " + LIGGGHTS_WHY,
             "precision": study.precision[scale], "cost_note": study.cost.get(scale, ""),
             "sweep_file": str(src), "sweep_rc": rc, "pilot_rc": rc_pilot, "readjust": pilot,
             "engine_readjust_needed": ENGINE_READJUST if study.readjust else None,
