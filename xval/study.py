@@ -180,10 +180,11 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "measured: 4.6 core-min (4 NSCD runs, 274 s of CPU with --workers 1, load 1)"}),
     Study("pressure_sweep", "the pressure sweep at gamma_e = 3 1/s: mu(I*), phi(I*), z(I*), xi against I*",
           "pressure_sweep.toml", "loading.pressure Sigma = 3.5e3 ... 9e4 Pa (I_e ~ 0.008 ... 0.04)",
-          {"reduced": "NSCD and LAMMPS: 1.7 s of shear per point, 0.5-2.4M LAMMPS steps of 400 disks",
+          {"reduced": "NSCD and LAMMPS: 3.3 s of shear per point, 1-5M LAMMPS steps of 400 disks",
            "full": "NSCD and LAMMPS", "tiny": "NSCD and LAMMPS (exercises the comparison)"},
-          {"reduced": "N = 400 (h ~ 17 d) instead of 6000; strain 5 (statistics over 3.5) instead of 10: "
-                      "phi is usually too short for an honest error; four pressures instead of six"
+          {"reduced": "N = 400 (h ~ 17 d) instead of 6000; strain 10 (statistics over 8.5; at strain 5, "
+                      "measured, I*, phi and gammadot* were too short for an honest error at every point, so "
+                      "no curve could be fitted); four pressures instead of six"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes", "tiny": _TINY},
           {"reduced": "about 45-50 min of core time (LAMMPS ~90 %: 5M shear steps of 400 disks in all)"}),

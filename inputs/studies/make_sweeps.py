@@ -185,7 +185,7 @@ strain {strain}, statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
           [{"key": "loading.pressure", "values": Ps}])
 
 psweep("full", None, None, [3.5e3, 1e4, 2e4, 4e4, 6e4, 9e4], 10.0, 3.0, 0.01, ["nscd", "lammps"])
-psweep("reduced", 400, 20, [3.5e3, 1e4, 3e4, 9e4], 5.0, 1.5, 0.02, ["nscd", "lammps"])
+psweep("reduced", 400, 20, [3.5e3, 1e4, 3e4, 9e4], 10.0, 1.5, 0.02, ["nscd", "lammps"])
 psweep("tiny", 60, 10, [1e4, 4e4], 0.3, 0.1, 0.01, ["nscd", "lammps"])
 
 def thick(scale, L, hs, strain, steady, every, engines):
