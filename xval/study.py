@@ -157,7 +157,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "wide instead of 25 d; frames every 0.006 strain instead of every 10 steps"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 50-60 min of core time on a quiet 2-core machine (LAMMPS ~90 %: ~600 s per run)"}),
+          {"reduced": "measured: 14.5 core-min (5 NSCD + 5 LAMMPS runs, 869 s of CPU with --workers 1 "
+                      "beside other jobs; LAMMPS 89 %)"}),
     Study("roughness_sweep", "steady shear against roughness: velocity profiles, gammadot*/gamma_e against R "
           "and delta_w for two spacings k, z profiles, xi, wall-contact orientations",
           "roughness_sweep.toml", "walls.roughness_ratio R = 0.25 ... 0.65 x walls.spacing_factor k = 1.7, 1.85",
