@@ -59,16 +59,18 @@ def plot(rs: list[dict], path: Path) -> None:
     n = np.array([r["n"] for r in rs], float)
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     ax[0].loglog(n, [r["serial"] for r in rs], "o-", label="serial")
-    ax[0].loglog(n, [r["threaded"] for r in rs], "s--", label="threaded, 2 cores")
+    ax[0].loglog(n, [r["serial"] / r["probe_ratio"] for r in rs], "s--",
+                 label="threaded, 2 cores (serial / paired step ratio)")
     ax[0].set_ylabel("wall s per disk per unit strain")
     ax[0].legend()
     ax[1].semilogx(n, [r["sweeps"] for r in rs], "o-", label="serial")
     ax[1].semilogx(n, [r["sweeps_threaded"] for r in rs], "s--", label="threaded")
     ax[1].set_ylabel("NLGS sweeps per step")
     ax[1].legend()
-    ax[2].semilogx(n, [1e9 * r["update_s"] for r in rs], "o-", label="serial sweep, ns per update")
-    ax[2].semilogx(n, [r["rss_bytes"] / 100 for r in rs], "^:", label="RSS per disk / 100 B")
-    ax[2].semilogx(n, [r["array_bytes"] / 100 for r in rs], "v:", label="arrays per disk / 100 B")
+    ax[2].loglog(n, [1e9 * r["update_s"] for r in rs], "o-", label="serial sweep, ns per update")
+    ax[2].loglog(n, [r["rss_bytes"] / 100 for r in rs], "^:",
+                 label="RSS per disk / 100 B (small N: allocator granularity)")
+    ax[2].loglog(n, [r["array_bytes"] / 100 for r in rs], "v:", label="arrays per disk / 100 B")
     ax[2].legend(fontsize=8)
     for a in ax:
         a.set_xlabel("disks N")
