@@ -188,7 +188,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "no curve could be fitted); four pressures instead of six"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "about 45-50 min of core time (LAMMPS ~90 %: 5M shear steps of 400 disks in all)"}),
+          {"reduced": "measured: 25.6 core-min (4 NSCD + 4 LAMMPS runs at strain 10, 1534 s of CPU with "
+                      "--workers 1 beside other jobs; LAMMPS 78 %)"}),
     Study("thickness", "gammadot*/gamma_e against the gap h at fixed I_e = 0.01, the wall speed readjusted "
           "to the gap after the transient", "thickness.toml",
           "the thickness h (particles.n with the loose box) at L fixed; plus the readjusted "
@@ -199,7 +200,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "correlates the flow across x; strain 5 (statistics over 3.5) instead of 10"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes (up to ~7000 disks)", "tiny": _TINY},
-          {"reduced": "about 50-60 min of core time (LAMMPS ~80 %; the NSCD pilot 2-3 min)"},
+          {"reduced": "measured: 13.7 core-min (3 NSCD pilots, 3 NSCD + 3 LAMMPS runs, 824 s of CPU "
+                      "with --workers 1 beside other jobs; LAMMPS 81 %)"},
           pilot_strain={"tiny": 0.15, "reduced": 1.0, "full": 2.0}),
 )}
 
