@@ -135,7 +135,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "one strain, so errors are about 2x the source's and phi is often too short for an "
                       "honest error; h/d = 4, 6, 8, 12 instead of 4 ... 14",
            "full": "the source's sizes (N = 1000, strain 60, statistics over 25)", "tiny": _TINY},
-          {"reduced": "measured: 10.6 core-min (8 NSCD runs, 625 s of CPU with --workers 1 beside one "
+          {"reduced": "measured: 10.4 core-min (8 NSCD runs, 625 s of CPU with --workers 1 beside one "
                       "other job, load 2; estimated 40 min before)"}),
     Study("tiny_periodic", "the 40-disk periodic cell: blocking events and their period against 1/gamma_e",
           "tiny_periodic.toml", "loading.shear_rate (reduced 0.5, 1, 2, 4 1/s)",
@@ -178,7 +178,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "N = 500 instead of 6000; strain 6 (statistics over 4.5) instead of 10; at "
                       "I_e = 0.002 the flow is intermittent and its errors are the largest",
            "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "measured: 4.6 core-min (4 NSCD runs, 274 s of CPU with --workers 1, load 1)"}),
+          {"reduced": "measured: 4.1 core-min (4 NSCD runs, 248 s of CPU with --workers 1 beside other jobs)"}),
     Study("pressure_sweep", "the pressure sweep at gamma_e = 3 1/s: mu(I*), phi(I*), z(I*), xi against I*",
           "pressure_sweep.toml", "loading.pressure Sigma = 3.5e3 ... 9e4 Pa (I_e ~ 0.008 ... 0.04)",
           {"reduced": "NSCD and LAMMPS: 3.3 s of shear per point, 1-5M LAMMPS steps of 400 disks",
