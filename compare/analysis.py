@@ -359,6 +359,13 @@ class ShearAnalysis:
             s = {k: np.asarray(v)[sel] for k, v in s.items()}
         return s if len(s["strain"]) else {}
 
+    def _energy_samples(self) -> dict[str, np.ndarray] | None:
+        """The MD engines' per-frame energy table (None where the file has none)."""
+        try:
+            return self.traj.table("energy_samples")
+        except Exception:  # NSCD, or a file from before the table
+            return None
+
     def _conclude(self) -> None:
         st, sc = self.settings, self.scene
         fs = {k: np.asarray(v, np.float64) for k, v in self._rows.items()}
@@ -405,7 +412,7 @@ class ShearAnalysis:
         v_top, _ = self._wall_speed()
         v_top = v_top if math.isfinite(v_top) else 0.0
         v_bot = -v_top if sc.walls.bottom == "counter" else 0.0
-        vals["energy_balance"] = energy.balance(ser, v_top, v_bot)
+        vals["energy_balance"] = energy.balance(ser, v_top, v_bot, self._energy_samples())
         vals.update(self._last_half(fs, ser))
         self._summary = SteadySummary(steady_from=start, steady_detected=detected, steady=steady,
                                       n_frames_used=int(win.sum()) if steady else 0,

@@ -169,10 +169,17 @@ def _point_stats(p: dict[str, Any]) -> None:
     p["closure"]["sigma_yy_minus_pressure"] = _closure(sy[0] - P, sy[1], scale=P)
     # energy balance over the shear stage (compare.energy): the largest |residual| /
     # work put in over the replicas, NaN with the reason where the engine records none
+    # (NSCD: an identity, closure_err 0; MD: the dissipation sampled at the frames, so the
+    # closure comes with a standard error: n_err = the largest |closure| / its error)
     ebs = [r["summary"].get("energy_balance") or {} for r in runs]
     cl = [_num(b.get("closure")) for b in ebs]
     cl = [abs(c) for c in cl if math.isfinite(c)]
+    nerr = [abs(_num(b.get("closure_n_err"))) for b in ebs]
+    nerr = [v for v in nerr if math.isfinite(v)]
     p["closure"]["energy"] = {"relative": max(cl) if cl else math.nan,
+                              "err": [_num(b.get("closure_err")) for b in ebs],
+                              "n_err": max(nerr) if nerr else math.nan,
+                              "estimator": next((b.get("estimator") for b in ebs if b.get("estimator")), None),
                               "status": "ok" if cl else next((b.get("status") for b in ebs if b.get("status")),
                                                              "no energy_balance in the summaries"),
                               "dissipation_min_increment": min(
@@ -525,7 +532,7 @@ def _markdown(rep: dict[str, Any]) -> str:
                      f"{_g(p['cost'])} | " + " | ".join(be(q) for q in QUANTITIES + ("v_x_profile_L2",))
                      + f" | {_g(p['max_overlap_per_d'], 2)} | {_g(c['mu_minus_mu_wall']['n_err'], 2)} | "
                      f"{_g(c['sigma_yy_minus_pressure'].get('relative'), 2)} | "
-                     f"{_g(c.get('energy', {}).get('relative'), 2)} | "
+                     f"{_energy_text(c.get('energy', {}))} | "
                      f"{_g(p['load']['load1_mean'], 2)} / {_g(p['load']['runnable_mean'], 2)} |")
     lines += ["", "## Reference agreement (NSCD tightest vs MD rigid limit, in combined errors)", ""]
     for k, a in rep["reference_agreement"].items():
@@ -535,6 +542,15 @@ def _markdown(rep: dict[str, Any]) -> str:
         lines += ["", "## Failed runs", ""] + [f"- {f['id']}: {f['status']} {f.get('diagnostic') or ''}"
                                                for f in rep["failed"]]
     return "\n".join(lines) + "\n"
+
+
+def _energy_text(e: dict) -> str:
+    """The energy closure cell: NSCD's identity as a number, MD's sampled one with
+    its error (the largest of the replicas')."""
+    errs = [v for v in (e.get("err") or []) if isinstance(v, (int, float)) and math.isfinite(v)]
+    if e.get("estimator") == "sampled dissipation rate" and errs:
+        return f"{_g(e.get('relative'), 2)} +- {_g(max(errs), 2)}"
+    return _g(e.get("relative"), 2)
 
 
 def write_outputs(rep: dict[str, Any], out: str | Path) -> None:

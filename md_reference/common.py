@@ -35,6 +35,11 @@ Public API (stable):
   frame's contact forces are the step's own.
 * :func:`series_block` ``(**columns) -> dict``: checks and shapes the series
   columns for ``TrajectoryWriter.write_series``.
+* :func:`contact_energy` ``(contacts, v, omega, radius, pair_mass, params, ...)
+  -> ContactEnergy``: the elastic energy stored in the contact springs and the
+  rate at which the contacts dissipate, from one frame's pair forces and the
+  velocities they were computed with (the MD side of the energy balance,
+  :data:`ENERGY_TABLE`).
 * :func:`settle_check` ``(h_start, h_end, steps, dt, ke_max, ke_scale, tolerance,
   ok_windows) -> SettleCheck``: the compression settle rule of both pipelines
   (|dh/dt| / h over a window and the window's largest KE / :func:`settle_ke_scale`
@@ -68,7 +73,8 @@ from xval.settle import settle_ke_scale  # noqa: F401 (moved to the core: NSCD u
 
 __all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
            "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "reduced_overlap_samples",
-           "half_step_velocities", "series_block", "SETTLE_WINDOWS", "SettleCheck",
+           "half_step_velocities", "series_block", "ContactEnergy", "contact_energy",
+           "ENERGY_TABLE", "ENERGY_UNITS", "SETTLE_WINDOWS", "SettleCheck",
            "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
            "CHECKPOINT_FILE", "resume_checkpoint", "overlap_facts"]
 
@@ -77,7 +83,17 @@ SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
     "stage": (), "strain": (), "h": (), "top_y": (), "top_vy": (),
     "wall_force_top": (2,), "wall_force_bottom": (2,), "kinetic_energy": (),
     "stress_contact": (3,),
+    # the energy balance (cumulative since the run's start, every row)
+    "work_drive": (), "work_external": (), "kinetic_energy_total": (),
 }
+
+#: the trajectory table of the MD energy samples (one row per frame): the
+#: cumulative works and the total kinetic energy at the frame's step, the
+#: elastic energy of the contact springs and the dissipation rate of the
+#: contacts then (:func:`contact_energy`); compare.energy balances them
+ENERGY_TABLE = "energy_samples"
+ENERGY_UNITS = {"work_drive": "J/m", "work_external": "J/m", "kinetic_energy_total": "J/m",
+                "energy_elastic": "J/m", "dissipation_rate": "W/m"}
 
 
 def wall_state(x_unwrapped: np.ndarray, v: np.ndarray, sample) -> dict[str, np.ndarray]:
@@ -301,6 +317,103 @@ def half_step_velocities(v, omega_z, force, torque_z, mass, radius, inertia_fact
     return v, w
 
 
+@dataclass(frozen=True)
+class ContactEnergy:
+    """One frame's contact energies (:func:`contact_energy`).
+
+    Attributes:
+        elastic (float): energy in the springs, sum 1/2 k_n delta^2 + |F_t,el|^2 / 2 k_t [J/m].
+        dissipation_rate (float): power the contacts dissipate [W/m] (>= 0).
+        normal_rate, tangential_rate (float): its normal (dashpot) and tangential
+            (dashpot, or sliding) parts [W/m].
+        sliding (int): pairs at the Coulomb bound [-].
+    """
+    elastic: float
+    dissipation_rate: float
+    normal_rate: float
+    tangential_rate: float
+    sliding: int
+
+
+#: relative tolerance of the Coulomb bound: a pair with |F_t| >= mu |F_n| (1 - it) slides
+SLIDING_RTOL = 1e-6
+
+
+def contact_energy(contacts: dict, v: np.ndarray, omega_z: np.ndarray, radius: np.ndarray,
+                   pair_mass: np.ndarray, params, *, n_grains: int,
+                   tangential_damping_ratio: float) -> ContactEnergy:
+    """The springs' elastic energy and the contacts' dissipation rate at one step.
+
+    The MD contact law (``hooke`` + ``linear_history``, LAMMPS; ``hooke/stiffness``
+    + ``tangential history``, LIGGGHTS): normal force F_n = k_n delta + eta_n
+    d(delta)/dt, tangential F_t = -k_t xi - eta_t u_t with the spring xi rescaled
+    so that |F_t| <= mu |F_n|. Per pair, with u the relative velocity of the
+    contact points (lever arms the radii, as the engines take them):
+
+    * normal: E = 1/2 k_n delta^2 and D = (F_n - k_n delta) d(delta)/dt, the
+      dashpot's eta_n (d delta/dt)^2 whatever eta_n is (and the attractive end of
+      a collision included);
+    * tangential: the spring's force is F_t + eta_t u_t (both engines rescale xi
+      so that this holds at the bound too), E = |F_t + eta_t u_t|^2 / 2 k_t; below
+      the bound D = eta_t |u_t|^2 (the spring stores the rest), at the bound
+      D = -F_t . u_t (the spring's length held).
+
+    Not counted: the spring energy still in xi when a pair separates (both
+    engines delete the history then) and the change of the spring energy at
+    the bound as F_n moves; both scale as 1/kappa (under 1 % of the
+    dissipation at kappa 1e3, measured against the balance in the tests).
+
+    Args:
+        contacts (dict): ``i``, ``j`` (body indices), ``force`` (total on i [N/m]),
+            ``branch`` (x_i - x_j, minimum image [m]) of every touching pair.
+        v ((B, 2+) float64), omega_z ((B,) float64): the velocities the forces were
+            computed with (:func:`half_step_velocities`), body-index order.
+        radius ((B,) float64): radii [m].
+        pair_mass ((B,) float64): the mass each body has in a pair's m_eff [kg/m].
+        params (md_reference.mapping.SoftContactParameters): the mapping.
+        n_grains (int): N (bodies >= N are wall disks: the wall friction).
+        tangential_damping_ratio (float): eta_t / eta_n of the engine's law (0: no
+            tangential dashpot).
+    """
+    i = np.asarray(contacts["i"], np.int64)
+    if len(i) == 0:
+        return ContactEnergy(0.0, 0.0, 0.0, 0.0, 0)
+    j = np.asarray(contacts["j"], np.int64)
+    f = np.asarray(contacts["force"], np.float64).reshape(-1, 2)
+    b = np.asarray(contacts["branch"], np.float64).reshape(-1, 2)
+    v = np.asarray(v, np.float64)[:, :2]
+    w = np.asarray(omega_z, np.float64)
+    r = np.asarray(radius, np.float64)
+    dist = np.hypot(b[:, 0], b[:, 1])
+    n = b / np.where(dist > 0, dist, 1.0)[:, None]
+    t = np.column_stack([-n[:, 1], n[:, 0]])
+    delta = r[i] + r[j] - dist
+    # u: velocity of i's contact point relative to j's, omega x (-r_i n) - omega_j x (r_j n)
+    wr = r[i] * w[i] + r[j] * w[j]
+    u = v[i] - v[j] - wr[:, None] * t
+    u_n = np.einsum("ck,ck->c", u, n)
+    u_t = u - u_n[:, None] * n
+    f_n = np.einsum("ck,ck->c", f, n)
+    f_t = f - f_n[:, None] * n
+    k_n, k_t = float(params.k_n), float(params.k_t)
+    e_n = 0.5 * k_n * delta ** 2
+    d_n = (f_n - k_n * delta) * (-u_n)
+    mi, mj = pair_mass[i], pair_mass[j]
+    meff = mi * mj / (mi + mj)
+    eta_n = (params.damping_factor * np.sqrt(meff * k_n) if params.damping == "restitution"
+             else params.eta_n0 * meff)
+    eta_t = float(tangential_damping_ratio) * eta_n
+    f_el = f_t + eta_t[:, None] * u_t
+    e_t = np.einsum("ck,ck->c", f_el, f_el) / (2.0 * k_t)
+    mu = np.where(j >= n_grains, params.wall_friction, params.friction)
+    ft_mag = np.hypot(f_t[:, 0], f_t[:, 1])
+    slide = ft_mag >= mu * np.abs(f_n) * (1.0 - SLIDING_RTOL)   # mu = 0: F_t = 0, nothing lost
+    d_t = np.where(slide, -np.einsum("ck,ck->c", f_t, u_t), eta_t * np.einsum("ck,ck->c", u_t, u_t))
+    dn, dtn = float(d_n.sum()), float(d_t.sum())
+    return ContactEnergy(elastic=float(e_n.sum() + e_t.sum()), dissipation_rate=dn + dtn,
+                         normal_rate=dn, tangential_rate=dtn, sliding=int(slide.sum()))
+
+
 def series_block(**columns) -> dict[str, np.ndarray]:
     """Check a block of series rows against :data:`SERIES_COLUMNS`; float64 arrays."""
     if set(columns) != set(SERIES_COLUMNS):
@@ -411,6 +524,12 @@ class SeriesReader:
         self.tag = tag
         self.engine = engine
         self.offset = 0
+        self._fh = None       # kept open once the file exists (a read per chunk)
+        self._rest = b""      # an incomplete last line, completed by the next read
+
+    def __del__(self):
+        if self._fh is not None:
+            self._fh.close()
 
     def read(self) -> np.ndarray:
         """New complete rows since the last call, as an (R, k) float64 array
@@ -419,12 +538,15 @@ class SeriesReader:
         Raises:
             EngineError: a row that is not all numbers.
         """
-        if not self.path.exists():
-            return np.zeros((0, 0))
-        with open(self.path, "rb") as fh:
-            fh.seek(self.offset)
-            chunk = fh.read()
+        if self._fh is None:
+            try:
+                self._fh = open(self.path, "rb")
+            except FileNotFoundError:
+                return np.zeros((0, 0))
+            self._fh.seek(self.offset)
+        chunk = self._rest + self._fh.read()
         end = chunk.rfind(b"\n") + 1
+        self._rest = chunk[end:]
         self.offset += end
         lines = chunk[:end].decode().splitlines()
         if self.tag is None:

@@ -66,6 +66,8 @@ class LammpsEngine(Engine):
         self._mass = None
         self._win_every = 0
         self._win: list = []
+        self._energy = None
+        self._pf_step = -1
 
     # ---- LAMMPS helpers -----------------------------------------------
     def cmd(self, text: str) -> None:
@@ -249,17 +251,47 @@ class LammpsEngine(Engine):
         omh = om3.copy()
         omh[:, 2] = wh
         tmp = self.out / "contacts.tmp"
+        # one rank, first frame of this step: the pair data from memory (the
+        # library invokes compute pf once per step: a second frame at the same
+        # step, the shear start's, needs the dump's fresh invocation)
+        memory = self.nranks == 1 and self._pf_step != self.step
         self.lmp.scatter_atoms("v", 1, 3, np.ctypeslib.as_ctypes(np.ascontiguousarray(vh).reshape(-1)))
         self.lmp.scatter_atoms("omega", 1, 3, np.ctypeslib.as_ctypes(np.ascontiguousarray(omh).reshape(-1)))
         try:
-            self.lmp.command(contact_dump_command(tmp.name))
+            if memory:
+                pairs = self._pairs_from_memory()
+                self._pf_step = self.step
+            else:
+                self.lmp.command(contact_dump_command(tmp.name))
         finally:
             self.lmp.scatter_atoms("v", 1, 3, v_raw)
             self.lmp.scatter_atoms("omega", 1, 3, om_raw)
         if not self.root:
             return None, None
         fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om3[:, 2], img, self.sample)
-        return fr, read_contacts(tmp, self.n)
+        contacts = (common.contacts_from_pairs(pairs[:, 0], pairs[:, 1], pairs[:, 2:4] + pairs[:, 4:6],
+                                               pairs[:, 6:8], self.n, normal_force=pairs[:, 8])
+                    if memory else read_contacts(tmp, self.n))
+        # the springs' energy and the dissipation rate with the velocities the forces saw
+        self._energy = common.contact_energy(
+            contacts, vh, wh, self.radius, self._pair_mass, self.params, n_grains=self.n,
+            tangential_damping_ratio=self.params.tangential_damping_ratio)
+        return fr, contacts
+
+    def _pairs_from_memory(self) -> np.ndarray:
+        """The columns of :func:`md_reference.lammps.contact_dump_command` (ids,
+        normal and tangential force on atom 1, branch, normal force) from the
+        computes in memory (one rank; copies, LAMMPS owns the arrays)."""
+        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
+        ids = self._local("pid", True)
+        pf = self.lmp.numpy.extract_compute("pf", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+        pf = np.zeros((0, 7)) if pf is None else np.asarray(pf, np.float64).reshape(-1, 7)
+        if len(pf) != len(ids):
+            raise RuntimeError(f"LAMMPS: compute pf has {len(pf)} pairs, compute pid {len(ids)}")
+        return np.column_stack([ids.astype(np.float64), pf]).copy()
+
+    def energy_sample(self):
+        return self._energy
 
     def write_restart(self, step: int) -> str:
         name = f"restart_{step}.lmp"

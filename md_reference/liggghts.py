@@ -66,7 +66,8 @@ from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR
 
 from . import liggghts_input as lin
 from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, contacts_from_pairs, frame_from_atoms,
-                     overlap_facts, reduced_overlap_samples, resume_checkpoint)
+                     overlap_facts, reduced_overlap_samples, resume_checkpoint,
+                     half_step_velocities, contact_energy)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
@@ -337,8 +338,32 @@ class LiggghtsEngine(Engine):
         L = self.scene.length
         br = np.column_stack([c[:, 2] - c[:, 4], c[:, 3] - c[:, 5]])
         br[:, 0] -= L * np.round(br[:, 0] / L)
-        return fr, contacts_from_pairs(c[:, 0].astype(np.int64), c[:, 1].astype(np.int64),
+        contacts = contacts_from_pairs(c[:, 0].astype(np.int64), c[:, 1].astype(np.int64),
                                        c[:, 6:8], br, self.n)
+        self._energy = self._contact_energy(a, contacts)
+        return fr, contacts
+
+    def _contact_energy(self, a: dict, contacts: dict):
+        """The frame's :func:`md_reference.common.contact_energy` with the
+        velocities the step's forces saw (v - dt/2 f / m from the dump's forces;
+        no tangential dashpot here, so eta_t = 0)."""
+        order = np.argsort(a["id"].astype(np.int64))
+        col = {k: np.asarray(a[k], np.float64)[order] for k in
+               ("vx", "vy", "omegaz", "fx", "fy", "tqz", "mass", "radius")}
+        p = self.params
+        n, nb = self.n, len(self.sample.bottom_wall)
+        vh, wh = half_step_velocities(np.column_stack([col["vx"], col["vy"]]), col["omegaz"],
+                                      np.column_stack([col["fx"], col["fy"]]), col["tqz"],
+                                      col["mass"], col["radius"], p.inertia_factor, p.dt, n, nb,
+                                      p.top_mass)
+        pair_mass = col["mass"].copy()
+        pair_mass[n + nb:] = p.top_mass            # the rigid top wall: M_w enters m_eff
+        return contact_energy(contacts, vh, wh, col["radius"], pair_mass, p, n_grains=n,
+                              tangential_damping_ratio=(p.tangential_damping_ratio
+                                                        if lin.TANGENTIAL_DAMPING else 0.0))
+
+    def energy_sample(self):
+        return getattr(self, "_energy", None)
 
     def write_restart(self, step: int) -> str:
         name = f"restart_{step}.liggghts"

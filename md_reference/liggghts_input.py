@@ -382,8 +382,10 @@ def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None
     c = PAIR_LOCAL_COLUMNS
     cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy", "delta"))
     fmt = " ".join(["%.17g"] * 9)
-    L = [f'write_dump all custom {atoms_file} id x y vx vy omegaz ix '
-         f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d"']
+    # the atoms with the step's forces, torques, masses and radii (the energy sample's
+    # half-step velocities, md_reference.common.contact_energy)
+    L = [f'write_dump all custom {atoms_file} id x y vx vy omegaz ix fx fy tqz mass radius '
+         f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %.17g"']
     if dt is not None:
         h = repr(0.5 * float(dt))
         L += ["fix xv_keep all store/state 0 vx vy",

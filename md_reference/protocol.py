@@ -46,6 +46,18 @@ engines:
   of the shear at the defaults, are open), +126 % in LIGGGHTS (the text of a
   ``dump local`` of ~1000 pairs every 12 steps, formatted by LIGGGHTS and
   parsed here). XVAL_MD_WINDOW_EVERY=0 turns it off.
+* The energy balance (:meth:`Protocol.row_works`, nothing added to the engines'
+  step loop): the series' ``work_drive`` sums the walls' drive power
+  -(F_top,x v_top + F_bottom,x v_bottom) of each row times its series_every
+  steps, ``work_external`` the load's work F_load dh (exact: the load is constant
+  within a stage and the top wall moves by dh) and the compression's speed cap
+  (-gamma n_t v_y^2 per row); ``kinetic_energy_total`` = the grains' KE +
+  1/2 M_w v_y^2;
+  at every frame a row of :data:`md_reference.common.ENERGY_TABLE` with the
+  springs' elastic energy and the contacts' dissipation rate from the frame's
+  own pair forces (:func:`md_reference.common.contact_energy`; the adapter's
+  :meth:`Engine.energy_sample`). The dissipation is sampled, not summed per
+  step: compare.energy closes the balance within the sampling error.
 * Overlap statistics of the shear stage over every contact sample
   (:data:`md_reference.common.OVERLAP_SAMPLING`), blow-up in both stages.
 * Checkpoint = the engine's restart file + ``checkpoint.json`` (the
@@ -178,6 +190,13 @@ class State:
     restart_file: str = ""
     last_ckpt_step: int = 0      # step and shear strain of the last checkpoint
     last_ckpt_strain: float = 0.0
+    # the energy balance [J/m]: works up to last_series_step, the gap and the total
+    # kinetic energy at that row; rows of the energy table written
+    work_drive: float = 0.0
+    work_external: float = 0.0
+    h_last: float = math.nan
+    ke_total_last: float = math.nan
+    n_energy_rows: int = 0
     n_frames: int = 0
     n_series: int = 0
     # window record [s]: time spent sampling pairs (inside the engine runs too)
@@ -270,6 +289,11 @@ class Engine:
         """(frame arrays, contacts) at the present step (None, None off the root)."""
         raise NotImplementedError
 
+    def energy_sample(self):
+        """The last frame's :class:`md_reference.common.ContactEnergy` (root; None
+        where the adapter measures none)."""
+        return None
+
     def write_restart(self, step: int) -> str:
         """Write the engine's restart file; returns its name (in the run directory)."""
         raise NotImplementedError
@@ -357,6 +381,7 @@ class Protocol:
         self.zw = float(scene.run.z_window)
         self.win = _Window()
         self._series_buffer: list = []
+        self._energy_buffer: list[dict] = []
         self._t_flush = time.perf_counter()
         self._t_stage = time.perf_counter()
 
@@ -377,7 +402,9 @@ class Protocol:
             st.launches += 1
             eng.setup(st, resumed=True)
             if self.root:
-                self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series)
+                from .common import ENERGY_TABLE
+                self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series,
+                                                      tables={ENERGY_TABLE: st.n_energy_rows})
         else:
             self.state.launches = 0
             eng.setup(self.state, resumed=False)
@@ -522,6 +549,9 @@ class Protocol:
             stage[k] = STAGE_SHEAR if shear else STAGE_COMPRESSION
             strain[k] = st.strain
             st.last_series_step = step
+        w_drive, w_ext = self.row_works(rows, stage)
+        ke_tot = rows.kinetic_energy + 0.5 * self.params.top_mass * rows.top_vy ** 2
+        st.ke_total_last = float(ke_tot[-1])
         a = np.column_stack([rows.h, rows.top_vy, rows.wall_force_top, rows.wall_force_bottom,
                              rows.kinetic_energy, rows.stress_contact])
         if not np.all(np.isfinite(a)):
@@ -533,21 +563,66 @@ class Protocol:
         block = series_block(stage=stage, strain=strain, h=rows.h, top_y=rows.h, top_vy=rows.top_vy,
                              wall_force_top=rows.wall_force_top,
                              wall_force_bottom=rows.wall_force_bottom,
-                             kinetic_energy=rows.kinetic_energy, stress_contact=rows.stress_contact)
+                             kinetic_energy=rows.kinetic_energy, stress_contact=rows.stress_contact,
+                             work_drive=w_drive, work_external=w_ext, kinetic_energy_total=ke_tot)
         if self.root:
             self._series_buffer.append((np.asarray(rows.step, np.int64), block))
             if time.perf_counter() - self._t_flush > SERIES_FLUSH_S:
                 self.flush_series()
         return rows
 
+    def row_works(self, rows: SeriesRows, stage: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cumulative drive and external works at each new row [J/m] (advances the state).
+
+        Drive: the row's instantaneous power -(F_top,x v_top + F_bottom,x v_bottom)
+        times its series_every steps (the walls move in x only in shear). Load:
+        F_load (y_top,k - y_top,k-1) = F_load dh, exact for a load constant within
+        the stage. Compression speed cap: -gamma n_t v_y^2 of the row times its
+        steps. Gravity on the grains (LIGGGHTS scenes with loading.gravity) is not
+        tallied: ``work_external`` is NaN then.
+        """
+        st, t, p = self.state, self.t, self.params
+        blk = t.series_every * p.dt
+        n_top = len(self.sample.top_wall)
+        shear = stage == STAGE_SHEAR
+        v_top = np.where(shear, st.v, 0.0)
+        v_bot = np.where(shear & (self.scene.walls.bottom == "counter"), -st.v, 0.0)
+        p_drive = -(rows.wall_force_top[:, 0] * v_top + rows.wall_force_bottom[:, 0] * v_bot)
+        f_load = -n_top * np.where(shear, t.shear_force_per_atom, t.compression_force_per_atom)
+        h = np.asarray(rows.h, np.float64)
+        h_prev = np.concatenate([[st.h_last if math.isfinite(st.h_last) else h[0]], h[:-1]])
+        d_ext = f_load * (h - h_prev) + np.where(
+            shear, 0.0, -t.top_drag_per_atom * n_top * rows.top_vy ** 2 * blk)
+        if self.scene.loading.gravity != 0.0:
+            d_ext = np.full(len(h), math.nan)
+        w_drive = st.work_drive + np.cumsum(p_drive * blk)
+        w_ext = st.work_external + np.cumsum(d_ext)
+        st.work_drive, st.work_external = float(w_drive[-1]), float(w_ext[-1])
+        st.h_last = float(h[-1])
+        return w_drive, w_ext
+
     def flush_series(self) -> None:
-        """Write the buffered series rows to the trajectory (root)."""
+        """Write the buffered series rows and energy samples to the trajectory (root;
+        every SERIES_FLUSH_S, at checkpoints and at the end: one HDF5 flush)."""
         if self.root and self._series_buffer:
             steps = np.concatenate([b[0] for b in self._series_buffer])
             cols = {k: np.concatenate([b[1][k] for b in self._series_buffer])
                     for k in self._series_buffer[0][1]}
-            self.writer.write_series(steps, steps * self.params.dt, **cols)
+            self.writer.write_series(steps, steps * self.params.dt, flush=not self._energy_buffer,
+                                     **cols)
             self._series_buffer = []
+        if self.root and self._energy_buffer:
+            from .common import ENERGY_TABLE, ENERGY_UNITS
+            rows = self._energy_buffer
+            cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+            step = cols.pop("step")
+            cols["stage"] = cols["stage"].astype(np.int8)
+            cols["sliding"] = cols["sliding"].astype(np.int64)
+            self.writer.write_table(
+                ENERGY_TABLE, step, step * self.params.dt,
+                units={**ENERGY_UNITS, "dissipation_normal": "W/m", "dissipation_tangential": "W/m"},
+                **cols)
+            self._energy_buffer = []
         self._t_flush = time.perf_counter()
 
     # ---- the force-carried window -----------------------------------------
@@ -636,7 +711,6 @@ class Protocol:
         if st.last_frame_step == st.step and stage == STAGE_COMPRESSION:
             return
         fr, contacts = self.engine.frame()
-        self.flush_series()
         window = self.window_pairs(contacts) if stage == STAGE_SHEAR else None
         if self.root:
             if stage == STAGE_SHEAR:
@@ -644,8 +718,31 @@ class Protocol:
                 st.n_attractive += int(np.sum(contacts["active"] == 0))
             self.writer.write_frame(step=st.step, time=st.step * self.params.dt, strain=st.strain,
                                     stage=stage, contacts=contacts, window_pairs=window, **fr)
+            self.write_energy_sample(stage)
         st.last_frame_step = st.step
         st.n_frames += 1
+
+    def write_energy_sample(self, stage: int) -> None:
+        """The frame's row of the energy table (root): works and total KE at this
+        step (NaN if no series row ends here), the springs' energy and the
+        dissipation rate (NaN at the shear start: the walls' velocities were just
+        set, the pair forces are the last compression step's)."""
+        e = self.engine.energy_sample()
+        if e is None:
+            return
+        st = self.state
+        at_row = st.last_series_step == st.step
+        rate = e.dissipation_rate if st.step != st.shear_start_step else math.nan
+        nan = math.nan
+        self._energy_buffer.append(dict(
+            step=st.step, stage=stage,
+            work_drive=st.work_drive if at_row else nan,
+            work_external=st.work_external if at_row else nan,
+            kinetic_energy_total=st.ke_total_last if at_row else nan,
+            energy_elastic=e.elastic, dissipation_rate=rate,
+            dissipation_normal=e.normal_rate if math.isfinite(rate) else nan,
+            dissipation_tangential=e.tangential_rate if math.isfinite(rate) else nan,
+            sliding=e.sliding))
 
     def checkpoint(self, force: bool = False) -> None:
         """A checkpoint when forced or due by the simulation's own schedule (steps
@@ -663,6 +760,9 @@ class Protocol:
         old = st.restart_file
         st.restart_file = self.engine.write_restart(st.step)
         st.n_series = self.writer.n_series if self.root else st.n_series
+        if self.root:
+            from .common import ENERGY_TABLE
+            st.n_energy_rows = self.writer.table_rows(ENERGY_TABLE)
         if self.root:
             atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
             if old and old != st.restart_file:

@@ -74,6 +74,32 @@ def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
     ds[n:] = values
 
 
+class _Column:
+    """An extendable dataset appended to row by row, with its row count, dtype and
+    last row kept here (h5py's shape / dtype / path lookups cost more than the
+    write itself for a frame's few rows)."""
+    __slots__ = ("ds", "dtype", "n", "_last")
+
+    def __init__(self, ds: h5py.Dataset):
+        self.ds, self.dtype, self.n = ds, ds.dtype, int(ds.shape[0])
+        self._last = None
+
+    def append(self, values) -> None:
+        v = np.asarray(values, dtype=self.dtype)
+        m = self.n + v.shape[0]
+        self.ds.resize(m, axis=0)
+        self.ds[self.n:m] = v
+        self.n = m
+        if len(v):
+            self._last = v[-1]
+
+    def last(self):
+        """The last row (read once from the file, then kept)."""
+        if self._last is None:
+            self._last = self.ds[self.n - 1]
+        return self._last
+
+
 def _extendable(group: h5py.Group, name: str, tail: tuple[int, ...], dtype=np.float64,
                 unit: str | None = None, chunk_rows: int = 64) -> h5py.Dataset:
     ds = group.create_dataset(name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
@@ -95,6 +121,13 @@ class TrajectoryWriter:
     def __init__(self, f: h5py.File):
         self.f = f
         self._series_names: list[str] | None = None
+        self._cols: dict[str, _Column] = {}
+
+    def _col(self, path: str) -> _Column:
+        c = self._cols.get(path)
+        if c is None:
+            c = self._cols[path] = _Column(self.f[path])
+        return c
 
     # ---- construction -------------------------------------------------
     @classmethod
@@ -250,41 +283,39 @@ class TrajectoryWriter:
         strain ending at this frame (stored with i < j, duplicates removed), or
         None when the window was not observed whole (compression, a restart
         inside it)."""
-        f = self.f
-        g = f["particles/grains"]
+        f, col = self.f, self._col
         for name, val in (("position", position), ("velocity", velocity),
                           ("angular_velocity", angular_velocity)):
-            _append(g[f"{name}/step"], [step])
-            _append(g[f"{name}/time"], [time])
-            _append(g[f"{name}/value"], np.asarray(val, np.float64)[None])
-        fr = f["frames"]
-        _append(fr["step"], [step])
-        _append(fr["time"], [time])
-        _append(fr["strain"], [strain])
-        _append(fr["stage"], [stage])
-        _append(fr["window_measured"], [0 if window_pairs is None else 1])
-        w = f["walls"]
+            col(f"particles/grains/{name}/step").append([step])
+            col(f"particles/grains/{name}/time").append([time])
+            col(f"particles/grains/{name}/value").append(np.asarray(val, np.float64)[None])
+        col("frames/step").append([step])
+        col("frames/time").append([time])
+        col("frames/strain").append([strain])
+        col("frames/stage").append([stage])
+        col("frames/window_measured").append([0 if window_pairs is None else 1])
         for name, val in (("bottom_shift", bottom_shift), ("top_shift", top_shift),
                           ("bottom_velocity", bottom_velocity), ("top_velocity", top_velocity)):
-            _append(w[name], np.asarray(val, np.float64).reshape(1, 2))
+            col(f"walls/{name}").append(np.asarray(val, np.float64).reshape(1, 2))
         c = contact_arrays(**contacts)
-        ct = f["contacts"]
         for k, v in c.items():
-            _append(ct[k], v)
-        off = ct["offset"]
-        _append(off, [int(off[-1]) + len(c["i"])])
+            col(f"contacts/{k}").append(v)
+        off = col("contacts/offset")
+        off.append([int(off.last()) + len(c["i"])])
         wi, wj = _pair_set(window_pairs)
-        wc = f["window_contacts"]
-        _append(wc["i"], wi)
-        _append(wc["j"], wj)
-        _append(wc["offset"], [int(wc["offset"][-1]) + len(wi)])
+        col("window_contacts/i").append(wi)
+        col("window_contacts/j").append(wj)
+        woff = col("window_contacts/offset")
+        woff.append([int(woff.last()) + len(wi)])
         f["xval"].attrs["n_frames"] = self.n_frames + 1
         f.flush()
 
     # ---- time series --------------------------------------------------
-    def write_series(self, step: np.ndarray, time: np.ndarray, **columns: np.ndarray) -> None:
+    def write_series(self, step: np.ndarray, time: np.ndarray, flush: bool = True,
+                     **columns: np.ndarray) -> None:
         """Append rows of time series (all columns the same length; the set of
-        names is fixed by the first call)."""
+        names is fixed by the first call); ``flush=False`` leaves the HDF5 flush to
+        the next write that flushes."""
         step = np.atleast_1d(np.asarray(step, np.int64))
         ob = self.f["observables"]
         if self._series_names is None:
@@ -296,15 +327,16 @@ class TrajectoryWriter:
             raise ValueError(f"series columns {sorted(columns)} != {self._series_names}")
         if len(step) == 0:
             return
-        _append(ob["step"], step)
-        _append(ob["time"], np.atleast_1d(time))
         for k, v in columns.items():
-            v = np.asarray(v, np.float64)
-            if v.shape[0] != len(step):
-                raise ValueError(f"series column {k}: {v.shape[0]} rows for {len(step)} steps")
-            _append(ob[k], v)
+            if np.shape(v)[0] != len(step):
+                raise ValueError(f"series column {k}: {np.shape(v)[0]} rows for {len(step)} steps")
+        self._col("observables/step").append(step)
+        self._col("observables/time").append(np.atleast_1d(time))
+        for k, v in columns.items():
+            self._col(f"observables/{k}").append(np.asarray(v, np.float64))
         self.f["xval"].attrs["n_series"] = self.n_series + len(step)
-        self.f.flush()
+        if flush:
+            self.f.flush()
 
     def table_rows(self, name: str) -> int:
         """Rows of the engine table ``/name`` (0 if it does not exist yet)."""

@@ -78,12 +78,16 @@ def test_quick_bench_cost_and_bias_read_back_from_the_summaries(quick):
         if not p["is_reference"]:
             assert p["errors"]["mu"]["bias"] == pytest.approx(s["mu"] - sr["mu"], abs=1e-12)
             assert p["errors"]["phi"]["bias"] == pytest.approx(s["phi"] - sr["phi"], abs=1e-12)
-        # the energy balance: NSCD closes it to rounding; MD records none yet (said so)
+        # the energy balance: NSCD closes it to rounding; MD within its sampling error (the
+        # dissipation sampled at the few frames of a strain-0.6 run: an error of 5-20 %)
         ec = p["closure"]["energy"]
+        assert ec["status"] == "ok"
         if p["engine"] == "nscd":
-            assert ec["status"] == "ok" and ec["relative"] < 1e-10
+            assert ec["relative"] < 1e-10 and ec["estimator"] == "summed per step"
         else:
-            assert ec["relative"] is None and "records no energy balance" in ec["status"]  # NaN -> null
+            assert ec["estimator"] == "sampled dissipation rate"
+            errs = [v for v in ec["err"] if v is not None]
+            assert ec["relative"] < (3 * max(errs) if errs else 0.3), ec
         # the MD runs really ran at the grid's kappa and dt_fraction
         if p["engine"] == "lammps":
             assert s["engine_physics"]["kappa"] == p["settings"]["md.stiffness"]

@@ -327,6 +327,11 @@ def test_resume_from_restart_files(tmp_path):
         for k in sa:
             assert np.array_equal(sa[k], sb[k]), k
         assert a.n_frames == b.n_frames
+        # the energy table: one row per frame, cut back at the checkpoints like the frames
+        ea, eb = a.table(common.ENERGY_TABLE), b.table(common.ENERGY_TABLE)
+        assert np.array_equal(ea["step"], a.step) and set(ea) == set(eb)
+        for k in ea:
+            assert np.array_equal(ea[k], eb[k], equal_nan=True), k
         for k in (a.n_frames // 2, a.n_frames - 1):
             fa, fb = a.frame(k), b.frame(k)
             assert np.array_equal(fa.position, fb.position) and np.array_equal(fa.velocity, fb.velocity)
@@ -338,6 +343,38 @@ def test_resume_from_restart_files(tmp_path):
             ia, ja = a.frame(int(k)).window_pairs
             ib, jb = b.frame(int(k)).window_pairs
             assert np.array_equal(ia, ib) and np.array_equal(ja, jb)
+
+
+def test_energy_balance_closes_within_its_sampling_error(tmp_path):
+    """Work of the walls and of the load = dissipation + change of kinetic and
+    elastic energy over the shear stage: the works summed by LAMMPS over every
+    step, the dissipation from the pair forces of 500 frames (dashpots and
+    sliding), which closes within 3 of its own standard errors (measured: -5.4 %
+    +- 4.5 %; the normal dashpot is 28 % of it, friction the rest); the summed
+    drive work is the wall forces' integral; the contacts dissipate at every frame."""
+    out = tmp_path / "e"
+    from xval.cli import main
+    rc = main(["run", str(_scene_file(tmp_path)), "--engine", "lammps", "--out", str(out), "--quiet",
+               "--set", "run.output_every=0.002", "--set", "run.z_window_every=1000"])
+    assert rc == 0
+    eb = json.loads((out / "summary.json").read_text())["energy_balance"]
+    assert eb["status"] == "ok" and eb["estimator"] == "sampled dissipation rate"
+    assert eb["rate_samples"] >= 495 and 0 < eb["closure_err"] < 0.07
+    assert abs(eb["closure_n_err"]) < 3
+    assert eb["work_drive"] > 0 and eb["dissipated"] > 0.5 * eb["work_drive"]
+    assert abs(eb["drive_ratio_to_forces"] - 1) < 0.01
+    assert eb["dissipation_min_increment"] > 0
+    assert 0.2 < eb["tangential_share"] < 1
+    with open_trajectory(out / "trajectory.h5") as t:
+        e = t.table(common.ENERGY_TABLE)
+        assert np.array_equal(e["step"], t.step)
+        ser = t.series()
+        # the shear frames' works are the series' at the same step (summed every step)
+        sh = e["stage"] == 1
+        at = np.searchsorted(ser["step"], e["step"][sh])
+        assert np.array_equal(ser["step"][at], e["step"][sh])
+        for k in ("work_drive", "work_external", "kinetic_energy_total"):
+            assert np.array_equal(e[k][sh], ser[k][at]), k
 
 
 def test_same_seed_same_run_whatever_the_checkpoint_timing(run_dir, tmp_path):

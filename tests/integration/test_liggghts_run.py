@@ -296,6 +296,26 @@ def test_cli_run_writes_summary(tmp_path):
         assert key in s
 
 
+def test_energy_balance_closes_within_its_sampling_error(tmp_path):
+    """The LIGGGHTS energy balance: works summed by LIGGGHTS over every step
+    (``fix ave/time`` of the powers), the dissipation from 300 frames' pair
+    forces (no tangential dashpot here: the normal dashpot and sliding) closes
+    within 3 of its standard errors; the drive work is the wall forces' integral."""
+    from md_reference.common import ENERGY_TABLE
+    from xval.cli import main
+    out2 = tmp_path / "cli"
+    more = ["run.output_every=0.002", "run.z_window_every=1000"]
+    assert main(["run", str(DEFAULT_SCENE_PATH), "--engine", "liggghts", "--out", str(out2),
+                 "--quiet", *[a for k in TINY + more for a in ("--set", k)]]) == 0
+    eb = json.loads((out2 / "summary.json").read_text())["energy_balance"]
+    assert eb["status"] == "ok" and eb["estimator"] == "sampled dissipation rate"
+    assert eb["rate_samples"] >= 295 and 0 < eb["closure_err"] < 0.1
+    assert abs(eb["closure_n_err"]) < 3
+    assert abs(eb["drive_ratio_to_forces"] - 1) < 0.01 and eb["dissipation_min_increment"] > 0
+    with open_trajectory(out2 / "trajectory.h5") as t:
+        assert np.array_equal(t.table(ENERGY_TABLE)["step"], t.step)
+
+
 def test_window_record(tiny_run):
     """The LIGGGHTS window record (dump local every k steps inside each window):
     every shear frame after strain 0 observed whole, distinct pairs including the

@@ -79,3 +79,83 @@ def test_non_finite_and_too_short_series():
     assert energy.balance(s, v, -v)["status"] == "non-finite energy series"
     s2, _ = _series(n=1)
     assert energy.balance(s2, v, -v)["status"] == "fewer than 2 shear series rows"
+
+
+# ---- the MD estimator: a sampled dissipation rate ---------------------------------------
+
+def _fine_process(rng, n_fine, sub, tau_slow, tau_fast, mean=100.0, s_slow=20.0, s_fast=40.0):
+    """A positive rate on a fine grid: OU slow part (tau_slow fine steps) + a fast
+    part correlated over tau_fast fine steps (collisions); sampled every ``sub``."""
+    def ou(tau, s):
+        a = math.exp(-1.0 / tau)
+        x = np.empty(n_fine)
+        x[0] = rng.normal(0, s)
+        e = rng.normal(0, s * math.sqrt(1 - a * a), n_fine)
+        for k in range(1, n_fine):
+            x[k] = a * x[k - 1] + e[k]
+        return x
+    return mean + ou(tau_slow, s_slow) + ou(tau_fast, s_fast)
+
+
+def test_quadrature_error_covers_the_trajectory_integral():
+    """Coverage by simulation: the trapezoid over frames every 20 fine steps of a
+    slow (tau 140 fine steps) + fast (tau 2 and 4: collisions, shorter than a frame
+    interval) rate against the fine-grid integral: the quoted error's 95 % interval
+    holds in at least 95 % of 300 trajectories, and the error is an upper estimate
+    by less than 1.7x (mean |error| / quoted error 0.8 for an exact Gaussian
+    error; measured 0.69 and 0.60: the trapezoid follows a fast part correlated
+    over a good share of the interval, which the estimate counts as noise)."""
+    rng = np.random.default_rng(7)
+    sub, n_frames = 20, 201
+    for tau_fast in (2.0, 4.0):
+        hits, ratios = 0, []
+        for _ in range(300):
+            x = _fine_process(rng, sub * (n_frames - 1) + 1, sub, 140.0, tau_fast)
+            t_fine = np.arange(len(x), dtype=float)
+            truth = float(np.trapezoid(x, t_fine))
+            xs, ts = x[::sub], t_fine[::sub]
+            est = float(np.trapezoid(xs, ts))
+            err = energy.quadrature_error(xs, ts[-1] - ts[0])
+            hits += abs(est - truth) <= 1.96 * err
+            ratios.append(abs(est - truth) / err)
+        assert hits / 300 >= 0.95, tau_fast
+        assert 0.8 / 1.7 <= float(np.mean(ratios)) <= 0.85, tau_fast
+
+
+def _md_tables(rate, closure_bias=0.0, dt=1e-3):
+    """A shear-stage series and energy table whose works balance the rate's
+    integral up to ``closure_bias`` (a fraction of the work)."""
+    n = len(rate)
+    t = np.arange(n) * dt
+    diss = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+    K = 0.01 * np.sin(np.arange(n))
+    E = 0.02 + 0.001 * np.cos(np.arange(n))
+    wd = diss + K + E - (K[0] + E[0])
+    wd = wd * (1 + closure_bias)
+    tab = {"stage": np.ones(n), "time": t, "work_drive": wd, "work_external": np.zeros(n),
+           "kinetic_energy_total": K, "energy_elastic": E, "dissipation_rate": rate.copy(),
+           "dissipation_tangential": 0.8 * rate}
+    tab["dissipation_rate"][0] = np.nan   # the shear start carries none
+    tab["dissipation_tangential"][0] = np.nan
+    ser = {"strain": np.linspace(0, 1, n), "time": t, "stage": np.ones(n),
+           "wall_force_top": np.column_stack([-np.ones(n), np.zeros(n)]),
+           "wall_force_bottom": np.column_stack([np.ones(n), np.zeros(n)]),
+           "work_drive": wd}
+    return ser, tab
+
+
+def test_sampled_balance_closes_and_sees_a_missing_term():
+    """The MD balance: a balanced table closes within its error; 10 % of the work
+    unaccounted for is many errors out; the tangential share and the status."""
+    rng = np.random.default_rng(3)
+    rate = 100 + rng.normal(0, 5, 400)
+    ser, tab = _md_tables(rate)
+    b = energy.balance(ser, 1.0, -1.0, samples=tab)
+    assert b["status"] == "ok" and b["estimator"] == "sampled dissipation rate"
+    assert abs(b["closure_n_err"]) < 3 and abs(b["closure"]) < 3 * b["closure_err"] + 1e-3
+    assert b["tangential_share"] == pytest.approx(0.8, rel=1e-6)
+    ser, tab = _md_tables(rate, closure_bias=0.1)
+    b = energy.balance(ser, 1.0, -1.0, samples=tab)
+    assert b["closure"] == pytest.approx(0.1 / 1.1, rel=0.05) and abs(b["closure_n_err"]) > 10
+    # NSCD series (energy_dissipated present) keep the exact path even with a table
+    assert energy.balance({}, 1.0, -1.0, samples=tab)["status"] != "ok"
