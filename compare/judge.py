@@ -475,6 +475,7 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "wall_time_s": r.summary.get("wall_time_s"),
                              "strain": r.summary.get("strain"),
                              "n_particles": r.summary.get("n_particles"),
+                             "energy_balance": _energy_brief(r.summary.get("energy_balance")),
                              "version": r.summary.get("version", {})}
     return {"verdict": overall, "table": table, "points": points, "rigid_limit": rigid,
             "dt_limit": _dt_limits(groups, scalar_qs, tolerances), "curves": curves,
@@ -713,6 +714,15 @@ def _worst(vs: list[Verdict]) -> dict[str, Any]:
         extent = max(abs(v.ci[0]), abs(v.ci[1])) / v.margin if math.isfinite(v.ci[0]) else math.inf
         return (rank[v.status], -extent)
     return min(vs, key=key).to_dict()
+
+
+def _energy_brief(eb: dict | None) -> dict:
+    """The run's energy balance for the verdict's run table: closure (residual / work
+    put in), its standard error (MD: the sampled dissipation's; NSCD: 0), estimator
+    and status."""
+    eb = eb or {}
+    return {k: eb.get(k) for k in ("status", "estimator", "closure", "closure_err", "closure_n_err",
+                                   "tangential_share")}
 
 
 def settings_differences(p: Pair) -> list[dict[str, Any]]:

@@ -359,9 +359,21 @@ def _counts(r) -> str:
     return f"{r['points']}" + (f"<br><small>{', '.join(parts)}</small>" if parts else "")
 
 
+def _energy_text(eb: dict | None) -> str:
+    """closure (residual / work put in) +- its error, or why there is none."""
+    eb = eb or {}
+    c = _num(eb.get("closure"))
+    if not math.isfinite(c):
+        return str(eb.get("status") or "not recorded")
+    e = _num(eb.get("closure_err"))
+    txt = f"closure {c:.2g}" + (f" +- {e:.2g}" if math.isfinite(e) and e > 0 else "")
+    return txt + f" ({eb.get('estimator')})" if eb.get("estimator") else txt
+
+
 def _runs_html(rep):
     rows = ["<tr><th>run</th><th>engine</th><th>N</th><th>strain</th><th>wall s</th>"
-            "<th>sample_hash</th><th>physics_hash</th><th>engine physics</th><th>versions</th></tr>"]
+            "<th>sample_hash</th><th>physics_hash</th><th>energy balance</th><th>engine physics</th>"
+            "<th>versions</th></tr>"]
     for lab, r in rep["runs"].items():
         ep = ", ".join(f"{k}={_fmt(v, 3)}" for k, v in (r.get("engine_physics") or {}).items())
         ver = ", ".join(f"{k} {v}" for k, v in (r.get("version") or {}).items() if k != "platform")
@@ -369,6 +381,7 @@ def _runs_html(rep):
                     f"<td>{r['engine']}</td><td>{_fmt(r.get('n_particles'))}</td>"
                     f"<td>{_fmt(r.get('strain'), 3)}</td><td>{_fmt(r.get('wall_time_s'), 3)}</td>"
                     f"<td><code>{r['sample_hash']}</code></td><td><code>{r['physics_hash']}</code></td>"
+                    f"<td><small>{html.escape(_energy_text(r.get('energy_balance')))}</small></td>"
                     f"<td><small>{html.escape(ep)}</small></td><td><small>{html.escape(ver)}</small></td></tr>")
     return "<table>" + "".join(rows) + "</table>"
 

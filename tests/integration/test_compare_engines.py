@@ -99,6 +99,11 @@ def test_softer_md_contacts_fail_on_phi(sweeps, capsys):
     assert q["method"]["diff"] < -0.01
     # like-for-like notes: MD e = 0.1 against NSCD e = 0
     assert any("restitution" in n for n in rep["notes"])
+    # every run's energy balance in the run table: NSCD's identity, LAMMPS's sampled estimate
+    eb = {r["engine"]: r["energy_balance"] for r in rep["runs"].values()}
+    assert eb["nscd"]["estimator"] == "summed per step" and abs(eb["nscd"]["closure"]) < 1e-10
+    assert eb["lammps"]["estimator"] == "sampled dissipation rate" and eb["lammps"]["status"] == "ok"
+    assert "sampled dissipation rate" in (out / "report.html").read_text()
 
 
 def test_frictionless_md_paired_on_purpose_fails_on_mu(sweeps, capsys):
