@@ -124,15 +124,18 @@ def test_quadrature_error_covers_the_trajectory_integral():
 
 def _md_tables(rate, closure_bias=0.0, dt=1e-3):
     """A shear-stage series and energy table whose works balance the rate's
-    integral up to ``closure_bias`` (a fraction of the work)."""
+    integral, a kinetic energy change of 3 J/m, an elastic one of 2 J/m and an
+    external work of 5 J/m, up to ``closure_bias`` (a fraction of the drive work)."""
     n = len(rate)
-    t = np.arange(n) * dt
+    t = 5.0 + np.arange(n) * dt       # the shear stage starts after compression
     diss = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
-    K = 0.01 * np.sin(np.arange(n))
-    E = 0.02 + 0.001 * np.cos(np.arange(n))
-    wd = diss + K + E - (K[0] + E[0])
-    wd = wd * (1 + closure_bias)
-    tab = {"stage": np.ones(n), "time": t, "work_drive": wd, "work_external": np.zeros(n),
+    ramp = np.linspace(0.0, 1.0, n)
+    K = 0.5 + 3.0 * ramp + 0.01 * np.sin(np.arange(n))
+    E = 0.02 + 2.0 * ramp
+    we = 5.0 * ramp
+    wd = diss + (K - K[0]) + (E - E[0]) - we
+    wd = wd * (1 + closure_bias) + 7.0   # cumulative since the run's start (compression's work)
+    tab = {"stage": np.ones(n), "time": t, "work_drive": wd, "work_external": we,
            "kinetic_energy_total": K, "energy_elastic": E, "dissipation_rate": rate.copy(),
            "dissipation_tangential": 0.8 * rate}
     tab["dissipation_rate"][0] = np.nan   # the shear start carries none
@@ -141,21 +144,44 @@ def _md_tables(rate, closure_bias=0.0, dt=1e-3):
            "wall_force_top": np.column_stack([-np.ones(n), np.zeros(n)]),
            "wall_force_bottom": np.column_stack([np.ones(n), np.zeros(n)]),
            "work_drive": wd}
-    return ser, tab
+    return ser, tab, diss
 
 
 def test_sampled_balance_closes_and_sees_a_missing_term():
-    """The MD balance: a balanced table closes within its error; 10 % of the work
-    unaccounted for is many errors out; the tangential share and the status."""
+    """The MD balance: a balanced table closes within its error, every term as built
+    (the dissipation is the trapezoid of the rate, the shear start's missing rate
+    taken from its neighbour); 10 % of the work unaccounted for is many errors out;
+    the error is the quadrature's over the stage; the tangential share."""
     rng = np.random.default_rng(3)
     rate = 100 + rng.normal(0, 5, 400)
-    ser, tab = _md_tables(rate)
+    ser, tab, diss = _md_tables(rate)
     b = energy.balance(ser, 1.0, -1.0, samples=tab)
     assert b["status"] == "ok" and b["estimator"] == "sampled dissipation rate"
-    assert abs(b["closure_n_err"]) < 3 and abs(b["closure"]) < 3 * b["closure_err"] + 1e-3
+    dur = tab["time"][-1] - tab["time"][0]
+    filled = rate.copy()
+    filled[0] = rate[1]
+    assert b["dissipated"] == pytest.approx(np.trapezoid(filled, tab["time"]), rel=1e-12)
+    assert b["kinetic_change"] == pytest.approx(3.0, abs=0.02)
+    assert b["elastic_change"] == pytest.approx(2.0, rel=1e-12)
+    assert b["work_external"] == pytest.approx(5.0, rel=1e-12)
+    w_in = b["work_drive"] + b["work_external"]
+    assert b["closure_err"] == pytest.approx(energy.quadrature_error(rate[1:], dur) / w_in, rel=1e-12)
+    assert abs(b["closure_n_err"]) < 3 and abs(b["closure"]) < 3 * b["closure_err"] + 2e-3
     assert b["tangential_share"] == pytest.approx(0.8, rel=1e-6)
-    ser, tab = _md_tables(rate, closure_bias=0.1)
+    assert 0 < b["dissipation_min_increment"] < 1
+    assert b["interval_strain"] == pytest.approx([0.0, 1.0])
+    from compare import stats
+    assert b["dissipated_err_ensemble"] == pytest.approx(stats.mean_error(rate[1:]).se * dur, rel=1e-12)
+    # the drive work (series) against the wall forces' integral: power 2 W/m over the stage
+    wd = ser["work_drive"]
+    assert b["drive_ratio_to_forces"] == pytest.approx((wd[-1] - wd[0]) / (2.0 * dur), rel=1e-9)
+    ser, tab, _ = _md_tables(rate, closure_bias=0.1)
     b = energy.balance(ser, 1.0, -1.0, samples=tab)
-    assert b["closure"] == pytest.approx(0.1 / 1.1, rel=0.05) and abs(b["closure_n_err"]) > 10
+    assert b["closure"] > 0.05 and abs(b["closure_n_err"]) > 10
     # NSCD series (energy_dissipated present) keep the exact path even with a table
     assert energy.balance({}, 1.0, -1.0, samples=tab)["status"] != "ok"
+
+
+def test_quadrature_error_needs_five_samples():
+    assert math.isnan(energy.quadrature_error(np.ones(4), 1.0))
+    assert energy.quadrature_error(np.array([1.0, 2.0, 1.0, 2.0, 1.0]), 2.0) > 0

@@ -103,6 +103,18 @@ def test_sliding_power_from_spin_has_the_right_lever_arm(params):
         assert e.tangential_rate == pytest.approx(sliding * 0.45 * fn * om * R, abs=1e-12)
 
 
+def test_mass_velocity_damping(params):
+    """md.damping = "mass_velocity": eta_n = eta_n0 m_eff enters the tangential dashpot."""
+    import dataclasses
+    pm = dataclasses.replace(params, damping="mass_velocity")
+    delta, ut, ratio = 2e-6, 0.01, 0.5
+    f_t = -0.2 * pm.friction * pm.k_n * delta
+    c, v, w, r, m, eta, ng = _pair(pm, delta=delta, v_rel=[-ut, 0.0], f_t=f_t)
+    e = contact_energy(c, v, w, r, m, pm, n_grains=ng, tangential_damping_ratio=ratio)
+    eta_t = ratio * pm.eta_n0 * (M / 2)
+    assert e.tangential_rate == pytest.approx(eta_t * ut * ut, rel=1e-12)
+
+
 def test_frictionless_pairs_lose_nothing_tangentially(params):
     """mu = 0 (F_t = 0): no tangential dissipation whatever the slip."""
     import dataclasses
