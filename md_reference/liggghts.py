@@ -203,6 +203,8 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
 
 #: columns of the ``fix print`` series rows (after the tag; liggghts_input._print_fixes)
 _S_STEP, _S_H, _S_VY, _S_FT, _S_FB, _S_KE, _S_VIR, _S_DGAM, _S_KET = 0, 2, 3, 4, 6, 8, 9, 12, 13
+#: I / (m r^2) LIGGGHTS integrates (nve/sphere: spheres whatever md.inertia asks)
+LIGGGHTS_INERTIA_FACTOR = 0.4
 #: the window record's dump: id1 id2 x1 y1 x2 y2 fx fy of pair/gran/local
 WINDOW_COLUMNS = ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy")
 
@@ -346,7 +348,8 @@ class LiggghtsEngine(Engine):
     def _contact_energy(self, a: dict, contacts: dict):
         """The frame's :func:`md_reference.common.contact_energy` with the
         velocities the step's forces saw (v - dt/2 f / m from the dump's forces;
-        no tangential dashpot here, so eta_t = 0)."""
+        no tangential dashpot here, so eta_t = 0; the angular velocity with
+        the sphere inertia LIGGGHTS integrates, not the mapping's disc)."""
         order = np.argsort(a["id"].astype(np.int64))
         col = {k: np.asarray(a[k], np.float64)[order] for k in
                ("vx", "vy", "omegaz", "fx", "fy", "tqz", "mass", "radius")}
@@ -354,7 +357,7 @@ class LiggghtsEngine(Engine):
         n, nb = self.n, len(self.sample.bottom_wall)
         vh, wh = half_step_velocities(np.column_stack([col["vx"], col["vy"]]), col["omegaz"],
                                       np.column_stack([col["fx"], col["fy"]]), col["tqz"],
-                                      col["mass"], col["radius"], p.inertia_factor, p.dt, n, nb,
+                                      col["mass"], col["radius"], LIGGGHTS_INERTIA_FACTOR, p.dt, n, nb,
                                       p.top_mass)
         pair_mass = col["mass"].copy()
         pair_mass[n + nb:] = p.top_mass            # the rigid top wall: M_w enters m_eff
@@ -507,7 +510,7 @@ def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict]) 
         "shear_engine_run_time_s": st.shear_lammps_s,
     }
     physics = {
-        "engine": ENGINE, "inertia": "sphere", "inertia_factor": 0.4,
+        "engine": ENGINE, "inertia": "sphere", "inertia_factor": LIGGGHTS_INERTIA_FACTOR,
         "dt": p.dt, "t_c": p.t_c, "dt_fraction": p.dt_fraction, "kappa": p.kappa,
         "k_n": p.k_n, "k_t_ratio": p.k_t / p.k_n,
         "normal_damping": solver["damping_model"],
