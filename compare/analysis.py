@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from xval.trajectory import STAGE_SHEAR, open_trajectory, write_profiles
+from xval.trajectory import STAGE_SHEAR, TrajectoryError, open_trajectory, write_profiles
 
 from . import coarse, energy, fits, observables as obs, stats
 
@@ -363,7 +363,7 @@ class ShearAnalysis:
         """The MD engines' per-frame energy table (None where the file has none)."""
         try:
             return self.traj.table("energy_samples")
-        except Exception:  # NSCD, or a file from before the table
+        except TrajectoryError:  # NSCD, or a file from before the table
             return None
 
     def _conclude(self) -> None:

@@ -16,9 +16,9 @@ go somewhere:
   plus the top wall's ``1/2 M_w v_y^2``;
 * ``energy_elastic``: the energy stored in the contact springs (MD; 0 in NSCD).
 
-The MD engines (:func:`balance` with ``samples``, the trajectory table
-``energy_samples``) sum the works over every step as NSCD does, but the
-dissipation of a spring-dashpot contact with a Coulomb-capped tangential spring
+The MD pipelines (:func:`balance` with ``samples``, the trajectory table
+``energy_samples``) take the works from the series rows (the drive power of
+every row times its steps, the load's work F dh), but the dissipation of a spring-dashpot contact with a Coulomb-capped tangential spring
 is not tallied by LAMMPS or LIGGGHTS: it is measured from the pair forces at
 every frame (dashpot and sliding power, ``md_reference.common.contact_energy``)
 and integrated over the stage by the trapezoid rule. What is wanted is the
@@ -118,7 +118,7 @@ def balance(ser: dict[str, np.ndarray], v_top: float, v_bottom: float,
 def _drive_from_forces(ser: dict[str, np.ndarray], v_top: float, v_bottom: float,
                        work_drive: float) -> dict[str, float]:
     """The drive work from the series' wall forces (trapezoid in time) and its
-    ratio to the engine's per-step sum."""
+    ratio to the engine's own tally (``work_drive``)."""
     out = {}
     n = len(ser["strain"])
     t = np.asarray(ser.get("time", []), np.float64)
@@ -155,7 +155,8 @@ SAMPLE_COLUMNS = ("stage", "time", "work_drive", "work_external", "kinetic_energ
 def _sampled(ser: dict[str, np.ndarray], v_top: float, v_bottom: float,
              samples: dict[str, np.ndarray]) -> dict[str, Any]:
     """The MD balance: works, kinetic and elastic energy at the first and last
-    shear frames, the dissipation = mean sampled rate x duration +- its error."""
+    shear frames, the dissipation = the trapezoid of the sampled rate over them
+    +- its quadrature error."""
     from . import stats
     if any(c not in samples for c in SAMPLE_COLUMNS):
         return _missing("the energy table lacks columns " + ", ".join(

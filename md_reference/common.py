@@ -93,7 +93,8 @@ SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
 #: contacts then (:func:`contact_energy`); compare.energy balances them
 ENERGY_TABLE = "energy_samples"
 ENERGY_UNITS = {"work_drive": "J/m", "work_external": "J/m", "kinetic_energy_total": "J/m",
-                "energy_elastic": "J/m", "dissipation_rate": "W/m"}
+                "energy_elastic": "J/m", "dissipation_rate": "W/m", "dissipation_normal": "W/m",
+                "dissipation_tangential": "W/m"}
 
 
 def wall_state(x_unwrapped: np.ndarray, v: np.ndarray, sample) -> dict[str, np.ndarray]:

@@ -32,7 +32,8 @@ from xval.trajectory import STAGE_COMPRESSION
 
 from . import common
 from .lammps import (ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE, RESULT_FILE, compression_script,
-                     contact_dump_command, open_lammps, read_contacts, setup_script, shear_script)
+                     contact_dump_command, contacts_from_columns, open_lammps, read_contacts,
+                     setup_script, shear_script)
 from .mapping import protocol_timings, soft_contact_parameters
 from .protocol import BlowUp, Engine, OverlapSample, Protocol, SeriesRows, State
 
@@ -269,9 +270,7 @@ class LammpsEngine(Engine):
         if not self.root:
             return None, None
         fr = common.frame_from_atoms(np.arange(1, self.nbody + 1), x, v, om3[:, 2], img, self.sample)
-        contacts = (common.contacts_from_pairs(pairs[:, 0], pairs[:, 1], pairs[:, 2:4] + pairs[:, 4:6],
-                                               pairs[:, 6:8], self.n, normal_force=pairs[:, 8])
-                    if memory else read_contacts(tmp, self.n))
+        contacts = contacts_from_columns(pairs, self.n) if memory else read_contacts(tmp, self.n)
         # the springs' energy and the dissipation rate with the velocities the forces saw
         self._energy = common.contact_energy(
             contacts, vh, wh, self.radius, self._pair_mass, self.params, n_grains=self.n,

@@ -234,6 +234,7 @@ class LiggghtsEngine(Engine):
         self._win_file: Path | None = None
         self._win_offset = 0
         self._win_count = 0
+        self._energy = None
 
     # ---- process ------------------------------------------------------
     def send(self, text: str) -> None:
@@ -366,7 +367,7 @@ class LiggghtsEngine(Engine):
                                                         if lin.TANGENTIAL_DAMPING else 0.0))
 
     def energy_sample(self):
-        return getattr(self, "_energy", None)
+        return self._energy
 
     def write_restart(self, step: int) -> str:
         name = f"restart_{step}.liggghts"

@@ -103,6 +103,7 @@ CHECKPOINT_STRAIN = 0.1
 CHECKPOINT_COMPRESSION_STEPS = 200_000
 
 from .common import CHECKPOINT_FILE  # noqa: E402  (the checkpoint of both pipelines in DIR)
+from .common import ENERGY_TABLE, ENERGY_UNITS  # noqa: E402  (the MD energy samples)
 
 #: wall-clock seconds between writes of buffered series rows to the trajectory
 SERIES_FLUSH_S = 5.0
@@ -402,7 +403,6 @@ class Protocol:
             st.launches += 1
             eng.setup(st, resumed=True)
             if self.root:
-                from .common import ENERGY_TABLE
                 self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series,
                                                       tables={ENERGY_TABLE: st.n_energy_rows})
         else:
@@ -612,16 +612,13 @@ class Protocol:
                                      **cols)
             self._series_buffer = []
         if self.root and self._energy_buffer:
-            from .common import ENERGY_TABLE, ENERGY_UNITS
             rows = self._energy_buffer
             cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
             step = cols.pop("step")
             cols["stage"] = cols["stage"].astype(np.int8)
             cols["sliding"] = cols["sliding"].astype(np.int64)
-            self.writer.write_table(
-                ENERGY_TABLE, step, step * self.params.dt,
-                units={**ENERGY_UNITS, "dissipation_normal": "W/m", "dissipation_tangential": "W/m"},
-                **cols)
+            self.writer.write_table(ENERGY_TABLE, step, step * self.params.dt, units=ENERGY_UNITS,
+                                    **cols)
             self._energy_buffer = []
         self._t_flush = time.perf_counter()
 
@@ -732,16 +729,17 @@ class Protocol:
             return
         st = self.state
         at_row = st.last_series_step == st.step
-        rate = e.dissipation_rate if st.step != st.shear_start_step else math.nan
+        start = st.step == st.shear_start_step
         nan = math.nan
         self._energy_buffer.append(dict(
             step=st.step, stage=stage,
             work_drive=st.work_drive if at_row else nan,
             work_external=st.work_external if at_row else nan,
             kinetic_energy_total=st.ke_total_last if at_row else nan,
-            energy_elastic=e.elastic, dissipation_rate=rate,
-            dissipation_normal=e.normal_rate if math.isfinite(rate) else nan,
-            dissipation_tangential=e.tangential_rate if math.isfinite(rate) else nan,
+            energy_elastic=e.elastic,
+            dissipation_rate=nan if start else e.dissipation_rate,
+            dissipation_normal=nan if start else e.normal_rate,
+            dissipation_tangential=nan if start else e.tangential_rate,
             sliding=e.sliding))
 
     def checkpoint(self, force: bool = False) -> None:
@@ -761,9 +759,7 @@ class Protocol:
         st.restart_file = self.engine.write_restart(st.step)
         st.n_series = self.writer.n_series if self.root else st.n_series
         if self.root:
-            from .common import ENERGY_TABLE
             st.n_energy_rows = self.writer.table_rows(ENERGY_TABLE)
-        if self.root:
             atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
             if old and old != st.restart_file:
                 (self.out / old).unlink(missing_ok=True)

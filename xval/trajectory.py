@@ -67,13 +67,6 @@ class TrajectoryError(RuntimeError):
     """A trajectory file that cannot be read as asked."""
 
 
-def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
-    n = ds.shape[0]
-    values = np.asarray(values, dtype=ds.dtype)
-    ds.resize(n + values.shape[0], axis=0)
-    ds[n:] = values
-
-
 class _Column:
     """An extendable dataset appended to row by row, with its row count, dtype and
     last row kept here (h5py's shape / dtype / path lookups cost more than the
@@ -364,10 +357,10 @@ class TrajectoryWriter:
         for k, v in columns.items():
             if np.shape(v)[0] != len(step):
                 raise ValueError(f"/{name} column {k}: {np.shape(v)[0]} rows for {len(step)} steps")
-        _append(g["step"], step)
-        _append(g["time"], np.atleast_1d(time))
+        self._col(f"{name}/step").append(step)
+        self._col(f"{name}/time").append(np.atleast_1d(time))
         for k, v in columns.items():
-            _append(g[k], v)
+            self._col(f"{name}/{k}").append(v)
         g.attrs["n_rows"] = int(g.attrs["n_rows"]) + len(step)
         self.f.flush()
 
