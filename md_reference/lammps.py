@@ -86,6 +86,7 @@ LAMMPS recipe (facts from shared/spec/md_engines.md, verified by the tests)
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import json
 import math
@@ -103,7 +104,8 @@ from .mapping import (TYPE_BOTTOM, TYPE_GRAIN, TYPE_TOP, ProtocolTimings, SoftCo
                       data_file_text, float_text, protocol_timings, soft_contact_parameters,
                       solver_facts, check_top_wall_time_step)
 
-__all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "lammps_version",
+__all__ = ["available", "check", "run", "load_mpi_library", "open_lammps", "finalize_mpi",
+           "lammps_version",
            "pair_commands", "system_commands", "setup_script", "contact_computes",
            "contact_dump_command", "read_local_dump", "read_contacts", "compression_script", "shear_script", "input_script",
            "mpiexec_path", "lmp_executable", "CHECKPOINT_STRAIN", "measure_restitution",
@@ -205,7 +207,25 @@ def open_lammps(log_file: str | Path | None = None, screen: bool = False):
     args = ["-nocite", "-log", str(log_file) if log_file else "none"]
     if not screen:
         args += ["-screen", "none"]
-    return lmp_mod.lammps(cmdargs=args)
+    lmp = lmp_mod.lammps(cmdargs=args)
+    if not _FINALIZE and lmp.extract_setting("world_size") == 1:
+        _FINALIZE.append(lmp.lib.lammps_mpi_finalize)
+        atexit.register(finalize_mpi)
+    return lmp
+
+
+#: the MPI finalize this process calls at exit (one rank only: a singleton MPI
+#: process that exits without MPI_Finalize leaves its 1 MB shared-memory segment
+#: in /dev/shm, one per LAMMPS run; under mpiexec the launcher cleans up, and a
+#: collective finalize on an error path could hang)
+_FINALIZE: list = []
+
+
+def finalize_mpi() -> None:
+    """MPI_Finalize of a one-rank process that opened LAMMPS (at exit, or before
+    an ``os._exit``); nothing otherwise, and nothing the second time."""
+    while _FINALIZE:
+        _FINALIZE.pop()()
 
 
 def lammps_version() -> str:

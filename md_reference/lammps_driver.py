@@ -32,8 +32,8 @@ from xval.trajectory import STAGE_COMPRESSION
 
 from . import common
 from .lammps import (ENGINE, ERROR_FILE, JOB_FILE, LOG_FILE, RESULT_FILE, compression_script,
-                     contact_dump_command, contacts_from_columns, open_lammps, read_contacts,
-                     setup_script, shear_script)
+                     contact_dump_command, contacts_from_columns, finalize_mpi, open_lammps,
+                     read_contacts, setup_script, shear_script)
 from .mapping import protocol_timings, soft_contact_parameters
 from .protocol import BlowUp, Engine, OverlapSample, Protocol, SeriesRows, State
 
@@ -478,6 +478,7 @@ def main(argv: list[str] | None = None, engine_cls=LammpsEngine) -> int:
                 proto.writer.close()
         sys.stderr.write(f"\nlammps driver (rank {rank}): {msg}\n")
         sys.stderr.flush()
+        finalize_mpi()    # one rank: its /dev/shm segment (md_reference.lammps.finalize_mpi)
         os._exit(130 if isinstance(e, KeyboardInterrupt) else 1)
 
 
