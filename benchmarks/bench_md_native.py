@@ -8,20 +8,31 @@ Run on demand (not a test)::
 The system: the N = 500 bench scene's sheared state (benchmarks/bench_md.py
 ``source_run``, the last frame of a LAMMPS pipeline run; reused from
 ``--source``), started with its velocities, sheared for ``--steps`` steps, frames
-every run.output_every = 0.01 strain (5 frames in 20000 steps at I_e = 0.01).
-Four ways, alternated ``--repeat`` times:
+every run.output_every = 0.01 strain (8 frames in 20000 steps at I_e = 0.01).
+Four ways, alternated ``--repeat`` times (the order reversed every other time):
 
-* ``pipeline``: the shared protocol with the engine's adapter (benchmarks/bench_md.py
-  tiled mode, k = 1): chunks of 100 steps, series, overlap checks, frames with
-  the step's own forces (LAMMPS: half-step velocities scattered for the dump),
-  checkpoint at the start, the window record; its ``shear_wall_s``.
-* ``pipeline_nowindow``: the same with XVAL_MD_WINDOW_EVERY=0.
+* ``pipeline_nowindow``: the shared protocol with the engine's adapter
+  (benchmarks/bench_md.py tiled mode, k = 1): chunks (LAMMPS 100 steps, LIGGGHTS
+  :func:`md_reference.liggghts.LiggghtsEngine.chunk_limit`), series, overlap
+  checks, frames with the step's own forces (LAMMPS: half-step velocities
+  scattered for the dump), checkpoint at the start, XVAL_MD_WINDOW_EVERY=0; its
+  ``shear_wall_s``. The headline: a default run records the window before every
+  10th frame only.
+* ``pipeline``: the same recording the window before every frame
+  (run.z_window_every = 1, the window record's worst case).
 * ``bare``: one ``lmp -in`` / ``liggghts -in`` process reading the same input
   text (the pipeline's setup, compression and shear commands, its two series
   files) plus a ``dump custom`` of the atoms and a ``dump local`` of the contact
   computes every frame interval, then ``run STEPS``: LAMMPS's / LIGGGHTS's own
   "Loop time".
 * ``bare_nooutput``: the same without the frame dumps.
+
+The machine's speed drifts by up to 30 % between runs (a shared VM), so each
+pipeline run also sums the engine's own "Loop time" lines of its log:
+``outside_loop_*`` is the pipeline's time outside the engine's step loop over
+the time inside it (within one run, free of that drift), ``loop_vs_bare_*`` the
+loop's speed against the bare engine's (the noisy part, 1 when the pipeline
+leaves the loop alone).
 
 Writes ``benchmarks/results/bench_md_native.json`` (records and per engine the
 medians, atom-steps/s each way, and the overheads).
@@ -48,6 +59,7 @@ import bench_md as B  # noqa: E402
 from md_reference import lammps as L  # noqa: E402
 from md_reference import liggghts as G  # noqa: E402
 from md_reference import liggghts_input as lin  # noqa: E402
+from md_reference.liggghts_io import BINARY_ENV  # noqa: E402
 from md_reference.mapping import data_file_text, protocol_timings, soft_contact_parameters  # noqa: E402
 
 OUTPUT_EVERY = 0.01
@@ -57,6 +69,11 @@ def native_scene(state: dict, steps: int, engine: str):
     sc = B.tiled_scene(state["scene0"], 1, state["h"], steps, engine)
     return sc.replace(**{"run.output_every": OUTPUT_EVERY,
                          "run.z_window": min(sc.run.z_window, sc.run.strain)})
+
+
+#: the ``pipeline`` way records the window before every frame (the default, every
+#: 10th frame, records none of the 8 frames of 20000 steps): the window's worst case
+WINDOW_SCENE = {"run.z_window_every": 1}
 
 
 def _loop_time(log: Path) -> tuple[float, int]:
@@ -114,13 +131,12 @@ def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool) -> di
             + lin.compression_text(scene, tm, **files)
             + lin.shear_text(scene, tm, scene.wall_speed(state["h"]), series_file="series.1.txt",
                              overlap_file="overlaps.1.txt"))
-    if frames:
+    if frames:   # the run's frame outputs (liggghts_input.frame_dump_text), every frame interval
         c = lin.PAIR_LOCAL_COLUMNS
-        cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy", "delta"))
-        text += (f"dump fa all custom {spf} frame_atoms.dump id x y vx vy omegaz ix\n"
-                 f'dump_modify fa format "%d %.17g %.17g %.17g %.17g %.17g %d"\n'
+        cols = " ".join(f"c_cpl[{c[k]}]" for k in lin.FRAME_PAIR_COLUMNS)
+        text += (f"dump fa all custom {spf} frame_atoms.bin {' '.join(lin.FRAME_ATOM_COLUMNS)}\n"
                  f"dump fc all local {spf} frame_contacts.dump {cols}\n"
-                 f'dump_modify fc format "{" ".join(["%.17g"] * 9)}"\n')
+                 f'dump_modify fc format "{" ".join(["%.17g"] * len(lin.FRAME_PAIR_COLUMNS))}"\n')
     text += f"run {steps}\n"
     (out / "in.bare").write_text(text)
     t0 = time.perf_counter()
@@ -148,8 +164,78 @@ def pipeline(engine: str, scene, state: dict, out: Path, window: bool) -> dict:
     from xval.trajectory import open_trajectory
     with open_trajectory(out / "trajectory.h5") as t:
         nfr = int(np.sum(t.stage == 1))
+    loop, n = _loop_sum(out / ("log.lammps" if engine == "lammps" else "log.liggghts"))
     return {"wall_s": r["shear_wall_s"], "steps": r["steps"], "engine_run_s": r["engine_run_s"],
-            "frames": nfr}
+            "engine_loop_s": loop, "engine_loop_steps": n, "frames": nfr}
+
+
+def _loop_sum(log: Path) -> tuple[float, int]:
+    """The engine's own "Loop time" summed over every run of the shear (the tiled
+    start has no compression run), and their steps: the same run's time inside
+    the engine's step loop, so the pipeline's time outside it is measured free of
+    the drift between runs."""
+    m = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps", log.read_text())
+    return sum(float(t) for t, k in m if int(k) > 0), sum(int(k) for _, k in m)
+
+
+#: the step loop of both LAMMPS generations (LIGGGHTS 3: libliggghts.so.3 exports it)
+LOOP_FUNCTION = "LAMMPS_NS::Verlet::run(int)"
+
+
+def _callgrind_wrapper(d: Path, binary: str) -> Path:
+    """An executable that runs ``binary`` under callgrind counting the
+    instructions of :data:`LOOP_FUNCTION` only, into ``cg.<pid>.out`` in the
+    process's working directory."""
+    w = d / "liggghts_callgrind"
+    w.write_text("#!/bin/sh\n"
+                 f"exec valgrind --tool=callgrind --toggle-collect='{LOOP_FUNCTION}' "
+                 f'--callgrind-out-file="$PWD/cg.%p.out" {binary} "$@"\n')
+    w.chmod(0o755)
+    return w
+
+
+def _instructions(d: Path) -> int:
+    """The loop instructions of the callgrind outputs in ``d`` (its own process)."""
+    counts = []
+    for f in d.glob("cg.*.out"):
+        m = re.search(r"^summary:\s*(\d+)", f.read_text(), re.M)
+        if m:
+            counts.append(int(m.group(1)))
+    if len(counts) != 1:
+        raise RuntimeError(f"{d}: {len(counts)} callgrind outputs")
+    return counts[0]
+
+
+def loop_instructions(scene, state: dict, steps: int, tmp: Path) -> dict:
+    """LIGGGHTS's step-loop instructions, bare (frame dumps as in ``bare``) and in
+    the pipeline (``pipeline_nowindow``), counted by callgrind: what the pipeline
+    adds to the engine's own loop, free of the machine's speed (valgrind: about 60x
+    slower)."""
+    import shutil
+    if shutil.which("valgrind") is None:
+        raise SystemExit("--instructions needs valgrind (apt-get install valgrind)")
+    binary = G.liggghts_binary()
+    wrapper = _callgrind_wrapper(tmp, binary)
+    bare = tmp / "bare_cg"
+    bare.mkdir()
+    bare_liggghts(scene, state, bare, steps, frames=True)           # writes in.bare
+    subprocess.run([str(wrapper), "-in", "in.bare", "-log", "log.bare", "-echo", "none"],
+                   cwd=bare, capture_output=True, check=True)
+    old = os.environ.get(BINARY_ENV)
+    os.environ[BINARY_ENV] = str(wrapper)
+    try:
+        pipe = tmp / "pipeline_cg"
+        r = pipeline("liggghts", scene, state, pipe, window=False)
+    finally:
+        if old is None:
+            os.environ.pop(BINARY_ENV, None)
+        else:
+            os.environ[BINARY_ENV] = old
+    ib, ip = _instructions(bare), _instructions(pipe)
+    nb = _loop_sum(bare / "log.bare")[1]
+    return {"engine": "liggghts", "steps_bare": nb, "steps_pipeline": r["engine_loop_steps"],
+            "loop_instructions_bare": ib, "loop_instructions_pipeline": ip,
+            "loop_instructions_per_step_ratio": (ip / r["engine_loop_steps"]) / (ib / nb)}
 
 
 def main(argv=None) -> int:
@@ -158,6 +244,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--source", default=None, help="folder of the N = 500 source run")
+    ap.add_argument("--instructions", action="store_true",
+                    help="also count LIGGGHTS's loop instructions bare and in the pipeline "
+                         "(callgrind, one run each, about 60x slower)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_md_native.json"))
     args = ap.parse_args(argv)
     engines = ["lammps", "liggghts"] if args.engine == "both" else [args.engine]
@@ -167,19 +256,22 @@ def main(argv=None) -> int:
     n_atoms = len(state["velocity"])
     records, table = [], []
     for engine in engines:
-        if not B.ENGINES[engine].available():
+        if not B.ENGINES[engine].available() or args.repeat < 1:
             continue
         scene = native_scene(state, args.steps, engine)
         bare_fn = bare_lammps if engine == "lammps" else bare_liggghts
         for rep in range(args.repeat):
-            for way in ("bare", "bare_nooutput", "pipeline", "pipeline_nowindow"):
+            ways = ("bare", "pipeline_nowindow", "bare_nooutput", "pipeline")
+            for way in (ways if rep % 2 == 0 else ways[::-1]):   # order effects cancel
                 with tempfile.TemporaryDirectory() as tmp:
                     out = Path(tmp) / way
                     load = os.getloadavg()[0]
                     if way.startswith("bare"):
                         r = bare_fn(scene, state, out, args.steps, frames=(way == "bare"))
+                    elif way == "pipeline":
+                        r = pipeline(engine, scene.replace(**WINDOW_SCENE), state, out, window=True)
                     else:
-                        r = pipeline(engine, scene, state, out, window=(way == "pipeline"))
+                        r = pipeline(engine, scene, state, out, window=False)
                 rec = {"engine": engine, "way": way, "rep": rep, "n_atoms": n_atoms, **r,
                        "atom_steps_per_s": n_atoms * r["steps"] / r["wall_s"], "load": load}
                 records.append(rec)
@@ -194,10 +286,25 @@ def main(argv=None) -> int:
                "overhead_pipeline_nowindow_vs_bare": med["pipeline_nowindow"] / med["bare"] - 1.0,
                "overhead_window_record": med["pipeline"] / med["pipeline_nowindow"] - 1.0,
                "cost_of_frame_dumps_bare": med["bare"] / med["bare_nooutput"] - 1.0}
+        for w in ("pipeline", "pipeline_nowindow"):
+            rs = [r for r in records if r["engine"] == engine and r["way"] == w]
+            # the time outside the engine's loop, within each run, and the loop's speed
+            # against the bare engine's (1.0 when the pipeline leaves the loop alone)
+            row[f"outside_loop_{w}"] = float(np.median([r["wall_s"] / r["engine_loop_s"] - 1.0
+                                                        for r in rs]))
+            row[f"loop_vs_bare_{w}"] = float(np.median([r["engine_loop_s"] / r["engine_loop_steps"]
+                                                        for r in rs])) / med["bare"]
         table.append(row)
         print(json.dumps(row, indent=1), flush=True)
+    instructions = None
+    if args.instructions and G.available():
+        with tempfile.TemporaryDirectory() as tmp:
+            instructions = loop_instructions(native_scene(state, args.steps, "liggghts"), state,
+                                             args.steps, Path(tmp))
+        print(json.dumps(instructions, indent=1), flush=True)
     Path(args.out).write_text(json.dumps({"benchmark": "bench_md_native", "records": records,
-                                          "table": table, "cpus": os.cpu_count()}, indent=1))
+                                          "table": table, "instructions": instructions,
+                                          "cpus": os.cpu_count()}, indent=1))
     return 0
 
 

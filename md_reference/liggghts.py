@@ -21,9 +21,13 @@ bottom at rest or ``fix move`` at ``-v``, strain = sum over steps of
 ``scene.strain_increment(v, dt, h)`` (``fix ave/time`` over each series window
 of ``v_dgam``). Chunks continue with ``run N pre no post no`` unless a command
 came since the last run (the full setup of a plain ``run`` cost 1.5-3 ms per
-chunk on 600 disks). Series and overlaps come from ``fix print`` files, frames
-from ``write_dump`` / ``dump local``, the window record's samples from a ``dump
-local`` every k steps while a window is open (:func:`parse_window_dump`).
+chunk on 600 disks) and are whole overlap samples up to about 5e5 atom-steps
+(:meth:`LiggghtsEngine.chunk_limit`). Series and overlaps come from ``fix print``
+files, frames from a binary ``write_dump`` of the atoms (bit for bit, 0.1 ms to
+read against 3 ms for the ``%.17g`` text) and a ``dump local`` of the pairs'
+ids and forces (the branch vectors from the atoms' positions), the window
+record's samples from a ``dump local`` every k steps while a window is open
+(:func:`parse_window_dump`).
 Resume: ``read_restart`` of ``restart_<step>.liggghts`` in a new LIGGGHTS
 process (``log.<k>.liggghts``); bitwise for some 10^4 steps after the restart,
 then the run drifts away at 1e-14 relative (a full-precision restart, but not
@@ -205,6 +209,15 @@ def measure_restitution(scene, workdir: Path, which=None, params=None, tables=No
 _S_STEP, _S_H, _S_VY, _S_FT, _S_FB, _S_KE, _S_VIR, _S_DGAM, _S_KET = 0, 2, 3, 4, 6, 8, 9, 12, 13
 #: I / (m r^2) LIGGGHTS integrates (nve/sphere: spheres whatever md.inertia asks)
 LIGGGHTS_INERTIA_FACTOR = 0.4
+#: a chunk's size [atom-steps]: the Python side costs 1.5-2 ms per chunk (the
+#: stdin round trip, reading the series and overlap rows), 14 % of a 100-step chunk
+#: of 552 atoms (benchmarks/bench_md_native.py); at 5e5 atom-steps (about 0.1 s of
+#: LIGGGHTS) it is 2 %, and a Ctrl-C or a blow-up is seen within that
+CHUNK_ATOM_STEPS = 500_000
+#: most overlap samples per chunk (small scenes) [-]
+MAX_CHUNK_SAMPLES = 20
+#: the frame's files (liggghts_input.frame_dump_text): the atoms binary, the pairs text
+FRAME_ATOMS, FRAME_PAIRS = "frame_atoms.bin", "frame_contacts.dump"
 #: the window record's dump: id1 id2 x1 y1 x2 y2 fx fy of pair/gran/local
 WINDOW_COLUMNS = ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy")
 
@@ -279,6 +292,14 @@ class LiggghtsEngine(Engine):
         return {"engine": ENGINE, "engine_version": liggghts_version(self.proc.banner),
                 "liggghts_binary": str(liggghts_binary())}
 
+    def chunk_limit(self, timings) -> int:
+        """Whole overlap samples (``fix print`` every sample_every steps inside
+        the run) up to about :data:`CHUNK_ATOM_STEPS` atom-steps, at most
+        :data:`MAX_CHUNK_SAMPLES` of them."""
+        per = int(timings.sample_every)
+        k = math.ceil(CHUNK_ATOM_STEPS / (self.nbody * per))
+        return per * max(1, min(MAX_CHUNK_SAMPLES, k))
+
     def run(self, n: int) -> int:
         """``run n`` (``pre no post no`` unless a command came since the last run)."""
         self.proc.run(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
@@ -330,19 +351,22 @@ class LiggghtsEngine(Engine):
         self.send(lin.shear_text(self.scene, self.t, v, **self._files(STAGE_SHEAR)))
 
     def frame(self):
-        self.send(lin.frame_dump_text("frame_atoms.dump", "frame_contacts.dump", self.params.dt))
-        step, a = read_atom_dump(self.out / "frame_atoms.dump")
+        self.send(lin.frame_dump_text(FRAME_ATOMS, FRAME_PAIRS, self.params.dt))
+        step, a = read_atom_dump(self.out / FRAME_ATOMS, lin.FRAME_ATOM_COLUMNS)
         if step != self.step:
             raise EngineError(f"LIGGGHTS: frame dump at step {step}, expected {self.step}")
-        fr = frame_from_atoms(a["id"].astype(np.int64), np.column_stack([a["x"], a["y"]]),
-                              np.column_stack([a["vx"], a["vy"]]), a["omegaz"],
+        ids = a["id"].astype(np.int64)
+        x = np.column_stack([a["x"], a["y"]])
+        fr = frame_from_atoms(ids, x, np.column_stack([a["vx"], a["vy"]]), a["omegaz"],
                               a["ix"].astype(np.int64), self.sample)
-        _, c = read_local_dump(self.out / "frame_contacts.dump", 9)
+        _, c = read_local_dump(self.out / FRAME_PAIRS, len(lin.FRAME_PAIR_COLUMNS))
+        i1, i2 = c[:, 0].astype(np.int64), c[:, 1].astype(np.int64)
+        at = np.empty(self.nbody, np.int64)       # row of each atom id - 1
+        at[ids - 1] = np.arange(len(ids))
         L = self.scene.length
-        br = np.column_stack([c[:, 2] - c[:, 4], c[:, 3] - c[:, 5]])
+        br = x[at[i1 - 1]] - x[at[i2 - 1]]        # x_1 - x_2, the minimum image
         br[:, 0] -= L * np.round(br[:, 0] / L)
-        contacts = contacts_from_pairs(c[:, 0].astype(np.int64), c[:, 1].astype(np.int64),
-                                       c[:, 6:8], br, self.n)
+        contacts = contacts_from_pairs(i1, i2, c[:, 2:4], br, self.n)
         self._energy = self._contact_energy(a, contacts)
         return fr, contacts
 
@@ -480,7 +504,7 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
             raise PhysicalFailure(f"LIGGGHTS run blew up: {e}") from None
         raise
     # the series / overlap text and the frame dumps are in the trajectory now
-    for pattern in ("series.*.txt", "overlaps.*.txt", "frame_*.dump", "window.*.txt",
+    for pattern in ("series.*.txt", "overlaps.*.txt", "frame_*.dump", "frame_*.bin", "window.*.txt",
                     "restart_*.liggghts", CHECKPOINT_FILE):
         for f in out.glob(pattern):
             f.unlink()

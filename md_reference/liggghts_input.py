@@ -61,7 +61,8 @@ __all__ = [
     "LIG_TYPE_BOTTOM", "LIG_TYPE_TOP",
     "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "contact_model", "ContactTables",
     "grain_type_of_class", "contact_tables", "linear_restitution", "atom_types",
-    "setup_text", "compression_text", "shear_text", "frame_dump_text", "restart_text",
+    "setup_text", "compression_text", "shear_text", "frame_dump_text", "FRAME_ATOM_COLUMNS",
+    "FRAME_PAIR_COLUMNS", "restart_text",
     "window_dump_text",
     "type_of_mass", "two_disk_data_text", "two_disk_text",
     "PAIR_LOCAL_COLUMNS",
@@ -362,8 +363,21 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
     return "\n".join(L) + "\n"
 
 
+#: the frame's atom columns (a binary ``write_dump``: md_reference.liggghts_io.read_binary_dump):
+#: positions, velocities, image, and the step's forces, torques, masses and radii for
+#: the energy sample's half-step velocities (md_reference.common.contact_energy)
+FRAME_ATOM_COLUMNS = ("id", "x", "y", "vx", "vy", "omegaz", "ix", "fx", "fy", "tqz", "mass",
+                      "radius")
+#: the frame's pair columns (``dump local`` of pair/gran/local): the branch vectors
+#: come from the atoms' positions, the same step
+FRAME_PAIR_COLUMNS = ("id1", "id2", "fx", "fy")
+
+
 def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None) -> str:
-    """Write one frame: every atom (full precision) and every touching pair.
+    """Write one frame: every atom (:data:`FRAME_ATOM_COLUMNS`, binary when
+    ``atoms_file`` ends ``.bin``, else text at full precision) and every touching
+    pair (:data:`FRAME_PAIR_COLUMNS`, text at full precision: ``dump local`` has
+    no binary form here).
 
     The pairs come from ``compute pair/gran/local``, which recomputes the
     contact forces from the stored velocities in a ``run 0`` (whose setup also
@@ -380,19 +394,18 @@ def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None
     velocities do not enter.)
     """
     c = PAIR_LOCAL_COLUMNS
-    cols = " ".join(f"c_cpl[{c[k]}]" for k in ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy", "delta"))
-    fmt = " ".join(["%.17g"] * 9)
-    # the atoms with the step's forces, torques, masses and radii (the energy sample's
-    # half-step velocities, md_reference.common.contact_energy)
-    L = [f'write_dump all custom {atoms_file} id x y vx vy omegaz ix fx fy tqz mass radius '
-         f'modify format "%d %.17g %.17g %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %.17g"']
+    cols = " ".join(f"c_cpl[{c[k]}]" for k in FRAME_PAIR_COLUMNS)
+    fmt = " ".join(["%.17g"] * len(FRAME_PAIR_COLUMNS))     # doubles, the ids too
+    L = [f"write_dump all custom {atoms_file} {' '.join(FRAME_ATOM_COLUMNS)}"]
+    if not atoms_file.endswith(".bin"):
+        L[0] += ' modify format "%d %.17g %.17g %.17g %.17g %.17g %d %.17g %.17g %.17g %.17g %.17g"'
     if dt is not None:
         h = repr(0.5 * float(dt))
         L += ["fix xv_keep all store/state 0 vx vy",
               f"variable xv_gx atom vx-{h}*fx/mass", f"variable xv_gy atom vy-{h}*fy/mass",
               "velocity grains set v_xv_gx v_xv_gy NULL units box"]
     L += [f"dump dcon all local 1 {contacts_file} {cols}",
-          f'dump_modify dcon format "{fmt}"', "run 0", "undump dcon"]
+          f'dump_modify dcon format "{fmt}"', "run 0 post no", "undump dcon"]
     if dt is not None:
         L += ["variable xv_rx atom f_xv_keep[1]", "variable xv_ry atom f_xv_keep[2]",
               "velocity all set v_xv_rx v_xv_ry NULL units box", "unfix xv_keep"]

@@ -8,26 +8,27 @@ adapter (a subclass of :class:`Engine`: :class:`md_reference.lammps_driver.Lammp
 and writes restart files. What the loop decides is therefore the same for both
 engines:
 
-* Chunks: every ``run`` is at most ``timings.sample_every`` steps
-  (md.thermo_every rounded up to whole series rows; 100 by default), cut at
+* Chunks: every ``run`` is at most :meth:`Engine.chunk_limit` steps (LAMMPS:
+  ``timings.sample_every``, md.thermo_every rounded up to whole series rows, 100
+  by default; LIGGGHTS: whole multiples of it, about 5e5 atom-steps), cut at
   each compression settle window's end and, in shear, at the series row that
   reaches the next frame's strain (:func:`md_reference.common.chunk_steps`).
   Each chunk end reads the new series rows, checks for a blow-up (overlap bound,
   KE runaway, NaN) and for Ctrl-C (:func:`xval.engine_api.raise_if_interrupted`),
   and may write a frame or a checkpoint. Both engines continue a chunk with
   ``run N pre no post no`` (no new setup) unless a command was issued since the
-  last run. Why 100 steps for both (measured on 658 atoms, 2 loaded cores):
-  a LIGGGHTS ``run`` with its full setup costs 1.4-3 ms more than one with
-  ``pre no`` (10-15 % of a 100-step chunk of 18-27 ms, so LIGGGHTS's former
-  full setup per chunk forced chunks of up to 20000 steps), a ``pre no`` round
-  trip through its stdin about 0.3-1 ms; the LAMMPS chunk boundary is the
-  overlap sample (``compute pdist`` from memory) and cannot move without
-  changing its checkpoint steps, hence its bits. 100 steps is 1/38 of a frame
-  interval at the default I_e = 0.01, and 10-25 ms of wall time between two
-  Ctrl-C checks. End to end (benchmarks/bench_md_native.py, 552 atoms,
-  20000 shear steps, without the window record): the pipeline runs 8 %
-  (LAMMPS) and 26 % (LIGGGHTS) slower than the bare engine reading the same
-  input with the same dumps.
+  last run. Why (measured on 552-658 atoms): a LIGGGHTS ``run`` with its full
+  setup costs 1.4-3 ms more than one with ``pre no``; a ``pre no`` chunk costs
+  1.5-2 ms on the Python side (the round trip through LIGGGHTS's stdin, reading
+  the series and overlap rows), 14 % of a 100-step chunk, while LIGGGHTS samples
+  the overlaps inside the run (``fix print`` every sample_every steps), so its
+  chunks can be longer without changing what is checked; the LAMMPS chunk
+  boundary is the overlap sample (``compute pdist`` from memory) and cannot
+  move without changing its checkpoint steps, hence its bits (its chunk costs
+  0.6 ms of bookkeeping and 0.4 ms of sampling). 100 steps is 1/38 of a frame
+  interval at the default I_e = 0.01; a chunk is 10-100 ms of wall time between
+  two Ctrl-C checks. End to end: benchmarks/bench_md_native.py (README,
+  "MD at its native speed").
 * Compression: windows of ``settle_window`` steps; the settle rule
   (:func:`md_reference.common.settle_check` against
   :func:`md_reference.common.settle_ke_scale`) at each window end; checkpoints
@@ -260,6 +261,12 @@ class Engine:
     key = "md"
     root = True
 
+    def chunk_limit(self, timings) -> int:
+        """The longest ``run`` [steps]: ``timings.sample_every`` (LAMMPS: its
+        overlap sample is the chunk end); a multiple of it where the engine
+        samples inside the run (LIGGGHTS)."""
+        return int(timings.sample_every)
+
     def setup(self, state: State, resumed: bool) -> None:
         """Build the system: fresh from the data file with the compression fixes,
         or from ``state.restart_file`` with the fixes of ``state.stage``."""
@@ -425,7 +432,7 @@ class Protocol:
         st, t, sc = self.state, self.t, self.scene
         from .common import settle_check, settle_ke_scale
         W = t.settle_window
-        chunk = min(t.sample_every, W)
+        chunk = min(self.engine.chunk_limit(t), W)
         while st.stage == STAGE_COMPRESSION:
             self.run_chunk(min(chunk, W - (st.step % W)))
             self.check_overlaps()
@@ -488,7 +495,7 @@ class Protocol:
         while st.strain < target * (1 - eps):
             goal = min(st.next_frame_strain, target)
             incr = sc.strain_increment(st.v, self.params.dt, h)
-            n = chunk_steps(st.strain, goal, incr, s, t.sample_every)
+            n = chunk_steps(st.strain, goal, incr, s, self.engine.chunk_limit(t))
             self.window_schedule(st.strain + n * incr)
             self.run_chunk(n)
             self.check_overlaps()

@@ -44,8 +44,12 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
                  + lin.compression_text(s, t, series_file="s.txt", overlap_file="o.txt")
                  + "run 0\n"
                  + 'write_dump all custom atoms.dump id type radius mass x y z '
-                   'modify format "%d %d %.17g %.17g %.17g %.17g %.17g"\n')
+                   'modify format "%d %d %.17g %.17g %.17g %.17g %.17g"\n'
+                 + "write_dump all custom atoms.bin id type radius mass x y z\n")
     _, a = read_atom_dump(tmp_path / "atoms.dump")
+    # the frames' binary dump (md_reference.liggghts_io.read_binary_dump): the same bits
+    _, b = read_atom_dump(tmp_path / "atoms.bin", ("id", "type", "radius", "mass", "x", "y", "z"))
+    assert all(np.array_equal(a[k], b[k]) for k in a)
     order = np.argsort(a["id"])
     nb, nt = len(smp.bottom_wall), len(smp.top_wall)
     n_all = smp.n + nb + nt

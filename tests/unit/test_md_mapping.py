@@ -323,6 +323,38 @@ def test_series_reader_reads_complete_rows_once(tmp_path):
         common.SeriesReader(bad, tag="XS", engine="LIGGGHTS").read()
 
 
+def _binary_dump(step, rows, chunks=1, box=(0.0, 1.0, -0.1, 1.1, -0.02, 0.02)) -> bytes:
+    """A binary ``dump custom`` as LIGGGHTS 3 writes it (its header, then chunks)."""
+    import struct
+    rows = np.asarray(rows, np.float64)
+    n, size_one = rows.shape
+    head = struct.pack("<qqi6i6dii", step, n, 0, 0, 0, 1, 1, 0, 0, *box, size_one, chunks)
+    parts = np.array_split(rows, chunks)
+    return head + b"".join(struct.pack("<i", p.size) + p.tobytes() for p in parts)
+
+
+def test_binary_dump_reader_reads_every_chunk_bit_for_bit(tmp_path):
+    from md_reference.liggghts_io import read_atom_dump, read_binary_dump
+    rng = np.random.default_rng(3)
+    rows = np.column_stack([np.arange(1, 8), rng.normal(size=(7, 3)) * 1e-3 + np.pi])
+    f = tmp_path / "a.bin"
+    f.write_bytes(_binary_dump(120, rows, chunks=3))          # three ranks' chunks
+    step, a = read_binary_dump(f)
+    assert step == 120 and a.shape == (7, 4) and np.array_equal(a, rows)
+    step, cols = read_atom_dump(f, ("id", "x", "y", "vx"))
+    assert np.array_equal(cols["vx"], rows[:, 3])
+    with pytest.raises(ValueError, match="column names"):
+        read_atom_dump(f)
+    with pytest.raises(Exception, match="columns, expected"):
+        read_atom_dump(f, ("id", "x"))
+    f.write_bytes(_binary_dump(120, rows)[:-8])                # a half-written file
+    with pytest.raises(Exception, match="do not match"):
+        read_binary_dump(f)
+    f.write_bytes(b"\0" * 10)
+    with pytest.raises(Exception, match="shorter than its header"):
+        read_binary_dump(f)
+
+
 def test_liggghts_class_cap_is_not_silent(scene_factory):
     """When the mass-class cap stops the binning before the restitution bound is
     met, contact_tables warns (the bound is then reported in not_honoured)."""

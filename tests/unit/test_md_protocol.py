@@ -295,3 +295,52 @@ def test_unsettled_compression_stops_unless_asked_to_shear(tmp_path, monkeypatch
         else:
             st = proto.run()
             assert st.compression_settled is False and st.strain >= 0.02 * (1 - 1e-9)
+
+
+class LongChunkEngine(ScriptedEngine):
+    """The scripted engine with LIGGGHTS-style long chunks (7 overlap samples each),
+    recording every chunk's length."""
+
+    def __init__(self, *a):
+        super().__init__(*a)
+        self.chunks = []
+
+    def chunk_limit(self, timings):
+        return 7 * timings.sample_every
+
+    def run(self, n):
+        self.chunks.append(int(n))
+        return super().run(n)
+
+
+def test_long_chunks_leave_frames_and_window_records_unchanged(scripted, tmp_path):
+    """A chunk of several overlap samples (md_reference.liggghts.LiggghtsEngine.chunk_limit)
+    changes where the loop stops, not what it records: the same frame steps and
+    strains, the same window pairs, no chunk longer than the limit."""
+    sc, eng0, _, st0, out0 = scripted
+    smp, p, t = eng0.sample, eng0.params, eng0.t
+    eng = LongChunkEngine(sc, smp, p, t)
+    P.Protocol(eng, sc, smp, p, t, tmp_path, resume=False, versions={}, quiet=True).run()
+    assert max(eng.chunks) == 7 * t.sample_every and min(eng.chunks) >= 1
+    with open_trajectory(out0 / "trajectory.h5") as a, open_trajectory(tmp_path / "trajectory.h5") as b:
+        assert np.array_equal(a.step, b.step) and np.array_equal(a.strain, b.strain)
+        assert np.array_equal(a.window_measured, b.window_measured)
+        for k in np.nonzero(a.window_measured)[0]:
+            wa, wb = a.frame(int(k)).window_pairs, b.frame(int(k)).window_pairs
+            assert all(np.array_equal(x, y) for x, y in zip(wa, wb))
+        sa, sb = a.series(), b.series()
+        assert np.array_equal(sa["step"], sb["step"])      # every series row, in order
+
+
+def test_liggghts_chunks_are_whole_overlap_samples_of_about_5e5_atom_steps():
+    from types import SimpleNamespace
+    from md_reference.liggghts import CHUNK_ATOM_STEPS, MAX_CHUNK_SAMPLES, LiggghtsEngine
+    eng = LiggghtsEngine.__new__(LiggghtsEngine)
+    t = SimpleNamespace(sample_every=100)
+    got = {}
+    for nbody in (60, 552, 5000, 100_000):
+        eng.nbody = nbody
+        got[nbody] = eng.chunk_limit(t)
+        assert got[nbody] % 100 == 0 and 100 <= got[nbody] <= MAX_CHUNK_SAMPLES * 100
+    assert got == {60: 2000, 552: 1000, 5000: 100, 100_000: 100}
+    assert 552 * got[552] >= CHUNK_ATOM_STEPS > 552 * (got[552] - 100)
