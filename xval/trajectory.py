@@ -103,6 +103,25 @@ class _Column:
         return self._last
 
 
+def _set_attr(obj, name: str, value) -> None:
+    """Set an attribute that may exist already, in place when it does.
+
+    h5py's ``attrs[name] = value`` replaces an existing attribute by deleting it
+    and creating it anew (h5py 3.16; a temporary and a rename in older ones): a
+    KeyboardInterrupt (Ctrl-C, or ``xval sweep`` stopping its jobs) landing in
+    between loses the attribute, and a run stopped there could not be resumed
+    ("can't locate attribute: 'n_series'", seen once in the sweep's SIGINT test).
+    ``attrs.modify`` writes an existing attribute of the same type and shape in
+    one call. A string of JSON keeps
+    its variable-length type; anything else that changes type or shape is
+    replaced as before.
+    """
+    try:
+        obj.attrs.modify(name, value)
+    except TypeError:
+        obj.attrs[name] = value
+
+
 def _extendable(group: h5py.Group, name: str, tail: tuple[int, ...], dtype=np.float64,
                 unit: str | None = None, chunk_rows: int = 64) -> h5py.Dataset:
     ds = group.create_dataset(name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
@@ -226,7 +245,7 @@ class TrajectoryWriter:
         if n_frames > x.attrs["n_frames"] or n_series > x.attrs["n_series"]:
             f.close()
             raise TrajectoryError(f"{path}: holds fewer frames/series than the checkpoint")
-        x.attrs["complete"] = False
+        _set_attr(x, "complete", False)
         off = f["contacts/offset"]
         nc = int(off[n_frames])
         for name in ("position", "velocity", "angular_velocity"):
@@ -255,9 +274,9 @@ class TrajectoryWriter:
                     raise TrajectoryError(f"{path}: /{name} holds fewer rows than the checkpoint")
                 for ds in g.values():
                     ds.resize(rows, axis=0)
-                g.attrs["n_rows"] = rows
-        x.attrs["n_frames"] = n_frames
-        x.attrs["n_series"] = n_series
+                _set_attr(g, "n_rows", rows)
+        _set_attr(x, "n_frames", n_frames)
+        _set_attr(x, "n_series", n_series)
         f.flush()
         w = cls(f)
         names = [k for k in f["observables"].keys() if k not in ("step", "time")]
@@ -310,7 +329,7 @@ class TrajectoryWriter:
         col("window_contacts/j").append(wj)
         woff = col("window_contacts/offset")
         woff.append([int(woff.last()) + len(wi)])
-        f["xval"].attrs["n_frames"] = self.n_frames + 1
+        _set_attr(f["xval"], "n_frames", self.n_frames + 1)
         f.flush()
 
     # ---- time series --------------------------------------------------
@@ -337,7 +356,7 @@ class TrajectoryWriter:
         self._col("observables/time").append(np.atleast_1d(time))
         for k, v in columns.items():
             self._col(f"observables/{k}").append(np.asarray(v, np.float64))
-        self.f["xval"].attrs["n_series"] = self.n_series + len(step)
+        _set_attr(self.f["xval"], "n_series", self.n_series + len(step))
         if flush:
             self.f.flush()
 
@@ -371,18 +390,18 @@ class TrajectoryWriter:
         self._col(f"{name}/time").append(np.atleast_1d(time))
         for k, v in columns.items():
             self._col(f"{name}/{k}").append(v)
-        g.attrs["n_rows"] = int(g.attrs["n_rows"]) + len(step)
+        _set_attr(g, "n_rows", int(g.attrs["n_rows"]) + len(step))
         self.f.flush()
 
     def set_attrs(self, **attrs: Any) -> None:
         """Extra run information stored as JSON under /xval (e.g. h0, wall speed)."""
         for k, v in attrs.items():
-            self.f["xval"].attrs[k] = json.dumps(v)
+            _set_attr(self.f["xval"], k, json.dumps(v))
         self.f.flush()
 
     def finish(self) -> None:
         """Mark the file complete and close it."""
-        self.f["xval"].attrs["complete"] = True
+        _set_attr(self.f["xval"], "complete", True)
         self.f.flush()
         self.f.close()
 

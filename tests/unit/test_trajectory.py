@@ -160,3 +160,41 @@ def test_window_pairs_round_trip_and_resume(tmp_path, make_scene):
         TrajectoryWriter.create(tmp_path / "u.h5", scene, sample, engine="test",
                                 versions={}).write_frame(**_frame(rng, n, nb, nt, 0),
                                                          window_pairs=([2], [2]))
+
+
+def test_an_interrupt_inside_an_attribute_update_loses_no_counter(tmp_path, make_scene, monkeypatch):
+    """Ctrl-C (or ``xval sweep`` stopping a job) inside a counter's update must not
+    lose the counter: h5py's ``attrs[name] = value`` deletes the old attribute and
+    renames a temporary one, and an interrupt between the two left a file
+    without ``n_series`` that no --resume could reopen (seen in the sweep's
+    SIGINT test). Here every attribute creation is interrupted (h5py 3.16: delete,
+    create, write); the writer updates existing attributes in place."""
+    scene = make_scene()
+    path = tmp_path / "t.h5"
+    sample = make_sample(scene)
+    w = TrajectoryWriter.create(path, scene, sample, engine="test", versions={"xval": "0"})
+    rng = np.random.default_rng(2)
+    fr = _frame(rng, sample.n, len(sample.bottom_wall), len(sample.top_wall), 10)
+    w.write_frame(**fr)
+    w.write_series(step=[10, 15], time=[1e-3, 1.5e-3], h=[0.2, 0.21])
+    w.set_attrs(h0=0.1)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(h5py.h5a, "create", interrupted)
+    for write in (lambda: w.write_series(step=[20], time=[2e-3], h=[0.22]),
+                  lambda: w.write_frame(**{**fr, "step": 20}), lambda: w.set_attrs(h0=0.2),
+                  w.finish):
+        try:
+            write()
+        except KeyboardInterrupt:
+            pass
+    monkeypatch.undo()
+    w.close()
+    with h5py.File(path, "r") as f:
+        assert {"n_frames", "n_series", "complete", "h0"} <= set(f["xval"].attrs)
+    with open_trajectory(path) as t:
+        assert len(t) == 2 and t.complete and t.attr("h0") == 0.2
+        assert list(t.series()["step"]) == [10, 15, 20]
+    TrajectoryWriter.reopen(path, 1, 2).close()        # a resume from the first checkpoint
