@@ -254,10 +254,12 @@ def read_binary_dump(path: Path) -> tuple[int, np.ndarray]:
         raise EngineError(f"dump {path}: triclinic box (not written by this pipeline)")
     off, parts = _BIN_HEADER.itemsize, []
     for _ in range(int(h["nchunks"])):
-        m = int(np.frombuffer(buf, "<i4", count=1, offset=off)[0])
-        off += 4
-        parts.append(np.frombuffer(buf, "<f8", count=m, offset=off))
-        off += 8 * m
+        m = int(np.frombuffer(buf, "<i4", count=1, offset=off)[0]) if off + 4 <= len(buf) else -1
+        if m < 0 or off + 4 + 8 * m > len(buf):
+            off = -1                              # a chunk the file does not hold
+            break
+        parts.append(np.frombuffer(buf, "<f8", count=m, offset=off + 4))
+        off += 4 + 8 * m
     size_one, n = int(h["size_one"]), int(h["n"])
     a = np.concatenate(parts) if parts else np.zeros(0)
     if off != len(buf) or a.size != n * size_one:
