@@ -336,13 +336,15 @@ class LiggghtsEngine(Engine):
         if len(ov) == 0:
             return OverlapSample()
         self._last_ov_step = int(ov[-1, 0])
-        if not np.all(np.isfinite(ov[:, 1:4])):
-            return OverlapSample(finite=False)
+        finite = np.all(np.isfinite(ov[:, 1:4]), axis=1)
+        if not finite.all():
+            return OverlapSample(finite=False, step=int(ov[np.argmin(finite), 0]))
         touching = (ov[:, 1] > -1e19) & (ov[:, 2] > 0)
         if not touching.any():
             return OverlapSample()
         mx, tot, cnt = reduced_overlap_samples(ov[touching, 1], ov[touching, 2], ov[touching, 3])
-        return OverlapSample(max=mx, total=tot, count=cnt)
+        return OverlapSample(max=mx, total=tot, count=cnt,
+                             per_sample=(ov[touching, 0].astype(np.int64), ov[touching, 1]))
 
     def h(self) -> float:
         return self._h

@@ -87,7 +87,8 @@ from pathlib import Path
 
 import numpy as np
 
-from xval.engine_api import PhysicalFailure, Progress, atomic_write_text, raise_if_interrupted
+from xval.engine_api import (EngineError, PhysicalFailure, Progress, atomic_write_text,
+                             raise_if_interrupted)
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 
 __all__ = ["KE_RUNAWAY_FACTOR", "runaway_ke_scale", "ke_runaway", "top_offset",
@@ -242,11 +243,18 @@ class OverlapSample:
         total (float): sum of the overlaps of every touching pair of every sample [m].
         count (int): contact samples in ``total`` [-].
         finite (bool): False when a pair distance was not finite.
+        step (int): the step of the first non-finite sample; -1: the chunk's end
+            (LAMMPS samples there).
+        per_sample (tuple | None): (steps, largest overlap of each) of the samples
+            taken inside the chunk (LIGGGHTS), so that a blow-up is named at the
+            first sample that crossed the bound.
     """
     max: float = 0.0
     total: float = 0.0
     count: int = 0
     finite: bool = True
+    step: int = -1
+    per_sample: tuple | None = None
 
 
 class Engine:
@@ -424,7 +432,13 @@ class Protocol:
     def run_chunk(self, n: int) -> None:
         raise_if_interrupted()  # a Ctrl-C whose KeyboardInterrupt was swallowed somewhere
         t0 = time.perf_counter()
-        self.state.step = self.engine.run(int(n))
+        try:
+            self.state.step = self.engine.run(int(n))
+        except EngineError:
+            # the engine stopped inside the chunk (LIGGGHTS: "Lost atoms" some samples
+            # after a blow-up): the overlap samples it took before name the cause
+            self.post_mortem()
+            raise
         if self.state.stage == STAGE_SHEAR:
             self.state.shear_lammps_s += time.perf_counter() - t0
 
@@ -518,16 +532,33 @@ class Protocol:
             self.writer.finish()
 
     # ---- chunk-end bookkeeping ------------------------------------------
+    def post_mortem(self) -> None:
+        """After the engine failed inside a chunk: a :class:`BlowUp` when its
+        overlap samples crossed the bound (or went non-finite) before it stopped;
+        nothing when they did not or cannot be read (the engine's error stands)."""
+        try:
+            self.check_overlaps()
+        except BlowUp:
+            raise
+        except Exception:  # noqa: BLE001 - a dead engine may not answer: its error stands
+            pass
+
     def check_overlaps(self) -> None:
         """Blow-up by overlap / NaN (both stages); shear statistics."""
         st = self.state
         ov = self.engine.overlaps()
+        at = ov.step if ov.step >= 0 else st.step      # samples inside a long chunk
         if not ov.finite:
-            raise BlowUp(f"non-finite pair distances at step {st.step}")
-        if ov.count and ov.max > self.t.overlap_bound:
+            raise BlowUp(f"non-finite pair distances at step {at}")
+        bound = self.t.overlap_bound
+        if ov.count and ov.max > bound:
+            mx = ov.max
+            if ov.per_sample is not None:               # the first sample past the bound
+                steps, per = ov.per_sample
+                k = int(np.argmax(np.asarray(per) > bound))
+                at, mx = int(steps[k]), float(per[k])
             d = self.scene.d
-            raise BlowUp(f"overlap {ov.max / d:.3g} d exceeds the bound "
-                         f"{self.t.overlap_bound / d:.3g} d at step {st.step}")
+            raise BlowUp(f"overlap {mx / d:.3g} d exceeds the bound {bound / d:.3g} d at step {at}")
         if st.stage == STAGE_SHEAR and ov.count:   # common.OVERLAP_SAMPLING
             st.ov_max = max(st.ov_max, ov.max)
             st.ov_sum += ov.total

@@ -325,3 +325,24 @@ def test_window_record(tiny_run):
     with open_trajectory(out / "trajectory.h5") as t:
         assert_window_record(t, scene)
     assert res.solver["window_samples"] > 0
+
+
+def test_blow_up_is_a_physical_failure_named_at_its_sample(tmp_path):
+    """A compaction stress 1000x the scale kappa was set for crushes the disks: the
+    run stops as a physical failure naming the overlap bound at the first overlap
+    sample that crossed it (a multiple of sample_every inside the chunk,
+    LiggghtsEngine.chunk_limit), and leaves no complete output. LIGGGHTS runs on
+    past that sample until "Lost atoms" inside the chunk; the protocol's post
+    mortem of the samples names the cause (Protocol.post_mortem), as 100-step
+    chunks did: overlap 0.19 d at step 200 here."""
+    from xval.engine_api import PhysicalFailure
+    s = _tiny("compression.pressure=1e7", "md.stiffness=1000.0", "compression.max_wall_speed=20.0")
+    out = tmp_path / "blow"
+    with pytest.raises(PhysicalFailure, match="overlap") as err:
+        G.run(s, out, RunOptions(quiet=True))
+    step = int(str(err.value).rsplit("at step ", 1)[1].split()[0].rstrip("."))
+    t = G.protocol_timings(s, G.soft_contact_parameters(s, "liggghts"))
+    assert step % t.sample_every == 0 and step <= 4 * t.sample_every, err.value
+    assert not (out / "result.json").exists()
+    with pytest.raises(Exception, match="incomplete"):
+        open_trajectory(out / "trajectory.h5")
