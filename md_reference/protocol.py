@@ -27,7 +27,10 @@ engines:
   move without changing its checkpoint steps, hence its bits (its chunk costs
   0.6 ms of bookkeeping and 0.4 ms of sampling). 100 steps is 1/38 of a frame
   interval at the default I_e = 0.01; a chunk is 10-100 ms of wall time between
-  two Ctrl-C checks. End to end: benchmarks/bench_md_native.py (README,
+  two Ctrl-C checks. A blow-up is named at the first overlap sample past the
+  bound, inside the chunk too (:attr:`OverlapSample.per_sample`), also when the
+  engine stopped on its own before the chunk ended (LIGGGHTS: "Lost atoms";
+  :meth:`Protocol.post_mortem`). End to end: benchmarks/bench_md_native.py (README,
   "MD at its native speed").
 * Compression: windows of ``settle_window`` steps; the settle rule
   (:func:`md_reference.common.settle_check` against
