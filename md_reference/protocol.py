@@ -512,7 +512,8 @@ class Protocol:
         while st.strain < target * (1 - eps):
             goal = min(st.next_frame_strain, target)
             incr = sc.strain_increment(st.v, self.params.dt, h)
-            n = chunk_steps(st.strain, goal, incr, s, self.engine.chunk_limit(t))
+            n = self.window_cut(chunk_steps(st.strain, goal, incr, s, self.engine.chunk_limit(t)),
+                                incr)
             self.window_schedule(st.strain + n * incr)
             self.run_chunk(n)
             self.check_overlaps()
@@ -664,6 +665,21 @@ class Protocol:
         self._t_flush = time.perf_counter()
 
     # ---- the force-carried window -----------------------------------------
+    def window_cut(self, n: int, incr: float) -> int:
+        """A chunk of more than one overlap sample (LIGGGHTS) that would pass the
+        next window's start ends two series rows before it instead, so that the
+        sampling opens at most a chunk of that length early (not a whole long
+        chunk: LIGGGHTS's window samples are its costliest output); ``n``
+        otherwise [steps]."""
+        st, s = self.state, self.t.series_every
+        if n <= self.t.sample_every or math.isfinite(self.win.begin_strain) or self.every <= 0:
+            return n
+        start = self._recorded_from(st.next_frame_strain) - self.zw
+        if not st.strain + n * incr >= start * (1 - 1e-9):
+            return n
+        rows = int(math.floor((start - st.strain) / (incr * s))) - 2
+        return n if rows < 1 else min(n, rows * s)
+
     def window_schedule(self, strain_next: float) -> None:
         """Open sampling before the chunk that may reach the next window's start
         (next frame strain - z_window); ``strain_next`` is the chunk's predicted end."""

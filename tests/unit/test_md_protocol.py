@@ -330,6 +330,14 @@ def test_long_chunks_leave_frames_and_window_records_unchanged(scripted, tmp_pat
             assert all(np.array_equal(x, y) for x, y in zip(wa, wb))
         sa, sb = a.series(), b.series()
         assert np.array_equal(sa["step"], sb["step"])      # every series row, in order
+        frames = b.strain[b.stage == 1]
+    # a long chunk is cut before a window's start: sampling opens at most 3 series
+    # rows early (Protocol.window_cut), not a whole chunk of 7 samples early
+    incr = sc.strain_increment(st0.v, p.dt, smp.height)
+    for step in eng.sampled_steps:
+        x = eng.strain_of(step)
+        g = frames[frames >= x - 1e-15].min()
+        assert g - x <= sc.run.z_window + 3 * t.series_every * incr + 1e-12, (step, x, g)
 
 
 def test_liggghts_chunks_are_whole_overlap_samples_of_about_5e5_atom_steps():
