@@ -193,3 +193,22 @@ def test_every_sweep_file_validates():
             assert plan.runs
             if scale == "reduced":
                 assert max(r.scene.particles.n for r in plan.runs) <= 600
+
+
+def test_the_committed_study_sweeps_are_what_make_sweeps_writes(tmp_path):
+    """inputs/studies/*.toml are the record of inputs/studies/make_sweeps.py: rerun on a
+    copy of inputs/, it writes the same files, byte for byte (hand edits drifted from it
+    before: redundant Verlet-distance sets, inline bases without their base's d_ver)."""
+    import shutil
+    shutil.copytree(ROOT / "inputs", tmp_path / "inputs")
+    for f in (tmp_path / "inputs" / "studies").glob("*.toml"):
+        f.unlink()
+    p = subprocess.run([sys.executable, str(tmp_path / "inputs" / "studies" / "make_sweeps.py")],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    want = sorted(f.name for f in (ROOT / "inputs" / "studies").glob("*.toml"))
+    got = sorted(f.name for f in (tmp_path / "inputs" / "studies").glob("*.toml"))
+    assert got == want
+    for name in want:
+        assert ((tmp_path / "inputs" / "studies" / name).read_text()
+                == (ROOT / "inputs" / "studies" / name).read_text()), name
