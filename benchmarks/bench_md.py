@@ -420,7 +420,8 @@ def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
         except BaseException:
             eng.kill()
             raise
-        return G._result(scene, params, timings, tables, st, proto.versions, e_check)
+        return G._result(scene, params, timings, tables, st, proto.versions, e_check, ranks=ranks,
+                         chunk_max=eng.chunk_limit(timings))
 
     params = soft_contact_parameters(scene, "liggghts")
     t0 = time.perf_counter()

@@ -510,11 +510,15 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
                     "restart_*.liggghts", CHECKPOINT_FILE):
         for f in out.glob(pattern):
             f.unlink()
-    return _result(scene, params, timings, tables, st, proto.versions, e_check)
+    return _result(scene, params, timings, tables, st, proto.versions, e_check, ranks=eng.mpi,
+                   chunk_max=eng.chunk_limit(timings))
 
 
-def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict]) -> EngineResult:
-    """The EngineResult of a finished run (its protocol state ``st``)."""
+def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict], ranks: int = 1,
+            chunk_max: int | None = None) -> EngineResult:
+    """The EngineResult of a finished run (its protocol state ``st``; ``ranks``
+    LIGGGHTS processes, ``chunk_max`` its longest ``run`` [steps]: both decide the
+    run's bits)."""
     e_meas = [r["e_measured"] for r in e_check]
     solver = {
         **solver_facts(p), "friction": p.friction, "wall_friction": p.wall_friction,
@@ -532,6 +536,7 @@ def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict]) 
         "compression_settle_rate": st.settle_rate,
         "compression_settle_ke": st.settle_ke,
         "series_every": timings.series_every, "overlap_sample_every": timings.sample_every,
+        "ranks": int(ranks), "chunk_steps_max": chunk_max,
         "attractive_fraction": (st.n_attractive / st.n_contacts) if st.n_contacts else 0.0,
         "window_samples": st.window_samples,
         "shear_engine_run_time_s": st.shear_lammps_s,

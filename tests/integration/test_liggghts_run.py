@@ -346,3 +346,22 @@ def test_blow_up_is_a_physical_failure_named_at_its_sample(tmp_path):
     assert not (out / "result.json").exists()
     with pytest.raises(Exception, match="incomplete"):
         open_trajectory(out / "trajectory.h5")
+
+
+def test_two_ranks_write_the_same_kind_of_frames(tmp_path):
+    """LIGGGHTS on two MPI ranks (``--mpi 2``): the binary atom dump arrives in two
+    chunks and the pairs from both ranks, and each shear frame's contact stress
+    is still its series row's (the bound of the one-rank test)."""
+    import shutil
+    from tests.integration.test_lammps_pipeline import frame_vs_series
+    if shutil.which("mpirun") is None:
+        pytest.fail("mpirun (Debian's OpenMPI, installed with liggghts) not found")
+    scene = _tiny("run.strain=0.3")
+    out = tmp_path / "mpi2"
+    res = G.run(scene, out, RunOptions(quiet=True, mpi=2))
+    assert res.solver["ranks"] == 2 and res.solver["chunk_steps_max"] == 2000
+    with open_trajectory(out / "trajectory.h5") as t:
+        d = frame_vs_series(t, t.series())
+        assert len(d) >= 2
+        syy = np.abs(d[:, 4]).mean()
+        assert np.all(np.abs(d[:, :3]) < 2e-3 * syy), np.abs(d[:, :3]).max(axis=0) / syy
