@@ -52,9 +52,13 @@ Measured engine differences (see the README of the report / the tests):
   ``engine_physics`` holds what was run, with the measured e of six pairs.
 * Frames: the grains' velocities are set back to the step's half-step values
   for the pair/gran/local recomputation (liggghts_input.frame_dump_text); the
-  top wall keeps its end-of-step v (LIGGGHTS's fix rigid setup overwrites it),
-  so frames agree with the series to 7e-5 sigma_yy (default scene; 6e-4 on
-  the 40-disk test scene) rather than to rounding as in LAMMPS.
+  top wall keeps its end-of-step v there (LIGGGHTS's fix rigid setup
+  overwrites it), and its pairs are corrected to the step's own forces
+  afterwards (:func:`top_wall_step_forces`), so frames agree with the series to
+  rounding on the 40-disk test scene and within 4.5e-5 sigma_yy on the default
+  one (6e-4 and 3e-4 before the correction, which also lost the sliding
+  dissipation of one grain-wall contact in ten: the energy balance closed
+  +2.4 % +- 0.7 % instead of -0.3 % +- 0.7 %).
 """
 from __future__ import annotations
 
@@ -71,7 +75,7 @@ from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR
 from . import liggghts_input as lin
 from .common import (CHECKPOINT_FILE, OVERLAP_SAMPLING, contacts_from_pairs, frame_from_atoms,
                      overlap_facts, reduced_overlap_samples, resume_checkpoint,
-                     half_step_velocities, contact_energy)
+                     half_step_velocities, contact_energy, SLIDING_RTOL)
 from .liggghts_io import (LiggghtsProcess, SeriesReader, liggghts_binary, liggghts_version,
                           read_atom_dump, read_local_dump)
 from .mapping import (data_file_text, disk_mass, protocol_timings, soft_contact_parameters,
@@ -369,28 +373,41 @@ class LiggghtsEngine(Engine):
         br = x[at[i1 - 1]] - x[at[i2 - 1]]        # x_1 - x_2, the minimum image
         br[:, 0] -= L * np.round(br[:, 0] / L)
         contacts = contacts_from_pairs(i1, i2, c[:, 2:4], br, self.n)
-        self._energy = self._contact_energy(a, contacts)
+        contacts, self._energy = self._step_contacts(a, contacts)
         return fr, contacts
 
-    def _contact_energy(self, a: dict, contacts: dict):
-        """The frame's :func:`md_reference.common.contact_energy` with the
-        velocities the step's forces saw (v - dt/2 f / m from the dump's forces;
-        no tangential dashpot here, so eta_t = 0; the angular velocity with
-        the sphere inertia LIGGGHTS integrates, not the mapping's disc)."""
+    def _step_contacts(self, a: dict, contacts: dict):
+        """The frame's contacts with the step's own top-wall forces
+        (:func:`top_wall_step_forces`), and their
+        :func:`md_reference.common.contact_energy` with the velocities the step's
+        forces saw (v - dt/2 f / m from the dump's forces; no tangential dashpot
+        here, so eta_t = 0; the angular velocity with the sphere inertia LIGGGHTS
+        integrates, not the mapping's disc)."""
         order = np.argsort(a["id"].astype(np.int64))
         col = {k: np.asarray(a[k], np.float64)[order] for k in
                ("vx", "vy", "omegaz", "fx", "fy", "tqz", "mass", "radius")}
         p = self.params
         n, nb = self.n, len(self.sample.bottom_wall)
-        vh, wh = half_step_velocities(np.column_stack([col["vx"], col["vy"]]), col["omegaz"],
+        v_end = np.column_stack([col["vx"], col["vy"]])
+        vh, wh = half_step_velocities(v_end, col["omegaz"],
                                       np.column_stack([col["fx"], col["fy"]]), col["tqz"],
                                       col["mass"], col["radius"], LIGGGHTS_INERTIA_FACTOR, p.dt, n, nb,
                                       p.top_mass)
         pair_mass = col["mass"].copy()
         pair_mass[n + nb:] = p.top_mass            # the rigid top wall: M_w enters m_eff
-        return contact_energy(contacts, vh, wh, col["radius"], pair_mass, p, n_grains=n,
-                              tangential_damping_ratio=(p.tangential_damping_ratio
-                                                        if lin.TANGENTIAL_DAMPING else 0.0))
+        first_top = n + nb
+        if len(contacts["i"]) and first_top < self.nbody:
+            i, j = np.asarray(contacts["i"]), np.asarray(contacts["j"])
+            ti = np.where(i < n, self.tables.grain_type[np.minimum(i, n - 1)], lin.LIG_TYPE_TOP)
+            tj = np.where(j < n, self.tables.grain_type[np.minimum(j, n - 1)],
+                          np.where(j < first_top, lin.LIG_TYPE_BOTTOM, lin.LIG_TYPE_TOP))
+            mi, mj = pair_mass[i], pair_mass[j]
+            eta = self.tables.gamman[ti - 1, tj - 1] * mi * mj / (mi + mj)
+            contacts = top_wall_step_forces(contacts, v_end[first_top] - vh[first_top], eta,
+                                            self.tables.friction[ti - 1, tj - 1], first_top)
+        return contacts, contact_energy(contacts, vh, wh, col["radius"], pair_mass, p, n_grains=n,
+                                        tangential_damping_ratio=(p.tangential_damping_ratio
+                                                                  if lin.TANGENTIAL_DAMPING else 0.0))
 
     def energy_sample(self):
         return self._energy
@@ -433,6 +450,53 @@ class LiggghtsEngine(Engine):
     def kill(self) -> None:
         if self.proc is not None:
             self.proc.kill()
+
+
+def top_wall_step_forces(contacts: dict, dv_top: np.ndarray, eta: np.ndarray, mu: np.ndarray,
+                         first_top: int) -> dict:
+    """The step's own forces of the grain / top-wall pairs of a LIGGGHTS frame.
+
+    The frame's ``run 0`` recomputes every pair force from the stored state, with
+    the grains' velocities set back to the step's half-step values; the rigid top
+    wall cannot be set back (LIGGGHTS's ``fix rigid`` setup rewrites its disks'
+    velocities with the body's end-of-step v), so its pairs' dashpots saw the
+    wall's end-of-step velocity, ``dv_top`` = v_end - v_half faster. The normal
+    force the step applied is F_n - eta (dv_top . n) (n from the wall disk to the
+    grain); the tangential force is the spring k_t xi the step left (not
+    recomputed: LIGGGHTS keeps xi), capped by the step's mu |F_n|: where the
+    recomputation capped it at its own mu |F_n|, the step's cap replaces it. Without
+    this about one grain-wall contact in ten that slid in the step looked stuck
+    (|F_t| just under the recomputed cap) and its sliding dissipation was lost:
+    the LIGGGHTS energy balance then closed 1.5-2.5 % high against LAMMPS's 0.3 %.
+
+    Args:
+        contacts (dict): the frame's contacts (``contacts_from_pairs``: a grain as i).
+        dv_top ((2,) float64): the top wall's end-of-step minus half-step velocity [m/s].
+        eta ((C,) float64): each pair's dashpot gamman m_eff [kg/(m s)].
+        mu ((C,) float64): each pair's friction coefficient [-].
+        first_top (int): the first top-wall body index [-].
+
+    Returns:
+        dict: the contacts with the grain / top-wall forces and active flags replaced.
+    """
+    j = np.asarray(contacts["j"], np.int64)
+    top = j >= first_top
+    if not top.any():
+        return contacts
+    f = np.array(contacts["force"], np.float64).reshape(-1, 2)
+    b = np.asarray(contacts["branch"], np.float64).reshape(-1, 2)[top]
+    nv = b / np.hypot(b[:, 0], b[:, 1])[:, None]
+    ft = f[top]
+    fn_rec = np.einsum("ck,ck->c", ft, nv)
+    tang = ft - fn_rec[:, None] * nv
+    fn = fn_rec - eta[top] * (nv @ np.asarray(dv_top, np.float64)[:2])
+    tmag = np.hypot(tang[:, 0], tang[:, 1])
+    capped = (tmag > 0) & (tmag >= mu[top] * np.abs(fn_rec) * (1.0 - SLIDING_RTOL))
+    scale = np.where(capped, mu[top] * np.abs(fn) / np.where(tmag > 0, tmag, 1.0), 1.0)
+    f[top] = fn[:, None] * nv + scale[:, None] * tang
+    active = np.array(contacts["active"], np.int8)
+    active[top] = (fn > 0).astype(np.int8)
+    return {**contacts, "force": f, "active": active}
 
 
 def parse_window_dump(text: str, length: float, nbody: int) -> list[tuple[int, np.ndarray]]:

@@ -387,9 +387,10 @@ def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None
     grain-grain and grain-bottom forces are the step's own (bottom wall:
     imposed velocity). The top wall cannot be set back: LIGGGHTS's ``fix
     rigid`` setup overwrites its disks' velocities with the body's internal
-    (end-of-step) v, so grain-top contacts carry the damping of the wall's
-    end-of-step v_y (off by dt/2 F_y / M_w): measured up to 6e-4 sigma_yy in the
-    frames' contact stress against the series. (Only the normal dashpot
+    (end-of-step) v, so grain-top contacts come out with the damping of the
+    wall's end-of-step v_y (off by dt/2 F_y / M_w; up to 6e-4 sigma_yy in the
+    frames' contact stress) and are corrected afterwards
+    (md_reference.liggghts.top_wall_step_forces). (Only the normal dashpot
     depends on the velocities here: without the tangential dashpot the angular
     velocities do not enter.)
     """

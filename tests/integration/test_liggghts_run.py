@@ -128,13 +128,15 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
     (grains and wall disks, minimum image) and the normal force is LIGGGHTS's
     law k_n delta - gamman(type pair) m_eff v_n at the stored velocities
     (m_eff: the bottom wall's huge mass -> m_i, rigid top wall -> M_w), |f_t| <= mu |f_n|,
-    with the grains' half-step velocities the step used, v - dt/2 F / m (F from
-    the frame's own contact forces; the top wall's end-of-step v, see
-    liggghts_input.frame_dump_text)."""
+    with the half-step velocities the step used, v - dt/2 F / m (F from the
+    frame's own contact forces; for the rigid top wall its contact forces plus
+    the load over M_w: the frames carry the step's own grain / top-wall forces,
+    md_reference.liggghts.top_wall_step_forces)."""
     scene, out, res = tiny_run
     from md_reference.mapping import soft_contact_parameters
     from xval.sample import make_sample
     p = soft_contact_parameters(scene, "liggghts")
+    timings = G.protocol_timings(scene, p)
     smp = make_sample(scene)
     tb = lin.contact_tables(scene, smp, p)
     n, nb = scene.particles.n, len(smp.bottom_wall)
@@ -163,7 +165,9 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
             F = np.zeros((len(vel), 2))
             np.add.at(F, i, c["force"])
             np.add.at(F, j, -c["force"])
-            vel[:n] -= 0.5 * p.dt * F[:n] / m_grain[:, None]   # (the top wall keeps its end-of-step v)
+            vel[:n] -= 0.5 * p.dt * F[:n] / m_grain[:, None]
+            fy_top = F[n + nb:, 1].sum() - len(smp.top_wall) * timings.shear_force_per_atom
+            vel[n + nb:, 1] -= 0.5 * p.dt * fy_top / p.top_mass
             dist = np.hypot(d[:, 0], d[:, 1])
             nrm = d / dist[:, None]
             delta = radius[i] + radius[j] - dist
@@ -174,11 +178,9 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
                             np.where(j < n + nb, mi, mi * p.top_mass / (mi + p.top_mass)))
             gam = tb.gamman[types[i] - 1, types[j] - 1]
             fn = p.k_n * delta - gam * meff * vn
-            # 1e-4 of the largest force: the offline half-step v of grains touching the
-            # top wall comes from the frame's grain-top forces, whose dashpot saw the
-            # wall's end-of-step v (1e-5 seen); end-of-step grain velocities are off
-            # by up to 1e-2 (grain-bottom pairs agree to 1e-9)
-            np.testing.assert_allclose(c["normal_force"], fn, rtol=0, atol=1e-4 * np.abs(fn).max())
+            # 1e-8 of the largest force (rounding; 1e-5 when the top wall kept its
+            # end-of-step v; end-of-step grain velocities are off by up to 1e-2)
+            np.testing.assert_allclose(c["normal_force"], fn, rtol=0, atol=1e-8 * np.abs(fn).max())
             assert np.all(c["active"] == (c["normal_force"] > 0))
             # Coulomb: the (dashpot-free) tangential force is capped at mu |f_n|
             mu = np.where(j < n, scene.particles.friction, scene.wall_friction)
@@ -194,9 +196,12 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
 
 def test_frame_stress_is_the_series_stress(tiny_run):
     """Each shear frame's contact stress (xx, yy, xy = sum f_x l_y) equals the
-    series row of its step within 2e-3 sigma_yy (measured: <= 6e-4, from the
-    top wall's end-of-step velocity in the frames' grain-top dashpots, see
-    liggghts_input.frame_dump_text; every other pair force is the step's own).
+    series row of its step within 1e-5 sigma_yy: the frames carry the step's own
+    forces (measured 1e-14 here; 4.5e-5 at most on the default scene over 1000
+    frames, 83 % of them at rounding: grain-top pairs whose recomputed and
+    actual Coulomb caps straddle k_t |xi|). Until the grain / top-wall pairs were
+    corrected for the wall's end-of-step velocity in the recomputation
+    (md_reference.liggghts.top_wall_step_forces) it was 6e-4 here.
     The series' xy was the pair virial's
     sum l_x f_y until the wall disks' torques were added: 5.7e-2 sigma_yy here,
     1.4 % of sigma_xy on the default scene; the bound sees it."""
@@ -206,7 +211,7 @@ def test_frame_stress_is_the_series_stress(tiny_run):
         d = frame_vs_series(t, t.series())
     assert len(d) >= 5
     syy = np.abs(d[:, 4]).mean()
-    assert np.all(np.abs(d[:, :3]) < 2e-3 * syy), np.abs(d[:, :3]).max(axis=0) / syy
+    assert np.all(np.abs(d[:, :3]) < 1e-5 * syy), np.abs(d[:, :3]).max(axis=0) / syy
     assert np.abs(d[:, 3]).max() > 1e-2 * syy    # power: sum l_x f_y is far off
 
 
@@ -351,7 +356,7 @@ def test_blow_up_is_a_physical_failure_named_at_its_sample(tmp_path):
 def test_two_ranks_write_the_same_kind_of_frames(tmp_path):
     """LIGGGHTS on two MPI ranks (``--mpi 2``): the binary atom dump arrives in two
     chunks and the pairs from both ranks, and each shear frame's contact stress
-    is still its series row's (the bound of the one-rank test)."""
+    is still its series row's (within the one-rank test's bound)."""
     import shutil
     from tests.integration.test_lammps_pipeline import frame_vs_series
     if shutil.which("mpirun") is None:
@@ -364,4 +369,4 @@ def test_two_ranks_write_the_same_kind_of_frames(tmp_path):
         d = frame_vs_series(t, t.series())
         assert len(d) >= 2
         syy = np.abs(d[:, 4]).mean()
-        assert np.all(np.abs(d[:, :3]) < 2e-3 * syy), np.abs(d[:, :3]).max(axis=0) / syy
+        assert np.all(np.abs(d[:, :3]) < 1e-5 * syy), np.abs(d[:, :3]).max(axis=0) / syy

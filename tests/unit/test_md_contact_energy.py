@@ -129,3 +129,29 @@ def test_no_pairs():
                         "branch": np.zeros((0, 2))}, np.zeros((2, 2)), np.zeros(2), np.ones(2),
                        np.ones(2), None, n_grains=2, tangential_damping_ratio=0.0)
     assert e.elastic == 0.0 and e.dissipation_rate == 0.0
+
+
+def test_liggghts_top_wall_pairs_get_the_step_s_own_forces():
+    """md_reference.liggghts.top_wall_step_forces: a grain under the top wall
+    (n from the wall disk to the grain = -y), the wall 0.1 m/s faster upward at
+    the end of the step than at its half step: the step's dashpot pushed less,
+    F_n = F_n,rec - eta dv . n = 10 + 2 x 0.1; a tangential force the recomputation
+    capped at its own mu F_n is the step's cap mu F_n instead; one below the cap
+    and a grain-grain pair are left alone."""
+    from md_reference.liggghts import top_wall_step_forces
+    first_top = 5
+    contacts = {"i": np.array([0, 1, 2]), "j": np.array([first_top, first_top + 1, 3]),
+                "branch": np.array([[0.0, -1.0], [0.0, -1.0], [1.0, 0.0]]),
+                "force": np.array([[5.0, -10.0], [3.0, -10.0], [7.0, 1.0]]),
+                "active": np.array([1, 1, 1], np.int8)}
+    out = top_wall_step_forces(contacts, np.array([0.0, 0.1]), np.full(3, 2.0), np.full(3, 0.5),
+                               first_top)
+    f = out["force"]
+    assert f[0] == pytest.approx([0.5 * 10.2, -10.2], rel=1e-14)   # capped: mu F_n of the step
+    assert f[1] == pytest.approx([3.0, -10.2], rel=1e-14)          # below the cap: the spring
+    assert np.array_equal(f[2], [7.0, 1.0]) and out["active"].tolist() == [1, 1, 1]
+    assert np.array_equal(contacts["force"][0], [5.0, -10.0])      # the input is not changed
+    # a wall pulled away fast enough makes the pair attractive in the step: inactive
+    away = top_wall_step_forces(contacts, np.array([0.0, -6.0]), np.full(3, 2.0), np.full(3, 0.5),
+                                first_top)
+    assert away["force"][0][1] == pytest.approx(2.0) and away["active"].tolist() == [0, 0, 1]
