@@ -367,23 +367,22 @@ class LiggghtsEngine(Engine):
                               a["ix"].astype(np.int64), self.sample)
         _, c = read_local_dump(self.out / FRAME_PAIRS, len(lin.FRAME_PAIR_COLUMNS))
         i1, i2 = c[:, 0].astype(np.int64), c[:, 1].astype(np.int64)
-        at = np.empty(self.nbody, np.int64)       # row of each atom id - 1
-        at[ids - 1] = np.arange(len(ids))
+        order = np.argsort(ids)                   # ids are 1..nbody (frame_from_atoms checks)
+        xs = x[order]
         L = self.scene.length
-        br = x[at[i1 - 1]] - x[at[i2 - 1]]        # x_1 - x_2, the minimum image
+        br = xs[i1 - 1] - xs[i2 - 1]              # x_1 - x_2, the minimum image
         br[:, 0] -= L * np.round(br[:, 0] / L)
         contacts = contacts_from_pairs(i1, i2, c[:, 2:4], br, self.n)
-        contacts, self._energy = self._step_contacts(a, contacts)
+        contacts, self._energy = self._step_contacts(a, order, contacts)
         return fr, contacts
 
-    def _step_contacts(self, a: dict, contacts: dict):
+    def _step_contacts(self, a: dict, order: np.ndarray, contacts: dict):
         """The frame's contacts with the step's own top-wall forces
         (:func:`top_wall_step_forces`), and their
         :func:`md_reference.common.contact_energy` with the velocities the step's
         forces saw (v - dt/2 f / m from the dump's forces; no tangential dashpot
         here, so eta_t = 0; the angular velocity with the sphere inertia LIGGGHTS
-        integrates, not the mapping's disc)."""
-        order = np.argsort(a["id"].astype(np.int64))
+        integrates, not the mapping's disc). ``order`` sorts the dump's rows by id."""
         col = {k: np.asarray(a[k], np.float64)[order] for k in
                ("vx", "vy", "omegaz", "fx", "fy", "tqz", "mass", "radius")}
         p = self.params
@@ -397,14 +396,15 @@ class LiggghtsEngine(Engine):
         pair_mass[n + nb:] = p.top_mass            # the rigid top wall: M_w enters m_eff
         first_top = n + nb
         if len(contacts["i"]) and first_top < self.nbody:
+            # the dashpot and friction of each pair as if it touched the top wall (the
+            # only pairs top_wall_step_forces uses; i is a grain in every such pair)
             i, j = np.asarray(contacts["i"]), np.asarray(contacts["j"])
-            ti = np.where(i < n, self.tables.grain_type[np.minimum(i, n - 1)], lin.LIG_TYPE_TOP)
-            tj = np.where(j < n, self.tables.grain_type[np.minimum(j, n - 1)],
-                          np.where(j < first_top, lin.LIG_TYPE_BOTTOM, lin.LIG_TYPE_TOP))
+            ti = self.tables.grain_type[np.minimum(i, n - 1)] - 1
             mi, mj = pair_mass[i], pair_mass[j]
-            eta = self.tables.gamman[ti - 1, tj - 1] * mi * mj / (mi + mj)
+            eta = self.tables.gamman[ti, lin.LIG_TYPE_TOP - 1] * mi * mj / (mi + mj)
             contacts = top_wall_step_forces(contacts, v_end[first_top] - vh[first_top], eta,
-                                            self.tables.friction[ti - 1, tj - 1], first_top)
+                                            self.tables.friction[ti, lin.LIG_TYPE_TOP - 1],
+                                            first_top)
         return contacts, contact_energy(contacts, vh, wh, col["radius"], pair_mass, p, n_grains=n,
                                         tangential_damping_ratio=(p.tangential_damping_ratio
                                                                   if lin.TANGENTIAL_DAMPING else 0.0))

@@ -112,9 +112,8 @@ def _set_attr(obj, name: str, value) -> None:
     between loses the attribute, and a run stopped there could not be resumed
     ("can't locate attribute: 'n_series'", seen once in the sweep's SIGINT test).
     ``attrs.modify`` writes an existing attribute of the same type and shape in
-    one call. A string of JSON keeps
-    its variable-length type; anything else that changes type or shape is
-    replaced as before.
+    one call (a JSON string keeps its variable-length type); one that changes
+    type or shape is replaced as before.
     """
     try:
         obj.attrs.modify(name, value)
