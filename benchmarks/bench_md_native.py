@@ -76,8 +76,12 @@ def native_scene(state: dict, steps: int, engine: str):
 WINDOW_SCENE = {"run.z_window_every": 1}
 
 
+#: an engine's "Loop time" line of one run: (seconds, steps)
+_LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps")
+
+
 def _loop_time(log: Path) -> tuple[float, int]:
-    m = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps", log.read_text())
+    m = _LOOP_RE.findall(log.read_text())
     if not m:
         raise RuntimeError(f"no 'Loop time' in {log}")
     t, n = m[-1]
@@ -116,7 +120,9 @@ def bare_lammps(scene, state: dict, out: Path, steps: int, frames: bool) -> dict
     return {"wall_s": loop, "steps": n, "process_s": total, "steps_per_frame": spf}
 
 
-def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool) -> dict:
+def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool,
+                  binary: str | None = None) -> dict:
+    """``binary`` (default the LIGGGHTS executable): what runs ``in.bare``."""
     p = soft_contact_parameters(scene, "liggghts")
     tm = protocol_timings(scene, p)
     s = state["sample"]
@@ -140,8 +146,8 @@ def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool) -> di
     text += f"run {steps}\n"
     (out / "in.bare").write_text(text)
     t0 = time.perf_counter()
-    r = subprocess.run([G.liggghts_binary(), "-in", "in.bare", "-log", "log.bare", "-echo", "none"],
-                       cwd=out, capture_output=True, text=True)
+    r = subprocess.run([binary or G.liggghts_binary(), "-in", "in.bare", "-log", "log.bare",
+                        "-echo", "none"], cwd=out, capture_output=True, text=True)
     total = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(f"bare LIGGGHTS failed: {(r.stdout + r.stderr)[-500:]}")
@@ -174,7 +180,7 @@ def _loop_sum(log: Path) -> tuple[float, int]:
     start has no compression run), and their steps: the same run's time inside
     the engine's step loop, so the pipeline's time outside it is measured free of
     the drift between runs."""
-    m = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps", log.read_text())
+    m = _LOOP_RE.findall(log.read_text())
     return sum(float(t) for t, k in m if int(k) > 0), sum(int(k) for _, k in m)
 
 
@@ -217,10 +223,7 @@ def loop_instructions(scene, state: dict, steps: int, tmp: Path) -> dict:
     binary = G.liggghts_binary()
     wrapper = _callgrind_wrapper(tmp, binary)
     bare = tmp / "bare_cg"
-    bare.mkdir()
-    bare_liggghts(scene, state, bare, steps, frames=True)           # writes in.bare
-    subprocess.run([str(wrapper), "-in", "in.bare", "-log", "log.bare", "-echo", "none"],
-                   cwd=bare, capture_output=True, check=True)
+    bare_liggghts(scene, state, bare, steps, frames=True, binary=str(wrapper))
     old = os.environ.get(BINARY_ENV)
     os.environ[BINARY_ENV] = str(wrapper)
     try:
