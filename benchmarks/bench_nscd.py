@@ -702,7 +702,7 @@ def main(argv=None) -> int:
                    base_n=a.base_n, note=a.note)
         return 0
     if a.iter_min_study:
-        # the source used 40 sweeps at least per step; the default is 1 (method.md §3)
+        # the source used 40 sweeps at least per step; the default is 1 (docs/spec/method.md §3)
         strain = a.strain if a.strain is not None else 3.0
         base = {"tol": 1e-3, "relax": 1.0, "extrap_every": 4}
         configs = [{**base, "iter_min": int(k)} for k in a.iter_min_study.split(",")]

@@ -28,7 +28,7 @@ mu, phi, I* and the v_x profile agree with the reference within about 2 combined
 standard errors for dt <= 1e-4 s (the default); at 2e-4 s phi is off by 3.1 and
 the v_x profile by 3.0 (rms). z grows by about 0.038 per doubling of dt
 (3.010, 3.049, 3.088, 3.120), z_raw by about 0.064, with no plateau down to
-2.5e-5 s: a contact counts when an impulse passed in the step (method.md §5).
+2.5e-5 s: a contact counts when an impulse passed in the step (docs/spec/method.md §5).
 """
 from __future__ import annotations
 

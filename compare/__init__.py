@@ -1,4 +1,4 @@
-"""Engine-agnostic analysis of xval trajectories (method.md §5-6).
+"""Engine-agnostic analysis of xval trajectories (docs/spec/method.md §5-6).
 
 Modules:
     observables: pure per-frame functions (stress, packing fraction,

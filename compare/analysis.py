@@ -47,7 +47,7 @@ Choices (README-ready):
   and the common coordinate ``y_scaled`` = (y - y_c) / d, ``v_x_scaled`` =
   v_x / v_wall (attrs ``y_center``, ``v_wall``, ``datasets``).
 * Further diagnostics in ``/profiles``: ``velocity_correlation`` (bins x bins)
-  of the layer-binned v_x fluctuations over the window (method.md §5),
+  of the layer-binned v_x fluctuations over the window (docs/spec/method.md §5),
   and spatio-temporal maps over every shear frame: ``map_sigma_xy``,
   ``map_sigma_yy`` (internal moments of the bodies in each of ``n_slabs``
   sub-domains along x, over (L / n_slabs) h) and ``map_z`` (rattler-free z
@@ -74,7 +74,7 @@ from . import coarse, energy, fits, observables as obs, stats
 
 __all__ = ["AnalysisSettings", "ShearAnalysis", "SteadySummary", "summarize", "SUMMARY_KEYS"]
 
-#: every key interfaces.md requires in summary.json
+#: every key docs/spec/interfaces.md requires in summary.json
 SUMMARY_KEYS = (
     "engine", "scene", "scene_hash", "engine_hash", "version", "n_particles", "d_nominal",
     "strain", "steps", "wall_time_s", "compression_time_s", "h0", "steady_from",
@@ -865,7 +865,7 @@ def summarize(traj_path: str | Path, scene, result, engine: str,
         settings (AnalysisSettings | None): analysis knobs.
 
     Returns:
-        dict: every key of interfaces.md's summary table plus extras
+        dict: every key of docs/spec/interfaces.md's summary table plus extras
         (errors, a_c, frame counts, the force-bearing threshold, ...).
     """
     traj_path = Path(traj_path)

@@ -153,7 +153,7 @@ def _point_stats(p: dict[str, Any]) -> None:
     p["n_particles"] = _num(runs[0]["summary"].get("n_particles")) if runs else math.nan
     p["strain"] = _num(runs[0]["summary"].get("strain")) if runs else math.nan
     d = _num(runs[0]["summary"].get("d_nominal")) if runs else math.nan
-    # summary.json's max_overlap is in units of d (interfaces.md); max_overlap here in m
+    # summary.json's max_overlap is in units of d (docs/spec/interfaces.md); max_overlap here in m
     mo = [_num(r["summary"].get("max_overlap")) for r in runs]
     p["max_overlap_per_d"] = max(mo) if mo else math.nan
     p["max_overlap"] = p["max_overlap_per_d"] * d if d > 0 else math.nan

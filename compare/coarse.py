@@ -1,4 +1,4 @@
-"""Profiles across y: layer binning and Goldhirsch coarse-graining (method.md §5).
+"""Profiles across y: layer binning and Goldhirsch coarse-graining (docs/spec/method.md §5).
 
 Coarse-graining function: the normalised Gaussian of standard deviation l,
 ``G(r) = exp(-r^2 / 2 l^2) / (2 pi l^2)`` (default l = 1.5 d). Fields are

@@ -12,7 +12,7 @@ its full 2x2 covariance; without one the explicit form weights I and y by
 weights, scaled by the residual variance when that exceeds 1 (points
 scattering more than their error bars say), never shrunk below it.
 
-Forms (method.md §6):
+Forms (docs/spec/method.md §6):
 
 * ``"linear"``: ``y = c0 + c1 I`` — mu_0 + b I, phi_max - a I (a = -c1),
   z_0 - alpha_z I (alpha_z = -c1); meant for I below about 0.05

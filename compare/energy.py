@@ -10,7 +10,7 @@ go somewhere:
 * ``work_external``: the external forces' work on the moving bodies — the load
   on the top wall (its work on h) and gravity;
 * ``energy_dissipated``: what the contacts dissipated (NSCD: ``-sum r . u_mid``
-  per step, method.md §3's theta scheme, summed from the contacts, not from the
+  per step, docs/spec/method.md §3's theta scheme, summed from the contacts, not from the
   balance);
 * ``kinetic_energy_total``: the grains' kinetic energy, translation + rotation,
   plus the top wall's ``1/2 M_w v_y^2``;

@@ -1,4 +1,4 @@
-"""Constitutive and wall-perturbation fits with parameter covariances (method.md §6).
+"""Constitutive and wall-perturbation fits with parameter covariances (docs/spec/method.md §6).
 
 Every fit is a weighted least-squares fit (``scipy.optimize.curve_fit``):
 with ``sigma`` given, the covariance is absolute (``absolute_sigma=True``);
@@ -11,7 +11,7 @@ Forms:
 * ``phi(I) = phi_max - a I``; ``z(I) = z_0 - alpha_z I`` or ``z_0 - alpha I^beta``;
 * wall-perturbed profiles, y from the centre of the gap:
   ``z(y) = z* - 2 A (cosh(y / xi) - 1)`` and
-  ``v_x(y) = c1 y + c2 xi sinh(y / xi)``, gammadot* = c1 + c2 (method.md §6,
+  ``v_x(y) = c1 y + c2 xi sinh(y / xi)``, gammadot* = c1 + c2 (docs/spec/method.md §6,
   sign erratum applied);
 * local viscosity ``eta(z) = eta* (z_0 - z*) / (z_0 - z)``.
 """
@@ -497,7 +497,7 @@ def wall_profile_fits(y: np.ndarray, frames: dict[str, np.ndarray], half_gap: fl
                       bin_width: float) -> dict[str, dict]:
     """Wall-perturbation fits of layer-binned profiles, errors by a block jackknife over frames.
 
-    Forms (y from the centre of the gap, method.md §6):
+    Forms (y from the centre of the gap, docs/spec/method.md §6):
     ``v_x(y) = v0 + c1 y + c2 xi sinh(y / xi)`` (gammadot* = c1 + c2, fitted directly) and
     ``z(y) = z* - 2 A (cosh(y / xi) - 1)``.
 

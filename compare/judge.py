@@ -571,7 +571,7 @@ def _dt_limits(groups, qs, tolerances) -> list[dict[str, Any]]:
     time steps, fit ``a + b dt`` to the NSCD values and test the limit against the reference.
 
     Reported beside the per-dt verdicts (never replacing them): NSCD z grows
-    logarithmically in dt (method.md §5), so a poor linear fit (p < 0.01) is flagged.
+    logarithmically in dt (docs/spec/method.md §5), so a poor linear fit (p < 0.01) is flagged.
     """
     from .verdict import extrapolate
     out = []

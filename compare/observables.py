@@ -1,6 +1,6 @@
-"""Per-frame observables: pure functions, NumPy in, NumPy out (method.md §5).
+"""Per-frame observables: pure functions, NumPy in, NumPy out (docs/spec/method.md §5).
 
-Conventions (method.md §0, ARCHITECTURE.md):
+Conventions (docs/spec/method.md §0, ARCHITECTURE.md):
 
 * Stress is compression-positive. For a contact with f the force on body i
   and branch l = x_i - x_j, the contact stress of a region of area V is

@@ -17,16 +17,16 @@ errors (or, when a run has none and there are >= 2 replicas, their scatter).
 Definitions used here (besides summary.json's):
 
 * **gammadot*/gamma_e**: ``gamma_dot_center`` (slope of v_x(y) over the central
-  half of the gap, method.md §2) over ``gamma_dot_measured`` (2 v / <h> or
+  half of the gap, docs/spec/method.md §2) over ``gamma_dot_measured`` (2 v / <h> or
   v / <h>: the imposed rate at the run's mean gap).
-* **Roughness angle**: ``sin(delta_w) = k R / (1 + R)`` (method.md §2).
+* **Roughness angle**: ``sin(delta_w) = k R / (1 + R)`` (docs/spec/method.md §2).
 * **Critical roughness**: the breakpoint delta_c of the hinge
   ``r = a + b min(delta_w - delta_c, 0)`` fitted by weighted least squares to
   gammadot*/gamma_e against delta_w (grid over delta_c, errors from
   delta chi2 = 1); "not identified" when the best breakpoint is an end point.
 * **Blocking period** (tiny periodic cell): mean time between successive upward
   crossings of the mean by the contact-stress series mu(t) = -sigma_xy / sigma_yy,
-  exponentially filtered with tau = 0.05 / gamma_e (method.md §5's filter);
+  exponentially filtered with tau = 0.05 / gamma_e (docs/spec/method.md §5's filter);
   error = std of the intervals / sqrt(count); at least 3 intervals.
 * **Stress direction**: the major principal direction of the (compression-
   positive) contact stress series, 0.5 atan2(2 sigma_xy, sigma_xx - sigma_yy),
@@ -35,7 +35,7 @@ Definitions used here (besides summary.json's):
   its window-mean fabric ``G = z <n (x) n>`` (``/profiles/wall_fabric_*``).
 * **Local viscosity**: ``eta(y) = |sigma_xy(y)| / strain_rate(y)`` of the
   coarse-grained steady profiles, more than 2 d from the wall rows, fitted with
-  ``eta* (z_0 - z*) / (z_0 - z)`` (method.md §6), z* the central z; the
+  ``eta* (z_0 - z*) / (z_0 - z)`` (docs/spec/method.md §6), z* the central z; the
   profile points are correlated, so the fit's errors are lower bounds.
 """
 from __future__ import annotations
@@ -97,7 +97,7 @@ def _est(s: dict, key: str) -> tuple[float, float]:
         if not math.isfinite(m) or m == 0:
             m = _num(s.get("gamma_dot_nominal"))
         return (g / m, ge / abs(m)) if math.isfinite(m) and m != 0 else (math.nan, math.nan)
-    if key == "z_A":  # amplitude A of the cosh fit of z(y) (method.md §6)
+    if key == "z_A":  # amplitude A of the cosh fit of z(y) (docs/spec/method.md §6)
         f = s.get("z_profile_fit") or {}
         return _num(f.get("A")), _num(f.get("A_err"))
     if key == "h_d":

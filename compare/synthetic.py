@@ -12,7 +12,7 @@
 * :func:`write_square_shear_trajectory`: a trajectory of such frames with an
   affine velocity field, for the driver.
 * :func:`wall_profile_frames`: per-frame layer sums (mass, momentum, contact
-  counts) of exact wall-perturbed profiles (method.md §6 sinh / cosh forms),
+  counts) of exact wall-perturbed profiles (docs/spec/method.md §6 sinh / cosh forms),
   optionally with time-correlated noise, for the profile fits;
   :func:`cg_wall_profile`: the Gaussian-coarse-grained version of the same
   profiles (grains only between the wall rows), as the analysis smooths them.
@@ -227,7 +227,7 @@ def write_square_shear_trajectory(path, scene, *, n_col: int, n_row: int, n_fram
 def wall_profile_truth(h: float, d: float, xi_v: float, xi_z: float | None = None,
                        gamma_star: float = 1.0, rate_excess: float = 1.0, z_star: float = 3.5,
                        z_drop: float = 0.5) -> dict:
-    """Parameters of exact wall-perturbed profiles (method.md §6), y from the centre.
+    """Parameters of exact wall-perturbed profiles (docs/spec/method.md §6), y from the centre.
 
     ``v_x = c1 y + c2 xi_v sinh(y / xi_v)`` with ``c1 + c2 = gamma_star`` and the
     strain rate at a wall row (|y| = h / 2) ``gamma_star (1 + rate_excess)``;

@@ -1,6 +1,6 @@
 """Example 2 — the Signorini and Coulomb graphs, rigid and regularised.
 
-NSCD's contact laws are set-valued graphs (method.md §3), traced here by the
+NSCD's contact laws are set-valued graphs (docs/spec/method.md §3), traced here by the
 engine's own exact local solve (nscd.local_problem.local_solve via nscd.probes):
 
 * Signorini (velocity form): u_n >= 0, r_n >= 0, u_n r_n = 0 — two half-axes;

@@ -21,7 +21,7 @@ Public API (stable):
 * :func:`solver_facts` ``(params) -> dict``: the mapping's values every MD
   pipeline reports in ``summary.json["solver"]``.
 
-The mapping (method.md §4; 2D, per metre of thickness)
+The mapping (docs/spec/method.md §4; 2D, per metre of thickness)
 --------------------------------------------------------
 * Linear (Hooke) normal spring ``k_n = kappa * Sigma`` [Pa = N/m per m], the
   same for every pair; tangential spring ``k_t = (k_t/k_n) * k_n`` with a

@@ -6,7 +6,7 @@ under gravity. The contact law is the project's (:mod:`md_reference.mapping`:
 ``k_n = kappa Sigma``, ``k_t = (k_t/k_n) k_n``, the integrator-calibrated
 ``damping coeff_restitution``, ``dt = dt_fraction t_c`` of two d_min disks), read
 from a scene, so kappa and e follow the same mapping as the shear runs. The
-LAMMPS input is this module's own short text (md_engines.md): ``units si``,
+LAMMPS input is this module's own short text (docs/spec/md_engines.md): ``units si``,
 ``dimension 2``, ``atom_style sphere``, disc masses (``set ... density/disc``),
 ``fix nve/sphere disc``, ``fix enforce2d``, ``pair_style granular``.
 

@@ -7,7 +7,7 @@ the per-contact arrays the step kernel leaves behind:
 * unknowns V = (v_x, v_y, w) of every grain, then the top wall's v_y when it
   is free (the walls' x velocities and the bottom wall are imposed);
 * per iterated contact (list order) the rows ``u_n = n . (v_i - v_j)``,
-  ``u_t = t . (v_i - v_j) - R_i w_i - R_j w_j`` of H^T (method.md §3);
+  ``u_t = t . (v_i - v_j) - R_i w_i - R_j w_j`` of H^T (docs/spec/method.md §3);
 * ``W = H^T M^-1 H`` (scipy.sparse CSR, 2 per contact, normal first),
   ``q = H^T V_free + (imposed wall velocities) + (s, 0)`` with s the
   activation / restitution shift of the normal law, so the problem is the

@@ -9,7 +9,7 @@ first, ``[2 alpha]``, then the tangential one, ``[2 alpha + 1]``) such that::
     |r_t| <= mu r_n;  |r_t| < mu r_n => u_t = 0;
     u_t != 0 => r_t = -mu r_n sign(u_t)                     (Coulomb)
 
-This is the FCLIB "local" problem with ``spacedim = 2`` (method.md section 3;
+This is the FCLIB "local" problem with ``spacedim = 2`` (docs/spec/method.md section 3;
 see :mod:`nscd.fclib` for the file format). The engine's own NLGS never
 assembles ``W``; this module works on an assembled ``W`` so that exported
 problems (and problems from other codes) can be re-solved and checked, and it

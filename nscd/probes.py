@@ -6,7 +6,7 @@ and step them with :func:`nscd.solver.advance` (the same kernels, no toy engine)
 Each has a counterpart in the real LAMMPS, :mod:`md_reference.probes`, with the
 same geometry, so the two methods can be set side by side.
 
-Frames and conventions (method.md §0, §3): SI per metre of thickness; a contact's
+Frames and conventions (docs/spec/method.md §0, §3): SI per metre of thickness; a contact's
 normal n points from body 2 to body 1, t = (-n_y, n_x); impulses [N s/m], forces
 [N/m] (NSCD: impulse / dt). Bodies: grains 0..N-1, support disks after (kinematic
 wall disks, wall id 0, never move). The period in x is made large enough that no
@@ -16,7 +16,7 @@ Public API:
 
 * :func:`disk_mass_inertia` (r, rho) -> (m, I) of a disk.
 * :func:`closed_form_collision`: Newton restitution + Coulomb, impulsive (the
-  answer an NSCD collision must give; method.md §3).
+  answer an NSCD collision must give; docs/spec/method.md §3).
 * :func:`collision`: two disks (or a disk on a fixed support disk), head-on or
   oblique, optional gravity -> :class:`CollisionResult`.
 * :func:`two_supports_geometry`, :func:`disk_on_two_supports`: a disk resting on

@@ -100,7 +100,7 @@ def available() -> bool:
 def check(scene, options: RunOptions | None = None) -> None:
     """Engine-specific input checks (raise :class:`xval.scene.SceneError`).
 
-    The list-validity bounds of method.md §3: the wall and the fastest
+    The list-validity bounds of docs/spec/method.md §3: the wall and the fastest
     imposed motion must not cross more than a quarter of d_ver per step, and
     ``Sigma dt^2 / (rho_s d) < d_ver`` (the distance a grain is pushed by the
     confining stress in one step); in fixed-interval rebuild mode also
@@ -191,7 +191,7 @@ def check_cap_fraction(s: solver.System, ns) -> None:
     """Stop (PhysicalFailure: exit 1) when more than ``nscd.cap_fraction_limit`` of
     the shear steps so far ended at ``nscd.iter_max`` unconverged (from
     CAP_CHECK_MIN_STEPS shear steps on): such a run's impulses are not the
-    contact law's (interfaces.md: non-convergence beyond an allowed bound)."""
+    contact law's (docs/spec/interfaces.md: non-convergence beyond an allowed bound)."""
     n = float(s.ACC[K.A_STEPS])
     cap = float(s.ACC[K.A_CAP])
     if n >= CAP_CHECK_MIN_STEPS and cap > ns.cap_fraction_limit * n:

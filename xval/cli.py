@@ -4,7 +4,7 @@ The only module allowed to import every package: it loads the scene, hands it
 to an engine (which writes ``trajectory.h5``), asks ``compare`` for the
 observables, and writes ``summary.json`` last, by an atomic rename.
 
-Exit codes (interfaces.md): 0 success; 1 comparison outside tolerance or a
+Exit codes (docs/spec/interfaces.md): 0 success; 1 comparison outside tolerance or a
 physically failed run; 2 bad input; 3 not available yet; 130 interrupted.
 """
 from __future__ import annotations
@@ -428,7 +428,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_study(args) -> int:
-    """``xval study``: one study of method.md §7 (xval.study), its report by compare.study_report."""
+    """``xval study``: one study of docs/spec/method.md §7 (xval.study), its report by compare.study_report."""
     import shlex
     from . import study
     from compare.study_report import write_study_report
@@ -503,7 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quiet", action="store_true", help="no progress output")
     b.set_defaults(func=cmd_bench)
 
-    st = sub.add_parser("study", help="one of the source's reference studies (method.md §7)")
+    st = sub.add_parser("study", help="one of the source's reference studies (docs/spec/method.md §7)")
     st.add_argument("name", nargs="?", help="study name (see --list)")
     st.add_argument("--out", help="study directory")
     st.add_argument("--scale", default="reduced", help="reduced (about an hour on 2 cores) | full (a cluster's)")

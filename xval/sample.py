@@ -17,7 +17,7 @@ Conventions (recorded in the trajectory's ``/sample`` attributes):
   cell by at most 0.49 (p - d_max) in x and y, so no two disks can overlap and
   no disk touches a wall disk.
 * Diameters uniform by area: d(u) = d_max d_min / (d_max + u (d_min - d_max)),
-  u ~ U(0, 1) (method.md §1).
+  u ~ U(0, 1) (docs/spec/method.md §1).
 
 The random stream is numpy's PCG64 seeded with ``scene.seed``; the operations
 are IEEE float64 arithmetic only, so the same seed gives the same bytes on any
@@ -75,7 +75,7 @@ class Sample:
 
 
 def diameters(n: int, d_min: float, d_max: float, rng: np.random.Generator) -> np.ndarray:
-    """Diameters uniform by area (method.md §1)."""
+    """Diameters uniform by area (docs/spec/method.md §1)."""
     u = rng.random(n)
     return d_max * d_min / (d_max + u * (d_min - d_max))
 

@@ -1,6 +1,6 @@
 """Scene model: TOML scene files -> frozen, validated dataclasses.
 
-All quantities are SI per metre of thickness (method.md §0) except the keys
+All quantities are SI per metre of thickness (docs/spec/method.md §0) except the keys
 documented "in units of d", which use the nominal diameter
 ``d = (d_min + d_max) / 2``. Every derived quantity (nominal diameter, wall
 geometry, roughness angle, shear rate / inertial number, wall speed, top-wall
@@ -490,7 +490,7 @@ class Scene:
 
     @property
     def roughness_angle(self) -> float:
-        """delta_w [rad]: sin(delta_w) = k R / (1 + R) (method.md §2, erratum applied).
+        """delta_w [rad]: sin(delta_w) = k R / (1 + R) (docs/spec/method.md §2, erratum applied).
 
         NaN when k R / (1 + R) > 1 (grains cannot rest on two wall disks).
         """

@@ -1,4 +1,4 @@
-"""``xval study NAME``: the source's reference shear studies (method.md §7), end to end.
+"""``xval study NAME``: the source's reference shear studies (docs/spec/method.md §7), end to end.
 
 A study is an ordinary sweep (:mod:`xval.sweep`) of the study's scenes, then the
 comparison (``compare.judge``) where an MD engine ran beside NSCD, then a report
@@ -15,7 +15,7 @@ precision), ``full`` (the source's sizes: a cluster's job, ``xval sweep FILE
 without meaning).
 
 The thickness study readjusts the wall speed to the gap after the transient
-(method.md §7). The engines set the wall speed once, from the gap h0 at the end
+(docs/spec/method.md §7). The engines set the wall speed once, from the gap h0 at the end
 of compression, so this is done at the sweep level: a **pilot** sweep (NSCD, the
 study's points sheared for :attr:`Study.pilot_strain`) measures the gap h1 after
 the transient (mean over the second half of the pilot's shear stage); the
@@ -65,7 +65,7 @@ SCALES = ("reduced", "full", "tiny")
 STUDY_MARK = ".study"
 RECORD = "study.json"
 
-#: what an engine must do so that the thickness study needs no pilot (method.md §7)
+#: what an engine must do so that the thickness study needs no pilot (docs/spec/method.md §7)
 ENGINE_READJUST = (
     "a scene key run.readjust_strain (a strain gamma_r > 0, default off), honoured identically by "
     "every engine: shear at v = scene.wall_speed(h0) until the cumulated strain reaches gamma_r; "
@@ -83,7 +83,7 @@ class StudyError(SceneError):
 
 @dataclass(frozen=True)
 class Study:
-    """One study of method.md §7: what it varies, where its sweeps are, what each scale costs.
+    """One study of docs/spec/method.md §7: what it varies, where its sweeps are, what each scale costs.
 
     Attributes:
         name (str): the study's name (``xval study NAME``).

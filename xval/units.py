@@ -1,4 +1,4 @@
-"""Units and conventions (method.md §0), in one place.
+"""Units and conventions (docs/spec/method.md §0), in one place.
 
 SI per metre of thickness: lengths m, density kg/m^3, masses kg/m, inertia
 kg m^2/m, forces N/m, impulses N s/m, stresses Pa, contact stiffness k_n Pa.

@@ -94,7 +94,7 @@ def thin(scale, N, Ls, hs, strain, steady, engines, every, Rs):
     for h, L in zip(hs, Ls):
         n = N if N else n_for(h, L)
         ns.append(n); lengths.append(L); heights.append(min_height("thin_films.toml", n, L))
-    hdr = f"""Study thin_films, scale {scale} (method.md par. 7): mu, phi, z against h/d for two roughnesses
+    hdr = f"""Study thin_films, scale {scale} (docs/spec/method.md par. 7): mu, phi, z against h/d for two roughnesses
 (R = 2/3 and 1/3, k = 2, two-row walls, fixed bottom, gamma_e = 0.5 1/s, Sigma = 3.5e4 Pa, I_e ~ 2e-3).
 Target h/d = {hs} (h/d ~ 0.873 N / L at phi 0.8); N = {ns}, L/d = {lengths}; strain {strain}, statistics from {steady}.
 Run it with: xval study thin_films --scale {scale} --out DIR   (or xval sweep THIS --out DIR)"""
@@ -116,7 +116,7 @@ thin("tiny", None, [12] * 2, [4, 8], 0.3, 0.1, ["nscd"], 0.01, R3)
 
 # ---------------------------------------------------------------- tiny periodic
 def tiny_periodic(scale, rates, strain, steady, engines, every):
-    hdr = f"""Study tiny_periodic, scale {scale} (method.md par. 7): the 40-disk periodic cell (h ~ 4 d, L = 10 d,
+    hdr = f"""Study tiny_periodic, scale {scale} (docs/spec/method.md par. 7): the 40-disk periodic cell (h ~ 4 d, L = 10 d,
 R = 2/3, k = 2, two-row walls, fixed bottom, Sigma = 3.5e4 Pa) at gamma_e = {rates} 1/s; strain {strain},
 statistics from {steady}: the period of the blocking events (force columns) against 1/gamma_e."""
     write("tiny_periodic", scale, hdr, "tiny_periodic.toml", engines,
@@ -137,7 +137,7 @@ def rough_geom(base, N, L):
 
 Rs = [0.25, 0.35, 0.45, 0.55, 0.65]
 def transition(scale, N, L, Rv, strain, every, engines):
-    hdr = f"""Study roughness_transition, scale {scale} (method.md par. 7): the start of shear from rest,
+    hdr = f"""Study roughness_transition, scale {scale} (docs/spec/method.md par. 7): the start of shear from rest,
 counter-moving single-row walls, k = 1.7, R = {Rv}, gamma_e = 3 1/s, Sigma = 6e4 Pa (I_e ~ 0.01), strain {strain},
 frames every {every} strain; N = {N or 6000}, L = {L or 110} d (h ~ {0.873 * (N or 6000) / (L or 110):.0f} d)."""
     write("roughness_transition", scale, hdr, "roughness_transition.toml", engines,
@@ -150,7 +150,7 @@ transition("reduced", 500, 22, Rs, 1.5, 0.006, ["nscd", "lammps"])
 transition("tiny", 60, 10, [0.3, 0.6], 0.3, 0.01, ["nscd", "lammps"])
 
 def rsweep(scale, N, L, Rv, ks, strain, steady, every, engines):
-    hdr = f"""Study roughness_sweep, scale {scale} (method.md par. 7): steady shear between counter-moving single-row
+    hdr = f"""Study roughness_sweep, scale {scale} (docs/spec/method.md par. 7): steady shear between counter-moving single-row
 walls at R = {Rv} and k = {ks} (roughness angle sin(delta_w) = k R / (1 + R)), gamma_e = 3 1/s, Sigma = 6e4 Pa;
 strain {strain}, profiles and statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
     write("roughness_sweep", scale, hdr, "roughness_sweep.toml", engines,
@@ -163,7 +163,7 @@ rsweep("reduced", 500, 22, Rs, [1.7, 1.85], 8.0, 2.0, 0.02, ["nscd"])
 rsweep("tiny", 60, 10, [0.3, 0.6], [1.7, 1.85], 0.3, 0.1, 0.01, ["nscd"])
 
 def srate(scale, N, L, Is, strain, steady, every, engines):
-    hdr = f"""Study shear_rate_sweep, scale {scale} (method.md par. 7): Sigma = 6e4 Pa fixed, I_e = {Is}
+    hdr = f"""Study shear_rate_sweep, scale {scale} (docs/spec/method.md par. 7): Sigma = 6e4 Pa fixed, I_e = {Is}
 (gamma_e = I_e / (d sqrt(rho_s / Sigma))), delta_w = 0.4 rad, k = 1.7 (R = 0.30), counter-moving walls;
 strain {strain}, statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
     write("shear_rate_sweep", scale, hdr, "shear_rate_sweep.toml", engines,
@@ -176,7 +176,7 @@ srate("reduced", 500, 22, [0.002, 0.005, 0.01, 0.02], 6.0, 1.5, 0.02, ["nscd"])
 srate("tiny", 60, 10, [0.005, 0.02], 0.3, 0.1, 0.01, ["nscd"])
 
 def psweep(scale, N, L, Ps, strain, steady, every, engines):
-    hdr = f"""Study pressure_sweep, scale {scale} (method.md par. 7): gamma_e = 3 1/s fixed, Sigma = {Ps} Pa
+    hdr = f"""Study pressure_sweep, scale {scale} (docs/spec/method.md par. 7): gamma_e = 3 1/s fixed, Sigma = {Ps} Pa
 (I_e = 0.0081 gamma_e sqrt(1e4 / Sigma)), delta_w = 0.44 rad, k = 1.7 (R = 0.33), counter-moving walls;
 strain {strain}, statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
     write("pressure_sweep", scale, hdr, "pressure_sweep.toml", engines,
@@ -191,7 +191,7 @@ psweep("tiny", 60, 10, [1e4, 4e4], 0.3, 0.1, 0.01, ["nscd", "lammps"])
 def thick(scale, L, hs, strain, steady, every, engines):
     ns = [n_for(h, L) for h in hs]
     heights = [min_height("thickness.toml", n, L) for n in ns]
-    hdr = f"""Study thickness, scale {scale} (method.md par. 7): gammadot*/gamma_e against h at fixed I_e = 0.01
+    hdr = f"""Study thickness, scale {scale} (docs/spec/method.md par. 7): gammadot*/gamma_e against h at fixed I_e = 0.01
 (Sigma = 1e4 Pa), delta_w = 0.44 rad, k = 1.7, counter-moving walls, L = {L} d, target h/d = {hs}
 (N = {ns}); strain {strain}, statistics from {steady}. xval study adds the wall-speed readjustment:
 a pilot sweep (NSCD, the first part of the run) measures the gap after the transient, and the

@@ -1,7 +1,7 @@
 """Indices of the flat parameter and state arrays passed to the kernels.
 
 Config objects are flattened to float64 / int64 arrays at the kernel boundary
-(style.md); these module constants are compile-time constants for numba.
+(docs/spec/style.md); these module constants are compile-time constants for numba.
 """
 
 # ---- float parameters P ------------------------------------------------
@@ -158,7 +158,7 @@ P_TRACK_FROM = N_P    # stage 1: record the active pairs of the steps whose stra
 N_P = P_TRACK_FROM + 1
 RC_GROW_WINDOW = 9    # window-pair buffer too small: grow to info[3] and call again
 
-# ---- appended: energy balance (method.md §3's theta scheme, issue 14) -------------
+# ---- appended: energy balance (docs/spec/method.md §3's theta scheme, issue 14) -------------
 # cumulative since the run's start [J/m]: the walls' imposed motion's work on the
 # grains, the external forces' work (the load on the top wall, gravity, the
 # compression's speed cap), the energy the contacts dissipated (-sum r . u_mid)

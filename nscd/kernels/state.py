@@ -1,5 +1,5 @@
 """The kernels' state, grouped into named tuples of arrays (numba takes them as
-arguments and reads their fields like locals; style.md: arrays and scalars only).
+arguments and reads their fields like locals; docs/spec/style.md: arrays and scalars only).
 
 Built by :mod:`nscd.solver` around the arrays of a :class:`nscd.solver.System`
 (no copy: the kernels write into the System's arrays). Shapes: N grains, n_w

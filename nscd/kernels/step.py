@@ -2,7 +2,7 @@
 
 The state comes grouped (nscd/kernels/state.py: Grains, Walls, ContactList,
 Geometry, Control, Records, Window, named tuples of arrays); the step is split
-into the stages of method.md §3, one kernel each: detection / list update
+into the stages of docs/spec/method.md §3, one kernel each: detection / list update
 (:func:`update_list`), the local problem at the mid-step configuration
 (:func:`prepare_contacts`: frames, Delassus blocks, activation), prediction
 (:func:`free_velocities`), the iterated / skipped sets, free local velocities
@@ -13,7 +13,7 @@ integration (:func:`integrate_positions`); :func:`theta_step` runs them and
 series, stage end). Results are bitwise those of the former single-function
 step (a quick-scene run and a threaded solver run compared array by array).
 
-Frames and conventions (method.md §3): a contact alpha joins grain i (body 1)
+Frames and conventions (docs/spec/method.md §3): a contact alpha joins grain i (body 1)
 and body j (a grain or a wall disk, body 2); n = (x_i - x_j) / |x_i - x_j|
 (minimum image), t = (-n_y, n_x); the impulse r = r_n n + r_t t acts on i and
 -r on j. Relative velocity at the contact point:
@@ -426,7 +426,7 @@ def gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx, cny, c
 
 
 # --------------------------------------------------------------------------
-# the stages of one step (method.md §3), each a kernel on the grouped state
+# the stages of one step (docs/spec/method.md §3), each a kernel on the grouped state
 # (nscd/kernels/state.py); theta_step runs them in order
 # --------------------------------------------------------------------------
 
@@ -832,7 +832,7 @@ def energy_balance(g, wl, cl, geo, nc, v0, w0, wv0, vy_free, P, FS):
       W_drive = sum over wall contacts of the impulse on the grain . the wall's
                 imposed velocity (x; and y where the wall does not move in y freely);
       D       = - sum_c r_c . (u_c(t) + u_c(t+dt)) / 2,  u the contact's relative
-                velocity (unshifted), >= 0 for the contact laws of method.md §3.
+                velocity (unshifted), >= 0 for the contact laws of docs/spec/method.md §3.
     D is summed from the contacts, the kinetic energy from the bodies: a scatter
     inconsistent with the local velocities (a wrong lever arm, sign or wall term)
     breaks the balance, which compare checks (compare.energy)."""
@@ -872,7 +872,7 @@ def energy_balance(g, wl, cl, geo, nc, v0, w0, wv0, vy_free, P, FS):
 
 @njit(cache=True)
 def theta_step(g, wl, cl, geo, ctl, nc):
-    """One Moreau--Jean step (method.md §3) solved by NLGS; fills ctl.st (ST_*).
+    """One Moreau--Jean step (docs/spec/method.md §3) solved by NLGS; fills ctl.st (ST_*).
 
     x_h = x + (1 - theta) dt v;  v_free = v + dt M^-1 F_ext;  solve at x_h;
     v(t+dt) = v_free + M^-1 H r;  x(t+dt) = x_h + theta dt v(t+dt)

@@ -1,4 +1,4 @@
-"""Packed NLGS sweeps: the engine's sweep path (method.md §3, "never assemble W").
+"""Packed NLGS sweeps: the engine's sweep path (docs/spec/method.md §3, "never assemble W").
 
 Once per step (and per verification round) the iterated contacts are gathered,
 in sweep order, into contiguous rows and the bodies into one row each; the

@@ -11,7 +11,7 @@ fast decorrelation), 20 strain.
 
 Equivalence (TOST at 5 %): |diff| + 1.645 SE_diff < margin, SE_diff the two
 block-averaging errors in quadrature. Margins, a third of what one decade of
-I_e changes in the steady state (md_engines.md: mu rises by about 0.1 and phi
+I_e changes in the steady state (docs/spec/md_engines.md: mu rises by about 0.1 and phi
 falls by about 0.02 from I_e = 0.01 to 0.1) -- an engine difference that large
 would move a state point by a third of a decade:
 

@@ -1,4 +1,4 @@
-"""``xval study``: the reference studies of method.md §7 (xval.study, compare.study_report).
+"""``xval study``: the reference studies of docs/spec/method.md §7 (xval.study, compare.study_report).
 
 Default tier: the command line (--list, bad NAME / scale / DIR: exit 2, one line,
 nothing written), the estimators the findings rest on, the thickness pilot's sweep

@@ -54,7 +54,7 @@ def test_wall_profiles_cosh_and_sinh():
     _check(r, {"c1": c1, "c2": c2, "xi": xi})
     g, ge = r.derived["gamma_dot_star"]
     assert abs(g - (c1 + c2)) < 3 * ge
-    # the form's slope at the centre is c1 + c2 (method.md §6 erratum)
+    # the form's slope at the centre is c1 + c2 (docs/spec/method.md §6 erratum)
     eps = 1e-7
     slope0 = (fits.vx_sinh(eps, c1, c2, xi) - fits.vx_sinh(-eps, c1, c2, xi)) / (2 * eps)
     assert slope0 == pytest.approx(c1 + c2, rel=1e-6)

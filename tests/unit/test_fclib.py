@@ -80,7 +80,7 @@ def random_disk_problem(seed=7, n_grains=20, n_pair=19, n_wall=6, wall_mass=3.0)
 
 
 def naive_diagonal_projection(w_nn, w_tt, q_n, q_t, mu):
-    """The disk-disk projection (method.md), wrong when W_nt != 0."""
+    """The disk-disk projection (docs/spec/method.md), wrong when W_nt != 0."""
     r_n = max(0.0, -q_n / w_nn)
     r_t = min(max(-q_t / w_tt, -mu * r_n), mu * r_n)
     return r_n, r_t

@@ -1,4 +1,4 @@
-"""Two-disk collisions against closed-form post-collision velocities (method.md §3).
+"""Two-disk collisions against closed-form post-collision velocities (docs/spec/method.md §3).
 
 Closed form (Newton restitution + Coulomb, impulsive): with n from disk 2 to
 disk 1 at impact, W_nn = 1/m1 + 1/m2, W_tt = W_nn + R1^2/I1 + R2^2/I2,

@@ -28,7 +28,7 @@ def h_rows(n, Ri, Rj, kind):
     (v_ix, v_iy, w_i, v_jx, v_jy, w_j) for a grain pair, (v_ix, v_iy, w_i, V_y)
     for a grain under the top wall (V_y its free y velocity), (v_ix, v_iy, w_i)
     on the kinematic bottom wall; n from body j to grain i, t = (-n_y, n_x),
-    u_t = t . (v_i - v_j) - R_i w_i - R_j w_j (method.md §3)."""
+    u_t = t . (v_i - v_j) - R_i w_i - R_j w_j (docs/spec/method.md §3)."""
     t = np.array([-n[1], n[0]])
     if kind == T_GRAIN:
         return np.array([[n[0], n[1], 0.0, -n[0], -n[1], 0.0],

@@ -46,7 +46,7 @@ def test_derived_quantities(make_scene):
 
 
 def test_source_numbers_for_roughness_angle(make_scene):
-    # method.md §2: delta_w from 0.35 to 0.73 rad for R in [0.25, 0.65] at k = 1.7
+    # docs/spec/method.md §2: delta_w from 0.35 to 0.73 rad for R in [0.25, 0.65] at k = 1.7
     lo = make_scene("walls.roughness_ratio=0.25").roughness_angle
     hi = make_scene("walls.roughness_ratio=0.65").roughness_angle
     assert lo == pytest.approx(0.35, abs=0.01)
@@ -55,7 +55,7 @@ def test_source_numbers_for_roughness_angle(make_scene):
 
 def test_roughness_angle_inverse(make_scene):
     s = make_scene("walls.roughness_angle=0.4")
-    assert s.roughness_ratio == pytest.approx(0.30, abs=0.005)  # method.md §7
+    assert s.roughness_ratio == pytest.approx(0.30, abs=0.005)  # docs/spec/method.md §7
     assert s.roughness_angle == pytest.approx(0.4, rel=1e-12)
     assert make_scene("walls.roughness_angle=0.44").roughness_ratio == pytest.approx(0.33, abs=0.005)
 
