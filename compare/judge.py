@@ -35,6 +35,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from .likeness import ALIKE, kind_of, unlike
 from .verdict import (FAIL, INCONCLUSIVE, PASS, Estimate, Tolerance, Verdict, combine,
                       equivalence, estimate_from_summary, welch_df)
 
@@ -57,7 +58,7 @@ QUANTITIES = SCALARS + (L2_KEY,) + CURVE_KEYS
 MIN_SCATTER_SAMPLES = 3
 
 #: engine order for "a" (tested) vs "b" (reference) in a pair
-_ORDER = {"nscd": 0, "lammps": 1, "liggghts": 2}
+from xval.engines import ORDER as _ORDER  # noqa: E402
 
 
 class CompareInputError(ValueError):
@@ -383,7 +384,7 @@ def _frames_loader():
 
 
 def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
-          quantities: Iterable[str] = QUANTITIES) -> dict[str, Any]:
+          quantities: Iterable[str] = QUANTITIES, allow_unlike: bool = False) -> dict[str, Any]:
     """Verdicts per quantity, per engine pair and point, and overall (intersection-union).
 
     Returns:
@@ -402,10 +403,13 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         groups.setdefault((p.engines, p.point), []).append(p)
     points: list[dict[str, Any]] = []
     by_q_eng: dict[tuple[str, str], list[tuple[str, Verdict]]] = {}
+    unlike_of: dict[str, set[str]] = {}  # engine pair -> why some of its pairs are unlike
     for (eng, point), ps in groups.items():
+        why_unlike = sorted({w for p in ps for w in unlike(p.a.summary, p.b.summary)})
+        unlike_of.setdefault(eng, set()).update(why_unlike)
         entry = {"engines": eng, "point": point, "labels": [[p.a.label, p.b.label] for p in ps],
                  "I_nominal": ps[0].a.summary.get("I_nominal"), "kappa": ps[0].b.kappa,
-                 "quantities": {}}
+                 "like_for_like": not why_unlike, "unlike": why_unlike, "quantities": {}}
         for q in qs:
             tol = tolerances[q]
             if q == L2_KEY:
@@ -457,13 +461,24 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         vs = [v for _, v in pvs]
         st = combine(vs)
         worst = _worst(vs)
+        kind, kind_why = kind_of(q)
+        why_unlike = sorted(unlike_of.get(eng, ()))
         table.append({"quantity": q, "engines": eng, "status": st, "points": len(vs),
+                      "kind": kind, "kind_reason": kind_why, "like_for_like": not why_unlike,
+                      "unlike": why_unlike,
+                      "in_verdict": kind == ALIKE and (not why_unlike or allow_unlike),
                       "counts": {k: sum(v.status == k for v in vs) for k in (PASS, FAIL, INCONCLUSIVE)},
                       "margin": worst["margin"],
                       "tolerance": {"abs": tolerances[q].abs, "rel": tolerances[q].rel,
                                     "level": tolerances[q].level, "applies": tolerances[q].applies},
                       "worst": worst})
-    overall = combine(Verdict("", r["status"], 0, 0, 0, (0, 0), 1, 0.9, 1, "") for r in table)
+    overall = combine(Verdict("", r["status"], 0, 0, 0, (0, 0), 1, 0.9, 1, "")
+                      for r in table if r["in_verdict"])
+    if not any(r["in_verdict"] for r in table):
+        overall_why = ("no like-for-like pair: every pair differs in its contact physics "
+                       "(see each row's 'unlike'); rerun them alike, or --allow-unlike")
+    else:
+        overall_why = ""
     runs = {}
     for p in pairs:
         for r in (p.a, p.b):
@@ -477,7 +492,8 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "n_particles": r.summary.get("n_particles"),
                              "energy_balance": _energy_brief(r.summary.get("energy_balance")),
                              "version": r.summary.get("version", {})}
-    return {"verdict": overall, "table": table, "points": points, "rigid_limit": rigid,
+    return {"verdict": overall, "verdict_reason": overall_why, "allow_unlike": allow_unlike,
+            "table": table, "points": points, "rigid_limit": rigid,
             "dt_limit": _dt_limits(groups, scalar_qs, tolerances), "curves": curves,
             "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
                        "settings_differ": settings_differences(p)} for p in pairs],
@@ -737,26 +753,8 @@ def settings_differences(p: Pair) -> list[dict[str, Any]]:
     return out
 
 
-def _restitution(r: Run) -> float | None:
-    """The restitution the run used: engine_physics, else its scene (MD: md.restitution, or
-    particles.restitution when > 0, else 0.1, as xval.scene resolves it)."""
-    e = (r.summary.get("engine_physics") or {}).get("restitution")
-    if e is not None:
-        return float(e)
-    part = r.scene.get("particles") or {}
-    if r.engine == "nscd":
-        return float(part.get("restitution", 0.0)) if r.scene else None
-    md = r.scene.get("md") or {}
-    if md.get("restitution") is not None:
-        return float(md["restitution"])
-    if not r.scene:
-        return None
-    pe = float(part.get("restitution", 0.0))
-    return pe if pe > 0 else 0.1
-
-
 def _notes(pairs: list[Pair]) -> list[str]:
-    """Like-for-like warnings: restitution mismatch, keys an engine did not honour."""
+    """Like-for-like warnings: pairs whose contact physics differ, keys an engine did not honour."""
     notes = []
     seen = set()
     for p in pairs:
@@ -767,12 +765,12 @@ def _notes(pairs: list[Pair]) -> list[str]:
                     seen.add(t)
                     notes.append(f"{r.engine} did not honour {nh.get('key')}: asked "
                                  f"{nh.get('asked')!r}, used {nh.get('used')!r}")
-        ea, eb = _restitution(p.a), _restitution(p.b)
-        if ea is not None and eb is not None and ea != eb:
-            t = ("e", p.a.engine, p.b.engine, ea, eb)
-            if t not in seen:
-                seen.add(t)
-                notes.append(f"restitution differs: {p.a.engine} e = {ea}, {p.b.engine} e = {eb} "
-                             "(MD needs e > 0; run NSCD with particles.restitution = md.restitution "
-                             "and nscd.activation = \"closed\" for a like-for-like pair)")
+        why = unlike(p.a.summary, p.b.summary)
+        t = ("unlike", p.a.engine, p.b.engine, tuple(why))
+        if why and t not in seen:
+            seen.add(t)
+            notes.append(f"{p.a.engine} vs {p.b.engine} is not like for like ({'; '.join(why)}): "
+                         "its rows are left out of the overall verdict unless --allow-unlike "
+                         "(NSCD: particles.restitution = md.restitution with nscd.activation = "
+                         "\"closed\"; LIGGGHTS: pair it with runs of sphere inertia)")
     return notes

@@ -11,11 +11,18 @@ from compare.judge import CompareInputError, load_runs, pair_runs, judge
 from compare.verdict import Tolerance
 
 
-def summary(engine, sample, physics, **vals):
+#: the contact physics each engine reports when run like for like (e 0.1, disc inertia)
+LIKE = {"nscd": {"restitution": 0.1, "activation": "closed", "inertia_factor": 0.5, "dt": 1e-4},
+        "lammps": {"e_target": 0.1, "inertia_factor": 0.5, "tangential_damping_ratio": 0.5,
+                   "normal_damping": "coeff_restitution (one zeta for every pair)"},
+        "liggghts": {"e_target": 0.1, "inertia_factor": 0.4, "tangential_damping_ratio": 0.0,
+                     "normal_damping": "gamman per mass-class pair"}}
+
+
+def summary(engine, sample, physics, physics_of=None, **vals):
     s = {"engine": engine, "sample_hash": sample, "physics_hash": physics,
          "engine_hash": engine + "-h", "I_nominal": 0.01,
-         "engine_physics": {"restitution": 0.0 if engine == "nscd" else 0.1, "dt": 1e-4},
-         "not_honoured": []}
+         "engine_physics": dict(physics_of or LIKE[engine]), "not_honoured": []}
     for k, (v, e, n) in vals.items():
         s[k], s[k + "_err"], s[k + "_neff"] = v, e, n
     return s
@@ -42,8 +49,39 @@ def test_verdicts_on_known_differences(tmp_path):
     st = {r["quantity"]: r["status"] for r in rep["table"]}
     assert st == {"mu": "pass", "phi": "fail"}
     assert rep["verdict"] == "fail"
-    assert any("restitution differs" in n for n in rep["notes"])
-    assert rep["pairs"][0]["settings_differ"][0]["key"] == "restitution"
+    assert all(r["like_for_like"] and r["in_verdict"] for r in rep["table"])
+    assert not rep["notes"]
+
+
+def test_unlike_pairs_are_labelled_and_left_out_of_the_verdict(tmp_path):
+    """NSCD at e = 0 against MD at e = 0.1: the rows say so and the overall verdict
+    ignores them unless allow_unlike."""
+    e0 = {**LIKE["nscd"], "restitution": 0.0}
+    write_run(tmp_path, "n1", summary("nscd", "s1", "P1", e0, mu=(0.280, 0.002, 60), phi=(0.810, 0.0005, 60)))
+    write_run(tmp_path, "l1", summary("lammps", "s1", "P1", mu=(0.282, 0.002, 60), phi=(0.800, 0.0005, 60)))
+    pairs = pair_runs(load_runs([tmp_path / "n1", tmp_path / "l1"]))
+    rep = judge(pairs, TOL)
+    assert {r["quantity"]: r["status"] for r in rep["table"]} == {"mu": "pass", "phi": "fail"}
+    assert all(not r["like_for_like"] and not r["in_verdict"] for r in rep["table"])
+    assert "restitution nscd 0 vs lammps 0.1" in rep["table"][0]["unlike"]
+    assert rep["points"][0]["like_for_like"] is False
+    assert rep["verdict"] == "inconclusive" and "no like-for-like pair" in rep["verdict_reason"]
+    assert any("not like for like (restitution nscd 0 vs lammps 0.1)" in n for n in rep["notes"])
+    assert "restitution" in {d["key"] for d in rep["pairs"][0]["settings_differ"]}
+    assert judge(pairs, TOL, allow_unlike=True)["verdict"] == "fail"
+
+
+def test_descriptive_quantities_never_decide(tmp_path):
+    """z (frame coordination, defined differently by the methods) fails grossly while mu
+    passes: the overall verdict is pass, the z row is shown as descriptive."""
+    tol = {"mu": Tolerance("mu", abs=0.02), "z": Tolerance("z", abs=0.1)}
+    write_run(tmp_path, "n1", summary("nscd", "s1", "P1", mu=(0.280, 0.002, 60), z=(3.2, 0.01, 60)))
+    write_run(tmp_path, "l1", summary("lammps", "s1", "P1", mu=(0.281, 0.002, 60), z=(2.8, 0.01, 60)))
+    rep = judge(pair_runs(load_runs([tmp_path / "n1", tmp_path / "l1"])), tol)
+    rows = {r["quantity"]: r for r in rep["table"]}
+    assert rows["z"]["status"] == "fail" and rows["z"]["kind"] == "descriptive"
+    assert not rows["z"]["in_verdict"] and rows["mu"]["in_verdict"]
+    assert rep["verdict"] == "pass"
 
 
 def test_intersection_union_over_points(tmp_path):
