@@ -9,8 +9,6 @@ hashes, versions) behind every number.
 """
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 from pathlib import Path
@@ -19,19 +17,12 @@ from typing import Any
 import numpy as np
 
 from xval.engine_api import atomic_write_text, json_text
+from xval.engines import ENGINES
+
+from .html import STATUS_BG, escape, fmt, img, items, num, page, table
+from .plotting import COLOURS, pyplot, save
 
 __all__ = ["write_report"]
-
-_COLOURS = {"nscd": "#1f77b4", "lammps": "#d62728", "liggghts": "#2ca02c"}
-_STATUS_BG = {"pass": "#c8f7c5", "fail": "#f7c5c5", "inconclusive": "#f7ebc5"}
-
-
-def _fmt(v, digits=4):
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    if isinstance(v, float):
-        return f"{v:.{digits}g}"
-    return html.escape(str(v))
 
 
 # --------------------------------------------------------------------------
@@ -39,7 +30,7 @@ def _fmt(v, digits=4):
 # --------------------------------------------------------------------------
 
 def _fig_differences(rep, png):
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     rows = [(p, q, d) for p in rep["points"] for q, d in p["quantities"].items()]
     qs = sorted({q for _, q, _ in rows}, key=lambda q: [r["quantity"] for r in rep["table"]].index(q)
                 if q in [r["quantity"] for r in rep["table"]] else 99)
@@ -50,13 +41,13 @@ def _fig_differences(rep, png):
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol + 0.6, 3.0 * nrow + 0.4), squeeze=False)
     for ax in axes.flat[len(qs):]:
         ax.axis("off")
-    short = {"nscd": "N", "lammps": "L", "liggghts": "G"}
+    short = {e.name: e.letter for e in ENGINES}
     for ax, q in zip(axes.flat, qs):
         pts = [(p, d) for p, qq, d in rows if qq == q]
         for k, (p, d) in enumerate(pts):
             m = d["method"]
-            lo, hi = (_num(x) for x in m["ci"])
-            mg, df = _num(m["margin"]), _num(m["diff"])
+            lo, hi = (num(x) for x in m["ci"])
+            mg, df = num(m["margin"]), num(m["diff"])
             c = {"pass": "green", "fail": "red"}.get(m["status"], "orange")
             if math.isfinite(lo) and mg > 0:
                 ax.plot([k, k], [lo / mg, hi / mg], color=c, lw=3)
@@ -65,7 +56,7 @@ def _fig_differences(rep, png):
         ax.axhline(0, color="0.5", lw=0.8)
         ax.set_xticks(range(len(pts)))
         ax.set_xticklabels(["".join(short.get(e, e[:1]) for e in p["engines"].split(" vs "))
-                            + f"\n{_fmt(p.get('I_nominal'), 2)}" for p, _ in pts], fontsize=7)
+                            + f"\n{fmt(p.get('I_nominal'), 2)}" for p, _ in pts], fontsize=7)
         ax.set_title(q, fontsize=10)
     for row in axes:
         row[0].set_ylabel("(a - b) / margin")
@@ -73,24 +64,22 @@ def _fig_differences(rep, png):
                  "G liggghts) and I_e: pass when the bar lies inside the grey band; orange = "
                  "inconclusive, red = fail", fontsize=9)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return save(fig, png, dpi=100)
 
 
 def _fig_curves(runs_by_engine, png):
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from .curves import fit_curve
     keys = ("mu", "phi", "z")
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     any_pt = False
     for eng, runs in runs_by_engine.items():
-        c = _COLOURS.get(eng)
-        I = np.array([_num(s.get("I_center")) for s in runs])
-        sI = np.array([_num(s.get("I_center_err")) for s in runs])
+        c = COLOURS.get(eng)
+        I = np.array([num(s.get("I_center")) for s in runs])
+        sI = np.array([num(s.get("I_center_err")) for s in runs])
         for ax, k in zip(axes, keys):
-            y = np.array([_num(s.get(k)) for s in runs])
-            sy = np.array([_num(s.get(k + "_err")) for s in runs])
+            y = np.array([num(s.get(k)) for s in runs])
+            sy = np.array([num(s.get(k + "_err")) for s in runs])
             ok = np.isfinite(I) & np.isfinite(y)
             if not ok.any():
                 continue
@@ -114,9 +103,7 @@ def _fig_curves(runs_by_engine, png):
     fig.suptitle("constitutive curves per engine (orthogonal distance regression below I = 0.05)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return save(fig, png, dpi=100)
 
 
 def _profile(path):
@@ -147,7 +134,7 @@ def _fig_profiles(rep, png):
     """One column per state point (I_e): every engine's steady profile on the common coordinate,
     and below it the bin-by-bin differences a - b of each pair with their bootstrap errors
     (shown, not tested: the L2 distance is the tested number)."""
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     by_I: dict[Any, dict[str, dict]] = {}
     resid: dict[Any, list[dict]] = {}
     for p in rep["points"]:
@@ -173,12 +160,12 @@ def _fig_profiles(rep, png):
             y, v, e = (np.asarray(a, np.float64) if a is not None else None for a in pr)
             ok = np.isfinite(y) & np.isfinite(v)  # empty bins would break the line
             y, v, e = y[ok], v[ok], (None if e is None else e[ok])
-            c = _COLOURS.get(r["engine"])
+            c = COLOURS.get(r["engine"])
             ax.plot(v, y, color=c, lw=1, label=r["engine"])
             if e is not None:
                 ax.fill_betweenx(y, v - e, v + e, color=c, alpha=0.2)
             drawn = True
-        ax.set_title(f"I_e = {_fmt(key, 3)}", fontsize=9)
+        ax.set_title(f"I_e = {fmt(key, 3)}", fontsize=9)
         ax.set_xlabel("v_x / v_wall")
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -188,11 +175,11 @@ def _fig_profiles(rep, png):
         for ax, key in zip(axes[1], keys):
             for k, pr in enumerate(resid.get(key, [])):
                 y = np.asarray(pr["y_scaled"], np.float64)
-                d = np.asarray([_num(x) for x in pr["diff"]])
-                e = np.asarray([_num(x) for x in pr.get("diff_err") or [None] * len(d)])
+                d = np.asarray([num(x) for x in pr["diff"]])
+                e = np.asarray([num(x) for x in pr.get("diff_err") or [None] * len(d)])
                 c = f"C{k}"
                 ax.plot(d, y, color=c, lw=1,
-                        label=f"{pr['engines']}: L2 {_fmt(_num(pr.get('L2')), 2)} (raw {_fmt(_num(pr.get('L2_raw')), 2)})")
+                        label=f"{pr['engines']}: L2 {fmt(num(pr.get('L2')), 2)} (raw {fmt(num(pr.get('L2_raw')), 2)})")
                 if np.isfinite(e).any():
                     ax.fill_betweenx(y, d - e, d + e, color=c, alpha=0.2)
             ax.axvline(0, color="0.5", lw=0.8)
@@ -208,14 +195,12 @@ def _fig_profiles(rep, png):
                  + ("\nbelow: bin-by-bin differences a - b,\nbootstrap errors (not tested)" if rows == 2 else ""),
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return save(fig, png, dpi=100)
 
 
 def _fig_limits(rep, png):
     """The rigid limit: each quantity against 1/kappa with both fits, the tested engine at 0."""
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from .verdict import FORMS
     rl = [r for r in rep.get("rigid_limit", []) if r["quantity"] in ("mu", "phi", "z", "z_raw", "I_center")]
     if not rl:
@@ -224,19 +209,19 @@ def _fig_limits(rep, png):
     for ax, r in zip(axes[0], rl):
         k = np.array(r["kappa"], np.float64)
         x = 1.0 / k
-        ax.errorbar(x, [_num(v) for v in r["values"]], yerr=[_num(e) for e in r["errors"]], fmt="o",
-                    color=_COLOURS.get(r["engines"].split(" vs ")[1]), label=r["engines"].split(" vs ")[1])
+        ax.errorbar(x, [num(v) for v in r["values"]], yerr=[num(e) for e in r["errors"]], fmt="o",
+                    color=COLOURS.get(r["engines"].split(" vs ")[1]), label=r["engines"].split(" vs ")[1])
         xs = np.linspace(0, x.max() * 1.05, 60)
         ks = np.where(xs > 0, 1.0 / np.maximum(xs, 1e-300), np.inf)
         for form, f in r["fits"].items():
-            a, b = _num(f["limit"]["value"]), _num(f["slope"])
+            a, b = num(f["limit"]["value"]), num(f["slope"])
             if math.isfinite(a) and math.isfinite(b):
                 fx = FORMS[form](ks) if form != "dt" else xs
                 ax.plot(xs, a + b * fx, lw=1, ls="-" if form == r["best_form"] else ":",
                         label=f"a + b {form}", color="0.3")
         t = r["tested"]
-        ax.errorbar([0], [_num(t["value"])], yerr=[_num(t["err"]) if t["err"] is not None else 0],
-                    fmt="*", ms=10, color=_COLOURS.get(r["engines"].split(" vs ")[0]),
+        ax.errorbar([0], [num(t["value"])], yerr=[num(t["err"]) if t["err"] is not None else 0],
+                    fmt="*", ms=10, color=COLOURS.get(r["engines"].split(" vs ")[0]),
                     label=r["engines"].split(" vs ")[0])
         st = (r.get("verdict") or {}).get("status", "no verdict")
         ax.set_title(f"{r['quantity']}: rigid limit {st}", fontsize=9)
@@ -244,14 +229,12 @@ def _fig_limits(rep, png):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return save(fig, png, dpi=100)
 
 
 def _fig_resolution(rep, png):
     """z against each method's time resolution: NSCD dt, MD contact time t_c."""
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     pts: dict[str, list[tuple[float, float, float]]] = {}
     for lab, r in rep["runs"].items():
         s = _summary_of(r["path"])
@@ -262,8 +245,8 @@ def _fig_resolution(rep, png):
         x = ep.get("dt") if r["engine"] == "nscd" else (ep.get("t_c") or sol.get("t_c"))
         if r["engine"] == "nscd" and x is None:
             x = sol.get("dt")
-        z, ze = _num(s.get("z")), _num(s.get("z_err"))
-        zw, zwe = _num(s.get("z_window")), _num(s.get("z_window_err"))
+        z, ze = num(s.get("z")), num(s.get("z_err"))
+        zw, zwe = num(s.get("z_window")), num(s.get("z_window_err"))
         if x is not None and (math.isfinite(z) or math.isfinite(zw)):
             pts.setdefault(r["engine"], []).append((float(x), z, ze, zw, zwe))
     if not pts:
@@ -273,10 +256,10 @@ def _fig_resolution(rep, png):
         v = np.array(sorted(v), np.float64)
         name = "dt" if eng == "nscd" else "t_c"
         ax.errorbar(v[:, 0], v[:, 1], yerr=np.nan_to_num(v[:, 2]), fmt="o", ls="-", lw=0.8,
-                    color=_COLOURS.get(eng), label=f"{eng} z (frame contacts; x = {name})")
+                    color=COLOURS.get(eng), label=f"{eng} z (frame contacts; x = {name})")
         if np.isfinite(v[:, 3]).any():
             ax.errorbar(v[:, 0], v[:, 3], yerr=np.nan_to_num(v[:, 4]), fmt="s", ls="--", lw=0.8,
-                        mfc="none", color=_COLOURS.get(eng), label=f"{eng} z_window (force within the window)")
+                        mfc="none", color=COLOURS.get(eng), label=f"{eng} z_window (force within the window)")
     ax.set_xscale("log")
     ax.set_xlabel("time resolution [s]: NSCD dt, MD contact time t_c")
     ax.set_ylabel("rattler-free coordination")
@@ -285,20 +268,18 @@ def _fig_resolution(rep, png):
     ax.set_title("z and z_window against each method's time resolution\n(z_window is measured "
                  "alike by every engine: it should not depend on dt or t_c)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
+    return save(fig, png, dpi=100)
 
 
 def _fig_cost(rep, png):
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     labs, cost, cols = [], [], []
     for lab, r in rep["runs"].items():
-        w, n, s = _num(r.get("wall_time_s")), _num(r.get("n_particles")), _num(r.get("strain"))
+        w, n, s = num(r.get("wall_time_s")), num(r.get("n_particles")), num(r.get("strain"))
         if math.isfinite(w) and n > 0 and s > 0:
             labs.append(lab)
             cost.append(w / (n * s))
-            cols.append(_COLOURS.get(r["engine"], "0.5"))
+            cols.append(COLOURS.get(r["engine"], "0.5"))
     if not labs:
         return None
     # run labels can be long paths: keep their last three parts (engine/point/seed)
@@ -310,16 +291,7 @@ def _fig_cost(rep, png):
     ax.set_yscale("log")
     ax.set_ylabel("wall s per disk per unit strain")
     ax.set_title("cost of every run (shear stage)", fontsize=10)
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return png
-
-
-def _num(v):
-    try:
-        return math.nan if v is None else float(v)
-    except (TypeError, ValueError):
-        return math.nan
+    return save(fig, png, dpi=100)
 
 
 # --------------------------------------------------------------------------
@@ -339,18 +311,19 @@ grow. Over several points a quantity passes only if every point passes.</p>"""
 
 
 def _table_html(rep):
-    rows = ["<tr><th>quantity</th><th>engines</th><th>verdict</th><th>points</th>"
-            "<th>margin &Delta;</th><th>deciding point: a &minus; b [90 % CI]</th><th>why (deciding point)</th></tr>"]
+    head = ("quantity", "engines", "verdict", "points", "margin &Delta;",
+            "deciding point: a &minus; b [90 % CI]", "why (deciding point)")
+    rows = []
     for r in rep["table"]:
         w = r["worst"]
         ci = w.get("ci") or [None, None]
         rows.append(
-            f"<tr style='background:{_STATUS_BG.get(r['status'], '#fff')}'>"
-            f"<td>{html.escape(r['quantity'])}</td><td>{html.escape(r['engines'])}</td>"
-            f"<td><b>{r['status']}</b></td><td>{_counts(r)}</td><td>{_fmt(r['margin'], 3)}</td>"
-            f"<td>{_fmt(w.get('diff'), 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
-            f"<td>{html.escape(w.get('reason', ''))}</td></tr>")
-    return "<table id='verdict-table'>" + "".join(rows) + "</table>"
+            f"<tr style='background:{STATUS_BG.get(r['status'], '#fff')}'>"
+            f"<td>{escape(r['quantity'])}</td><td>{escape(r['engines'])}</td>"
+            f"<td><b>{r['status']}</b></td><td>{_counts(r)}</td><td>{fmt(r['margin'], 3)}</td>"
+            f"<td>{fmt(w.get('diff'), 3)} [{fmt(ci[0], 3)}, {fmt(ci[1], 3)}]</td>"
+            f"<td>{escape(w.get('reason', ''))}</td></tr>")
+    return table(head, rows, "verdict-table")
 
 
 def _counts(r) -> str:
@@ -362,48 +335,49 @@ def _counts(r) -> str:
 def _energy_text(eb: dict | None) -> str:
     """closure (residual / work put in) +- its error, or why there is none."""
     eb = eb or {}
-    c = _num(eb.get("closure"))
+    c = num(eb.get("closure"))
     if not math.isfinite(c):
         return str(eb.get("status") or "not recorded")
-    e = _num(eb.get("closure_err"))
+    e = num(eb.get("closure_err"))
     txt = f"closure {c:.2g}" + (f" +- {e:.2g}" if math.isfinite(e) and e > 0 else "")
     return txt + f" ({eb.get('estimator')})" if eb.get("estimator") else txt
 
 
 def _runs_html(rep):
-    rows = ["<tr><th>run</th><th>engine</th><th>N</th><th>strain</th><th>wall s</th>"
-            "<th>sample_hash</th><th>physics_hash</th><th>energy balance</th><th>engine physics</th>"
-            "<th>versions</th></tr>"]
+    head = ("run", "engine", "N", "strain", "wall s", "sample_hash", "physics_hash", "energy balance",
+            "engine physics", "versions")
+    rows = []
     for lab, r in rep["runs"].items():
-        ep = ", ".join(f"{k}={_fmt(v, 3)}" for k, v in (r.get("engine_physics") or {}).items())
+        ep = ", ".join(f"{k}={fmt(v, 3)}" for k, v in (r.get("engine_physics") or {}).items())
         ver = ", ".join(f"{k} {v}" for k, v in (r.get("version") or {}).items() if k != "platform")
-        rows.append(f"<tr><td>{html.escape(lab)}<br><small>{html.escape(str(r['path']))}</small></td>"
-                    f"<td>{r['engine']}</td><td>{_fmt(r.get('n_particles'))}</td>"
-                    f"<td>{_fmt(r.get('strain'), 3)}</td><td>{_fmt(r.get('wall_time_s'), 3)}</td>"
+        rows.append(f"<tr><td>{escape(lab)}<br><small>{escape(str(r['path']))}</small></td>"
+                    f"<td>{r['engine']}</td><td>{fmt(r.get('n_particles'))}</td>"
+                    f"<td>{fmt(r.get('strain'), 3)}</td><td>{fmt(r.get('wall_time_s'), 3)}</td>"
                     f"<td><code>{r['sample_hash']}</code></td><td><code>{r['physics_hash']}</code></td>"
-                    f"<td><small>{html.escape(_energy_text(r.get('energy_balance')))}</small></td>"
-                    f"<td><small>{html.escape(ep)}</small></td><td><small>{html.escape(ver)}</small></td></tr>")
-    return "<table>" + "".join(rows) + "</table>"
+                    f"<td><small>{escape(_energy_text(r.get('energy_balance')))}</small></td>"
+                    f"<td><small>{escape(ep)}</small></td><td><small>{escape(ver)}</small></td></tr>")
+    return table(head, rows)
 
 
 def _points_html(rep):
-    rows = ["<tr><th>engines</th><th>I_e</th><th>quantity</th><th>a</th><th>b</th>"
-            "<th>a &minus; b [90 % CI]</th><th>verdict</th><th>samples</th><th>material test</th></tr>"]
+    head = ("engines", "I_e", "quantity", "a", "b", "a &minus; b [90 % CI]", "verdict", "samples",
+            "material test")
+    rows = []
     for p in rep["points"]:
         for q, d in p["quantities"].items():
             m = d["method"]
             s0 = d["samples"][0]
-            a = f"{_fmt(s0['a'])} &plusmn; {_fmt(s0['a_err'], 2)}"
-            b = f"{_fmt(s0['b'])} &plusmn; {_fmt(s0['b_err'], 2)}"
+            a = f"{fmt(s0['a'])} &plusmn; {fmt(s0['a_err'], 2)}"
+            b = f"{fmt(s0['b'])} &plusmn; {fmt(s0['b_err'], 2)}"
             mat = d.get("material")
-            mtxt = f"{mat['status']} (replica scatter {_fmt(mat['diff_err'], 2)})" if mat else "needs &ge; 2 replicas"
+            mtxt = f"{mat['status']} (replica scatter {fmt(mat['diff_err'], 2)})" if mat else "needs &ge; 2 replicas"
             ci = m["ci"]
-            rows.append(f"<tr style='background:{_STATUS_BG.get(m['status'], '#fff')}'>"
-                        f"<td>{html.escape(p['engines'])}</td><td>{_fmt(p.get('I_nominal'), 3)}</td>"
+            rows.append(f"<tr style='background:{STATUS_BG.get(m['status'], '#fff')}'>"
+                        f"<td>{escape(p['engines'])}</td><td>{fmt(p.get('I_nominal'), 3)}</td>"
                         f"<td>{q}</td><td>{a}</td><td>{b}</td>"
-                        f"<td>{_fmt(m['diff'], 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
+                        f"<td>{fmt(m['diff'], 3)} [{fmt(ci[0], 3)}, {fmt(ci[1], 3)}]</td>"
                         f"<td>{m['status']}</td><td>{d['n_samples']}</td><td>{mtxt}</td></tr>")
-    return "<table>" + "".join(rows) + "</table>"
+    return table(head, rows)
 
 
 def _curves_html(rep) -> str:
@@ -411,34 +385,27 @@ def _curves_html(rep) -> str:
     fams = rep.get("curves") or []
     if not fams:
         return "<p><i>No curve: the comparison has fewer than two state points per engine pair.</i></p>"
-    rows = ["<tr><th>engines</th><th>points</th><th>quantity</th><th>a</th><th>b</th>"
-            "<th>a &minus; b [90 % CI]</th><th>verdict</th></tr>"]
+    head = ("engines", "points", "quantity", "a", "b", "a &minus; b [90 % CI]", "verdict")
+    rows = []
     for c in fams:
         for q, pvs in c["verdicts"].items():
             for pt, v in pvs:
                 par = (c.get("parameters") or {}).get(q)
                 if par:
-                    a = f"{_fmt(par['a']['value'])} &plusmn; {_fmt(par['a']['err'], 2)}"
-                    b = f"{_fmt(par['b']['value'])} &plusmn; {_fmt(par['b']['err'], 2)}"
+                    a = f"{fmt(par['a']['value'])} &plusmn; {fmt(par['a']['err'], 2)}"
+                    b = f"{fmt(par['b']['value'])} &plusmn; {fmt(par['b']['err'], 2)}"
                 else:
-                    a = b = html.escape(pt)
+                    a = b = escape(pt)
                 ci = v["ci"]
-                rows.append(f"<tr style='background:{_STATUS_BG.get(v['status'], '#fff')}'>"
-                            f"<td>{html.escape(c['engines'])}</td><td>{c['points']}</td><td>{q}</td>"
+                rows.append(f"<tr style='background:{STATUS_BG.get(v['status'], '#fff')}'>"
+                            f"<td>{escape(c['engines'])}</td><td>{c['points']}</td><td>{q}</td>"
                             f"<td>{a}</td><td>{b}</td>"
-                            f"<td>{_fmt(v['diff'], 3)} [{_fmt(ci[0], 3)}, {_fmt(ci[1], 3)}]</td>"
+                            f"<td>{fmt(v['diff'], 3)} [{fmt(ci[0], 3)}, {fmt(ci[1], 3)}]</td>"
                             f"<td>{v['status']}</td></tr>")
     return ("<p>Each engine's mu(I*) = mu_0 + b I* and phi(I*) = phi_0 &minus; a I* (orthogonal "
             "distance regression below I* = 0.05, errors in both variables); rows <code>*_at_I</code> "
             "read both curves at the mean I* of the two engines at each point.</p>"
-            "<table id='curve-table'>" + "".join(rows) + "</table>")
-
-
-def _img(png: Path | None, alt: str) -> str:
-    if png is None or not Path(png).exists():
-        return f"<p><i>{html.escape(alt)}: no data for this figure.</i></p>"
-    data = base64.b64encode(Path(png).read_bytes()).decode()
-    return f"<figure><img alt='{html.escape(alt)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(alt)}</figcaption></figure>"
+            + table(head, rows, "curve-table"))
 
 
 def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
@@ -446,8 +413,6 @@ def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
 
     Files are written to temporary names and renamed, the page last.
     """
-    import matplotlib
-    matplotlib.use("Agg")
     out = Path(out)
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
@@ -468,44 +433,38 @@ def write_report(rep: dict[str, Any], out: Path, command: str = "") -> Path:
     rep["figures"] = [str(p.relative_to(out)) for p in (f_diff, f_curves, f_prof, f_cost, f_lim, f_res)
                       if p]
     atomic_write_text(out / "report.json", json_text(rep))
-    notes = "".join(f"<li>{html.escape(n)}</li>" for n in rep.get("notes", [])) or "<li>none</li>"
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>xval comparison: {rep['verdict']}</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em}}
-table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #999;padding:3px 6px;font-size:13px;vertical-align:top}}
-th{{background:#eee}}img{{max-width:100%}}code{{font-size:12px}}</style></head>
-<body>
-<h1>xval comparison &mdash; verdict: <span id="verdict" style="background:{_STATUS_BG.get(rep['verdict'], '#fff')}">{rep['verdict']}</span></h1>
+    notes = items(rep.get("notes", []), empty="none")
+    body = f"""<h1>xval comparison &mdash; verdict: <span id="verdict" style="background:{STATUS_BG.get(rep['verdict'], '#fff')}">{rep['verdict']}</span></h1>
 <h2>Verdict table</h2>
 {_table_html(rep)}
 {_INTRO}
 <h2>Differences against the margins</h2>
-{_img(f_diff, "difference / margin per quantity and point, with 90 % intervals")}
+{img(f_diff, "difference / margin per quantity and point, with 90 % intervals")}
 <h2>Notes on like-for-like physics</h2><ul id="notes">{notes}</ul>
 <h2>Constitutive curves</h2>
-{_img(f_curves, "mu(I*), phi(I*), z(I*) per engine, errors in both variables")}
+{img(f_curves, "mu(I*), phi(I*), z(I*) per engine, errors in both variables")}
 {_curves_html(rep)}
 <h2>Velocity profiles</h2>
-{_img(f_prof, "steady v_x / v_wall against (y - y_c) / d per point; below, bin-by-bin differences")}
+{img(f_prof, "steady v_x / v_wall against (y - y_c) / d per point; below, bin-by-bin differences")}
 <p>The tested number is the L2 distance of the two profiles on the bins of run b (run a
 interpolated onto them), debiased for the runs' noise (<code>v_x_profile_L2</code> in the verdict
 table; error by a moving-block bootstrap over each run's frames). The bin-by-bin differences are
 shown, not tested: dozens of correlated bins would make a bin-wise test nearly always
 inconclusive.</p>
 <h2>Rigid limit (MD at several kappa)</h2>
-{_img(f_lim, "each quantity against 1/kappa with a + b/kappa and a + b/sqrt(kappa); NSCD at 1/kappa = 0")}
+{img(f_lim, "each quantity against 1/kappa with a + b/kappa and a + b/sqrt(kappa); NSCD at 1/kappa = 0")}
 <h2>Coordination against time resolution</h2>
-{_img(f_res, "z (frame contacts) and z_window (pairs that carried force within the window) against NSCD dt and MD contact time t_c")}
+{img(f_res, "z (frame contacts) and z_window (pairs that carried force within the window) against NSCD dt and MD contact time t_c")}
 <h2>Every point</h2>
 {_points_html(rep)}
 <h2>Cost</h2>
-{_img(f_cost, "wall seconds per disk per unit strain of every run")}
+{img(f_cost, "wall seconds per disk per unit strain of every run")}
 <h2>Runs, scenes and versions</h2>
 {_runs_html(rep)}
-<p>Command: <code>{html.escape(command)}</code></p>
-</body></html>
-"""
-    atomic_write_text(out / "report.html", page)
+<p>Command: <code>{escape(command)}</code></p>"""
+    html = page(f"xval comparison: {rep['verdict']}", body, cell_css="font-size:13px;vertical-align:top",
+                extra_css="code{font-size:12px}")
+    atomic_write_text(out / "report.html", html)
     return out / "report.html"
 
 

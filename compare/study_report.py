@@ -51,7 +51,9 @@ import numpy as np
 
 from xval.engine_api import atomic_write_text, json_text
 
-from .report import _COLOURS, _fig_curves, _img, _num, _profile, write_report
+from .html import img as _img, num as _num
+from .plotting import COLOURS as _COLOURS
+from .report import _fig_curves, _profile, write_report
 
 __all__ = ["write_study_report", "collect_runs", "blocking_period", "hinge_fit", "point_table"]
 
