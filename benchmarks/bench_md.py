@@ -60,9 +60,10 @@ from md_reference import liggghts as G  # noqa: E402
 from md_reference.mapping import (data_file_text, float_text, protocol_timings,  # noqa: E402
                                   soft_contact_parameters)
 from xval.engine_api import RunOptions  # noqa: E402
+from xval.engines import MD_ENGINES, engine_module  # noqa: E402
 from xval.scene import DEFAULT_SCENE_PATH, SceneError, load_scene  # noqa: E402
 
-ENGINES = {"lammps": L, "liggghts": G}
+ENGINES = {e: engine_module(e) for e in MD_ENGINES}
 
 #: --quick: sizes, ranks, strain
 QUICK = ([500], [1], 0.02)

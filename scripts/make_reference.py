@@ -29,7 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from compare.reference import pack_reference  # noqa: E402
-from xval.cli import DEMO_INERTIAL_NUMBERS  # noqa: E402
+from xval.demo import DEMO_INERTIAL_NUMBERS  # noqa: E402
+from xval.engines import MD_ENGINES  # noqa: E402
 from xval.scene import DEFAULT_SCENE_PATH  # noqa: E402
 
 SWEEP = """[sweep]
@@ -47,7 +48,7 @@ values = [{values}]
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", default="lammps", choices=("lammps", "liggghts"))
+    ap.add_argument("--engine", default="lammps", choices=MD_ENGINES)
     demo = ",".join(f"{v:g}" for v in DEMO_INERTIAL_NUMBERS)
     ap.add_argument("--values", default=demo, help=f"inertial numbers [the demo's: {demo}]")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -5,8 +5,8 @@ Orchestration only, like :mod:`xval.sweep`: the settings grid is an ordinary
 physics hash: only solver or contact-model settings move), run on one core
 (``--workers 1``) so that a run's wall time is its single-core cost. The
 analysis (reference, errors, Pareto front, table) lives in :mod:`compare.bench`,
-which reads only the sweep's summaries and trajectories; ``xval.cli.cmd_bench``
-calls both.
+which reads only the sweep's summaries and trajectories; :func:`cmd_bench`
+(the ``xval bench`` command) calls both.
 
 Grids (factors on the scene's own ``nscd.dt``; every other value absolute):
 
@@ -41,14 +41,18 @@ from __future__ import annotations
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from .engine_api import atomic_write_text
+from .engines import MD_ENGINES, NAMES
+from .runner import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, BadInput, available_engines
 from .scene import SceneError, load_scene, parameter_docs
 
 __all__ = ["QUICK_GRID", "FULL_GRID", "BenchError", "bench_grid", "sweep_text", "machine_facts", "LoadSampler",
-           "BENCH_AXES"]
+           "BENCH_AXES", "cmd_bench"]
 
 #: the axes a bench may vary (engine-only keys: the sample and physics hash never change)
 BENCH_AXES = ("nscd.dt", "nscd.tolerance", "nscd.iter_max", "nscd.extrapolate_every",
@@ -64,7 +68,7 @@ QUICK_GRID: dict[str, Any] = {
 
 #: full grid (documented; runnable, long)
 FULL_GRID: dict[str, Any] = {
-    "engines": ["nscd", "lammps", "liggghts"],
+    "engines": list(NAMES),
     "replicas": 2,
     "axes": {"nscd.dt": [0.25, 0.5, 1.0, 2.0, 4.0], "nscd.tolerance": [1e-4, 1e-3, 1e-2],
              "nscd.iter_max": [10, 200], "nscd.extrapolate_every": [0, 4],
@@ -143,7 +147,7 @@ def sweep_text(scene_path: str | Path, grid: dict[str, Any], overrides: list[str
         section = k.split(".")[0]
         if section == "nscd" and "nscd" not in grid["engines"]:
             continue
-        if section == "md" and not any(e in grid["engines"] for e in ("lammps", "liggghts")):
+        if section == "md" and not any(e in grid["engines"] for e in MD_ENGINES):
             continue
         lines += ["[[axis]]", f"key = {_toml(k)}", f"values = [{', '.join(repr(v) for v in vals)}]", ""]
     return "\n".join(lines)
@@ -201,3 +205,67 @@ class LoadSampler:
     def __exit__(self, *exc) -> None:
         self._stop.set()
         self._thread.join(timeout=5)
+
+
+def cmd_bench(args) -> int:
+    """``xval bench``: a sweep over solver / contact-model settings on one scene,
+    then cost and error of every setting against one reference (compare.bench). Exit 0 when
+    every run completed, 1 when some failed (the analysis uses the rest), 2 bad input."""
+    import tempfile
+    from . import sweep as sw
+    from compare.bench import BenchInputError, analyse, write_outputs
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a directory")
+    if args.workers < 1:
+        raise BadInput("--workers: must be >= 1")
+    engines = None
+    if args.engines:
+        engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+        for e in engines:
+            if e not in NAMES:
+                raise BadInput(f"--engines: unknown engine {e!r} (known: {', '.join(NAMES)})")
+    if args.replicas is not None and args.replicas < 1:
+        raise BadInput("--replicas: must be >= 1")
+    grid = bench_grid(args.scene, args.quick, args.set or [], args.axis or [], engines)
+    if args.replicas is not None:
+        grid["replicas"] = args.replicas
+    grid["engines"] = available_engines(grid["engines"], "bench", strict=bool(engines))
+    if "nscd" not in grid["engines"] and args.reference == "nscd":
+        raise BadInput("--reference nscd: the bench has no nscd engine")
+    text = sweep_text(args.scene, grid, args.set or [])
+    with tempfile.TemporaryDirectory() as td:  # validate the whole grid before DIR is touched
+        tmp = Path(td) / "bench_sweep.toml"
+        tmp.write_text(text)
+        checked = sw.load_sweep(tmp, [], workers=args.workers)
+    if args.dry_run:  # the runs and their estimated cost; nothing written
+        print(sw.dry_run(checked, out / "sweep", args.workers, force=args.force))
+        return EXIT_OK
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").unlink(missing_ok=True)  # never a stale result beside a new sweep
+    atomic_write_text(out / "bench_sweep.toml", text)
+    plan = sw.load_sweep(out / "bench_sweep.toml", [], workers=args.workers)
+    before = machine_facts()
+    t0 = time.perf_counter()
+    with LoadSampler() as load:
+        rc = sw.run_sweep(plan, out / "sweep", args.workers, force=args.force, quiet=args.quiet)
+    if rc == EXIT_INTERRUPTED:
+        raise KeyboardInterrupt
+    after = machine_facts()
+    try:
+        rep = analyse(out / "sweep", reference=args.reference, load_samples=load.samples)
+    except BenchInputError as e:
+        print(f"xval bench: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    rep["scene"] = str(Path(args.scene).resolve())
+    rep["grid"] = grid
+    rep["machine"] = {**{k: v for k, v in before.items() if k != "loadavg"},
+                      "loadavg_before": before["loadavg"], "loadavg_after": after["loadavg"],
+                      "workers": args.workers, "sweep_wall_s": time.perf_counter() - t0,
+                      "load1_during": [min((x[1] for x in load.samples), default=None),
+                                       max((x[1] for x in load.samples), default=None)]}
+    write_outputs(rep, out)
+    if not args.quiet:
+        print((out / "bench.md").read_text())
+    print(f"bench: {len(rep['points'])} settings; {out / 'bench.json'}", file=sys.stderr)
+    return EXIT_OK if rc == EXIT_OK else EXIT_FAIL

@@ -3,8 +3,9 @@
 A study is an ordinary sweep (:mod:`xval.sweep`) of the study's scenes, then the
 comparison (``compare.judge``) where an MD engine ran beside NSCD, then a report
 section with the figures and findings of that study (``compare.study_report``).
-This module is orchestration only, like :mod:`xval.sweep` and :mod:`xval.bench`: it
-imports no engine and no analysis; ``xval.cli`` hands it the report writer.
+App layer, like :mod:`xval.sweep` and :mod:`xval.bench`: :func:`run_study` runs
+the sweeps and takes the report writer as an argument (:func:`cmd_study`, the
+``xval study`` command, hands it ``compare.study_report.write_study_report``).
 
 Sweep files: ``inputs/studies/<name>_<scale>.toml``, ordinary sweep files
 (``xval sweep FILE --out DIR --dry-run`` lists their runs and estimated cost).
@@ -53,6 +54,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .engine_api import atomic_write_text, json_text
+from .runner import EXIT_OK, BadInput
 from .scene import SceneError, _toml_value, read_toml_file
 
 __all__ = ["Study", "StudyError", "STUDIES", "SCALES", "STUDY_DIR", "sweep_file", "list_text",
@@ -407,8 +409,8 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
         workers: cores of the local pool [-] (None: all).
         quiet: no progress output.
         force: start the directory over.
-        report: ``compare.study_report.write_study_report`` (handed in by xval.cli: the
-            core imports no analysis): ``report(info, runs_dir, out) -> dict``.
+        report: ``report(info, runs_dir, out) -> dict``, e.g.
+            ``compare.study_report.write_study_report`` (None: no report).
         command: the command line, for the record.
 
     Returns:
@@ -464,3 +466,19 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
         print(f"xval study {study.name}: some runs failed (see {out / 'runs' / 'sweep.json'}); "
               "the report uses the others", file=sys.stderr)
     return 1 if bad else 0
+
+
+def cmd_study(args) -> int:
+    """``xval study``: one study of docs/spec/method.md §7, its report by compare.study_report."""
+    import shlex
+    from compare.study_report import write_study_report
+    if args.list:
+        print(list_text())
+        return EXIT_OK
+    if not args.out:
+        check_args(args.name, args.scale)  # a bad NAME or scale is named first
+        raise BadInput("study: --out DIR is required")
+    cmd = shlex.join(["xval", "study", args.name or "", "--out", args.out, "--scale", args.scale])
+    # bad input is a SceneError (exit 2), nothing written
+    return run_study(args.name, args.out, args.scale, args.workers, args.quiet, args.force,
+                     report=write_study_report, command=cmd)

@@ -3,7 +3,7 @@
 Orchestration only: every run is an ordinary ``xval run`` in its own process
 (``python -m xval.cli run ...``), so a job owns its numba threads or MPI ranks,
 stops cleanly on SIGINT and continues with ``--resume``. No engine is imported
-here (the up-front validation calls :func:`xval.cli.check_engine`, which does).
+here (the up-front validation calls :func:`xval.runner.check_engine`, which does).
 
 Sweep file (TOML; paths relative to the file)::
 
@@ -71,7 +71,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from .cli import ENGINES, BadInput, NotAvailable, check_engine
+from .engines import MD_ENGINES, NAMES
+from .runner import EXIT_OK, BadInput, NotAvailable, check_engine
 from .engine_api import RunOptions, atomic_write_text
 from .scene import (Scene, SceneError, _merge_overrides, _toml_value, parameter_docs, read_toml_file,
                     scene_from_dict)
@@ -83,7 +84,6 @@ INDEX = "sweep.json"
 PARTIAL_INDEX = "sweep.partial.json"
 TABLE = "summaries.csv"
 FORMAT = "xval-sweep/1"
-MD_ENGINES = ("lammps", "liggghts")
 #: keys no axis may vary (the name labels every run; seeds come from the replicas)
 FORBIDDEN_AXIS_KEYS = ("scene.name", "scene.seed")
 #: seconds a stopped job gets to checkpoint and exit after SIGINT before SIGKILL [s]
@@ -108,8 +108,7 @@ _AXIS_KEYS = {"key", "values", "zip"}
 class SweepError(SceneError):
     """A sweep that cannot be run: one line naming the file, key and reason (exit 2).
 
-    A SceneError, so that every caller of xval.cli (also ``python -m xval.cli``, where
-    xval.cli is loaded twice) maps it to exit 2."""
+    A SceneError, so that every caller maps it to exit 2 as it does a bad scene."""
 
 
 def _bad(msg: str) -> SweepError:
@@ -203,8 +202,8 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
         Sweep: the plan.
 
     Raises:
-        xval.cli.BadInput: one line naming the file, key and reason (exit 2).
-        xval.cli.NotAvailable: an engine of the sweep is not installed (exit 3).
+        SweepError: one line naming the file, key and reason (exit 2).
+        xval.runner.NotAvailable: an engine of the sweep is not installed (exit 3).
     """
     path = Path(path)
     where = str(path)
@@ -227,8 +226,8 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
     if not isinstance(engines, list) or not engines or not all(isinstance(e, str) for e in engines):
         raise _bad(f"{where}: sweep.engines: expected a non-empty list of engine names")
     for e in engines:
-        if e not in ENGINES:
-            raise _bad(f"{where}: sweep.engines: unknown engine {e!r} (known: {', '.join(ENGINES)})")
+        if e not in NAMES:
+            raise _bad(f"{where}: sweep.engines: unknown engine {e!r} (known: {', '.join(NAMES)})")
     if len(set(engines)) != len(engines):
         raise _bad(f"{where}: sweep.engines: an engine is listed twice")
     eopts_raw = doc.get("engine", {})
@@ -1169,3 +1168,18 @@ def dry_run(sweep: Sweep, out: Path, workers: int, force: bool = False) -> str:
                                        f"{rates[e]['shear_s_per_disk_per_s']:.2g} s/(disk s)"
                                        for e in sweep.engines) + ")")
     return "\n".join(lines)
+
+
+def cmd_sweep(args) -> int:
+    """``xval sweep``: validate the whole sweep first (exit 2, nothing run), then run it."""
+    if args.workers is not None and args.workers < 1:
+        raise BadInput("--workers: must be >= 1")
+    if args.dask and args.workers is not None:
+        raise BadInput("--workers: only for the local pool (not with --dask)")
+    workers = args.workers or len(os.sched_getaffinity(0))
+    plan = load_sweep(args.sweep, args.set or [], workers=None if args.dask else workers)
+    out = Path(args.out)
+    if args.dry_run:
+        print(dry_run(plan, out, workers, force=args.force))
+        return EXIT_OK
+    return run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)

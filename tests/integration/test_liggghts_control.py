@@ -1,6 +1,6 @@
 """LIGGGHTS against LAMMPS: the standing control comparison (issue 5, items 3-4).
 
-Both engines run the same scene through ``xval.cli.run_scene`` (so mu, phi, z
+Both engines run the same scene through ``xval.runner.run_scene`` (so mu, phi, z
 come from the shared ``compare`` code): LIGGGHTS with ``md.damping =
 "mass_velocity"`` (its native dashpot, gamman = eta_n0 for every pair; sphere
 inertia is all it has) against LAMMPS in the LIGGGHTS-like mode
@@ -45,7 +45,7 @@ Z_TOST = 1.645
 
 
 def _run(tmp_path, engine, *overrides):
-    from xval.cli import run_scene
+    from xval.runner import run_scene
     scene = load_scene(DEFAULT_SCENE_PATH, CONTROL + list(overrides))
     out = tmp_path / engine
     run_scene(scene, engine, out, RunOptions(quiet=True))

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from compare.judge import load_runs
-from xval.cli import DEMO_INERTIAL_NUMBERS
+from xval.demo import DEMO_INERTIAL_NUMBERS
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
 
 REF = Path(__file__).resolve().parents[2] / "compare" / "data" / "reference" / "default_lammps"
