@@ -36,6 +36,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .likeness import ALIKE, kind_of, unlike
+from .next_step import annotate as next_steps
 from .verdict import (FAIL, INCONCLUSIVE, PASS, Estimate, Tolerance, Verdict, combine,
                       equivalence, estimate_from_summary, welch_df)
 
@@ -492,12 +493,14 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                              "n_particles": r.summary.get("n_particles"),
                              "energy_balance": _energy_brief(r.summary.get("energy_balance")),
                              "version": r.summary.get("version", {})}
-    return {"verdict": overall, "verdict_reason": overall_why, "allow_unlike": allow_unlike,
-            "table": table, "points": points, "rigid_limit": rigid,
-            "dt_limit": _dt_limits(groups, scalar_qs, tolerances), "curves": curves,
-            "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
-                       "settings_differ": settings_differences(p)} for p in pairs],
-            "runs": runs, "notes": _notes(pairs)}
+    out = {"verdict": overall, "verdict_reason": overall_why, "allow_unlike": allow_unlike,
+           "table": table, "points": points, "rigid_limit": rigid,
+           "dt_limit": _dt_limits(groups, scalar_qs, tolerances), "curves": curves,
+           "pairs": [{"a": p.a.label, "b": p.b.label, "explicit": p.explicit,
+                      "settings_differ": settings_differences(p)} for p in pairs],
+           "runs": runs, "notes": _notes(pairs)}
+    next_steps(out, {r.label: r.summary for p in pairs for r in (p.a, p.b)})
+    return out
 
 
 def _mean_estimate(es: list[Estimate]) -> Estimate:
