@@ -56,7 +56,7 @@ __all__ = ["QUANTITIES", "TARGETS", "BenchInputError", "load_points", "analyse",
 QUANTITIES = ("mu", "phi", "z", "z_raw", "z_window", "gamma_dot_star_ratio", "I_center")
 #: target absolute errors of the "settings for a target accuracy" table
 TARGETS = {"mu": (0.005, 0.01, 0.02, 0.05), "phi": (0.002, 0.005, 0.01, 0.02)}
-MD = ("lammps", "liggghts")
+from xval.engines import MD_ENGINES as MD, COLOURS  # noqa: E402
 
 
 class BenchInputError(ValueError):
@@ -450,7 +450,7 @@ def _plot(rep: dict[str, Any], png: Path) -> None:
     import matplotlib.pyplot as plt
     pts = [p for p in rep["points"] if not p["is_reference"]]
     fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))
-    colors = {"nscd": "C0", "lammps": "C1", "liggghts": "C2"}
+    colors = COLOURS
     for ax, q in zip(axs, ("mu", "phi", "v_x_profile_L2")):
         allc, alle = [], []
         for e in colors:
