@@ -19,6 +19,14 @@ wall time (:func:`chunk_steps`: the previous call's steps per second, at most
 ``CHUNK_STEPS``), so Ctrl-C takes effect within about that; chunking never
 changes results (every event is scheduled by step count or strain).
 
+Compression store (``RunOptions.compression_cache``, :mod:`xval.compression_store`):
+a fresh run whose compression (:func:`compression_physics`, the key) is stored
+starts from the stored end state (the system state and the trajectory up to
+the end of compression, as a checkpoint would hold them) and goes straight to
+the shear; a run that compresses stores that state (under the key's lock,
+which a second run of the same key waits on). The shear is the same bit for
+bit either way: it depends on the state only (as a resume does).
+
 Step and time in the trajectory are global (compression steps first); the
 ``--export-fclib`` step numbers count the shear stage only (step 0 is the
 first shear step).
@@ -32,9 +40,14 @@ for bit (timing aside), because every step depends on that state only.
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import io
+import json
 import math
 import os
+import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -51,7 +64,8 @@ from . import solver
 from .kernels import layout as K
 from .solver import Params, SolverStats, System
 
-__all__ = ["run", "check", "available", "build_system", "scene_params", "CHECKPOINT_NAME"]
+__all__ = ["run", "check", "available", "build_system", "scene_params", "CHECKPOINT_NAME",
+           "compression_physics"]
 
 CHECKPOINT_NAME = "nscd_checkpoint.npz"
 #: checkpoint stage of a finished run (after compression 0 and shear 1)
@@ -179,6 +193,79 @@ def build_system(scene, sample=None) -> System:
                               wall_centres=walls, wall_radius=sample.wall_radius, wall_id=wid)
 
 
+#: [nscd] keys that act in the shear stage only (not part of the compression key)
+SHEAR_ONLY_KEYS = ("checkpoint_every", "cap_fraction_limit")
+
+
+def compression_physics(scene, sample) -> dict:
+    """What decides the compressed state besides the sample and the load (the
+    compression store's key, :func:`xval.compression_store.key_inputs`): the
+    [nscd] settings but the shear-only ones (dt, tolerance, restitution through
+    the kernel parameters, the solver and its lists), the kernel parameters of
+    the compression stage (:func:`scene_params`; without ``vel_limit``, a
+    failure bound that follows the shear rate) and this module's settle window
+    and overlap bound."""
+    par = dataclasses.asdict(scene_params(scene, sample))
+    par.pop("vel_limit", None)
+    ns = {k: v for k, v in scene.to_dict()["nscd"].items() if k not in SHEAR_ONLY_KEYS}
+    return {"nscd": ns, "params": par, "settle_window_s": SETTLE_WINDOW_S,
+            "overlap_limit_d": OVERLAP_LIMIT_D}
+
+
+def _key_versions(versions: dict) -> dict:
+    """The versions that decide the bits (xval, numba, numpy; not h5py or the platform)."""
+    return {k: versions.get(k) for k in ("engine", "xval", "numpy", "numba", "python")}
+
+
+#: the store entry's files (a checkpoint at the end of compression, the trajectory up to it)
+STORE_STATE = "state.npz"
+STORE_TRAJECTORY = "trajectory.h5"
+#: the last step's contact geometry (not state: each step recomputes it), stored too
+#: because the shear's first frame reports it (System.contacts)
+FRAME_ARRAYS = ("cnx", "cny", "cgap", "cdist", "ctype")
+
+
+def _store_compression(store, key: str, inputs: dict, s: System, meta: dict,
+                       writer: TrajectoryWriter, out_dir: Path, facts: dict) -> str | None:
+    """Store the end-of-compression state (a checkpoint of it) and the trajectory
+    written so far; returns None, or the reason it could not be stored (the run
+    goes on: the store is an optimisation)."""
+    from xval.compression_store import StoreError
+    tmp = out_dir / (STORE_STATE + ".tmp")
+    try:
+        m = dict(meta, n_frames=writer.n_frames, n_series=writer.n_series,
+                 n_solver_steps=writer.table_rows(SOLVER_STEPS_TABLE))
+        writer.f.flush()
+        _save_checkpoint(tmp, s, m, {k: getattr(s, k)[:s.nc].copy() for k in FRAME_ARRAYS})
+        store.put(key, inputs, "nscd", {STORE_STATE: tmp, STORE_TRAJECTORY: out_dir / "trajectory.h5"},
+                  facts)
+        return None
+    except (OSError, StoreError) as e:
+        return f"{type(e).__name__}: {e}"
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _restore_compression(entry, s: System, meta: dict, scene, sample, versions: dict,
+                         traj_path: Path) -> TrajectoryWriter:
+    """Start from a stored compression: its state into ``s`` and ``meta``, its
+    trajectory copied to ``traj_path`` with this run's header; returns the writer."""
+    from xval.compression_store import restamp_trajectory
+    state, m = _load_checkpoint(entry.file(STORE_STATE))
+    meta.update({k: (v.item() if hasattr(v, "item") else v) for k, v in m.items()})
+    s.load_state(state)
+    with np.load(entry.file(STORE_STATE)) as z:
+        for k in FRAME_ARRAYS:
+            a = z[f"extra_{k}"]
+            getattr(s, k)[:len(a)] = a
+    tmp = traj_path.with_name(traj_path.name + ".tmp")
+    shutil.copyfile(entry.file(STORE_TRAJECTORY), tmp)
+    restamp_trajectory(tmp, scene, sample, "nscd", versions)
+    os.replace(tmp, traj_path)
+    return TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]),
+                                   tables={SOLVER_STEPS_TABLE: int(meta["n_solver_steps"])})
+
+
 # --------------------------------------------------------------------------
 # outputs
 # --------------------------------------------------------------------------
@@ -264,10 +351,12 @@ def _write_frame(writer: TrajectoryWriter, s: System, stage: int,
                   "active": c["active"]}, window_pairs=window)
 
 
-def _save_checkpoint(path: Path, s: System, meta: dict) -> None:
+def _save_checkpoint(path: Path, s: System, meta: dict, extra: dict | None = None) -> None:
     arrays = {f"state_{k}": v for k, v in s.state().items()}
     for k, v in meta.items():
         arrays[f"meta_{k}"] = np.asarray(v)
+    for k, v in (extra or {}).items():
+        arrays[f"extra_{k}"] = np.asarray(v)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     tmp = path.with_name(path.name + ".tmp")
@@ -333,19 +422,46 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
 
     meta = {"stage": STAGE_COMPRESSION, "h0": math.nan, "wall_speed": 0.0, "k_frame": 0,
             "k_ckpt": 1, "shear_start_step": -1, "n_frames": 0, "n_series": 0, "n_solver_steps": 0,
-            "compression_time_s": 0.0, "wall_time_s": 0.0}
-    if options.resume and ckpt_path.exists() and traj_path.exists():
+            "compression_time_s": 0.0, "wall_time_s": 0.0, "compression_record": "{}"}
+    resumed = bool(options.resume and ckpt_path.exists() and traj_path.exists())
+    # the compression store: a stored compression of this key, or its lock until
+    # this run has stored its own (released at the end of compression or on failure)
+    store_lock = contextlib.ExitStack()
+    store = entry = None
+    comp: dict = {}
+    if not resumed and options.compression_cache:
+        from xval.compression_store import CompressionStore, compression_key, key_inputs
+        store = CompressionStore(options.compression_cache)
+        key_in = key_inputs(scene, "nscd", compression_physics(scene, sample), _key_versions(versions))
+        key = compression_key(key_in)
+        t_look = time.perf_counter()
+        entry, refused = store.get(key)
+        if entry is None:
+            store_lock.enter_context(store.lock(key))
+            entry, again = store.get(key)      # stored by another run while this one waited
+            refused = refused or again
+            if entry is not None:
+                store_lock.close()
+        comp = {"reused": entry is not None, "key": key, "store": str(store.root),
+                "refused": refused, "stored_time_s": None, "restore_time_s": None}
+    if resumed:
         state, m = _load_checkpoint(ckpt_path)
         meta.update({k: (v.item() if hasattr(v, "item") else v) for k, v in m.items()})
         s.load_state(state)
+        comp = json.loads(str(meta.get("compression_record", "{}")))
         if meta["stage"] == STAGE_DONE:  # finished; only the caller's summary was missing
-            return _result(s, meta, scene, versions)
+            return _result(s, meta, scene, versions, comp)
         if meta["stage"] == STAGE_SHEAR:
             _set_shear(s, scene, float(meta["h0"]))
         writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]),
                                          tables={SOLVER_STEPS_TABLE: int(meta["n_solver_steps"])})
+    elif entry is not None:
+        writer = _restore_compression(entry, s, meta, scene, sample, versions, traj_path)
+        comp["stored_time_s"] = float(meta["compression_time_s"])
+        meta["compression_time_s"] = comp["restore_time_s"] = time.perf_counter() - t_look
     else:
         writer = TrajectoryWriter.create(traj_path, scene, sample, engine="nscd", versions=versions)
+    meta["compression_record"] = json.dumps(comp)
 
     n_ckpt = [0]
 
@@ -382,31 +498,43 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
     try:
         # ---- compression ------------------------------------------------
         if meta["stage"] == STAGE_COMPRESSION:
-            t0 = time.perf_counter() - float(meta["compression_time_s"])
-            prog.reset()
-            while True:
-                # checkpoints every COMPRESSION_CHECKPOINT_STEPS steps exactly
-                k_left = (COMPRESSION_CHECKPOINT_STEPS
-                          - s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS)
-                res = advance(int(k_left), stage=K.STAGE_COMPRESSION)
-                meta["compression_time_s"] = time.perf_counter() - t0
-                h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
-                prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression.max_time, s.step,
-                            f"h {h / d:.2f} d  vy {s.wvel[1, 1]:+.2e} m/s")
-                if res.code == K.RC_SETTLED:
-                    break
-                if s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS == 0:
-                    checkpoint()
-            prog.done()
+            if entry is None:            # compress (else: restored from the store)
+                t0 = time.perf_counter() - float(meta["compression_time_s"])
+                prog.reset()
+                while True:
+                    # checkpoints every COMPRESSION_CHECKPOINT_STEPS steps exactly
+                    k_left = (COMPRESSION_CHECKPOINT_STEPS
+                              - s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS)
+                    res = advance(int(k_left), stage=K.STAGE_COMPRESSION)
+                    meta["compression_time_s"] = time.perf_counter() - t0
+                    h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
+                    prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression.max_time,
+                                s.step, f"h {h / d:.2f} d  vy {s.wvel[1, 1]:+.2e} m/s")
+                    if res.code == K.RC_SETTLED:
+                        break
+                    if s.IS[K.IS_STAGE_STEPS] % COMPRESSION_CHECKPOINT_STEPS == 0:
+                        checkpoint()
+                prog.done()
             h0 = float(s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1])
             # the kernel ends the stage when settled or at compression.max_time
             settled = bool(s.IS[K.IS_SETTLE] >= s.params.settle_steps)
             meta["compression_settled"] = settled
+            if store is not None and entry is None:
+                why = _store_compression(store, comp["key"], key_in, s, meta, writer, out_dir, {
+                    "steps": int(s.step), "time": float(s.FS[K.FS_STAGE_TIME]), "h0": h0,
+                    "settled": settled, "compression_time_s": float(meta["compression_time_s"])})
+                store_lock.close()
+                if why is not None:
+                    comp["store_error"] = why
+                    if not options.quiet:
+                        sys.stderr.write(f"nscd: compression not stored ({why})\n")
+                meta["compression_record"] = json.dumps(comp)
             if not settled and scene.run.unsettled == "stop":
                 ke = 0.5 * float(np.sum(s.v * s.v / s.inv_m[:, None]))
                 raise PhysicalFailure(unsettled_message(
                     "nscd", scene, h0, abs(float(s.wvel[1, 1])) / h0,
-                    ke / (s.params.settle_scale * h0 * h0)))
+                    ke / (s.params.settle_scale * h0 * h0), sample=sample,
+                    elapsed=float(s.FS[K.FS_STAGE_TIME])))
             meta["h0"] = h0
             meta["wall_speed"] = _set_shear(s, scene, h0)
             meta["stage"] = STAGE_SHEAR
@@ -503,10 +631,13 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
     except (KeyboardInterrupt, PhysicalFailure):
         writer.close()
         raise
-    return _result(s, meta, scene, versions)
+    finally:
+        store_lock.close()
+    return _result(s, meta, scene, versions, comp)
 
 
-def _result(s: System, meta: dict, scene, versions: dict) -> EngineResult:
+def _result(s: System, meta: dict, scene, versions: dict, compression: dict | None = None
+            ) -> EngineResult:
     st = SolverStats.from_system(s)
     d = scene.d
     return EngineResult(
@@ -515,7 +646,8 @@ def _result(s: System, meta: dict, scene, versions: dict) -> EngineResult:
         wall_speed=float(meta["wall_speed"]), max_overlap=st.max_overlap / d,
         mean_overlap=float(st.mean_overlap / d), overlap_sampling="every step",
         solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions,
-        engine_physics=engine_physics(scene), not_honoured=not_honoured(scene))
+        engine_physics=engine_physics(scene), not_honoured=not_honoured(scene),
+        compression=dict(compression or {}))
 
 
 def engine_physics(scene) -> dict:

@@ -35,11 +35,19 @@ class RunOptions:
         mpi (int): MPI ranks for MD engines.
         export_fclib (tuple[int, ...]): NSCD steps to export as FCLIB problems.
         quiet (bool): no progress output.
+        compression_cache (str | None): directory of the compression store
+            (:mod:`xval.compression_store`): a fresh run whose compression is
+            stored there starts its shear from it, one that compresses stores
+            its end state; None: no store (the default for engines called as a
+            library; ``xval run`` resolves ``--compression-cache`` /
+            ``$XVAL_COMPRESSION_CACHE`` / the per-user cache with
+            :func:`xval.compression_store.resolve_cache_dir`).
     """
     resume: bool = False
     mpi: int = 1
     export_fclib: tuple[int, ...] = ()
     quiet: bool = False
+    compression_cache: str | None = None
 
 
 @dataclass
@@ -62,6 +70,11 @@ class EngineResult:
             restitution asked and measured, ...), for the comparison to read.
         not_honoured (list[dict]): scene keys the engine could not honour, each
             ``{"key": dotted key, "asked": value, "used": value}``.
+        compression (dict): the compression store's record of this run (empty
+            without a store): ``reused`` (bool: the shear started from a stored
+            compression), ``key``, ``store`` (its directory), ``refused`` (why a
+            corrupt entry was rebuilt, or None), ``stored_time_s`` (the wall time
+            the stored compression took when it was made) and ``restore_time_s``.
     """
     steps: int
     strain: float
@@ -76,6 +89,7 @@ class EngineResult:
     versions: dict[str, Any] = field(default_factory=dict)
     engine_physics: dict[str, Any] = field(default_factory=dict)
     not_honoured: list[dict[str, Any]] = field(default_factory=list)
+    compression: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
