@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from xval import sweep as sw
+from xval.sweep import execution
 from xval.cli import main
 
 from ..conftest import ROOT
@@ -333,7 +334,7 @@ def test_the_pool_schedules_by_cores(monkeypatch):
             level[0] -= job["cores"]
         return {"id": job["id"], "status": "done"}
 
-    monkeypatch.setattr(sw, "run_job", fake)
+    monkeypatch.setattr(execution, "run_job", fake)
 
     class R:
         def __init__(self, i, c):
@@ -345,7 +346,7 @@ def test_the_pool_schedules_by_cores(monkeypatch):
 
     jobs = [(R(i, c), {"id": f"j{i}", "cores": c}) for i, c in enumerate([1, 2, 1, 1, 2, 1])]
     done = []
-    sw._local_pool(jobs, 2, lambda r, j: None, lambda r, res: done.append(r.id), P(),
+    execution._local_pool(jobs, 2, lambda r, j: None, lambda r, res: done.append(r.id), P(),
                    threading.Event())
     assert sorted(done) == sorted(j["id"] for _, j in jobs) and peak[0] == 2
     assert all(lv <= 2 for _, lv in log)

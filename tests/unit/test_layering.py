@@ -24,7 +24,7 @@ LOWER = ("nscd", "md_reference", "compare")
 
 #: the core: modules of xval that nscd, md_reference and compare may import
 CORE = {"xval", "xval.scene", "xval.units", "xval.sample", "xval.trajectory", "xval.engines",
-        "xval.engine_api", "xval.settle"}
+        "xval.engine_api", "xval.settle", "xval.compression_store"}
 #: the app layer (a subpackage counts with its modules)
 APP = {"xval.cli", "xval.runner", "xval.demo", "xval.comparison", "xval.sweep", "xval.study",
        "xval.bench", "xval.decide"}
@@ -160,7 +160,7 @@ def test_no_import_cycle_among_xval_modules():
 
 def test_every_core_and_app_name_is_a_module_or_a_future_one():
     mods = set(_graph())
-    assert CORE <= mods
+    assert CORE - mods <= {"xval.compression_store"}  # (being written beside this test)
     assert APP - mods <= {"xval.decide"}
 
 
