@@ -1,4 +1,4 @@
-"""``xval study``: the reference studies of docs/spec/method.md §7 (xval.study, compare.study_report).
+"""``xval study``: the reference studies of docs/spec/method.md §7 (xval.study, compare.study_report, compare.studies).
 
 Default tier: the command line (--list, bad NAME / scale / DIR: exit 2, one line,
 nothing written), the estimators the findings rest on, the thickness pilot's sweep
@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from compare.study_report import blocking_period, hinge_fit
+from compare.studies.roughness import hinge_fit
+from compare.studies.tiny_periodic import blocking_period
 from xval import study
 from xval.cli import main
 
