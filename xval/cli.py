@@ -5,8 +5,9 @@ here as ``"module:function"`` (imported only when that command runs, so that
 ``xval run`` loads no sweep or report code): a new command is a subparser with
 ``set_defaults(func="xval.<module>:cmd_<name>")``. The handlers raise the
 errors of :mod:`xval.runner`; :func:`main` maps them to the exit codes
-(docs/spec/interfaces.md): 0 success; 1 comparison outside tolerance or a
-physically failed run; 2 bad input; 3 not available yet; 130 interrupted.
+(docs/spec/interfaces.md): 0 success (a verdict: pass); 1 a verdict of fail, or a
+physically failed run; 2 bad input; 3 a verdict of inconclusive; 4 not available;
+130 interrupted.
 """
 from __future__ import annotations
 
@@ -68,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--tolerances", help="tolerance file (TOML) [compare/data/tolerances.toml]")
     c.add_argument("--pairs", help="TOML file naming the pairs explicitly (runs on different samples)")
     c.add_argument("--out", required=True, help="report directory (report.html, report.json, figures/)")
+    c.add_argument("--allow-unlike", action="store_true",
+                   help="let pairs whose contact physics differ (restitution, inertia, damping) "
+                        "enter the overall verdict")
     c.add_argument("--quiet", action="store_true", help="print only the verdict line")
     c.set_defaults(func="xval.comparison:cmd_compare")
 

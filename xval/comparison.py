@@ -1,7 +1,9 @@
 """``xval compare``: pair the runs, judge them, write the report.
 
-Exit 0 when every judged quantity passes, 1 when any fails or is inconclusive,
-2 for input that cannot be compared (nothing written).
+Exit with the overall verdict (xval.runner.VERDICT_EXIT): 0 pass, 1 fail, 3
+inconclusive; 2 for input that cannot be compared (nothing written). The overall
+verdict is over the quantities measured alike on like-for-like pairs
+(compare.likeness); ``--allow-unlike`` lets unlike pairs in.
 """
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from .runner import EXIT_FAIL, EXIT_OK, BadInput
+from .runner import VERDICT_EXIT, BadInput
 
 __all__ = ["cmd_compare", "read_pairs"]
 
@@ -32,10 +34,11 @@ def read_pairs(path: str) -> list[tuple[str, str]]:
 
 
 def cmd_compare(args) -> int:
-    """``xval compare``: pair, judge, report; exit 0 all pass, 1 any fail or inconclusive."""
+    """``xval compare``: pair, judge, report; exit with the verdict (0 pass, 1 fail, 3 inconclusive)."""
     from compare.judge import CompareInputError, judge, load_runs, pair_runs
     from compare.report import write_report
     from compare.verdict import ToleranceError, load_tolerances
+    from compare.verdict_text import verdict_text
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a directory")
@@ -45,20 +48,21 @@ def cmd_compare(args) -> int:
         pairs = pair_runs(load_runs(args.dirs), spec)
     except (CompareInputError, ToleranceError) as e:
         raise BadInput(str(e)) from None
-    rep = judge(pairs, tol)
+    rep = judge(pairs, tol, allow_unlike=getattr(args, "allow_unlike", False))
     cmd = ["xval", "compare", *args.dirs, "--out", str(out)]
     if args.tolerances:
         cmd += ["--tolerances", args.tolerances]
     if args.pairs:
         cmd += ["--pairs", args.pairs]
+    if getattr(args, "allow_unlike", False):
+        cmd += ["--allow-unlike"]
     page = write_report(rep, out, command=shlex.join(cmd))
     if not args.quiet:
-        w = max([len(r["quantity"]) for r in rep["table"]] + [8])
-        for r in rep["table"]:
-            print(f"{r['quantity']:<{w}}  {r['engines']:<20} {r['status']:<13} {r['worst']['reason']}")
+        print(verdict_text(rep))
         print(f"report: {page}")
-    bad = [f"{r['quantity']} ({r['engines']}) {r['status']}" for r in rep["table"] if r["status"] != "pass"]
-    if bad:
-        print(f"xval compare: verdict {rep['verdict']}: " + "; ".join(bad), file=sys.stderr)
-        return EXIT_FAIL
-    return EXIT_OK
+    if rep["verdict"] != "pass":
+        bad = [f"{r['quantity']} ({r['engines']}) {r['status']}" for r in rep["table"]
+               if r.get("in_verdict", True) and r["status"] != "pass"]
+        print(f"xval compare: verdict {rep['verdict']}: " + ("; ".join(bad) or rep.get("verdict_reason", "")),
+              file=sys.stderr)
+    return VERDICT_EXIT[rep["verdict"]]

@@ -20,11 +20,17 @@ from .engine_api import PhysicalFailure, RunOptions, atomic_write_text, json_tex
 from .engines import NAMES, engine_module
 from .scene import load_scene
 
-__all__ = ["EXIT_OK", "EXIT_FAIL", "EXIT_BAD_INPUT", "EXIT_NOT_AVAILABLE", "EXIT_INTERRUPTED",
+__all__ = ["EXIT_OK", "EXIT_FAIL", "EXIT_BAD_INPUT", "EXIT_INCONCLUSIVE", "EXIT_NOT_AVAILABLE",
+           "EXIT_INTERRUPTED", "VERDICT_EXIT",
            "BadInput", "NotAvailable", "load_engine", "available_engines", "check_engine",
            "prepare_out", "run_scene", "cmd_run", "fmt_value", "summary_line"]
 
-EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_NOT_AVAILABLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: exit codes (docs/spec/interfaces.md): a verdict is 0 pass, 1 fail, 3 inconclusive; 1 is also
+#: a physically failed run; 2 bad input; 4 a subcommand or engine not available; 130 interrupted
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INCONCLUSIVE, EXIT_NOT_AVAILABLE, EXIT_INTERRUPTED = \
+    0, 1, 2, 3, 4, 130
+#: the exit code of each overall verdict
+VERDICT_EXIT = {"pass": EXIT_OK, "fail": EXIT_FAIL, "inconclusive": EXIT_INCONCLUSIVE}
 
 
 class BadInput(Exception):

@@ -185,6 +185,15 @@ def test_xval_compare_exit_codes_and_report(tmp_path, capsys):
     n2 = write_run(tmp_path, "n2", summary("nscd", "s2", "P", mu=(0.280, 0.002, 60), phi=(0.81, 0.0005, 60)))
     rc, io = _cli(["compare", str(n2), str(l2), "--tolerances", str(tol), "--out", str(tmp_path / "r2")], capsys)
     assert rc == 1 and "phi (nscd vs lammps) fail" in io.err and "mu (" not in io.err
+    # an interval straddling the margin: exit 3, the printout names the next step
+    l3 = write_run(tmp_path, "l3", summary("lammps", "s3", "P", mu=(0.292, 0.006, 60), phi=(0.81, 0.0005, 60),
+                                           strain=(4.0, 0, 0), wall_time_s=(120.0, 0, 0)))
+    n3 = write_run(tmp_path, "n3", summary("nscd", "s3", "P", mu=(0.282, 0.006, 60), phi=(0.81, 0.0005, 60),
+                                           strain=(4.0, 0, 0), wall_time_s=(40.0, 0, 0)))
+    rc, io = _cli(["compare", str(n3), str(l3), "--tolerances", str(tol), "--out", str(tmp_path / "r3")], capsys)
+    assert rc == 3 and "verdict inconclusive: mu (nscd vs lammps) inconclusive" in io.err
+    assert "verdict: inconclusive" in io.out and "next steps:" in io.out
+    assert "mu (nscd vs lammps): extend to strain" in io.out
 
 
 @pytest.mark.parametrize("make,word", [
