@@ -16,6 +16,7 @@ import pytest
 
 from md_reference import common
 from md_reference import lammps as L
+from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, PhysicalFailure, RunOptions
 from xval.scene import load_scene
 from xval.trajectory import open_trajectory
@@ -93,6 +94,7 @@ def test_run_directory_is_complete(run_dir):
     summary = json.loads((out / "summary.json").read_text())
     missing = [k for k in INTERFACE_KEYS if k not in summary]
     assert not missing
+    assert_valid(summary, "summary")  # docs/spec/summary.schema.json
     assert summary["engine"] == "lammps"
     assert summary["strain"] >= scene.run.strain
     assert summary["version"]["engine"] == "lammps" and summary["version"]["engine_version"]

@@ -13,6 +13,7 @@ import pytest
 from md_reference import liggghts as G
 from md_reference import liggghts_input as lin
 from md_reference.common import SERIES_COLUMNS, contact_stress
+from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, RunOptions
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
 from xval.trajectory import TrajectoryError, open_trajectory
@@ -295,6 +296,7 @@ def test_cli_run_writes_summary(tmp_path):
     out = tmp_path / "run"
     assert main(["run", str(scene_file), "--engine", "liggghts", "--out", str(out), "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
+    assert_valid(s, "summary")  # docs/spec/summary.schema.json
     assert s["engine"] == "liggghts"
     assert s["solver"]["inertia"] == "sphere"
     for key in ("mu", "phi", "z", "h_mean", "sigma_yy"):

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from compare.judge import load_runs
+from tests.schema_check import assert_valid
 from xval.demo import DEMO_INERTIAL_NUMBERS
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
 
@@ -40,7 +41,9 @@ def test_nscd_run_is_judged_against_the_stored_reference(tmp_path, capsys):
                  "--set", f"loading.inertial_number={I!r}"]) == 0
     rc = main(["compare", str(run), str(REF), "--out", str(tmp_path / "rep"), "--quiet"])
     assert rc in (0, 1)  # a verdict either way; bad input would be 2
+    assert_valid(run / "summary.json", "summary")  # docs/spec/*.schema.json
     rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert_valid(rep, "report")
     assert len(rep["pairs"]) == 1 and rep["pairs"][0]["b"].startswith("default_lammps:")
     assert {r["quantity"] for r in rep["table"]} >= {"mu", "phi", "z", "I_center"}
     assert rep["points"][0]["engines"] == "nscd vs lammps"
