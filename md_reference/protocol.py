@@ -3,8 +3,8 @@ checkpoints, resume, blow-up checks, the force-carried window — driving a thin
 engine adapter that only does what differs between the engines.
 
 The loop (:class:`Protocol`, read :meth:`Protocol.run` first) decides; the
-adapter (a subclass of :class:`Engine`: :class:`md_reference.lammps_driver.LammpsEngine`,
-:class:`md_reference.liggghts.LiggghtsEngine`) issues commands, reads state
+adapter (a subclass of :class:`Engine`: :class:`md_reference.lammps.adapter.LammpsEngine`,
+:class:`md_reference.liggghts.adapter.LiggghtsEngine`) issues commands, reads state
 and writes restart files. What the loop decides is therefore the same for both
 engines:
 
@@ -67,6 +67,18 @@ engines:
 * Checkpoint = the engine's restart file + ``checkpoint.json`` (the
   :class:`State`); ``--resume`` reopens the trajectory at the checkpoint's
   frame and series counts.
+* The compression store (:mod:`xval.compression_store`; the plan of
+  :func:`compression_plan`, made by the launching process): at the end of
+  compression (after its frame) the run stores the engine's restart file, the
+  :class:`State`, the adapter's step state (:meth:`Engine.step_state`: LAMMPS's
+  forces and torques of the last step, which the shear's first frame reads)
+  and the trajectory so far, then *reloads its engine from that entry*
+  (:meth:`Engine.reload`) and starts the shear; a run whose plan finds the
+  entry sets its engine up from it the same way and starts the shear at once.
+  Both shears start from the same restart file through the same commands, so
+  they are the same bit for bit. An adapter without :meth:`Engine.reload`
+  (LIGGGHTS: its read_restart reorders the atoms, so only a reload in the fresh
+  run too would give the same bits, not implemented) runs without the store.
 
 Test hooks (environment variables, read when a :class:`Protocol` is made; the
 LAMMPS driver subprocess inherits them): :data:`HOOK_CHECKPOINT_STRAIN`,
@@ -97,7 +109,7 @@ from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 __all__ = ["KE_RUNAWAY_FACTOR", "runaway_ke_scale", "ke_runaway", "top_offset",
            "CHECKPOINT_STRAIN", "CHECKPOINT_COMPRESSION_STEPS", "shear_checkpoint_due",
            "window_every", "BlowUp", "State", "SeriesRows", "OverlapSample", "Engine",
-           "Hooks", "Protocol", "CHECKPOINT_FILE", "SERIES_FLUSH_S"]
+           "Hooks", "Protocol", "CHECKPOINT_FILE", "SERIES_FLUSH_S", "compression_plan"]
 
 #: a run is stopped as blown up when the grains' KE exceeds this many runaway_ke_scale
 KE_RUNAWAY_FACTOR = 100.0
@@ -112,6 +124,13 @@ from .common import ENERGY_TABLE, ENERGY_UNITS  # noqa: E402  (the MD energy sam
 
 #: wall-clock seconds between writes of buffered series rows to the trajectory
 SERIES_FLUSH_S = 5.0
+
+#: the compression store entry's files (the restart file, State, step state,
+#: the trajectory up to the end of compression) and the run directory's flag
+#: telling every rank whether the entry was stored
+STORE_RESTART, STORE_STATE = "restart", "state.json"
+STORE_STEP_STATE, STORE_TRAJECTORY = "step_state.npz", "trajectory.h5"
+STORE_FLAG = "compression_stored.json"
 
 #: test hooks (environment variable names)
 HOOK_CHECKPOINT_STRAIN = "XVAL_MD_CHECKPOINT_STRAIN"
@@ -334,6 +353,19 @@ class Engine:
     def sync(self) -> None:
         """A point every rank reaches together (MPI engines; no-op otherwise)."""
 
+    def step_state(self) -> dict[str, np.ndarray]:
+        """Arrays of the present step that the restart file lacks and the next
+        frame reads (collective; every rank gets them). LAMMPS: forces and torques."""
+        return {}
+
+    def reload(self, state: State, step_state: dict[str, np.ndarray]) -> None:
+        """Drop the present system and set it up again from ``state.restart_file``
+        (``state.stage`` compression), as :meth:`setup` with ``resumed=True`` does,
+        restoring ``step_state``. Called on a set-up engine (the fresh run after
+        storing its compression) or a new one (a run starting from the store).
+        Adapters that do not implement it run without the compression store."""
+        raise NotImplementedError
+
     def versions(self) -> dict:
         return {}
 
@@ -381,8 +413,18 @@ class Protocol:
     """
 
     def __init__(self, engine: Engine, scene, sample, params, timings, out: Path, *,
-                 resume: bool, versions: dict, quiet: bool):
+                 resume: bool, versions: dict, quiet: bool, compression: dict | None = None):
         self.engine = engine
+        #: the compression store plan (:func:`compression_plan`), None: no store
+        self.plan = compression if (compression and not resume
+                                    and type(engine).reload is not Engine.reload) else None
+        #: what summary.json records of it (EngineResult.compression)
+        self.compression_record: dict = ({"reused": False, "key": compression["key"],
+                                          "store": compression["store"],
+                                          "refused": compression.get("refused"),
+                                          "stored_time_s": None, "restore_time_s": None}
+                                         if self.plan else {})
+        self._store_lock = None
         self.scene, self.sample, self.params, self.t = scene, sample, params, timings
         self.out = Path(out)
         self.resume = resume
@@ -406,13 +448,133 @@ class Protocol:
 
     # ---- the run ------------------------------------------------------
     def run(self) -> State:
-        """Compression (unless resumed past it), shear, finish; returns the state."""
-        self.begin()
-        if self.state.stage == STAGE_COMPRESSION:
-            self.compress()
+        """Compression (unless resumed past it or taken from the store), shear,
+        finish; returns the state."""
+        try:
+            if not (self.plan and self.plan.get("reuse") and self.begin_from_store()):
+                self.begin()
+                if self.plan and self.root:     # hold the key while compressing it
+                    from xval.compression_store import CompressionStore
+                    self._store_lock = CompressionStore(self.plan["store"]).lock(self.plan["key"])
+                    self._store_lock.__enter__()
+            if self.state.stage == STAGE_COMPRESSION:
+                self.compress()
+        finally:
+            self._release_store()
         self.shear()
         self.finish()
         return self.state
+
+    def _release_store(self) -> None:
+        if self._store_lock is not None:
+            self._store_lock.__exit__(None, None, None)
+            self._store_lock = None
+
+    # ---- the compression store --------------------------------------------
+    def _entry(self):
+        """The plan's verified store entry, or None (the reason in the record)."""
+        from xval.compression_store import CompressionStore, StoreError
+        try:
+            return CompressionStore(self.plan["store"]).verify(self.plan["key"])
+        except (FileNotFoundError, StoreError) as e:
+            self.compression_record["refused"] = f"{type(e).__name__}: {e}"
+            return None
+
+    def _restore(self, entry) -> float:
+        """Set the engine up from a store entry (the State and step state it holds,
+        the restart file read in place) and start the shear; returns h0."""
+        st = State(**json.loads(entry.file(STORE_STATE).read_text()))
+        with np.load(entry.file(STORE_STEP_STATE)) as z:
+            step_state = {k: z[k] for k in z.files}
+        st.restart_file = str(entry.file(STORE_RESTART))
+        st.launches = 1
+        self.engine.reload(st, step_state)
+        st.restart_file = ""            # never a file of this run's (checkpoint() unlinks the old one)
+        self.state = st
+        return float(entry.facts["h0"])
+
+    def begin_from_store(self) -> bool:
+        """Start from the plan's stored compression: engine, state and trajectory
+        (the stored one, with this run's header); False when the entry is gone or
+        refused (the run compresses)."""
+        t0 = time.perf_counter()
+        entry = self._entry()
+        if entry is None:
+            self.compression_record["reused"] = False
+            return False
+        out = self.out
+        h0 = self._restore(entry)
+        st = self.state
+        if not st.compression_settled and self.scene.run.unsettled == "stop":
+            from xval.settle import unsettled_message
+            raise PhysicalFailure(unsettled_message(
+                self.engine.name, self.scene, h0, st.settle_rate, st.settle_ke,
+                sample=self.sample, elapsed=st.step * self.params.dt))
+        self.versions.update(self.engine.versions())
+        if self.root:
+            from xval.compression_store import restamp_trajectory
+            import shutil
+            tmp = out / "trajectory.h5.tmp"
+            shutil.copyfile(entry.file(STORE_TRAJECTORY), tmp)
+            restamp_trajectory(tmp, self.scene, self.sample, self.engine.key, self.versions)
+            os.replace(tmp, out / "trajectory.h5")
+            self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series,
+                                                  tables={ENERGY_TABLE: st.n_energy_rows})
+        self.compression_record["reused"] = True
+        self.compression_record["stored_time_s"] = float(st.compression_time_s)
+        st.compression_time_s = time.perf_counter() - t0
+        self.compression_record["restore_time_s"] = st.compression_time_s
+        self._t_stage = time.perf_counter()
+        self.start_shear(h0, stored=True)
+        return True
+
+    def store_compression(self, h0: float) -> None:
+        """At the end of compression (after its frame): store the restart file,
+        State, step state and trajectory, then reload the engine from the entry
+        (so that this run's shear is that of every run reusing it)."""
+        from xval.compression_store import CompressionStore, StoreError
+        st, out = self.state, self.out
+        self._accumulate_time()
+        self.flush_series()
+        name = self.engine.write_restart(st.step)
+        step_state = self.engine.step_state()
+        ok = True
+        if self.root:
+            st.n_series = self.writer.n_series
+            st.n_energy_rows = self.writer.table_rows(ENERGY_TABLE)
+            self.writer.f.flush()
+            tmp_state, tmp_step = out / "compression_state.json.tmp", out / "compression_step.npz"
+            try:
+                tmp_state.write_text(json.dumps(asdict(st)))
+                np.savez(tmp_step, **step_state)
+                CompressionStore(self.plan["store"]).put(
+                    self.plan["key"], self.plan["inputs"], self.engine.key,
+                    {STORE_RESTART: out / name, STORE_STATE: tmp_state,
+                     STORE_STEP_STATE: tmp_step, STORE_TRAJECTORY: out / "trajectory.h5"},
+                    {"steps": st.step, "h0": h0, "settled": st.compression_settled,
+                     "compression_time_s": st.compression_time_s,
+                     "time": st.step * self.params.dt})
+            except (OSError, StoreError) as e:
+                ok = False
+                self.compression_record["store_error"] = f"{type(e).__name__}: {e}"
+            finally:
+                tmp_state.unlink(missing_ok=True)
+                tmp_step.unlink(missing_ok=True)
+            atomic_write_text(out / STORE_FLAG, json.dumps({"stored": ok}))
+        self._release_store()
+        self.engine.sync()              # the entry is complete (or failed) on every rank
+        ok = json.loads((out / STORE_FLAG).read_text())["stored"]
+        (out / name).unlink(missing_ok=True) if self.root else None
+        if not ok:
+            return                      # the shear goes on in memory (no reuse possible)
+        entry = self._entry()
+        if entry is None:
+            raise EngineError(f"compression store: the entry just stored was refused "
+                              f"({self.compression_record.get('refused')})")
+        comp_s = st.compression_time_s
+        self._restore(entry)
+        self.state.compression_time_s = comp_s
+        self._t_stage = time.perf_counter()
 
     def begin(self) -> None:
         out, eng = self.out, self.engine
@@ -476,15 +638,21 @@ class Protocol:
                     st.compression_settled = chk.settled
                     if not chk.settled and sc.run.unsettled == "stop":
                         from xval.settle import unsettled_message
-                        raise PhysicalFailure(unsettled_message(self.engine.name, sc, h_now,
-                                                                chk.rate, chk.ke))
+                        raise PhysicalFailure(unsettled_message(
+                            self.engine.name, sc, h_now, chk.rate, chk.ke, sample=self.sample,
+                            elapsed=st.step * self.params.dt))
                     self.start_shear(h_now)
                     return
             self.checkpoint()
 
-    def start_shear(self, h0: float) -> None:
+    def start_shear(self, h0: float, stored: bool = False) -> None:
+        """Switch to the shear stage at gap h0 (``stored``: the compression and its
+        frame came from the store)."""
+        if not stored:
+            self.write_frame(STAGE_COMPRESSION)
+            if self.plan is not None:
+                self.store_compression(h0)
         st = self.state
-        self.write_frame(STAGE_COMPRESSION)
         self._accumulate_time()
         st.compression_steps = st.step
         st.h0 = h0
@@ -833,3 +1001,33 @@ class Protocol:
         else:
             self.state.shear_time_s += now - self._t_stage
         self._t_stage = now
+
+
+def compression_plan(scene, engine: str, params, timings, options, versions: dict,
+                     resume: bool = False) -> dict | None:
+    """The compression store plan of an MD run (made by the launching process,
+    passed to :class:`Protocol`): None without a store (``options.compression_cache``
+    unset), for a resumed run, or when a test hook stops the compression; else
+    ``{store, key, inputs, reuse, refused}``. The key's physics: the contact
+    mapping (kappa, restitution and damping, inertia, dt), the protocol timings,
+    the MPI ranks and the compression checkpoint interval (a checkpoint's full
+    setup reorders LAMMPS's force sums); ``versions`` those of the engine. A
+    run of this key compressing elsewhere is waited for (its lock).
+    """
+    from xval.compression_store import CompressionStore, compression_key, key_inputs
+    hooks = Hooks.from_env()
+    if resume or not getattr(options, "compression_cache", None) or hooks.stop_at_step is not None:
+        return None
+    physics = {"params": asdict(params), "timings": asdict(timings), "ranks": int(options.mpi),
+               "checkpoint_steps": hooks.checkpoint_steps}
+    keep = {k: versions.get(k) for k in sorted(versions) if k not in ("platform", "h5py")}
+    inputs = key_inputs(scene, engine, physics, keep)
+    key = compression_key(inputs)
+    store = CompressionStore(options.compression_cache)
+    entry, refused = store.get(key)
+    if entry is None:
+        with store.lock(key):        # a run compressing this key: wait for its entry
+            entry, again = store.get(key)
+        refused = refused or again
+    return {"store": str(store.root), "key": key, "inputs": inputs, "reuse": entry is not None,
+            "refused": refused}
