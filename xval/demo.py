@@ -1,40 +1,55 @@
-"""``xval demo``: the main job on the small embedded default scene.
+"""``xval demo``: the main job on the small embedded default scene, ending in a verdict.
 
-The default scene at three inertial numbers in every available engine (one
-sweep into ``DIR/runs``), then the comparison (``DIR/report``) and a side-by-side
-table of every engine's values (``DIR/demo.txt``, also printed).
+The default scene (like for like in every engine: e = 0.1, disc inertia) run in
+NSCD and LAMMPS on :data:`DEMO_REPLICAS` samples at each of
+:data:`DEMO_INERTIAL_NUMBERS`, sheared to :data:`DEMO_STRAIN` (one sweep into
+``DIR/runs``), then the comparison (``DIR/report``) and a side-by-side table of
+both engines' replica means (``DIR/demo.txt``, also printed). The design is
+chosen from measured costs and errors (docs/results/demo.md): paired samples let
+the scatter of the NSCD - MD differences give honest errors where single runs
+this short cannot (phi, I*), and the two inertial numbers are where MD costs
+least per unit strain. LIGGGHTS integrates sphere inertia, so it is not paired
+with these disc-inertia runs (``xval compare`` pairs it with LAMMPS runs of
+``md.inertia = "sphere"``). Exit with the verdict: 0 pass, 1 fail, 3 inconclusive.
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .engine_api import atomic_write_text
-from .engines import NAMES, ORDER
-from .runner import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, BadInput, NotAvailable, available_engines, fmt_value
+from .engines import ORDER
+from .runner import (EXIT_FAIL, EXIT_INTERRUPTED, VERDICT_EXIT, BadInput, NotAvailable,
+                     available_engines, fmt_value)
 from .scene import DEFAULT_SCENE_PATH, load_scene
 
-__all__ = ["DEMO_INERTIAL_NUMBERS", "DEMO_KEYS", "cmd_demo"]
+__all__ = ["DEMO_ENGINES", "DEMO_INERTIAL_NUMBERS", "DEMO_REPLICAS", "DEMO_STRAIN", "DEMO_KEYS",
+           "cmd_demo"]
 
-#: the summary values of the side-by-side table, each with its error key (None: none)
-DEMO_KEYS = [("mu", "mu_err"), ("mu_wall", "mu_wall_err"), ("phi", "phi_err"), ("z", "z_err"),
-             ("z_raw", None), ("rattler_fraction", None), ("I_nominal", None), ("I_center", None),
-             ("h_mean", None), ("sigma_yy", None), ("max_overlap", None), ("wall_time_s", None)]
+#: the summary values of the side-by-side table
+DEMO_KEYS = ("mu", "mu_wall", "phi", "z_window", "I_center", "z", "z_raw", "rattler_fraction",
+             "h_mean", "sigma_yy", "max_overlap", "wall_time_s", "compression_time_s")
 
+#: the demo's design (docs/results/demo.md): engines paired like for like, inertial numbers,
+#: samples (replica pairs) per point, shear strain of every run
+DEMO_ENGINES = ("nscd", "lammps")
+DEMO_INERTIAL_NUMBERS = (0.02, 0.05)
+DEMO_REPLICAS = 4
+DEMO_STRAIN = 6.0
 
-#: the demo's state points: three inertial numbers between 0.003 and 0.05 (ratio 3)
-DEMO_INERTIAL_NUMBERS = (0.004, 0.012, 0.036)
-
-DEMO_SWEEP = """# xval demo: the embedded default scene in every available engine at three inertial numbers
+DEMO_SWEEP = """# xval demo: the embedded default scene in NSCD and LAMMPS on {replicas} samples per inertial number
 [sweep]
 name = "demo"
 base = {base}
 engines = {engines}
-replicas = 1
+replicas = {replicas}
 set = {sets}
 
 [[axis]]
@@ -50,20 +65,22 @@ def cmd_demo(args) -> int:
     from compare.judge import CompareInputError, judge, load_runs, pair_runs
     from compare.report import write_report
     from compare.verdict import load_tolerances
+    from compare.verdict_text import verdict_text
     out = Path(args.out)
     if args.resume and args.force:
         raise BadInput("--resume and --force exclude each other")
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a directory")
-    engines = available_engines(NAMES, "demo")
+    engines = available_engines(DEMO_ENGINES, "demo")
     if len(engines) < 2:
-        raise NotAvailable("demo: needs NSCD and at least one MD engine")
+        raise NotAvailable("demo: needs NSCD and LAMMPS")
     load_scene(DEFAULT_SCENE_PATH, args.set or [])  # bad --set: exit 2 before anything is written
     if out.exists() and args.force:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
+    sets = [f"run.strain={DEMO_STRAIN!r}"] + list(args.set or [])
     text = DEMO_SWEEP.format(base=json.dumps(str(DEFAULT_SCENE_PATH)), engines=json.dumps(engines),
-                             sets=json.dumps(list(args.set or [])),
+                             sets=json.dumps(sets), replicas=DEMO_REPLICAS,
                              values=json.dumps(list(DEMO_INERTIAL_NUMBERS)))
     sweep_file = out / "demo_sweep.toml"
     sweep_file.write_text(text)
@@ -81,43 +98,51 @@ def cmd_demo(args) -> int:
     rep = judge(pairs, load_tolerances())
     cmd = "xval demo --out " + str(out) + "".join(f" --set {s}" for s in (args.set or []))
     page = write_report(rep, out / "report", command=cmd)
-    table = _demo_tables(pairs) + "\n\n" + _verdict_table(rep)
+    secs = time.perf_counter() - t0
+    head = (f"xval demo: the default scene (300 disks, e = 0.1, disc inertia) in {' and '.join(engines)} "
+            f"on {DEMO_REPLICAS} samples at I_e = {', '.join(f'{v:g}' for v in DEMO_INERTIAL_NUMBERS)}, "
+            f"strain {DEMO_STRAIN:g}; {len(pairs)} sample pairs, runs {secs / 60:.1f} min")
+    table = head + "\n\n" + _demo_tables(pairs) + "\n\n" + verdict_text(rep) + "\n\nreport: " + str(page)
     print(table)
     atomic_write_text(out / "demo.txt", table + "\n")
-    print(f"demo: {len(pairs)} pairs in {time.perf_counter() - t0:.0f} s; verdict {rep['verdict']}; "
-          f"report {page}", file=sys.stderr)
-    return EXIT_OK if rc == EXIT_OK else EXIT_FAIL
-
-
-def _verdict_table(rep: dict) -> str:
-    lines = [f"verdict: {rep['verdict']}"]
-    w = max([len(r["quantity"]) for r in rep["table"]] + [8])
-    for r in rep["table"]:
-        lines.append(f"  {r['quantity']:<{w}}  {r['engines']:<20} {r['status']:<13} {r['worst']['reason']}")
-    return "\n".join(lines)
+    if rc != 0:
+        print(f"demo: some runs failed (sweep exit {rc}); the verdict is over the runs that completed",
+              file=sys.stderr)
+        return EXIT_FAIL
+    return VERDICT_EXIT[rep["verdict"]]
 
 
 def _demo_tables(pairs) -> str:
-    """Per inertial number: every engine's summary values side by side."""
-    by_I: dict[float, dict[str, dict]] = {}
+    """Per inertial number: each engine's mean over its samples, +- the standard error of
+    that mean from the samples' scatter (the runs' own errors where there is one sample)."""
+    by_I: dict[float, dict[str, dict[str, dict]]] = {}
     for p in pairs:
         for r in (p.a, p.b):
-            by_I.setdefault(r.summary.get("I_nominal"), {})[r.engine] = r.summary
+            by_I.setdefault(r.summary.get("I_nominal"), {}).setdefault(r.engine, {})[r.label] = r.summary
     blocks = []
     for I in sorted(k for k in by_I if k is not None):
-        blocks.append(f"I_e = {I:g}\n" + _side_by_side(dict(sorted(
-            by_I[I].items(), key=lambda kv: ORDER[kv[0]]))))
+        eng = dict(sorted(by_I[I].items(), key=lambda kv: ORDER.get(kv[0], 9)))
+        n = max(len(v) for v in eng.values())
+        blocks.append(f"I_e = {I:g} (mean over {n} sample{'s' * (n > 1)} +- its scatter)\n"
+                      + _side_by_side(eng))
     return "\n\n".join(blocks)
 
 
-def _side_by_side(summaries: dict[str, dict]) -> str:
-    names = list(summaries)
+def _mean(summaries: list[dict], key: str) -> str:
+    x = np.array([float(s[key]) for s in summaries if isinstance(s.get(key), (int, float))])
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return "nan"
+    if len(x) == 1:
+        return fmt_value(float(x[0]), summaries[0].get(key + "_err"))
+    return fmt_value(float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))))
+
+
+def _side_by_side(by_engine: dict[str, dict[str, dict]]) -> str:
+    names = list(by_engine)
     w = 22
-    lines = ["quantity".ljust(18) + "".join(n.ljust(w) for n in names)]
-    for key, err in DEMO_KEYS:
-        row = key.ljust(18)
-        for n in names:
-            s = summaries[n]
-            row += (fmt_value(s.get(key), s.get(err)) if err else fmt_value(s.get(key))).ljust(w)
-        lines.append(row)
+    lines = ["quantity".ljust(20) + "".join(n.ljust(w) for n in names)]
+    for key in DEMO_KEYS:
+        lines.append(key.ljust(20) + "".join(_mean(list(by_engine[n].values()), key).ljust(w)
+                                             for n in names))
     return "\n".join(lines)
