@@ -18,6 +18,10 @@ Forms (docs/spec/method.md §6):
   z_0 - alpha_z I (alpha_z = -c1); meant for I below about 0.05
   (:data:`LINEAR_I_MAX`): more parameters need a wider range of I.
 * ``"mu_I"``: ``mu_0 + (mu_1 - mu_0) / (1 + I_0 / I)`` (three parameters).
+* ``"power"``: ``z_0 - alpha I^beta`` (three parameters; z(I) over a wide range of I).
+
+The linear form is what :mod:`compare.judge` compares; the others are there for
+curves over a wider range of I.
 
 Two engines' curves are compared through their parameters (difference and
 its covariance: :func:`parameter_difference`) and point by point at matched
@@ -50,11 +54,29 @@ def _mu_I(I, b):
     return b[0] + (b[1] - b[0]) / (1.0 + b[2] / I)
 
 
-#: name -> (model f(I, beta), parameter names, number of parameters)
+def _power(I, b):
+    return b[0] - b[1] * np.abs(I) ** b[2]  # |I|: ODR may try I < 0 while it moves the points
+
+
+#: name -> (model f(I, beta), parameter names)
 CURVE_FORMS = {
     "linear": (_linear, ("c0", "c1")),
     "mu_I": (_mu_I, ("mu_0", "mu_1", "I_0")),
+    "power": (_power, ("z_0", "alpha", "beta")),
 }
+
+
+def _start(form: str, I: np.ndarray, y: np.ndarray) -> list[float]:
+    """Starting parameters: a line fit, or the data's range for the three-parameter forms."""
+    if form == "mu_I":
+        return [float(y.min()), float(y.max()) + 0.1, float(np.median(I))]
+    if form == "power":  # beta = 1/2 through the points of smallest and largest I
+        lo, hi = int(np.argmin(I)), int(np.argmax(I))
+        r_lo, r_hi = math.sqrt(abs(I[lo])), math.sqrt(abs(I[hi]))
+        alpha = (y[lo] - y[hi]) / (r_hi - r_lo) if r_hi != r_lo else 0.0
+        return [float(y[lo] + alpha * r_lo), float(alpha), 0.5]
+    c1, c0 = np.polyfit(I, y, 1) if len(I) >= 2 else (0.0, float(y[0]))
+    return [c0, c1]
 
 
 @dataclass(frozen=True)
@@ -138,9 +160,9 @@ def fit_curve(I: Sequence[float], y: Sequence[float], sI: Sequence[float], sy: S
         rho ((P,) float64 | None): correlation of the errors of I and y per point.
         form (str): key of :data:`CURVE_FORMS`.
         I_max (float | None): leave out points above it (default: LINEAR_I_MAX
-            for "linear", none for "mu_I").
+            for "linear", none for the others).
         neff ((P,) float64 | None): effective sample counts of the points.
-        beta0 ((p,) float64 | None): starting parameters (default: a line fit).
+        beta0 ((p,) float64 | None): starting parameters (default: :func:`_start`).
 
     Returns:
         CurveFit: NaN parameters with a reason when there are too few points.
@@ -164,11 +186,7 @@ def fit_curve(I: Sequence[float], y: Sequence[float], sI: Sequence[float], sy: S
     n = len(I)
     if n < p + (1 if form != "linear" else 0) or (n >= 1 and np.ptp(I) == 0):
         return _nan_fit(form, n, f"{n} usable points for {p} parameters")
-    if beta0 is None:
-        c1, c0 = np.polyfit(I, y, 1) if n >= 2 else (0.0, float(y[0]))
-        beta0 = [c0, c1] if form == "linear" else [float(y.min()), float(y.max()) + 0.1,
-                                                    float(np.median(I))]
-    beta0 = np.asarray(beta0, np.float64)
+    beta0 = np.asarray(_start(form, I, y) if beta0 is None else beta0, np.float64)
     if np.any(r != 0):
         cov = np.empty((2, 2, n))
         cov[0, 0], cov[1, 1] = sI ** 2, sy ** 2

@@ -1,32 +1,31 @@
-"""Constitutive and wall-perturbation fits with parameter covariances (docs/spec/method.md §6).
+"""Wall-perturbation fits of layer-binned profiles, and a weighted least-squares helper
+(docs/spec/method.md §6).
 
-Every fit is a weighted least-squares fit (``scipy.optimize.curve_fit``):
-with ``sigma`` given, the covariance is absolute (``absolute_sigma=True``);
-without, it is scaled by the residual variance. Results are
-:class:`FitResult` objects (frozen; ``to_dict()``).
+* :func:`wall_profile_fits`: y from the centre of the gap,
+  ``z(y) = z* - 2 A (cosh(y / xi) - 1)`` and ``v_x(y) = v0 + c1 y + c2 xi sinh(y / xi)``,
+  gammadot* = c1 + c2 (docs/spec/method.md §6, sign erratum applied), fitted to the
+  window profiles of per-frame layer sums, errors by a block jackknife over frames
+  (used by :mod:`compare.analysis` for summary.json's ``xi_v``, ``xi_z`` and
+  ``z_profile_fit``);
+* :func:`layer_profile`: a window profile of per-frame layer sums with per-bin errors
+  from the correlated frame series;
+* :func:`fit` (``scipy.optimize.curve_fit``, results as :class:`FitResult`) and the
+  local viscosity ``eta(z) = eta* (z_0 - z*) / (z_0 - z)`` (:func:`local_viscosity`),
+  fitted by the rheology studies (:mod:`compare.studies.rheology`).
 
-Forms:
-
-* ``mu(I) = mu_0 + (mu_1 - mu_0) / (1 + I_0 / I)`` and, at small I, ``mu_0 + b I``;
-* ``phi(I) = phi_max - a I``; ``z(I) = z_0 - alpha_z I`` or ``z_0 - alpha I^beta``;
-* wall-perturbed profiles, y from the centre of the gap:
-  ``z(y) = z* - 2 A (cosh(y / xi) - 1)`` and
-  ``v_x(y) = c1 y + c2 xi sinh(y / xi)``, gammadot* = c1 + c2 (docs/spec/method.md §6,
-  sign erratum applied);
-* local viscosity ``eta(z) = eta* (z_0 - z*) / (z_0 - z)``.
+The constitutive curves mu(I), phi(I), z(I) are :mod:`compare.curves`' (errors in
+both variables).
 """
 from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
-__all__ = ["FitResult", "fit", "fit_mu_I", "fit_mu_I_linear", "fit_phi_I", "fit_z_I",
-           "fit_z_I_power", "fit_z_cosh", "fit_vx_sinh", "local_viscosity",
-           "mu_I", "z_cosh", "vx_sinh", "layer_profile", "wall_profile_fits"]
+__all__ = ["FitResult", "fit", "local_viscosity", "layer_profile", "wall_profile_fits"]
 
 
 @dataclass(frozen=True)
@@ -39,14 +38,12 @@ class FitResult:
         cov ((p, p) float64): covariance.
         chi2 (float): weighted sum of squared residuals.
         dof (int): degrees of freedom (points - parameters).
-        derived (dict[str, tuple[float, float]]): derived quantities (value, error).
     """
     names: tuple[str, ...]
     params: np.ndarray
     cov: np.ndarray
     chi2: float
     dof: int
-    derived: dict = field(default_factory=dict)
 
     @property
     def errors(self) -> np.ndarray:
@@ -65,13 +62,14 @@ class FitResult:
         d.update({n + "_err": float(e) for n, e in zip(self.names, self.errors)})
         d["cov"] = self.cov.tolist()
         d["chi2"], d["dof"] = self.chi2, self.dof
-        for k, (v, e) in self.derived.items():
-            d[k], d[k + "_err"] = v, e
         return d
 
 
 def fit(func, x, y, p0, names, sigma=None, bounds=(-np.inf, np.inf)) -> FitResult:
-    """Weighted least squares of ``y = func(x, *p)`` (module docstring).
+    """Weighted least squares of ``y = func(x, *p)``.
+
+    With ``sigma`` the covariance is absolute (``absolute_sigma=True``); without, it is
+    scaled by the residual variance.
 
     Args:
         func (callable): model.
@@ -109,107 +107,6 @@ def fit(func, x, y, p0, names, sigma=None, bounds=(-np.inf, np.inf)) -> FitResul
     r = y - func(x, *popt)
     chi2 = float(np.sum((r / s) ** 2)) if s is not None else float(np.sum(r ** 2))
     return FitResult(tuple(names), np.asarray(popt), np.asarray(pcov), chi2, len(x) - p)
-
-
-def mu_I(I, mu0, mu1, I0):
-    """mu(I) = mu_0 + (mu_1 - mu_0) / (1 + I_0 / I)."""
-    return mu0 + (mu1 - mu0) / (1.0 + I0 / np.asarray(I, np.float64))
-
-
-def fit_mu_I(I, mu, sigma=None, p0=(0.25, 0.6, 0.3)) -> FitResult:
-    """Fit mu(I) = mu_0 + (mu_1 - mu_0) / (1 + I_0 / I) (I_0 > 0)."""
-    return fit(mu_I, I, mu, p0, ("mu0", "mu1", "I0"), sigma,
-               bounds=([-np.inf, -np.inf, 1e-12], [np.inf, np.inf, np.inf]))
-
-
-def _line(x, c0, c1):
-    return c0 + c1 * np.asarray(x, np.float64)
-
-
-def fit_mu_I_linear(I, mu, sigma=None) -> FitResult:
-    """Fit mu(I) = mu_0 + b I (small I)."""
-    return fit(_line, I, mu, (float(np.nanmean(mu)), 0.0), ("mu0", "b"), sigma)
-
-
-def _dec(x, c0, c1):
-    return c0 - c1 * np.asarray(x, np.float64)
-
-
-def fit_phi_I(I, phi, sigma=None) -> FitResult:
-    """Fit phi(I) = phi_max - a I."""
-    return fit(_dec, I, phi, (float(np.nanmax(phi)), 0.0), ("phi_max", "a"), sigma)
-
-
-def fit_z_I(I, z, sigma=None) -> FitResult:
-    """Fit z(I) = z_0 - alpha_z I."""
-    return fit(_dec, I, z, (float(np.nanmax(z)), 0.0), ("z0", "alpha_z"), sigma)
-
-
-def _power(x, z0, alpha, beta):
-    return z0 - alpha * np.asarray(x, np.float64) ** beta
-
-
-def fit_z_I_power(I, z, sigma=None, p0=None) -> FitResult:
-    """Fit z(I) = z_0 - alpha I^beta (beta > 0)."""
-    p0 = p0 or (float(np.nanmax(z)), 1.0, 0.5)
-    return fit(_power, I, z, p0, ("z0", "alpha", "beta"), sigma,
-               bounds=([-np.inf, -np.inf, 1e-6], [np.inf, np.inf, 10.0]))
-
-
-def z_cosh(y, z_star, A, xi):
-    """z(y) = z* - 2 A (cosh(y / xi) - 1), y from the centre."""
-    return z_star - 2.0 * A * (np.cosh(np.asarray(y, np.float64) / xi) - 1.0)
-
-
-def fit_z_cosh(y, z, sigma=None, p0=None) -> FitResult:
-    """Fit the coordination profile z(y) = z* - 2 A (cosh(y / xi) - 1) (y from the centre, xi > 0).
-
-    Args:
-        y ((n,) float64): distance from the centre of the gap [m].
-        z ((n,) float64): coordination [-].
-        sigma ((n,) float64 | None): errors of z.
-        p0 (tuple | None): (z*, A, xi) start.
-
-    Returns:
-        FitResult: z_star, A, xi.
-    """
-    y = np.asarray(y, np.float64)
-    if p0 is None:
-        p0 = (float(np.nanmax(z)), 0.01, 0.25 * float(np.nanmax(np.abs(y))) or 1.0)
-    return fit(z_cosh, y, z, p0, ("z_star", "A", "xi"), sigma,
-               bounds=([-np.inf, -np.inf, 1e-12], [np.inf, np.inf, np.inf]))
-
-
-def vx_sinh(y, c1, c2, xi):
-    """v_x(y) = c1 y + c2 xi sinh(y / xi), y from the centre."""
-    y = np.asarray(y, np.float64)
-    return c1 * y + c2 * xi * np.sinh(y / xi)
-
-
-def fit_vx_sinh(y, v_x, sigma=None, p0=None) -> FitResult:
-    """Fit v_x(y) = c1 y + c2 xi sinh(y / xi); derived gammadot* = c1 + c2 with its error.
-
-    Args:
-        y ((n,) float64): distance from the centre [m].
-        v_x ((n,) float64): velocity [m/s] (zero mean at y = 0: subtract the centre velocity).
-        sigma ((n,) float64 | None): errors of v_x.
-        p0 (tuple | None): (c1, c2, xi) start.
-
-    Returns:
-        FitResult: c1, c2, xi; derived["gamma_dot_star"] = (c1 + c2, error).
-    """
-    y = np.asarray(y, np.float64)
-    v = np.asarray(v_x, np.float64)
-    if p0 is None:
-        ok = np.isfinite(v)
-        slope = float(np.polyfit(y[ok], v[ok], 1)[0]) if ok.sum() > 1 else 1.0
-        p0 = (slope, 0.1 * slope, 0.25 * float(np.nanmax(np.abs(y))) or 1.0)
-    r = fit(vx_sinh, y, v, p0, ("c1", "c2", "xi"), sigma,
-            bounds=([-np.inf, -np.inf, 1e-12], [np.inf, np.inf, np.inf]))
-    g = r.params[0] + r.params[1]
-    ge = math.sqrt(max(r.cov[0, 0] + r.cov[1, 1] + 2 * r.cov[0, 1], 0.0)) if np.all(np.isfinite(r.cov)) \
-        else math.nan
-    return FitResult(r.names, r.params, r.cov, r.chi2, r.dof, {"gamma_dot_star": (float(g), ge)})
 
 
 def local_viscosity(z, eta_star: float, z0: float, z_star: float):
@@ -501,7 +398,7 @@ def wall_profile_fits(y: np.ndarray, frames: dict[str, np.ndarray], half_gap: fl
     ``v_x(y) = v0 + c1 y + c2 xi sinh(y / xi)`` (gammadot* = c1 + c2, fitted directly) and
     ``z(y) = z* - 2 A (cosh(y / xi) - 1)``.
 
-    Method (README-ready):
+    Method:
 
     * profile of bin b: ratio of window sums (momentum / mass, contact counts / grains)
       at the bin's mean height (mass-weighted for v_x), its error from the bin's
@@ -516,10 +413,12 @@ def wall_profile_fits(y: np.ndarray, frames: dict[str, np.ndarray], half_gap: fl
       ``error_status`` when fewer than ``MIN_FIT_BLOCKS`` blocks fit. The WLS
       errors, which take the bins as independent, are kept as ``*_err_wls``;
     * ``status``: "ok", or why xi is not identified ("unidentifiable: xi beyond
-      h/2", "... below the bin width", "... amplitude within 2 errors of 0",
-      "ill-conditioned: ...", "too few bins: ..."); then xi, the amplitude (and c1)
-      are NaN and their fitted values kept as ``*_raw``. gammadot* (the central slope)
-      stays defined when xi is not.
+      h/2", "unidentifiable: xi below ``MIN_XI_BINS`` bin widths", "unidentifiable:
+      wall perturbation ... within ``MIN_AMPLITUDE_SIGMAS`` errors of 0",
+      "ill-conditioned: ..." (condition number, or a xi error over
+      ``MAX_XI_REL_ERR`` xi), "fit failed", "too few bins: ..."); then xi and the
+      amplitudes (c1 and c2, or A) are NaN and their fitted values kept as ``*_raw``.
+      gammadot* (the central slope) stays defined when xi is not.
 
     Args:
         y ((B,) float64): bin centres from the centre of the gap [m].

@@ -75,6 +75,31 @@ def test_mu_of_I_form():
         assert abs(e.value - want) < 3 * e.err, (name, e)
 
 
+def _within(fit, truth, k=3.0):
+    for name, want in truth.items():
+        e = fit.param(name)
+        assert np.isfinite(e.err) and e.err > 0 and abs(e.value - want) < k * e.err, (name, e, want)
+
+
+def test_phi_and_z_linear_and_z_power_forms():
+    """phi_max - a I and z_0 - alpha_z I as the linear form (c0, c1 = -a), and
+    z_0 - alpha I^beta (docs/spec/method.md §6) recovered inside 3 errors."""
+    rng = np.random.default_rng(2)
+    I = np.linspace(0.002, 0.05, 15)
+    sI, s = 1e-3 * I, np.full(len(I), 0.002)
+    phi = fit_curve(I, 0.83 - 0.4 * I + s * rng.standard_normal(len(I)), sI, s)
+    _within(phi, {"c0": 0.83, "c1": -0.4})
+    sz = np.full(len(I), 0.01)
+    z = fit_curve(I, 3.9 - 12.0 * I + sz * rng.standard_normal(len(I)), sI, sz)
+    _within(z, {"c0": 3.9, "c1": -12.0})
+    zp = fit_curve(I, 3.9 - 5.0 * I ** 0.6 + sz * rng.standard_normal(len(I)), sI, sz, form="power")
+    assert zp.success and zp.n == 15 and zp.dof == 12 and zp.names == ("z_0", "alpha", "beta")
+    _within(zp, {"z_0": 3.9, "alpha": 5.0, "beta": 0.6})
+    # the power law is not a line: the linear form misses it (chi2 far above its dof)
+    lin = fit_curve(I, 3.9 - 5.0 * I ** 0.6, sI, np.full(len(I), 1e-3))
+    assert lin.chi2 > 50 * lin.dof
+
+
 def test_predict_error_is_the_propagated_covariance():
     rng = np.random.default_rng(1)
     sI, sy = 0.1 * I_PTS, np.full(6, 0.004)

@@ -1,4 +1,5 @@
-"""compare.fits: synthetic noisy data, parameters recovered inside their error bars."""
+"""compare.fits: the wall-perturbation fits of layer-binned profiles and the least-squares helper, on
+synthetic data with known answers (the constitutive curves are tests/unit/test_compare_curves.py's)."""
 from __future__ import annotations
 
 import numpy as np
@@ -14,66 +15,32 @@ def _check(res, truth, k=3.0):
         assert abs(res[name] - val) < k * err, (name, res[name], val, err)
 
 
-def test_mu_I_full_and_linear():
-    rng = np.random.default_rng(1)
-    I = np.geomspace(1e-3, 0.5, 25)
-    s = np.full(len(I), 0.004)
-    mu = fits.mu_I(I, 0.26, 0.62, 0.28) + s * rng.standard_normal(len(I))
-    r = fits.fit_mu_I(I, mu, s)
-    _check(r, {"mu0": 0.26, "mu1": 0.62, "I0": 0.28})
-    assert r.dof == 22 and r.chi2 / r.dof < 2.0
-    small = I < 0.03
-    lin = fits.fit_mu_I_linear(I[small], 0.26 + 1.2 * I[small] + s[small] * rng.standard_normal(small.sum()),
-                               s[small])
-    _check(lin, {"mu0": 0.26, "b": 1.2})
-
-
-def test_phi_and_z_of_I():
-    rng = np.random.default_rng(2)
-    I = np.linspace(0.002, 0.05, 15)
-    s = np.full(len(I), 0.002)
-    _check(fits.fit_phi_I(I, 0.83 - 0.4 * I + s * rng.standard_normal(len(I)), s),
-           {"phi_max": 0.83, "a": 0.4})
-    sz = np.full(len(I), 0.01)
-    _check(fits.fit_z_I(I, 3.9 - 12.0 * I + sz * rng.standard_normal(len(I)), sz),
-           {"z0": 3.9, "alpha_z": 12.0})
-    zp = 3.9 - 5.0 * I ** 0.6 + sz * rng.standard_normal(len(I))
-    _check(fits.fit_z_I_power(I, zp, sz), {"z0": 3.9, "alpha": 5.0, "beta": 0.6})
-
-
-def test_wall_profiles_cosh_and_sinh():
+def test_weighted_fit_recovers_the_parameters():
     rng = np.random.default_rng(3)
-    y = np.linspace(-0.3, 0.3, 61)  # m from the centre
-    sz = np.full(len(y), 0.01)
-    z = fits.z_cosh(y, 3.6, 0.02, 0.08) + sz * rng.standard_normal(len(y))
-    _check(fits.fit_z_cosh(y, z, sz), {"z_star": 3.6, "A": 0.02, "xi": 0.08})
-    sv = np.full(len(y), 2e-4)
-    c1, c2, xi = 0.8, 0.3, 0.1
-    v = fits.vx_sinh(y, c1, c2, xi) + sv * rng.standard_normal(len(y))
-    r = fits.fit_vx_sinh(y, v, sv)
-    _check(r, {"c1": c1, "c2": c2, "xi": xi})
-    g, ge = r.derived["gamma_dot_star"]
-    assert abs(g - (c1 + c2)) < 3 * ge
-    # the form's slope at the centre is c1 + c2 (docs/spec/method.md §6 erratum)
-    eps = 1e-7
-    slope0 = (fits.vx_sinh(eps, c1, c2, xi) - fits.vx_sinh(-eps, c1, c2, xi)) / (2 * eps)
-    assert slope0 == pytest.approx(c1 + c2, rel=1e-6)
+    z = np.linspace(3.0, 3.9, 30)
+    s = np.full(len(z), 0.05)
+    eta = fits.local_viscosity(z, 2.0, 4.0, 3.5) * (1 + s * rng.standard_normal(len(z)))
+    r = fits.fit(lambda zz, es, z0: fits.local_viscosity(zz, es, z0, 3.5), z, eta, (1.0, 4.5),
+                 ("eta_star", "z0"), sigma=s * eta)
+    _check(r, {"eta_star": 2.0, "z0": 4.0})
+    assert r.dof == 28 and r.chi2 / r.dof < 2.0
     d = r.to_dict()
-    assert d["gamma_dot_star"] == g and len(d["cov"]) == 3
+    assert d["z0"] == r["z0"] and d["z0_err"] == r.error("z0") and len(d["cov"]) == 2
 
 
 def test_unweighted_fit_scales_covariance():
     rng = np.random.default_rng(4)
     I = np.linspace(0.0, 0.1, 200)
     phi = 0.8 - 0.5 * I + 0.003 * rng.standard_normal(len(I))
-    r = fits.fit_phi_I(I, phi)
+    r = fits.fit(lambda x, c0, a: c0 - a * x, I, phi, (0.7, 0.0), ("phi_max", "a"))
     _check(r, {"phi_max": 0.8, "a": 0.5})
     assert r.error("phi_max") < 0.003  # from the residuals, not a unit sigma
 
 
 def test_too_few_points_gives_nan():
-    r = fits.fit_z_cosh([0.0, 0.1], [3.0, 2.9])
-    assert np.all(np.isnan(r.params))
+    r = fits.fit(lambda x, a, b, c: a + b * x + c * x ** 2, [0.0, 0.1], [3.0, 2.9], (3.0, 0.0, 0.0),
+                 ("a", "b", "c"))
+    assert np.all(np.isnan(r.params)) and r.dof == -1
 
 
 def test_local_viscosity():
@@ -84,7 +51,7 @@ def test_local_viscosity():
 
 
 # --------------------------------------------------------------------------
-# wall-perturbation fits of layer-binned profiles (issue 11 §2)
+# wall-perturbation fits of layer-binned profiles
 # --------------------------------------------------------------------------
 
 D = 0.015  # grain diameter [m]
@@ -111,24 +78,6 @@ def test_wall_fits_recover_exact_profiles(h_d, xi_d):
     assert z["xi"] == pytest.approx(t["xi_z"], rel=0.10)
     assert z["z_star"] == pytest.approx(t["z_star"], rel=0.01)
     assert v["c1"] + v["c2"] == pytest.approx(v["gamma_dot_star"])
-
-
-def test_smoothed_profile_fit_is_biased():
-    """Why the fits moved to the layer bins: the old path (Gaussian-smoothed profile, l = 1.5 d,
-    truncated at the walls, 1 d margin) misses xi on exact profiles."""
-    from compare import coarse, synthetic as syn
-    bad = 0
-    for h_d, xi_d in ((30, 3), (50, 5), (60, 8)):
-        t = syn.wall_profile_truth(h_d * D, D, xi_d * D)
-        grid = coarse.profile_grid(-0.5 * t["h"], 0.5 * t["h"], 1.5 * D, 4)
-        p = syn.cg_wall_profile(t, grid, 1.5 * D, n_points=4000)
-        sel = np.abs(grid) <= 0.5 * t["h"] - D
-        with np.errstate(over="ignore"):
-            rv = fits.fit_vx_sinh(grid[sel], p["v_x"][sel] - np.interp(0.0, grid, p["v_x"]))
-            rz = fits.fit_z_cosh(grid[sel], p["z"][sel])
-        bad += abs(rv["xi"] / t["xi_v"] - 1) > 0.1
-        bad += abs(rz["xi"] / t["xi_z"] - 1) > 0.1
-    assert bad == 6
 
 
 def test_wall_fit_errors_cover_the_truth_noisy():
