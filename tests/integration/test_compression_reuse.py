@@ -1,0 +1,125 @@
+"""One compression per key (xval.compression_store): a run that starts its shear
+from a stored compression writes the trajectory of a run that compressed itself,
+bit for bit; a changed key compresses afresh; a corrupt entry is refused and
+rebuilt. NSCD on 40 disks (about 1 s a run), LAMMPS on the pipeline's tiny scene."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from xval.engine_api import RunOptions
+from xval.scene import scene_from_toml
+from xval.trajectory import open_trajectory
+
+from ..conftest import BASE_SCENE
+
+NSCD_TINY = ["particles.n=40", "geometry.height=9", "geometry.length=10", "run.strain=0.1",
+             "run.output_every=0.02"]
+
+
+def assert_same_trajectory(a_dir, b_dir, tables=()):
+    """Every series row, table row and frame equal bit for bit; the headers may differ."""
+    with open_trajectory(a_dir / "trajectory.h5") as a, open_trajectory(b_dir / "trajectory.h5") as b:
+        sa, sb = a.series(), b.series()
+        assert set(sa) == set(sb) and len(sa["step"]) == len(sb["step"])
+        for k in sa:
+            assert np.array_equal(sa[k], sb[k], equal_nan=True), k
+        for name in tables:
+            ta, tb = a.table(name), b.table(name)
+            for k in ta:
+                assert np.array_equal(ta[k], tb[k], equal_nan=True), (name, k)
+        assert a.n_frames == b.n_frames and np.array_equal(a.stage, b.stage)
+        for k in range(a.n_frames):
+            fa, fb = a.frame(k), b.frame(k)
+            for f in ("position", "velocity", "angular_velocity", "top_shift", "top_velocity"):
+                assert np.array_equal(getattr(fa, f), getattr(fb, f)), (k, f)
+            for c in fa.contacts:
+                assert np.array_equal(fa.contacts[c], fb.contacts[c]), (k, c)
+
+
+@pytest.fixture(scope="module")
+def nscd_runs(tmp_path_factory):
+    """Without a store; compressing into a store; reusing it at another I_e; reusing it."""
+    import nscd.simulation as sim
+    root = tmp_path_factory.mktemp("reuse_nscd")
+    store = str(root / "store")
+    sc = scene_from_toml(BASE_SCENE, NSCD_TINY)
+    runs = {"plain": sim.run(sc, root / "plain", RunOptions(quiet=True)),
+            "fresh": sim.run(sc, root / "fresh", RunOptions(quiet=True, compression_cache=store)),
+            "other_I": sim.run(sc.replace(**{"loading.inertial_number": 0.02}), root / "other_I",
+                               RunOptions(quiet=True, compression_cache=store)),
+            "reused": sim.run(sc, root / "reused", RunOptions(quiet=True, compression_cache=store))}
+    return sc, root, runs
+
+
+def test_nscd_shear_from_the_store_is_the_fresh_shear_bit_for_bit(nscd_runs):
+    sc, root, r = nscd_runs
+    assert r["fresh"].compression["reused"] is False and r["plain"].compression == {}
+    assert r["reused"].compression["reused"] is True and r["other_I"].compression["reused"] is True
+    assert r["reused"].compression["key"] == r["fresh"].compression["key"] == r["other_I"].compression["key"]
+    assert r["reused"].compression["stored_time_s"] == r["fresh"].compression_time_s
+    assert r["reused"].compression_time_s < r["fresh"].compression_time_s
+    assert_same_trajectory(root / "fresh", root / "reused", tables=("solver_steps",))
+    assert_same_trajectory(root / "plain", root / "fresh", tables=("solver_steps",))  # the store changes nothing
+    assert r["other_I"].h0 == r["fresh"].h0 and r["other_I"].wall_speed != r["fresh"].wall_speed
+    with open_trajectory(root / "other_I" / "trajectory.h5") as t:
+        assert t.scene_hash == sc.replace(**{"loading.inertial_number": 0.02}).scene_hash()
+
+
+def test_nscd_changed_key_recompresses_and_a_corrupt_entry_is_rebuilt(nscd_runs, tmp_path):
+    import nscd.simulation as sim
+    sc, root, r = nscd_runs
+    store = root / "store"
+    key = r["fresh"].compression["key"]
+    # another compression setting: another key, compressed afresh
+    res = sim.run(sc.replace(**{"compression.max_wall_speed": 0.3}), tmp_path / "v",
+                  RunOptions(quiet=True, compression_cache=str(store)))
+    assert res.compression["reused"] is False and res.compression["key"] != key
+    # a corrupted state file: refused, moved aside, recompressed; the same shear
+    f = store / key / sim.STORE_STATE
+    b = bytearray(f.read_bytes())
+    b[len(b) // 2] ^= 0xFF
+    f.write_bytes(bytes(b))
+    res = sim.run(sc, tmp_path / "c", RunOptions(quiet=True, compression_cache=str(store)))
+    assert res.compression["reused"] is False and "sha256" in res.compression["refused"]
+    assert list(store.glob(f".refused-{key}-*"))
+    assert_same_trajectory(root / "fresh", tmp_path / "c", tables=("solver_steps",))
+    res = sim.run(sc, tmp_path / "d", RunOptions(quiet=True, compression_cache=str(store)))
+    assert res.compression["reused"] is True and res.compression["refused"] is None
+
+
+def test_nscd_resume_of_a_reused_run_keeps_its_record(nscd_runs, tmp_path, monkeypatch):
+    """A reused run interrupted in its shear resumes to the same trajectory and
+    still says that its compression came from the store."""
+    import nscd.simulation as sim
+    sc, root, r = nscd_runs
+    s = sc.replace(**{"nscd.checkpoint_every": 0.04})
+    ref = sim.run(s, tmp_path / "ref", RunOptions(quiet=True))
+    opts = RunOptions(quiet=True, compression_cache=str(root / "store"))
+    monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", 2)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(s, tmp_path / "run", opts)
+    monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", None)
+    res = sim.run(s, tmp_path / "run", RunOptions(quiet=True, resume=True,
+                                                  compression_cache=str(root / "store")))
+    assert res.compression["reused"] is True and ref.h0 == res.h0
+    assert_same_trajectory(tmp_path / "ref", tmp_path / "run", tables=("solver_steps",))
+
+
+@pytest.mark.needs_lammps
+def test_lammps_shear_from_the_store_is_the_fresh_shear_bit_for_bit(tmp_path):
+    """LAMMPS stores its compression and reloads from it; a reuse at the same scene
+    writes the same trajectory bit for bit (series, frames, energy rows)."""
+    from md_reference import lammps as L
+    if not L.available():
+        pytest.skip("PyPI lammps (with mpich) not importable")
+    from tests.integration.test_lammps_pipeline import TINY
+    sc = scene_from_toml(TINY, ["run.strain=0.2"])
+    store = str(tmp_path / "store")
+    a = L.run(sc, tmp_path / "fresh", RunOptions(quiet=True, compression_cache=store))
+    b = L.run(sc, tmp_path / "reused", RunOptions(quiet=True, compression_cache=store))
+    assert a.compression["reused"] is False and b.compression["reused"] is True
+    assert a.compression["key"] == b.compression["key"] and a.h0 == b.h0
+    assert b.compression_time_s < 0.5 * a.compression_time_s
+    assert_same_trajectory(tmp_path / "fresh", tmp_path / "reused", tables=("energy_samples",))
+    assert not list((tmp_path / "reused").glob("restart_*"))     # intermediates removed

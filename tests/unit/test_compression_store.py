@@ -1,0 +1,160 @@
+"""The compression store (xval.compression_store): keys, entries, corruption, locking."""
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+
+import numpy as np
+import pytest
+
+from xval import compression_store as CS
+from xval.sample import make_sample
+from xval.settle import settle_ke_scale
+
+
+def _inputs(scene, physics=None):
+    return CS.key_inputs(scene, "nscd", physics or {"dt": scene.nscd.dt}, {"xval": "1"})
+
+
+def _key(scene, physics=None):
+    return CS.compression_key(_inputs(scene, physics))
+
+
+@pytest.mark.parametrize("override", [
+    "scene.seed=4", "particles.n=61", "particles.friction=0.3", "particles.restitution=0.2",
+    "walls.roughness_ratio=0.4", "geometry.height=13", "compression.max_wall_speed=0.3",
+    "compression.settle_tolerance=2e-3", "compression.max_time=4", "compression.pressure=2e4",
+    "loading.pressure=2e4", "run.series_every=20"])
+def test_every_compression_input_changes_the_key(make_scene, override):
+    assert _key(make_scene(override)) != _key(make_scene())
+
+
+@pytest.mark.parametrize("override", [
+    "loading.inertial_number=0.05", "run.strain=0.5", "run.output_every=0.02", "scene.name=other",
+    "run.z_window=0.01", "run.unsettled=\"shear\""])
+def test_shear_only_settings_share_the_key(make_scene, override):
+    assert _key(make_scene(override)) == _key(make_scene())
+
+
+def test_engine_physics_and_versions_change_the_key(make_scene):
+    s = make_scene()
+    k = _key(s)
+    assert CS.compression_key(CS.key_inputs(s, "nscd", {"dt": 2e-4}, {"xval": "1"})) != k
+    assert CS.compression_key(CS.key_inputs(s, "nscd", {"dt": 1e-4}, {"xval": "2"})) != k
+    assert CS.compression_key(CS.key_inputs(s, "lammps", {"dt": 1e-4}, {"xval": "1"})) != k
+
+
+def test_settle_scale_does_not_follow_the_inertial_number(make_scene):
+    """The settle rule's KE scale is taken at a fixed I (so the compression is shared),
+    and equals the run's own 1/2 M v(h)^2 at I_e = 0.01 (the default scene unchanged)."""
+    a, b = make_scene("loading.inertial_number=0.01"), make_scene("loading.inertial_number=0.05")
+    smp = make_sample(a)
+    rho = a.particles.density
+    assert settle_ke_scale(a, smp, rho, 0.2) == settle_ke_scale(b, smp, rho, 0.2)
+    m = float(np.sum(rho * np.pi * smp.radius ** 2))
+    assert settle_ke_scale(a, smp, rho, 0.2) == 0.5 * m * a.wall_speed(0.2) ** 2
+
+
+def _payload(tmp_path, text=b"state"):
+    f = tmp_path / "payload.bin"
+    f.write_bytes(text)
+    return {"state.bin": f}
+
+
+def test_put_then_get_returns_the_files_and_facts(tmp_path, make_scene):
+    store = CS.CompressionStore(tmp_path / "store")
+    s = make_scene()
+    key, inputs = _key(s), _inputs(s)
+    assert store.get(key) == (None, None)
+    e = store.put(key, inputs, "nscd", _payload(tmp_path), {"h0": 0.1})
+    assert e.file("state.bin").read_bytes() == b"state" and e.facts == {"h0": 0.1}
+    got, why = store.get(key)
+    assert why is None and got.path == e.path and got.manifest["inputs"]["seed"] == s.scene.seed
+    assert not list(store.root.glob(".tmp-*"))            # staged, then renamed into place
+
+
+@pytest.mark.parametrize("damage", ["flip", "truncate", "missing", "manifest", "foreign"])
+def test_a_corrupt_entry_is_refused_moved_aside_and_rebuilt(tmp_path, make_scene, damage):
+    store = CS.CompressionStore(tmp_path / "store")
+    s = make_scene()
+    key, inputs = _key(s), _inputs(s)
+    e = store.put(key, inputs, "nscd", _payload(tmp_path, b"0123456789"), {})
+    f = e.file("state.bin")
+    if damage == "flip":
+        f.write_bytes(b"0123456788")
+    elif damage == "truncate":
+        f.write_bytes(b"01234")
+    elif damage == "missing":
+        f.unlink()
+    elif damage == "manifest":
+        (e.path / CS.MANIFEST).write_text("{not json")
+    else:                                               # a manifest whose inputs are another key's
+        man = json.loads((e.path / CS.MANIFEST).read_text())
+        man["inputs"]["seed"] += 1
+        (e.path / CS.MANIFEST).write_text(json.dumps(man))
+    got, why = store.get(key)
+    assert got is None and why
+    assert not (store.root / key).exists() and list(store.root.glob(f".refused-{key}-*"))
+    e2 = store.put(key, inputs, "nscd", _payload(tmp_path, b"0123456789"), {})
+    assert store.get(key)[0].file("state.bin").read_bytes() == b"0123456789" and e2.key == key
+
+
+def test_a_second_writer_keeps_the_first_entry(tmp_path, make_scene):
+    store = CS.CompressionStore(tmp_path / "store")
+    s = make_scene()
+    key, inputs = _key(s), _inputs(s)
+    store.put(key, inputs, "nscd", _payload(tmp_path, b"first"), {"n": 1})
+    e = store.put(key, inputs, "nscd", _payload(tmp_path, b"second"), {"n": 2})
+    assert e.facts == {"n": 1} and not list(store.root.glob(".tmp-*"))
+
+
+def _hold_lock(root, key, ready, seconds):
+    store = CS.CompressionStore(root)
+    with store.lock(key):
+        ready.set()
+        time.sleep(seconds)
+
+
+def test_the_lock_makes_a_second_run_wait(tmp_path):
+    """A run holding a key's lock (compressing it) makes another wait on it."""
+    ctx = mp.get_context("fork")
+    ready = ctx.Event()
+    p = ctx.Process(target=_hold_lock, args=(str(tmp_path), "k", ready, 1.0))
+    p.start()
+    try:
+        assert ready.wait(20)
+        t0 = time.perf_counter()
+        with CS.CompressionStore(tmp_path).lock("k"):
+            waited = time.perf_counter() - t0
+    finally:
+        p.join(20)
+    assert waited > 0.5
+
+
+def test_cache_directory_resolution(monkeypatch, tmp_path):
+    monkeypatch.delenv(CS.ENV_CACHE, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert CS.resolve_cache_dir(None) == str(tmp_path / "xval" / "compressed")
+    assert CS.resolve_cache_dir(str(tmp_path / "x")) == str(tmp_path / "x")
+    assert CS.resolve_cache_dir("off") is None
+    monkeypatch.setenv(CS.ENV_CACHE, "off")
+    assert CS.resolve_cache_dir(None) is None
+    assert CS.resolve_cache_dir(str(tmp_path / "y")) == str(tmp_path / "y")   # the option wins
+    monkeypatch.setenv(CS.ENV_CACHE, str(tmp_path / "z"))
+    assert CS.resolve_cache_dir(None) == str(tmp_path / "z")
+
+
+def test_restamp_gives_the_copy_this_runs_header(tmp_path, make_scene):
+    from xval.trajectory import TrajectoryWriter, open_trajectory
+    a, b = make_scene(), make_scene("loading.inertial_number=0.05", "scene.name=b", "run.z_window=0.01")
+    smp = make_sample(a)
+    w = TrajectoryWriter.create(tmp_path / "t.h5", a, smp, engine="nscd", versions={"xval": "1"})
+    w.write_series(np.array([10, 20]), np.array([0.1, 0.2]), h=np.array([1.0, 2.0]))
+    w.close()
+    CS.restamp_trajectory(tmp_path / "t.h5", b, smp, "nscd", {"xval": "2"})
+    with open_trajectory(tmp_path / "t.h5", allow_incomplete=True) as t:
+        assert t.scene_hash == b.scene_hash() and t.scene().name == "b"
+        assert t.versions == {"xval": "2"} and t.window_strain == 0.01
+        assert t.n_series == 2 and list(t.series()["h"]) == [1.0, 2.0] and not t.complete
