@@ -80,6 +80,33 @@ def test_wall_fits_recover_exact_profiles(h_d, xi_d):
     assert v["c1"] + v["c2"] == pytest.approx(v["gamma_dot_star"])
 
 
+def test_a_fit_of_the_smoothed_profile_misses_xi():
+    """Why the wall fits use the layer bins (compare/README.md's table): a least-squares fit
+    of the same forms to the Gaussian-smoothed profile (l = 1.5 d, truncated at the walls,
+    1 d margin) misses xi by more than 10 % on exact profiles."""
+    from compare import coarse, synthetic as syn
+    cosh = lambda y, zs, A, xi: zs - 2.0 * A * (np.cosh(y / xi) - 1.0)  # noqa: E731
+    sinh = lambda y, c1, c2, xi: c1 * y + c2 * xi * np.sinh(y / xi)  # noqa: E731
+    pos = ([-np.inf, -np.inf, 1e-12], [np.inf, np.inf, np.inf])
+    bad = 0
+    for h_d, xi_d in ((30, 3), (50, 5), (60, 8)):
+        t = syn.wall_profile_truth(h_d * D, D, xi_d * D)
+        grid = coarse.profile_grid(-0.5 * t["h"], 0.5 * t["h"], 1.5 * D, 4)
+        p = syn.cg_wall_profile(t, grid, 1.5 * D, n_points=4000)
+        sel = np.abs(grid) <= 0.5 * t["h"] - D
+        y = grid[sel]
+        v = p["v_x"][sel] - np.interp(0.0, grid, p["v_x"])
+        slope = float(np.polyfit(y, v, 1)[0])
+        with np.errstate(over="ignore"):
+            rv = fits.fit(sinh, y, v, (slope, 0.1 * slope, 0.25 * np.max(np.abs(y))), ("c1", "c2", "xi"),
+                          bounds=pos)
+            rz = fits.fit(cosh, y, p["z"][sel], (np.max(p["z"][sel]), 0.01, 0.25 * np.max(np.abs(y))),
+                          ("z_star", "A", "xi"), bounds=pos)
+        bad += abs(rv["xi"] / t["xi_v"] - 1) > 0.1
+        bad += abs(rz["xi"] / t["xi_z"] - 1) > 0.1
+    assert bad == 6
+
+
 def test_wall_fit_errors_cover_the_truth_noisy():
     """Time-correlated noise (tau = 5 frames, per bin and a common slope fluctuation): the
     block-jackknife errors cover the truth and are not absurd."""
