@@ -56,7 +56,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from md_reference import lammps as L  # noqa: E402
-from md_reference import liggghts as G  # noqa: E402
+from md_reference.lammps import input as LI  # noqa: E402
+from md_reference.lammps import launch as LL  # noqa: E402
+from md_reference.lammps import pipeline as LP  # noqa: E402
 from md_reference.mapping import (data_file_text, float_text, protocol_timings,  # noqa: E402
                                   soft_contact_parameters)
 from xval.engine_api import RunOptions  # noqa: E402
@@ -311,7 +313,9 @@ class TiledProtocol:
 def _lammps_tiled_driver(out: Path) -> int:
     """Body of ``bench_md.py --lammps-tiled-driver DIR`` (every MPI rank): the
     pipeline's LAMMPS driver with the tiled sample and no compression stage."""
-    from md_reference import lammps_driver as D
+    from md_reference.lammps import adapter as LA
+    from md_reference.lammps import driver as D
+    from md_reference.protocol import BlowUp
     from xval.sample import Sample
 
     z = np.load(out / TILED_STATE)
@@ -323,27 +327,27 @@ def _lammps_tiled_driver(out: Path) -> int:
     from xval.engine_api import atomic_write_text
     from xval.scene import scene_from_toml
     os.chdir(out)
-    job = json.loads((out / L.JOB_FILE).read_text())
+    job = json.loads((out / LI.JOB_FILE).read_text())
     eng = None
     try:
         scene = scene_from_toml(job["scene_toml"])
         params = soft_contact_parameters(scene, "lammps")
         timings = _pt(scene, params)
-        eng = D.LammpsEngine(out, scene, sample, params, timings)
+        eng = LA.LammpsEngine(out, scene, sample, params, timings)
         proto = TiledProtocol(eng, scene, sample, params, timings, out, resume=False,
                               versions=job.get("versions", {}), quiet=True)
         st = proto.run()
         if eng.root:
-            atomic_write_text(out / L.RESULT_FILE,
+            atomic_write_text(out / LI.RESULT_FILE,
                               json.dumps(D.result_dict(st, scene, proto.nbody, eng.nranks)))
         # a collective call after rank 0's last frame and result.json: without it
         # rank 1 exits first and mpiexec ends rank 0 mid-write (seen at N = 16000)
         eng.close()
         return 0
     except BaseException as e:  # noqa: BLE001
-        msg = ("physical: " + str(e)) if isinstance(e, D.BlowUp) else D._lammps_message(e)
+        msg = ("physical: " + str(e)) if isinstance(e, BlowUp) else D._lammps_message(e)
         if eng is None or eng.root:
-            (out / L.ERROR_FILE).write_text(msg + "\n")
+            (out / LI.ERROR_FILE).write_text(msg + "\n")
         sys.stderr.write(f"bench_md tiled driver: {msg}\n")
         sys.stderr.flush()
         os._exit(1)
@@ -363,25 +367,25 @@ def tiled_lammps(scene, state: dict, out: Path, ranks: int) -> dict:
     timings = protocol_timings(scene, params)
     s = state["sample"]
     _write_tiled_inputs(out, scene, state, "lammps")
-    (out / L.DATA_FILE).write_text(data_file_text(scene, s, params)
+    (out / LI.DATA_FILE).write_text(data_file_text(scene, s, params)
                                    + velocities_section(state["velocity"], state["omega"]))
-    (out / L.INPUT_FILE).write_text(L.input_script(scene, s, params, timings))
-    versions = L._engine_versions()
-    (out / L.JOB_FILE).write_text(json.dumps({"scene_toml": scene.to_toml(), "resume": False,
+    (out / LI.INPUT_FILE).write_text(LI.input_script(scene, s, params, timings))
+    versions = LP._engine_versions()
+    (out / LI.JOB_FILE).write_text(json.dumps({"scene_toml": scene.to_toml(), "resume": False,
                                               "quiet": True, "mpi": ranks, "versions": versions}))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--lammps-tiled-driver", str(out)]
     if ranks > 1:
-        cmd = [str(L.mpiexec_path()), "-n", str(ranks)] + cmd
+        cmd = [str(LL.mpiexec_path()), "-n", str(ranks)] + cmd
     env = dict(os.environ, OMP_NUM_THREADS="1")
     env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=str(out), env=env, stdout=subprocess.DEVNULL)
     total = time.perf_counter() - t0
-    if proc.returncode != 0 or not (out / L.RESULT_FILE).exists():
-        err = out / L.ERROR_FILE
+    if proc.returncode != 0 or not (out / LI.RESULT_FILE).exists():
+        err = out / LI.ERROR_FILE
         raise RuntimeError("LAMMPS tiled run failed: " + (err.read_text().strip() if err.exists()
                                                           else f"exit {proc.returncode}"))
-    res = json.loads((out / L.RESULT_FILE).read_text())
+    res = json.loads((out / LI.RESULT_FILE).read_text())
     return {"steps": int(res["steps"]), "strain": float(res["strain"]),
             "shear_wall_s": float(res["wall_time_s"]), "engine_run_s": float(res["lammps_run_time_s"]),
             "setup_wall_s": float(res["compression_time_s"]), "total_wall_s": total,
@@ -394,7 +398,10 @@ def tiled_lammps(scene, state: dict, out: Path, ranks: int) -> dict:
 def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
     """One tiled run in LIGGGHTS (the pipeline's _Run with the tiled sample and
     the compression stage replaced by a zero-step start)."""
-    from md_reference import liggghts_input as lin
+    from md_reference.liggghts import input as lin
+    from md_reference.liggghts.adapter import LiggghtsEngine
+    from md_reference.liggghts.pipeline import _result
+    from md_reference.liggghts.restitution import measure_restitution
     from xval.trajectory import STAGE_COMPRESSION
     s = state["sample"]
     vel, om = state["velocity"], state["omega"]
@@ -406,13 +413,13 @@ def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
         params = soft_contact_parameters(scene, "liggghts")
         timings = _pt(scene, params)
         tables = lin.contact_tables(scene, s, params)
-        e_check = G.measure_restitution(scene, out / "restitution", params=params, tables=tables,
+        e_check = measure_restitution(scene, out / "restitution", params=params, tables=tables,
                                         sample=s)
         out.mkdir(parents=True, exist_ok=True)
         (out / "data.liggghts").write_text(data_file_text(
             scene, s, params, types=lin.atom_types(tables, s), n_types=tables.n_types)
             + velocities_section(vel, om))
-        eng = G.LiggghtsEngine(out, scene, s, params, timings, tables, mpi=ranks)
+        eng = LiggghtsEngine(out, scene, s, params, timings, tables, mpi=ranks)
         proto = TiledProtocol(eng, scene, s, params, timings, out, resume=False,
                               versions=base_versions(), quiet=True)
         try:
@@ -421,7 +428,7 @@ def tiled_liggghts(scene, state: dict, out: Path, ranks: int) -> dict:
         except BaseException:
             eng.kill()
             raise
-        return G._result(scene, params, timings, tables, st, proto.versions, e_check, ranks=ranks,
+        return _result(scene, params, timings, tables, st, proto.versions, e_check, ranks=ranks,
                          chunk_max=eng.chunk_limit(timings))
 
     params = soft_contact_parameters(scene, "liggghts")

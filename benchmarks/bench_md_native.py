@@ -13,7 +13,7 @@ Four ways, alternated ``--repeat`` times (the order reversed every other time):
 
 * ``pipeline_nowindow``: the shared protocol with the engine's adapter
   (benchmarks/bench_md.py tiled mode, k = 1): chunks (LAMMPS 100 steps, LIGGGHTS
-  :func:`md_reference.liggghts.LiggghtsEngine.chunk_limit`), series, overlap
+  :func:`md_reference.liggghts.adapter.LiggghtsEngine.chunk_limit`), series, overlap
   checks, frames with the step's own forces (LAMMPS: half-step velocities
   scattered for the dump), checkpoint at the start, XVAL_MD_WINDOW_EVERY=0; its
   ``shear_wall_s``. The headline: a default run records the window before every
@@ -56,10 +56,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_md as B  # noqa: E402
-from md_reference import lammps as L  # noqa: E402
 from md_reference import liggghts as G  # noqa: E402
-from md_reference import liggghts_input as lin  # noqa: E402
-from md_reference.liggghts_io import BINARY_ENV  # noqa: E402
+from md_reference.lammps import input as LI  # noqa: E402
+from md_reference.lammps import launch as LL  # noqa: E402
+from md_reference.liggghts import input as lin  # noqa: E402
+from md_reference.liggghts.launch import BINARY_ENV, liggghts_binary  # noqa: E402
 from md_reference.mapping import data_file_text, protocol_timings, soft_contact_parameters  # noqa: E402
 
 OUTPUT_EVERY = 0.01
@@ -96,8 +97,8 @@ def bare_lammps(scene, state: dict, out: Path, steps: int, frames: bool) -> dict
     (out / "data.lammps").write_text(data_file_text(scene, s, p)
                                      + B.velocities_section(state["velocity"], state["omega"]))
     spf = tm.steps_per_frame(scene, state["h"])
-    text = (L.setup_script(scene, s, p, tm, series_file="series_0.txt", strain_file="invh_0.txt")
-            + L.compression_script(tm) + L.shear_script(scene, scene.wall_speed(state["h"]), tm))
+    text = (LI.setup_script(scene, s, p, tm, series_file="series_0.txt", strain_file="invh_0.txt")
+            + LI.compression_script(tm) + LI.shear_script(scene, scene.wall_speed(state["h"]), tm))
     if frames:
         text += (f"dump fa all custom {spf} atoms.dump id x y vx vy omegaz c_img fx fy tqz\n"
                  "dump_modify fa format float %.17g\n"
@@ -107,11 +108,11 @@ def bare_lammps(scene, state: dict, out: Path, steps: int, frames: bool) -> dict
     text += f"run {steps}\n"
     (out / "in.bare").write_text(text)
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    L.load_mpi_library()
-    lib = Path(L.mpiexec_path()).parent.parent / "lib"
+    LL.load_mpi_library()
+    lib = Path(LL.mpiexec_path()).parent.parent / "lib"
     env["LD_LIBRARY_PATH"] = str(lib) + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
     t0 = time.perf_counter()
-    r = subprocess.run([str(L.lmp_executable()), "-in", "in.bare", "-log", "log.bare", "-screen", "none",
+    r = subprocess.run([str(LL.lmp_executable()), "-in", "in.bare", "-log", "log.bare", "-screen", "none",
                         "-nocite"], cwd=out, env=env, capture_output=True, text=True)
     total = time.perf_counter() - t0
     if r.returncode != 0:
@@ -137,7 +138,7 @@ def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool,
             + lin.compression_text(scene, tm, **files)
             + lin.shear_text(scene, tm, scene.wall_speed(state["h"]), series_file="series.1.txt",
                              overlap_file="overlaps.1.txt"))
-    if frames:   # the run's frame outputs (liggghts_input.frame_dump_text), every frame interval
+    if frames:   # the run's frame outputs (md_reference.liggghts.input.frame_dump_text), every frame interval
         c = lin.PAIR_LOCAL_COLUMNS
         cols = " ".join(f"c_cpl[{c[k]}]" for k in lin.FRAME_PAIR_COLUMNS)
         text += (f"dump fa all custom {spf} frame_atoms.bin {' '.join(lin.FRAME_ATOM_COLUMNS)}\n"
@@ -146,7 +147,7 @@ def bare_liggghts(scene, state: dict, out: Path, steps: int, frames: bool,
     text += f"run {steps}\n"
     (out / "in.bare").write_text(text)
     t0 = time.perf_counter()
-    r = subprocess.run([binary or G.liggghts_binary(), "-in", "in.bare", "-log", "log.bare",
+    r = subprocess.run([binary or liggghts_binary(), "-in", "in.bare", "-log", "log.bare",
                         "-echo", "none"], cwd=out, capture_output=True, text=True)
     total = time.perf_counter() - t0
     if r.returncode != 0:
@@ -220,7 +221,7 @@ def loop_instructions(scene, state: dict, steps: int, tmp: Path) -> dict:
     import shutil
     if shutil.which("valgrind") is None:
         raise SystemExit("--instructions needs valgrind (apt-get install valgrind)")
-    binary = G.liggghts_binary()
+    binary = liggghts_binary()
     wrapper = _callgrind_wrapper(tmp, binary)
     bare = tmp / "bare_cg"
     bare_liggghts(scene, state, bare, steps, frames=True, binary=str(wrapper))

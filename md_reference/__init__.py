@@ -9,9 +9,12 @@
 * :mod:`md_reference.protocol`: the one MD protocol (compression, shear, frames,
   series, checkpoints, resume, blow-up checks, the window record) driving an
   engine adapter.
-* :mod:`md_reference.lammps`: the LAMMPS pipeline (PyPI ``lammps``; adapter in
-  :mod:`md_reference.lammps_driver`).
-* :mod:`md_reference.liggghts`: the LIGGGHTS pipeline.
+* :mod:`md_reference.lammps`: the LAMMPS pipeline (PyPI ``lammps``) and
+  :mod:`md_reference.liggghts`: the LIGGGHTS pipeline, two packages laid out
+  alike: ``input`` (the engine's input text), ``adapter`` (the protocol's
+  engine adapter), ``io`` (readers), ``launch`` (reaching the engine),
+  ``restitution`` (the two-disk check), ``pipeline`` (``check`` and ``run``),
+  and for LAMMPS ``driver`` (the run's subprocess).
 
 Imports the xval core only (ARCHITECTURE.md).
 """

@@ -23,15 +23,12 @@ imports xval core only); results :class:`MDCollision`, :class:`LawCurve`,
 """
 from __future__ import annotations
 
-import ctypes
 import math
-import os
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from .lammps.launch import available, open_lammps
 from .mapping import SoftContactParameters, float_text, soft_contact_parameters
 
 __all__ = ["probe_scene", "lammps_available", "MDCollision", "collision", "LawCurve", "normal_law",
@@ -40,7 +37,6 @@ __all__ = ["probe_scene", "lammps_available", "MDCollision", "collision", "LawCu
 #: support disks' density factor (effectively infinite mass)
 SUPPORT_MASS_FACTOR = 1e9
 _f = float_text
-_MPI = None
 
 
 def probe_scene(*overrides: str):
@@ -50,36 +46,13 @@ def probe_scene(*overrides: str):
     return load_scene(DEFAULT_SCENE_PATH, list(overrides))
 
 
-def _load_mpi() -> None:
-    """Load libmpi.so.12 of the PyPI mpich package (RTLD_GLOBAL) before ``import lammps``."""
-    global _MPI
-    if _MPI is not None:
-        return
-    cands = [Path(p) / "lib" / "libmpi.so.12" for p in {sys.prefix, sys.base_prefix}]
-    cands += [Path(d) / "libmpi.so.12" for d in os.environ.get("LD_LIBRARY_PATH", "").split(":") if d]
-    for c in cands + [Path("libmpi.so.12")]:
-        try:
-            _MPI = ctypes.CDLL(str(c), mode=ctypes.RTLD_GLOBAL)
-            return
-        except OSError:
-            continue
-    raise OSError("libmpi.so.12 not found (pip install mpich)")
-
-
 def lammps_available() -> bool:
-    """True when the PyPI lammps module imports."""
-    try:
-        _load_mpi()
-        import lammps  # noqa: F401
-        return True
-    except Exception:  # noqa: BLE001 - any failure means unavailable
-        return False
+    """True when the PyPI lammps module imports (:func:`md_reference.lammps.launch.available`)."""
+    return available()
 
 
 def _open():
-    _load_mpi()
-    import lammps
-    return lammps.lammps(cmdargs=["-nocite", "-log", "none", "-screen", "none"])
+    return open_lammps(None)
 
 
 def _pair_text(p: SoftContactParameters, mu_grain: float, mu_support: float) -> str:

@@ -1,7 +1,7 @@
 """The contact law and 2D masses as the real LAMMPS runs them (PyPI lammps).
 
 Every test builds its LAMMPS system with the pipeline's own commands
-(:func:`md_reference.lammps.system_commands`, :func:`~md_reference.lammps.setup_script`)
+(:func:`md_reference.lammps.input.system_commands`, :func:`~md_reference.lammps.input.setup_script`)
 from the scene mapping, so what is tested is what a run uses.
 """
 from __future__ import annotations
@@ -11,14 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from md_reference import lammps as L
+from md_reference.lammps import input as LI
+from md_reference.lammps import launch
+from md_reference.lammps.io import read_contacts
 from md_reference.mapping import (TYPE_BOTTOM, TYPE_GRAIN, body_masses, data_file_text,
                                   protocol_timings, soft_contact_parameters)
 from xval.sample import make_sample
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
 
 pytestmark = [pytest.mark.needs_lammps,
-              pytest.mark.skipif(not L.available(), reason="PyPI lammps (with mpich) not importable")]
+              pytest.mark.skipif(not launch.available(), reason="PyPI lammps (with mpich) not importable")]
 
 
 def _scene(*overrides):
@@ -39,11 +41,11 @@ def _data(atoms, box) -> str:
 def _system(tmp_path, scene, atoms, box):
     params = soft_contact_parameters(scene)
     (tmp_path / "d.data").write_text(_data(atoms, box))
-    lmp = L.open_lammps(tmp_path / "log.lammps")
-    for line in L.system_commands(scene, params, data_file=str(tmp_path / "d.data")).splitlines():
+    lmp = launch.open_lammps(tmp_path / "log.lammps")
+    for line in LI.system_commands(scene, params, data_file=str(tmp_path / "d.data")).splitlines():
         lmp.command(line)
-    lmp.command(L.contact_computes().splitlines()[0])
-    lmp.command(L.contact_computes().splitlines()[1])
+    lmp.command(LI.contact_computes().splitlines()[0])
+    lmp.command(LI.contact_computes().splitlines()[1])
     lmp.command("fix e2d all enforce2d")
     return lmp, params
 
@@ -60,9 +62,9 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
     p = soft_contact_parameters(s)
     t = protocol_timings(s, p)
     (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
-    lmp = L.open_lammps(tmp_path / "log.lammps")
+    lmp = launch.open_lammps(tmp_path / "log.lammps")
     try:
-        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+        for line in LI.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
                                    series_file=str(tmp_path / "s.txt"),
                                    strain_file=str(tmp_path / "i.txt")).splitlines():
             lmp.command(line)
@@ -197,8 +199,8 @@ def _column(tmp_path, scene, g=1000.0):
         lmp.command(f"fix grav grains gravity {g!r} vector 0 -1 0")
         nsteps = int(400 * params.t_c / params.dt)
         lmp.command(f"run {nsteps}")
-        lmp.command(L.contact_dump_command(str(tmp_path / "c.txt")))
-        c = L.read_contacts(tmp_path / "c.txt", n_grains=10)
+        lmp.command(LI.contact_dump_command(str(tmp_path / "c.txt")))
+        c = read_contacts(tmp_path / "c.txt", n_grains=10)
         x = _arr(lmp, "x", 3)[:, :2]
         v = _arr(lmp, "v", 3)
         return ds, c, x, v, params
@@ -251,9 +253,9 @@ def test_lost_atoms_are_an_error(tmp_path):
     p = soft_contact_parameters(s)
     t = protocol_timings(s, p)
     (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
-    lmp = L.open_lammps(tmp_path / "log.lammps")
+    lmp = launch.open_lammps(tmp_path / "log.lammps")
     try:
-        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+        for line in LI.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
                                    series_file=str(tmp_path / "s.txt"),
                                    strain_file=str(tmp_path / "i.txt")).splitlines():
             lmp.command(line)
@@ -307,9 +309,9 @@ def test_top_wall_mass_in_a_wall_collision(tmp_path):
     p = soft_contact_parameters(s)
     t = protocol_timings(s, p)
     (tmp_path / "data.lammps").write_text(data_file_text(s, smp, p))
-    lmp = L.open_lammps(tmp_path / "log.lammps")
+    lmp = launch.open_lammps(tmp_path / "log.lammps")
     try:
-        for line in L.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
+        for line in LI.setup_script(s, smp, p, t, data_file=str(tmp_path / "data.lammps"),
                                    series_file=str(tmp_path / "s.txt"),
                                    strain_file=str(tmp_path / "i.txt")).splitlines():
             lmp.command(line)

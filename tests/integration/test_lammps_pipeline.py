@@ -16,6 +16,7 @@ import pytest
 
 from md_reference import common
 from md_reference import lammps as L
+from md_reference.lammps import input as LI
 from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, PhysicalFailure, RunOptions
 from xval.scene import load_scene
@@ -253,7 +254,7 @@ def test_blow_up_is_a_physical_failure_with_incomplete_output(tmp_path):
     out = tmp_path / "blow"
     with pytest.raises(PhysicalFailure, match="overlap"):
         L.run(s, out, RunOptions(quiet=True))
-    assert not (out / L.RESULT_FILE).exists()
+    assert not (out / LI.RESULT_FILE).exists()
     with pytest.raises(Exception, match="incomplete"):
         open_trajectory(out / "trajectory.h5")
 
@@ -265,9 +266,9 @@ def test_lammps_error_surfaces_as_one_line(tmp_path):
     out = tmp_path / "bad"
     out.mkdir()
     (out / "restart_0.lmp").write_text("not a restart file\n")
-    from md_reference.lammps_driver import State
+    from md_reference.protocol import State
     from dataclasses import asdict
-    (out / L.CHECKPOINT_FILE).write_text(json.dumps(asdict(State(restart_file="restart_0.lmp"))))
+    (out / common.CHECKPOINT_FILE).write_text(json.dumps(asdict(State(restart_file="restart_0.lmp"))))
     s = load_scene(scene_path)
     from xval.sample import make_sample
     from xval.trajectory import TrajectoryWriter
@@ -300,18 +301,18 @@ def test_resume_from_restart_files(tmp_path):
 
     p = launch(XVAL_MD_STOP_AT_STEP="60000")
     assert p.returncode != 0 and "interrupted" in p.stderr
-    ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
+    ck = json.loads((out / common.CHECKPOINT_FILE).read_text())
     assert ck["stage"] == 0 and ck["step"] == 100000
     p = launch("resume", XVAL_MD_STOP_AT_STRAIN="0.3")
     assert p.returncode != 0 and "interrupted" in p.stderr
-    ck = json.loads((out / L.CHECKPOINT_FILE).read_text())
+    ck = json.loads((out / common.CHECKPOINT_FILE).read_text())
     assert ck["stage"] == 1 and 0.3 <= ck["strain"] < 0.6 and ck["launches"] == 1
     p = launch("resume")
     assert p.returncode == 0, p.stderr[-500:]
     # checkpoints after every chunk must not disturb the dynamics (write_restart
     # rebuilds ghosts: a following "run pre no" on the stale neighbour list once
     # injected overlaps of ~0.02 d); normal runs of this scene stay below 0.003 d
-    assert json.loads((out / L.RESULT_FILE).read_text())["max_overlap"] < 0.005
+    assert json.loads((out / LI.RESULT_FILE).read_text())["max_overlap"] < 0.005
     with open_trajectory(out / "trajectory.h5") as t:
         ser = t.series()
         assert np.all(np.diff(ser["step"]) == s.run.series_every)   # no gap, no repeat
@@ -479,13 +480,13 @@ def test_window_record_at_its_sampling_interval_against_every_step(run_dir, tmp_
 
 
 def test_window_criterion_is_the_frames_active_flag(run_dir):
-    """md_reference.lammps_driver.force_carrying (the window samples' f_n > 0, from
+    """md_reference.lammps.adapter.force_carrying (the window samples' f_n > 0, from
     positions, end-of-step velocities and the mapping's spring-dashpot) agrees
     with LAMMPS's own f_n > 0 of the frames' contacts for >= 99 % of them
     (frames: half-step velocities; the difference is dt/2 of acceleration in
     the damping)."""
     out, scene = run_dir
-    from md_reference.lammps_driver import force_carrying
+    from md_reference.lammps.adapter import force_carrying
     from md_reference.mapping import body_masses, soft_contact_parameters
     from xval.sample import make_sample
     p = soft_contact_parameters(scene)

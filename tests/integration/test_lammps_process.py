@@ -2,9 +2,9 @@
 
 A one-rank (singleton) mpich process that exits without MPI_Finalize leaves
 its 1 MB segment ``/dev/shm/mpich_shm_*`` in RAM; one per LAMMPS run adds up
-to gigabytes over a sweep or a test session. :func:`md_reference.lammps.open_lammps`
+to gigabytes over a sweep or a test session. :func:`md_reference.lammps.launch.open_lammps`
 registers the finalize at exit, and the driver's error path (``os._exit``)
-calls :func:`md_reference.lammps.finalize_mpi` first.
+calls :func:`md_reference.lammps.launch.finalize_mpi` first.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 #: opens LAMMPS, prints the mpich segments this process maps, then exits the given way
 _CHILD = """
 import os, sys
-from md_reference.lammps import finalize_mpi, open_lammps
+from md_reference.lammps.launch import finalize_mpi, open_lammps
 lmp = open_lammps()
 lmp.command("units si")
 print("\\n".join(sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "/mpich_shm" in ln})))

@@ -1,7 +1,7 @@
 """The LIGGGHTS contact law and geometry as the real LIGGGHTS 3.8.0 runs them.
 
 Every test drives ``/usr/bin/liggghts`` with the pipeline's own text
-(:mod:`md_reference.liggghts_input`) built from the scene mapping, so what is
+(:mod:`md_reference.liggghts.input`) built from the scene mapping, so what is
 tested is what a run uses. Nothing is mocked.
 """
 from __future__ import annotations
@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 
 from md_reference import liggghts as G
-from md_reference import liggghts_input as lin
-from md_reference.liggghts_io import LiggghtsProcess, read_atom_dump
-from md_reference.liggghts_input import LIG_TYPE_BOTTOM, LIG_TYPE_TOP
+from md_reference.liggghts import input as lin
+from md_reference.liggghts.input import LIG_TYPE_BOTTOM, LIG_TYPE_TOP
+from md_reference.liggghts.io import read_atom_dump
+from md_reference.liggghts.launch import LiggghtsProcess
+from md_reference.liggghts.restitution import measure_restitution
 from md_reference.mapping import body_masses, data_file_text, protocol_timings, soft_contact_parameters
 from xval.sample import make_sample
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
@@ -47,7 +49,7 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
                    'modify format "%d %d %.17g %.17g %.17g %.17g %.17g"\n'
                  + "write_dump all custom atoms.bin id type radius mass x y z\n")
     _, a = read_atom_dump(tmp_path / "atoms.dump")
-    # the frames' binary dump (md_reference.liggghts_io.read_binary_dump): the same bits
+    # the frames' binary dump (md_reference.liggghts.io.read_binary_dump): the same bits
     _, b = read_atom_dump(tmp_path / "atoms.bin", ("id", "type", "radius", "mass", "x", "y", "z"))
     assert all(np.array_equal(a[k], b[k]) for k in a)
     order = np.argsort(a["id"])
@@ -107,7 +109,7 @@ def test_two_disk_restitution(tmp_path, damping):
     """
     s = _scene(f"md.damping={damping}")
     p = soft_contact_parameters(s, "liggghts")
-    res = G.measure_restitution(s, tmp_path)
+    res = measure_restitution(s, tmp_path)
     e = np.array([r["e_measured"] for r in res])
     assert len(res) == 6
     if damping == "restitution" and not p.limit_damping:
@@ -127,7 +129,7 @@ def test_restitution_with_clipped_force_is_higher(tmp_path):
     e well above 0.1 (about 0.26): the clip is not a small correction at e = 0.1."""
     s = _scene()
     p = dataclasses.replace(soft_contact_parameters(s, "liggghts"), limit_damping=True)
-    res = G.measure_restitution(s, tmp_path, params=p,
+    res = measure_restitution(s, tmp_path, params=p,
                                 which=[("grain", s.d, s.d), ("grain", s.particles.d_min, s.particles.d_max)])
     for r in res:
         assert 0.2 < r["e_measured"] < 0.3, r

@@ -18,7 +18,7 @@ would move a state point by a third of a decade:
 * mu: 0.033; phi: 0.007; z: 0.1 (z changes by about 0.3 over that decade here).
 
 The two engines still differ in small, documented ways: LIGGGHTS runs without
-a tangential dashpot (``liggghts_input.TANGENTIAL_DAMPING = False``: LIGGGHTS
+a tangential dashpot (``md_reference.liggghts.input.TANGENTIAL_DAMPING = False``: LIGGGHTS
 adds it outside the Coulomb cap, LAMMPS caps the sum), the top wall mass enters
 m_eff identically, the bottom wall is frozen in LIGGGHTS and very massive in
 LAMMPS.

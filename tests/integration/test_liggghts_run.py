@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from md_reference import liggghts as G
-from md_reference import liggghts_input as lin
+from md_reference.liggghts import input as lin
+from md_reference.mapping import protocol_timings, soft_contact_parameters
 from md_reference.common import SERIES_COLUMNS, contact_stress
 from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, RunOptions
@@ -132,12 +133,12 @@ def test_frame_contacts_follow_the_contact_law(tiny_run):
     with the half-step velocities the step used, v - dt/2 F / m (F from the
     frame's own contact forces; for the rigid top wall its contact forces plus
     the load over M_w: the frames carry the step's own grain / top-wall forces,
-    md_reference.liggghts.top_wall_step_forces)."""
+    md_reference.liggghts.adapter.top_wall_step_forces)."""
     scene, out, res = tiny_run
     from md_reference.mapping import soft_contact_parameters
     from xval.sample import make_sample
     p = soft_contact_parameters(scene, "liggghts")
-    timings = G.protocol_timings(scene, p)
+    timings = protocol_timings(scene, p)
     smp = make_sample(scene)
     tb = lin.contact_tables(scene, smp, p)
     n, nb = scene.particles.n, len(smp.bottom_wall)
@@ -202,7 +203,7 @@ def test_frame_stress_is_the_series_stress(tiny_run):
     frames, 83 % of them at rounding: grain-top pairs whose recomputed and
     actual Coulomb caps straddle k_t |xi|). Until the grain / top-wall pairs were
     corrected for the wall's end-of-step velocity in the recomputation
-    (md_reference.liggghts.top_wall_step_forces) it was 6e-4 here.
+    (md_reference.liggghts.adapter.top_wall_step_forces) it was 6e-4 here.
     The series' xy was the pair virial's
     sum l_x f_y until the wall disks' torques were added: 5.7e-2 sigma_yy here,
     1.4 % of sigma_xy on the default scene; the bound sees it."""
@@ -348,7 +349,7 @@ def test_blow_up_is_a_physical_failure_named_at_its_sample(tmp_path):
     with pytest.raises(PhysicalFailure, match="overlap") as err:
         G.run(s, out, RunOptions(quiet=True))
     step = int(str(err.value).rsplit("at step ", 1)[1].split()[0].rstrip("."))
-    t = G.protocol_timings(s, G.soft_contact_parameters(s, "liggghts"))
+    t = protocol_timings(s, soft_contact_parameters(s, "liggghts"))
     assert step % t.sample_every == 0 and step <= 4 * t.sample_every, err.value
     assert not (out / "result.json").exists()
     with pytest.raises(Exception, match="incomplete"):

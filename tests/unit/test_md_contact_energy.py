@@ -132,13 +132,13 @@ def test_no_pairs():
 
 
 def test_liggghts_top_wall_pairs_get_the_step_s_own_forces():
-    """md_reference.liggghts.top_wall_step_forces: a grain under the top wall
+    """md_reference.liggghts.adapter.top_wall_step_forces: a grain under the top wall
     (n from the wall disk to the grain = -y), the wall 0.1 m/s faster upward at
     the end of the step than at its half step: the step's dashpot pushed less,
     F_n = F_n,rec - eta dv . n = 10 + 2 x 0.1; a tangential force the recomputation
     capped at its own mu F_n is the step's cap mu F_n instead; one below the cap
     and a grain-grain pair are left alone."""
-    from md_reference.liggghts import top_wall_step_forces
+    from md_reference.liggghts.adapter import top_wall_step_forces
     first_top = 5
     contacts = {"i": np.array([0, 1, 2]), "j": np.array([first_top, first_top + 1, 3]),
                 "branch": np.array([[0.0, -1.0], [0.0, -1.0], [1.0, 0.0]]),

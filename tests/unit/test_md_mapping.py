@@ -213,7 +213,7 @@ def test_series_block_needs_every_column():
 # ---- LAMMPS input text (pure functions; no engine needed) -------------------
 
 def test_lammps_pair_commands_carry_the_mapping(scene_factory):
-    from md_reference.lammps import pair_commands, setup_script, shear_script
+    from md_reference.lammps.input import pair_commands, setup_script, shear_script
     s = scene_factory("walls.friction=0.5", "md.tangential_stiffness_ratio=0.25")
     p = soft_contact_parameters(s)
     text = pair_commands(p)
@@ -334,7 +334,7 @@ def _binary_dump(step, rows, chunks=1, box=(0.0, 1.0, -0.1, 1.1, -0.02, 0.02)) -
 
 
 def test_binary_dump_reader_reads_every_chunk_bit_for_bit(tmp_path):
-    from md_reference.liggghts_io import read_atom_dump, read_binary_dump
+    from md_reference.liggghts.io import read_atom_dump, read_binary_dump
     rng = np.random.default_rng(3)
     rows = np.column_stack([np.arange(1, 8), rng.normal(size=(7, 3)) * 1e-3 + np.pi])
     f = tmp_path / "a.bin"
@@ -359,7 +359,7 @@ def test_liggghts_class_cap_is_not_silent(scene_factory):
     """When the mass-class cap stops the binning before the restitution bound is
     met, contact_tables warns (the bound is then reported in not_honoured)."""
     import warnings
-    from md_reference import liggghts_input as lin
+    from md_reference.liggghts import input as lin
     s = scene_factory()
     smp = make_sample(s)
     p = soft_contact_parameters(s, "liggghts")
@@ -375,8 +375,7 @@ def test_liggghts_class_cap_is_not_silent(scene_factory):
 def test_shared_protocol_rules(scene_factory):
     """One rule per decision for both MD pipelines (md_reference.protocol): the h
     offset of the top wall, the KE runaway limit, the shear checkpoint schedule."""
-    from md_reference import lammps as L
-    from md_reference import liggghts_input as lin
+    from md_reference.liggghts import input as lin
     from md_reference import protocol
     for rows in (1, 2):
         s = scene_factory(f"walls.rows={rows}")
@@ -384,7 +383,7 @@ def test_shared_protocol_rules(scene_factory):
         off = protocol.top_offset(smp)
         assert off == pytest.approx(smp.top_wall[:, 1].mean() - smp.height, abs=1e-15)
         assert (off > 0) == (rows == 2)
-        assert L._top_offset(smp) == off
+        assert protocol.top_offset(smp) == off
         p = soft_contact_parameters(s, "liggghts")
         text = lin.setup_text(s, p, protocol_timings(s, p), lin.contact_tables(s, smp, p),
                               source="read_data x", sample=smp)

@@ -191,7 +191,7 @@ def test_hooks_from_the_environment(monkeypatch):
 def test_liggghts_window_dump_parser():
     """Two samples of a window dump: a pair carries force when f . (x_1 - x_2) > 0
     (minimum image in x: the second pair straddles the periodic boundary)."""
-    from md_reference.liggghts import parse_window_dump
+    from md_reference.liggghts.io import parse_window_dump
     L = 1.0
     head = "ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ENTRIES\n{n}\nITEM: BOX BOUNDS pp ff pp\n0 1\n0 1\n0 1\nITEM: ENTRIES c_cpl[7] c_cpl[8] c_cpl[1] c_cpl[2] c_cpl[4] c_cpl[5] c_cpl[10] c_cpl[11]\n"
     rows1 = ["1 2 0.5 0.5 0.4 0.5 1.0 0.0",      # pushed apart: x1 - x2 = +0.1, f_x > 0
@@ -314,7 +314,7 @@ class LongChunkEngine(ScriptedEngine):
 
 
 def test_long_chunks_leave_frames_and_window_records_unchanged(scripted, tmp_path):
-    """A chunk of several overlap samples (md_reference.liggghts.LiggghtsEngine.chunk_limit)
+    """A chunk of several overlap samples (md_reference.liggghts.adapter.LiggghtsEngine.chunk_limit)
     changes where the loop stops, not what it records: the same frame steps and
     strains, the same window pairs, no chunk longer than the limit."""
     sc, eng0, _, st0, out0 = scripted
@@ -342,7 +342,7 @@ def test_long_chunks_leave_frames_and_window_records_unchanged(scripted, tmp_pat
 
 def test_liggghts_chunks_are_whole_overlap_samples_of_about_5e5_atom_steps():
     from types import SimpleNamespace
-    from md_reference.liggghts import CHUNK_ATOM_STEPS, MAX_CHUNK_SAMPLES, LiggghtsEngine
+    from md_reference.liggghts.adapter import CHUNK_ATOM_STEPS, MAX_CHUNK_SAMPLES, LiggghtsEngine
     eng = LiggghtsEngine.__new__(LiggghtsEngine)
     t = SimpleNamespace(sample_every=100)
     got = {}

@@ -1,4 +1,5 @@
-"""Driving the LIGGGHTS executable, and reading what it writes.
+"""How the LIGGGHTS pipeline reaches LIGGGHTS: the executable, its version, and
+:class:`LiggghtsProcess`, the child process fed through its stdin.
 
 :class:`LiggghtsProcess` runs ``liggghts`` as a child process reading its
 commands from a pipe, so the Python side decides the protocol (settling,
@@ -9,11 +10,7 @@ commands the driver sends ``print "XVAL_SYNC k"`` and waits for that line on
 LIGGGHTS's stdout (line-buffered through ``stdbuf -oL``). A LIGGGHTS error
 ends the process; its ``ERROR`` line becomes the :class:`EngineError` message.
 
-Readers: :func:`read_atom_dump` (``write_dump custom``, text or binary:
-:func:`read_binary_dump`), :func:`read_local_dump`
-(``dump local``), :class:`SeriesReader` (the ``fix print`` files, read
-incrementally): thin LIGGGHTS-shaped wrappers of the parsers in
-:mod:`md_reference.common` that the LAMMPS pipeline uses too.
+The readers of what it writes are in :mod:`md_reference.liggghts.io`.
 """
 from __future__ import annotations
 
@@ -25,16 +22,9 @@ import subprocess
 import threading
 from pathlib import Path
 
-import numpy as np
-
 from xval.engine_api import EngineError
 
-from .common import SeriesReader as CommonSeriesReader
-from .common import read_dump
-
-__all__ = ["liggghts_binary", "LiggghtsProcess", "read_atom_dump", "read_binary_dump",
-           "read_local_dump",
-           "SeriesReader", "liggghts_version"]
+__all__ = ["available", "liggghts_binary", "liggghts_version", "LiggghtsProcess", "BINARY_ENV"]
 
 #: environment variable naming another LIGGGHTS executable
 BINARY_ENV = "XVAL_LIGGGHTS"
@@ -46,6 +36,11 @@ def liggghts_binary() -> str | None:
     if b:
         return shutil.which(b) or (b if Path(b).is_file() else None)
     return shutil.which("liggghts")
+
+
+def available() -> bool:
+    """True when the LIGGGHTS executable is found."""
+    return liggghts_binary() is not None
 
 
 def liggghts_version(lines) -> str:
@@ -199,89 +194,3 @@ class LiggghtsProcess:
         else:
             self.kill()
         return False
-
-
-# --------------------------------------------------------------------------
-# readers (the formats are LAMMPS's: the parsing is shared, md_reference.common)
-# --------------------------------------------------------------------------
-
-def read_atom_dump(path: Path, columns: tuple[str, ...] | None = None
-                   ) -> tuple[int, dict[str, np.ndarray]]:
-    """A ``write_dump ... custom`` file -> (step, {column: array}).
-
-    Args:
-        path (Path): a text dump, or a binary one (name ending ``.bin``:
-            :func:`read_binary_dump`).
-        columns (tuple[str, ...] | None): the column names of a binary dump
-            (its file does not hold them).
-    """
-    path = Path(path)
-    if path.suffix == ".bin":
-        if columns is None:
-            raise ValueError("a binary dump needs its column names")
-        step, a = read_binary_dump(path)
-        if a.shape[1] != len(columns):
-            raise EngineError(f"dump {path}: {a.shape[1]} columns, expected {len(columns)}")
-        cols = list(columns)
-    else:
-        step, cols, a = read_dump(path)
-    return step, {c: a[:, k] for k, c in enumerate(cols)}
-
-
-#: the header of a binary ``dump custom`` of this LAMMPS generation (LIGGGHTS 3):
-#: step, count (bigint); triclinic, 6 boundary flags (int); 6 box bounds (double);
-#: size_one, the number of chunks that follow (int); each chunk: its length (int),
-#: then that many doubles
-_BIN_HEADER = np.dtype([("step", "<i8"), ("n", "<i8"), ("triclinic", "<i4"),
-                        ("boundary", "<i4", 6), ("box", "<f8", 6), ("size_one", "<i4"),
-                        ("nchunks", "<i4")])
-
-
-def read_binary_dump(path: Path) -> tuple[int, np.ndarray]:
-    """A binary ``dump custom`` / ``write_dump custom`` file (its name ends ``.bin``;
-    orthogonal box, one snapshot) -> (step, (n, size_one) float64 rows), the
-    values bit for bit (the text dumps need ``%.17g`` and cost 20x the time to
-    write and read).
-
-    Raises:
-        EngineError: a triclinic box, or a file shorter or longer than its header says.
-    """
-    buf = Path(path).read_bytes()
-    if len(buf) < _BIN_HEADER.itemsize:
-        raise EngineError(f"dump {path}: {len(buf)} bytes, shorter than its header")
-    h = np.frombuffer(buf, _BIN_HEADER, count=1)[0]
-    if int(h["triclinic"]):
-        raise EngineError(f"dump {path}: triclinic box (not written by this pipeline)")
-    off, parts = _BIN_HEADER.itemsize, []
-    for _ in range(int(h["nchunks"])):
-        m = int(np.frombuffer(buf, "<i4", count=1, offset=off)[0]) if off + 4 <= len(buf) else -1
-        if m < 0 or off + 4 + 8 * m > len(buf):
-            off = -1                              # a chunk the file does not hold
-            break
-        parts.append(np.frombuffer(buf, "<f8", count=m, offset=off + 4))
-        off += 4 + 8 * m
-    size_one, n = int(h["size_one"]), int(h["n"])
-    a = np.concatenate(parts) if parts else np.zeros(0)
-    if off != len(buf) or a.size != n * size_one:
-        raise EngineError(f"dump {path}: {len(buf)} bytes and {a.size} values do not match "
-                          f"its header ({n} rows of {size_one})")
-    return int(h["step"]), a.reshape(n, size_one)
-
-
-def read_local_dump(path: Path, ncol: int) -> tuple[int, np.ndarray]:
-    """A ``dump local`` file -> (step, (C, ncol) array)."""
-    step, _, a = read_dump(Path(path))
-    return step, a[:, :ncol] if len(a) else np.zeros((0, ncol))
-
-
-class SeriesReader(CommonSeriesReader):
-    """Incremental reader of a ``fix print`` file: rows ``TAG v1 v2 ...``
-    (:class:`md_reference.common.SeriesReader` with the tag).
-
-    Args:
-        path (Path): the file.
-        tag (str): first token of the rows to keep.
-    """
-
-    def __init__(self, path: Path, tag: str):
-        super().__init__(path, tag=tag, engine="LIGGGHTS")

@@ -50,14 +50,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mapping import disk_mass
-from .protocol import top_offset
+from ..mapping import disk_mass
+from ..protocol import top_offset
+
+ENGINE = "liggghts"
 
 #: LIGGGHTS atom types of the walls (grain classes follow, from 3)
 LIG_TYPE_BOTTOM, LIG_TYPE_TOP = 1, 2
 TYPE_BOTTOM, TYPE_TOP = LIG_TYPE_BOTTOM, LIG_TYPE_TOP
 
 __all__ = [
+    "ENGINE", "WINDOW_COLUMNS",
     "LIG_TYPE_BOTTOM", "LIG_TYPE_TOP",
     "CLASS_RESTITUTION_TOLERANCE", "MAX_GRAIN_CLASSES", "CONTACT_MODEL", "contact_model", "ContactTables",
     "grain_type_of_class", "contact_tables", "linear_restitution", "atom_types",
@@ -363,7 +366,7 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
     return "\n".join(L) + "\n"
 
 
-#: the frame's atom columns (a binary ``write_dump``: md_reference.liggghts_io.read_binary_dump):
+#: the frame's atom columns (a binary ``write_dump``: md_reference.liggghts.io.read_binary_dump):
 #: positions, velocities, image, and the step's forces, torques, masses and radii for
 #: the energy sample's half-step velocities (md_reference.common.contact_energy)
 FRAME_ATOM_COLUMNS = ("id", "x", "y", "vx", "vy", "omegaz", "ix", "fx", "fy", "tqz", "mass",
@@ -390,7 +393,7 @@ def frame_dump_text(atoms_file: str, contacts_file: str, dt: float | None = None
     (end-of-step) v, so grain-top contacts come out with the damping of the
     wall's end-of-step v_y (off by dt/2 F_y / M_w; up to 6e-4 sigma_yy in the
     frames' contact stress) and are corrected afterwards
-    (md_reference.liggghts.top_wall_step_forces). (Only the normal dashpot
+    (md_reference.liggghts.adapter.top_wall_step_forces). (Only the normal dashpot
     depends on the velocities here: without the tangential dashpot the angular
     velocities do not enter.)
     """
@@ -417,10 +420,14 @@ def restart_text(path: str) -> str:
     return f"write_restart {path}\n"
 
 
+#: the window record's dump: id1 id2 x1 y1 x2 y2 fx fy of pair/gran/local
+WINDOW_COLUMNS = ("id1", "id2", "x1", "y1", "x2", "y2", "fx", "fy")
+
+
 def window_dump_text(path: str, every: int) -> str:
     """The window record's samples: every ``every`` steps a ``dump local`` (id
     ``xwin``) of the touching pairs' ids, both positions and the force on the
-    first (columns of ``md_reference.liggghts.WINDOW_COLUMNS``), from which
+    first (columns of :data:`WINDOW_COLUMNS`), from which
     f . (x_1 - x_2) > 0 (force-carrying) is decided. Positions with 7
     significant digits (branch vectors to 1e-5 d), forces with 3 (the sign of
     f . l is wrong only for |f_n| below ~1e-3 |f|, pairs at the edge of the
