@@ -36,7 +36,12 @@ hold the full system state (positions, velocities, wall shifts and
 velocities, the candidate list with its warm-start impulses, the list's
 reference positions, counters and statistics accumulators) and the writer's
 frame and series counts; a resumed run reproduces the uninterrupted one bit
-for bit (timing aside), because every step depends on that state only.
+for bit (timing aside), because every step depends on that state only. A
+finished run keeps its final checkpoint (stage done, with the window records
+the run held): a ``--resume`` whose run.strain is longer extends the run from
+there, bit for bit as a run asked that long from the start
+(:func:`_begin_extension`; the caller restamps the trajectory's header,
+:mod:`xval.extend`).
 """
 from __future__ import annotations
 
@@ -378,9 +383,10 @@ def _load_checkpoint(path: Path) -> tuple[dict, dict]:
 # the run
 # --------------------------------------------------------------------------
 
-def _set_shear(s: System, scene, h0: float) -> float:
-    """Switch the system to the shear stage; returns the wall speed v [m/s]."""
-    v = scene.wall_speed(h0)
+def _set_shear(s: System, scene, h0: float, v: float | None = None) -> float:
+    """Switch the system to the shear stage; returns the wall speed v [m/s]
+    (``v``: the run's stored speed, on a resume or an extension; else from h0)."""
+    v = scene.wall_speed(h0) if v is None else float(v)
     p = s.params
     p.wall_speed = v
     p.top_force_y = -scene.pressure * p.length
@@ -388,6 +394,57 @@ def _set_shear(s: System, scene, h0: float) -> float:
     s.wvel[1, 0] = v
     s.wvel[0, 0] = -v if scene.walls.bottom == "counter" else 0.0
     return v
+
+
+#: the final checkpoint's window records (System.window_records) and the strain they start from
+WINDOW_META = ("window_i", "window_j", "window_s", "window_from")
+
+
+def extends(scene, strain: float) -> bool:
+    """Whether ``scene``'s run.strain lies past a finished run's ``strain``, so that a
+    --resume extends the run instead of returning its result."""
+    return float(scene.run.strain) > float(strain)
+
+
+def _end_frame_off_grid(traj_path: Path, n_frames: int, k_frame: int, out_every: float) -> bool:
+    """Whether the last of a finished run's ``n_frames`` frames is its end frame off
+    the frame grid (written at run.strain after grid frame ``k_frame - 1``), from
+    the trajectory (for a final checkpoint without ``end_frame_extra``)."""
+    import h5py
+    with h5py.File(traj_path, "r") as f:
+        strain = f["frames/strain"][:n_frames]
+        stage = f["frames/stage"][:n_frames]
+    grid = (k_frame - 1) * out_every - 1e-9 * out_every
+    return n_frames >= 2 and stage[-2] == STAGE_SHEAR and strain[-2] >= grid
+
+
+def _begin_extension(s: System, meta: dict, saved: dict, traj_path: Path, scene) -> float:
+    """Turn a finished run's final checkpoint (loaded into ``s`` and ``meta``) back
+    into its shear stage, to go on to a longer run.strain as if it had been asked
+    from the start: the run's end frame is dropped when it lies off the frame grid
+    (a longer run has no frame there; the system state is the same, chunk ends
+    never change it), and the window records the run kept (``saved``, from the
+    final checkpoint) are restored. Returns the strain the window records start
+    from (the run's shear start or resume; without saved records, the present
+    strain: frames whose window reaches back past it then record no pairs)."""
+    meta["stage"] = STAGE_SHEAR
+    extra = meta.get("end_frame_extra")
+    if extra is None:
+        extra = _end_frame_off_grid(traj_path, int(meta["n_frames"]), int(meta["k_frame"]),
+                                    scene.run.output_every)
+    if extra:
+        meta["n_frames"] = int(meta["n_frames"]) - 1
+    if "window_i" not in saved:
+        return s.strain
+    wi, wj, ws = (np.asarray(saved[k]) for k in ("window_i", "window_j", "window_s"))
+    k = len(wi)
+    s.wcount[0] = 0
+    if k > len(s.wpi):
+        s.grow_window(k)
+    s.wpi[:k], s.wpj[:k], s.wps[:k] = wi, wj, ws
+    s.wcount[0] = k
+    s.wmark[:] = 0
+    return float(saved["window_from"])
 
 
 def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult:
@@ -444,15 +501,19 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 store_lock.close()
         comp = {"reused": entry is not None, "key": key, "store": str(store.root),
                 "refused": refused, "stored_time_s": None, "restore_time_s": None}
+    extension = None   # an extension of a finished run (_begin_extension)
     if resumed:
         state, m = _load_checkpoint(ckpt_path)
+        win_saved = {k: m.pop(k) for k in WINDOW_META if k in m}
         meta.update({k: (v.item() if hasattr(v, "item") else v) for k, v in m.items()})
         s.load_state(state)
         comp = json.loads(str(meta.get("compression_record", "{}")))
-        if meta["stage"] == STAGE_DONE:  # finished; only the caller's summary was missing
-            return _result(s, meta, scene, versions, comp)
+        if meta["stage"] == STAGE_DONE:
+            if not extends(scene, s.strain):  # finished; only the caller's summary was missing
+                return _result(s, meta, scene, versions, comp)
+            extension = _begin_extension(s, meta, win_saved, traj_path, scene)
         if meta["stage"] == STAGE_SHEAR:
-            _set_shear(s, scene, float(meta["h0"]))
+            _set_shear(s, scene, float(meta["h0"]), meta["wall_speed"])
         writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]),
                                          tables={SOLVER_STEPS_TABLE: int(meta["n_solver_steps"])})
     elif entry is not None:
@@ -555,7 +616,9 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         ck_every = ns.checkpoint_every
         eps = 1e-9 * out_every
         z_window = scene.run.z_window
-        observed_from = s.strain  # the window records start here (shear start or resume)
+        # the window records start here (shear start or resume; an extension keeps
+        # its run's records and their start)
+        observed_from = s.strain if extension is None else extension
         every = scene.run.z_window_every
 
         def recorded(k: int) -> bool:
@@ -572,9 +635,12 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 return kk * out_every - eps - z_window
             k_end = round(total / out_every)
             return total - eps - z_window if k >= k_end and recorded(k_end) else math.inf
+        if extension is not None:  # the records a run to this total would keep now
+            s.keep_window_records(window_start(meta["k_frame"]))
         t0 = time.perf_counter() - float(meta["wall_time_s"])
         prog.reset()
         steps0 = s.IS[K.IS_STAGE_STEPS]
+        meta["end_frame_extra"] = 0
         while s.strain < total:
             next_frame = meta["k_frame"] * out_every - eps
             # the steps of the next recorded frame's window record their force-carrying
@@ -608,6 +674,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                        if recorded(round(total / out_every)) else None)
                 _write_frame(writer, s, STAGE_SHEAR, win)
                 done_frame = True
+                meta["end_frame_extra"] = 1   # off the frame grid (an extension drops it)
             if done_frame:  # keep only what the next recorded frame's window may need
                 s.keep_window_records(window_start(meta["k_frame"]))
             ck = False
@@ -623,11 +690,17 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                         f"{el:6.0f}s")
         prog.done()
         meta["wall_time_s"] = time.perf_counter() - t0
+        meta["n_frames"] = writer.n_frames
+        meta["n_series"] = writer.n_series
+        meta["n_solver_steps"] = writer.table_rows(SOLVER_STEPS_TABLE)
         writer.finish()
         # the final checkpoint lets --resume return this result if the caller's
-        # summary step was interrupted
+        # summary step was interrupted, and extend the run to a longer strain (with
+        # the window records and their start, which a run going on would keep)
         meta["stage"] = STAGE_DONE
-        _save_checkpoint(ckpt_path, s, meta)
+        wi, wj, ws = s.window_records()
+        _save_checkpoint(ckpt_path, s, dict(meta, window_i=wi, window_j=wj, window_s=ws,
+                                            window_from=observed_from))
     except (KeyboardInterrupt, PhysicalFailure):
         writer.close()
         raise
