@@ -217,3 +217,96 @@ def test_false_pass_rate_with_the_run_error_estimator_on_correlated_series():
         passes += v.status == "pass"
     assert decided > 0.9 * trials
     assert passes / decided <= 0.05 + 3 * math.sqrt(0.05 * 0.95 / decided), passes / decided
+
+
+# ---- error control (issue 23 item 3): fast subsets of tests/validation/test_verdict_errors.py
+
+def test_welch_uses_the_estimators_own_dof():
+    a = Estimate(0.0, 1.0, 40.0, 6.0)
+    b = Estimate(0.0, 1.0, 40.0, 6.0)
+    assert a.dof == 6.0 and welch_df(a, b) == pytest.approx(12.0)
+    assert Estimate(0.0, 1.0, 40.0).dof == 39.0  # no df: n_eff - 1
+    e = estimate_from_summary({"mu": 0.3, "mu_err": 0.01, "mu_neff": 40, "mu_dof": 6.5}, "mu")
+    assert e.dof == 6.5
+
+
+def test_holm_over_points_holds_the_family_wise_false_fail():
+    from tests.validation.sim_verdicts import holm_false_fail
+    r = holm_false_fail(10, 300, np.random.default_rng(5))
+    assert r["union"] > 0.25  # the union rule: ~38 % at 10 points on the margin
+    assert r["holm"] <= 0.08, r
+
+
+def test_combine_fails_only_where_holm_rejects():
+    F_weak = equivalence(Estimate(1.2, 0.09, 1e6), Estimate(0, 0, math.inf), 1.0)  # p ~ 0.013
+    P = equivalence(Estimate(0, 0.001, 50), Estimate(0, 0.001, 50), 0.1)
+    assert F_weak.status == "fail" and 0.01 < F_weak.p_fail < 0.025
+    assert combine([F_weak]) == "fail"
+    assert combine([F_weak] + [P] * 4) == "inconclusive"  # 0.013 > 0.05 / 5
+    F_strong = equivalence(Estimate(2.0, 0.09, 1e6), Estimate(0, 0, math.inf), 1.0)
+    assert combine([F_strong] + [P] * 4) == "fail"
+
+
+def test_relative_margin_of_the_pooled_level():
+    from compare.verdict import relative_equivalence
+    # a = 1.25, b = 1.0: against rel |b| the difference sits on the margin 0.25; of the pooled
+    # level 1.125 the margin is 0.281, and the interval is of ln(a / b) mapped back
+    d = Estimate(0.25, 0.01, 1e6)
+    m = Estimate(1.125, 0.005, 1e6)
+    v = relative_equivalence(d, m, 0.25)
+    assert v.margin == pytest.approx(0.28125) and v.status == "pass"
+    assert v.ci[0] < 0.25 < v.ci[1] < v.margin
+    # the one-sided excess of the old rule at a relative error of 5 % per run
+    from tests.validation.sim_verdicts import relative_false_pass
+    r = relative_false_pass(600, np.random.default_rng(3), rel=0.25, cv=0.05)
+    assert r["a above b"]["pooled"] <= 0.05 + 2 * math.sqrt(0.05 * 0.95 / 600), r
+
+
+def test_gross_difference_on_a_short_run_fails():
+    """600 disks, strain 6: LAMMPS kappa 100 phi 0.8329 +- 0.0008 against NSCD 0.8125, whose
+    window is too short for an error (its sd 0.002 bounds the error of its mean)."""
+    nscd = estimate_from_summary({"phi": 0.8125, "phi_err": None, "phi_neff": 12.0,
+                                  "phi_sd": 0.002}, "phi")
+    md = Estimate(0.8329, 0.0008, 200.0)
+    v = equivalence(nscd, md, 0.003, quantity="phi")
+    assert v.status == "fail" and v.gross and "gross difference" in v.reason
+    assert "most conservative error" in v.reason
+    # a difference near the margin stays inconclusive on the bound
+    near = estimate_from_summary({"phi": 0.8329 - 0.004, "phi_neff": 12.0, "phi_sd": 0.002}, "phi")
+    assert equivalence(near, md, 0.003).status == "inconclusive"
+    # a window shorter than 3 correlation times has no usable bound
+    tiny = estimate_from_summary({"phi": 0.8125, "phi_neff": 2.0, "phi_sd": 0.002}, "phi")
+    assert equivalence(tiny, md, 0.003).status == "inconclusive"
+
+
+def test_not_stationary_never_decides():
+    e = estimate_from_summary({"mu": 0.5, "mu_err": 0.001, "mu_neff": 100,
+                               "not_stationary": ["mu"]}, "mu")
+    v = equivalence(e, Estimate(0.3, 0.001, 100), 0.02)
+    assert v.status == "inconclusive" and "not stationary" in v.reason
+
+
+def test_scale_to_decide_is_bounded_and_says_reachable():
+    # df 0.04 made the t quantile (and the factor) explode; normal quantiles do not
+    v = equivalence(Estimate(0.01, 0.01, 1.04), Estimate(0.0, 0.0, math.inf), 0.02)
+    assert v.status == "inconclusive" and v.scale_to_decide < 10 and v.reachable
+    v = equivalence(Estimate(0.0199, 0.01, 100), Estimate(0.0, 0.0, math.inf), 0.02)
+    assert not v.reachable and "not reachable" in v.reason
+    assert math.isfinite(v.scale_to_decide) and v.scale_to_decide > 25
+
+
+def test_sequential_boundaries_and_steps():
+    from compare.sequential import Design, boundaries, look_level, next_step, sequential_verdict
+    # Lan-DeMets O'Brien-Fleming and Pocock, one-sided 0.025, four equal looks (published)
+    assert boundaries([0.25, 0.5, 0.75, 1.0], 0.025, "obf") == pytest.approx(
+        [4.333, 2.963, 2.359, 2.014], abs=2e-3)
+    assert boundaries([0.25, 0.5, 0.75, 1.0], 0.025, "pocock") == pytest.approx(
+        [2.368, 2.366, 2.358, 2.351], abs=2e-3)
+    assert boundaries([1.0], 0.05) == pytest.approx([1.6449], abs=1e-4)
+    d = Design()
+    assert look_level(d, [1 / 8]) > 0.97  # stricter than 90 % at every look
+    v = sequential_verdict(Estimate(0.01, 0.02, 200), Estimate(0.0, 0.02, 200), 0.05, d, [1 / 8])
+    st = next_step(v, d, [1 / 8])
+    assert v.status == "inconclusive" and st.action == "extend" and 1.5 <= st.factor <= 8
+    v = sequential_verdict(Estimate(0.0499, 0.01, 200), Estimate(0.0, 0.01, 200), 0.05, d, [1 / 8])
+    assert next_step(v, d, [1 / 8]).action == "stop"
