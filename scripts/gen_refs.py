@@ -12,6 +12,9 @@ Writes
   anywhere in the packages);
 * ``docs/guide/cli.md``: every subcommand and argument from the argparse parser
   (:func:`xval.cli.build_parser`), whatever subcommands it has;
+* ``docs/guide/tolerances.md``: the margins of ``xval compare``
+  (``compare/data/tolerances.toml``) and whether each quantity is in the verdict
+  (``compare.likeness``);
 * ``docs/guide/outputs.md``: the keys of summary.json and report.json, from the
   JSON Schemas ``docs/spec/summary.schema.json`` and ``docs/spec/report.schema.json``
   (the schemas are the source; the tests validate the writers' output against them).
@@ -41,6 +44,8 @@ PACKAGES = ("xval", "nscd", "md_reference", "compare")
 SCENE_KEYS = ROOT / "docs" / "guide" / "scene-keys.md"
 CLI = ROOT / "docs" / "guide" / "cli.md"
 OUTPUTS = ROOT / "docs" / "guide" / "outputs.md"
+TOLERANCES = ROOT / "docs" / "guide" / "tolerances.md"
+TOLERANCE_FILE = ROOT / "compare" / "data" / "tolerances.toml"
 SUMMARY_SCHEMA = ROOT / "docs" / "spec" / "summary.schema.json"
 REPORT_SCHEMA = ROOT / "docs" / "spec" / "report.schema.json"
 
@@ -164,6 +169,18 @@ def scene_checks(keys: set[str]) -> dict[str, list[tuple[str, str]]]:
     return found
 
 
+def _checker(module: str) -> str:
+    """Who makes a check, by package (stable across moves inside a package)."""
+    if module.startswith("nscd"):
+        return "NSCD"
+    if module.startswith("md_reference"):
+        for name in ("lammps", "liggghts"):
+            if f".{name}" in module:
+                return name.upper() if name == "lammps" else "LIGGGHTS"
+        return "MD (LAMMPS and LIGGGHTS)"
+    return module.split(".")[0]
+
+
 def _type_name(tp) -> str:
     t = str(tp).replace("typing.", "")
     return {"float | None": "float (optional)", "str | float": "str or float"}.get(t, t)
@@ -220,15 +237,16 @@ def render_scene_keys() -> str:
             lines.append(f"| `{key}` | {_type_name(f.type)} | {_cell(_default(f, sm._MISSING))} | "
                          f"{_cell(unit) or '-'} | {_cell(bounds)} | {_cell(meaning)} |")
         lines.append("")
-    eng = [(k, mod, msg) for k in sorted(checks) for mod, msg in checks[k] if mod != model]
+    eng = list(dict.fromkeys((k, _checker(mod), msg) for k in sorted(checks)
+                             for mod, msg in checks[k] if mod != model))
     lines.append("## Checks an engine makes before it runs\n")
     lines.append("Bounds that depend on several keys or on the engine (`<...>` is the value the "
                  "code puts in the message). Each is bad input too: exit 2 before the run "
                  "directory is touched.\n")
-    lines.append("| key | checked in | refused when the message says |")
+    lines.append("| key | checked by | refused when the message says |")
     lines.append("| --- | --- | --- |")
-    for k, mod, msg in eng:
-        lines.append(f"| `{k}` | `{mod}` | {_cell(msg)} |")
+    for k, who, msg in eng:
+        lines.append(f"| `{k}` | {who} | {_cell(msg)} |")
     lines.append("")
     lines.append("## Derived quantities\n")
     lines.append("Computed from the keys by `xval.scene.Scene` (in every run's `trajectory.h5` "
@@ -394,10 +412,46 @@ def render_outputs() -> str:
 
 
 # --------------------------------------------------------------------------
+# margins
+# --------------------------------------------------------------------------
+
+def render_tolerances() -> str:
+    import tomllib
+    doc = tomllib.loads(TOLERANCE_FILE.read_text())
+    defaults = doc.pop("defaults", {})
+    try:
+        from compare.likeness import kind_of
+    except ImportError:  # pragma: no cover - a tree without the likeness rules
+        kind_of = None
+    lines = [HEADER.format(src="compare/data/tolerances.toml and compare.likeness"),
+             "# Margins of `xval compare`\n",
+             "The shipped tolerances (`compare/data/tolerances.toml`; your own file with "
+             "`--tolerances FILE`, the same format). A quantity passes when the "
+             f"{defaults.get('level', 0.9):g} confidence interval of the difference between the two "
+             "engines lies inside (-margin, margin). `abs` is a margin in the quantity's unit, `rel` "
+             "a fraction of the reference run's value (the larger applies); `applies` is "
+             "`per_kappa` (each MD stiffness judged on its own) or `rigid_limit` (the extrapolation "
+             "to infinite stiffness). *descriptive* quantities are measured differently by the "
+             "methods by construction: shown, not in the overall verdict. How to read a verdict: "
+             "[verdict.md](verdict.md).\n",
+             "| quantity | abs | rel | level | applies | in the verdict | why this margin |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for q, t in doc.items():
+        t = {**defaults, **t}
+        kind = kind_of(q)[0] if kind_of else ""
+        lines.append(f"| `{q}` | {t.get('abs', '-')} | {t.get('rel', '-')} | {t.get('level', '-')} | "
+                     f"{t.get('applies', '-')} | {'yes' if kind == 'alike' else kind or '-'} | "
+                     f"{_cell(t.get('note', ''))} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------
 
 def references() -> dict[Path, str]:
     """Every generated file and its text."""
-    return {SCENE_KEYS: render_scene_keys(), CLI: render_cli(), OUTPUTS: render_outputs()}
+    return {SCENE_KEYS: render_scene_keys(), CLI: render_cli(), TOLERANCES: render_tolerances(),
+            OUTPUTS: render_outputs()}
 
 
 def main(argv: list[str] | None = None) -> int:

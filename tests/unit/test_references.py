@@ -39,7 +39,7 @@ def test_scene_key_reference_lists_every_key_and_its_bounds():
     for key in parameter_docs():
         assert f"| `{key}` |" in text, key
     assert "must be in (0, 1]" in text  # a bound read from the scene model's checks
-    assert "| `nscd.dt` | `nscd.simulation` |" in text  # an engine's check
+    assert "| `nscd.dt` | NSCD |" in text  # an engine's check
 
 
 def test_cli_reference_lists_every_subcommand_and_option():
@@ -54,6 +54,15 @@ def test_cli_reference_lists_every_subcommand_and_option():
                 continue
             for opt in a.option_strings:
                 assert f"`{opt}" in text or f", {opt}" in text, (name, opt)
+
+
+def test_margin_reference_lists_every_tolerance():
+    import tomllib
+    text = (ROOT / "docs" / "guide" / "tolerances.md").read_text()
+    doc = tomllib.loads((ROOT / "compare" / "data" / "tolerances.toml").read_text())
+    for q in doc:
+        if q != "defaults":
+            assert f"| `{q}` |" in text, q
 
 
 def test_schemas_are_valid_and_require_the_interface_keys():
