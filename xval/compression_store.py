@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 __all__ = ["STORE_FORMAT", "ENV_CACHE", "OFF", "default_cache_dir", "resolve_cache_dir",
-           "key_inputs", "compression_key", "Entry", "CompressionStore", "open_store",
+           "key_inputs", "compression_key", "compression_group", "Entry", "CompressionStore", "open_store",
            "restamp_trajectory", "StoreError"]
 
 #: the payload layout's version (part of every key)
@@ -114,6 +114,22 @@ def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, 
         "series_every": d["run"]["series_every"],
         "physics": physics, "versions": versions,
     }
+
+
+#: engine settings that act in the shear stage only (not part of a compression group)
+SHEAR_ONLY = {"nscd": ("checkpoint_every", "cap_fraction_limit"), "md": ()}
+
+
+def compression_group(scene, engine: str, mpi: int = 1) -> str:
+    """A cheap stand-in for the key, without the engine (for cost estimates such as
+    ``xval sweep --dry-run``): runs of one group share one compression. The same
+    inputs as :func:`key_inputs` with the engine's scene section (less its
+    shear-only keys) and the MD ranks as physics, no versions."""
+    sec = "nscd" if engine == "nscd" else "md"
+    d = scene.to_dict()[sec]
+    phys = {sec: {k: v for k, v in d.items() if k not in SHEAR_ONLY[sec]},
+            "ranks": 1 if engine == "nscd" else int(mpi)}
+    return compression_key(key_inputs(scene, engine, phys, {}))
 
 
 def compression_key(inputs: dict) -> str:

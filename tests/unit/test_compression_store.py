@@ -158,3 +158,17 @@ def test_restamp_gives_the_copy_this_runs_header(tmp_path, make_scene):
         assert t.scene_hash == b.scene_hash() and t.scene().name == "b"
         assert t.versions == {"xval": "2"} and t.window_strain == 0.01
         assert t.n_series == 2 and list(t.series()["h"]) == [1.0, 2.0] and not t.complete
+
+
+def test_compression_group_follows_the_key(make_scene):
+    """The engine-free stand-in groups runs as the key does: I_e and run length
+    share, compression settings, [nscd] physics and the engine split."""
+    s = make_scene()
+    g = CS.compression_group(s, "nscd")
+    assert CS.compression_group(make_scene("loading.inertial_number=0.05", "run.strain=1"), "nscd") == g
+    assert CS.compression_group(make_scene("nscd.checkpoint_every=0.5"), "nscd") == g
+    for o in ("compression.max_wall_speed=0.3", "nscd.dt=2e-4", "scene.seed=9"):
+        assert CS.compression_group(make_scene(o), "nscd") != g
+    assert CS.compression_group(s, "lammps") != g
+    assert CS.compression_group(make_scene("md.stiffness=1e3"), "lammps") != CS.compression_group(s, "lammps")
+    assert CS.compression_group(s, "lammps", mpi=2) != CS.compression_group(s, "lammps")
