@@ -448,3 +448,39 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     a = rep_ref["points"][0]["quantities"]["v_x_profile_L2"]["profiles"][0]
     assert a["L2_raw"] == pytest.approx(pr["L2_raw"], rel=1e-4)
     assert a["Q"] == pytest.approx(pr["Q"], rel=1e-3)
+
+
+def test_a_run_shared_by_two_pairs_counts_once(tmp_path):
+    """Two NSCD runs on one sample paired with one LAMMPS run: the LAMMPS error enters the
+    mean difference once, with full weight (err^2 = (0.01^2 + 0.01^2) / 4 + 0.01^2), not
+    as two independent samples ((0.01^2 + 0.01^2) / 4 + 0.01^2 / 2)."""
+    paths = [write_run(tmp_path, "n1", summary("nscd", "s", "P", mu=(0.30, 0.01, 100.0))),
+             write_run(tmp_path, "n2", summary("nscd", "s", "P", mu=(0.31, 0.01, 100.0))),
+             write_run(tmp_path, "l1", summary("lammps", "s", "P", mu=(0.30, 0.01, 100.0)))]
+    rep = judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})
+    q = rep["points"][0]["quantities"]["mu"]
+    assert q["method"]["diff"] == pytest.approx(0.005)
+    assert q["method"]["diff_err"] == pytest.approx(math.sqrt(0.0002 / 4 + 0.0001))
+    assert q["shared_runs"] == 1 and "counted once" in q["error_from"]
+
+
+def test_with_three_samples_the_larger_of_own_errors_and_scatter_is_used(tmp_path):
+    paths = []
+    for k, shift in enumerate([-0.03, 0.0, 0.03, 0.01]):  # the differences scatter by ~0.025
+        paths += [write_run(tmp_path, f"n{k}", summary("nscd", f"s{k}", "P", mu=(0.30 + shift, 0.002, 200.0))),
+                  write_run(tmp_path, f"l{k}", summary("lammps", f"s{k}", "P", mu=(0.30, 0.002, 200.0)))]
+    rep = judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})
+    q = rep["points"][0]["quantities"]["mu"]
+    d = np.array([-0.03, 0.0, 0.03, 0.01])
+    assert q["method"]["diff_err"] == pytest.approx(d.std(ddof=1) / 2)
+    assert "larger than the runs' own" in q["method"]["reason"]
+    assert q["method"]["status"] != "pass"  # own errors alone (0.0014) would pass at +-0.02
+
+
+def test_relative_margin_is_of_the_pooled_level(tmp_path):
+    paths = [write_run(tmp_path, "n", summary("nscd", "s", "P", I_center=(0.0125, 0.0002, 200.0))),
+             write_run(tmp_path, "l", summary("lammps", "s", "P", I_center=(0.0100, 0.0002, 200.0)))]
+    rep = judge(pair_runs(load_runs(paths)), {"I_center": Tolerance("I_center", rel=0.25)})
+    v = rep["points"][0]["quantities"]["I_center"]["method"]
+    assert v["margin"] == pytest.approx(0.25 * 0.01125)  # not 0.25 x the LAMMPS run's 0.0100
+    assert "pooled level" in v["reason"]
