@@ -48,8 +48,8 @@ from typing import Any
 
 from .engine_api import atomic_write_text
 from .engines import MD_ENGINES, NAMES
-from .runner import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, BadInput, available_engines
-from .scene import SceneError, load_scene, parameter_docs
+from .runner import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, BadInput, available_engines, warn
+from .scene import SceneError, did_you_mean, load_scene, parameter_docs
 
 __all__ = ["QUICK_GRID", "FULL_GRID", "BenchError", "bench_grid", "sweep_text", "machine_facts", "LoadSampler",
            "BENCH_AXES", "cmd_bench"]
@@ -86,7 +86,8 @@ def _parse_axis(item: str) -> tuple[str, list]:
         raise BenchError(f"--axis {item!r}: expected KEY=V1,V2,...")
     key, text = (x.strip() for x in item.split("=", 1))
     if key not in BENCH_AXES:
-        raise BenchError(f"--axis {key}: not a bench axis (known: {', '.join(BENCH_AXES)})")
+        raise BenchError(f"--axis {key}: not a bench axis{did_you_mean(key, BENCH_AXES)} "
+                         f"(known: {', '.join(BENCH_AXES)})")
     vals: list = []
     for t in text.split(","):
         t = t.strip()
@@ -224,7 +225,7 @@ def cmd_bench(args) -> int:
         engines = [e.strip() for e in args.engines.split(",") if e.strip()]
         for e in engines:
             if e not in NAMES:
-                raise BadInput(f"--engines: unknown engine {e!r} (known: {', '.join(NAMES)})")
+                raise BadInput(f"--engines: unknown engine {e!r}{did_you_mean(e, NAMES)} (known: {', '.join(NAMES)})")
     if args.replicas is not None and args.replicas < 1:
         raise BadInput("--replicas: must be >= 1")
     grid = bench_grid(args.scene, args.quick, args.set or [], args.axis or [], engines)
@@ -239,6 +240,7 @@ def cmd_bench(args) -> int:
         tmp.write_text(text)
         checked = sw.load_sweep(tmp, [], workers=args.workers)
     if args.dry_run:  # the runs and their estimated cost; nothing written
+        warn(checked.warnings)
         print(sw.dry_run(checked, out / "sweep", args.workers, force=args.force))
         return EXIT_OK
     out.mkdir(parents=True, exist_ok=True)

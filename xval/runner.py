@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .engine_api import PhysicalFailure, RunOptions, atomic_write_text, json_text
 from .engines import NAMES, engine_module
-from .scene import load_scene
+from .scene import SceneError, check_plausible, did_you_mean, load_scene, locate_error
 
 __all__ = ["EXIT_OK", "EXIT_FAIL", "EXIT_BAD_INPUT", "EXIT_INCONCLUSIVE", "EXIT_NOT_AVAILABLE",
            "EXIT_INTERRUPTED", "VERDICT_EXIT",
@@ -48,7 +48,7 @@ def load_engine(name: str, flag: str = "--engine"):
         BadInput: ``name`` is not an engine (the message starts with ``flag``).
     """
     if name not in NAMES:
-        raise BadInput(f"{flag}: unknown engine {name!r} (known: {', '.join(NAMES)})")
+        raise BadInput(f"{flag}: unknown engine {name!r}{did_you_mean(name, NAMES)} (known: {', '.join(NAMES)})")
     return engine_module(name)
 
 
@@ -143,12 +143,28 @@ def cmd_run(args) -> int:
     fclib = _parse_steps(args.export_fclib) if args.export_fclib else ()
     opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet)
     prepare_out(out, args.resume, args.force, dry=True)
-    check_engine(scene, args.engine, opts)  # bad input -> exit 2 before touching DIR
+    warnings = check_plausible(scene, args.scene, args.set or [])  # refusals: exit 2
+    try:
+        check_engine(scene, args.engine, opts)  # bad input -> exit 2 before touching DIR
+    except SceneError as e:  # an engine's own bound: named at its line in the scene file
+        try:
+            text = Path(args.scene).read_text()
+        except OSError:
+            raise e from None
+        raise SceneError(locate_error(str(e), Path(args.scene), text, args.set or [])) from None
+    warn(warnings)
     prepare_out(out, args.resume, args.force)
     summary = run_scene(scene, args.engine, out, opts)
     if not args.quiet:
         print(summary_line(summary))
     return EXIT_OK
+
+
+def warn(lines) -> None:
+    """Each line on stderr as ``xval: warning: ...`` (also with --quiet: not progress)."""
+    import sys
+    for line in lines:
+        print(f"xval: warning: {line}", file=sys.stderr)
 
 
 def _parse_steps(text: str) -> tuple[int, ...]:

@@ -12,9 +12,11 @@ dotted key and the reason.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -22,7 +24,8 @@ from typing import Any, Mapping
 
 __all__ = [
     "SceneError", "Scene", "load_scene", "scene_from_dict", "scene_from_toml",
-    "apply_overrides", "DEFAULT_SCENE_PATH", "PHYSICAL_SECTIONS",
+    "apply_overrides", "DEFAULT_SCENE_PATH", "PHYSICAL_SECTIONS", "did_you_mean", "toml_key_lines",
+    "Plausible", "PLAUSIBLE", "implausible", "check_plausible", "locate_error",
 ]
 
 
@@ -714,9 +717,12 @@ def scene_from_dict(data: Mapping[str, Any]) -> Scene:
     """Build and validate a scene from a nested dict (as read from TOML)."""
     if not isinstance(data, Mapping):
         raise SceneError("scene: expected a table")
+    if "sweep" in data and "particles" not in data:
+        raise SceneError("sweep: a sweep file, not a scene file: run it with xval sweep")
     for sec in data:
         if sec not in _SECTIONS:
-            raise SceneError(f"{sec}: unknown section (known: {', '.join(_SECTIONS)})")
+            raise SceneError(f"{sec}: unknown section{did_you_mean(sec, _SECTIONS)} "
+                             f"(known: {', '.join(_SECTIONS)})")
     built = {}
     for sec, cls in _SECTIONS.items():
         raw = data.get(sec, {})
@@ -725,7 +731,8 @@ def scene_from_dict(data: Mapping[str, Any]) -> Scene:
         names = {f.name: f for f in fields(cls)}
         for k in raw:
             if k not in names:
-                raise SceneError(f"{sec}.{k}: unknown key")
+                hint = did_you_mean(k, names, prefix=f"{sec}.")
+                raise SceneError(f"{sec}.{k}: unknown key" + (hint or f" (keys of [{sec}]: {', '.join(names)})"))
         kwargs = {}
         for name, f in names.items():
             key = f"{sec}.{name}"
@@ -773,7 +780,8 @@ def read_toml_file(path: Path, what: str = "scene file",
     try:
         return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise error(f"{path}: malformed TOML: {e}") from None
+        m = re.search(r"\(at line (\d+), column \d+\)", str(e))
+        raise error(f"{path}{':' + m.group(1) if m else ''}: malformed TOML: {e}") from None
 
 
 def _read_toml(path: Path) -> dict:
@@ -801,7 +809,7 @@ def _merge_overrides(data: dict, overrides: list[str]) -> dict:
     for item in overrides:
         (sec, name), value = _parse_override(item)
         if sec not in _SECTIONS:
-            raise SceneError(f"--set {sec}.{name}: unknown section {sec}")
+            raise SceneError(f"--set {sec}.{name}: unknown section {sec}{did_you_mean(sec, _SECTIONS)}")
         data.setdefault(sec, {})
         if not isinstance(data[sec], dict):
             raise SceneError(f"{sec}: expected a table")
@@ -824,9 +832,33 @@ def scene_from_toml(text: str, overrides: list[str] = ()) -> Scene:
 
 
 def load_scene(path: str | Path, overrides: list[str] = ()) -> Scene:
-    """Read a scene file, apply ``--set`` overrides, validate."""
-    data = _read_toml(Path(path))
-    return scene_from_dict(_merge_overrides(data, list(overrides)))
+    """Read a scene file, apply ``--set`` overrides, validate.
+
+    An error of a key written in the file names the file and the key's line
+    (``path:line: section.key: reason``); one of a key given by an override is
+    left as it is (the override names it).
+    """
+    path = Path(path)
+    text, data = read_toml_file(path)
+    try:
+        return scene_from_dict(_merge_overrides(data, list(overrides)))
+    except SceneError as e:
+        raise SceneError(locate_error(str(e), path, text, overrides)) from None
+
+
+def locate_error(msg: str, path: Path, text: str, overrides=()) -> str:
+    """``msg`` (``"section.key: reason"``) prefixed with ``path:line`` of that key in ``text``,
+    else of its table (a missing key), else ``path`` alone; unchanged when the key came from an
+    override (``--set``, a sweep's ``set`` or axis)."""
+    key = msg.split(":", 1)[0].strip()
+    if key.startswith("--set") or not re.fullmatch(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)?", key):
+        return msg
+    set_keys = {o.split("=", 1)[0].strip() for o in overrides}
+    if key in set_keys:
+        return msg
+    lines = toml_key_lines(text)
+    line = lines.get(key) or lines.get(key.split(".")[0])
+    return f"{path}:{line}: {msg}" if line else f"{path}: {msg}"
 
 
 def apply_overrides(scene: Scene, overrides: list[str]) -> Scene:
@@ -839,3 +871,137 @@ def parameter_docs() -> dict[str, str]:
     """``{"section.key": "description [unit]"}`` for every scene key."""
     return {f"{sec}.{f.name}": f.metadata.get("doc", "")
             for sec, cls in _SECTIONS.items() for f in fields(cls)}
+
+
+# --------------------------------------------------------------------------
+# messages a person can act on: near names, file lines, implausible values
+# --------------------------------------------------------------------------
+
+def did_you_mean(name: str, choices, prefix: str = "") -> str:
+    """``"; did you mean <prefix><choice>?"`` for the closest of ``choices`` (difflib), else ""."""
+    best = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {prefix}{best[0]}?" if best else ""
+
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\- ]+?)\s*\]\]?\s*(#.*)?$")
+_KEYLINE = re.compile(r"^\s*([A-Za-z0-9_\-]+(?:\s*\.\s*[A-Za-z0-9_\-]+)*)\s*=")
+
+
+def toml_key_lines(text: str) -> dict[str, int]:
+    """``{"dotted.key": first line (1-based)}`` of the keys and tables written in a TOML text.
+
+    Tables are ``"section"``; the k-th ``[[name]]`` table is ``"name.k"`` (k from 0), its keys
+    ``"name.k.key"``. A best-effort scan for error messages (lines inside multi-line strings
+    or arrays that look like ``key =`` are not told apart).
+    """
+    out: dict[str, int] = {}
+    table: list[str] = []
+    counts: dict[str, int] = {}
+    for i, line in enumerate(text.splitlines(), 1):
+        m = _HEADER.match(line)
+        if m:
+            name = ".".join(p.strip() for p in m.group(2).split("."))
+            if m.group(1) == "[[":
+                k = counts.get(name, 0)
+                counts[name] = k + 1
+                table = name.split(".") + [str(k)]
+            else:
+                table = name.split(".")
+            for j in range(1, len(table) + 1):
+                out.setdefault(".".join(table[:j]), i)
+            continue
+        m = _KEYLINE.match(line)
+        if m:
+            key = table + [p.strip() for p in m.group(1).split(".")]
+            for j in range(1, len(key) + 1):
+                out.setdefault(".".join(key[:j]), i)
+    return out
+
+
+@dataclass(frozen=True)
+class Plausible:
+    """A legal value outside what the comparisons are made for: refused or warned about.
+
+    ``low`` / ``high``: the value is implausible below ``low`` or above ``high`` (None: no
+    bound); ``refuse``: exit 2 (else a one-line warning, and the run goes on).
+    """
+    key: str
+    low: float | None
+    high: float | None
+    refuse: bool
+    why: str
+
+
+_FRICTION_SATURATES = ("the macroscopic friction of a dense flow stops growing with the contact "
+                       "friction near 1, where hardly any contact slides")
+#: the bounds ``xval run`` and ``xval sweep`` apply (the library functions do not): each
+#: with why a value beyond it is most likely a mistake, or gives a result outside the tool's aim
+PLAUSIBLE: tuple[Plausible, ...] = (
+    Plausible("particles.n", 10, None, True,
+              "so few disks leave no bulk between the walls: mu, phi and z would describe "
+              "single contacts and their errors nothing (the test scenes have 60)"),
+    Plausible("particles.friction", None, 10.0, True,
+              _FRICTION_SATURATES + ", so 10 already gives the no-sliding limit; a larger value "
+              "is most likely a typo (0.5 written 50?)"),
+    Plausible("particles.friction", None, 2.0, False,
+              "it is above the contact friction of grain materials (glass 0.1-0.3, sand 0.5-1); "
+              + _FRICTION_SATURATES),
+    Plausible("walls.friction", None, 10.0, True,
+              _FRICTION_SATURATES + ", so 10 already gives the no-sliding limit; a larger value "
+              "is most likely a typo"),
+    Plausible("walls.friction", None, 2.0, False, "it is above the contact friction of grain materials; "
+              + _FRICTION_SATURATES),
+    Plausible("particles.restitution", None, 0.95, False,
+              "grains this elastic lose less than 10 % of the normal energy per collision "
+              "(1 - e^2): the sheared packing heats up, dilates and takes long strains to settle"),
+    Plausible("md.restitution", None, 0.95, False,
+              "the MD dashpot is then nearly off (less than 10 % of the normal energy lost per "
+              "collision): the sheared packing heats up, dilates and takes long strains to settle"),
+    Plausible("loading.inertial_number", None, 0.3, False,
+              "the flow leaves the dense regime (I below about 0.3, where mu(I) and phi(I) hold) and "
+              "turns collisional and dilute, outside what the tolerances were set for"),
+)
+
+
+def implausible(scene: Scene) -> tuple[list[str], list[str]]:
+    """(refusals, warnings): one line each, ``"section.key: v is above B, refused: why"``.
+
+    A value beyond a refusal bound is not warned about as well.
+    """
+    refusals: list[str] = []
+    warnings: list[str] = []
+    for p in PLAUSIBLE:
+        sec, name = p.key.split(".")
+        if p.key == "loading.inertial_number":
+            v: Any = scene.inertial_number
+        else:
+            v = getattr(getattr(scene, sec), name)
+        if v is None or any(x.startswith(p.key + ":") for x in refusals):
+            continue
+        side = ("below", p.low) if p.low is not None and v < p.low else \
+            ("above", p.high) if p.high is not None and v > p.high else None
+        if side is None:
+            continue
+        if p.refuse:
+            refusals.append(f"{p.key}: {v:g} is {side[0]} {side[1]:g}, refused: {p.why}")
+        else:
+            warnings.append(f"{p.key}: {v:g} is {side[0]} {side[1]:g}, accepted, but {p.why}")
+    return refusals, warnings
+
+
+def check_plausible(scene: Scene, path: str | Path | None = None, overrides=()) -> list[str]:
+    """Refuse the first value beyond a refusal bound of :data:`PLAUSIBLE` (SceneError, naming
+    ``path:line`` when the key is written in the scene file ``path``); return the warnings."""
+    refusals, warnings = implausible(scene)
+    if path is None:
+        if refusals:
+            raise SceneError(refusals[0])
+        return warnings
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError:
+        text = ""
+    if refusals:
+        raise SceneError(locate_error(refusals[0], path, text, overrides))
+    return [locate_error(w, path, text, overrides) for w in warnings]

@@ -395,6 +395,10 @@ BAD = [
     ('[[axis]]\nkey = "nscd.threads"\nvalues = [1, 4]\n', "more than --workers 2"),
     ('[[axis]]\nkey = "loading.inertial_number"\nvalues = [0.01, 0.02]\n', "is an axis of this sweep",
      {"args": ["--set", "loading.inertial_number=0.1"]}),
+    ("", "sweep.replica: unknown key; did you mean sweep.replicas?", {"head": 'engines = ["nscd"]\nreplica = 2'}),
+    ("", "unknown engine 'nsdc'; did you mean nscd?", {"head": 'engines = ["nsdc"]'}),
+    ('[[axis]]\nkey = "particles.frction"\nvalues = [0.3]\n', "unknown scene key; did you mean particles.friction?"),
+    ('[[axis]]\nkey = "particles.friction"\nvalues = [0.3, 50]\n', "particles.friction: 50 is above 10, refused"),
 ]
 
 
@@ -408,6 +412,30 @@ def test_bad_sweep_files_exit_2_with_one_line_and_run_nothing(case, tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and expect in err, err
     assert not out.exists()
+
+
+def test_sweep_errors_name_the_file_line_and_warnings_are_one_line_each(tmp_path, capsys):
+    f = sweep_file(tmp_path, "l", 'engines = ["nscd"]\nreplica = 2')
+    head = f.read_text().splitlines()
+    rc = main(["sweep", str(f), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and f"{f}:{head.index('replica = 2') + 1}: sweep.replica: unknown key" in err, err
+    body = '[[axis]]\nkey = "particles.friction"\nvalues = [0.3, 50]\n'
+    f = sweep_file(tmp_path, "v", 'engines = ["nscd"]', body)
+    line = f.read_text().splitlines().index("values = [0.3, 50]") + 1
+    rc = main(["sweep", str(f), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and f"{f}:{line}: run nscd/p001_friction-50/seed3: particles.friction: 50 is above 10" in err, err
+    f = sweep_file(tmp_path, "w", 'engines = ["nscd"]', body.replace("50", "5"))
+    rc = main(["sweep", str(f), "--out", str(tmp_path / "o"), "--dry-run"])
+    cap = capsys.readouterr()
+    warns = cap.err.strip().splitlines()
+    assert rc == 0 and len(warns) == 1 and warns[0].startswith("xval: warning: particles.friction: 5 is above 2")
+    assert not (tmp_path / "o").exists()
+    f = tmp_path / "scene.toml"
+    f.write_text(BASE.replace("base.", ""))
+    rc = main(["sweep", str(f), "--out", str(tmp_path / "o")])
+    assert rc == 2 and "a scene file, not a sweep file" in capsys.readouterr().err
 
 
 def test_bad_input_through_python_m(tmp_path):

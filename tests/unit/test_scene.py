@@ -247,3 +247,116 @@ def test_every_shipped_scene_passes_every_engine_input_check():
         simulation.check(s, RunOptions())
         lammps.check(s, RunOptions())
         liggghts.check(s, RunOptions())
+
+
+# --------------------------------------------------------------------------
+# messages a person can act on
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("override,message", [
+    ("partcles.n=60", "--set partcles.n: unknown section partcles; did you mean particles?"),
+    ("particles.frction=0.3", "particles.frction: unknown key; did you mean particles.friction?"),
+    ("loading.inertial=0.01", "did you mean loading.inertial_number?"),
+    ("walls.xyz=1", "walls.xyz: unknown key (keys of [walls]: "),  # nothing near: the section's keys
+])
+def test_unknown_names_get_the_nearest_known_one(tmp_path, capsys, override, message):
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE)
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(tmp_path / "o"),
+                                "--set", override])
+    assert rc == 2 and len(err.splitlines()) == 1 and message in err, err
+
+
+def test_an_unknown_section_in_a_file_is_named_at_its_line():
+    with pytest.raises(SceneError) as e:
+        load_scene_text(BASE_SCENE.replace("[particles]", "[partcles]"))
+    assert "s.toml:5: partcles: unknown section; did you mean particles?" in str(e.value)
+
+
+def load_scene_text(text: str, overrides=()):
+    import tempfile
+    from pathlib import Path
+    d = Path(tempfile.mkdtemp())
+    (d / "s.toml").write_text(text)
+    return load_scene(d / "s.toml", list(overrides))
+
+
+@pytest.mark.parametrize("text,where", [
+    (BASE_SCENE.replace("n = 60", "n = 0"), "s.toml:6: particles.n: must be >= 1"),
+    (BASE_SCENE.replace("length = 12", 'length = "long"'), "s.toml:14: geometry.length: expected a number"),
+    (BASE_SCENE.replace("[walls]", "[walls"), "s.toml:9: malformed TOML"),
+    (BASE_SCENE.replace("n = 60\n", ""), "s.toml:5: particles.n: missing required key"),  # its table's line
+    (BASE_SCENE.replace("[walls]\nroughness_ratio = 0.5\nspacing_factor = 1.7\nbottom = \"counter\"\n", ""),
+     "s.toml: walls.spacing_factor: missing"),  # neither key nor table in the file: the file
+    (BASE_SCENE.replace("[run]", "[run]\nstrain2 = 1"), "s.toml:20: run.strain2: unknown key; did you mean run.strain?"),
+])
+def test_errors_in_a_scene_file_name_the_file_and_line(text, where):
+    with pytest.raises(SceneError) as e:
+        load_scene_text(text)
+    assert where in str(e.value)
+
+
+def test_an_error_of_an_override_is_not_put_on_a_file_line():
+    with pytest.raises(SceneError) as e:
+        load_scene_text(BASE_SCENE, ["particles.n=0"])
+    assert str(e.value) == "particles.n: must be >= 1"
+
+
+def test_a_sweep_file_given_as_a_scene_says_so():
+    with pytest.raises(SceneError, match="a sweep file, not a scene file: run it with xval sweep"):
+        load_scene_text('[sweep]\nengines = ["nscd"]\n')
+
+
+def test_toml_key_lines_tables_arrays_of_tables_and_dotted_keys():
+    from xval.scene import toml_key_lines
+    text = ('[sweep]\nengines = ["nscd"]\nset = [\n  "run.strain=1",\n]\n'
+            '[[axis]]\nkey = "a.b"\n[[axis]]\nkey = "c.d"\nvalues = [1]\n[base.particles]\nn = 3\nx.y = 1\n')
+    lines = toml_key_lines(text)
+    assert lines["sweep"] == 1 and lines["sweep.engines"] == 2 and lines["sweep.set"] == 3
+    assert lines["axis.0.key"] == 7 and lines["axis.1"] == 8 and lines["axis.1.values"] == 10
+    assert lines["base.particles.n"] == 12 and lines["base.particles.x.y"] == 13
+    assert '"run' not in " ".join(lines)  # a string in a multi-line array is not a key
+
+
+def test_plausibility_bounds_are_scene_keys_with_a_reason():
+    from xval.scene import PLAUSIBLE
+    docs = parameter_docs()
+    for p in PLAUSIBLE:
+        assert p.key in docs and (p.low is not None or p.high is not None) and len(p.why) > 40
+
+
+@pytest.mark.parametrize("override,refused,warned", [
+    ("particles.friction=50", "particles.friction: 50 is above 10, refused", None),
+    ("particles.friction=5", None, "particles.friction: 5 is above 2, accepted"),
+    ("particles.friction=2", None, None),                 # the bound itself is plausible
+    ("walls.friction=20", "walls.friction: 20 is above 10, refused", None),
+    ("particles.n=5", "particles.n: 5 is below 10, refused", None),
+    ("particles.restitution=0.97", None, "particles.restitution: 0.97 is above 0.95, accepted"),
+    ("md.restitution=0.99", None, "md.restitution: 0.99 is above 0.95, accepted"),
+    ("loading.inertial_number=0.5", None, "loading.inertial_number: 0.5 is above 0.3, accepted"),
+    ("loading.inertial_number=0.1", None, None),
+])
+def test_implausible_values_are_refused_or_warned_with_the_bound(make_scene, override, refused, warned):
+    from xval.scene import implausible
+    refusals, warnings = implausible(make_scene(override))
+    assert len(refusals) == (1 if refused else 0) and all(refused in r for r in refusals), refusals
+    assert len(warnings) == (1 if warned else 0) and all(warned in w for w in warnings), warnings
+    assert implausible(make_scene()) == ([], [])  # the test scene is plausible
+
+
+def test_an_implausible_value_is_refused_at_its_line_and_nothing_is_written(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE.replace("d_max = 0.020", "d_max = 0.020\nfriction = 50"))
+    out = tmp_path / "out"
+    rc, err = _run_cli(capsys, ["run", str(scene), "--engine", "nscd", "--out", str(out)])
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert f"{scene}:9: particles.friction: 50 is above 10, refused" in err and "typo" in err
+    assert not out.exists()
+
+
+def test_a_warning_is_one_line_on_stderr_and_the_scene_is_accepted(tmp_path):
+    from xval.scene import check_plausible
+    scene = tmp_path / "s.toml"
+    scene.write_text(BASE_SCENE.replace("d_max = 0.020", "d_max = 0.020\nrestitution = 0.97"))
+    w = check_plausible(load_scene(scene), scene)
+    assert len(w) == 1 and w[0].startswith(f"{scene}:9: particles.restitution: 0.97 is above 0.95, accepted")

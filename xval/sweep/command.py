@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..runner import EXIT_OK, BadInput
+from ..runner import EXIT_OK, BadInput, warn
 from .cost import dry_run
 from .execution import run_sweep
 from .plan import load_sweep
@@ -21,6 +21,7 @@ def cmd_sweep(args) -> int:
     plan = load_sweep(args.sweep, args.set or [], workers=None if args.dask else workers)
     out = Path(args.out)
     if args.dry_run:
+        warn(plan.warnings)
         print(dry_run(plan, out, workers, force=args.force))
         return EXIT_OK
     return run_sweep(plan, out, workers, dask=args.dask, force=args.force, quiet=args.quiet)

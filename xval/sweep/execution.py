@@ -18,7 +18,7 @@ from collections import deque
 from pathlib import Path
 
 from ..engine_api import atomic_write_text
-from ..runner import NotAvailable
+from ..runner import NotAvailable, warn
 from .index import INDEX, PARTIAL_INDEX, TABLE, _iso, build_index, plan_modes, prepare_dir, write_table
 from .plan import RunSpec, Sweep, _bad
 from .progress import SweepProgress, tail
@@ -238,6 +238,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, dask: str | None = None, fo
     130 interrupted (the partial index left, everything resumable).
     """
     out = Path(out).resolve()
+    warn(sweep.warnings)
     if force and (out / ".sweep" / "lock").exists():  # never remove a DIR a sweep is running on
         with open(out / ".sweep" / "lock") as fh:
             try:

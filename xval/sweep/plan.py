@@ -13,7 +13,8 @@ from typing import Any
 from ..engine_api import RunOptions
 from ..engines import MD_ENGINES, NAMES
 from ..runner import BadInput, NotAvailable, check_engine
-from ..scene import Scene, SceneError, _merge_overrides, _toml_value, parameter_docs, read_toml_file, scene_from_dict
+from ..scene import (Scene, SceneError, _merge_overrides, _toml_value, did_you_mean, implausible, parameter_docs,
+                     read_toml_file, scene_from_dict, toml_key_lines)
 
 __all__ = ["SweepError", "Axis", "RunSpec", "Sweep", "load_sweep", "FORMAT", "FORBIDDEN_AXIS_KEYS"]
 
@@ -97,6 +98,8 @@ class Sweep:
     seeds: list[int]
     runs: list[RunSpec]
     fingerprint: str
+    #: implausible but accepted values of the planned scenes, one line each (xval.scene.PLAUSIBLE)
+    warnings: list[str] = field(default_factory=list)
 
 
 def _read_sweep_toml(path: Path) -> tuple[str, dict]:
@@ -124,21 +127,78 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
         Sweep: the plan.
 
     Raises:
-        SweepError: one line naming the file, key and reason (exit 2).
-        xval.runner.NotAvailable: an engine of the sweep is not installed (exit 3).
+        SweepError: one line naming the file (and the line of the key where it is written there),
+            the key and the reason (exit 2).
+        xval.runner.NotAvailable: an engine of the sweep is not installed.
     """
     path = Path(path)
-    where = str(path)
     text, doc = _read_sweep_toml(path)
+    try:
+        return _load_sweep(path, text, doc, overrides, workers)
+    except SweepError as e:
+        raise SweepError(_locate(str(e), str(path), text, doc)) from None
+
+
+def _locate(msg: str, where: str, text: str, doc: dict) -> str:
+    """``where: key: reason`` -> ``where:line: key: reason`` where the key is written in the file."""
+    if not msg.startswith(where + ": "):
+        return msg
+    rest = msg[len(where) + 2:]
+    lines = toml_key_lines(text)
+    head = rest.split(":", 1)[0]
+    words = head.split()
+    key = None
+    m = re.match(r"unknown table or key '([^']+)'", rest)
+    if m:
+        key = m.group(1)
+    elif len(words) == 1 and words[0].split(".")[0] in ("sweep", "engine", "base"):
+        key = words[0]
+    elif len(words) == 2 and words[0] == "axis":
+        if words[1].isdigit():
+            key = f"axis.{int(words[1]) - 1}"
+        else:
+            axes = doc.get("axis") if isinstance(doc.get("axis"), list) else []
+            idx = [i for i, a in enumerate(axes) if isinstance(a, dict) and a.get("key") == words[1]]
+            if idx:
+                sub = rest[len(head) + 1:].strip().split(":", 1)[0]
+                sub = "values" if sub.startswith("value") else sub
+                key = f"axis.{idx[-1]}.{sub}" if sub in ("values", "zip") else f"axis.{idx[-1]}.key"
+    elif len(words) == 2 and words[0] == "set":
+        key = "sweep.set"
+    elif len(words) == 2 and words[0] == "run":  # a run's scene: the axis or set that gives the key
+        scene_key = rest[len(head) + 1:].strip().split(":", 1)[0]
+        axes = doc.get("axis") if isinstance(doc.get("axis"), list) else []
+        idx = [i for i, a in enumerate(axes) if isinstance(a, dict) and a.get("key") == scene_key]
+        sets = (doc.get("sweep") or {}).get("set") or []
+        if idx:
+            key = f"axis.{idx[-1]}.values"
+        elif any(isinstance(x, str) and x.split("=")[0].strip() == scene_key for x in sets):
+            key = "sweep.set"
+    elif head == "base scene":
+        key = "sweep.base" if "sweep.base" in lines else "base"
+    line = None
+    while key and line is None:
+        line = lines.get(key)
+        key = key.rpartition(".")[0]
+    return f"{where}:{line}: {rest}" if line else msg
+
+
+def _load_sweep(path: Path, text: str, doc: dict, overrides, workers) -> Sweep:
+    where = str(path)
+    if "sweep" not in doc and "particles" in doc:
+        raise _bad(f"{where}: a scene file, not a sweep file (no [sweep] table): "
+                   "run it with xval run, or give it as sweep.base")
     for k in doc:
         if k not in _TOP_KEYS:
-            raise _bad(f"{where}: unknown table or key {k!r} (known: {', '.join(sorted(_TOP_KEYS))})")
+            raise _bad(f"{where}: unknown table or key {k!r}{did_you_mean(k, _TOP_KEYS)} "
+                       f"(known: {', '.join(sorted(_TOP_KEYS))})")
     sw = doc.get("sweep")
     if not isinstance(sw, dict):
         raise _bad(f"{where}: missing [sweep] table")
     for k in sw:
         if k not in _SWEEP_KEYS:
-            raise _bad(f"{where}: sweep.{k}: unknown key (known: {', '.join(sorted(_SWEEP_KEYS))})")
+            raise _bad(f"{where}: sweep.{k}: unknown key{did_you_mean(k, _SWEEP_KEYS, 'sweep.')} "
+                       f"(known: {', '.join(sorted(_SWEEP_KEYS))})")
     name = sw.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise _bad(f"{where}: sweep.name: expected a non-empty string")
@@ -149,7 +209,8 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
         raise _bad(f"{where}: sweep.engines: expected a non-empty list of engine names")
     for e in engines:
         if e not in NAMES:
-            raise _bad(f"{where}: sweep.engines: unknown engine {e!r} (known: {', '.join(NAMES)})")
+            raise _bad(f"{where}: sweep.engines: unknown engine {e!r}{did_you_mean(e, NAMES)} "
+                       f"(known: {', '.join(NAMES)})")
     if len(set(engines)) != len(engines):
         raise _bad(f"{where}: sweep.engines: an engine is listed twice")
     eopts_raw = doc.get("engine", {})
@@ -163,7 +224,8 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
             raise _bad(f"{where}: engine.{e}: expected a table")
         for k, v in opts.items():
             if k not in _ENGINE_KEYS:
-                raise _bad(f"{where}: engine.{e}.{k}: unknown key (known: {', '.join(sorted(_ENGINE_KEYS))})")
+                raise _bad(f"{where}: engine.{e}.{k}: unknown key{did_you_mean(k, _ENGINE_KEYS, f'engine.{e}.')} "
+                           f"(known: {', '.join(sorted(_ENGINE_KEYS))})")
         if "mpi" in opts:
             mpi = opts["mpi"]
             if isinstance(mpi, bool) or not isinstance(mpi, int) or mpi < 1:
@@ -229,12 +291,13 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
             raise _bad(f"{where}: axis {i + 1}: expected a table")
         for k in a:
             if k not in _AXIS_KEYS:
-                raise _bad(f"{where}: axis {i + 1}: unknown key {k!r} (known: {', '.join(sorted(_AXIS_KEYS))})")
+                raise _bad(f"{where}: axis {i + 1}: unknown key {k!r}{did_you_mean(k, _AXIS_KEYS)} "
+                           f"(known: {', '.join(sorted(_AXIS_KEYS))})")
         key = a.get("key")
         if not isinstance(key, str):
             raise _bad(f"{where}: axis {i + 1}: missing key = \"section.name\"")
         if key not in known_keys:
-            raise _bad(f"{where}: axis {key}: unknown scene key")
+            raise _bad(f"{where}: axis {key}: unknown scene key{did_you_mean(key, known_keys)}")
         if key in FORBIDDEN_AXIS_KEYS:
             raise _bad(f"{where}: axis {key}: not allowed on an axis "
                        "(every run keeps the base scene's name; seeds come from sweep.replicas / sweep.seeds)")
@@ -281,6 +344,7 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
     # ---- plan --------------------------------------------------------------
     labels = _labels(axes)
     runs: list[RunSpec] = []
+    warnings: list[str] = []
     checked: set[tuple[str, str, int]] = set()
     for e in engines:
         mpi = engine_options[e]["mpi"]
@@ -297,6 +361,10 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
                 key = (e, scene.scene_hash() + scene.engine_hash(e), mpi)
                 if key not in checked:
                     checked.add(key)
+                    refusals, warns = implausible(scene)
+                    if refusals:
+                        raise _bad(f"{where}: run {rid}: {refusals[0]}")
+                    warnings.extend(w for w in warns if w not in warnings)
                     try:
                         check_engine(scene, e, RunOptions(mpi=mpi, quiet=True))
                     except SceneError as err:
@@ -315,7 +383,7 @@ def load_sweep(path: str | Path, overrides: list[str] = (), workers: int | None 
         "axes": [{"key": a.key, "values": list(a.values), "zip": a.zip} for a in axes]})
     return Sweep(path=path, name=name, text=text, base=base, engines=engines,
                  engine_options=engine_options, axes=axes, seeds=list(seeds), runs=runs,
-                 fingerprint=fingerprint)
+                 fingerprint=fingerprint, warnings=warnings)
 
 
 def _hash(obj) -> str:
