@@ -57,7 +57,7 @@ engines:
   within a stage and the top wall moves by dh) and the compression's speed cap
   (-gamma n_t v_y^2 per row); ``kinetic_energy_total`` = the grains' KE +
   1/2 M_w v_y^2;
-  at every frame a row of :data:`md_reference.common.ENERGY_TABLE` with the
+  at every frame a row of :data:`xval.trajectory.ENERGY_TABLE` with the
   springs' elastic energy and the contacts' dissipation rate from the frame's
   own pair forces (:func:`md_reference.common.contact_energy`; the adapter's
   :meth:`Engine.energy_sample`). The dissipation is sampled, not summed per
@@ -104,7 +104,8 @@ import numpy as np
 
 from xval.engine_api import (EngineError, PhysicalFailure, Progress, atomic_write_text,
                              raise_if_interrupted)
-from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+from xval.trajectory import ENERGY_TABLE, ENERGY_UNITS, STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+from xval.units import disk_mass
 
 __all__ = ["KE_RUNAWAY_FACTOR", "runaway_ke_scale", "ke_runaway", "top_offset",
            "CHECKPOINT_STRAIN", "CHECKPOINT_COMPRESSION_STEPS", "shear_checkpoint_due",
@@ -120,7 +121,7 @@ CHECKPOINT_STRAIN = 0.1
 CHECKPOINT_COMPRESSION_STEPS = 200_000
 
 from .common import CHECKPOINT_FILE  # noqa: E402  (the checkpoint of both pipelines in DIR)
-from .common import ENERGY_TABLE, ENERGY_UNITS  # noqa: E402  (the MD energy samples)
+from .common import FINAL_CHECKPOINT_DIR  # noqa: E402  (a finished run's last checkpoint)
 
 #: wall-clock seconds between writes of buffered series rows to the trajectory
 SERIES_FLUSH_S = 5.0
@@ -145,7 +146,7 @@ def runaway_ke_scale(scene, sample, density: float) -> float:
     the elastic energy scale kappa times over, plus the grains moving at the
     larger of the compression speed cap and the shear wall speed at the loose
     height (M the grains' mass)."""
-    m = float(np.sum(density * math.pi * np.asarray(sample.radius, np.float64) ** 2))
+    m = float(np.sum(disk_mass(sample.radius, density)))
     v = max(scene.max_wall_speed, scene.wall_speed(sample.height))
     return scene.particles.n * scene.pressure * scene.d ** 2 + 0.5 * m * v * v
 
@@ -227,6 +228,14 @@ class State:
     # window record [s]: time spent sampling pairs (inside the engine runs too)
     window_samples: int = 0
     window_time_s: float = 0.0
+    # the compression store's record of this run (Protocol.compression_record), kept
+    # for a --resume
+    compression_record: dict = field(default_factory=dict)
+    # the open window at the checkpoint (inf: none): where its sampling began, the
+    # (step, strain) of its series rows, its samples in ``window_file`` (root)
+    win_begin_strain: float = math.inf
+    win_strain_of: list = field(default_factory=list)
+    window_file: str = ""
 
 
 @dataclass
@@ -525,6 +534,7 @@ class Protocol:
         st.compression_time_s = time.perf_counter() - t0
         self.compression_record["restore_time_s"] = st.compression_time_s
         self._t_stage = time.perf_counter()
+        st.compression_record = self.compression_record
         self.start_shear(h0, stored=True)
         return True
 
@@ -574,18 +584,24 @@ class Protocol:
         comp_s = st.compression_time_s
         self._restore(entry)
         self.state.compression_time_s = comp_s
+        self.state.compression_record = self.compression_record
         self._t_stage = time.perf_counter()
 
     def begin(self) -> None:
         out, eng = self.out, self.engine
         if self.resume:
             self.state = st = State(**json.loads((out / CHECKPOINT_FILE).read_text()))
+            self.compression_record = dict(st.compression_record)
             st.launches += 1
             eng.setup(st, resumed=True)
+            self.restore_window()
             if self.root:
                 self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series,
                                                       tables={ENERGY_TABLE: st.n_energy_rows})
         else:
+            if self.root:      # a final checkpoint of an earlier run in this directory
+                import shutil
+                shutil.rmtree(out / FINAL_CHECKPOINT_DIR, ignore_errors=True)
             self.state.launches = 0
             eng.setup(self.state, resumed=False)
             self.versions.update(eng.versions())
@@ -702,6 +718,30 @@ class Protocol:
         self.flush_series()
         if self.root:
             self.writer.finish()
+            self.keep_final_checkpoint()
+
+    def keep_final_checkpoint(self) -> None:
+        """Move the last checkpoint (checkpoint.json, the restart file and window
+        samples it names) into ``FINAL_CHECKPOINT_DIR``, out of reach of the
+        pipelines' clean-up: a ``--resume`` with a longer run.strain continues from
+        it (:func:`md_reference.common.resume_checkpoint` moves it back), re-running
+        the shear since it, bit for bit as the run going on would (the checkpoint
+        schedule is the run's own). Nothing when the run has no checkpoint of its own."""
+        import shutil
+        out = self.out
+        ck = out / CHECKPOINT_FILE
+        if not ck.exists():
+            return
+        data = json.loads(ck.read_text())
+        names = [data.get(k) for k in ("restart_file", "window_file")]
+        if not names[0] or Path(names[0]).is_absolute() or not (out / names[0]).exists():
+            return
+        dest = out / FINAL_CHECKPOINT_DIR
+        shutil.rmtree(dest, ignore_errors=True)
+        dest.mkdir()
+        for name in [n for n in names if n] + [CHECKPOINT_FILE]:   # the checkpoint last
+            if (out / name).exists():
+                os.replace(out / name, dest / name)
 
     # ---- chunk-end bookkeeping ------------------------------------------
     def post_mortem(self) -> None:
@@ -981,18 +1021,67 @@ class Protocol:
         self._accumulate_time()
         self.flush_series()
         old = st.restart_file
+        old_window = self.save_window()
         st.restart_file = self.engine.write_restart(st.step)
         st.n_series = self.writer.n_series if self.root else st.n_series
         if self.root:
             st.n_energy_rows = self.writer.table_rows(ENERGY_TABLE)
+            st.compression_record = self.compression_record
             atomic_write_text(self.out / CHECKPOINT_FILE, json.dumps(asdict(st)))
             if old and old != st.restart_file:
                 (self.out / old).unlink(missing_ok=True)
+            if old_window and old_window != st.window_file:
+                (self.out / old_window).unlink(missing_ok=True)
         h = self.hooks
         if not force and ((h.stop_at_strain is not None and st.stage == STAGE_SHEAR
                            and st.strain >= h.stop_at_strain)
                           or (h.stop_at_step is not None and st.step >= h.stop_at_step)):
             raise KeyboardInterrupt
+
+    def save_window(self) -> str:
+        """The open window into the checkpoint's state (its samples so far, taken
+        from the engine, in ``window_file`` on the root), so that a resume or an
+        extension records that window whole, as the run going on does; returns
+        the previous ``window_file``. Collective."""
+        st, win = self.state, self.win
+        old = st.window_file
+        st.window_file = ""
+        st.win_begin_strain = win.begin_strain
+        st.win_strain_of = [[int(a), float(b)] for a, b in win.strain_of]
+        if not math.isfinite(win.begin_strain):
+            st.win_strain_of = []
+            return old
+        win.samples += self.engine.window_samples()
+        if self.root:
+            name = f"checkpoint_window_{st.step}.npz"
+            steps = np.array([s for s, _ in win.samples], np.int64)
+            sizes = np.array([len(k) for _, k in win.samples], np.int64)
+            keys = (np.concatenate([k for _, k in win.samples]).astype(np.int64)
+                    if win.samples else np.zeros(0, np.int64))
+            tmp = self.out / (name + ".tmp.npz")
+            np.savez(tmp, steps=steps, sizes=sizes, keys=keys)
+            os.replace(tmp, self.out / name)
+            st.window_file = name
+        return old
+
+    def restore_window(self) -> None:
+        """Reopen the window a checkpoint saved (:meth:`save_window`): its samples
+        (root; the other ranks' samples are empty), its series rows' strains, and
+        the engine's sampling."""
+        st = self.state
+        if not math.isfinite(st.win_begin_strain) or self.every <= 0:
+            return
+        samples = []
+        path = self.out / st.window_file if st.window_file else None
+        if self.root:
+            if path is None or not path.exists():
+                return            # samples lost: the window stays unobserved (as before)
+            with np.load(path) as z:
+                keys = np.split(z["keys"], np.cumsum(z["sizes"])[:-1]) if len(z["sizes"]) else []
+                samples = [(int(s), k) for s, k in zip(z["steps"], keys)]
+        self.win = _Window(begin_strain=st.win_begin_strain, samples=samples,
+                           strain_of=[(int(a), float(b)) for a, b in st.win_strain_of])
+        self.engine.window_open(self.every)
 
     def _accumulate_time(self) -> None:
         now = time.perf_counter()
