@@ -102,6 +102,28 @@ class LammpsEngine(Engine):
         self._invh_pending: dict[int, float] = {}
         self._ser_pending = np.zeros((0, _SERIES_NCOL))
 
+    def step_state(self) -> dict:
+        """Forces and torques of the last step (the restart file lacks them; the
+        next frame's half-step velocities read them), every atom by id (collective)."""
+        return {"f": self.gather("f", 3), "torque": self.gather("torque", 3)}
+
+    def reload(self, st: State, step_state: dict) -> None:
+        """``clear`` (when set up) and set up again from ``st.restart_file``, ``run 0``
+        (computes and ghosts exist after a setup only), the step's forces and torques
+        scattered back; the shear start's frame then takes its pairs from a fresh
+        dump, as after the compression's frame."""
+        if getattr(self, "_series", None) is not None:
+            self.lmp.command("clear")
+        self.setup(st, resumed=True)
+        # computes and ghosts exist only after a run's setup; its forces (from the
+        # full-step velocities) are then replaced by the step's own
+        self.lmp.command("run 0 post no")
+        self._pre = True
+        for name in ("f", "torque"):
+            a = np.ascontiguousarray(step_state[name], np.float64).reshape(-1)
+            self.lmp.scatter_atoms(name, 1, 3, np.ctypeslib.as_ctypes(a))
+        self._pf_step = self.step
+
     def _run(self, n: int) -> None:
         self.lmp.command(f"run {int(n)} post no" if self._pre else f"run {int(n)} pre no post no")
         self._pre = False

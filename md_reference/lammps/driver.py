@@ -65,7 +65,8 @@ def make_protocol(out: Path, job: dict, engine_cls=LammpsEngine) -> Protocol:
     timings = protocol_timings(scene, params)
     eng = engine_cls(out, scene, sample, params, timings)
     return Protocol(eng, scene, sample, params, timings, out, resume=bool(job.get("resume")),
-                    versions=job.get("versions", {}), quiet=bool(job.get("quiet")))
+                    versions=job.get("versions", {}), quiet=bool(job.get("quiet")),
+                    compression=job.get("compression"))
 
 
 def main(argv: list[str] | None = None, engine_cls=LammpsEngine) -> int:
@@ -81,6 +82,7 @@ def main(argv: list[str] | None = None, engine_cls=LammpsEngine) -> int:
         rank = proto.engine.rank
         st = proto.run()
         res = result_dict(st, proto.scene, proto.nbody, proto.engine.nranks)
+        res["compression"] = proto.compression_record
         if proto.root:
             atomic_write_text(out / RESULT_FILE, json.dumps(res))
         # a collective call: no rank may exit (and have mpiexec stop the others)

@@ -90,7 +90,8 @@ def driver_command(out_dir: Path, mpi: int) -> list[str]:
 def _remove_intermediates(out: Path) -> None:
     """After a complete run: drop the restart/checkpoint and the raw series files
     (their content is in trajectory.h5); data, input and log stay."""
-    for pattern in ("restart_*.lmp", "series_*.txt", "invh_*.txt", "contacts.tmp", CHECKPOINT_FILE):
+    for pattern in ("restart_*.lmp", "series_*.txt", "invh_*.txt", "contacts.tmp", CHECKPOINT_FILE,
+                    "compression_stored.json"):
         for p in out.glob(pattern):
             p.unlink(missing_ok=True)
 
@@ -122,8 +123,11 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
         (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
         (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
     versions = _engine_versions()
+    from ..protocol import compression_plan
     job = {"scene_toml": scene.to_toml(), "resume": resume, "quiet": bool(options.quiet),
-           "mpi": int(options.mpi), "versions": versions}
+           "mpi": int(options.mpi), "versions": versions,
+           "compression": compression_plan(scene, ENGINE, params, timings, options, versions,
+                                           resume=resume)}
     (out / JOB_FILE).write_text(json.dumps(job, indent=1))
     cmd = driver_command(out, options.mpi)
     env = dict(os.environ)
@@ -172,4 +176,5 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
                         mean_overlap=float(res["mean_overlap"]),
                         overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
                         solver=solver, versions=versions,
-                        engine_physics=engine_physics(scene, params, e_check), not_honoured=[])
+                        engine_physics=engine_physics(scene, params, e_check), not_honoured=[],
+                        compression=dict(res.get("compression") or {}))
