@@ -380,6 +380,11 @@ def _nested(schema: dict, prefix: str = "") -> list[tuple[str, dict]]:
             name = prefix + k + ("[]" if s.get("type") == "array" else "")
             out.append((name, item))
             out.extend(_nested(item, name + "."))
+        extra = s.get("additionalProperties")
+        if isinstance(extra, dict) and extra.get("properties"):  # {name: object} maps
+            name = prefix + k + ".<name>"
+            out.append((name, extra))
+            out.extend(_nested(extra, name + "."))
     return out
 
 
