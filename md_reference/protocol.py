@@ -928,7 +928,9 @@ class Protocol:
             u = np.unique(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
             pairs = (u // self.nbody, u % self.nbody)
             st.window_samples += int(sel.sum())
-        nxt = self._recorded_from(self._next_goal()) - self.zw
+        # the next window as a longer run has it (past run.strain too: the run's last
+        # checkpoint then holds it, so that an extension records it whole)
+        nxt = self._recorded_from(self._next_goal(), past_end=True) - self.zw
         if st.strain >= nxt * (1 - 1e-9):     # the next window is open already: trim
             win.samples = [x for x, s in zip(win.samples, strain_at) if s > nxt]
             first = max(0, int(np.searchsorted(sv, nxt, side="right")) - 1)
@@ -946,9 +948,10 @@ class Protocol:
         m, oe = self.scene.run.z_window_every, self.scene.run.output_every
         return m <= 1 or round(g / oe) % m == 0
 
-    def _recorded_from(self, g: float) -> float:
+    def _recorded_from(self, g: float, past_end: bool = False) -> float:
         """The target strain of the first recorded frame at or after target ``g``
-        (inf when none is left in the run) [-]."""
+        (inf when none is left in the run; with ``past_end``, the grid frame a
+        longer run would record instead) [-]."""
         run = self.scene.run
         m, oe = run.z_window_every, run.output_every
         k = round(g / oe)
@@ -956,7 +959,9 @@ class Protocol:
         gk = k * oe
         if gk <= run.strain * (1 + 1e-9):
             return gk
-        return run.strain if self._recorded(run.strain) and g <= run.strain * (1 + 1e-9) else math.inf
+        if self._recorded(run.strain) and g <= run.strain * (1 + 1e-9):
+            return run.strain
+        return gk if past_end else math.inf
 
     def _next_goal(self) -> float:
         """The strain of the frame after the one being written [-]."""
@@ -1112,11 +1117,18 @@ def compression_plan(scene, engine: str, params, timings, options, versions: dic
     keep = {k: versions.get(k) for k in sorted(versions) if k not in ("platform", "h5py")}
     inputs = key_inputs(scene, engine, physics, keep)
     key = compression_key(inputs)
+    from xval.compression_store import StoreError
     store = CompressionStore(options.compression_cache)
-    entry, refused = store.get(key)
-    if entry is None:
-        with store.lock(key):        # a run compressing this key: wait for its entry
-            entry, again = store.get(key)
-        refused = refused or again
+    try:
+        entry, refused = store.get(key)
+        if entry is None:
+            with store.lock(key):        # a run compressing this key: wait for its entry
+                entry, again = store.get(key)
+            refused = refused or again
+    except (OSError, StoreError) as e:   # an unusable store: run without it
+        import sys
+        if not getattr(options, "quiet", False):
+            sys.stderr.write(f"{engine}: compression store not used ({type(e).__name__}: {e})\n")
+        return None
     return {"store": str(store.root), "key": key, "inputs": inputs, "reuse": entry is not None,
             "refused": refused}

@@ -487,20 +487,28 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
     store = entry = None
     comp: dict = {}
     if not resumed and options.compression_cache:
-        from xval.compression_store import CompressionStore, compression_key, key_inputs
+        from xval.compression_store import CompressionStore, StoreError, compression_key, key_inputs
         store = CompressionStore(options.compression_cache)
         key_in = key_inputs(scene, "nscd", compression_physics(scene, sample), _key_versions(versions))
         key = compression_key(key_in)
         t_look = time.perf_counter()
-        entry, refused = store.get(key)
-        if entry is None:
-            store_lock.enter_context(store.lock(key))
-            entry, again = store.get(key)      # stored by another run while this one waited
-            refused = refused or again
-            if entry is not None:
-                store_lock.close()
-        comp = {"reused": entry is not None, "key": key, "store": str(store.root),
-                "refused": refused, "stored_time_s": None, "restore_time_s": None}
+        try:
+            entry, refused = store.get(key)
+            if entry is None:
+                store_lock.enter_context(store.lock(key))
+                entry, again = store.get(key)      # stored by another run while this one waited
+                refused = refused or again
+                if entry is not None:
+                    store_lock.close()
+            comp = {"reused": entry is not None, "key": key, "store": str(store.root),
+                    "refused": refused, "stored_time_s": None, "restore_time_s": None}
+        except (OSError, StoreError) as e:      # an unusable store: run without it
+            store_lock.close()
+            store = entry = None
+            comp = {"reused": False, "key": key, "store": options.compression_cache,
+                    "store_error": f"{type(e).__name__}: {e}"}
+            if not options.quiet:
+                sys.stderr.write(f"nscd: compression store not used ({comp['store_error']})\n")
     extension = None   # an extension of a finished run (_begin_extension)
     if resumed:
         state, m = _load_checkpoint(ckpt_path)

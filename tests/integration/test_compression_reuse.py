@@ -123,3 +123,14 @@ def test_lammps_shear_from_the_store_is_the_fresh_shear_bit_for_bit(tmp_path):
     assert b.compression_time_s < 0.5 * a.compression_time_s
     assert_same_trajectory(tmp_path / "fresh", tmp_path / "reused", tables=("energy_samples",))
     assert not list((tmp_path / "reused").glob("restart_*"))     # intermediates removed
+
+
+def test_nscd_unusable_store_runs_without_it(tmp_path):
+    """A store directory that cannot be created: the run goes on, and says why."""
+    import nscd.simulation as sim
+    (tmp_path / "file").write_text("not a directory")
+    sc = scene_from_toml(BASE_SCENE, NSCD_TINY)
+    res = sim.run(sc, tmp_path / "run", RunOptions(quiet=True,
+                                                   compression_cache=str(tmp_path / "file" / "store")))
+    assert res.compression["reused"] is False and "StoreError" in res.compression["store_error"]
+    assert res.strain >= sc.run.strain
