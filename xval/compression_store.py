@@ -15,7 +15,8 @@ trajectory, bit for bit, as a run that compressed itself (timings aside).
 
 What decides a compression (:func:`key_inputs`) is hashed into its key; any
 change (a compression setting, kappa, restitution, inertia, dt, the tolerance,
-the solver, run.series_every, the engine's or the libraries' versions)
+the solver, run.series_every, the engine's or the libraries' versions, the
+engine's or the core's source code)
 gives another key, hence a fresh compression. The inputs are stored with the
 entry (``manifest.json``) so that a key can be explained.
 
@@ -48,6 +49,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -90,8 +92,28 @@ def resolve_cache_dir(option: str | None) -> str | None:
     return None if v.strip().lower() == OFF else str(Path(v).expanduser())
 
 
-def _section(d: dict, drop: tuple[str, ...] = ()) -> dict:
-    return {k: v for k, v in d.items() if k not in drop}
+#: the source a compression depends on besides its engine's package: the sample, the
+#: settle rule, the trajectory writer and this store (paths relative to the tree's root)
+CORE_SOURCES = ("xval/sample.py", "xval/settle.py", "xval/trajectory.py", "xval/scene.py",
+                "xval/compression_store.py", "xval/units.py")
+
+
+@functools.lru_cache(maxsize=None)
+def source_hash(*packages: str) -> str:
+    """sha256 (16 hex digits) of the Python source of ``packages`` (directories
+    relative to the tree's root, searched recursively) and :data:`CORE_SOURCES`:
+    part of every key, so that a changed engine (a version string need not change
+    with the code) compresses afresh instead of reusing another code's packing."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    files = [root / f for f in CORE_SOURCES]
+    for pkg in packages:
+        files += sorted((root / pkg).rglob("*.py"))
+    for f in files:
+        if f.is_file():
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, Any]) -> dict:
@@ -102,12 +124,14 @@ def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, 
     shear rate), run.series_every (the compression's series rows) and the
     engine's own compression physics ``physics`` (NSCD: its [nscd] settings and
     kernel parameters; MD: the contact mapping, timings, ranks) with the
-    ``versions`` of the engine and its libraries.
+    ``versions`` of the engine and its libraries, and the hash of the engine's and
+    the core's source (:func:`source_hash`).
     """
     d = scene.to_dict()
     load = d["loading"]
     return {
         "format": STORE_FORMAT, "engine": engine,
+        "source": source_hash("nscd" if engine == "nscd" else "md_reference"),
         "seed": d["scene"]["seed"], "particles": d["particles"], "walls": d["walls"],
         "geometry": d["geometry"], "compression": d["compression"],
         "loading": {"pressure": load["pressure"], "gravity": load["gravity"]},

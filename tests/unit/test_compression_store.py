@@ -172,3 +172,11 @@ def test_compression_group_follows_the_key(make_scene):
     assert CS.compression_group(s, "lammps") != g
     assert CS.compression_group(make_scene("md.stiffness=1e3"), "lammps") != CS.compression_group(s, "lammps")
     assert CS.compression_group(s, "lammps", mpi=2) != CS.compression_group(s, "lammps")
+
+
+def test_the_key_follows_the_source(make_scene, monkeypatch):
+    """A changed engine or core source gives another key (no packing of other code)."""
+    s = make_scene()
+    k = _key(s)
+    monkeypatch.setattr(CS, "source_hash", lambda *pkgs: "changed")
+    assert _key(s) != k
