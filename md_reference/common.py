@@ -10,8 +10,8 @@ Engine-specific text stays in the engine modules.
 
 Public API (stable):
 
-* :data:`SERIES_COLUMNS`: the time-series columns every engine writes
-  (ARCHITECTURE.md), with their trailing shapes.
+* the time-series columns every engine writes are
+  :data:`xval.trajectory.SERIES_COLUMNS` (:func:`series_block` checks against them).
 * :func:`frame_from_atoms` ``(ids, x, v, omega_z, image_x, sample) -> dict``:
   keyword arguments of ``TrajectoryWriter.write_frame`` except step, time,
   strain, stage, contacts (grain positions wrapped into [0, L), wall shifts and
@@ -39,7 +39,7 @@ Public API (stable):
   -> ContactEnergy``: the elastic energy stored in the contact springs and the
   rate at which the contacts dissipate, from one frame's pair forces and the
   velocities they were computed with (the MD side of the energy balance,
-  :data:`ENERGY_TABLE`).
+  :data:`xval.trajectory.ENERGY_TABLE`).
 * :func:`settle_check` ``(h_start, h_end, steps, dt, ke_max, ke_scale, tolerance,
   ok_windows) -> SettleCheck``: the compression settle rule of both pipelines
   (|dh/dt| / h over a window and the window's largest KE / :func:`settle_ke_scale`
@@ -69,32 +69,17 @@ import numpy as np
 
 from xval.engine_api import EngineError
 from xval.scene import SceneError
+from xval.trajectory import SERIES_COLUMNS
+from xval.units import minimum_image
 from xval.settle import settle_ke_scale  # noqa: F401 (moved to the core: NSCD uses it too)
 
-__all__ = ["SERIES_COLUMNS", "frame_from_atoms", "wall_state", "contacts_from_pairs",
+__all__ = ["frame_from_atoms", "wall_state", "contacts_from_pairs",
            "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "reduced_overlap_samples",
            "half_step_velocities", "series_block", "ContactEnergy", "contact_energy",
-           "ENERGY_TABLE", "ENERGY_UNITS", "SETTLE_WINDOWS", "SettleCheck",
+           "SETTLE_WINDOWS", "SettleCheck",
            "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
            "CHECKPOINT_FILE", "resume_checkpoint", "overlap_facts"]
 
-#: name -> trailing shape of the time-series columns (ARCHITECTURE.md)
-SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
-    "stage": (), "strain": (), "h": (), "top_y": (), "top_vy": (),
-    "wall_force_top": (2,), "wall_force_bottom": (2,), "kinetic_energy": (),
-    "stress_contact": (3,),
-    # the energy balance (cumulative since the run's start, every row)
-    "work_drive": (), "work_external": (), "kinetic_energy_total": (),
-}
-
-#: the trajectory table of the MD energy samples (one row per frame): the
-#: cumulative works and the total kinetic energy at the frame's step, the
-#: elastic energy of the contact springs and the dissipation rate of the
-#: contacts then (:func:`contact_energy`); compare.energy balances them
-ENERGY_TABLE = "energy_samples"
-ENERGY_UNITS = {"work_drive": "J/m", "work_external": "J/m", "kinetic_energy_total": "J/m",
-                "energy_elastic": "J/m", "dissipation_rate": "W/m", "dissipation_normal": "W/m",
-                "dissipation_tangential": "W/m"}
 
 
 def wall_state(x_unwrapped: np.ndarray, v: np.ndarray, sample) -> dict[str, np.ndarray]:
@@ -224,7 +209,7 @@ def overlaps(x: np.ndarray, radius: np.ndarray, length: float,
         keep = ~(ex[a] & ex[b])
         a, b = a[keep], b[keep]
     d = x[a] - x[b]
-    d[:, 0] -= length * np.round(d[:, 0] / length)
+    d[:, 0] = minimum_image(d[:, 0], length)
     ov = r[a] + r[b] - np.hypot(d[:, 0], d[:, 1])
     return ov[ov > 0]
 

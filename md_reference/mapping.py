@@ -84,12 +84,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from xval.scene import SceneError
+from xval.units import disk_mass
 
 __all__ = [
     "TYPE_GRAIN", "TYPE_BOTTOM", "TYPE_TOP", "TANGENTIAL_DAMPING_RATIO",
     "SoftContactParameters", "ProtocolTimings", "soft_contact_parameters",
     "target_restitution", "protocol_timings", "data_file_text", "box_bounds",
-    "body_masses", "disk_mass", "discrete_restitution", "restitution_of_zeta", "float_text",
+    "body_masses", "discrete_restitution", "restitution_of_zeta", "float_text",
     "solver_facts",
 ]
 
@@ -101,11 +102,6 @@ TANGENTIAL_DAMPING_RATIO = 0.5
 
 #: compression is checked for settling over windows of this many t_c [-]
 SETTLE_WINDOW_TC = 100.0
-
-
-def disk_mass(radius, density: float):
-    """Disk mass per metre of thickness, rho pi r^2 [kg/m]."""
-    return density * math.pi * np.asarray(radius, np.float64) ** 2
 
 
 def target_restitution(scene) -> float:

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from xval.units import disk_mass
+
 from .local_problem import local_solve
 from .solver import Params, advance, make_system
 
@@ -46,7 +48,7 @@ G0 = 9.81  #: standard gravity [m/s^2]
 
 def disk_mass_inertia(radius: float, density: float) -> tuple[float, float]:
     """Mass rho pi r^2 [kg/m] and inertia m r^2 / 2 [kg m] of a disk."""
-    m = density * math.pi * radius ** 2
+    m = float(disk_mass(radius, density))
     return m, 0.5 * m * radius ** 2
 
 
@@ -367,7 +369,7 @@ def pile(rows: int, radius: float, density: float, mu: float, *, gravity: float 
     x, rad, sup = pile_geometry(rows, radius, support_radius)
     rs = radius if support_radius is None else support_radius
     s = _resting_system(x, rad, sup, rs, density, mu, gravity, dt, sweep_order, tol, iter_max)
-    m = density * math.pi * rad ** 2
+    m = disk_mass(rad, density)
     return _solve_at_rest(s, len(rad), float(m.sum() * gravity), warm_start,
                           np.random.default_rng(seed), steps)
 

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .units import minimum_image
+
 GRID_PITCH_FACTOR = 1.05
 JITTER_FRACTION = 0.49
 
@@ -68,7 +70,7 @@ class Sample:
         count = 0
         for i in range(len(x)):
             dx = allx[i + 1:] - x[i]
-            dx[:, 0] -= L * np.round(dx[:, 0] / L)
+            dx[:, 0] = minimum_image(dx[:, 0], L)
             dist = np.hypot(dx[:, 0], dx[:, 1])
             count += int(np.sum(dist < r[i] + allr[i + 1:]))
         return count

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
+from .units import disk_mass
+
 __all__ = [
     "SceneError", "Scene", "load_scene", "scene_from_dict", "scene_from_toml",
     "apply_overrides", "DEFAULT_SCENE_PATH", "PHYSICAL_SECTIONS", "did_you_mean", "toml_key_lines",
@@ -534,7 +536,7 @@ class Scene:
 
     @property
     def wall_disk_mass(self) -> float:
-        return self.particles.density * math.pi * self.d_wall ** 2 / 4.0
+        return float(disk_mass(0.5 * self.d_wall, self.particles.density))
 
     @property
     def top_mass(self) -> float:

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from .units import disk_mass
+
 __all__ = ["SETTLE_INERTIAL_NUMBER", "settle_speed_coefficient", "settle_ke_scale",
            "JAMMED_PACKING_FRACTION", "jammed_gap", "compression_time_estimate",
            "unsettled_message"]
@@ -70,7 +72,7 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
         density (float): grain density rho_s [kg/m^3].
         h (float): the present gap [m].
     """
-    m = float(np.sum(density * math.pi * np.asarray(sample.radius, np.float64) ** 2))
+    m = float(np.sum(disk_mass(sample.radius, density)))
     v = settle_speed_coefficient(scene) * h
     return 0.5 * m * v ** 2
 

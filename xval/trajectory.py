@@ -62,6 +62,32 @@ SCHEMA_VERSION = 1
 KIND_GRAIN, KIND_BOTTOM, KIND_TOP = 0, 1, 2
 STAGE_COMPRESSION, STAGE_SHEAR = 0, 1
 
+#: name -> trailing shape of the /observables series columns every engine writes
+#: (besides step and time); md_reference checks its series blocks against it
+SERIES_COLUMNS: dict[str, tuple[int, ...]] = {
+    "stage": (), "strain": (), "h": (), "top_y": (), "top_vy": (),
+    "wall_force_top": (2,), "wall_force_bottom": (2,), "kinetic_energy": (),
+    "stress_contact": (3,),
+    # the energy balance (cumulative since the run's start, every row)
+    "work_drive": (), "work_external": (), "kinetic_energy_total": (),
+}
+#: the series columns of the energy balance, in every engine's series [J/m]
+SERIES_ENERGY_COLUMNS = ("work_drive", "work_external", "kinetic_energy_total")
+#: series columns only NSCD writes: its exact cumulative contact dissipation and
+#: the elastic energy of rigid contacts (zero) [J/m]
+NSCD_SERIES_COLUMNS = ("energy_dissipated", "energy_elastic")
+
+#: the table of the MD energy samples (one row per frame): the cumulative works
+#: and the total kinetic energy at the frame's step, the elastic energy of the
+#: contact springs and the contacts' dissipation rates then; compare.energy
+#: balances them
+ENERGY_TABLE = "energy_samples"
+#: the energy table's columns (besides step, time, stage, sliding) and their units
+ENERGY_UNITS = {"work_drive": "J/m", "work_external": "J/m", "kinetic_energy_total": "J/m",
+                "energy_elastic": "J/m", "dissipation_rate": "W/m", "dissipation_normal": "W/m",
+                "dissipation_tangential": "W/m"}
+ENERGY_COLUMNS = tuple(ENERGY_UNITS)
+
 
 class TrajectoryError(RuntimeError):
     """A trajectory file that cannot be read as asked."""

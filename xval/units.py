@@ -1,9 +1,10 @@
-"""Units and conventions (docs/spec/method.md §0), in one place.
+"""Units, conventions and the unit helpers every package uses (docs/spec/method.md §0).
 
 SI per metre of thickness: lengths m, density kg/m^3, masses kg/m, inertia
 kg m^2/m, forces N/m, impulses N s/m, stresses Pa, contact stiffness k_n Pa.
 Stress is compression-positive: sigma = (1/V) sum f (x) l with f the force on
-i and l = x_i - x_j; mu = -sigma_xy / sigma_yy.
+i and l = x_i - x_j; mu = -sigma_xy / sigma_yy. The cell is periodic in x
+(length L), bounded by walls in y.
 """
 from __future__ import annotations
 
@@ -11,24 +12,17 @@ import math
 
 import numpy as np
 
+__all__ = ["disk_mass", "minimum_image"]
+
 
 def disk_mass(radius, density):
-    """m = rho pi r^2 [kg/m]."""
-    return density * math.pi * np.asarray(radius) ** 2
-
-
-def disk_inertia(radius, density):
-    """I = m r^2 / 2 = m d^2 / 8 [kg m^2 / m]."""
-    r = np.asarray(radius)
-    return 0.5 * disk_mass(r, density) * r ** 2
-
-
-def sphere_like_inertia(radius, density):
-    """I = 2/5 m r^2 with the disk mass (LIGGGHTS' rotational inertia) [kg m^2 / m]."""
-    r = np.asarray(radius)
-    return 0.4 * disk_mass(r, density) * r ** 2
+    """Mass of disks per metre of thickness, m = rho pi r^2 [kg/m] (float64; an
+    array for an array of radii). Evaluated as ``(rho pi) r^2``: every caller gets
+    the same bits for the same radius."""
+    return density * math.pi * np.asarray(radius, np.float64) ** 2
 
 
 def minimum_image(dx, length):
-    """Minimum-image x displacement in a periodic cell of ``length``."""
+    """Minimum-image x displacement in a cell periodic in x of ``length``: ``dx -
+    L round(dx / L)``, in (-L/2, L/2] up to the rounding of ties."""
     return dx - length * np.round(dx / length)

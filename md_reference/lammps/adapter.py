@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from xval.trajectory import STAGE_COMPRESSION
+from xval.units import minimum_image
 
 from .. import common
 from ..protocol import Engine, OverlapSample, SeriesRows, State
@@ -396,7 +397,7 @@ def force_carrying(xa, xb, va, vb, dist, ia, ib, radius, mass, params, length: f
         (C,) bool.
     """
     d = np.asarray(xa, np.float64) - np.asarray(xb, np.float64)
-    dx = d[:, 0] - length * np.round(d[:, 0] / length)
+    dx = minimum_image(d[:, 0], length)
     dy = d[:, 1]
     r = np.sqrt(dx * dx + dy * dy)
     dv = np.asarray(va, np.float64) - np.asarray(vb, np.float64)

@@ -9,6 +9,7 @@ import numpy as np
 
 from xval.engine_api import EngineError
 from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR
+from xval.units import minimum_image
 
 from ..common import (contact_energy, contacts_from_pairs, frame_from_atoms, half_step_velocities,
                       reduced_overlap_samples, SLIDING_RTOL)
@@ -184,7 +185,7 @@ class LiggghtsEngine(Engine):
         xs = x[order]
         L = self.scene.length
         br = xs[i1 - 1] - xs[i2 - 1]              # x_1 - x_2, the minimum image
-        br[:, 0] -= L * np.round(br[:, 0] / L)
+        br[:, 0] = minimum_image(br[:, 0], L)
         contacts = contacts_from_pairs(i1, i2, c[:, 2:4], br, self.n)
         contacts, self._energy = self._step_contacts(a, order, contacts)
         return fr, contacts

@@ -50,7 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mapping import disk_mass
+from xval.units import disk_mass
+
 from ..protocol import top_offset
 
 ENGINE = "liggghts"

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from xval.engine_api import EngineError
+from xval.units import minimum_image
 
 from ..common import SeriesReader as CommonSeriesReader
 from ..common import read_dump
@@ -112,7 +113,7 @@ def parse_window_dump(text: str, length: float, nbody: int) -> list[tuple[int, n
         a = np.array(body.split(), dtype=np.float64)
         a = a.reshape(-1, ncol) if a.size else np.zeros((0, ncol))
         bx = a[:, 2] - a[:, 4]
-        bx -= length * np.round(bx / length)
+        bx = minimum_image(bx, length)
         fn = a[:, 6] * bx + a[:, 7] * (a[:, 3] - a[:, 5])
         sel = fn > 0
         i = a[sel, 0].astype(np.int64) - 1

@@ -8,7 +8,9 @@ import numpy as np
 
 from xval.sample import make_sample
 
-from ..mapping import disk_mass, soft_contact_parameters
+from xval.units import disk_mass
+
+from ..mapping import soft_contact_parameters
 from . import input as lin
 from .input import ENGINE
 from .io import read_atom_dump

@@ -20,7 +20,7 @@ from md_reference.lammps import input as LI
 from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, PhysicalFailure, RunOptions
 from xval.scene import load_scene
-from xval.trajectory import open_trajectory
+from xval.trajectory import ENERGY_TABLE, SERIES_COLUMNS, open_trajectory
 
 pytestmark = [pytest.mark.needs_lammps,
               pytest.mark.skipif(not L.available(), reason="PyPI lammps (with mpich) not importable")]
@@ -152,7 +152,7 @@ def test_trajectory_frames_contacts_and_series(run_dir):
         k = np.round(sf / scene.run.output_every)
         assert np.all(np.abs(sf - k * scene.run.output_every) < 0.002)
         ser = t.series()
-        assert set(ser) == set(common.SERIES_COLUMNS) | {"step", "time"}
+        assert set(ser) == set(SERIES_COLUMNS) | {"step", "time"}
         assert np.all(np.diff(ser["step"]) == scene.run.series_every)
         assert ser["wall_force_top"].shape[1] == 2 and ser["stress_contact"].shape[1] == 3
         st = ser["stage"]
@@ -331,7 +331,7 @@ def test_resume_from_restart_files(tmp_path):
             assert np.array_equal(sa[k], sb[k]), k
         assert a.n_frames == b.n_frames
         # the energy table: one row per frame, cut back at the checkpoints like the frames
-        ea, eb = a.table(common.ENERGY_TABLE), b.table(common.ENERGY_TABLE)
+        ea, eb = a.table(ENERGY_TABLE), b.table(ENERGY_TABLE)
         assert np.array_equal(ea["step"], a.step) and set(ea) == set(eb)
         for k in ea:
             assert np.array_equal(ea[k], eb[k], equal_nan=True), k
@@ -369,7 +369,7 @@ def test_energy_balance_closes_within_its_sampling_error(tmp_path):
     assert eb["dissipation_min_increment"] > 0
     assert 0.2 < eb["tangential_share"] < 1
     with open_trajectory(out / "trajectory.h5") as t:
-        e = t.table(common.ENERGY_TABLE)
+        e = t.table(ENERGY_TABLE)
         assert np.array_equal(e["step"], t.step)
         ser = t.series()
         # the shear frames' works are the series' at the same step (summed every step)

@@ -13,11 +13,10 @@ import pytest
 from md_reference import liggghts as G
 from md_reference.liggghts import input as lin
 from md_reference.mapping import protocol_timings, soft_contact_parameters
-from md_reference.common import SERIES_COLUMNS, contact_stress
 from tests.schema_check import assert_valid
 from xval.engine_api import EngineError, RunOptions
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
-from xval.trajectory import TrajectoryError, open_trajectory
+from xval.trajectory import SERIES_COLUMNS, TrajectoryError, open_trajectory
 
 pytestmark = [pytest.mark.needs_liggghts,
               pytest.mark.skipif(not G.available(), reason="liggghts executable not found")]
@@ -309,7 +308,7 @@ def test_energy_balance_closes_within_its_sampling_error(tmp_path):
     (``fix ave/time`` of the powers), the dissipation from 300 frames' pair
     forces (no tangential dashpot here: the normal dashpot and sliding) closes
     within 3 of its standard errors; the drive work is the wall forces' integral."""
-    from md_reference.common import ENERGY_TABLE
+    from xval.trajectory import ENERGY_TABLE
     from xval.cli import main
     out2 = tmp_path / "cli"
     more = ["run.output_every=0.002", "run.z_window_every=1000"]

@@ -203,8 +203,9 @@ def test_frame_from_atoms_wraps_and_shifts(scene_factory):
 
 
 def test_series_block_needs_every_column():
-    cols = {k: np.zeros((2, *tail)) for k, tail in common.SERIES_COLUMNS.items()}
-    assert set(common.series_block(**cols)) == set(common.SERIES_COLUMNS)
+    from xval.trajectory import SERIES_COLUMNS
+    cols = {k: np.zeros((2, *tail)) for k, tail in SERIES_COLUMNS.items()}
+    assert set(common.series_block(**cols)) == set(SERIES_COLUMNS)
     cols.pop("h")
     with pytest.raises(ValueError, match="missing"):
         common.series_block(**cols)
