@@ -27,7 +27,7 @@ import math
 import os
 from typing import Any, Sequence
 
-__all__ = ["MAX_SCALE", "Cost", "run_rates", "next_step", "annotate"]
+__all__ = ["MAX_SCALE", "run_rates", "extend_cost", "replica_cost", "short_factor", "next_step", "annotate"]
 
 #: beyond this factor on the statistics an inconclusive verdict is called unreachable
 MAX_SCALE = 25.0
@@ -70,7 +70,7 @@ def _minutes(seconds: float) -> str:
     return f"about {seconds / 60:.0f} min" if seconds < 5400 else f"about {seconds / 3600:.1f} h"
 
 
-def _extend(runs: Sequence[dict], factor: float, cores: int) -> tuple[float, float]:
+def extend_cost(runs: Sequence[dict], factor: float, cores: int) -> tuple[float, float]:
     """(strain to extend every run to, wall seconds on ``cores``) for a window ``factor`` longer."""
     targets, cost = [], 0.0
     for s in runs:
@@ -82,7 +82,7 @@ def _extend(runs: Sequence[dict], factor: float, cores: int) -> tuple[float, flo
     return max(targets), cost / min(cores, max(1, len(runs)))
 
 
-def _replicas(samples: Sequence[Sequence[dict]], n_target: int, cores: int) -> tuple[int, float]:
+def replica_cost(samples: Sequence[Sequence[dict]], n_target: int, cores: int) -> tuple[int, float]:
     """(sample pairs to add, wall seconds) to reach ``n_target`` samples at the runs' length."""
     add = max(0, n_target - len(samples))
     per_sample = 0.0
@@ -91,6 +91,14 @@ def _replicas(samples: Sequence[Sequence[dict]], n_target: int, cores: int) -> t
         comp = r["compression_s"] if math.isfinite(r["compression_s"]) else 0.0
         per_sample += comp + r["strain"] * r["s_per_strain"]
     return add, add * per_sample / cores
+
+
+def short_factor(runs: Sequence[dict], quantity: str) -> float:
+    """Factor on the steady window that gives the shortest run MIN_RATIO correlation times
+    of its series (with 20 % to spare); 2 when no run says its effective count."""
+    neffs = [_num(s, quantity + "_neff") for s in runs]
+    neffs = [x for x in neffs if math.isfinite(x) and x > 0]
+    return max(MIN_RATIO / min(neffs) * 1.2, 1.2) if neffs else 2.0
 
 
 def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
@@ -120,7 +128,7 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
         # no value: a run was not steady (or the quantity is undefined for it)
         unsteady = [s for s in runs if s.get("steady") is False]
         if unsteady:
-            strain, secs = _extend(unsteady, 2.0, cores)
+            strain, secs = extend_cost(unsteady, 2.0, cores)
             out.update(action="extend", extend_to_strain=strain, extend_s=secs,
                        text=f"not steady at strain {max(_num(s, 'strain') for s in unsteady):.3g}: "
                             f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores)")
@@ -131,12 +139,9 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
     k = _num(verdict, "scale_to_decide")
     if not math.isfinite(k) or not math.isfinite(_num(verdict, "diff_err")):
         # a value without an honest error: windows too short for their correlation time
-        neffs = [_num(s, verdict.get("quantity", "") + "_neff") for s in runs]
-        neffs = [x for x in neffs if math.isfinite(x) and x > 0]
-        k = MIN_RATIO / min(neffs) * 1.2 if neffs else 2.0
-        k = max(k, 1.2)
-        strain, secs = _extend(runs, k, cores)
-        add, rsecs = _replicas(samples, MIN_SCATTER_SAMPLES, cores)
+        k = short_factor(runs, verdict.get("quantity", ""))
+        strain, secs = extend_cost(runs, k, cores)
+        add, rsecs = replica_cost(samples, MIN_SCATTER_SAMPLES, cores)
         out.update(extend_to_strain=strain, extend_s=secs, add_samples=add, replicas_s=rsecs)
         alt = (f", or add {add} sample pair{'s' * (add > 1)} ({_minutes(rsecs)}: with "
                f">= {MIN_SCATTER_SAMPLES} samples their scatter gives the error)") if add else ""
@@ -150,8 +155,8 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
                         f"(it would take {k:.0f}x the statistics); the methods differ by about "
                         "the margin")
         return out
-    strain, secs = _extend(runs, k, cores)
-    add, rsecs = _replicas(samples, math.ceil(n * k), cores)
+    strain, secs = extend_cost(runs, k, cores)
+    add, rsecs = replica_cost(samples, math.ceil(n * k), cores)
     out.update(extend_to_strain=strain, extend_s=secs, add_samples=add, replicas_s=rsecs,
                action="extend" if secs <= rsecs else "replicas",
                text=f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores) or add "

@@ -37,7 +37,7 @@ def _handler(ref: str):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="xval", description="Cross-validate NSCD against soft-contact MD on plane shear.")
     p.add_argument("--version", action="version", version=f"xval {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="{run,sweep,compare,bench,study,demo}", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="{run,sweep,compare,decide,bench,study,demo}", parser_class=_Parser)
 
     r = sub.add_parser("run", help="run one scene with one engine")
     r.add_argument("scene", help="scene file (TOML)")
@@ -102,6 +102,22 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--force", action="store_true", help="start the study directory over")
     st.add_argument("--quiet", action="store_true", help="no progress output")
     st.set_defaults(func="xval.study:cmd_study")
+
+    dc = sub.add_parser("decide", help="judge a sweep, then extend or replicate what is inconclusive, "
+                                       "within a time budget (group-sequential)")
+    dc.add_argument("sweep", help="sweep file (TOML), as for xval sweep")
+    dc.add_argument("--out", required=True, help="decision directory (r0/ the sweep, extra/, decide.json, decide.txt)")
+    dc.add_argument("--budget", type=float, required=True, metavar="MIN",
+                    help="wall-clock minutes the whole decision may take (rounds that do not fit are shrunk or not started)")
+    dc.add_argument("--looks", type=int, default=4, help="most looks (judgements) per point [4]")
+    dc.add_argument("--workers", type=int, help="runs at a time [all cores]")
+    dc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the sweep's base scene")
+    dc.add_argument("--tolerances", help="tolerance file (TOML) [compare/data/tolerances.toml]")
+    dc.add_argument("--allow-unlike", action="store_true", help="let unlike pairs enter the verdict")
+    dc.add_argument("--dry-run", action="store_true", help="print the first round's runs and costs; run nothing")
+    dc.add_argument("--force", action="store_true", help="start the decision directory over")
+    dc.add_argument("--quiet", action="store_true", help="no progress output")
+    dc.set_defaults(func="xval.decide:cmd_decide")
 
     d = sub.add_parser("demo", help="the main job on the small embedded default scene")
     d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
