@@ -544,7 +544,7 @@ def main_tiled(args, engines) -> int:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", choices=["lammps", "liggghts", "both"], default="lammps")
+    ap.add_argument("--engine", choices=[*MD_ENGINES, "both"], default="lammps")
     ap.add_argument("--quick", action="store_true",
                     help="N = 500 only, one rank, strain 0.02 (overrides --sizes/--ranks/--strain)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000, 4000, 8000, 16000])
@@ -566,12 +566,12 @@ def main(argv=None) -> int:
     if args.lammps_tiled_driver:
         return _lammps_tiled_driver(Path(args.lammps_tiled_driver).resolve())
     if args.window:
-        return main_window(args, ["lammps", "liggghts"] if args.engine == "both" else [args.engine])
+        return main_window(args, list(MD_ENGINES) if args.engine == "both" else [args.engine])
     if args.tiled:
-        return main_tiled(args, ["lammps", "liggghts"] if args.engine == "both" else [args.engine])
+        return main_tiled(args, list(MD_ENGINES) if args.engine == "both" else [args.engine])
     if args.quick:
         args.sizes, args.ranks, args.strain = QUICK
-    engines = ["lammps", "liggghts"] if args.engine == "both" else [args.engine]
+    engines = list(MD_ENGINES) if args.engine == "both" else [args.engine]
     results = ROOT / "benchmarks" / "results"
     code = 0
     for engine in engines:

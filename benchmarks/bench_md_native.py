@@ -244,7 +244,7 @@ def loop_instructions(scene, state: dict, steps: int, tmp: Path) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", choices=["lammps", "liggghts", "both"], default="both")
+    ap.add_argument("--engine", choices=[*B.MD_ENGINES, "both"], default="both")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--source", default=None, help="folder of the N = 500 source run")
@@ -253,7 +253,7 @@ def main(argv=None) -> int:
                          "(callgrind, one run each, about 60x slower)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_md_native.json"))
     args = ap.parse_args(argv)
-    engines = ["lammps", "liggghts"] if args.engine == "both" else [args.engine]
+    engines = list(B.MD_ENGINES) if args.engine == "both" else [args.engine]
     src = Path(args.source or Path(tempfile.gettempdir()) / "xval_bench_md_source_n500")
     traj = B.source_run(src)
     state = B.tiled_state(traj, 1)

@@ -174,7 +174,8 @@ def _checker(module: str) -> str:
     if module.startswith("nscd"):
         return "NSCD"
     if module.startswith("md_reference"):
-        for name in ("lammps", "liggghts"):
+        from xval.engines import MD_ENGINES
+        for name in MD_ENGINES:
             if f".{name}" in module:
                 return name.upper() if name == "lammps" else "LIGGGHTS"
         return "MD (LAMMPS and LIGGGHTS)"
