@@ -27,7 +27,7 @@ from .units import disk_mass
 __all__ = [
     "SceneError", "Scene", "load_scene", "scene_from_dict", "scene_from_toml",
     "apply_overrides", "DEFAULT_SCENE_PATH", "PHYSICAL_SECTIONS", "did_you_mean", "toml_key_lines",
-    "Plausible", "PLAUSIBLE", "implausible", "check_plausible", "locate_error",
+    "Plausible", "PLAUSIBLE", "implausible", "check_plausible", "locate_error", "sample_differences",
 ]
 
 
@@ -1007,3 +1007,26 @@ def check_plausible(scene: Scene, path: str | Path | None = None, overrides=()) 
     if refusals:
         raise SceneError(locate_error(refusals[0], path, text, overrides))
     return [locate_error(w, path, text, overrides) for w in warnings]
+
+
+def sample_differences(a: "Scene | Mapping", b: "Scene | Mapping") -> list[tuple[str, Any, Any]]:
+    """The keys that enter :meth:`Scene.sample_hash` (the seed and the sample sections) on which
+    two scenes differ: ``[(dotted key, a's value, b's value)]``, in section order.
+
+    ``a`` and ``b`` are Scenes or scene tables (as read from a run's ``scene.toml``; a table that
+    does not validate is compared as written, a key it lacks as None).
+    """
+    def flat(x) -> dict[str, Any]:
+        if not isinstance(x, Scene):
+            try:
+                x = scene_from_dict(x)
+            except SceneError:
+                return {f"{sec}.{k}": v for sec in ("scene",) + SAMPLE_SECTIONS
+                        for k, v in (x.get(sec) or {}).items() if sec != "scene" or k == "seed"}
+        d = x.to_dict()
+        out = {"scene.seed": d["scene"]["seed"]}
+        out.update({f"{sec}.{k}": v for sec in SAMPLE_SECTIONS for k, v in d[sec].items()})
+        return out
+    fa, fb = flat(a), flat(b)
+    keys = list(dict.fromkeys([*fa, *fb]))
+    return [(k, fa.get(k), fb.get(k)) for k in keys if fa.get(k) != fb.get(k)]

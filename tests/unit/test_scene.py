@@ -360,3 +360,13 @@ def test_a_warning_is_one_line_on_stderr_and_the_scene_is_accepted(tmp_path):
     scene.write_text(BASE_SCENE.replace("d_max = 0.020", "d_max = 0.020\nrestitution = 0.97"))
     w = check_plausible(load_scene(scene), scene)
     assert len(w) == 1 and w[0].startswith(f"{scene}:9: particles.restitution: 0.97 is above 0.95, accepted")
+
+
+def test_sample_differences_names_the_keys_of_the_sample_hash(make_scene):
+    from xval.scene import sample_differences
+    a = make_scene()
+    assert sample_differences(a, make_scene("run.strain=0.5", "nscd.dt=1e-4")) == []  # not the sample's
+    b = make_scene("scene.seed=4", "particles.friction=0.4")
+    assert sample_differences(a, b) == [("scene.seed", 3, 4), ("particles.friction", 0.29, 0.4)]
+    assert (a.sample_hash() == b.sample_hash()) == (sample_differences(a, b) == [])
+    assert sample_differences(a.to_dict(), {"scene": {"seed": 3}}) != []  # a table that does not validate
