@@ -61,11 +61,16 @@ class Design:
             1e-8) or "obf".
         max_factor (float): the statistics at the last look over those of the first
             (the information at t = 1); extensions beyond it are "unreachable".
+        stop_unreachable (bool): stop when the factor the measured difference needs is
+            beyond the plan (saves the runs; the default); False extends to the plan's
+            end instead (the measured difference is noisy at early looks: more power,
+            the whole budget spent on differences that sit on the margin).
     """
     looks: int = 4
     alpha: float = 0.05
     kind: str = "pocock"
     max_factor: float = 8.0
+    stop_unreachable: bool = True
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -147,9 +152,8 @@ def look_level(design: Design, fractions: Sequence[float]) -> float:
     if len(fr) >= design.looks:
         fr = fr[: design.looks - 1] + [1.0]
     fr = [min(x, 1.0) for x in fr]
-    # equal fractions (a look without new statistics) are merged into one
-    for i in range(1, len(fr)):
-        fr[i] = max(fr[i], fr[i - 1] * (1 + 1e-9) if fr[i - 1] < 1 else 1.0)
+    if any(b <= a for a, b in zip(fr, fr[1:])):
+        raise ValueError(f"look_level: the looks' fractions must increase, got {fr}")
     z = boundaries(fr, design.alpha, design.kind)[-1]
     return 1.0 - 2.0 * float(sps.norm.sf(z)) if math.isfinite(z) else 1.0 - 1e-12
 
@@ -199,11 +203,19 @@ def next_step(v: Verdict, design: Design, fractions: Sequence[float]) -> Step:
     room = design.max_factor / now
     if k >= design.looks:
         return Step("stop", 1.0, False, f"inconclusive at the last of {design.looks} looks")
+    if room < MIN_STEP:
+        return Step("stop", 1.0, False, f"inconclusive with the planned statistics spent "
+                                        f"({design.max_factor:g}x the first look's)")
     f = v.scale_to_decide
+    if not math.isfinite(v.diff_err) and math.isfinite(v.diff):
+        f = min(2.0, room)
+        return Step("extend", f, True, f"too short for an honest error: extend {f:.3g}x")
     if not math.isfinite(f) or f > room * (1 + 1e-9):
-        return Step("stop", 1.0, False,
-                    f"not reachable: deciding needs about {f:.3g}x the statistics, "
-                    f"{room:.3g}x are left in the plan ({design.max_factor:g}x the first look's)")
+        why = (f"not reachable: deciding needs about {f:.3g}x the statistics, "
+               f"{room:.3g}x are left in the plan ({design.max_factor:g}x the first look's)")
+        if design.stop_unreachable or not math.isfinite(f):
+            return Step("stop", 1.0, False, why)
+        return Step("extend", room, False, why + f"; extending {room:.3g}x to the plan's end")
     # the factor rounded up to a quarter (runs are extended by plain factors; the
     # looks' fractions then repeat, and their boundaries are cached)
     f = min(math.ceil(max(f, MIN_STEP) * 4.0 - 1e-9) / 4.0, room)

@@ -16,6 +16,15 @@ half the series are flagged); the guard flags 93-100 % of the series with
 n <= 10 tau (the old blocking error covered 38-83 % there). Ratios (:func:`ratio_mean`) use the delta-method
 series ``u_k = (num_k - R den_k) / <den>`` with the same estimator.
 
+For the verdict each error also carries its own degrees of freedom for a
+t-based test, ``n / (2 M + 1)`` over the whole lag window
+(:attr:`MeanError.dof_window`, summary ``*_dof``), the series' standard
+deviation (``*_sd``: it bounds the standard error of the mean of any
+stationary series, the conservative error of a run too short for its own),
+and the p-value of a batch-means drift test (:func:`drift_test`, linear and
+quadratic trend of 10 batch means against the error; summary ``drift_p``,
+and ``not_stationary`` lists the keys below :data:`DRIFT_ALPHA`).
+
 Block averaging (Flyvbjerg & Petersen 1989; kept for diagnostics,
 ``blocking_curves``: its plateau test has little power below a few thousand
 samples, on 200 AR(1) samples with tau = 9 it quotes a median 0.69 of the
@@ -50,10 +59,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.stats import chi2
+from scipy.stats import f as f_dist
 from scipy.stats import t as student_t
 
 __all__ = ["BlockingResult", "blocking", "MeanError", "mean_error", "mean_and_error", "ratio_mean",
-           "mser_start",
+           "mser_start", "drift_test", "DRIFT_ALPHA", "DRIFT_BATCHES",
            "steady_start", "LinearFit", "linear_fit", "central_shear_rate"]
 
 
@@ -171,6 +181,10 @@ class MeanError:
         dof (float): degrees of freedom of the error estimate itself, ``n / (2 M* + 1)``.
         too_short (bool): ``n < min_ratio * tau``, or no self-consistent window
             below n / 2: the series cannot give an error, ``se`` is NaN.
+        sd (float): the series' standard deviation (ddof 1): for any stationary
+            series it bounds the standard error of the mean (``var(mean) <=
+            sigma^2``), the conservative error of a run too short for ``se``.
+        drift_p (float): p-value of :func:`drift_test` (NaN when too short).
     """
     mean: float
     se: float
@@ -182,6 +196,18 @@ class MeanError:
     peak: int
     dof: float
     too_short: bool
+    sd: float = math.nan
+    drift_p: float = math.nan
+
+    @property
+    def dof_window(self) -> float:
+        """Degrees of freedom of the error for a t-based test, ``n / (2 M + 1)`` over the
+        whole lag window M (>= M*, so no more than ``dof``): what the verdict's Welch uses
+        (summary ``*_dof``). Measured: 90 % Welch intervals of two AR(1) runs just past the
+        20 tau guard cover 89.5-93 % with it, 86-87 % with ``n_eff - 1``."""
+        if self.too_short or not self.n > 0:
+            return math.nan
+        return self.n / (2.0 * self.window + 1.0)
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -216,9 +242,10 @@ def _var_mean_curve(a: np.ndarray) -> np.ndarray:
     return S / (n - 2 * lag - 1)
 
 
-def _short(mean: float, n: int, tau: float = math.nan, window: int = 0) -> MeanError:
+def _short(mean: float, n: int, tau: float = math.nan, window: int = 0,
+           sd: float = math.nan) -> MeanError:
     return MeanError(mean, math.nan, math.nan, tau, n / tau if tau > 0 else math.nan, n, window,
-                     window, math.nan, True)
+                     window, math.nan, True, sd)
 
 
 def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO) -> MeanError:
@@ -268,8 +295,9 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     xc = x - mean
     a = _lag_sums(xc)
     if not a[0] > 1e-24 * n * mean * mean:  # constant series (up to rounding): exact mean
-        return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, 0, float(n - 1), False)
+        return MeanError(mean, 0.0, 0.0, 1.0, float(n), n, 0, 0, float(n - 1), False, 0.0, 1.0)
     s2 = a[0] / (n - 1)
+    sd = math.sqrt(s2)
     raw = _var_mean_curve(a)
     var_mean = np.maximum.accumulate(raw)
     mmax = len(var_mean) - 1
@@ -277,17 +305,77 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     tau = n * var_mean / s2
     ok = np.nonzero(lag >= c * tau)[0]
     if len(ok) == 0 or not var_mean[ok[0]] > 0:
-        return _short(mean, n, float(tau[-1]) if tau[-1] > 0 else math.nan, mmax)
+        return _short(mean, n, float(tau[-1]) if tau[-1] > 0 else math.nan, mmax, sd)
     j = int(ok[0])
     t = float(tau[j])
     n_eff = n / t
     if n < min_ratio * t:
-        return _short(mean, n, t, j)
+        return _short(mean, n, t, j, sd)
     peak = int(np.argmax(raw[: j + 1]))  # var_mean[j] == raw[peak]
     dof = n / (2.0 * peak + 1.0)
     se_raw = math.sqrt(float(var_mean[j]))
     se = se_raw * float(student_t.ppf(0.975, dof) / student_t.ppf(0.975, n_eff - 1.0))
-    return MeanError(mean, se, se_raw, t, n_eff, n, j, peak, dof, False)
+    p = drift_test(x, se_raw, n / (2.0 * j + 1.0))
+    return MeanError(mean, se, se_raw, t, n_eff, n, j, peak, dof, False, sd, p)
+
+
+#: batches of :func:`drift_test`
+DRIFT_BATCHES = 10
+#: a series whose drift test gives p below this is "not stationary"
+DRIFT_ALPHA = 0.05
+
+
+def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHES) -> float:
+    """p-value of a batch-means trend test: does the window's mean move along it?
+
+    The series is cut into ``batches`` batch means b_i (each ~ n / B samples,
+    many correlation times); their linear and quadratic Legendre components
+    ``c_k = sum P_k(s_i) b_i / sum P_k(s_i)^2`` (s_i the batch centres on [-1, 1])
+    are, for a stationary series, independent with variance
+    ``B se^2 / sum P_k^2`` (se the error of the whole mean, so each batch mean
+    has variance ``B se^2``). ``F = sum_k c_k^2 sum P_k^2 / (2 B se^2)`` follows
+    F(2, dof) (dof: the error's own degrees of freedom). A monotone drift (a
+    transient MSER did not cut) loads the linear term, a hump or a dip the
+    quadratic one.
+
+    What it can and cannot see (tests/validation/test_verdict_errors.py): it
+    flags drifts whose change across the window is a few standard errors; a
+    drift much slower than the window (a random walk of 0.2 sigma or a
+    half-period sinusoid of 0.3 sigma over 100-300 tau) moves the mean by about
+    as much as it changes across the window, which no test inside the window
+    can tell from the noise.
+
+    Args:
+        x ((n,) float64): the series (finite samples, time order).
+        se (float): standard error of its mean without the small-sample factor
+            (MeanError.se_raw).
+        dof (float): degrees of freedom of se.
+        batches (int): B.
+
+    Returns:
+        float: p-value; NaN when se is not positive or fewer than 4 samples per batch.
+    """
+    x = np.asarray(x, np.float64)
+    n = len(x)
+    if not (se > 0 and dof > 0 and n >= 4 * batches):
+        return math.nan
+    # batches of (nearly) equal length covering the whole series
+    edges = np.linspace(0, n, batches + 1).round().astype(np.int64)
+    cs = np.concatenate([[0.0], np.cumsum(x)])
+    cnt = np.diff(edges).astype(np.float64)
+    b = (cs[edges[1:]] - cs[edges[:-1]]) / cnt
+    s = (edges[:-1] + 0.5 * cnt) / n * 2.0 - 1.0
+    p1 = s
+    p2 = 1.5 * s * s - 0.5
+    p2 = p2 - np.sum(p2 * p1) / np.sum(p1 * p1) * p1 - p2.mean()  # orthogonal on the batches
+    p1 = p1 - p1.mean()
+    vb = se * se * n / cnt  # variance of each batch mean
+    stat = 0.0
+    for pk in (p1, p2):
+        w = pk / vb
+        c = float(np.sum(w * b))
+        stat += c * c / float(np.sum(pk * pk / vb))
+    return float(f_dist.sf(stat / 2.0, 2, dof))
 
 
 def mean_and_error(x: np.ndarray) -> tuple[float, float]:

@@ -236,3 +236,40 @@ def sequential_loop(true_diff_over_margin: float, trials: int, rng, design: Desi
             **{k: v / trials for k, v in counts.items()},
             "mean_looks": float(np.mean(looks_used)), "mean_statistics_factor": float(np.mean(stat_used)),
             "trials": trials}
+
+
+def drift_replicas(kind: str, ratio: float, tau: float, trials: int, rng, samples: int = 4,
+                   margin_se: float = 4.0):
+    """Drifting runs on ``samples`` sample pairs (every run drifts on its own): the point's
+    verdict from compare.judge._paired (the runs' own errors checked against the scatter of
+    the paired differences, the larger used) at a true difference equal to a margin of
+    ``margin_se`` own standard errors of the point; the false pass with and without the
+    scatter check."""
+    from compare.judge import Pair, Run, _paired
+    n = int(round(ratio * tau))
+    se_pt = math.sqrt(2.0 * tau / n / samples)
+    margin = margin_se * se_pt
+    fp = {"with scatter check": 0, "own errors only": 0}
+    for _ in range(trials):
+        X = ar1(tau, n, 2 * samples, rng) + drift(kind, n, 2 * samples, rng)
+        pairs = []
+        for k in range(samples):
+            runs = []
+            for j, eng in enumerate(("nscd", "lammps")):
+                x = X[2 * k + j] + (margin if j else 0.0)
+                e = stats.mean_error(x)
+                s = {"engine": eng, "sample_hash": f"s{k}", "physics_hash": "p", "q": e.mean,
+                     "q_err": e.se, "q_neff": e.n_eff, "q_dof": e.dof_window, "q_sd": e.sd,
+                     "not_stationary": ["q"] if e.drift_p < stats.DRIFT_ALPHA else []}
+                runs.append(Run(f"{eng}{k}", f"{eng}{k}", s))
+            pairs.append(Pair(runs[0], runs[1]))
+        d, z, info = _paired(pairs, "q")
+        fp["with scatter check"] += equivalence(d, z, margin).status == PASS
+        # own errors only: the same point without the check
+        own = Estimate(d.value, math.sqrt(sum(
+            (p.a.estimate("q").err ** 2 + p.b.estimate("q").err ** 2) for p in pairs)) / samples,
+            math.nan, min(min(p.a.estimate("q").dof, p.b.estimate("q").dof) for p in pairs) * 2,
+            math.nan, d.stationary)
+        fp["own errors only"] += equivalence(own, z, margin).status == PASS
+    return {"kind": kind, "n_over_tau": ratio, "samples": samples, "margin_in_own_se": margin_se,
+            **{k: v / trials for k, v in fp.items()}}
