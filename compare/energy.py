@@ -17,8 +17,9 @@ go somewhere:
 * ``energy_elastic``: the energy stored in the contact springs (MD; 0 in NSCD).
 
 The MD pipelines (:func:`balance` with ``samples``, the trajectory table
-``energy_samples``) take the works from the series rows (the drive power of
-every row times its steps, the load's work F dh), but the dissipation of a spring-dashpot contact with a Coulomb-capped tangential spring
+:data:`xval.trajectory.ENERGY_TABLE`) take the works from the series rows (the
+drive power of every row times its steps, the load's work F dh), but the
+dissipation of a spring-dashpot contact with a Coulomb-capped tangential spring
 is not tallied by LAMMPS or LIGGGHTS: it is measured from the pair forces at
 every frame (dashpot and sliding power, ``md_reference.common.contact_energy``)
 and integrated over the stage by the trapezoid rule. What is wanted is the
@@ -57,8 +58,13 @@ from typing import Any
 
 import numpy as np
 
-#: the series columns the balance needs (cumulative since the run's start)
-COLUMNS = ("work_drive", "work_external", "energy_dissipated", "kinetic_energy_total")
+from xval.trajectory import NSCD_SERIES_COLUMNS, SERIES_ENERGY_COLUMNS
+
+#: NSCD's exact cumulative contact dissipation, a series column
+_DISSIPATED = NSCD_SERIES_COLUMNS[0]
+#: the series columns the summed balance needs (cumulative since the run's start): every
+#: engine's energy columns and NSCD's dissipation (its elastic energy, zero, may be absent)
+COLUMNS = SERIES_ENERGY_COLUMNS + (_DISSIPATED,)
 
 
 def _missing(reason: str) -> dict[str, Any]:
@@ -84,7 +90,7 @@ def balance(ser: dict[str, np.ndarray], v_top: float, v_bottom: float,
         (residual / work put in) with its standard error, dissipation_min_increment,
         and the drive work from the sampled wall forces with their ratio.
     """
-    if ser and "energy_dissipated" not in ser and samples:
+    if ser and _DISSIPATED not in ser and samples:
         return _sampled(ser, v_top, v_bottom, samples)
     if not ser or any(c not in ser for c in COLUMNS):
         return _missing("the engine records no energy balance (series work_drive, work_external, "
@@ -147,9 +153,8 @@ def quadrature_error(rate: np.ndarray, duration: float) -> float:
     return float(duration * math.sqrt(float(np.var(d2)) / 6.0 / len(r)))
 
 
-#: the MD energy table's columns the sampled balance needs
-SAMPLE_COLUMNS = ("stage", "time", "work_drive", "work_external", "kinetic_energy_total",
-                  "energy_elastic", "dissipation_rate")
+#: the MD energy table's columns the sampled balance needs (of :data:`xval.trajectory.ENERGY_COLUMNS`)
+SAMPLE_COLUMNS = ("stage", "time", *SERIES_ENERGY_COLUMNS, "energy_elastic", "dissipation_rate")
 
 
 def _sampled(ser: dict[str, np.ndarray], v_top: float, v_bottom: float,
