@@ -5,7 +5,7 @@ reads the trajectory with :mod:`xval.trajectory` and builds an in-memory
 Universe (MDAnalysis's ``MemoryReader``). MDAnalysis is optional: importing
 this module without it raises an ImportError that says how to install it.
 
-What the Universe holds (README-ready):
+What the Universe holds:
 
 * **Atoms** are the disks: the grains (body indices 0..N-1), then, with
   ``include_walls=True``, the bottom and the top wall disks (body order of
