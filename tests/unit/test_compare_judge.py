@@ -484,3 +484,15 @@ def test_relative_margin_is_of_the_pooled_level(tmp_path):
     v = rep["points"][0]["quantities"]["I_center"]["method"]
     assert v["margin"] == pytest.approx(0.25 * 0.01125)  # not 0.25 x the LAMMPS run's 0.0100
     assert "pooled level" in v["reason"]
+
+
+def test_gross_difference_on_a_short_nscd_run_fails_phi(tmp_path):
+    """600 disks, strain 6: LAMMPS kappa 100 phi 0.8329 +- 0.0008 against NSCD 0.8125, too
+    short for its own error: seven margins apart, it fails on the conservative bound."""
+    sn = summary("nscd", "s", "P", phi=(0.8125, None, 8.0))
+    sn["phi_sd"] = 0.0025
+    sl = summary("lammps", "s", "P", phi=(0.8329, 0.0008, 150.0))
+    rep = judge(pair_runs(load_runs([write_run(tmp_path, "n", sn), write_run(tmp_path, "l", sl)])),
+                {"phi": TOL["phi"]})
+    v = rep["points"][0]["quantities"]["phi"]["method"]
+    assert v["status"] == "fail" and v["gross"] and "even at the most conservative error" in v["reason"]
