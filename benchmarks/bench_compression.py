@@ -66,6 +66,7 @@ CASES = {
     "dt2e-4": ["nscd.dt=2e-4", "nscd.verlet_distance=0.2"],
     # the settle rule's reference inertial number (xval.settle.SETTLE_INERTIAL_NUMBER,
     # 0.01): the KE scale grows as its square; the former rule used the run's own I_e
+    "Is0.004": ["settle.I=0.004"],
     "Is0.02": ["settle.I=0.02"],
     "Is0.05": ["settle.I=0.05"],
 }
@@ -126,9 +127,11 @@ def main(argv=None) -> int:
                 ov = SCENES[sname] + CASES[c]
                 import xval.settle as settle
                 settle.SETTLE_INERTIAL_NUMBER = 0.01
-                for o in ov:
+                os.environ.pop("XVAL_SETTLE_INERTIAL_NUMBER", None)
+                for o in ov:   # this process and the engine's subprocesses (LAMMPS driver)
                     if o.startswith("settle.I="):
                         settle.SETTLE_INERTIAL_NUMBER = float(o.split("=")[1])
+                        os.environ["XVAL_SETTLE_INERTIAL_NUMBER"] = o.split("=")[1]
                 sc = load_scene(DEFAULT_SCENE_PATH, [o for o in ov if not o.startswith("settle.")]
                                 + SHEAR)
                 with tempfile.TemporaryDirectory(prefix="bench_comp_") as td:

@@ -136,6 +136,7 @@ def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, 
         "geometry": d["geometry"], "compression": d["compression"],
         "loading": {"pressure": load["pressure"], "gravity": load["gravity"]},
         "series_every": d["run"]["series_every"],
+        "settle_inertial_number": _settle_inertial_number(),
         "physics": physics, "versions": versions,
     }
 
@@ -154,6 +155,11 @@ def compression_group(scene, engine: str, mpi: int = 1) -> str:
     phys = {sec: {k: v for k, v in d.items() if k not in SHEAR_ONLY[sec]},
             "ranks": 1 if engine == "nscd" else int(mpi)}
     return compression_key(key_inputs(scene, engine, phys, {}))
+
+
+def _settle_inertial_number() -> float:
+    from . import settle
+    return settle.SETTLE_INERTIAL_NUMBER
 
 
 def compression_key(inputs: dict) -> str:

@@ -11,6 +11,7 @@ the criterion is the same number compared with the same scale.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -24,7 +25,9 @@ __all__ = ["SETTLE_INERTIAL_NUMBER", "settle_speed_coefficient", "settle_ke_scal
 #: that the compressed state does not depend on the run's own I_e (every inertial
 #: number of a sweep shares one compression, xval.compression_store); 0.01 is the
 #: default scene's I_e, whose compression is therefore unchanged bit for bit
-SETTLE_INERTIAL_NUMBER = 0.01
+SETTLE_INERTIAL_NUMBER = float(os.environ.get("XVAL_SETTLE_INERTIAL_NUMBER", "0.01"))
+#: (the environment variable is a measurement hook, benchmarks/bench_compression.py:
+#: the reference I is part of every compression store key)
 
 #: packing fraction of the settled sample assumed by :func:`jammed_gap` (the default
 #: scene settles at phi 0.80-0.82 between its rough walls, every engine)
