@@ -34,8 +34,9 @@ first shear step).
 Checkpoints (``nscd_checkpoint.npz``, written to a temporary file and renamed)
 hold the full system state (positions, velocities, wall shifts and
 velocities, the candidate list with its warm-start impulses, the list's
-reference positions, counters and statistics accumulators) and the writer's
-frame and series counts; a resumed run reproduces the uninterrupted one bit
+reference positions, counters and statistics accumulators), the writer's
+frame and series counts, and in the shear the window records (the pairs that
+carried force since the open windows began, :func:`_restore_window`); a resumed run reproduces the uninterrupted one bit
 for bit (timing aside), because every step depends on that state only. A
 finished run keeps its final checkpoint (stage done, with the window records
 the run held): a ``--resume`` whose run.strain is longer extends the run from
@@ -400,6 +401,14 @@ def _set_shear(s: System, scene, h0: float, v: float | None = None) -> float:
 WINDOW_META = ("window_i", "window_j", "window_s", "window_from")
 
 
+def _with_window(meta: dict, s: System, window_from: float | None) -> dict:
+    """``meta`` with the window records of ``s`` and the strain they start from
+    (NaN before the shear), for a checkpoint (WINDOW_META)."""
+    wi, wj, ws = s.window_records()
+    return dict(meta, window_i=wi, window_j=wj, window_s=ws,
+                window_from=math.nan if window_from is None else window_from)
+
+
 def extends(scene, strain: float) -> bool:
     """Whether ``scene``'s run.strain lies past a finished run's ``strain``, so that a
     --resume extends the run instead of returning its result."""
@@ -418,15 +427,13 @@ def _end_frame_off_grid(traj_path: Path, n_frames: int, k_frame: int, out_every:
     return n_frames >= 2 and stage[-2] == STAGE_SHEAR and strain[-2] >= grid
 
 
-def _begin_extension(s: System, meta: dict, saved: dict, traj_path: Path, scene) -> float:
+def _begin_extension(s: System, meta: dict, traj_path: Path, scene) -> None:
     """Turn a finished run's final checkpoint (loaded into ``s`` and ``meta``) back
     into its shear stage, to go on to a longer run.strain as if it had been asked
     from the start: the run's end frame is dropped when it lies off the frame grid
     (a longer run has no frame there; the system state is the same, chunk ends
-    never change it), and the window records the run kept (``saved``, from the
-    final checkpoint) are restored. Returns the strain the window records start
-    from (the run's shear start or resume; without saved records, the present
-    strain: frames whose window reaches back past it then record no pairs)."""
+    never change it). The window records come back as on every resume
+    (:func:`_restore_window`)."""
     meta["stage"] = STAGE_SHEAR
     extra = meta.get("end_frame_extra")
     if extra is None:
@@ -434,8 +441,17 @@ def _begin_extension(s: System, meta: dict, saved: dict, traj_path: Path, scene)
                                     scene.run.output_every)
     if extra:
         meta["n_frames"] = int(meta["n_frames"]) - 1
-    if "window_i" not in saved:
-        return s.strain
+
+
+def _restore_window(s: System, saved: dict) -> float | None:
+    """The window records a shear checkpoint saved (``saved``: its WINDOW_META
+    entries) back into ``s``; returns the strain they start from (the run's shear
+    start or first resume without records), or None when the checkpoint has none
+    (then the records start at the resume: frames whose window reaches back past
+    it record no pairs). The list slots' marks are not saved: a pair seen again
+    gets a new record, which leaves the set of pairs in every window unchanged."""
+    if "window_i" not in saved or not math.isfinite(float(saved["window_from"])):
+        return None
     wi, wj, ws = (np.asarray(saved[k]) for k in ("window_i", "window_j", "window_s"))
     k = len(wi)
     s.wcount[0] = 0
@@ -509,7 +525,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                     "store_error": f"{type(e).__name__}: {e}"}
             if not options.quiet:
                 sys.stderr.write(f"nscd: compression store not used ({comp['store_error']})\n")
-    extension = None   # an extension of a finished run (_begin_extension)
+    extension = False   # an extension of a finished run (_begin_extension)
+    window_from = None  # the strain the restored window records start from
     if resumed:
         state, m = _load_checkpoint(ckpt_path)
         win_saved = {k: m.pop(k) for k in WINDOW_META if k in m}
@@ -519,9 +536,11 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         if meta["stage"] == STAGE_DONE:
             if not extends(scene, s.strain):  # finished; only the caller's summary was missing
                 return _result(s, meta, scene, versions, comp)
-            extension = _begin_extension(s, meta, win_saved, traj_path, scene)
+            _begin_extension(s, meta, traj_path, scene)
+            extension = True
         if meta["stage"] == STAGE_SHEAR:
             _set_shear(s, scene, float(meta["h0"]), meta["wall_speed"])
+            window_from = _restore_window(s, win_saved)
         writer = TrajectoryWriter.reopen(traj_path, int(meta["n_frames"]), int(meta["n_series"]),
                                          tables={SOLVER_STEPS_TABLE: int(meta["n_solver_steps"])})
     elif entry is not None:
@@ -538,7 +557,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         meta["n_frames"] = writer.n_frames
         meta["n_series"] = writer.n_series
         meta["n_solver_steps"] = writer.table_rows(SOLVER_STEPS_TABLE)
-        _save_checkpoint(ckpt_path, s, meta)
+        _save_checkpoint(ckpt_path, s, _with_window(meta, s, window_from))
         if meta["stage"] == STAGE_SHEAR:
             n_ckpt[0] += 1
             if _INTERRUPT_AFTER_CHECKPOINTS is not None and n_ckpt[0] >= _INTERRUPT_AFTER_CHECKPOINTS:
@@ -626,7 +645,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         z_window = scene.run.z_window
         # the window records start here (shear start or resume; an extension keeps
         # its run's records and their start)
-        observed_from = s.strain if extension is None else extension
+        observed_from = s.strain if window_from is None else window_from
+        window_from = observed_from   # what the checkpoints save from here on
         every = scene.run.z_window_every
 
         def recorded(k: int) -> bool:
@@ -643,7 +663,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                 return kk * out_every - eps - z_window
             k_end = round(total / out_every)
             return total - eps - z_window if k >= k_end and recorded(k_end) else math.inf
-        if extension is not None:  # the records a run to this total would keep now
+        if extension:  # the records a run to this total would keep now
             s.keep_window_records(window_start(meta["k_frame"]))
         t0 = time.perf_counter() - float(meta["wall_time_s"])
         prog.reset()
@@ -706,9 +726,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
         # summary step was interrupted, and extend the run to a longer strain (with
         # the window records and their start, which a run going on would keep)
         meta["stage"] = STAGE_DONE
-        wi, wj, ws = s.window_records()
-        _save_checkpoint(ckpt_path, s, dict(meta, window_i=wi, window_j=wj, window_s=ws,
-                                            window_from=observed_from))
+        _save_checkpoint(ckpt_path, s, _with_window(meta, s, window_from))
     except (KeyboardInterrupt, PhysicalFailure):
         writer.close()
         raise

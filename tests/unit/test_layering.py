@@ -27,7 +27,7 @@ CORE = {"xval", "xval.scene", "xval.units", "xval.sample", "xval.trajectory", "x
         "xval.engine_api", "xval.settle", "xval.compression_store"}
 #: the app layer (a subpackage counts with its modules)
 APP = {"xval.cli", "xval.runner", "xval.demo", "xval.comparison", "xval.sweep", "xval.study",
-       "xval.bench", "xval.decide"}
+       "xval.bench", "xval.decide", "xval.extend"}
 
 
 def _module_name(path: Path) -> str:
