@@ -142,7 +142,11 @@ def cmd_run(args) -> int:
         raise BadInput("--mpi: must be >= 1")
     fclib = _parse_steps(args.export_fclib) if args.export_fclib else ()
     opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet)
-    prepare_out(out, args.resume, args.force, dry=True)
+    # --resume: the run's scene, or the run extended (run.strain grows; xval.extend)
+    extend = (args.resume and not args.force and out.is_dir()
+              and _resume_plan(out, scene, args.engine) == "extend")
+    if not extend:
+        prepare_out(out, args.resume, args.force, dry=True)
     warnings = check_plausible(scene, args.scene, args.set or [])  # refusals: exit 2
     try:
         check_engine(scene, args.engine, opts)  # bad input -> exit 2 before touching DIR
@@ -153,11 +157,21 @@ def cmd_run(args) -> int:
             raise e from None
         raise SceneError(locate_error(str(e), Path(args.scene), text, args.set or [])) from None
     warn(warnings)
-    prepare_out(out, args.resume, args.force)
-    summary = run_scene(scene, args.engine, out, opts)
+    if extend:
+        from .extend import extend_scene
+        summary = extend_scene(out, scene, args.engine, opts)
+    else:
+        prepare_out(out, args.resume, args.force)
+        summary = run_scene(scene, args.engine, out, opts)
     if not args.quiet:
         print(summary_line(summary))
     return EXIT_OK
+
+
+def _resume_plan(out: Path, scene, engine: str) -> str:
+    """:func:`xval.extend.resume_plan` (raises SceneError: exit 2)."""
+    from .extend import resume_plan
+    return resume_plan(out, scene, engine)
 
 
 def warn(lines) -> None:
