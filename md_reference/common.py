@@ -78,7 +78,7 @@ __all__ = ["frame_from_atoms", "wall_state", "contacts_from_pairs",
            "half_step_velocities", "series_block", "ContactEnergy", "contact_energy",
            "SETTLE_WINDOWS", "SettleCheck",
            "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
-           "CHECKPOINT_FILE", "resume_checkpoint", "overlap_facts"]
+           "CHECKPOINT_FILE", "FINAL_CHECKPOINT_DIR", "resume_checkpoint", "overlap_facts"]
 
 
 
@@ -585,6 +585,8 @@ def read_dump(path) -> tuple[int, list[str], np.ndarray]:
 
 #: the checkpoint of both pipelines in DIR (names the engine's restart file)
 CHECKPOINT_FILE = "checkpoint.json"
+#: where a finished run keeps its last checkpoint (md_reference.protocol.Protocol.finish)
+FINAL_CHECKPOINT_DIR = "final_checkpoint"
 
 
 def resume_checkpoint(out, scene, engine: str, restart_key: str,
@@ -595,7 +597,9 @@ def resume_checkpoint(out, scene, engine: str, restart_key: str,
     (under ``restart_key``) and ``trajectory.h5`` all exist. Whenever the
     checkpoint and the trajectory exist, the trajectory's scene and engine
     hashes must be the scene's (so a --resume never starts another scene over
-    in that directory).
+    in that directory). A finished run's last checkpoint, kept in
+    ``FINAL_CHECKPOINT_DIR``, is moved back into ``out`` first when ``out`` has
+    none (a --resume that extends the run, or one whose summary was missing).
 
     Args:
         out (Path): the run directory.
@@ -613,13 +617,19 @@ def resume_checkpoint(out, scene, engine: str, restart_key: str,
     import json
     out = Path(out)
     path, traj = out / checkpoint, out / "trajectory.h5"
-    if not (path.exists() and traj.exists()):
+    final = out / FINAL_CHECKPOINT_DIR
+    if not ((path.exists() or (final / checkpoint).exists()) and traj.exists()):
         return None
     import h5py
     with h5py.File(traj, "r") as f:
         if (str(f["xval"].attrs["scene_hash"]) != scene.scene_hash()
                 or str(f["xval"].attrs["engine_hash"]) != scene.engine_hash(engine)):
             raise SceneError(f"--resume: {out} holds a run of another scene or md settings")
+    if not path.exists():
+        import os
+        for p in sorted(final.iterdir(), key=lambda p: p.name == checkpoint):  # the checkpoint last
+            os.replace(p, out / p.name)
+        final.rmdir()
     ck = json.loads(path.read_text())
     restart = ck.get(restart_key)
     if not restart or not (out / restart).exists():
