@@ -38,7 +38,7 @@ import numpy as np
 from .likeness import ALIKE, kind_of, unlike
 from .next_step import annotate as next_steps
 from .verdict import (FAIL, INCONCLUSIVE, PASS, Estimate, Tolerance, Verdict, combine,
-                      equivalence, estimate_from_summary, welch_df)
+                      equivalence, estimate_from_summary, relative_equivalence, welch_df)
 
 __all__ = ["CompareInputError", "Run", "Pair", "load_runs", "pair_runs", "judge", "QUANTITIES"]
 
@@ -275,11 +275,28 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
     """The method test's inputs for one quantity over the samples of one point.
 
     Returns (a, b) estimates such that ``a - b`` is the mean paired difference
-    with its error from the runs' own errors (b carries zero error), plus the
-    per-sample details and the scatter of the differences across samples.
+    (b carries zero error), plus the per-sample details, the scatter of the
+    differences across samples and the pooled level of both engines
+    (``info["level"]``, an Estimate, with ``info["level_cov"]`` its covariance
+    with the difference: the reference of relative margins).
+
+    * Each sample weighs equally: its difference is the mean over its pairs, the
+      point's the mean over samples. A run in several pairs (one engine's run
+      paired with two runs of the other) enters once, with the sum of its
+      weights: the error is ``sqrt(sum_r c_r^2 err_r^2)`` over distinct runs r
+      (c_r its net coefficient in the mean difference), Welch-Satterthwaite
+      over the same terms; counting its pairs as independent would put it in
+      twice with half the weight each, too small an error.
+    * With >= :data:`MIN_SCATTER_SAMPLES` samples the scatter of the per-sample
+      differences (``sd / sqrt(S)``, S - 1 dof) checks the runs' own errors:
+      the larger is used (and said); it stands in alone when some run is too
+      short for its own error.
+    * A run too short for its own error contributes its conservative bound
+      (``Estimate.err_bound``) to ``err_bound`` of the result.
     """
-    d, v, dof, per = [], [], [], []
+    per = []
     dropped = 0
+    by_sample: dict[str, list[tuple[Pair, Estimate, Estimate]]] = {}
     for p in pairs:
         ea, eb = p.a.estimate(q), p.b.estimate(q)
         per.append({"a": ea.value, "a_err": ea.err, "b": eb.value, "b_err": eb.err,
@@ -287,42 +304,117 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
         if not (math.isfinite(ea.value) and math.isfinite(eb.value)) and len(pairs) > 1:
             dropped += 1  # a run without a steady value cannot contribute; the others still can
             continue
-        d.append(ea.value - eb.value)
-        v.append(ea.err ** 2 + eb.err ** 2)
-        dof.append(welch_df(ea, eb))
-    n = len(d)
-    if n == 0:
+        by_sample.setdefault(p.a.sample_hash, []).append((p, ea, eb))
+    S = len(by_sample)
+    base = {"samples": per, "dropped_samples": dropped}
+    if S == 0:
         nan = Estimate(math.nan, math.nan, math.nan)
-        return nan, Estimate(0.0, 0.0, math.inf), {"samples": per, "n_samples": 0,
-                                                    "dropped_samples": dropped,
+        return nan, Estimate(0.0, 0.0, math.inf), {**base, "n_samples": 0,
                                                     "diff_scatter_err": math.nan,
-                                                    "error_from": "no sample with values"}
-    d, v, dof = np.array(d), np.array(v), np.array(dof)
-    mean = float(d.mean())
-    w = v / n ** 2  # variance contribution of each pair to the mean difference
-    var = float(w.sum())
-    # Welch-Satterthwaite over the pairs: (sum w)^2 / sum(w^2 / dof)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = float(np.sum(np.where(np.isinf(dof), 0.0, w * w / dof)))
-    df = var * var / den if den > 0 else (math.inf if den == 0 and np.all(dof > 0) else math.nan)
-    scatter = float(d.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
-    info = {"samples": per, "n_samples": n, "dropped_samples": dropped,
-            "diff_scatter_err": scatter, "error_from": "the runs' own errors"}
-    own = Estimate(mean, math.sqrt(var), df + 1)
-    if not (math.isfinite(own.err) and own.neff > 1) and n >= MIN_SCATTER_SAMPLES \
-            and np.all(np.isfinite(d)):
-        # some run too short for its own error: the paired differences are independent
-        # across samples, so their scatter is an honest error with n - 1 degrees of freedom
-        info["error_from"] = f"the scatter of the paired differences over {n} samples"
-        own = Estimate(mean, scatter, float(n))
+                                                    "error_from": "no sample with values",
+                                                    "level": nan, "level_cov": 0.0,
+                                                    "shared_runs": 0}
+    c: dict[str, float] = {}  # net coefficient of each distinct run in the mean difference
+    g: dict[str, float] = {}  # its coefficient in the pooled level
+    est: dict[str, Estimate] = {}
+    d_s, l_s = [], []
+    for ts in by_sample.values():
+        w = 1.0 / (S * len(ts))
+        d_s.append(float(np.mean([ea.value - eb.value for _, ea, eb in ts])))
+        l_s.append(float(np.mean([0.5 * (ea.value + eb.value) for _, ea, eb in ts])))
+        for p, ea, eb in ts:
+            for r, e, sign in ((p.a, ea, 1.0), (p.b, eb, -1.0)):
+                c[r.label] = c.get(r.label, 0.0) + sign * w
+                g[r.label] = g.get(r.label, 0.0) + 0.5 * w
+                est[r.label] = e
+    n_uses = {lab: 0 for lab in est}
+    for ts in by_sample.values():
+        for p, _, _ in ts:
+            n_uses[p.a.label] += 1
+            n_uses[p.b.label] += 1
+    shared = sum(k > 1 for k in n_uses.values())
+    d_s = np.array(d_s)
+    mean = float(d_s.mean())
+    terms = {lab: c[lab] ** 2 * est[lab].err ** 2 for lab in est}
+    var = float(sum(terms.values()))
+    den = 0.0
+    df_ok = True
+    for lab, t in terms.items():
+        if t > 0:
+            dof = est[lab].dof
+            if not dof > 0:
+                df_ok = False
+            elif math.isfinite(dof):
+                den += t * t / dof
+    df = (var * var / den if den > 0 else math.inf) if df_ok and math.isfinite(var) else math.nan
+    vb = float(sum(c[lab] ** 2 * (est[lab].err if math.isfinite(est[lab].err)
+                                  else est[lab].err_bound) ** 2 for lab in est))
+    level = Estimate(float(sum(g[lab] * est[lab].value for lab in est)),
+                     math.sqrt(sum(g[lab] ** 2 * est[lab].err ** 2 for lab in est)), df + 1, df,
+                     math.sqrt(sum(g[lab] ** 2 * (est[lab].err if math.isfinite(est[lab].err)
+                                                  else est[lab].err_bound) ** 2 for lab in est)))
+    cov = float(sum(c[lab] * g[lab] * est[lab].err ** 2 for lab in est))
+    stationary = all(e.stationary for e in est.values())
+    scatter = float(d_s.std(ddof=1) / math.sqrt(S)) if S >= 2 else math.nan
+    info = {**base, "n_samples": S, "diff_scatter_err": scatter, "level": level,
+            "level_cov": cov, "shared_runs": shared,
+            "error_from": "the runs' own errors" + (
+                f" ({shared} run{'s' * (shared > 1)} shared by several pairs, counted once)"
+                if shared else "")}
+    own = Estimate(mean, math.sqrt(var), df + 1, df, math.sqrt(vb), stationary)
+    if S >= MIN_SCATTER_SAMPLES and np.all(np.isfinite(d_s)):
+        honest = math.isfinite(own.err) and own.dof > 0
+        if not honest:
+            # some run too short for its own error: the paired differences are independent
+            # across samples, so their scatter is an honest error with S - 1 degrees of freedom
+            info["error_from"] = f"the scatter of the paired differences over {S} samples"
+            own = Estimate(mean, scatter, float(S), float(S - 1), math.sqrt(vb), stationary)
+            # the pooled level (the reference of relative margins) likewise from its scatter
+            l_s = np.array(l_s)
+            info["level"] = Estimate(float(l_s.mean()), float(l_s.std(ddof=1) / math.sqrt(S)),
+                                     float(S), float(S - 1))
+            info["level_cov"] = float(np.cov(d_s, l_s, ddof=1)[0, 1] / S)
+        elif scatter > own.err:
+            info["error_from"] = (f"the scatter of the paired differences over {S} samples "
+                                  f"({scatter:.2g}, larger than the runs' own {own.err:.2g})")
+            own = Estimate(mean, scatter, float(S), float(S - 1), math.sqrt(vb), stationary)
+        else:
+            info["error_from"] += (f" ({own.err:.2g}, no smaller than the scatter of the paired "
+                                   f"differences over {S} samples, {scatter:.2g})")
     return own, Estimate(0.0, 0.0, math.inf), info
 
 
+def _tol_verdict(d: Estimate, level: Estimate, cov: float, tol: Tolerance, q: str) -> Verdict:
+    """The verdict on a difference d against the tolerance: relative margins are taken of
+    the pooled ``level`` of both sides (compare.verdict.relative_equivalence, its noise in
+    the error), absolute ones as they are; when both are given the larger margin applies."""
+    margin = tol.margin(level.value)
+    if not math.isfinite(margin) or margin <= 0:
+        return Verdict(q, INCONCLUSIVE, d.value, d.err, math.nan, (math.nan, math.nan),
+                       margin, tol.level, math.inf, "no margin (reference value undefined)",
+                       reachable=False)
+    if tol.rel is not None and (tol.abs is None or tol.rel * abs(level.value) >= tol.abs):
+        return relative_equivalence(d, level, tol.rel, cov, tol.level, quantity=q)
+    return equivalence(d, Estimate(0.0, 0.0, math.inf), margin, tol.level, quantity=q)
+
+
+def _two_sided(ea: Estimate, eb: Estimate) -> tuple[Estimate, Estimate, float]:
+    """(a - b, (a + b) / 2, their covariance) of two independent estimates."""
+    df = welch_df(ea, eb)
+    d = Estimate(ea.value - eb.value, math.hypot(ea.err, eb.err), df + 1, df,
+                 math.hypot(ea.err if math.isfinite(ea.err) else ea.err_bound,
+                            eb.err if math.isfinite(eb.err) else eb.err_bound),
+                 ea.stationary and eb.stationary)
+    m = Estimate(0.5 * (ea.value + eb.value), 0.5 * math.hypot(ea.err, eb.err), df + 1, df)
+    return d, m, 0.5 * (ea.err ** 2 - eb.err ** 2)
+
+
 def _material(pairs: list[Pair], q: str) -> dict[str, Any] | None:
-    """Replica means per engine with their scatter across samples (>= 2 replicas each)."""
-    a = [p.a.estimate(q).value for p in pairs]
-    b = [p.b.estimate(q).value for p in pairs]
-    if len(a) < 2:
+    """Replica means per engine with their scatter across samples (>= 2 replicas each);
+    a run shared by several pairs counts once."""
+    a = list({p.a.label: p.a.estimate(q).value for p in pairs}.values())
+    b = list({p.b.label: p.b.estimate(q).value for p in pairs}.values())
+    if len(a) < 2 or len(b) < 2:
         return None
 
     def est(x):
@@ -405,9 +497,12 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
     points: list[dict[str, Any]] = []
     by_q_eng: dict[tuple[str, str], list[tuple[str, Verdict]]] = {}
     unlike_of: dict[str, set[str]] = {}  # engine pair -> why some of its pairs are unlike
+    steady_of: dict[str, bool] = {}  # engine pair -> every run of its pairs steady
     for (eng, point), ps in groups.items():
         why_unlike = sorted({w for p in ps for w in unlike(p.a.summary, p.b.summary)})
         unlike_of.setdefault(eng, set()).update(why_unlike)
+        steady_of[eng] = steady_of.get(eng, True) and all(
+            r.summary.get("steady") is not False for p in ps for r in (p.a, p.b))
         entry = {"engines": eng, "point": point, "labels": [[p.a.label, p.b.label] for p in ps],
                  "I_nominal": ps[0].a.summary.get("I_nominal"), "kappa": ps[0].b.kappa,
                  "like_for_like": not why_unlike, "unlike": why_unlike, "quantities": {}}
@@ -421,14 +516,13 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
                 by_q_eng.setdefault((q, eng), []).append((point, v))
                 continue
             a, b, info = _paired(ps, q)
-            bv = np.array([p.b.estimate(q).value for p in ps])
-            ref = float(bv[np.isfinite(bv)].mean()) if np.isfinite(bv).any() else math.nan
-            margin = tol.margin(ref)
-            if not math.isfinite(margin) or margin <= 0:
-                v = Verdict(q, INCONCLUSIVE, a.value, a.err, math.nan, (math.nan, math.nan),
-                            margin, tol.level, math.inf, "no margin (reference value undefined)")
-            else:
-                v = equivalence(a, b, margin, tol.level, quantity=q)
+            level, cov = info.pop("level"), info.pop("level_cov")
+            info["level"] = asdict_estimate(level)
+            margin = tol.margin(level.value)
+            v = _tol_verdict(a, level, cov, tol, q)
+            if "larger than the runs' own" in info["error_from"]:
+                v = Verdict(**{**v.to_dict(), "ci": v.ci,
+                               "reason": f"{v.reason}; error from {info['error_from']}"})
             if not math.isfinite(v.diff):
                 why = _why_missing(ps, q)
                 if why:
@@ -464,10 +558,13 @@ def judge(pairs: list[Pair], tolerances: dict[str, Tolerance],
         worst = _worst(vs)
         kind, kind_why = kind_of(q)
         why_unlike = sorted(unlike_of.get(eng, ()))
+        # not measurable: no point has a value although every run is steady (e.g. a fit
+        # parameter the profiles do not identify): shown as "no data", not in the verdict
+        no_data = (not any(math.isfinite(v.diff) for v in vs)) and steady_of.get(eng, False)
         table.append({"quantity": q, "engines": eng, "status": st, "points": len(vs),
                       "kind": kind, "kind_reason": kind_why, "like_for_like": not why_unlike,
-                      "unlike": why_unlike,
-                      "in_verdict": kind == ALIKE and (not why_unlike or allow_unlike),
+                      "unlike": why_unlike, "no_data": no_data,
+                      "in_verdict": kind == ALIKE and (not why_unlike or allow_unlike) and not no_data,
                       "counts": {k: sum(v.status == k for v in vs) for k in (PASS, FAIL, INCONCLUSIVE)},
                       "margin": worst["margin"],
                       "tolerance": {"abs": tolerances[q].abs, "rel": tolerances[q].rel,
@@ -553,9 +650,12 @@ def _family_data(members, q: str, vary: str):
 
 
 def _limit_verdict(tested: Estimate, ref: Estimate, tol: Tolerance, q: str, margin_of: float):
-    margin = tol.margin(margin_of)
+    """The limit's verdict; a relative margin is of the pooled level of both sides
+    (``margin_of`` is kept for the callers, the pooled level replaces it)."""
+    d, m, cov = _two_sided(tested, ref)
+    margin = tol.margin(m.value)
     if math.isfinite(tested.value) and math.isfinite(ref.value) and math.isfinite(margin) and margin > 0:
-        return equivalence(tested, ref, margin, tol.level, quantity=q).to_dict()
+        return _tol_verdict(d, m, cov, tol, q).to_dict()
     return None
 
 
@@ -713,12 +813,13 @@ def _curves(groups, qs, tolerances) -> list[dict[str, Any]]:
 
 
 def _curve_verdict(ea: Estimate, eb: Estimate, tol: Tolerance, q: str, fa, fb) -> dict[str, Any]:
-    margin = tol.margin(eb.value)
+    d, m, cov = _two_sided(ea, eb)
+    margin = tol.margin(m.value if math.isfinite(m.value) else eb.value)
     if not (math.isfinite(ea.value) and math.isfinite(eb.value)):
         why = "; ".join(x for x in (fa.reason, fb.reason) if x) or "a curve fit failed"
         return Verdict(q, INCONCLUSIVE, math.nan, math.nan, math.nan, (math.nan, math.nan),
-                       margin, tol.level, math.inf, f"no curve: {why}").to_dict()
-    return equivalence(ea, eb, margin, tol.level, quantity=q).to_dict()
+                       margin, tol.level, math.inf, f"no curve: {why}", reachable=False).to_dict()
+    return _tol_verdict(d, m, cov, tol, q).to_dict()
 
 
 def asdict_estimate(e: Estimate) -> dict[str, float]:

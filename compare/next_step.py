@@ -35,6 +35,8 @@ MAX_SCALE = 25.0
 MIN_RATIO = 20.0
 #: fewest samples whose paired-difference scatter stands in for the runs' own errors
 MIN_SCATTER_SAMPLES = 3
+#: smallest step worth a round: 1.5x the statistics (compare.sequential.MIN_STEP)
+MIN_STEP = 1.5
 
 
 def _cores() -> int:
@@ -133,8 +135,8 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
                        text=f"not steady at strain {max(_num(s, 'strain') for s in unsteady):.3g}: "
                             f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores)")
         else:
-            out.update(action="rerun", text="no value in these runs (see the reason); "
-                                            "rerun them with the quantity enabled")
+            out.update(action="none", text="not measurable in these runs (see the reason: e.g. a "
+                                           "fit parameter the profiles do not identify)")
         return out
     k = _num(verdict, "scale_to_decide")
     if not math.isfinite(k) or not math.isfinite(_num(verdict, "diff_err")):
@@ -149,6 +151,7 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
                    text=f"too short for an honest error: extend to strain {strain:.2g} "
                         f"({_minutes(secs)} on {cores} cores){alt}")
         return out
+    k = max(k, MIN_STEP)  # an interval that barely misses (k near or below 1) still needs a real step
     if k > MAX_SCALE:
         out.update(action="unreachable",
                    text=f"not reachable: the difference {diff:.3g} sits on the margin +-{margin:.3g} "
@@ -157,10 +160,10 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
         return out
     strain, secs = extend_cost(runs, k, cores)
     add, rsecs = replica_cost(samples, math.ceil(n * k), cores)
+    alt = f" or add {add} sample pair{'s' * (add > 1)} ({_minutes(rsecs)})" if add else ""
     out.update(extend_to_strain=strain, extend_s=secs, add_samples=add, replicas_s=rsecs,
-               action="extend" if secs <= rsecs else "replicas",
-               text=f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores) or add "
-                    f"{add} sample pair{'s' * (add > 1)} ({_minutes(rsecs)})")
+               action="extend" if not add or secs <= rsecs else "replicas",
+               text=f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores){alt}")
     return out
 
 

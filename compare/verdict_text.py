@@ -52,9 +52,11 @@ def verdict_text(rep: dict[str, Any]) -> str:
     table = rep.get("table", [])
     judged = [r for r in table if r.get("in_verdict", True)]
     shown = [r for r in judged if has_value(r) or r["status"] != "inconclusive"]
-    nodata = [r for r in judged if r not in shown]
-    desc = [r for r in table if not r.get("in_verdict", True) and r.get("kind") == "descriptive"]
-    unlike = [r for r in table if not r.get("in_verdict", True) and r not in desc]
+    nodata = [r for r in judged if r not in shown] + [r for r in table if r.get("no_data")]
+    desc = [r for r in table if not r.get("in_verdict", True) and r.get("kind") == "descriptive"
+            and not r.get("no_data")]
+    unlike = [r for r in table if not r.get("in_verdict", True) and r not in desc
+              and not r.get("no_data")]
     wq = max([len(r["quantity"]) for r in table] + [8])
     v = rep.get("verdict", "inconclusive")
     engines = sorted({r["engines"] for r in judged})
@@ -73,7 +75,7 @@ def verdict_text(rep: dict[str, Any]) -> str:
         for r, nx in steps:
             out.append(f"  {r['quantity']} ({r['engines']}): {nx['text']}")
     if nodata:
-        out.append("no data (not measured by these runs; inconclusive): "
+        out.append("no data (not measurable in these runs): "
                    + ", ".join(f"{r['quantity']} ({r['engines']})" for r in nodata))
     if desc:
         out.append("descriptive, not in the verdict (the methods define them differently):")

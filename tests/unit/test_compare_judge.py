@@ -496,3 +496,27 @@ def test_gross_difference_on_a_short_nscd_run_fails_phi(tmp_path):
                 {"phi": TOL["phi"]})
     v = rep["points"][0]["quantities"]["phi"]["method"]
     assert v["status"] == "fail" and v["gross"] and "even at the most conservative error" in v["reason"]
+
+
+def test_relative_margin_and_unmeasurable_rows_with_short_runs(tmp_path):
+    """Four samples of runs too short for their own errors: a relative margin (I_center)
+    takes its reference level's error from the samples' scatter too, and decides; a
+    quantity no steady run could measure (xi_v) is 'no data', outside the verdict."""
+    tol = {"I_center": Tolerance("I_center", rel=0.25), "xi_v": Tolerance("xi_v", rel=0.3)}
+    paths = []
+    for k, (ia, ib) in enumerate([(0.0175, 0.0202), (0.0211, 0.0202), (0.0215, 0.0222), (0.0210, 0.0197)]):
+        sa = summary("nscd", f"s{k}", "P", I_center=(ia, None, 8.0), xi_v=(None, None, None))
+        sb = summary("lammps", f"s{k}", "P", I_center=(ib, None, 8.0), xi_v=(None, None, None))
+        sa["steady"] = sb["steady"] = True
+        paths += [write_run(tmp_path, f"n{k}", sa), write_run(tmp_path, f"l{k}", sb)]
+    rep = judge(pair_runs(load_runs(paths)), tol)
+    rows = {r["quantity"]: r for r in rep["table"]}
+    assert rows["I_center"]["status"] == "pass", rows["I_center"]["worst"]["reason"]
+    assert rows["xi_v"]["no_data"] and not rows["xi_v"]["in_verdict"]
+    assert rep["verdict"] == "pass"
+    # the same quantity missing because a run is not steady stays in the verdict, inconclusive
+    s = json.loads((paths[0] / "summary.json").read_text())
+    (paths[0] / "summary.json").write_text(json.dumps({**s, "steady": False}))
+    rep = judge(pair_runs(load_runs(paths)), tol)
+    rows = {r["quantity"]: r for r in rep["table"]}
+    assert rows["xi_v"]["in_verdict"] and rep["verdict"] == "inconclusive"
