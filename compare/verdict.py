@@ -170,6 +170,9 @@ class Verdict:
             in :func:`combine`. NaN without an error.
         reachable (bool): ``scale_to_decide <= SCALE_CAP``.
         gross (bool): failed on the conservative error bound of a short run.
+        cause (str): why this status: "decided", "gross", "straddles", "too short"
+            (no honest error), "not stationary", "no value"; "" from verdicts built
+            elsewhere.
     """
     quantity: str
     status: str
@@ -185,6 +188,7 @@ class Verdict:
     p_fail: float = math.nan
     reachable: bool = True
     gross: bool = False
+    cause: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -224,10 +228,10 @@ def _decide(quantity: str, diff: float, se: float, df: float, margin: float, lev
     ci_txt = f"CI{level:.0%} [{ci[0]:.3g}, {ci[1]:.3g}]{label}"
     if ci[0] > -margin and ci[1] < margin:
         return Verdict(quantity, PASS, diff, se, df, ci, margin, level, 1.0,
-                       f"{ci_txt} inside +-{margin:.3g}", p_pass, p_fail)
+                       f"{ci_txt} inside +-{margin:.3g}", p_pass, p_fail, cause="decided")
     if ci[0] > margin or ci[1] < -margin:
         return Verdict(quantity, FAIL, diff, se, df, ci, margin, level, 1.0,
-                       f"{ci_txt} outside +-{margin:.3g}", p_pass, p_fail)
+                       f"{ci_txt} outside +-{margin:.3g}", p_pass, p_fail, cause="decided")
     k = _scale(diff, se, margin, level)
     side = "pass" if ad < margin else "fail"
     reach = k <= SCALE_CAP
@@ -235,7 +239,8 @@ def _decide(quantity: str, diff: float, se: float, df: float, margin: float, lev
             if reach else f"not reachable within {SCALE_CAP:g}x the statistics: the difference "
                           f"sits on the margin ({side} side)")
     return Verdict(quantity, INCONCLUSIVE, diff, se, df, ci, margin, level, k,
-                   f"{ci_txt} straddles +-{margin:.3g}; {tail}", p_pass, p_fail, reach)
+                   f"{ci_txt} straddles +-{margin:.3g}; {tail}", p_pass, p_fail, reach,
+                   cause="straddles")
 
 
 def _gross(quantity: str, diff: float, bound: float, margin: float, level: float, se: float,
@@ -252,7 +257,7 @@ def _gross(quantity: str, diff: float, bound: float, margin: float, level: float
                    f"gross difference: {diff:.3g} is {abs(diff) / margin:.2g} margins; even at the "
                    f"most conservative error (+-{bound:.2g}, the series' own standard deviation "
                    f"bounds the error of its mean) CI{level:.0%} [{ci[0]:.3g}, {ci[1]:.3g}] lies "
-                   f"outside +-{margin:.3g} ({why})", 1.0, p_fail, True, True)
+                   f"outside +-{margin:.3g} ({why})", 1.0, p_fail, True, True, "gross")
 
 
 def _bound(e: Estimate) -> float:
@@ -284,11 +289,13 @@ def equivalence(a: Estimate, b: Estimate, margin: float, level: float = 0.90,
     nan_ci = (math.nan, math.nan)
     if not (math.isfinite(diff)):
         return Verdict(quantity, INCONCLUSIVE, diff, se, math.nan, nan_ci, margin, level, math.inf,
-                       "no value (run not steady, or the quantity undefined)", reachable=False)
+                       "no value (run not steady, or the quantity undefined)", reachable=False,
+                       cause="no value")
     if not (a.stationary and b.stationary):
         return Verdict(quantity, INCONCLUSIVE, diff, se, math.nan, nan_ci, margin, level, math.inf,
                        "not stationary: the steady window's series drifts (trend test, "
-                       "compare.stats.drift_test); extend the run past the drift", reachable=False)
+                       "compare.stats.drift_test); extend the run past the drift", reachable=False,
+                       cause="not stationary")
     df = welch_df(a, b)
     if not math.isfinite(se) or not df > 0:
         g = _gross(quantity, diff, math.hypot(_bound(a), _bound(b)), margin, level, se, df,
@@ -297,7 +304,7 @@ def equivalence(a: Estimate, b: Estimate, margin: float, level: float = 0.90,
             return g
         return Verdict(quantity, INCONCLUSIVE, diff, se, df, nan_ci, margin, level, math.inf,
                        "no honest error (series too short, or no effective sample count)",
-                       reachable=False)
+                       reachable=False, cause="too short")
     return _decide(quantity, diff, se, df, margin, level)
 
 

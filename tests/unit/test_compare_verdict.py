@@ -269,7 +269,7 @@ def test_gross_difference_on_a_short_run_fails():
                                   "phi_sd": 0.002}, "phi")
     md = Estimate(0.8329, 0.0008, 200.0)
     v = equivalence(nscd, md, 0.003, quantity="phi")
-    assert v.status == "fail" and v.gross and "gross difference" in v.reason
+    assert v.status == "fail" and v.gross and "gross difference" in v.reason and v.cause == "gross"
     assert "most conservative error" in v.reason
     # a difference near the margin stays inconclusive on the bound
     near = estimate_from_summary({"phi": 0.8329 - 0.004, "phi_neff": 12.0, "phi_sd": 0.002}, "phi")
@@ -284,6 +284,7 @@ def test_not_stationary_never_decides():
                                "not_stationary": ["mu"]}, "mu")
     v = equivalence(e, Estimate(0.3, 0.001, 100), 0.02)
     assert v.status == "inconclusive" and "not stationary" in v.reason
+    assert v.cause == "not stationary" and not v.reachable
 
 
 def test_scale_to_decide_is_bounded_and_says_reachable():
