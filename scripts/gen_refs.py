@@ -238,6 +238,19 @@ def render_scene_keys() -> str:
             lines.append(f"| `{key}` | {_type_name(f.type)} | {_cell(_default(f, sm._MISSING))} | "
                          f"{_cell(unit) or '-'} | {_cell(bounds)} | {_cell(meaning)} |")
         lines.append("")
+    plausible = getattr(sm, "PLAUSIBLE", ())
+    if plausible:
+        lines.append("## Legal but implausible values\n")
+        lines.append("Values the model accepts but the comparisons are not made for (`xval.scene.PLAUSIBLE`, "
+                     "applied by `xval run` and `xval sweep`): *refused* is exit 2 like any bad input, "
+                     "*warned* is one `xval: warning:` line on stderr and the run goes on.\n")
+        lines.append("| key | implausible when | then | why |")
+        lines.append("| --- | --- | --- | --- |")
+        for b in plausible:
+            when = " or ".join(x for x in ((f"< {b.low:g}" if b.low is not None else ""),
+                                           (f"> {b.high:g}" if b.high is not None else "")) if x)
+            lines.append(f"| `{b.key}` | {when} | {'refused' if b.refuse else 'warned'} | {_cell(b.why)} |")
+        lines.append("")
     eng = list(dict.fromkeys((k, _checker(mod), msg) for k in sorted(checks)
                              for mod, msg in checks[k] if mod != model))
     lines.append("## Checks an engine makes before it runs\n")
