@@ -40,6 +40,9 @@ def test_scene_key_reference_lists_every_key_and_its_bounds():
         assert f"| `{key}` |" in text, key
     assert "must be in (0, 1]" in text  # a bound read from the scene model's checks
     assert "| `nscd.dt` | NSCD |" in text  # an engine's check
+    from xval import scene
+    for b in getattr(scene, "PLAUSIBLE", ()):
+        assert f"| `{b.key}` | " in text.split("## Legal but implausible values")[1], b.key
 
 
 def test_cli_reference_lists_every_subcommand_and_option():
