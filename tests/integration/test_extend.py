@@ -198,16 +198,19 @@ def test_lammps_extension_is_a_straight_run_bit_for_bit(tmp_path):
     (restart file, checkpoint.json, the open window's samples) kept in the run."""
     if not _md_available("lammps"):
         pytest.skip("PyPI lammps (with mpich) not importable")
+    from xval.runner import run_scene
     scene = _md_scene_file(tmp_path)
     ext, ref = tmp_path / "ext", tmp_path / "ref"
-    win = ["--set", "run.z_window=0.08"]   # longer than the frame interval: the window
-    #                                         open at the run's end is kept and carried on
-    assert _run(scene, ext, *win, engine="lammps") == 0
+    # windows longer than the frame interval: the one open at the run's end is kept
+    # and carried on; both fresh runs share one stored compression (half the time)
+    win = ["--set", "run.z_window=0.08"]
+    opts = RunOptions(quiet=True, compression_cache=str(tmp_path / "store"))
+    run_scene(load_scene(scene, ["run.z_window=0.08"]), "lammps", ext, opts)
     kept = sorted(p.name for p in (ext / "final_checkpoint").iterdir())
     assert "checkpoint.json" in kept and any(k.startswith("restart_") for k in kept)
     assert any(k.startswith("checkpoint_window_") for k in kept)
     assert _run(scene, ext, "--resume", "--set", "run.strain=0.2", *win, engine="lammps") == 0
-    assert _run(scene, ref, "--set", "run.strain=0.2", *win, engine="lammps") == 0
+    run_scene(load_scene(scene, ["run.z_window=0.08", "run.strain=0.2"]), "lammps", ref, opts)
     assert_same_trajectory(ext / "trajectory.h5", ref / "trajectory.h5")
     s = assert_same_summary(ext, ref)
     assert s["extended_from_strain"] == [0.1] and s["extension"]["exact"] is True
