@@ -12,10 +12,13 @@ import math
 from html import escape
 from pathlib import Path
 
-__all__ = ["escape", "num", "fmt", "pm", "STATUS_BG", "items", "table", "img", "page"]
+__all__ = ["escape", "num", "fmt", "pm", "plain", "STATUS_BG", "STATUS_MARK", "items", "table", "img",
+           "details", "page"]
 
 #: row background per verdict status
 STATUS_BG = {"pass": "#c8f7c5", "fail": "#f7c5c5", "inconclusive": "#f7ebc5"}
+#: a one-character mark per verdict status (read with its word or the cell's colour)
+STATUS_MARK = {"pass": "\u2713", "fail": "\u2717", "inconclusive": "?"}
 
 _CSS = ("body{{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em}}\n"
         "table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #999;padding:3px 6px;{cell}}}\n"
@@ -38,6 +41,24 @@ def fmt(v, digits: int = 4) -> str:
     if isinstance(v, float):
         return f"{v:.{digits}g}"
     return escape(str(v))
+
+
+def plain(v, digits: int = 3) -> str:
+    """A value as plain text (not HTML: escape it once where it goes into a page): floats
+    to ``digits`` significant digits ("–" for NaN), dicts as ``key value, ...`` in
+    parentheses, lists of dicts by their count (the values are in the JSON beside the
+    page), other lists item by item."""
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}" if math.isfinite(v) else "–"
+    if isinstance(v, dict):
+        return "(" + ", ".join(f"{k} {plain(x, digits)}" for k, x in v.items()) + ")"
+    if isinstance(v, (list, tuple)):
+        if v and all(isinstance(x, dict) for x in v):
+            return f"{len(v)} entries"
+        return "[" + ", ".join(plain(x, digits) for x in v) + "]"
+    return str(v)
 
 
 def pm(v: float, e: float, digits: int = 3) -> str:
@@ -70,6 +91,13 @@ def img(png: Path | None, alt: str) -> str:
     data = base64.b64encode(Path(png).read_bytes()).decode()
     return (f"<figure><img alt='{escape(alt)}' src='data:image/png;base64,{data}'>"
             f"<figcaption>{escape(alt)}</figcaption></figure>")
+
+
+def details(summary: str, body: str, id: str | None = None, open: bool = False) -> str:
+    """A folded section: ``<details>`` with its ``<summary>`` line (both HTML), closed
+    unless ``open``."""
+    attrs = (f" id='{id}'" if id else "") + (" open" if open else "")
+    return f"<details{attrs}><summary>{summary}</summary>\n{body}\n</details>"
 
 
 def page(title: str, body: str, cell_css: str = "font-size:13px", extra_css: str = "") -> str:
