@@ -42,8 +42,9 @@ from numba import njit, prange
 from nscd import solver as S
 from nscd.kernels import layout as K
 from nscd.kernels import sweep as SW
-from nscd.kernels.step import (F_ITERATED, colour_contacts, gs_sweep, gs_sweep_blocks,
-                               gs_sweep_coloured, partition_contacts)
+from nscd.kernels.reference import (bare_loop_packed, colour_contacts, gs_sweep, gs_sweep_blocks,
+                                    gs_sweep_coloured)
+from nscd.kernels.step import F_ITERATED, partition_contacts
 from nscd.simulation import _set_shear, build_system
 from xval.scene import load_scene
 
@@ -381,7 +382,7 @@ def sweep_rate_rep(s: S.System, sweeps: int = 50, repeats: int = 5) -> dict:
     t_scatter, _ = timed(lambda: scatter(), ())
     gather()
     t_gs, l_gs = timed(SW.sweep_serial, (cf, cij, body, niter, False, s.params.relax))
-    t_bare, _ = timed(SW.bare_loop_packed, (cf, cij, body, niter, 1))
+    t_bare, _ = timed(bare_loop_packed, (cf, cij, body, niter, 1))
     # the structure-of-arrays reference kernel (the engine's sweep until 12/2026)
     t_soa, l_soa = timed(gs_sweep, args)
     t_bare_soa, _ = timed(bare_loop, (order, niter, s.ci, s.cj, s.ctype, s.cnx, s.cny, v, w, 1))

@@ -312,16 +312,6 @@ def nlgs_csr(indptr, indices, data, q, mu, diag, r, tol, max_sweeps):
 
 
 @njit(cache=True)
-def _natural_map_sq(u, r, mu):
-    """Sum over contacts of local_residual^2."""
-    total = 0.0
-    for a in range(mu.shape[0]):
-        e = local_residual(u[2 * a], u[2 * a + 1], r[2 * a], r[2 * a + 1], mu[a])
-        total += e * e
-    return total
-
-
-@njit(cache=True)
 def _scaled_natural_map_sq(u, r, mu, wnn):
     """Sum over contacts of scaled_residual2 (the engine's per-contact term)."""
     total = 0.0

@@ -28,7 +28,13 @@ __all__ = ["Params", "System", "SolverStats", "make_system", "advance", "disk_ma
 
 
 def disk_mass(radius: np.ndarray, density: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mass rho pi r^2 [kg/m] and inertia m r^2 / 2 [kg m] of disks."""
+    """Mass m = rho pi r^2 [kg/m] and inertia I = m r^2 / 2 [kg m] of the NSCD disks.
+
+    Evaluated as ``(rho pi r) r``, not as :func:`xval.units.disk_mass` (``(rho pi) r^2``,
+    the one every other module uses): the two differ in the last bit for about a
+    third of the radii (30 of the 100 disks of inputs/default_quick.toml), and these
+    masses enter every NSCD step, so the core's form would change every NSCD result.
+    """
     r = np.asarray(radius, np.float64)
     m = density * np.pi * r * r
     return m, 0.5 * m * r * r

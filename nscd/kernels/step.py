@@ -10,8 +10,7 @@ and warm start, the NLGS solve with its verification pass
 (:func:`nlgs_solve`), the step's record (:func:`step_statistics`) and
 integration (:func:`integrate_positions`); :func:`theta_step` runs them and
 :func:`advance` loops over steps (:func:`record_step`, :func:`check_failures`,
-series, stage end). Results are bitwise those of the former single-function
-step (a quick-scene run and a threaded solver run compared array by array).
+series, stage end).
 
 Frames and conventions (docs/spec/method.md §3): a contact alpha joins grain i (body 1)
 and body j (a grain or a wall disk, body 2); n = (x_i - x_j) / |x_i - x_j|
@@ -49,19 +48,18 @@ contacts (0 when both sums vanish); the step has converged when
 ``k >= iter_min`` and ``crit <= tol``; at ``k = iter_max`` it stops
 unconverged.
 
-Sweeps: the serial sweep (:func:`gs_sweep`, list order, the reference) or
-the threaded block sweep (:func:`gs_sweep_blocks`: ``IP_PARALLEL`` x-slabs, one per
-thread, swept concurrently, then the contacts spanning two slabs and the top-wall
-contacts serially; one fork/join per sweep; :func:`gs_sweep_coloured`, one
-fork/join per colour, is kept for the benchmark);
-either may over-relax the update by ``P_RELAX`` (projected SOR, 1 = plain
-Gauss--Seidel; the exact local solve and the criterion are unchanged).
-theta_step runs both on packed copies (kernels/sweep.py: the iterated contacts
-gathered once per round into rows in sweep order, one row per body, walls
-included): :func:`nscd.kernels.sweep.sweep_serial` and
-:func:`nscd.kernels.sweep.sweep_packed_blocks`, bitwise the results of
-:func:`gs_sweep` / :func:`gs_sweep_blocks` on the structure-of-arrays state
-(tests/unit/test_nscd_sweep.py), which stay as the reference.
+Sweeps: the serial sweep (list order) or the threaded block sweep
+(``IP_PARALLEL`` x-slabs of :func:`partition_contacts`, one per thread, swept
+concurrently, then the contacts spanning two slabs and the top-wall contacts
+serially; one fork/join per sweep); either may over-relax the update by
+``P_RELAX`` (projected SOR, 1 = plain Gauss--Seidel; the exact local solve and
+the criterion are unchanged). :func:`nlgs_solve` runs them on packed copies
+(kernels/sweep.py: the iterated contacts gathered once per round into rows in
+sweep order, one row per body, walls included):
+:func:`nscd.kernels.sweep.sweep_serial` and
+:func:`nscd.kernels.sweep.sweep_packed_blocks`, bitwise the results of the
+structure-of-arrays reference sweeps of :mod:`nscd.kernels.reference`
+(tests/unit/test_nscd_sweep.py).
 
 Residual (a Coulomb-complementarity measure comparable across solvers; the
 one definition of :func:`nscd.local_problem.residual`, which the FCLIB export
@@ -82,7 +80,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .detection import build_list, min_image, transfer_impulses
 from .layout import (
@@ -99,8 +97,7 @@ from .layout import (
     ST_OV_COUNT, ST_OV_MAX, ST_OV_SUM, ST_QNORM, ST_RES, ST_SWEEPS, STAGE_COMPRESSION,
     STAGE_SHEAR,
 )
-from .local import (RES_FLOOR, contact_law, force_bearing, local_velocity, scaled_residual2,
-                    world_impulse)
+from .local import RES_FLOOR, force_bearing, local_velocity, scaled_residual2, world_impulse
 from .sweep import (NB, NCF, pack_bodies, pack_contacts, sweep_packed_blocks, sweep_serial,
                     unpack_bodies, unpack_impulses)
 # advance: super-lists of the fixed-interval mode, the per-step solver record
@@ -184,168 +181,9 @@ def apply_impulses(idx, m, rn, rt, ci, cj, ctype, cnx, cny, rad, inv_m, inv_I, v
 # differ (structure of arrays here and in apply_impulses, packed rows in
 # kernels/sweep.py and kernels/accel.py) and because a helper taking the arrays costs
 # reference counting per call (measured 5-25x slower per update; an inline='always'
-# function with array arguments measured 2x slower, 12/2026). gs_sweep and the
-# coloured / block sweeps below are the structure-of-arrays reference kernels (tests,
-# benchmark); the engine sweeps on packed rows (kernels/sweep.py), bitwise equal.
-@njit(cache=True)
-def gs_sweep(order, niter, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift, cmu,
-             rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, backward, relax):
-    """One serial Gauss--Seidel sweep over the iterated contacts (the reference).
-
-    Each contact: local velocity from the current body velocities, exact local
-    solve with its diagonal block (closed form for a diagonal block; the
-    branch enumeration of :func:`solve_block` for a top-wall block), velocity
-    update of its bodies. ``backward`` runs the list in reverse. ``relax``
-    over-relaxes the update, ``r <- P_K(r_old + relax (r_exact - r_old))``
-    (projected SOR; 1 is plain Gauss--Seidel).
-
-    Returns:
-        tuple[float, float]: (sum |dr|^2, sum |r|^2) of the sweep [(N s/m)^2].
-    """
-    num = 0.0
-    den = 0.0
-    for a0 in range(niter):
-        a = niter - 1 - a0 if backward else a0
-        c = order[a]
-        i = ci[c]
-        nx = cnx[c]
-        ny = cny[c]
-        typ = ctype[c]
-        j = cj[c]
-        if typ == T_GRAIN:
-            dvx = v[i, 0] - v[j, 0]
-            dvy = v[i, 1] - v[j, 1]
-            rot = rad[i] * w[i] + rad[j] * w[j]
-        else:
-            k = typ - 1
-            dvx = v[i, 0] - wvel[k, 0]
-            dvy = v[i, 1] - wvel[k, 1]
-            rot = rad[i] * w[i]
-        un, ut = local_velocity(dvx, dvy, rot, nx, ny)
-        r0n = rn[c]
-        r0t = rt[c]
-        mu = cmu[c]
-        r1n, r1t = contact_law(un, ut, r0n, r0t, cshift[c], cwnn[c], cwnt[c], cwtt[c], cinn[c],
-                               citt[c], mu, relax)
-        drn = r1n - r0n
-        drt = r1t - r0t
-        px, py = world_impulse(drn, drt, nx, ny)
-        mi = inv_m[i]
-        v[i, 0] += mi * px
-        v[i, 1] += mi * py
-        if typ == T_GRAIN:
-            mj = inv_m[j]
-            v[j, 0] -= mj * px
-            v[j, 1] -= mj * py
-            if mu != 0.0:
-                w[i] -= rad[i] * drt * inv_I[i]
-                w[j] -= rad[j] * drt * inv_I[j]
-        else:
-            if mu != 0.0:
-                w[i] -= rad[i] * drt * inv_I[i]
-            if typ == T_TOP:
-                wvel[1, 1] -= top_inv_m * py
-        rn[c] = r1n
-        rt[c] = r1t
-        num += drn * drn + drt * drt
-        den += r1n * r1n + r1t * r1t
-    return num, den
-
-
-@njit(cache=True)
-def colour_contacts(order, niter, ci, cj, ctype, n, corder, coff, sorder):
-    """Greedy colouring of the iterated contacts: no two contacts of a colour
-    share a grain. Top-wall contacts (they all share the wall's y velocity)
-    stay out of the colouring and go to the serial list ``sorder``, as do the
-    contacts of a grain that would need more than 62 colours.
-
-    Fills corder (contacts grouped by colour, list order within a colour) and
-    coff (colour k is corder[coff[k]:coff[k+1]]).
-
-    Returns:
-        tuple[int, int]: (number of colours, length of the serial list).
-    """
-    used = np.zeros(n, np.int64)
-    col = np.empty(niter, np.int64)
-    ncol = 0
-    ns = 0
-    for a in range(niter):
-        c = order[a]
-        typ = ctype[c]
-        if typ == T_TOP:
-            col[a] = -1
-            sorder[ns] = c
-            ns += 1
-            continue
-        i = ci[c]
-        m = used[i]
-        if typ == T_GRAIN:
-            m |= used[cj[c]]
-        k = 0
-        while k < 62 and (m >> k) & 1:
-            k += 1
-        if k == 62:
-            col[a] = -1
-            sorder[ns] = c
-            ns += 1
-            continue
-        col[a] = k
-        bit = np.int64(1) << k
-        used[i] |= bit
-        if typ == T_GRAIN:
-            used[cj[c]] |= bit
-        if k + 1 > ncol:
-            ncol = k + 1
-    for k in range(ncol + 1):
-        coff[k] = 0
-    for a in range(niter):
-        if col[a] >= 0:
-            coff[col[a] + 1] += 1
-    for k in range(ncol):
-        coff[k + 1] += coff[k]
-    fill = coff[:ncol].copy()
-    for a in range(niter):
-        k = col[a]
-        if k >= 0:
-            corder[fill[k]] = order[a]
-            fill[k] += 1
-    return ncol, ns
-
-
-#: chunks per colour of the coloured sweep (a compile-time constant: numba's
-#: get_num_threads inside the kernel would make it uncacheable)
-COLOUR_CHUNKS = 16
-
-
-@njit(cache=True, parallel=True)
-def gs_sweep_coloured(corder, coff, ncol, sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
-                      cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
-                      relax):
-    """Threaded sweep: the colours one after the other, each colour's contacts
-    split into ``COLOUR_CHUNKS`` contiguous chunks, the chunks swept concurrently by
-    :func:`gs_sweep` (a colour's contacts share no grain, so this is a
-    Gauss--Seidel sweep in colour order), then the top-wall contacts serially.
-    Agrees with the serial sweep at convergence, not bit for bit (another order,
-    parallel sums)."""
-    nt = COLOUR_CHUNKS
-    nums = np.zeros(nt)
-    dens = np.zeros(nt)
-    for k in range(ncol):
-        lo = coff[k]
-        size = coff[k + 1] - lo
-        for t in prange(nt):
-            a = lo + (size * t) // nt
-            b = lo + (size * (t + 1)) // nt
-            x, y = gs_sweep(corder[a:], b - a, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn,
-                            citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
-                            False, relax)
-            nums[t] += x
-            dens[t] += y
-    x, y = gs_sweep(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift,
-                    cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, False, relax)
-    return nums.sum() + x, dens.sum() + y
-
-
+# function with array arguments measured 2x slower, 12/2026). The structure-of-arrays
+# reference sweeps (tests, benchmark) are in kernels/reference.py; the engine sweeps
+# on packed rows (kernels/sweep.py), bitwise equal to them.
 @njit(cache=True)
 def partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff, sorder):
     """Split the iterated contacts into ``nparts`` x-slabs of the period for the
@@ -400,28 +238,6 @@ def partition_contacts(order, niter, ci, cj, ctype, xh, L, nparts, porder, poff,
             fill[t] += 1
     return ns
 
-
-@njit(cache=True, parallel=True)
-def gs_sweep_blocks(porder, poff, nparts, sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
-                    cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
-                    relax):
-    """Threaded sweep over the parts of :func:`partition_contacts`: each part swept
-    serially (list order) by one thread, the parts concurrently (they share no
-    grain and touch no top-wall velocity), then the serial list. A block
-    Gauss--Seidel sweep: agrees with the serial sweep at convergence, not bit
-    for bit (another order)."""
-    nums = np.zeros(nparts)
-    dens = np.zeros(nparts)
-    for t in prange(nparts):
-        lo = poff[t]
-        x, y = gs_sweep(porder[lo:], poff[t + 1] - lo, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt,
-                        cinn, citt, cshift, cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt,
-                        False, relax)
-        nums[t] = x
-        dens[t] = y
-    x, y = gs_sweep(sorder, ns, ci, cj, ctype, cnx, cny, cwnn, cwnt, cwtt, cinn, citt, cshift,
-                    cmu, rad, inv_m, inv_I, v, w, wvel, top_inv_m, rn, rt, False, relax)
-    return nums.sum() + x, dens.sum() + y
 
 
 

@@ -6,7 +6,7 @@ sweeps run on these packed arrays, then the impulses and velocities go back to
 the structure-of-arrays state. Same contact visits, same local solve
 (:func:`nscd.kernels.local.contact_law`), same floating-point operations in
 the same order as the reference sweep on the SoA arrays
-(:func:`nscd.kernels.step.gs_sweep`): the results are bitwise identical (up to
+(:func:`nscd.kernels.reference.gs_sweep`): the results are bitwise identical (up to
 the sign of zero).
 
 Layout:
@@ -246,25 +246,3 @@ def sweep_packed_blocks(poff, nparts, m, cf, cij, body, relax):
     lo = poff[nparts]
     x, y = sweep_packed(cf[lo:m], cij[lo:m], body, relax)
     return nums.sum() + x, dens.sum() + y
-
-
-@njit(cache=True)
-def bare_loop_packed(cf, cij, body, m, sweeps):
-    """Ceiling: the packed sweep's gathers and scatters, no contact law."""
-    acc = 0.0
-    for _ in range(sweeps):
-        for a in range(m):
-            i = cij[a, 0]
-            j = cij[a, 1]
-            nx = cf[a, CF_NX]
-            ny = cf[a, CF_NY]
-            un = (body[i, B_VX] - body[j, B_VX]) * nx + (body[i, B_VY] - body[j, B_VY]) * ny
-            d = 1e-30 * un
-            body[i, B_VX] += d
-            body[i, B_VY] += d
-            body[i, B_W] += d
-            body[j, B_VX] -= d
-            body[j, B_VY] -= d
-            cf[a, CF_RN] += d
-            acc += un
-    return acc

@@ -132,7 +132,8 @@ def test_threaded_coloured_sweep_agrees_with_the_serial_sweep():
 
 
 def test_colouring_separates_contacts_sharing_a_grain():
-    from nscd.kernels.step import T_TOP, colour_contacts
+    from nscd.kernels.reference import colour_contacts
+    from nscd.kernels.step import T_TOP
     s = _packing()
     nc = s.nc
     order = np.arange(nc, dtype=np.int64)
@@ -153,7 +154,7 @@ def test_coloured_sweep_converges_to_the_serial_solution():
     """The graph-coloured threaded sweep (kept for the benchmark) solves the same
     local problem: swept to convergence from the same start, the body velocities
     agree with the serial reference sweep's."""
-    from nscd.kernels.step import colour_contacts, gs_sweep, gs_sweep_coloured
+    from nscd.kernels.reference import colour_contacts, gs_sweep, gs_sweep_coloured
     s = _packing(seed=1)
     nc = s.nc
     order = np.arange(nc, dtype=np.int64)

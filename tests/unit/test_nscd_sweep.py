@@ -4,6 +4,7 @@ operations, so the same bits."""
 import numpy as np
 import pytest
 
+from nscd.kernels import reference as REF
 from nscd.kernels import step as ST
 from nscd.kernels import sweep as SW
 from nscd.kernels.local import contact_law, solve_block, solve_diagonal
@@ -64,7 +65,7 @@ def test_packed_serial_sweep_is_bitwise_the_reference_sweep(packing, relax, orde
     for k in range(30):
         back = order_mode == "backward" or (order_mode == "alternating" and k % 2 == 1)
         r_old = cf[:, [SW.CF_RN, SW.CF_RT]].copy()
-        a = ST.gs_sweep(seq, m, *common, back, relax)
+        a = REF.gs_sweep(seq, m, *common, back, relax)
         b = SW.sweep_serial(cf, cij, body, m, back, relax)
         assert a == b  # the convergence sums too
         # which are sum |r_new - r_old|^2 and sum |r_new|^2, normal and tangential
@@ -98,7 +99,7 @@ def test_packed_block_sweep_is_bitwise_the_soa_block_sweep(packing):
                          s.rt, s.n, s.n + 2 + t, cf, cij, poff[t])
     common, ref = _soa(s)
     for _ in range(20):
-        a = ST.gs_sweep_blocks(porder, poff, nparts, sorder, ns, *common, 1.7)
+        a = REF.gs_sweep_blocks(porder, poff, nparts, sorder, ns, *common, 1.7)
         b = SW.sweep_packed_blocks(poff, nparts, m, cf, cij, body, 1.7)
         assert a == b
     got = _unpack(s, full, cf, body)
