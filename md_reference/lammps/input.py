@@ -143,7 +143,8 @@ def contact_computes() -> str:
 
 
 def contact_dump_command(path: str) -> str:
-    """``write_dump`` of the contact computes, full precision (see :func:`read_contacts`)."""
+    """``write_dump`` of the contact computes, full precision (read by
+    :func:`md_reference.lammps.io.read_contacts`)."""
     return (f"write_dump all local {path} c_pid[1] c_pid[2] c_pf[1] c_pf[2] c_pf[3] c_pf[4] "
             "c_pf[5] c_pf[6] c_pf[7] modify format float %.17g")
 
