@@ -439,7 +439,7 @@ def _why_missing(ps: list[Pair], q: str) -> str:
 
 def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[str, Any]]:
     """The profile L2 distance over the samples of one point (compare.profiles)."""
-    from .profiles import l2_verdict, mean_l2, profile_l2
+    from .profiles import l2_verdict, mean_l2, profile_l2, scatter_l2
     res, per = [], []
     for p in ps:
         fa, wa = frames_of(p.a)
@@ -453,14 +453,27 @@ def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[
         per.append({"a": r.get("L2"), "a_err": math.nan, "b": None, "b_err": None,
                     "sample_hash": p.a.sample_hash})
     q, info = mean_l2(res)
+    error_from = "a moving-block bootstrap over each run's frames"
+    # with >= MIN_SCATTER_SAMPLES samples their scatter checks (or stands in for) the bootstrap:
+    # the larger error is used, as for the scalars
+    qs, sinfo = scatter_l2(res, MIN_SCATTER_SAMPLES)
+    if math.isfinite(qs.value) and math.isfinite(qs.err) and (
+            not (math.isfinite(q.value) and math.isfinite(q.err)) or qs.err > q.err):
+        q = qs
+        info = {**info, "n_samples": sinfo["n_samples"], "dropped_samples": sinfo["dropped_samples"]}
+        error_from = (f"the scatter of the paired profile differences over {sinfo['n_samples']} "
+                      "samples (jackknife)")
     margin = tol.margin(1.0)  # v_x / v_wall is O(1): rel and abs are both of v_wall
     why = "; ".join(info["reasons"]) if not info["n_samples"] else ""
     v = l2_verdict(q, margin, tol.level, quantity=L2_KEY, reason=why)
+    if error_from.startswith("the scatter"):
+        v = Verdict(**{**v.to_dict(), "ci": v.ci,
+                       "reason": v.reason.replace("block bootstrap", "scatter of the samples")})
     keep = ("L2", "L2_raw", "noise_floor", "Q", "Q_err", "Q_neff", "y_scaled", "diff", "diff_err",
             "n_bins", "n_frames", "tau_frames", "block_frames", "status")
     return v, {"samples": per, "n_samples": info["n_samples"],
                "dropped_samples": info["dropped_samples"], "diff_scatter_err": math.nan,
-               "error_from": "a moving-block bootstrap over each run's frames",
+               "error_from": error_from,
                "profiles": [{k: r.get(k) for k in keep} | {"a": p.a.label, "b": p.b.label}
                             for r, p in zip(res, ps)]}
 

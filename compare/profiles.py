@@ -383,3 +383,45 @@ def l2_verdict(q: Estimate, margin: float, level: float = 0.90,
     se = 0.5 * (hi - lo) / t if math.isfinite(t) and t > 0 else math.nan
     return Verdict(quantity, v.status, _ssqrt(q.value), se, v.df, (lo, hi), margin, level,
                    v.scale_to_decide, why + " (test on the debiased L2^2, block bootstrap)")
+
+
+def scatter_l2(results: list[dict[str, Any]], min_samples: int = 3) -> tuple[Estimate, dict[str, Any]]:
+    """Debiased squared profile distance from the scatter of the samples' paired differences.
+
+    For runs too short for a bootstrap error (the profiles are correlated over
+    0.1-2 strain), the samples of one point still give an honest error: with
+    Delta_s(y) the paired profile difference of sample s (interpolated onto the
+    first sample's bins over the range every sample covers), D(y) its mean over
+    the S samples and s^2(y) its sample variance, ``Q = mean_y (D^2 - s^2 / S)``
+    is unbiased for the squared L2 of the expected difference whatever each
+    run's noise (it cancels in the scatter, as in the scalar paired test), and
+    its error is the jackknife over samples (S - 1 degrees of freedom).
+
+    Returns:
+        (Estimate, info): Q with its error and count S; NaN below ``min_samples``
+        samples with a difference profile.
+    """
+    use = [r for r in results if len(r.get("diff") or []) >= 3 and len(r.get("y_scaled") or []) >= 3]
+    info = {"n_samples": len(use), "dropped_samples": len(results) - len(use), "reasons": []}
+    S = len(use)
+    if S < min_samples:
+        info["reasons"] = [f"{S} sample(s) with a profile difference, {min_samples} needed for their scatter"]
+        return Estimate(math.nan, math.nan, math.nan), info
+    lo = max(float(np.min(r["y_scaled"])) for r in use)
+    hi = min(float(np.max(r["y_scaled"])) for r in use)
+    y0 = np.asarray(use[0]["y_scaled"], np.float64)
+    grid = y0[(y0 >= lo) & (y0 <= hi)]
+    if len(grid) < 3:
+        info["reasons"] = ["the samples' profiles share fewer than 3 bins"]
+        return Estimate(math.nan, math.nan, math.nan), info
+    D = np.array([np.interp(grid, np.asarray(r["y_scaled"], np.float64), np.asarray(r["diff"], np.float64))
+                  for r in use])  # (S, B)
+
+    def q_of(x: np.ndarray) -> float:
+        n = len(x)
+        return float(np.mean(x.mean(axis=0) ** 2 - x.var(axis=0, ddof=1) / n))
+    q = q_of(D)
+    jack = np.array([q_of(np.delete(D, s, axis=0)) for s in range(S)]) if S >= 3 else np.array([q])
+    se = float(math.sqrt((S - 1) / S * np.sum((jack - jack.mean()) ** 2)))
+    info.update(n_bins=int(len(grid)), y_scaled=grid.tolist(), mean_diff=D.mean(axis=0).tolist())
+    return Estimate(q, se, float(S), float(S - 1)), info

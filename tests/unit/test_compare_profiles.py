@@ -114,3 +114,33 @@ def test_reference_packing_round_trip():
     assert why == "" and b.v_wall == a.v_wall
     assert np.allclose(b.profile(), a.profile(), rtol=1e-5, atol=1e-6, equal_nan=True)
     assert layer_frames_from_reference(None)[0] is None
+
+
+def test_scatter_l2_is_unbiased_and_its_jackknife_error_covers():
+    """Paired profile differences of S samples = a known mean profile + per-sample noise
+    much larger than it: Q from the scatter is unbiased for the squared L2 of the mean
+    difference (the naive mean of squares is not), and the 90 % interval covers."""
+    from compare.profiles import scatter_l2
+    from scipy import stats as sps
+    rng = np.random.default_rng(3)
+    y = np.linspace(-5, 5, 21)
+    true = 0.08 * np.sin(y / 2.0)
+    q_true = float(np.mean(true ** 2))
+    qs, cover, naive = [], 0, []
+    trials, S = 400, 5
+    for _ in range(trials):
+        res = [{"y_scaled": (y + rng.normal(0, 0.05)).tolist(),
+                "diff": (true + rng.normal(0, 0.1, len(y)) + rng.normal(0, 0.05)).tolist()}
+               for _ in range(S)]
+        q, info = scatter_l2(res)
+        assert info["n_samples"] == S and q.dof == S - 1
+        qs.append(q.value)
+        naive.append(np.mean([np.mean(np.asarray(r["diff"]) ** 2) for r in res]))
+        t = sps.t.ppf(0.95, S - 1)
+        cover += abs(q.value - q_true) <= t * q.err
+    qs = np.array(qs)
+    assert abs(qs.mean() - q_true) < 3 * qs.std() / np.sqrt(trials)  # unbiased
+    assert np.mean(naive) > 2 * q_true  # the noise would dominate without the debiasing
+    assert 0.85 <= cover / trials <= 0.97
+    q, info = scatter_l2(res[:2])
+    assert not np.isfinite(q.value) and "3 needed" in info["reasons"][0]
