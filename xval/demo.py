@@ -7,8 +7,8 @@ NSCD and LAMMPS on :data:`DEMO_REPLICAS` samples at each of
 both engines' replica means (``DIR/demo.txt``, also printed). The design is
 chosen from measured costs and errors (docs/results/demo.md): paired samples let
 the scatter of the NSCD - MD differences give honest errors where single runs
-this short cannot (phi, I*), and the two inertial numbers are where MD costs
-least per unit strain. LIGGGHTS integrates sphere inertia, so it is not paired
+this short cannot (phi, I*, the profile); I_e = 0.02 is the densest inertial
+number whose MD runs fit the 10-minute budget (MD costs ~1/I_e per unit strain). LIGGGHTS integrates sphere inertia, so it is not paired
 with these disc-inertia runs (``xval compare`` pairs it with LAMMPS runs of
 ``md.inertia = "sphere"``). Exit with the verdict: 0 pass, 1 fail, 3 inconclusive.
 """
@@ -40,7 +40,7 @@ DEMO_KEYS = ("mu", "mu_wall", "phi", "z_window", "I_center", "z", "z_raw", "ratt
 #: the demo's design (docs/results/demo.md): engines paired like for like, inertial numbers,
 #: samples (replica pairs) per point, shear strain of every run
 DEMO_ENGINES = ("nscd", "lammps")
-DEMO_INERTIAL_NUMBERS = (0.02, 0.05)
+DEMO_INERTIAL_NUMBERS = (0.02,)
 DEMO_REPLICAS = 4
 DEMO_STRAIN = 6.0
 
