@@ -1,9 +1,14 @@
 """Shared fixtures: scene factories (in the spirit of hoomd's conftest)."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# no compression store unless a test names one: runs through the CLI would otherwise
+# share the per-user cache (xval.compression_store) with each other and with the user
+os.environ.setdefault("XVAL_COMPRESSION_CACHE", "off")
 
 ROOT = Path(__file__).resolve().parents[1]
 INPUTS = ROOT / "inputs"

@@ -49,6 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mpi", type=int, default=1, help="MPI ranks (MD engines)")
     r.add_argument("--export-fclib", metavar="STEPS", help="NSCD: export these steps as FCLIB problems")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--compression-cache", metavar="DIR",
+                   help="compression store: start the shear from a stored compression of the same "
+                        "sample, load and engine physics, or store this run's ('off': none) "
+                        "[$XVAL_COMPRESSION_CACHE, else ~/.cache/xval/compressed]")
     r.set_defaults(func="xval.runner:cmd_run")
 
     s = sub.add_parser("sweep", help="run a family of scenes on several engines (resumable)")

@@ -114,7 +114,12 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     _test_fail_hook(out)
     result = mod.run(scene, out, options)
     from compare.analysis import summarize
+    import time
+    t_an = time.perf_counter()
     summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
+    # the cost split: compression_time_s, wall_time_s (shear) and this (analysis) [s]
+    summary["analysis_time_s"] = time.perf_counter() - t_an
+    summary["compression"] = dict(getattr(result, "compression", None) or {})
     atomic_write_text(out / "summary.json", json_text(summary))
     return summary
 
@@ -141,7 +146,9 @@ def cmd_run(args) -> int:
     if args.mpi < 1:
         raise BadInput("--mpi: must be >= 1")
     fclib = _parse_steps(args.export_fclib) if args.export_fclib else ()
-    opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet)
+    from .compression_store import resolve_cache_dir
+    opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet,
+                      compression_cache=resolve_cache_dir(getattr(args, "compression_cache", None)))
     # --resume: the run's scene, or the run extended (run.strain grows; xval.extend)
     extend = (args.resume and not args.force and out.is_dir()
               and _resume_plan(out, scene, args.engine) == "extend")

@@ -11,7 +11,8 @@ from ..scene import Scene
 from .index import plan_modes, prepare_dir
 from .plan import RunSpec, Sweep
 
-__all__ = ["DEFAULT_RATES", "measured_rates", "estimate_cost", "fmt_s", "dry_run"]
+__all__ = ["DEFAULT_RATES", "measured_rates", "estimate_cost", "estimate_split", "fmt_s",
+           "dry_run"]
 
 #: default cost model per engine (dry-run and ETA until runs of this DIR refine it):
 #: start [s] (interpreter, imports, sample, summary), compression [s per disk],
@@ -47,14 +48,16 @@ def measured_rates(runs: list[RunSpec], out: Path) -> dict[str, dict[str, float]
         a = acc.setdefault(r.engine, {"c": [], "k": [], "s": []})
         comp, shear = s.get("compression_time_s"), s.get("wall_time_s")
         if isinstance(comp, (int, float)) and isinstance(shear, (int, float)):
-            a["c"].append(comp / n)
+            if not (s.get("compression") or {}).get("reused"):   # a stored one costs ~0
+                a["c"].append(comp / n)
             a["k"].append(shear / (n * _shear_time(r.scene)))
             wall = r.state.get("wall_s")
             if isinstance(wall, (int, float)) and r.state.get("mode") in ("fresh", "force"):
                 a["s"].append(max(0.0, wall - comp - shear))
     for e, a in acc.items():
-        if a["k"]:
+        if a["c"]:
             rates[e]["compression_s_per_disk"] = statistics.median(a["c"])
+        if a["k"]:
             rates[e]["shear_s_per_disk_per_s"] = statistics.median(a["k"])
         if a["s"]:
             rates[e]["start_s"] = statistics.median(a["s"])
@@ -67,6 +70,14 @@ def estimate_cost(run: RunSpec, rates: dict) -> float:
     n = run.scene.particles.n
     return (r["start_s"] + r["compression_s_per_disk"] * n
             + r["shear_s_per_disk_per_s"] * n * _shear_time(run.scene))
+
+
+def estimate_split(run: RunSpec, rates: dict) -> tuple[float, float, float]:
+    """(start, compression, shear) parts of :func:`estimate_cost` [s]."""
+    r = rates.get(run.engine, DEFAULT_RATES["nscd"])
+    n = run.scene.particles.n
+    return (r["start_s"], r["compression_s_per_disk"] * n,
+            r["shear_s_per_disk_per_s"] * n * _shear_time(run.scene))
 
 
 def fmt_s(s: float) -> str:
@@ -89,15 +100,32 @@ def dry_run(sweep: Sweep, out: Path, workers: int, force: bool = False) -> str:
         for r in sweep.runs:
             r.state.update(status="pending", mode="fresh")
     rates = measured_rates(sweep.runs, out)
+    from ..compression_store import compression_group
     w = max([3] + [len(r.id) for r in sweep.runs])
-    lines = [f"{'run':{w}s} {'mode':7s} {'n':>6s} {'strain':>7s} {'cores':>5s} {'est':>8s}"]
-    total = 0.0
+    lines = [f"{'run':{w}s} {'mode':7s} {'n':>6s} {'strain':>7s} {'cores':>5s} {'comp':>7s} "
+             f"{'shear':>7s} {'est':>8s}"]
+    total = comp_total = shear_total = 0.0
+    groups: set[str] = set()    # runs of one compression group compress once (the store)
     for r in sweep.runs:
-        est = 0.0 if r.state["mode"] == "skip" else estimate_cost(r, rates)
+        if r.state["mode"] == "skip":
+            start = comp = shear = 0.0
+        else:
+            start, comp, shear = estimate_split(r, rates)
+            g = compression_group(r.scene, r.engine, r.cores if r.engine != "nscd" else 1)
+            if g in groups:
+                comp = 0.0
+            groups.add(g)
+        est = start + comp + shear
         total += est * r.cores
+        comp_total += comp * r.cores
+        shear_total += shear * r.cores
         lines.append(f"{r.id:{w}s} {r.state['mode']:7s} {r.scene.particles.n:6d} "
-                     f"{r.scene.run.strain:7.3g} {r.cores:5d} {fmt_s(est):>8s}")
+                     f"{r.scene.run.strain:7.3g} {r.cores:5d} {fmt_s(comp):>7s} {fmt_s(shear):>7s} "
+                     f"{fmt_s(est):>8s}")
     todo = sum(r.state["mode"] != "skip" for r in sweep.runs)
+    lines.append(f"{len(sweep.runs)} runs, {todo} to run, {len(groups)} compressions (runs of one "
+                 f"sample, load and engine physics share one): core time about {fmt_s(comp_total)} "
+                 f"compression + {fmt_s(shear_total)} shear")
     lines.append(f"{len(sweep.runs)} runs, {todo} to run: about {fmt_s(total)} of core time, "
                  f"{fmt_s(total / max(1, workers))} on {workers} cores "
                  "(rates: " + ", ".join(f"{e} {rates[e]['start_s']:.2g} s + "
