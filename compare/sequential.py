@@ -22,10 +22,15 @@ difference (Verdict.scale_to_decide, made at least :data:`MIN_STEP`, the total
 capped at ``max_factor``) or stop **unreachable** when even ``max_factor``
 would not. The last look (``t = 1``) spends what is left.
 
-Measured (tests/validation/test_sequential.py, AR(1) runs extended up to three
-times, 2000 trials per cell): the false pass over all looks at a true
-difference equal to the margin, and the power curve, are written to
-benchmarks/results/sequential_power.json.
+Measured (tests/validation/test_sequential.py; benchmarks/results/sequential_power.json):
+AR(1) runs of both engines starting at 40 tau (margin 2.2 standard errors of
+the difference at the first look), extended up to three times within 8x, 2000
+trials per cell. False pass over all looks at a true difference of +-1 margin:
+1.5 % / 1.6 % stopping when unreachable (the default), 3.9 % / 4.0 % extending
+to the plan's end, 8.6 % for the old loop (90 % at every look). Pass rate at a
+true difference of 0 / 0.5 / 0.75 margins: 80 / 45 / 13 % (stopping; 3.1x the
+first look's statistics on average), 95 / 85 % (to the plan's end; 4.4x and
+6.3x); fail at 1.5 margins 46 % (stopping).
 """
 from __future__ import annotations
 

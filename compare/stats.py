@@ -338,12 +338,18 @@ def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHE
     transient MSER did not cut) loads the linear term, a hump or a dip the
     quadratic one.
 
-    What it can and cannot see (tests/validation/test_verdict_errors.py): it
-    flags drifts whose change across the window is a few standard errors; a
-    drift much slower than the window (a random walk of 0.2 sigma or a
-    half-period sinusoid of 0.3 sigma over 100-300 tau) moves the mean by about
-    as much as it changes across the window, which no test inside the window
-    can tell from the noise.
+    What it can and cannot see (tests/validation/test_verdict_errors.py, AR(1),
+    2000 pairs per cell, tau 10, TOST at a true difference of a margin of 4
+    standard errors of the difference): stationary series are flagged 0.8 %
+    (100 tau) and 3.2 % (300 tau) of the time; half a period of a 0.3 sigma
+    sinusoid over 300 tau is flagged 58 % and the false pass falls from 24 % to
+    4.8 %; over 100 tau (where it moves the mean by about two standard errors
+    but changes across the window by as little) from 11.9 % to 10.9 %; a random
+    walk of 0.2 sigma from 20.8 % to 14.8 % (300 tau) and 11.1 % to 10.9 %
+    (100 tau). A drift that changes across the window by less than a few
+    standard errors of the mean cannot be told from the noise inside one
+    window; replicas can (compare.judge: with >= 3 samples the scatter of the
+    paired differences checks the runs' own errors).
 
     Args:
         x ((n,) float64): the series (finite samples, time order).

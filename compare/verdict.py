@@ -55,6 +55,16 @@ simulation in tests/validation/test_verdict_errors.py):
 * **scale_to_decide** is projected with normal quantiles (the statistics grow,
   so do the degrees of freedom) and ``reachable`` says whether it is at most
   :data:`SCALE_CAP`.
+
+Measured (2000 trials per cell): 90 % Welch intervals of two AR(1) runs at
+20 / 22 / 25 / 30 tau cover 89.1-90.1 / 91.0-91.2 / 90.9-93.3 / 92.6-93.6 %
+with ``*_dof`` (85.2-87.7 / 89.1 / 88.2-91.5 / 90.6-92.1 % with n_eff - 1);
+relative margin 0.25 at 5 % relative error per run: one-sided false pass
+6.8 % against one run's value, 4.9 % / 4.3 % pooled; 3 and 10 points on the
+margin: a family fail 15 % / 37 % by the union rule, 5.0 % / 4.0 % by Holm;
+one run shared by two pairs: 90 % intervals cover 87 % counted twice, 92 %
+counted once; the conservative bound at 1-19 tau fails a true difference of
+the margin at most 2.4 % (at n = tau).
 """
 from __future__ import annotations
 
