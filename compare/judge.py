@@ -846,7 +846,14 @@ def _worst(vs: list[Verdict]) -> dict[str, Any]:
     def key(v):
         extent = max(abs(v.ci[0]), abs(v.ci[1])) / v.margin if math.isfinite(v.ci[0]) else math.inf
         return (rank[v.status], -extent)
-    return min(vs, key=key).to_dict()
+    w = min(vs, key=key)
+    if w.status == FAIL and len(vs) > 1 and combine(vs) != FAIL:
+        # a point that fails alone but not after Holm's correction over the family's points
+        alpha = (1.0 - w.level) / 2.0
+        return {**w.to_dict(), "reason": f"{w.reason}; alone p = {w.p_fail:.2g}, but over "
+                                         f"{len(vs)} points Holm needs p <= {alpha / len(vs):.2g} "
+                                         "for a family fail: inconclusive"}
+    return w.to_dict()
 
 
 def _energy_brief(eb: dict | None) -> dict:

@@ -520,3 +520,19 @@ def test_relative_margin_and_unmeasurable_rows_with_short_runs(tmp_path):
     rep = judge(pair_runs(load_runs(paths)), tol)
     rows = {r["quantity"]: r for r in rep["table"]}
     assert rows["xi_v"]["in_verdict"] and rep["verdict"] == "inconclusive"
+
+
+def test_a_family_fails_only_after_holm_over_its_points(tmp_path):
+    """Five points; one differs by 1.2 margins with p = 0.012 alone: after Holm over five
+    points (needs p <= 0.01) the row is inconclusive and says why; at 2 margins it fails."""
+    def rows(shift):
+        paths = []
+        for k in range(5):
+            d = shift if k == 0 else 0.0
+            paths += [write_run(tmp_path / f"{shift}", f"n{k}", summary("nscd", f"s{k}", f"P{k}", mu=(0.30 + d, 0.002, 1e6))),
+                      write_run(tmp_path / f"{shift}", f"l{k}", summary("lammps", f"s{k}", f"P{k}", mu=(0.30, 0.0001, 1e6)))]
+        return judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})["table"][0]
+    r = rows(0.0245)
+    assert r["counts"]["fail"] == 1 and r["status"] == "inconclusive"
+    assert "Holm" in r["worst"]["reason"]
+    assert rows(0.04)["status"] == "fail"
