@@ -399,7 +399,13 @@ def _diff_text(v) -> str:
     return f"{d:+.3g} \u00b1 {e:.2g}" if math.isfinite(e) else f"{d:+.3g} \u00b1 n/a"
 
 
-def _cell(v, span: int = 1, note: str = "") -> str:
+def _point_unsteady(rep, p) -> bool:
+    """Whether a run of the point's pairs is not steady (its summary says so)."""
+    return any(_steady(rep["runs"][lab]) is False for pair in p.get("labels", []) for lab in pair
+               if lab in rep.get("runs", {}))
+
+
+def _cell(v, span: int = 1, note: str = "", nodata: str = "no data") -> str:
     """One matrix cell: the mark, a - b +- error; the 90 % interval, margin and reason on hover."""
     st = v.get("status", "inconclusive")
     ci = v.get("ci") or [None, None]
@@ -410,18 +416,22 @@ def _cell(v, span: int = 1, note: str = "") -> str:
         tip += f"; next: {nx.get('text', '')}"
     txt = _diff_text(v)
     cls = "nodata" if txt == "no data" else st
-    body = (f"{STATUS_MARK.get(st, '?')} {escape(txt)}" if cls != "nodata" else "no data")
+    body = f"{STATUS_MARK.get(st, '?')} {escape(txt)}" if cls != "nodata" else escape(nodata)
     return (f"<td class='c-{cls}'" + (f" colspan='{span}'" if span > 1 else "")
             + f" title='{escape(tip)}'>{body}"
             + (f" <small>{escape(note)}</small>" if note else "") + "</td>")
 
 
 def _columns(rep, rows) -> list[tuple[str, list[dict]]]:
-    """(engine pair, its points in I_e then kappa order) for every pair with a judged row."""
+    """(engine pair, its points in I_e then kappa order) for every pair with a judged row,
+    like-for-like pairs first."""
     engs: list[str] = []
     for r in rows:
         if r["engines"] not in engs:
             engs.append(r["engines"])
+    # like-for-like pairs first (unlike ones are here only with --allow-unlike)
+    unl = {r["engines"] for r in rows if not r.get("like_for_like", True)}
+    engs.sort(key=lambda e: e in unl)
 
     def key(p):
         i, k = num(p.get("I_nominal")), num(p.get("kappa"))
@@ -465,8 +475,11 @@ def _matrix_html(rep, g) -> str:
     for eng, pts in cols:
         unl = any(not r.get("like_for_like", True) for r in rows if r["engines"] == eng)
         h1.append(f"<th colspan='{max(1, len(pts))}'>{escape(eng)}"
-                  + (" <small>(unlike: --allow-unlike)</small>" if unl else "") + "</th>")
-        h2 += [f"<th>{escape(_point_label(p, pts))}</th>" for p in pts] or ["<th>&ndash;</th>"]
+                  + (" <small class='warn' title='not like for like: included by --allow-unlike'>"
+                     "(unlike)</small>" if unl else "") + "</th>")
+        h2 += [f"<th>{escape(_point_label(p, pts))}"
+               + (" <small class='warn'>not steady</small>" if _point_unsteady(rep, p) else "")
+               + "</th>" for p in pts] or ["<th>&ndash;</th>"]
     body = []
     judged_qs = {r["quantity"] for r in g["judged"]}
     for q in dict.fromkeys(r["quantity"] for r in rows):
@@ -491,7 +504,8 @@ def _matrix_html(rep, g) -> str:
                         else f"curves over {len(pts)} points")
                 tds.append(_cell({**r["worst"], "next": r.get("next")}, span, what))
             else:
-                tds += [_cell({**p["quantities"][q]["method"], "next": p["quantities"][q].get("next")})
+                tds += [_cell({**p["quantities"][q]["method"], "next": p["quantities"][q].get("next")},
+                              nodata="not steady" if _point_unsteady(rep, p) else "no data")
                         if q in p["quantities"] else "<td class='c-nodata'>not judged</td>"
                         for p in pts]
         body.append("<tr>" + "".join(tds) + "</tr>")
@@ -549,11 +563,24 @@ def _step_cost(nx) -> float:
     return min(v) if v else -1.0
 
 
+def _unsteady_steps(rep, engs) -> dict[str, dict]:
+    """step text -> point, for every point of the pairs ``engs`` with a run that is not
+    steady (the next step of its quantities without a value: the extension)."""
+    out: dict[str, dict] = {}
+    for p in rep.get("points", []):
+        for d in p["quantities"].values():
+            t = (d.get("next") or {}).get("text", "")
+            if p["engines"] in engs and t.startswith("not steady"):
+                out.setdefault(t, p)
+    return out
+
+
 def _next_html(rep, g, most: int = 3) -> str:
-    """The next step under the matrix: per engine pair the one step that covers its rows' own
-    (the longest extension, the most added samples), then the distinct steps of the judged
-    inconclusive rows with the quantities each decides, an unreachable one first, then the
-    costliest; rows without a value in these runs are counted, their step is in the fold."""
+    """The next step under the matrix: first the extension of points whose runs are not
+    steady (they measure nothing), then per engine pair the one step that covers its rows'
+    own (the longest extension, the most added samples), then the distinct steps of the
+    judged inconclusive rows with the quantities each decides, an unreachable one first, then
+    the costliest; rows without a value in these runs are counted (their lines are folded)."""
     rows = g["judged"] + g["nodata"]
     steps: dict[str, list[dict]] = {}
     for r in rows:
@@ -561,8 +588,8 @@ def _next_html(rep, g, most: int = 3) -> str:
         # a step that only says the quantity has no value in these runs is the fold's
         if nx and r["status"] == "inconclusive" and nx.get("action") not in ("rerun", "none"):
             steps.setdefault(nx["text"], []).append(r)
+    unsteady = _unsteady_steps(rep, {r["engines"] for r in rows if r.get("in_verdict", True)})
     open_rows = [r for r in g["judged"] if r["status"] == "inconclusive" and not r.get("next")]
-    v = rep.get("verdict")
     tail = ""
     nd = len(g["nodata"])
     if nd:
@@ -574,7 +601,8 @@ def _next_html(rep, g, most: int = 3) -> str:
     if len(open_rows) > 2:
         tail += (f"<li><small>{len(open_rows) - 2} more rows without a computed step: "
                  "&lsquo;Every row of the verdict table&rsquo; below</small></li>")
-    if not steps:
+    if not steps and not unsteady:
+        v = rep.get("verdict")
         if v == "fail":
             fails = [f"{r['quantity']} ({r['engines']})" for r in rows if r["status"] == "fail"]
             txt = ("none to decide: " + ", ".join(fails) + " differ by more than the margin; "
@@ -585,17 +613,20 @@ def _next_html(rep, g, most: int = 3) -> str:
             txt = "none computed for these runs' inconclusive rows (each one's reason below)"
         return (f"<div id='next-step'><b>Next step:</b> {escape(txt)}"
                 + (f"<ul>{tail}</ul>" if tail else "") + "</div>")
-    # costliest first (to 10 s: equal costs keep the table's order), an unreachable step
-    # (the quantity will not decide) before all
-    order = sorted(steps.items(), key=lambda kv: -round(max(_step_cost(r["next"]) for r in kv[1]), -1))
-    order.sort(key=lambda kv: kv[1][0]["next"].get("action") != "unreachable")
+    lines = [f"<li><b>{escape(p['engines'])}, I_e = {_g(p.get('I_nominal'))}</b>: {escape(t)}</li>"
+             for t, p in list(unsteady.items())[:2]]
     by_eng: dict[str, list[dict]] = {}
     for rs in steps.values():
         for r in rs:
             by_eng.setdefault(r["engines"], []).append(r)
     # the covering step, where a pair has several steps of its own
-    lines = [x for x in (_all_steps(eng, rs) for eng, rs in by_eng.items()
-                         if len({r["next"]["text"] for r in rs}) > 1) if x]
+    lines += [x for x in (_all_steps(eng, rs) for eng, rs in
+                          sorted(by_eng.items(), key=lambda kv: not kv[1][0].get("like_for_like", True))
+                          if len({r["next"]["text"] for r in rs}) > 1) if x]
+    # costliest first (to 10 s: equal costs keep the table's order), an unreachable step
+    # (the quantity will not decide) before all
+    order = sorted(steps.items(), key=lambda kv: -round(max(_step_cost(r["next"]) for r in kv[1]), -1))
+    order.sort(key=lambda kv: kv[1][0]["next"].get("action") != "unreachable")
     for text, rs in order[:most]:
         qs = ", ".join(dict.fromkeys(r["quantity"] for r in rs))
         engs = ", ".join(dict.fromkeys(r["engines"] for r in rs))

@@ -91,6 +91,8 @@ def test_a_run_that_is_not_steady_is_drawn_dashed_and_named(tmp_path, no_figures
     assert "dashed = run NOT steady" in seen["title"]
     warn = html.split("id='unsteady-profiles'>", 1)[1].split("</p>", 1)[0]
     assert "Not steady" in warn and "l" in warn.rsplit(":", 1)[1]
+    # the matrix marks the point whose run is not steady
+    assert "I_e = 0.01 <small class='warn'>not steady</small>" in _first_screen(html)
     # all steady: the plain title, no warning
     html = _page(_rep(tmp_path / "b"), tmp_path / "b")
     assert seen["styles"] == ["-", "-"] and seen["title"].startswith("steady velocity profiles")
