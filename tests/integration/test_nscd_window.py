@@ -93,11 +93,12 @@ def test_window_pairs_are_the_union_of_the_steps_active_pairs(stepwise_run):
     assert measured == 5  # 0.01 ... 0.03
 
 
-def test_resume_gives_the_same_record_after_the_first_post_resume_window(stepwise_run, tmp_path,
-                                                                           monkeypatch):
+def test_resume_gives_the_same_record_also_across_the_resume(stepwise_run, tmp_path,
+                                                             monkeypatch):
     """Interrupted after the checkpoint at CKPT and resumed, with run.z_window_every = 2:
-    the frames k = 2, 4, 6 have the reference run's records (every frame recorded)
-    unless the resume lies in their window, the odd ones none."""
+    the frames k = 2, 4, 6 have the reference run's records (every frame recorded),
+    also the one whose window holds the resume (the checkpoint carries the window
+    records), the odd ones none."""
     ref, _ = stepwise_run
     out = tmp_path / "run"
     monkeypatch.setattr(sim, "_INTERRUPT_AFTER_CHECKPOINTS", 2)  # after compression, after CKPT
@@ -113,14 +114,15 @@ def test_resume_gives_the_same_record_after_the_first_post_resume_window(stepwis
         if k % 2 == 1:  # not a recorded frame
             assert a.window_pairs is None, a.strain
         elif a.strain - Z_WINDOW < CKPT and a.strain > CKPT:  # the resume lies in the window
-            assert a.window_pairs is None and b.window_pairs is not None, a.strain
+            assert a.window_pairs is not None and b.window_pairs is not None, a.strain
+            assert np.array_equal(a.window_pairs[0], b.window_pairs[0]), a.strain
         elif b.window_pairs is None:
             assert a.window_pairs is None
         else:
             assert np.array_equal(a.window_pairs[0], b.window_pairs[0]), a.strain
             assert np.array_equal(a.window_pairs[1], b.window_pairs[1]), a.strain
-    # recorded: 0.01 (before the interruption) and 0.03; 0.02's window holds the resume
-    assert [f.window_pairs is not None for f in fa] == [False, False, True, False, False,
+    # recorded: 0.01 (before the interruption), 0.02 (its window holds the resume), 0.03
+    assert [f.window_pairs is not None for f in fa] == [False, False, True, False, True,
                                                         False, True]
     # the rest of the trajectory is bitwise the uninterrupted one
     with h5py.File(out / "trajectory.h5") as ha, h5py.File(ref / "trajectory.h5") as hb:
