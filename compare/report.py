@@ -1,11 +1,16 @@
 """The comparison report: ``report.json``, PNG figures, and one self-contained HTML page.
 
 The page works offline (figures embedded as base64 PNG, no script, no external
-style) and starts with the verdict table; then the difference of every
-quantity at every point with its 90 % interval against the margin, the
-constitutive curves per engine, the velocity profiles side by side, the cost of
-every run, the notes on like-for-like physics, and the exact runs (paths,
-hashes, versions) behind every number.
+style) and answers on its first screen (a 1400 x 900 window): the overall verdict
+in plain words, a matrix of the judged quantities (measured alike, on like-for-like
+pairs) against the points with a mark and a - b +- error in each cell, and the next
+step with its cost. Folded below (closed ``<details>``): rows with no data,
+descriptive quantities, unlike pairs, the full verdict table. Then the difference of
+every quantity at every point with its 90 % interval against the margin, the
+constitutive curves per engine, the velocity profiles side by side (runs that are
+not steady dashed and named), the cost of every run, the notes on like-for-like
+physics, and the exact runs (paths, hashes, versions) behind every number. The page
+is a view of ``report.json``: it adds nothing to it.
 """
 from __future__ import annotations
 
