@@ -116,13 +116,28 @@ def test_lammps_shear_from_the_store_is_the_fresh_shear_bit_for_bit(tmp_path):
     from tests.integration.test_lammps_pipeline import TINY
     sc = scene_from_toml(TINY, ["run.strain=0.2"])
     store = str(tmp_path / "store")
+    plain = L.run(sc, tmp_path / "plain", RunOptions(quiet=True))
     a = L.run(sc, tmp_path / "fresh", RunOptions(quiet=True, compression_cache=store))
     b = L.run(sc, tmp_path / "reused", RunOptions(quiet=True, compression_cache=store))
-    assert a.compression["reused"] is False and b.compression["reused"] is True
-    assert a.compression["key"] == b.compression["key"] and a.h0 == b.h0
+    assert plain.compression == {} and a.compression["reused"] is False
+    assert b.compression["reused"] is True
+    assert a.compression["key"] == b.compression["key"] and a.h0 == b.h0 == plain.h0
     assert b.compression_time_s < 0.5 * a.compression_time_s
     assert_same_trajectory(tmp_path / "fresh", tmp_path / "reused", tables=("energy_samples",))
     assert not list((tmp_path / "reused").glob("restart_*"))     # intermediates removed
+    # the reload from the store leaves the dynamics alone: every series row of the
+    # run without a store, bit for bit; the shear start's frame (read after the
+    # reload, its forces the stored step's) equal to round-off
+    with open_trajectory(tmp_path / "plain" / "trajectory.h5") as p, \
+            open_trajectory(tmp_path / "fresh" / "trajectory.h5") as f:
+        sp, sf = p.series(), f.series()
+        for k in sp:
+            assert np.array_equal(sp[k], sf[k]), k
+        k0 = int(np.argmax(p.stage == 1))
+        fp, ff = p.frame(k0), f.frame(k0)
+        assert np.array_equal(fp.position, ff.position) and np.array_equal(fp.contacts["i"], ff.contacts["i"])
+        scale = np.abs(fp.contacts["force"]).max()
+        assert np.abs(fp.contacts["force"] - ff.contacts["force"]).max() < 1e-6 * scale
 
 
 def test_nscd_unusable_store_runs_without_it(tmp_path):
@@ -134,3 +149,25 @@ def test_nscd_unusable_store_runs_without_it(tmp_path):
                                                    compression_cache=str(tmp_path / "file" / "store")))
     assert res.compression["reused"] is False and "StoreError" in res.compression["store_error"]
     assert res.strain >= sc.run.strain
+
+
+def test_unsettled_stop_states_the_time_needed_also_from_the_store(tmp_path):
+    """A compression cut by compression.max_time stops the run with the time the
+    capped wall would still need (more than max_time); the same packing stored by
+    a run.unsettled = "shear" run stops a "stop" run that reuses it, alike."""
+    import re
+
+    import nscd.simulation as sim
+    from xval.engine_api import PhysicalFailure
+    sc = scene_from_toml(BASE_SCENE, NSCD_TINY + ["compression.max_time=0.05"])
+    with pytest.raises(PhysicalFailure) as err:
+        sim.run(sc, tmp_path / "stop", RunOptions(quiet=True))
+    need = float(re.search(r"compression.max_time >= ([0-9.e+-]+) s is needed", str(err.value))[1])
+    assert need > 0.05 and "\n" not in str(err.value)
+    store = str(tmp_path / "store")
+    res = sim.run(sc.replace(**{"run.unsettled": "shear"}), tmp_path / "shear",
+                  RunOptions(quiet=True, compression_cache=store))
+    assert res.compression["reused"] is False
+    with pytest.raises(PhysicalFailure, match="did not settle") as again:
+        sim.run(sc, tmp_path / "stop2", RunOptions(quiet=True, compression_cache=store))
+    assert str(again.value) == str(err.value)
