@@ -64,6 +64,11 @@ def run_rates(s: dict[str, Any]) -> dict[str, float]:
             "strain": strain, "steady_from": sf if math.isfinite(sf) else 0.0}
 
 
+def _strain(x: float) -> str:
+    """A strain as a person writes it: 9, 13, 120 (never 1.2e+02)."""
+    return f"{x:.0f}" if x >= 10 else f"{x:.2g}"
+
+
 def _minutes(seconds: float) -> str:
     if not math.isfinite(seconds):
         return "cost unknown"
@@ -132,8 +137,8 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
         if unsteady:
             strain, secs = extend_cost(unsteady, 2.0, cores)
             out.update(action="extend", extend_to_strain=strain, extend_s=secs,
-                       text=f"not steady at strain {max(_num(s, 'strain') for s in unsteady):.3g}: "
-                            f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores)")
+                       text=f"not steady at strain {_strain(max(_num(s, 'strain') for s in unsteady))}: "
+                            f"extend to strain {_strain(strain)} ({_minutes(secs)} on {cores} cores)")
         else:
             out.update(action="none", text="not measurable in these runs (see the reason: e.g. a "
                                            "fit parameter the profiles do not identify)")
@@ -148,7 +153,7 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
         alt = (f", or add {add} sample pair{'s' * (add > 1)} ({_minutes(rsecs)}: with "
                f">= {MIN_SCATTER_SAMPLES} samples their scatter gives the error)") if add else ""
         out.update(action="extend" if not add or secs <= rsecs else "replicas",
-                   text=f"too short for an honest error: extend to strain {strain:.2g} "
+                   text=f"too short for an honest error: extend to strain {_strain(strain)} "
                         f"({_minutes(secs)} on {cores} cores){alt}")
         return out
     k = max(k, MIN_STEP)  # an interval that barely misses (k near or below 1) still needs a real step
@@ -163,7 +168,7 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
     alt = f" or add {add} sample pair{'s' * (add > 1)} ({_minutes(rsecs)})" if add else ""
     out.update(extend_to_strain=strain, extend_s=secs, add_samples=add, replicas_s=rsecs,
                action="extend" if not add or secs <= rsecs else "replicas",
-               text=f"extend to strain {strain:.2g} ({_minutes(secs)} on {cores} cores){alt}")
+               text=f"extend to strain {_strain(strain)} ({_minutes(secs)} on {cores} cores){alt}")
     return out
 
 

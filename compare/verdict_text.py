@@ -51,8 +51,8 @@ def _line(r: dict[str, Any], wq: int) -> str:
 def verdict_text(rep: dict[str, Any]) -> str:
     table = rep.get("table", [])
     judged = [r for r in table if r.get("in_verdict", True)]
-    shown = [r for r in judged if has_value(r) or r["status"] != "inconclusive"]
-    nodata = [r for r in judged if r not in shown] + [r for r in table if r.get("no_data")]
+    shown = judged
+    nodata = [r for r in table if r.get("no_data")]
     desc = [r for r in table if not r.get("in_verdict", True) and r.get("kind") == "descriptive"
             and not r.get("no_data")]
     unlike = [r for r in table if not r.get("in_verdict", True) and r not in desc

@@ -36,9 +36,10 @@ def test_stiffness_and_time_step(scene_factory):
 
 
 def test_restitution_default_rules(scene_factory):
-    assert target_restitution(scene_factory()) == 0.1            # md.restitution = 0.1 in default.toml
-    s = load_scene(DEFAULT_SCENE_PATH, ["particles.restitution=0.3"])
+    assert target_restitution(scene_factory()) == 0.1            # particles.restitution = 0.1 in default.toml
+    s = load_scene(DEFAULT_SCENE_PATH, ["particles.restitution=0.3", "md.restitution=0.1"])
     assert target_restitution(s) == 0.1                          # md.restitution wins
+    assert target_restitution(load_scene(DEFAULT_SCENE_PATH, ["particles.restitution=0.3"])) == 0.3
     data = {k: dict(v) for k, v in s.to_dict().items()}
     from xval.scene import scene_from_dict
     data["md"] = {k: v for k, v in data["md"].items() if k != "restitution" and v is not None}
