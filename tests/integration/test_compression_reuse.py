@@ -114,7 +114,7 @@ def test_lammps_shear_from_the_store_is_the_fresh_shear_bit_for_bit(tmp_path):
     if not L.available():
         pytest.skip("PyPI lammps (with mpich) not importable")
     from tests.integration.test_lammps_pipeline import TINY
-    sc = scene_from_toml(TINY, ["run.strain=0.2"])
+    sc = scene_from_toml(TINY, ["run.strain=0.1"])
     store = str(tmp_path / "store")
     plain = L.run(sc, tmp_path / "plain", RunOptions(quiet=True))
     a = L.run(sc, tmp_path / "fresh", RunOptions(quiet=True, compression_cache=store))
@@ -171,3 +171,29 @@ def test_unsettled_stop_states_the_time_needed_also_from_the_store(tmp_path):
     with pytest.raises(PhysicalFailure, match="did not settle") as again:
         sim.run(sc, tmp_path / "stop2", RunOptions(quiet=True, compression_cache=store))
     assert str(again.value) == str(err.value)
+
+
+def _run_nscd(args):
+    import nscd.simulation as sim
+    out, store, inertial = args
+    sc = scene_from_toml(BASE_SCENE, NSCD_TINY + [f"loading.inertial_number={inertial}"])
+    return sim.run(sc, out, RunOptions(quiet=True, compression_cache=store)).compression
+
+
+def test_concurrent_runs_of_one_key_compress_once(tmp_path):
+    """Two runs of one key started together (two inertial numbers, as a sweep's
+    pool starts them): one compresses under the key's lock, the other waits for
+    it and starts from its entry; neither sees a partial entry."""
+    import multiprocessing as mp
+    store = str(tmp_path / "store")
+    with mp.get_context("fork").Pool(2) as pool:
+        recs = pool.map(_run_nscd, [(tmp_path / "a", store, 0.01), (tmp_path / "b", store, 0.02)])
+    assert sorted(r["reused"] for r in recs) == [False, True]
+    assert recs[0]["key"] == recs[1]["key"] and not any(r["refused"] for r in recs)
+    assert len([p for p in (tmp_path / "store").iterdir() if p.is_dir()]) == 1   # no .tmp left
+    with open_trajectory(tmp_path / "a" / "trajectory.h5") as a, \
+            open_trajectory(tmp_path / "b" / "trajectory.h5") as b:
+        assert a.attr("h0") == b.attr("h0")
+        sa, sb = a.series(), b.series()
+        c0 = sa["stage"] == 0
+        assert np.array_equal(sa["h"][c0], sb["h"][sb["stage"] == 0])
