@@ -266,6 +266,7 @@ def drift_replicas(kind: str, ratio: float, tau: float, trials: int, rng, sample
         d, z, info = _paired(pairs, "q")
         fp["with scatter check"] += equivalence(d, z, margin).status == PASS
         # own errors only: the same point without the check
+        # (drift flags kept: both rules see the same not-stationary runs)
         own = Estimate(d.value, math.sqrt(sum(
             (p.a.estimate("q").err ** 2 + p.b.estimate("q").err ** 2) for p in pairs)) / samples,
             math.nan, min(min(p.a.estimate("q").dof, p.b.estimate("q").dof) for p in pairs) * 2,

@@ -88,13 +88,14 @@ def test_drift(kind, ratio):
         assert r["confident_miss_with_test"] <= r["confident_miss_without"] + 1e-12, r
 
 
-@pytest.mark.parametrize("kind", ["rw", "sin"])
-def test_replicas_bound_the_false_pass_of_slow_drift(kind):
-    """Four sample pairs whose runs each drift on their own (the drifts the test inside one
-    window cannot see): the scatter of the paired differences, checked against the runs' own
-    errors (compare.judge._paired, the larger used), holds the false pass at the margin."""
+@pytest.mark.parametrize("kind,ratio", [("rw", 100), ("sin", 100), ("rw", 300)])
+def test_replicas_bound_the_false_pass_of_slow_drift(kind, ratio):
+    """Four sample pairs whose runs each drift on their own (at 100 tau the drifts the test
+    inside one window cannot see): the scatter of the paired differences, checked against the
+    runs' own errors (compare.judge._paired, the larger used), holds the false pass at the
+    margin."""
     rng = np.random.default_rng(26)
-    r = sim.drift_replicas(kind, 300, 10.0, 2000, rng)
+    r = sim.drift_replicas(kind, ratio, 10.0, 2000, rng)
     print(r)
     assert r["with scatter check"] <= 0.05 + _mc(0.05, 2000), r
     assert r["with scatter check"] <= r["own errors only"] + 1e-12, r
