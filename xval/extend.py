@@ -221,8 +221,13 @@ def extend_scene(out: Path, scene, engine: str, options: RunOptions) -> dict:
     atomic_write_text(out / "scene.toml", scene.to_toml())
     opts = dataclasses.replace(options, resume=True)
     result = mod.run(scene, out, opts)
+    import time
     from compare.analysis import summarize
+    t_an = time.perf_counter()
     summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
+    # as xval.runner.run_scene writes them
+    summary["analysis_time_s"] = time.perf_counter() - t_an
+    summary["compression"] = dict(getattr(result, "compression", None) or {})
     summary["extended_from_strain"] = list(rec["extended_from_strain"])
     summary["extension"] = {"exact": bool(rec["exact"]), "how": "; ".join(rec["how"])}
     atomic_write_text(summary_path, json_text(summary))
