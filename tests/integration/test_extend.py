@@ -224,14 +224,16 @@ def test_liggghts_extension_continues_and_says_it_is_not_bitwise(tmp_path):
     continuous, and summary.json says the extension is not exact."""
     if not _md_available("liggghts"):
         pytest.skip("LIGGGHTS not available")
-    scene = _md_scene_file(tmp_path)
+    from .test_liggghts_run import _tiny
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(_tiny("run.strain=0.2", "run.output_every=0.05").to_toml())
     ext, ref = tmp_path / "ext", tmp_path / "ref"
     assert _run(scene, ext, engine="liggghts") == 0
     assert (ext / "final_checkpoint" / "checkpoint.json").exists()
-    assert _run(scene, ext, "--resume", "--set", "run.strain=0.2", engine="liggghts") == 0
-    assert _run(scene, ref, "--set", "run.strain=0.2", engine="liggghts") == 0
+    assert _run(scene, ext, "--resume", "--set", "run.strain=0.4", engine="liggghts") == 0
+    assert _run(scene, ref, "--set", "run.strain=0.4", engine="liggghts") == 0
     s = json.loads((ext / "summary.json").read_text())
-    assert s["extended_from_strain"] == [0.1] and s["extension"]["exact"] is False
+    assert s["extended_from_strain"] == [0.2] and s["extension"]["exact"] is False
     assert "LIGGGHTS" in s["extension"]["how"]
     with open_trajectory(ext / "trajectory.h5") as a, open_trajectory(ref / "trajectory.h5") as b:
         assert a.n_frames == b.n_frames
