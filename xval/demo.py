@@ -74,13 +74,17 @@ def cmd_demo(args) -> int:
     engines = available_engines(DEMO_ENGINES, "demo")
     if len(engines) < 2:
         raise NotAvailable("demo: needs NSCD and LAMMPS")
-    load_scene(DEFAULT_SCENE_PATH, args.set or [])  # bad --set: exit 2 before anything is written
+    scene = load_scene(DEFAULT_SCENE_PATH, args.set or [])  # bad --set: exit 2 before anything is written
     if out.exists() and args.force:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    sets = [f"run.strain={DEMO_STRAIN!r}"] + list(args.set or [])
+    samples = getattr(args, "samples", None) or DEMO_REPLICAS
+    strain = getattr(args, "strain", None) or DEMO_STRAIN
+    if samples < 1 or not strain > 0:
+        raise BadInput("demo: --samples must be >= 1 and --strain > 0")
+    sets = [f"run.strain={strain!r}"] + list(args.set or [])
     text = DEMO_SWEEP.format(base=json.dumps(str(DEFAULT_SCENE_PATH)), engines=json.dumps(engines),
-                             sets=json.dumps(sets), replicas=DEMO_REPLICAS,
+                             sets=json.dumps(sets), replicas=samples,
                              values=json.dumps(list(DEMO_INERTIAL_NUMBERS)))
     sweep_file = out / "demo_sweep.toml"
     sweep_file.write_text(text)
@@ -99,9 +103,10 @@ def cmd_demo(args) -> int:
     cmd = "xval demo --out " + str(out) + "".join(f" --set {s}" for s in (args.set or []))
     page = write_report(rep, out / "report", command=cmd)
     secs = time.perf_counter() - t0
-    head = (f"xval demo: the default scene (300 disks, e = 0.1, disc inertia) in {' and '.join(engines)} "
-            f"on {DEMO_REPLICAS} samples at I_e = {', '.join(f'{v:g}' for v in DEMO_INERTIAL_NUMBERS)}, "
-            f"strain {DEMO_STRAIN:g}; {len(pairs)} sample pairs, runs {secs / 60:.1f} min")
+    head = (f"xval demo: the default scene ({scene.particles.n} disks, e = {scene.particles.restitution:g}, "
+            f"disc inertia) in {' and '.join(engines)} "
+            f"on {samples} samples at I_e = {', '.join(f'{v:g}' for v in DEMO_INERTIAL_NUMBERS)}, "
+            f"strain {strain:g}; {len(pairs)} sample pairs, runs {secs / 60:.1f} min")
     table = head + "\n\n" + _demo_tables(pairs) + "\n\n" + verdict_text(rep) + "\n\nreport: " + str(page)
     print(table)
     atomic_write_text(out / "demo.txt", table + "\n")
