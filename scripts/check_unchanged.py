@@ -9,8 +9,10 @@ are compared by their JSON text (Python's shortest round-trip repr), datasets
 by the SHA-256 of their bytes, dtype and shape. Only what legitimately varies
 between two runs of the same code is left out: the ``version`` block of the
 summary and the ``versions`` attribute of the trajectory (library versions,
-platform, executable paths) and every summary key ending in ``_time_s`` (wall
-and engine run times).
+platform, executable paths), the summary's ``compression`` block (the
+compression store's bookkeeping; the runs here use no store,
+``XVAL_COMPRESSION_CACHE=off``) and every summary key ending in ``_time_s``
+(wall and engine run times).
 
 The code under test is the tree this script lives in: the runs get
 ``PYTHONPATH=<that tree>`` first, and the script refuses to run when
@@ -262,7 +264,9 @@ CASES: dict[str, tuple[str, str, list[str], int]] = {
 #: 2-core machine) runs with --cases all or by name
 DEFAULT_CASES = ("nscd_walls", "nscd_periodic", "lammps", "liggghts")
 
-IGNORED_SUMMARY = ("version",)      # top-level blocks left out
+#: top-level summary blocks left out: library versions; the compression store's
+#: bookkeeping (key, store path, reused: the runs here run with the store off)
+IGNORED_SUMMARY = ("version", "compression")
 IGNORED_SUFFIX = "_time_s"          # wall / engine run times, at any depth
 IGNORED_ATTRS = {"xval": ("versions",), "h5md/creator": ("version",)}
 
@@ -273,6 +277,9 @@ class Failure(Exception):
 
 def _env(root: Path) -> dict[str, str]:
     env = dict(os.environ)
+    # every case compresses afresh: a stored compression (xval.compression_store)
+    # would make a run depend on what earlier runs left in the store
+    env["XVAL_COMPRESSION_CACHE"] = "off"
     env["PYTHONPATH"] = os.pathsep.join([str(root)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return env
 
