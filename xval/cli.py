@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key (dotted path)")
     r.add_argument("--resume", action="store_true", help="continue an interrupted run")
     r.add_argument("--force", action="store_true", help="start over in an existing directory")
+    r.add_argument("--wait", action="store_true",
+                   help="if another process is writing the run directory, wait for it "
+                        "(default: exit 2 naming its pid)")
     r.add_argument("--mpi", type=int, default=1, help="MPI ranks (MD engines)")
     r.add_argument("--export-fclib", metavar="STEPS", help="NSCD: export these steps as FCLIB problems")
     r.add_argument("--quiet", action="store_true", help="no progress output")
@@ -125,7 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="the main job on the small embedded default scene")
     d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
-    d.add_argument("--set", action="append", metavar="KEY=VALUE")
+    d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the default scene")
+    d.add_argument("--samples", type=int, help="sample pairs (the design's: 4; fewer decide less)")
+    d.add_argument("--strain", type=float, help="shear strain of every run (the design's: 6)")
     d.add_argument("--resume", action="store_true")
     d.add_argument("--force", action="store_true")
     d.add_argument("--quiet", action="store_true")
