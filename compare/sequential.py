@@ -44,7 +44,7 @@ from scipy import stats as sps
 from scipy.optimize import brentq
 from scipy.signal import fftconvolve
 
-from .verdict import FAIL, INCONCLUSIVE, PASS, SCALE_CAP, Estimate, Verdict, equivalence
+from .verdict import FAIL, PASS, Estimate, Verdict, equivalence
 
 __all__ = ["Design", "spent", "boundaries", "look_level", "sequential_verdict", "Step",
            "next_step", "MIN_STEP", "KINDS"]
