@@ -6,7 +6,7 @@ run-directory bookkeeping (resume, overlap facts).
 
 Both MD pipelines hand numpy arrays (whatever engine produced them) to these
 pure functions and pass the results to :class:`xval.trajectory.TrajectoryWriter`.
-Engine-specific text stays in the engine modules.
+Engine-specific text stays in the engine packages (md_reference.lammps, md_reference.liggghts).
 
 Public API (stable):
 
@@ -42,11 +42,8 @@ Public API (stable):
   :data:`xval.trajectory.ENERGY_TABLE`).
 * :func:`settle_check` ``(h_start, h_end, steps, dt, ke_max, ke_scale, tolerance,
   ok_windows) -> SettleCheck``: the compression settle rule of both pipelines
-  (|dh/dt| / h over a window and the window's largest KE / :func:`settle_ke_scale`
+  (|dh/dt| / h over a window and the window's largest KE / :func:`xval.settle.settle_ke_scale`
   below ``compression.settle_tolerance``, :data:`SETTLE_WINDOWS` windows in a row).
-* :func:`settle_ke_scale` ``(scene, sample, density, h) -> float``: the KE scale of
-  the settle rule, the kinetic energy 1/2 M v^2 of the grains at the shear stage's
-  wall speed v = scene.wall_speed(h) [J/m].
 * :func:`chunk_steps` ``(strain, goal, increment, series_every, max_steps) -> int``:
   the length of the next shear chunk (whole series rows, up to the next frame).
 * :class:`SeriesReader` ``(path, tag=None, engine="MD")``: incremental reader of
@@ -71,13 +68,12 @@ from xval.engine_api import EngineError
 from xval.scene import SceneError
 from xval.trajectory import SERIES_COLUMNS
 from xval.units import minimum_image
-from xval.settle import settle_ke_scale  # noqa: F401 (moved to the core: NSCD uses it too)
 
 __all__ = ["frame_from_atoms", "wall_state", "contacts_from_pairs",
            "contact_stress", "overlaps", "pair_overlaps", "OVERLAP_SAMPLING", "reduced_overlap_samples",
            "half_step_velocities", "series_block", "ContactEnergy", "contact_energy",
            "SETTLE_WINDOWS", "SettleCheck",
-           "settle_check", "settle_ke_scale", "chunk_steps", "SeriesReader", "read_dump",
+           "settle_check", "chunk_steps", "SeriesReader", "read_dump",
            "CHECKPOINT_FILE", "FINAL_CHECKPOINT_DIR", "resume_checkpoint", "overlap_facts"]
 
 
@@ -458,7 +454,7 @@ def settle_check(h_start: float, h_end: float, steps: int, dt: float, ke_max: fl
         dt (float): time step [s].
         ke_max (float): the largest translational kinetic energy of the grains in
             the window [J/m].
-        ke_scale (float): its scale, :func:`settle_ke_scale` [J/m].
+        ke_scale (float): its scale, :func:`xval.settle.settle_ke_scale` [J/m].
         tolerance (float): compression.settle_tolerance [1/s and -].
         ok_windows (int): settled windows in a row before this one [-].
 

@@ -342,7 +342,7 @@ class ProtocolTimings:
             as blown up [m] (0.1 d, or 50 d / kappa if larger).
         settle_tolerance (float): compression.settle_tolerance [1/s and -]
             (the KE scale, which depends on h, is
-            :func:`md_reference.common.settle_ke_scale`).
+            :func:`xval.settle.settle_ke_scale`).
     """
     dt: float
     series_every: int
@@ -453,7 +453,7 @@ def data_file_text(scene, sample, params: SoftContactParameters, types=None,
     return "\n".join(lines)
 
 
-def body_masses(scene, sample, params: SoftContactParameters) -> tuple[np.ndarray, np.ndarray]:
+def body_masses(sample, params: SoftContactParameters) -> tuple[np.ndarray, np.ndarray]:
     """Masses [kg/m] and moments of inertia [kg m] of every body (body-index order)
     as the engine must hold them: grains rho pi r^2 and inertia_factor m r^2,
     bottom wall disks rho pi r_w^2, top wall disks M_w / n_t."""

@@ -34,7 +34,7 @@ engines:
   "MD at its native speed").
 * Compression: windows of ``settle_window`` steps; the settle rule
   (:func:`md_reference.common.settle_check` against
-  :func:`md_reference.common.settle_ke_scale`) at each window end; checkpoints
+  :func:`xval.settle.settle_ke_scale`) at each window end; checkpoints
   every :data:`CHECKPOINT_COMPRESSION_STEPS`; at its end a frame (stage 0).
 * Shear: frame at strain 0 (walls at their speeds), then at the first series
   row past each multiple of run.output_every; checkpoints at the first chunk
@@ -104,6 +104,7 @@ import numpy as np
 
 from xval.engine_api import (EngineError, PhysicalFailure, Progress, atomic_write_text,
                              raise_if_interrupted)
+from xval.settle import settle_ke_scale
 from xval.trajectory import ENERGY_TABLE, ENERGY_UNITS, STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
 from xval.units import disk_mass
 
@@ -625,7 +626,7 @@ class Protocol:
 
     def compress(self) -> None:
         st, t, sc = self.state, self.t, self.scene
-        from .common import settle_check, settle_ke_scale
+        from .common import settle_check
         W = t.settle_window
         chunk = min(self.engine.chunk_limit(t), W)
         while st.stage == STAGE_COMPRESSION:

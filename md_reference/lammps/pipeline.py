@@ -25,7 +25,7 @@ from .restitution import measure_restitution
 __all__ = ["check", "run", "engine_physics", "driver_command"]
 
 
-def engine_physics(scene, params: SoftContactParameters, e_check: list[dict]) -> dict:
+def engine_physics(params: SoftContactParameters, e_check: list[dict]) -> dict:
     """What LAMMPS actually runs (``EngineResult.engine_physics``)."""
     e = [r["e_measured"] for r in e_check]
     return {"engine": ENGINE, "inertia": params.inertia, "inertia_factor": params.inertia_factor,
@@ -176,5 +176,5 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
                         mean_overlap=float(res["mean_overlap"]),
                         overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
                         solver=solver, versions=versions,
-                        engine_physics=engine_physics(scene, params, e_check), not_honoured=[],
+                        engine_physics=engine_physics(params, e_check), not_honoured=[],
                         compression=dict(res.get("compression") or {}))

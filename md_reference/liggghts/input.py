@@ -302,7 +302,7 @@ def setup_text(scene, params, timings, tables: ContactTables, *, source: str,
     return "\n".join(L) + "\n"
 
 
-def _wall_fixes(scene, timings, *, compression: bool) -> list[str]:
+def _wall_fixes(timings, *, compression: bool) -> list[str]:
     F = timings.compression_force_per_atom if compression else timings.shear_force_per_atom
     L = ["fix twall top rigid single force * off on off torque * off off off",
          f"fix load top addforce 0.0 {-F!r} 0.0"]
@@ -336,7 +336,7 @@ def compression_text(scene, timings, *, series_file: str, overlap_file: str,
     """
     L = (["velocity top set 0.0 0.0 0.0"] if first else []) + [
         "variable stage equal 0", "variable dgam equal 0"]
-    L += _wall_fixes(scene, timings, compression=True)
+    L += _wall_fixes(timings, compression=True)
     L += _print_fixes(timings, series_file, overlap_file)
     return "\n".join(L) + "\n"
 
@@ -362,7 +362,7 @@ def shear_text(scene, timings, v: float, *, series_file: str, overlap_file: str,
     # the scene's strain rule, f v dt / h: its f v dt as the h = 1 increment
     L += ["variable stage equal 1",
           f"variable dgam equal {scene.strain_increment(v, timings.dt, 1.0)!r}/v_h"]
-    L += _wall_fixes(scene, timings, compression=False)
+    L += _wall_fixes(timings, compression=False)
     L += _print_fixes(timings, series_file, overlap_file)
     return "\n".join(L) + "\n"
 

@@ -79,7 +79,7 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
         assert np.array_equal(r[: smp.n], smp.radius)
         assert np.all(r[smp.n:] == smp.wall_radius)
         m = _arr(lmp, "rmass", 1)
-        m_ref, _ = body_masses(s, smp, p)
+        m_ref, _ = body_masses(smp, p)
         assert np.allclose(m[: smp.n], s.particles.density * math.pi * smp.radius ** 2, rtol=1e-14)
         assert np.allclose(m[-nt:], m_ref[-nt:], rtol=1e-14)
         assert m[-nt:].sum() == pytest.approx(3.0, rel=1e-13)

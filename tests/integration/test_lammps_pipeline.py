@@ -491,7 +491,7 @@ def test_window_criterion_is_the_frames_active_flag(run_dir):
     from xval.sample import make_sample
     p = soft_contact_parameters(scene)
     smp = make_sample(scene)
-    m, _ = body_masses(scene, smp, p)
+    m, _ = body_masses(smp, p)
     n, nb = smp.n, len(smp.bottom_wall)
     m[n + nb:] = p.top_mass
     agree = total = caught = attractive = 0

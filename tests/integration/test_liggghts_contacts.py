@@ -65,7 +65,7 @@ def test_data_file_read_back_holds_the_scene(tmp_path):
     types = a["type"][order].astype(int)
     assert np.array_equal(types[: smp.n], tb.grain_type)
     assert np.all(types[smp.n: smp.n + nb] == LIG_TYPE_BOTTOM) and np.all(types[smp.n + nb:] == LIG_TYPE_TOP)
-    m_ref, _ = body_masses(s, smp, p)
+    m_ref, _ = body_masses(smp, p)
     m_ref[smp.n:smp.n + nb] *= lin.BOTTOM_MASS_FACTOR   # the bottom wall: effectively infinite
     np.testing.assert_allclose(a["mass"][order], m_ref, rtol=1e-13)
     assert math.isclose(a["mass"][order][smp.n + nb:].sum(), 3.0, rel_tol=1e-12)

@@ -93,7 +93,7 @@ def test_top_wall_mass_and_masses(scene_factory):
     s = scene_factory("walls.top_mass=2.5")
     smp = make_sample(s)
     p = soft_contact_parameters(s)
-    m, inertia = body_masses(s, smp, p)
+    m, inertia = body_masses(smp, p)
     nb, nt = len(smp.bottom_wall), len(smp.top_wall)
     assert m[-nt:].sum() == pytest.approx(2.5, rel=1e-14)
     assert p.top_density * math.pi * smp.wall_radius ** 2 == pytest.approx(2.5 / nt, rel=1e-14)
@@ -286,7 +286,8 @@ def test_settle_ke_scale_decides(scene_factory):
     rho = s.particles.density
     h = 8 * s.d
     M = rho * math.pi * np.sum(smp.radius ** 2)
-    scale = common.settle_ke_scale(s, smp, rho, h)
+    from xval.settle import settle_ke_scale
+    scale = settle_ke_scale(s, smp, rho, h)
     assert scale == pytest.approx(0.5 * M * s.wall_speed(h) ** 2, rel=1e-12)
     old = s.particles.n * s.compression_pressure * s.d ** 2
     assert old > 100 * scale          # the old scale could not decide anything

@@ -122,7 +122,7 @@ def test_friction_and_wall_masses_mapped():
     assert p.top_atom_mass == pytest.approx(3.0 / n_top, rel=1e-15)
     assert p.top_density == pytest.approx(3.0 / n_top / (math.pi * (0.5 * s.d_wall) ** 2), rel=1e-14)
     smp = make_sample(s)
-    m, inertia = body_masses(s, smp, p)
+    m, inertia = body_masses(smp, p)
     n, nb = smp.n, len(smp.bottom_wall)
     np.testing.assert_allclose(m[n:n + nb], s.particles.density * math.pi * smp.wall_radius ** 2,
                                rtol=1e-15)
@@ -130,7 +130,7 @@ def test_friction_and_wall_masses_mapped():
     r = np.concatenate([smp.radius, np.full(len(m) - n, smp.wall_radius)])
     np.testing.assert_allclose(inertia, 0.5 * m * r ** 2, rtol=1e-15)
     ps = soft_contact_parameters(_scene("md.inertia=sphere"))
-    ms, isph = body_masses(s, smp, ps)
+    ms, isph = body_masses(smp, ps)
     np.testing.assert_allclose(isph[:n], 0.4 * ms[:n] * smp.radius ** 2, rtol=1e-15)
 
 

@@ -52,8 +52,8 @@ def test_kernel_scale_is_the_shared_one_at_the_present_gap():
         assert math.isclose(p.settle_scale * h * h, settle_ke_scale(sc, sample, rho, h),
                             rel_tol=1e-12)
     # one function, used by the MD pipelines too
-    from md_reference import common
-    assert common.settle_ke_scale is settle_ke_scale
+    from md_reference import protocol
+    assert protocol.settle_ke_scale is settle_ke_scale
 
 
 def test_translational_motion_above_the_tolerance_keeps_compression_going():
