@@ -64,7 +64,8 @@ from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions
 from xval.sample import make_sample
 from xval.scene import SceneError
 from xval.settle import settle_ke_scale, unsettled_message
-from xval.trajectory import STAGE_COMPRESSION, STAGE_SHEAR, TrajectoryWriter
+from xval.trajectory import (NSCD_SERIES_COLUMNS, SERIES_COLUMNS, STAGE_COMPRESSION, STAGE_SHEAR,
+                             TrajectoryWriter)
 
 from . import solver
 from .kernels import layout as K
@@ -299,8 +300,7 @@ def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
     S = res.series
     if len(S) == 0:
         return
-    writer.write_series(
-        res.series_step, S[:, K.S_TIME],
+    cols = dict(
         stage=S[:, K.S_STAGE], strain=S[:, K.S_STRAIN], h=S[:, K.S_H], top_y=S[:, K.S_TOP_Y],
         top_vy=S[:, K.S_TOP_VY], wall_force_top=S[:, [K.S_WFT_X, K.S_WFT_Y]],
         wall_force_bottom=S[:, [K.S_WFB_X, K.S_WFB_Y]], kinetic_energy=S[:, K.S_KE],
@@ -308,6 +308,9 @@ def _write_series(writer: TrajectoryWriter, res: solver.AdvanceResult) -> None:
         kinetic_energy_total=S[:, K.S_KE_TOT], work_drive=S[:, K.S_W_DRIVE],
         work_external=S[:, K.S_W_EXT], energy_dissipated=S[:, K.S_DISS],
         energy_elastic=np.zeros(len(S)))
+    # the core's names: every engine's series columns and NSCD's own energy columns
+    assert cols.keys() == SERIES_COLUMNS.keys() | set(NSCD_SERIES_COLUMNS), sorted(cols)
+    writer.write_series(res.series_step, S[:, K.S_TIME], **cols)
 
 
 def _write_solver_steps(writer: TrajectoryWriter, res: solver.AdvanceResult, stage: int) -> None:

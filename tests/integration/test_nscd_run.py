@@ -8,15 +8,13 @@ import pytest
 import nscd.simulation as sim
 from xval.engine_api import RunOptions
 from xval.scene import SceneError, load_scene
+from xval import trajectory as T
 from xval.trajectory import open_trajectory
 
 from ..conftest import INPUTS
 
-SERIES_COLUMNS = {"step", "time", "stage", "strain", "h", "top_y", "top_vy", "wall_force_top",
-                  "wall_force_bottom", "kinetic_energy", "stress_contact",
-                  # the energy balance (compare.energy)
-                  "kinetic_energy_total", "work_drive", "work_external", "energy_dissipated",
-                  "energy_elastic"}
+#: every engine's series columns (xval.trajectory), NSCD's own energy columns, step and time
+SERIES_COLUMNS = set(T.SERIES_COLUMNS) | set(T.NSCD_SERIES_COLUMNS) | {"step", "time"}
 
 
 def quick_scene(*extra):
