@@ -184,7 +184,8 @@ class MeanError:
         sd (float): the series' standard deviation (ddof 1): for any stationary
             series it bounds the standard error of the mean (``var(mean) <=
             sigma^2``), the conservative error of a run too short for ``se``.
-        drift_p (float): p-value of :func:`drift_test` (NaN when too short).
+        drift_p (float): p-value of :func:`drift_test` (also for a series too short
+            for its error: a strong drift is what makes many of them so).
     """
     mean: float
     se: float
@@ -243,9 +244,9 @@ def _var_mean_curve(a: np.ndarray) -> np.ndarray:
 
 
 def _short(mean: float, n: int, tau: float = math.nan, window: int = 0,
-           sd: float = math.nan) -> MeanError:
+           sd: float = math.nan, drift_p: float = math.nan) -> MeanError:
     return MeanError(mean, math.nan, math.nan, tau, n / tau if tau > 0 else math.nan, n, window,
-                     window, math.nan, True, sd)
+                     window, math.nan, True, sd, drift_p)
 
 
 def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO) -> MeanError:
@@ -305,17 +306,18 @@ def mean_error(x: np.ndarray, c: float = WINDOW_C, min_ratio: float = MIN_RATIO)
     tau = n * var_mean / s2
     ok = np.nonzero(lag >= c * tau)[0]
     if len(ok) == 0 or not var_mean[ok[0]] > 0:
-        return _short(mean, n, float(tau[-1]) if tau[-1] > 0 else math.nan, mmax, sd)
+        # (a strong drift inflates tau: the drift test still says so)
+        return _short(mean, n, float(tau[-1]) if tau[-1] > 0 else math.nan, mmax, sd, drift_test(x))
     j = int(ok[0])
     t = float(tau[j])
     n_eff = n / t
     if n < min_ratio * t:
-        return _short(mean, n, t, j, sd)
+        return _short(mean, n, t, j, sd, drift_test(x))
     peak = int(np.argmax(raw[: j + 1]))  # var_mean[j] == raw[peak]
     dof = n / (2.0 * peak + 1.0)
     se_raw = math.sqrt(float(var_mean[j]))
     se = se_raw * float(student_t.ppf(0.975, dof) / student_t.ppf(0.975, n_eff - 1.0))
-    p = drift_test(x, se_raw, n / (2.0 * j + 1.0))
+    p = drift_test(x)
     return MeanError(mean, se, se_raw, t, n_eff, n, j, peak, dof, False, sd, p)
 
 
@@ -325,7 +327,29 @@ DRIFT_BATCHES = 10
 DRIFT_ALPHA = 0.05
 
 
-def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHES) -> float:
+def _detrended_error(x: np.ndarray, c: float = WINDOW_C) -> tuple[float, float]:
+    """(variance of the mean, its dof ``n / (2 M + 1)``) of x about a quadratic in time, by
+    the lag-window estimator of :func:`mean_error` (running maximum, self-consistent window);
+    (NaN, NaN) when no window is found."""
+    n = len(x)
+    s = np.linspace(-1.0, 1.0, n)
+    A = np.column_stack([np.ones(n), s, 1.5 * s * s - 0.5])
+    beta, *_ = np.linalg.lstsq(A, x, rcond=None)
+    r = x - A @ beta
+    a = _lag_sums(r)
+    if not a[0] > 0:
+        return math.nan, math.nan
+    var_mean = np.maximum.accumulate(_var_mean_curve(a))
+    lag = np.arange(len(var_mean))
+    tau = n * var_mean / (a[0] / (n - 1))
+    ok = np.nonzero(lag >= c * tau)[0]
+    if len(ok) == 0 or not var_mean[ok[0]] > 0:
+        return math.nan, math.nan
+    j = int(ok[0])
+    return float(var_mean[j]), n / (2.0 * j + 1.0)
+
+
+def drift_test(x: np.ndarray, batches: int = DRIFT_BATCHES) -> float:
     """p-value of a batch-means trend test: does the window's mean move along it?
 
     The series is cut into ``batches`` batch means b_i (each ~ n / B samples,
@@ -334,9 +358,12 @@ def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHE
     are, for a stationary series, independent with variance
     ``B se^2 / sum P_k^2`` (se the error of the whole mean, so each batch mean
     has variance ``B se^2``). ``F = sum_k c_k^2 sum P_k^2 / (2 B se^2)`` follows
-    F(2, dof) (dof: the error's own degrees of freedom). A monotone drift (a
-    transient MSER did not cut) loads the linear term, a hump or a dip the
-    quadratic one.
+    F(2, dof). se and dof are those of the lag-window estimator (mean_error's)
+    on the series less its fitted quadratic in time: a drift left in would
+    inflate the autocorrelation, the error and so hide itself (a linear drift
+    of 20 standard errors across 200 tau was flagged less often than one of 12).
+    A monotone drift (a transient MSER did not cut) loads the linear term, a
+    hump or a dip the quadratic one.
 
     What it can and cannot see (tests/validation/test_verdict_errors.py, AR(1),
     2000 pairs per cell, tau 10, TOST at a true difference of a margin of 4
@@ -356,17 +383,17 @@ def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHE
 
     Args:
         x ((n,) float64): the series (finite samples, time order).
-        se (float): standard error of its mean without the small-sample factor
-            (MeanError.se_raw).
-        dof (float): degrees of freedom of se.
         batches (int): B.
 
     Returns:
-        float: p-value; NaN when se is not positive or fewer than 4 samples per batch.
+        float: p-value; NaN with fewer than 4 samples per batch or no error.
     """
     x = np.asarray(x, np.float64)
     n = len(x)
-    if not (se > 0 and dof > 0 and n >= 4 * batches):
+    if n < 4 * batches:
+        return math.nan
+    var, dof = _detrended_error(x)
+    if not (var > 0 and dof > 0):
         return math.nan
     # batches of (nearly) equal length covering the whole series
     edges = np.linspace(0, n, batches + 1).round().astype(np.int64)
@@ -378,12 +405,12 @@ def drift_test(x: np.ndarray, se: float, dof: float, batches: int = DRIFT_BATCHE
     p2 = 1.5 * s * s - 0.5
     p2 = p2 - np.sum(p2 * p1) / np.sum(p1 * p1) * p1 - p2.mean()  # orthogonal on the batches
     p1 = p1 - p1.mean()
-    vb = se * se * n / cnt  # variance of each batch mean
+    vb = var * n / cnt  # variance of each batch mean
     stat = 0.0
     for pk in (p1, p2):
         w = pk / vb
-        c = float(np.sum(w * b))
-        stat += c * c / float(np.sum(pk * pk / vb))
+        cc = float(np.sum(w * b))
+        stat += cc * cc / float(np.sum(pk * pk / vb))
     return float(f_dist.sf(stat / 2.0, 2, dof))
 
 

@@ -240,3 +240,22 @@ def test_mean_error_small_sample_factor():
     assert r.se_raw ** 2 == pytest.approx(curve[: r.window + 1].max(), rel=1e-12)
     f = student_t.ppf(0.975, r.dof) / student_t.ppf(0.975, r.n_eff - 1)
     assert f > 1.03 and r.se == pytest.approx(r.se_raw * f, rel=1e-12)
+
+
+def test_drift_test_size_and_power_fast():
+    """Fast subset of tests/validation/test_verdict_errors.py::test_drift: stationary AR(1)
+    series are flagged about 5 % of the time or less; a linear drift of 12 standard errors
+    of the mean across the window, and a hump of the same height, are flagged most of the time."""
+    from tests.validation.sim_verdicts import ar1
+    rng = np.random.default_rng(8)
+    n, tau = 1000, 5.0
+    X = ar1(tau, n, 300, rng)
+    se = math.sqrt(tau / n)
+    s = np.arange(n) / n
+    flag = lambda Y: np.mean([stats.mean_error(y).drift_p < stats.DRIFT_ALPHA for y in Y])  # noqa: E731
+    assert flag(X) <= 0.08
+    assert flag(X + 12 * se * (s - 0.5)) >= 0.8
+    assert flag(X + 12 * se * np.sin(np.pi * s)) >= 0.8
+    e = stats.mean_error(X[0])
+    assert e.dof_window == pytest.approx(n / (2 * e.window + 1)) and e.dof_window <= e.dof
+    assert e.sd == pytest.approx(float(np.std(X[0], ddof=1)))
