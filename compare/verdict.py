@@ -451,7 +451,8 @@ class Tolerance:
     Attributes:
         quantity (str): summary key.
         abs (float | None): absolute margin [unit of the quantity].
-        rel (float | None): relative margin, of the reference (second) value's magnitude [-].
+        rel (float | None): relative margin, of the pooled level of both sides ((a + b) / 2,
+            compare.judge; tested on ln(a / b) by :func:`relative_equivalence`) [-].
         level (float): confidence level of the interval [-].
         applies (str): "per_kappa" (each MD stiffness on its own) or
             "rigid_limit" (the kappa -> infinity extrapolation).
