@@ -47,7 +47,7 @@ How a run goes
    :data:`md_reference.protocol.CHECKPOINT_COMPRESSION_STEPS` compression steps (at the first chunk
    end past them: a schedule of the simulation, never of the wall clock — the
    run after a checkpoint does a full setup, which reorders the force sums, so a
-   clock-driven schedule made a run depend on the machine's speed);
+   clock-driven schedule would make a run depend on the machine's speed);
    ``--resume`` restarts from them (``read_restart``, the same fixes again,
    trajectory reopened at the checkpoint's frame and series counts).
 

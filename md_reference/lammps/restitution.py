@@ -43,6 +43,8 @@ def measure_restitution(scene, params: SoftContactParameters | None = None,
     dmax = max(p.d_max, dw)
     atoms, meffs = [], []
     for c, (kind, d1, d2) in enumerate(cases):
+        # (rho pi d) d / 4, not xval.units.disk_mass's (rho pi) r^2: the two differ in
+        # the last bit for some diameters, and these m_eff are in every summary
         m1 = rho * math.pi * d1 * d1 / 4
         m2 = {"grain": rho * math.pi * d2 * d2 / 4, "bottom": math.inf, "top": params.top_mass}[kind]
         meffs.append(m1 if kind == "bottom" else m1 * m2 / (m1 + m2))

@@ -279,9 +279,9 @@ def top_wall_step_forces(contacts: dict, dv_top: np.ndarray, eta: np.ndarray, mu
     grain); the tangential force is the spring k_t xi the step left (not
     recomputed: LIGGGHTS keeps xi), capped by the step's mu |F_n|: where the
     recomputation capped it at its own mu |F_n|, the step's cap replaces it. Without
-    this about one grain-wall contact in ten that slid in the step looked stuck
-    (|F_t| just under the recomputed cap) and its sliding dissipation was lost:
-    the LIGGGHTS energy balance then closed 1.5-2.5 % high against LAMMPS's 0.3 %.
+    this, about one grain-wall contact in ten that slides in the step looks stuck
+    (|F_t| just under the recomputed cap) and its sliding dissipation is lost: the
+    LIGGGHTS energy balance then closes 1.5-2.5 % high against LAMMPS's 0.3 % (measured).
 
     Args:
         contacts (dict): the frame's contacts (``contacts_from_pairs``: a grain as i).
