@@ -12,8 +12,12 @@ physically failed run; 2 bad input; 3 not available yet; 130 interrupted.
 """
 from __future__ import annotations
 
+import errno
+import fcntl
 import math
+import os
 import shutil
+import sys
 from pathlib import Path
 
 from .engine_api import PhysicalFailure, RunOptions, atomic_write_text, json_text
@@ -23,7 +27,7 @@ from .scene import SceneError, check_plausible, did_you_mean, load_scene, locate
 __all__ = ["EXIT_OK", "EXIT_FAIL", "EXIT_BAD_INPUT", "EXIT_INCONCLUSIVE", "EXIT_NOT_AVAILABLE",
            "EXIT_INTERRUPTED", "VERDICT_EXIT",
            "BadInput", "NotAvailable", "load_engine", "available_engines", "check_engine",
-           "prepare_out", "run_scene", "cmd_run", "fmt_value", "summary_line"]
+           "prepare_out", "lock_run", "run_dir_used", "disk_full", "RUN_LOCK", "run_scene", "cmd_run", "fmt_value", "summary_line"]
 
 #: exit codes (docs/spec/interfaces.md): a verdict is 0 pass, 1 fail, 3 inconclusive; 1 is also
 #: a physically failed run; 2 bad input; 4 a subcommand or engine not available; 130 interrupted
@@ -72,21 +76,161 @@ def available_engines(names, what: str, strict: bool = False) -> list[str]:
 
 
 def prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None:
-    """Check the run directory against --resume/--force; with ``dry`` only check."""
+    """Check the run directory against --resume/--force; with ``dry`` only check.
+
+    A directory holding nothing but the run lock (:data:`RUN_LOCK`) counts as absent.
+    ``force`` (not ``dry``) empties DIR but keeps the lock file: the caller holds the
+    lock on it (:func:`lock_run`), and removing it would let a second writer lock a new one.
+    """
     if resume and force:
         raise BadInput("--resume and --force exclude each other")
     if out.exists():
         if not out.is_dir():
             raise BadInput(f"--out {out}: exists and is not a directory")
+        if not run_dir_used(out):
+            if resume:
+                raise BadInput(f"--out {out}: nothing to resume (directory holds no run)")
+            return
         if (out / "summary.json").exists() and resume:
             raise BadInput(f"--out {out}: the run is already complete (summary.json exists); "
                            "use --force to start over")
         if not resume and not force:
             raise BadInput(f"--out {out}: directory exists; use --resume to continue or --force to start over")
         if force and not dry:
-            shutil.rmtree(out)
+            empty_dir(out, keep=(RUN_LOCK,))
     elif resume:
         raise BadInput(f"--out {out}: nothing to resume (directory does not exist)")
+
+
+#: the run lock: DIR/.xval-run.lock, flock-ed by the ``xval run`` writing DIR (its pid inside)
+RUN_LOCK = ".xval-run.lock"
+#: errno values of a full disk / quota / file-size limit (ulimit -f)
+DISK_FULL_ERRNO = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def run_dir_used(out: Path) -> bool:
+    """Whether DIR holds anything but the run lock."""
+    try:
+        return any(p.name != RUN_LOCK for p in out.iterdir())
+    except FileNotFoundError:
+        return False
+
+
+def empty_dir(out: Path, keep=()) -> None:
+    """Remove everything in ``out`` but the names in ``keep``."""
+    for p in list(out.iterdir()):
+        if p.name in keep:
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=False)
+        else:
+            p.unlink(missing_ok=True)
+
+
+def lock_holder(fd: int) -> str:
+    """The pid written in a lock file ("?" where there is none)."""
+    try:
+        text = os.pread(fd, 64, 0).decode(errors="replace").strip()
+    except OSError:
+        text = ""
+    return text.split()[0] if text else "?"
+
+
+def lock_run(out: Path, wait: bool = False) -> int:
+    """Take the run lock of DIR ``out`` (created with DIR where missing); returns its fd.
+
+    The lock is an ``flock`` on DIR/:data:`RUN_LOCK`, held by this process until it exits
+    (the kernel releases it when the holder dies, whatever kills it), so a run directory
+    has one writer at a time. Writing this pid into the lock file is also the probe that
+    DIR is writable and its disk not full.
+
+    Raises:
+        BadInput: another live process holds it (``run DIR is being written by pid P``;
+            with ``wait`` this waits for it instead), or DIR cannot be written.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / RUN_LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise BadInput(f"--out {out}: cannot write ({e.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        pid = lock_holder(fd)
+        if not wait:
+            os.close(fd)
+            raise BadInput(f"run {out} is being written by pid {pid}") from None
+        print(f"xval: run {out} is being written by pid {pid}; waiting for it", file=sys.stderr, flush=True)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {os.uname().nodename}\n".encode(), 0)
+        os.fsync(fd)
+        probe = out / f".xval-probe-{os.getpid()}"
+        with open(probe, "wb") as fh:  # a new file's first block: a full disk refuses it
+            fh.write(b"\0" * 65536)
+            fh.flush()
+            os.fsync(fh.fileno())
+        probe.unlink()
+    except OSError as e:
+        (out / f".xval-probe-{os.getpid()}").unlink(missing_ok=True)
+        os.close(fd)
+        raise BadInput(f"--out {out}: cannot write ({e.strerror}); nothing run") from None
+    return fd
+
+
+def disk_full(e: BaseException) -> bool:
+    """Whether ``e`` (or what caused it) is a full disk, a quota or a file-size limit.
+
+    h5py reports HDF5's failed write as an OSError without errno, naming it in the text."""
+    seen = 0
+    while e is not None and seen < 8:
+        if isinstance(e, (OSError, RuntimeError)) and getattr(e, "errno", None) in DISK_FULL_ERRNO:
+            return True
+        text = str(e)
+        if any(f"errno = {n}," in text or os.strerror(n) in text for n in DISK_FULL_ERRNO):
+            return True
+        e, seen = (e.__cause__ or e.__context__), seen + 1
+    return False
+
+
+def watch_parent() -> None:
+    """Stop this run when the ``xval sweep`` (or Dask worker) that started it dies.
+
+    ``xval sweep`` starts each job in its own session (its SIGINT must not reach the
+    others) with ``XVAL_PARENT_PID``; a sweep killed by SIGKILL would leave the job
+    running as an orphan. Design: a watchdog thread on the parent pid rather than
+    ``prctl(PR_SET_PDEATHSIG)``: the death signal follows the parent *thread* that
+    forked (a Dask worker's pool thread may end before the process), a ``preexec_fn``
+    is unsafe in a threaded parent (a Dask worker), and the watchdog can stop the job's
+    whole session (an MD engine's driver subprocess too) with SIGINT, as the sweep does
+    (the run checkpoints: resumable), then SIGKILL after the sweep's grace time. A
+    parent that died before this runs is seen at once (getppid differs).
+    """
+    want = os.environ.get("XVAL_PARENT_PID")
+    if not want or not want.isdigit():
+        return
+    import signal
+    import threading
+    import time
+    grace = float(os.environ.get("XVAL_PARENT_GRACE_S", "120"))
+
+    def watch():
+        while os.getppid() == int(want):
+            time.sleep(0.2)
+        print(f"xval: the parent process {want} is gone: stopping this run (resumable)",
+              file=sys.stderr, flush=True)
+        try:
+            os.killpg(os.getpgrp(), signal.SIGINT)
+        except OSError:
+            os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(grace)
+        try:
+            os.killpg(os.getpgrp(), signal.SIGKILL)
+        except OSError:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="xval-parent-watch", daemon=True).start()
 
 
 def check_engine(scene, engine: str, options: RunOptions):
@@ -116,7 +260,14 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     from compare.analysis import summarize
     import time
     t_an = time.perf_counter()
-    summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
+    try:
+        summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
+    except (KeyError, OSError) as e:  # h5py: a trajectory damaged by an earlier failed write
+        if isinstance(e, OSError) and disk_full(e) or "Unable to" not in str(e):
+            raise
+        from .trajectory import TrajectoryError
+        raise TrajectoryError(f"{out / 'trajectory.h5'}: damaged, cannot be analysed ({e}); "
+                              "--force starts over") from None
     # the cost split: compression_time_s, wall_time_s (shear) and this (analysis) [s]
     summary["analysis_time_s"] = time.perf_counter() - t_an
     summary["compression"] = dict(getattr(result, "compression", None) or {})
@@ -140,7 +291,19 @@ def _test_fail_hook(out: Path) -> None:
 # --------------------------------------------------------------------------
 
 def cmd_run(args) -> int:
-    """``xval run``: one scene, one engine; bad input exits 2 before DIR is touched."""
+    """``xval run``: one scene, one engine; bad input exits 2 before DIR is touched.
+
+    DIR is locked (:func:`lock_run`) for the whole run; the lock goes with this process
+    (or at the end of this call, for callers in-process)."""
+    held: list[int] = []
+    try:
+        return _cmd_run(args, held)
+    finally:
+        for fd in held:
+            os.close(fd)
+
+
+def _cmd_run(args, held: list) -> int:
     scene = load_scene(args.scene, args.set or [])
     out = Path(args.out)
     if args.mpi < 1:
@@ -149,8 +312,16 @@ def cmd_run(args) -> int:
     from .compression_store import resolve_cache_dir
     opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet,
                       compression_cache=resolve_cache_dir(getattr(args, "compression_cache", None)))
+    watch_parent()  # a job of a sweep: stopped when the sweep dies
+    # the run lock first where DIR exists (an orphan writing it: refuse or wait), so the
+    # resume check reads a run no one else is writing; a missing DIR is made and locked
+    # after the input checks (bad input never touches DIR)
+    lock = None
+    if out.is_dir():
+        lock = lock_run(out, wait=getattr(args, "wait", False))
+        held.append(lock)
     # --resume: the run's scene, or the run extended (run.strain grows; xval.extend)
-    extend = (args.resume and not args.force and out.is_dir()
+    extend = (args.resume and not args.force and out.is_dir() and run_dir_used(out)
               and _resume_plan(out, scene, args.engine) == "extend")
     if not extend:
         prepare_out(out, args.resume, args.force, dry=True)
@@ -164,12 +335,30 @@ def cmd_run(args) -> int:
             raise e from None
         raise SceneError(locate_error(str(e), Path(args.scene), text, args.set or [])) from None
     warn(warnings)
-    if extend:
-        from .extend import extend_scene
-        summary = extend_scene(out, scene, args.engine, opts)
-    else:
-        prepare_out(out, args.resume, args.force)
-        summary = run_scene(scene, args.engine, out, opts)
+    if lock is None:
+        lock = lock_run(out, wait=getattr(args, "wait", False))
+        held.append(lock)
+        prepare_out(out, args.resume, args.force, dry=True)  # made meanwhile by another run?
+    try:
+        if extend:
+            from .extend import extend_scene
+            summary = extend_scene(out, scene, args.engine, opts)
+        else:
+            prepare_out(out, args.resume, args.force)
+            summary = run_scene(scene, args.engine, out, opts)
+    except (OSError, RuntimeError) as e:
+        from .trajectory import TrajectoryError
+        if isinstance(e, TrajectoryError) and "damaged" in str(e):
+            raise BadInput(str(e)) from None
+        if not disk_full(e):
+            raise
+        msg = (f"--out {out}: the disk is full ({getattr(e, 'strerror', None) or e}); the run "
+               "stopped, what it wrote is kept: free space, then continue with --resume")
+        from . import trajectory
+        if trajectory._FAILED_FILES:  # HDF5 tearing down a file whose writes failed can crash
+            print(f"xval: error: {msg}", file=sys.stderr, flush=True)
+            os._exit(EXIT_BAD_INPUT)
+        raise BadInput(msg) from None
     if not args.quiet:
         print(summary_line(summary))
     return EXIT_OK
@@ -221,7 +410,16 @@ def fmt_value(v, err=_NO_ERR, digits=4):
 
 
 def summary_line(s: dict) -> str:
-    """The one line ``xval run`` prints: mu, phi, z, I* with their errors, wall time."""
-    return (f"{s['engine']}: mu = {fmt_value(s.get('mu'), s.get('mu_err'))}, "
-            f"phi = {fmt_value(s.get('phi'), s.get('phi_err'))}, z = {fmt_value(s.get('z'), s.get('z_err'))}, "
+    """What ``xval run`` prints: mu, phi, z_window, I* with their errors and the wall time;
+    a run that found no steady state says so, with the strain that should make it steady
+    (twice its own, compare.next_step)."""
+    line = (f"{s['engine']}: mu = {fmt_value(s.get('mu'), s.get('mu_err'))}, "
+            f"phi = {fmt_value(s.get('phi'), s.get('phi_err'))}, "
+            f"z_window = {fmt_value(s.get('z_window'), s.get('z_window_err'))}, "
             f"I* = {fmt_value(s.get('I_center'), s.get('I_center_err'))}, wall time {s.get('wall_time_s', 0):.1f} s")
+    if s.get("steady") is False:
+        strain = float(s.get("strain") or 0.0)
+        line += (f"\n{s['engine']}: not steady at strain {strain:.3g} (no stationary start in the first "
+                 f"half of its series): rerun or extend it to strain {2 * strain:.3g} "
+                 f"(xval run ... --resume --set run.strain={2 * strain:.3g})")
+    return line

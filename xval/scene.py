@@ -192,11 +192,18 @@ class Compression:
             it: MD over consecutive windows of steps, NSCD at every step of
             0.01 s [1/s, -].
         max_time (float): longest compression [s].
+        settle_inertial_number (float | None): the inertial number whose shear
+            flow sets the settle rule's kinetic-energy scale, v(h) the wall speed
+            at it (:func:`xval.settle.settle_speed_coefficient`); default the
+            run's own I_e. Given, the compressed packing no longer depends on
+            the run's I_e, so the inertial numbers of a sweep share one stored
+            compression (xval.compression_store) [-].
     """
     pressure: float | None = _opt(None, "compaction stress [Pa]")
     max_wall_speed: float | None = _opt(None, "cap on the top wall speed [m/s]")
     settle_tolerance: float = _opt(1e-3, "relative change of h per unit time [1/s] and translational KE / (M v(h)^2 / 2) [-]")
     max_time: float = _opt(5.0, "longest compression [s]")
+    settle_inertial_number: float | None = _opt(None, "I of the settle rule's KE scale [-]; default the run's I_e")
 
     def validate(self):
         if self.pressure is not None and self.pressure <= 0:
@@ -207,6 +214,8 @@ class Compression:
             raise SceneError("compression.settle_tolerance: must be > 0")
         if self.max_time <= 0:
             raise SceneError("compression.max_time: must be > 0")
+        if self.settle_inertial_number is not None and self.settle_inertial_number <= 0:
+            raise SceneError("compression.settle_inertial_number: must be > 0")
 
 
 @dataclass(frozen=True)
@@ -777,8 +786,12 @@ def read_toml_file(path: Path, what: str = "scene file",
         text = path.read_text()
     except FileNotFoundError:
         raise error(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, not a {what}") from None
     except OSError as e:
         raise error(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a text (UTF-8) {what}") from None
     try:
         return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -49,7 +49,11 @@ is not complete unless ``allow_incomplete=True``.
 """
 from __future__ import annotations
 
+import errno
+import functools
 import json
+import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,6 +160,45 @@ def _extendable(group: h5py.Group, name: str, tail: tuple[int, ...], dtype=np.fl
     return ds
 
 
+class DiskFull(OSError):
+    """A trajectory write failed for a full disk, a quota or a file-size limit (errno ENOSPC,
+    EDQUOT or EFBIG): the run stops; the trajectory up to its last checkpoint is resumable."""
+
+
+#: errno values of a full disk / quota / file-size limit
+_DISK_FULL_ERRNO = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+#: files whose writes failed: kept open, never flushed again (HDF5 crashes tearing them down)
+_FAILED_FILES: list = []
+
+
+def is_disk_full(e: BaseException) -> bool:
+    """Whether ``e`` is a full disk / quota / file-size limit (h5py names HDF5's errno in
+    the text of an OSError or RuntimeError)."""
+    if isinstance(e, OSError) and e.errno in _DISK_FULL_ERRNO:
+        return True
+    text = str(e)
+    return any(f"errno = {n}," in text or os.strerror(n) in text for n in _DISK_FULL_ERRNO)
+
+
+def _disk_guard(method):
+    """A writer method that turns a full disk into :class:`DiskFull`, once, and leaves the
+    file alone afterwards (no flush on close)."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        if self._failed:
+            raise DiskFull(errno.ENOSPC, f"{self.path}: an earlier write failed (disk full)")
+        try:
+            return method(self, *args, **kwargs)
+        except (OSError, RuntimeError) as e:
+            if isinstance(e, DiskFull) or not is_disk_full(e):
+                raise
+            self._failed = True
+            _FAILED_FILES.append(self.f)
+            m = re.search(r"error message = '([^']*)'", str(e))
+            raise DiskFull(errno.ENOSPC, f"{self.path}: write failed ({m.group(1) if m else e})") from None
+    return wrapper
+
+
 class TrajectoryWriter:
     """Write one run's trajectory incrementally.
 
@@ -167,6 +210,8 @@ class TrajectoryWriter:
 
     def __init__(self, f: h5py.File):
         self.f = f
+        self.path = f.filename
+        self._failed = False
         self._series_names: list[str] | None = None
         self._cols: dict[str, _Column] = {}
 
@@ -264,8 +309,22 @@ class TrajectoryWriter:
         """Reopen for appending after a checkpoint: keep ``n_frames`` frames and
         ``n_series`` series rows (those the checkpoint saw), drop anything later;
         likewise the first ``tables[name]`` rows of each engine table named (a
-        table not in the file is created by its next :meth:`write_table`)."""
-        f = h5py.File(path, "r+")
+        table not in the file is created by its next :meth:`write_table`).
+
+        A file cut short by a write that failed (a full disk: HDF5 says ``truncated
+        file: eof = A ... stored_eof = B``) is padded back to its stored end first; what
+        the checkpoint kept lies before the failed write."""
+        try:
+            f = h5py.File(path, "r+")
+        except OSError as e:
+            m = re.search(r"truncated file: eof = (\d+),.*stored_eof = (\d+)", str(e))
+            if not m or int(m.group(2)) <= int(m.group(1)):
+                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e}); --force starts over") from None
+            os.truncate(path, int(m.group(2)))
+            try:
+                f = h5py.File(path, "r+")
+            except OSError as e2:
+                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e2}); --force starts over") from None
         x = f["xval"]
         if n_frames > x.attrs["n_frames"] or n_series > x.attrs["n_series"]:
             f.close()
@@ -318,6 +377,7 @@ class TrajectoryWriter:
         return int(self.f["xval"].attrs["n_series"])
 
     # ---- frames -------------------------------------------------------
+    @_disk_guard
     def write_frame(self, *, step: int, time: float, strain: float, stage: int,
                     position: np.ndarray, velocity: np.ndarray, angular_velocity: np.ndarray,
                     bottom_shift, top_shift, bottom_velocity, top_velocity,
@@ -358,6 +418,7 @@ class TrajectoryWriter:
         f.flush()
 
     # ---- time series --------------------------------------------------
+    @_disk_guard
     def write_series(self, step: np.ndarray, time: np.ndarray, flush: bool = True,
                      **columns: np.ndarray) -> None:
         """Append rows of time series (all columns the same length; the set of
@@ -389,6 +450,7 @@ class TrajectoryWriter:
         """Rows of the engine table ``/name`` (0 if it does not exist yet)."""
         return int(self.f[name].attrs["n_rows"]) if name in self.f else 0
 
+    @_disk_guard
     def write_table(self, name: str, step: np.ndarray, time: np.ndarray,
                     units: dict[str, str] | None = None, **columns: np.ndarray) -> None:
         """Append rows to the engine table ``/name`` (step, time and columns of
@@ -418,12 +480,14 @@ class TrajectoryWriter:
         _set_attr(g, "n_rows", int(g.attrs["n_rows"]) + len(step))
         self.f.flush()
 
+    @_disk_guard
     def set_attrs(self, **attrs: Any) -> None:
         """Extra run information stored as JSON under /xval (e.g. h0, wall speed)."""
         for k, v in attrs.items():
             _set_attr(self.f["xval"], k, json.dumps(v))
         self.f.flush()
 
+    @_disk_guard
     def finish(self) -> None:
         """Mark the file complete and close it."""
         _set_attr(self.f["xval"], "complete", True)
@@ -432,6 +496,8 @@ class TrajectoryWriter:
 
     def close(self) -> None:
         """Close without marking complete (interrupted run)."""
+        if self._failed:  # a write failed (disk full): closing would write again
+            return
         if self.f.id.valid:
             self.f.flush()
             self.f.close()
@@ -640,12 +706,26 @@ def open_trajectory(path: str | Path, allow_incomplete: bool = False) -> Traject
 
 def write_profiles(path: str | Path, profiles: dict[str, np.ndarray],
                    attrs: dict[str, Any] | None = None) -> None:
-    """Store steady-state profiles under /profiles (replacing any there)."""
-    with h5py.File(path, "r+") as f:
-        p = f["profiles"]
-        for k in list(p.keys()):
-            del p[k]
-        for k, v in profiles.items():
-            p.create_dataset(k, data=np.asarray(v, np.float64))
-        for k, v in (attrs or {}).items():
-            p.attrs[k] = json.dumps(v)
+    """Store steady-state profiles under /profiles (replacing any there); a full disk
+    raises :class:`DiskFull` (the file is left alone afterwards)."""
+    f = h5py.File(path, "r+")
+    try:
+        _write_profiles(f, profiles, attrs)
+    except (OSError, RuntimeError) as e:
+        if isinstance(e, DiskFull) or not is_disk_full(e):
+            f.close()
+            raise
+        _FAILED_FILES.append(f)
+        raise DiskFull(errno.ENOSPC, f"{path}: write failed (profiles; disk full)") from None
+    f.close()
+
+
+def _write_profiles(f, profiles, attrs) -> None:
+    p = f["profiles"]
+    for k in list(p.keys()):
+        del p[k]
+    for k, v in profiles.items():
+        p.create_dataset(k, data=np.asarray(v, np.float64))
+    for k, v in (attrs or {}).items():
+        p.attrs[k] = json.dumps(v)
+    f.flush()

@@ -18,7 +18,8 @@ from collections import deque
 from pathlib import Path
 
 from ..engine_api import atomic_write_text
-from ..runner import NotAvailable, warn
+from ..runner import RUN_LOCK, NotAvailable, lock_holder, run_dir_used, warn
+from ..scene import SceneError, load_scene
 from .index import INDEX, PARTIAL_INDEX, TABLE, _iso, build_index, plan_modes, prepare_dir, write_table
 from .plan import RunSpec, Sweep, _bad
 from .progress import SweepProgress, tail
@@ -37,15 +38,24 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
     exists (every executor: the sweep writes it on Ctrl-C), giving the child
     STOP_GRACE_S to checkpoint before SIGKILL. Picklable in and out (Dask).
 
+    The child is started in its own session (the sweep's SIGINT must not reach it
+    directly) with ``XVAL_PARENT_PID``: it stops itself when this process dies
+    (:func:`xval.runner.watch_parent`). Before it starts, this waits while another
+    process (an orphan of a killed sweep or worker) holds the run's lock, then decides
+    the mode from what DIR holds now (:func:`_mode_now`): a result that is complete and
+    of this scene is verified and reported done without running; a retried task (Dask,
+    after a worker was lost) resumes instead of starting over.
+
     Args:
         job: ``id, engine, run_dir, scene_file, log_file, mode ("fresh"|"resume"|"force"),
-            mpi, cores, stop_file, session, attempt``.
+            mpi, cores, stop_file, session, attempt, hashes`` (and ``scheduler`` on Dask).
         stop_event: set by the local pool on Ctrl-C.
         kill_event: set on a third Ctrl-C: SIGKILL at once.
 
     Returns:
-        dict: ``id, status ("done"|"failed"|"interrupted"), rc, wall_s [s], started, ended,
-        diagnostic, host``.
+        dict: ``id, status ("done"|"failed"|"interrupted"|"not_started"), rc, wall_s [s],
+        started, ended, diagnostic, host, worker, mode, tries`` (``tries``: the attempts of
+        this session, a Dask retry included; ``verified``: done without running).
     """
     stop_file = Path(job["stop_file"])
 
@@ -53,32 +63,49 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
         return (stop_event is not None and stop_event.is_set()) or stop_file.exists()
 
     res = {"id": job["id"], "rc": None, "wall_s": None, "started": None, "ended": None,
-           "diagnostic": None, "host": os.uname().nodename}
+           "diagnostic": None, "host": os.uname().nodename, "worker": _dask_worker(),
+           "mode": job["mode"], "tries": 1}
     if stopping():
         return {**res, "status": "not_started"}
-    cmd = [sys.executable, "-m", "xval.cli", "run", job["scene_file"], "--engine", job["engine"],
-           "--out", job["run_dir"]]
-    if job["mode"] == "resume":
-        cmd.append("--resume")
-    elif job["mode"] == "force":
-        cmd.append("--force")
-    if job["mpi"] > 1:
-        cmd += ["--mpi", str(job["mpi"])]
-    env = dict(os.environ)
-    threads = str(job["cores"] if job["engine"] == "nscd" else 1)
-    env.update({"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                "PYTHONUNBUFFERED": "1",
-                # the sweep stops its jobs by SIGINT: they must handle it even when this
-                # process inherited SIGINT ignored (a background job of a non-interactive shell)
-                "XVAL_HANDLE_SIGINT": "1"})
     log = Path(job["log_file"])
     log.parent.mkdir(parents=True, exist_ok=True)
+    tries = _session_attempts(log, job["session"]) + 1
+    res["tries"] = tries
     t0 = time.time()
     res["started"] = _iso(t0)
-    sent = None
     with open(log, "a") as fh:
-        fh.write(f"\n# xval sweep {job['session']} attempt {job['attempt']} {res['started']} "
-                 f"mode {job['mode']}: {shlex.join(cmd)}\n")
+        fh.write(f"\n# xval sweep {job['session']} attempt {job['attempt']} try {tries} {res['started']} "
+                 f"on {res['worker'] or res['host']}\n")
+        fh.flush()
+        holder = _wait_unlocked(Path(job["run_dir"]), stopping, fh)
+        if holder is not None and stopping():
+            return {**res, "status": "not_started"}
+        mode = _mode_now(job, retry=tries > 1 or holder is not None)
+        res["mode"] = mode
+        if mode == "verified":
+            t1 = time.time()
+            fh.write(f"# xval sweep {job['session']} verified: {job['run_dir']} holds the complete "
+                     "result of this scene; not run again\n")
+            return {**res, "status": "done", "rc": 0, "wall_s": 0.0, "ended": _iso(t1), "verified": True}
+        cmd = [sys.executable, "-m", "xval.cli", "run", job["scene_file"], "--engine", job["engine"],
+               "--out", job["run_dir"]]
+        if mode == "resume":
+            cmd.append("--resume")
+        elif mode == "force":
+            cmd.append("--force")
+        if job["mpi"] > 1:
+            cmd += ["--mpi", str(job["mpi"])]
+        env = dict(os.environ)
+        threads = str(job["cores"] if job["engine"] == "nscd" else 1)
+        env.update({"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                    "PYTHONUNBUFFERED": "1",
+                    # the sweep stops its jobs by SIGINT: they must handle it even when this
+                    # process inherited SIGINT ignored (a background job of a non-interactive shell)
+                    "XVAL_HANDLE_SIGINT": "1",
+                    # the job stops itself if this process dies (xval.runner.watch_parent)
+                    "XVAL_PARENT_PID": str(os.getpid()), "XVAL_PARENT_GRACE_S": str(STOP_GRACE_S)})
+        sent = None
+        fh.write(f"# xval sweep {job['session']} mode {mode}: {shlex.join(cmd)}\n")
         fh.flush()
         p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                              env=env, start_new_session=True)
@@ -105,6 +132,85 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
         res["status"] = "failed"
         res["diagnostic"] = _diagnostic(log, rc)
     return res
+
+
+def _dask_worker() -> str | None:
+    """The address of the Dask worker running this (None outside one)."""
+    if "distributed" not in sys.modules:
+        return None
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except Exception:  # not in a worker
+        return None
+
+
+def _session_attempts(log: Path, session: str) -> int:
+    """How many times this session started the job before (its headers in the log)."""
+    try:
+        with open(log, "rb") as fh:
+            return fh.read().decode(errors="replace").count(f"# xval sweep {session} attempt ")
+    except OSError:
+        return 0
+
+
+def _wait_unlocked(run_dir: Path, stopping, fh) -> str | None:
+    """Wait while another process holds the run lock of ``run_dir``; its pid, None if free.
+
+    Only looks (flock and release): the ``xval run`` takes the lock itself."""
+    f = run_dir / RUN_LOCK
+    if not f.exists():
+        return None
+    try:
+        fd = os.open(f, os.O_RDONLY)
+    except OSError:
+        return None
+    holder = None
+    try:
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+                return holder
+            except BlockingIOError:
+                if holder is None:
+                    holder = lock_holder(fd)
+                    fh.write(f"# run {run_dir} is being written by pid {holder} (an orphan of a killed "
+                             "sweep or worker?); waiting for it to stop\n")
+                    fh.flush()
+                if stopping():
+                    return holder
+                time.sleep(0.2)
+    finally:
+        os.close(fd)  # releases the probe lock
+
+
+def _mode_now(job: dict, retry: bool) -> str:
+    """The mode from what the run directory holds now (another process may have written
+    it since the sweep planned it): "verified" (its complete result of this scene),
+    "fresh", "resume" (a partial run of this scene: a retry never starts it over) or
+    "force"."""
+    d = Path(job["run_dir"])
+    want = job.get("hashes") or {}
+    summ = d / "summary.json"
+    if summ.exists():
+        try:
+            s = json.loads(summ.read_text())
+        except (OSError, ValueError):
+            s = {}
+        if want and s.get("engine") == job["engine"] and all(s.get(k) == v for k, v in want.items()):
+            return "verified"
+        return "force"  # a stale result
+    if not run_dir_used(d):
+        return "fresh"
+    if job["mode"] == "force" and not retry:
+        return "force"
+    try:
+        sc = load_scene(d / "scene.toml")
+        same = (sc.scene_hash() == want.get("scene_hash")
+                and sc.engine_hash(job["engine"]) == want.get("engine_hash"))
+    except (SceneError, OSError):
+        same = False
+    return "resume" if same else "force"
 
 
 def _signal_group(p: subprocess.Popen, sig) -> None:
@@ -186,20 +292,27 @@ def _connect_dask(address: str):
 
 def _dask_pool(jobs: list[tuple[RunSpec, dict]], client, on_start, on_done, progress,
                stop_event: threading.Event, stop_file: Path, say) -> None:
-    """Submit every job to a Dask scheduler; ``cores`` is a worker resource where declared."""
+    """Submit every job to a Dask scheduler; ``cores`` is a worker resource where declared.
+
+    A job counts as running once it has started on a worker (its header in its log), not
+    at submission; a finished future is released at once, so losing a worker never makes
+    Dask recompute a finished run (a retried one resumes: :func:`run_job`)."""
     from distributed import wait
     try:
+        scheduler = getattr(client.scheduler, "address", None)
         workers = client.scheduler_info().get("workers", {})
         use_res = bool(workers) and all("cores" in (w.get("resources") or {}) for w in workers.values())
         if not use_res and any(r.cores > 1 for r, _ in jobs):
             say("sweep: the Dask workers declare no 'cores' resource: each job takes one worker thread; "
                 "start workers with --resources cores=N so jobs of several threads / ranks fit")
         futs = {}
+        waiting = {}  # submitted, not yet started on a worker: id -> (r, job)
         for r, job in jobs:
+            job["scheduler"] = scheduler
             kw = {"resources": {"cores": r.cores}} if use_res else {}
             f = client.submit(run_job, job, key=f"xval-sweep-{job['session']}-{r.id}", pure=False, **kw)
             futs[f] = (r, job)
-            on_start(r, job)
+            waiting[r.id] = (r, job, _session_attempts(Path(job["log_file"]), job["session"]))
         left = set(futs)
         stopped = False
         while left:
@@ -208,14 +321,26 @@ def _dask_pool(jobs: list[tuple[RunSpec, dict]], client, on_start, on_done, prog
             except TimeoutError:  # nothing finished in this second
                 done = set()
             left = set(left)
+            for rid, (r, job, n0) in list(waiting.items()):
+                if _session_attempts(Path(job["log_file"]), job["session"]) > n0:
+                    del waiting[rid]
+                    on_start(r, job)
             for f in done:
-                r, job = futs[f]
+                r, job = futs.pop(f)
                 if f.status == "finished":
                     res = f.result()
                 else:
                     exc = f.exception() if f.status == "error" else f.status
                     res = {"id": r.id, "status": "interrupted" if stopped else "failed", "rc": None,
                            "wall_s": None, "diagnostic": f"dask: {exc!r}"}
+                f.release()
+                res.setdefault("scheduler", scheduler)
+                if r.id in waiting:  # finished before its start was seen
+                    del waiting[r.id]
+                    if res.get("status") != "not_started":
+                        on_start(r, job)
+                    else:
+                        r.state["attempts"] += 1  # on_done takes the not-started attempt back
                 on_done(r, res)
             progress.update([futs[f][0] for f in left if futs[f][0].state.get("status") == "running"])
             if stop_event.is_set() and not stopped:
@@ -239,40 +364,61 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, dask: str | None = None, fo
     """
     out = Path(out).resolve()
     warn(sweep.warnings)
-    if force and (out / ".sweep" / "lock").exists():  # never remove a DIR a sweep is running on
-        with open(out / ".sweep" / "lock") as fh:
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise _bad(f"--out {out}: another xval sweep is running on it") from None
+    prepare_dir(out, sweep, force, dry=True)  # refusals before anything is written
     client = _connect_dask(dask) if dask else None  # an unreachable scheduler: nothing written
     try:
-        prev = prepare_dir(out, sweep, force)
+        lock = _lock_sweep(out)
     except BaseException:
         if client is not None:
             client.close()
         raise
-    out.mkdir(parents=True, exist_ok=True)
-    meta = out / ".sweep"
-    meta.mkdir(exist_ok=True)
-    lock = open(meta / "lock", "w")
     try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        if client is not None:
-            client.close()
-        raise _bad(f"--out {out}: another xval sweep is running on it") from None
-    try:
+        try:
+            # under the lock: checked again (another sweep may have changed DIR meanwhile);
+            # --force empties DIR but its .sweep/lock, and each run only once its writer is gone
+            prev = prepare_dir(out, sweep, force)
+        except BaseException:
+            if client is not None:
+                client.close()
+            raise
         return _run_locked(sweep, out, prev, workers, dask, client, quiet)
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        os.close(lock)
+
+
+def _lock_sweep(out: Path) -> int:
+    """Take DIR/.sweep/lock (flock: released by the kernel when this process dies); its fd.
+
+    Taken before anything in DIR is removed or written but the lock file itself; another
+    sweep holding it: one line, exit 2."""
+    meta = out / ".sweep"
+    try:
+        meta.mkdir(parents=True, exist_ok=True)
+        fd = os.open(meta / "lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise _bad(f"--out {out}: cannot write ({e.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        pid = lock_holder(fd)
+        os.close(fd)
+        raise _bad(f"--out {out}: another xval sweep (pid {pid}) is running on it") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {os.uname().nodename}\n".encode(), 0)
+    except OSError as e:
+        os.close(fd)
+        raise _bad(f"--out {out}: cannot write ({e.strerror})") from None
+    return fd
 
 
 def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: str | None,
                 client, quiet: bool) -> int:
     session = uuid.uuid4().hex[:12]
     stop_file = out / ".sweep" / f"stop-{session}"
+    for old_stop in (out / ".sweep").glob("stop-*"):  # of earlier sessions: stale (we hold the lock)
+        old_stop.unlink(missing_ok=True)
     if not (out / "sweep.toml").exists():
         atomic_write_text(out / "sweep.toml", sweep.text)
     plan_modes(sweep, out, prev)
@@ -288,7 +434,7 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
                          "scene_file": str(scene_file), "log_file": str(jobs_dir / f"{r.id}.log"),
                          "mode": r.state["mode"], "mpi": r.mpi, "cores": r.cores,
                          "stop_file": str(stop_file), "session": session,
-                         "attempt": r.state["attempts"] + 1}))
+                         "attempt": r.state["attempts"] + 1, "hashes": r.hashes()}))
     # the dir must not look complete while this runs
     (out / INDEX).unlink(missing_ok=True)
     lock_w = threading.Lock()
@@ -307,17 +453,24 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
     progress.say(f"sweep {sweep.name}: {len(sweep.runs)} runs, {skipped} complete, {len(jobs)} to run "
                  f"({'dask ' + dask if dask else f'{workers} cores'}) -> {out}")
 
-    def on_start(r, job):
-        r.state.update(status="running", mode=job["mode"], diagnostic=None)
+    def on_start(r, job):  # recorded when it starts (the index is true after a kill -9)
+        r.state["attempts"] += 1
+        r.state.update(status="running", mode=job["mode"], diagnostic=None, started=_iso(time.time()),
+                       ended=None, host=None, worker=None, scheduler=job.get("scheduler"))
+        write_partial()
 
     def on_done(r, res):
         st = res["status"]
         if st == "not_started":
+            r.state["attempts"] -= 1
             r.state["status"] = "pending"
+            write_partial()
             return
-        r.state["attempts"] += 1
-        r.state.update(wall_s=res.get("wall_s"), started=res.get("started"), ended=res.get("ended"),
-                       host=res.get("host"), diagnostic=res.get("diagnostic"))
+        r.state["attempts"] += max(0, int(res.get("tries") or 1) - 1)  # Dask retried it
+        r.state.update(wall_s=res.get("wall_s"), started=res.get("started") or r.state.get("started"),
+                       ended=res.get("ended"), host=res.get("host"), worker=res.get("worker"),
+                       scheduler=res.get("scheduler", r.state.get("scheduler")),
+                       diagnostic=res.get("diagnostic"), mode=res.get("mode") or r.state.get("mode"))
         if st == "done":
             try:
                 s = json.loads((out / r.id / "summary.json").read_text())
@@ -370,6 +523,7 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
             if r.state["status"] == "running":
                 r.state["status"] = "interrupted"
         progress.end()
+    stop_file.unlink(missing_ok=True)  # every job has returned: none still looks for it
     if stop_event.is_set():
         write_partial()
         idx = build_index(sweep, out, session, complete_pass=False)
@@ -381,7 +535,6 @@ def _run_locked(sweep: Sweep, out: Path, prev: dict | None, workers: int, dask: 
     write_table(sweep, out, idx)
     atomic_write_text(out / INDEX, json.dumps(idx, indent=1) + "\n")
     (out / PARTIAL_INDEX).unlink(missing_ok=True)
-    stop_file.unlink(missing_ok=True)
     n = len(sweep.runs)
     if idx["failed"]:
         print(f"xval: sweep {sweep.name}: {idx['counts']['done']}/{n} done, {len(idx['failed'])} failed: "

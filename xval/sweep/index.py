@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..engine_api import atomic_write_text
 from ..scene import SceneError, load_scene
-from .plan import FORMAT, RunSpec, Sweep, _bad, _scalar
+from .plan import FORMAT, RunSpec, Sweep, SweepError, _bad, _scalar
 
 __all__ = ["INDEX", "PARTIAL_INDEX", "TABLE", "prepare_dir", "plan_modes", "build_index", "write_table"]
 
@@ -39,26 +39,78 @@ def _read_index(out: Path) -> dict | None:
 def prepare_dir(out: Path, sweep: Sweep, force: bool, dry: bool = False) -> dict | None:
     """Check DIR against this sweep; returns the previous index (None if new).
 
-    A DIR made by another sweep definition is refused (exit 2); ``force`` removes a
-    sweep directory and starts over (a directory that is not one is never removed).
+    A DIR made by another sweep definition is refused (exit 2); ``force`` (not ``dry``:
+    the caller holds DIR/.sweep/lock) empties a sweep directory but that lock file, each
+    run directory only once no process writes it (:func:`_remove_runs`), and starts over
+    (a directory that is not a sweep directory is never removed).
     """
     if not out.exists():
         return None
     if not out.is_dir():
         raise _bad(f"--out {out}: exists and is not a directory")
-    prev = _read_index(out) if (out / INDEX).exists() or (out / PARTIAL_INDEX).exists() else None
-    is_sweep = prev is not None or (out / "sweep.toml").exists()
+    prev = None
+    if (out / INDEX).exists() or (out / PARTIAL_INDEX).exists():
+        try:
+            prev = _read_index(out)
+        except SweepError:
+            if not force:
+                raise
+    is_sweep = prev is not None or (out / "sweep.toml").exists() or (out / ".sweep" / "lock").exists()
     if not is_sweep and any(out.iterdir()):
         raise _bad(f"--out {out}: exists and is not a sweep directory (no {INDEX}); use another --out")
     if force:
         if not dry:
-            shutil.rmtree(out)
+            _remove_runs(out)
+            for p in list(out.iterdir()):
+                if p.name == ".sweep":
+                    for q in list(p.iterdir()):
+                        if q.name != "lock":
+                            shutil.rmtree(q) if q.is_dir() else q.unlink(missing_ok=True)
+                elif p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink(missing_ok=True)
         return None
     if prev is not None and prev.get("fingerprint") != sweep.fingerprint:
         raise _bad(f"--out {out}: made by another sweep definition ({prev.get('sweep_file')}, "
                    f"fingerprint {prev.get('fingerprint')} != {sweep.fingerprint}); "
                    "use another --out, or --force to start over")
     return prev
+
+
+#: how long --force waits for a run's writer (an orphan of a killed sweep stopping) [s]
+FORCE_WAIT_S = 180.0
+
+
+def _remove_runs(out: Path) -> None:
+    """Remove every run directory of DIR, each with its run lock held (its writer gone)."""
+    import fcntl
+    import os
+    import sys
+    from ..runner import RUN_LOCK, lock_holder
+    for f in sorted(out.glob(f"*/*/*/{RUN_LOCK}")):
+        try:
+            fd = os.open(f, os.O_RDWR)
+        except FileNotFoundError:
+            continue
+        try:
+            t0, said = time.time(), False
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.time() - t0 > FORCE_WAIT_S:
+                        raise _bad(f"--force: run {f.parent} is being written by pid {lock_holder(fd)}; "
+                                   "nothing removed after it; stop it first") from None
+                    if not said:
+                        said = True
+                        print(f"xval: run {f.parent} is being written by pid {lock_holder(fd)}; "
+                              "waiting for it to stop", file=sys.stderr, flush=True)
+                    time.sleep(0.2)
+            shutil.rmtree(f.parent)
+        finally:
+            os.close(fd)
 
 
 def plan_modes(sweep: Sweep, out: Path, prev: dict | None) -> None:
@@ -68,7 +120,8 @@ def plan_modes(sweep: Sweep, out: Path, prev: dict | None) -> None:
         old = prev_runs.get(r.id, {})
         r.state = {"status": "pending", "attempts": int(old.get("attempts", 0)),
                    "wall_s": old.get("wall_s"), "diagnostic": None, "mode": None,
-                   "started": old.get("started"), "ended": old.get("ended"), "host": old.get("host")}
+                   "started": old.get("started"), "ended": old.get("ended"), "host": old.get("host"),
+                   "worker": old.get("worker"), "scheduler": old.get("scheduler")}
         d = out / r.id
         want = r.hashes()
         if not d.exists():
@@ -107,6 +160,7 @@ def _run_entry(r: RunSpec) -> dict:
          "mpi": r.mpi, "cores": r.cores, "status": st.get("status", "pending"),
          "attempts": st.get("attempts", 0), "mode": st.get("mode"), "wall_s": st.get("wall_s"),
          "started": st.get("started"), "ended": st.get("ended"), "host": st.get("host"),
+         "worker": st.get("worker"), "scheduler": st.get("scheduler"),
          "summary": f"{r.id}/summary.json" if st.get("status") == "done" else None,
          "diagnostic": st.get("diagnostic"), "log": f"jobs/{r.id}.log"}
     return e
@@ -114,7 +168,7 @@ def _run_entry(r: RunSpec) -> dict:
 
 def build_index(sweep: Sweep, out: Path, session: str, complete_pass: bool) -> dict:
     runs = [_run_entry(r) for r in sweep.runs]
-    counts = {k: 0 for k in ("done", "failed", "interrupted", "pending")}
+    counts = {k: 0 for k in ("done", "failed", "interrupted", "running", "pending")}
     for e in runs:
         counts[e["status"]] = counts.get(e["status"], 0) + 1
     groups: dict[tuple, dict] = {}

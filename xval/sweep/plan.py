@@ -249,6 +249,12 @@ def _load_sweep(path: Path, text: str, doc: dict, overrides, workers) -> Sweep:
             base = tomllib.loads(bp.read_text())
         except FileNotFoundError:
             raise _bad(f"{where}: sweep.base: scene file {bp} not found") from None
+        except IsADirectoryError:
+            raise _bad(f"{where}: sweep.base: {bp} is a directory, not a scene file") from None
+        except OSError as e:
+            raise _bad(f"{where}: sweep.base: {bp}: cannot read ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise _bad(f"{where}: sweep.base: {bp}: not a text (UTF-8) scene file") from None
         except tomllib.TOMLDecodeError as e:
             raise _bad(f"{where}: sweep.base: {bp}: malformed TOML: {e}") from None
     else:

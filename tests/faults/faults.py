@@ -1,0 +1,414 @@
+"""Fault cases (issue 26, item 6): single NSCD runs and pool sweeps under kill -9 and SIGINT
+at random moments, a full disk (``ulimit -f`` in the child), a damaged trajectory or
+checkpoint, two sweeps at once with and without ``--force``; each trial is classified.
+
+Every trial works on the tiniest scene (40 disks, strain 0.1) in its own folder and ends
+with the recovery a user would do (``xval run --resume``, or the same ``xval sweep``
+again); the result is then compared, bit for bit, with an uninterrupted run of the same
+scene (every trajectory dataset and every summary value but the timings).
+
+Outcomes of a trial (:data:`OUTCOMES`):
+
+* ``equal``: the recovered result is complete and bit for bit the uninterrupted one;
+* ``stopped``: the fault or the recovery stopped with exactly one ``xval:`` line on stderr,
+  no traceback, exit 2 (bad input: a second writer, a full disk, a damaged file), and
+  nothing claims to be complete;
+* ``lost``: a result that differs from the uninterrupted one, a complete result gone, a
+  traceback, or a crash (must be 0);
+* ``false_complete``: summary.json or a complete sweep.json where the run is not the
+  uninterrupted one (must be 0).
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import resource
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+PY = sys.executable
+OUTCOMES = ("equal", "stopped", "lost", "false_complete")
+
+SCENE = """[scene]
+name = "t"
+seed = 3
+[particles]
+n = 40
+d_min = 0.010
+d_max = 0.020
+[walls]
+roughness_ratio = 0.5
+spacing_factor = 1.7
+bottom = "counter"
+[geometry]
+length = 10
+height = 10
+[loading]
+pressure = 1e4
+inertial_number = 0.01
+[run]
+strain = 0.1
+"""
+
+SWEEP = """[sweep]
+name = "f"
+base = "scene.toml"
+engines = ["nscd"]
+replicas = 2
+"""
+
+#: summary values that differ between two uninterrupted runs (timings, the store record)
+VOLATILE = ("wall_time_s", "compression_time_s", "analysis_time_s", "compression")
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e.update({"XVAL_COMPRESSION_CACHE": "off", "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)})
+    return e
+
+
+def xval(args: list[str], cwd: Path, fsize_kb: int | None = None) -> subprocess.Popen:
+    """``python -m xval.cli ARGS`` in ``cwd`` (its own session: a signal reaches it alone);
+    ``fsize_kb``: RLIMIT_FSIZE of the child (``ulimit -f``: a disk that fills up)."""
+    def limit():
+        if fsize_kb is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize_kb * 1024, fsize_kb * 1024))
+    return subprocess.Popen([PY, "-m", "xval.cli", *args], cwd=cwd, env=env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=limit if fsize_kb is not None else None)
+
+
+def finish(p: subprocess.Popen, timeout: float = 300) -> tuple[int, str]:
+    try:
+        _, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        _, err = p.communicate()
+        return -999, err + "\n(timeout)"
+    return p.returncode, err
+
+
+def one_line(rc: int, err: str) -> bool:
+    """Exit 2 with exactly one ``xval:`` line and no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    xl = [ln for ln in lines if ln.startswith("xval: error:")]
+    return rc == 2 and len(xl) == 1 and "Traceback" not in err
+
+
+def work(root: Path) -> Path:
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "scene.toml").write_text(SCENE)
+    (root / "sweep.toml").write_text(SWEEP)
+    return root
+
+
+def references(root: Path) -> dict[int, Path]:
+    """Uninterrupted runs of seeds 3 and 4 (the sweep's two replicas), made once."""
+    work(root)
+    refs = {3: root / "ref3", 4: root / "ref4"}
+    ps = []
+    for seed, d in refs.items():
+        if not (d / "summary.json").exists():
+            ps.append(xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet",
+                            "--set", f"scene.seed={seed}"] + (["--force"] if d.exists() else []), root))
+    for p in ps:
+        rc, err = finish(p)
+        assert rc == 0, err
+    return refs
+
+
+def _datasets(path: Path) -> dict:
+    import h5py
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+def same_result(d: Path, ref: Path) -> str | None:
+    """None when run ``d`` is complete and bit for bit ``ref``; else what differs."""
+    try:
+        a = json.loads((d / "summary.json").read_text())
+    except (OSError, ValueError) as e:
+        return f"no summary ({e})"
+    b = json.loads((ref / "summary.json").read_text())
+    diff = [k for k in set(a) | set(b) if k not in VOLATILE and a.get(k) != b.get(k)
+            and not (isinstance(a.get(k), float) and isinstance(b.get(k), float)
+                     and np.isnan(a[k]) and np.isnan(b[k]))]
+    if diff:
+        return f"summary differs: {sorted(diff)[:5]}"
+    try:
+        da, db = _datasets(d / "trajectory.h5"), _datasets(ref / "trajectory.h5")
+    except OSError as e:
+        return f"trajectory unreadable ({e})"
+    if set(da) != set(db):
+        return f"datasets differ: {sorted(set(da) ^ set(db))[:5]}"
+    for k in db:
+        x, y = da[k], db[k]
+        eq = (x.shape == y.shape and (np.array_equal(x, y, equal_nan=True) if x.dtype.kind in "fc"
+                                      else np.array_equal(x, y)))
+        if not eq:
+            return f"dataset {k} differs"
+    return None
+
+
+def used(d: Path) -> bool:
+    return d.is_dir() and any(p.name != ".xval-run.lock" for p in d.iterdir())
+
+
+# --------------------------------------------------------------------------
+# single runs
+# --------------------------------------------------------------------------
+
+def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, note: dict) -> str:
+    """Rerun as a user would (``--resume``; fresh where nothing is there) and classify."""
+    if (d / "summary.json").exists():  # finished before (or despite) the fault
+        note["finished_before_fault"] = True
+        return "equal" if same_result(d, ref) is None else "false_complete"
+    if "Traceback" in fault_err or fault_rc not in (0, 2, 130, -9, -2):
+        note["why"] = f"fault step rc {fault_rc}: {fault_err.strip().splitlines()[-1:]}"
+        return "lost"
+    args = ["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"]
+    p = xval(args + (["--resume"] if used(d) else []), root)
+    rc, err = finish(p)
+    note["recover_rc"] = rc
+    if rc == 0:
+        why = same_result(d, ref)
+        note["why"] = why
+        return "equal" if why is None else "false_complete"
+    if one_line(rc, err) and not (d / "summary.json").exists():
+        note["why"] = err.strip()
+        return "stopped"
+    note["why"] = err.strip()[-300:]
+    return "lost"
+
+
+def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: float) -> tuple[str, dict]:
+    """One run, ``sig`` at a random moment of its life, then ``--resume``."""
+    d = root / f"run-{rng.getrandbits(32):08x}"
+    t = rng.uniform(0.3, t_max)
+    p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root)
+    time.sleep(t)
+    try:
+        os.kill(p.pid, sig)
+    except ProcessLookupError:
+        pass
+    rc, err = finish(p)
+    note = {"moment_s": round(t, 2), "fault_rc": rc}
+    if sig == signal.SIGINT and rc not in (0, 130):
+        note["why"] = f"SIGINT gave rc {rc}: {err.strip()[-200:]}"
+        return "lost", note
+    return _recover_run(root, d, refs[3], rc, err, note), note
+
+
+def trial_run_disk_full(root: Path, refs, rng: random.Random) -> tuple[str, dict]:
+    """One run under ``ulimit -f`` (random, below the run's own size): a clean one-line stop
+    (exit 2) or a finished run; then ``--resume`` without the limit."""
+    d = root / f"full-{rng.getrandbits(32):08x}"
+    full = sum(f.stat().st_size for f in refs[3].iterdir() if f.is_file()) // 1024
+    kb = rng.randint(1, max(2, int(full * 1.02)))
+    p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root, fsize_kb=kb)
+    rc, err = finish(p)
+    note = {"limit_kb": kb, "fault_rc": rc}
+    if rc not in (0,) and not one_line(rc, err):
+        note["why"] = f"disk full: rc {rc}, not one line: {err.strip()[-300:]}"
+        return "lost", note
+    if rc == 0:  # the limit was not reached
+        note["finished_before_fault"] = True
+        why = same_result(d, refs[3])
+        return ("equal" if why is None else "false_complete"), note
+    return _recover_run(root, d, refs[3], rc, err, note), note
+
+
+def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float) -> tuple[str, dict]:
+    """A run stopped (SIGINT) at a random moment, then its trajectory truncated or its
+    checkpoint truncated / overwritten with random bytes, then ``--resume``."""
+    d = root / f"dmg-{rng.getrandbits(32):08x}"
+    t = rng.uniform(2.0, t_max)
+    p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root)
+    time.sleep(t)
+    try:
+        os.kill(p.pid, signal.SIGINT)
+    except ProcessLookupError:
+        pass
+    rc, err = finish(p)
+    how = rng.choice(["truncate trajectory", "truncate checkpoint", "scribble checkpoint",
+                      "scribble trajectory"])
+    note = {"moment_s": round(t, 2), "fault_rc": rc, "damage": how}
+    if (d / "summary.json").exists():
+        note["finished_before_fault"] = True
+        return ("equal" if same_result(d, refs[3]) is None else "false_complete"), note
+    f = d / ("trajectory.h5" if "trajectory" in how else "nscd_checkpoint.npz")
+    if not f.exists():
+        note["damage"] += " (file absent)"
+    else:
+        size = f.stat().st_size
+        if how.startswith("truncate"):
+            os.truncate(f, int(size * rng.uniform(0.2, 0.98)))
+        else:
+            with open(f, "r+b") as fh:
+                for _ in range(8):
+                    fh.seek(rng.randrange(size))
+                    fh.write(os.urandom(16))
+    return _recover_run(root, d, refs[3], rc, err, note), note
+
+
+# --------------------------------------------------------------------------
+# sweeps
+# --------------------------------------------------------------------------
+
+def _check_sweep(out: Path, refs) -> str | None:
+    """None when the sweep is complete, every run bit for bit its reference, the index true."""
+    try:
+        idx = json.loads((out / "sweep.json").read_text())
+    except (OSError, ValueError) as e:
+        return f"no sweep.json ({e})"
+    if not idx.get("complete"):
+        return "sweep.json not complete"
+    for r in idx["runs"]:
+        why = same_result(out / r["dir"], refs[r["seed"]])
+        if why:
+            return f"{r['id']}: {why}"
+        if r["status"] != "done" or r["attempts"] < 1:
+            return f"{r['id']}: index says {r['status']}, attempts {r['attempts']}"
+    if idx["counts"]["done"] != len(idx["runs"]):
+        return f"counts {idx['counts']}"
+    if list((out / ".sweep").glob("stop-*")):
+        return "stale stop file"
+    if (out / "sweep.partial.json").exists():
+        return "sweep.partial.json left"
+    return None
+
+
+def _sweep(out: Path, root: Path, *extra) -> subprocess.Popen:
+    return xval(["sweep", "sweep.toml", "--out", out.name, "--workers", "2", "--quiet", *extra], root)
+
+
+def _classify_sweep(out: Path, refs, rc: int, err: str, note: dict) -> str:
+    why = _check_sweep(out, refs)
+    note["why"] = why
+    if rc == 0:
+        return "equal" if why is None else ("false_complete" if (out / "sweep.json").exists() else "lost")
+    if (out / "sweep.json").exists() and json.loads((out / "sweep.json").read_text()).get("complete"):
+        return "false_complete"
+    note["why"] = f"rerun rc {rc}: {err.strip()[-300:]}"
+    return "stopped" if one_line(rc, err) else "lost"
+
+
+def trial_sweep_signal(root: Path, refs, rng: random.Random, sig: int, t_max: float) -> tuple[str, dict]:
+    """A pool sweep of 2 runs on 2 workers, ``sig`` to the sweep process alone at a random
+    moment, then the same command at once (kill -9: while its jobs are still stopping)."""
+    out = root / f"sw-{rng.getrandbits(32):08x}"
+    t = rng.uniform(0.5, t_max)
+    p = _sweep(out, root)
+    time.sleep(t)
+    try:
+        os.kill(p.pid, sig)
+    except ProcessLookupError:
+        pass
+    rc0, err0 = finish(p)
+    note = {"moment_s": round(t, 2), "fault_rc": rc0}
+    if "Traceback" in err0:
+        note["why"] = err0.strip()[-300:]
+        return "lost", note
+    part = out / "sweep.partial.json"
+    if part.exists():
+        idx = json.loads(part.read_text())
+        note["counts_after_fault"] = {k: v for k, v in idx["counts"].items() if v}
+        on_disk = sum((out / r["dir"] / "summary.json").exists() for r in idx["runs"])
+        note["done_on_disk"] = on_disk
+    rc, err = finish(_sweep(out, root))
+    note["rerun_rc"] = rc
+    logs = sorted((out / "jobs").glob("*/*/*.log"))
+    note["waited_for_orphan"] = any("being written" in f.read_text(errors="replace") for f in logs)
+    return _classify_sweep(out, refs, rc, err, note), note
+
+
+def trial_two_sweeps(root: Path, refs, rng: random.Random, force: bool) -> tuple[str, dict]:
+    """Two identical sweeps started together on one folder (``force``: on a complete sweep,
+    both with ``--force``): one runs it, the other exits 2 with one line."""
+    out = root / f"two-{rng.getrandbits(32):08x}"
+    note = {}
+    if force:
+        rc, err = finish(_sweep(out, root))
+        assert rc == 0, err
+    extra = ("--force",) if force else ()
+    a, b = _sweep(out, root, *extra), _sweep(out, root, *extra)
+    (ra, ea), (rb, eb) = finish(a), finish(b)
+    note.update(rc=[ra, rb])
+    if sorted([ra, rb]) != [0, 2] or not one_line(*( (ra, ea) if ra == 2 else (rb, eb))):
+        # both 0 is right only when one started after the other had finished (no --force)
+        if not (ra == rb == 0 and not force):
+            note["why"] = f"rc {ra}, {rb}: {(ea + eb).strip()[-300:]}"
+            return ("false_complete" if _check_sweep(out, refs) and (out / "sweep.json").exists()
+                    and json.loads((out / "sweep.json").read_text()).get("complete") else "lost"), note
+    return _classify_sweep(out, refs, 0, "", note), note
+
+
+@dataclass(frozen=True)
+class Row:
+    id: str
+    target: str  # run | pool
+    what: str
+    quick: int  # trials in the default tier
+    slow: int  # trials in the slow tier
+
+    def trial(self, root: Path, refs, rng: random.Random):
+        t_run = 9.0  # a tiny run's life on the loaded machine, startup included [s]
+        if self.id == "run-kill9":
+            return trial_run_signal(root, refs, rng, signal.SIGKILL, t_run)
+        if self.id == "run-sigint":
+            return trial_run_signal(root, refs, rng, signal.SIGINT, t_run)
+        if self.id == "run-disk-full":
+            return trial_run_disk_full(root, refs, rng)
+        if self.id == "run-damaged":
+            return trial_run_damaged(root, refs, rng, t_run)
+        if self.id == "pool-kill9":
+            return trial_sweep_signal(root, refs, rng, signal.SIGKILL, t_run + 3)
+        if self.id == "pool-sigint":
+            return trial_sweep_signal(root, refs, rng, signal.SIGINT, t_run + 3)
+        if self.id == "pool-two":
+            return trial_two_sweeps(root, refs, rng, force=False)
+        if self.id == "pool-two-force":
+            return trial_two_sweeps(root, refs, rng, force=True)
+        raise KeyError(self.id)
+
+
+ROWS = [
+    Row("run-kill9", "run", "NSCD run, kill -9 at a random moment, then --resume", 1, 30),
+    Row("run-sigint", "run", "NSCD run, SIGINT at a random moment, then --resume", 0, 30),
+    Row("run-disk-full", "run", "NSCD run under ulimit -f (random size), then --resume", 1, 30),
+    Row("run-damaged", "run", "NSCD run stopped, trajectory / checkpoint truncated or scribbled, "
+        "then --resume", 0, 20),
+    Row("pool-kill9", "pool", "pool sweep (2 runs, 2 workers), kill -9 of the sweep alone, "
+        "rerun at once", 1, 30),
+    Row("pool-sigint", "pool", "pool sweep, SIGINT at a random moment, rerun", 0, 15),
+    Row("pool-two", "pool", "two sweeps at once on one folder", 0, 10),
+    Row("pool-two-force", "pool", "two --force sweeps at once on a complete sweep", 1, 10),
+]
+
+
+def run_row(row: Row, root: Path, refs, trials: int, seed: int = 26) -> dict:
+    """``trials`` trials of ``row``: outcome counts, each trial's note, cost [s]."""
+    rng = random.Random(f"{seed}-{row.id}")
+    counts = {k: 0 for k in OUTCOMES}
+    notes = []
+    t0 = time.time()
+    for _ in range(trials):
+        outcome, note = row.trial(root, refs, rng)
+        counts[outcome] += 1
+        notes.append({"outcome": outcome, **note})
+    return {"row": row.id, "target": row.target, "what": row.what, "trials": trials, "counts": counts,
+            "finished_before_fault": sum(bool(n.get("finished_before_fault")) for n in notes),
+            "notes": notes, "cost_s": round(time.time() - t0, 1)}
