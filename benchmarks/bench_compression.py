@@ -64,11 +64,11 @@ CASES = {
     "cap0.2": ["compression.max_wall_speed=0.2"],
     "cap0.4": ["compression.max_wall_speed=0.4"],
     "dt2e-4": ["nscd.dt=2e-4", "nscd.verlet_distance=0.2"],
-    # the settle rule's reference inertial number (xval.settle.SETTLE_INERTIAL_NUMBER,
-    # 0.01): the KE scale grows as its square; the former rule used the run's own I_e
-    "Is0.004": ["settle.I=0.004"],
-    "Is0.02": ["settle.I=0.02"],
-    "Is0.05": ["settle.I=0.05"],
+    # the settle rule's inertial number (compression.settle_inertial_number; default the
+    # run's own I_e, 0.01 here): the KE scale grows as its square
+    "Is0.004": ["compression.settle_inertial_number=0.004"],
+    "Is0.02": ["compression.settle_inertial_number=0.02"],
+    "Is0.05": ["compression.settle_inertial_number=0.05"],
 }
 SHEAR = ["run.strain=0.005", "run.output_every=0.005", "run.z_window=0.005",
          "run.z_window_every=1"]
@@ -125,15 +125,7 @@ def main(argv=None) -> int:
             order = cases if r % 2 == 0 else cases[::-1]
             for c in order:
                 ov = SCENES[sname] + CASES[c]
-                import xval.settle as settle
-                settle.SETTLE_INERTIAL_NUMBER = 0.01
-                os.environ.pop("XVAL_SETTLE_INERTIAL_NUMBER", None)
-                for o in ov:   # this process and the engine's subprocesses (LAMMPS driver)
-                    if o.startswith("settle.I="):
-                        settle.SETTLE_INERTIAL_NUMBER = float(o.split("=")[1])
-                        os.environ["XVAL_SETTLE_INERTIAL_NUMBER"] = o.split("=")[1]
-                sc = load_scene(DEFAULT_SCENE_PATH, [o for o in ov if not o.startswith("settle.")]
-                                + SHEAR)
+                sc = load_scene(DEFAULT_SCENE_PATH, ov + SHEAR)
                 with tempfile.TemporaryDirectory(prefix="bench_comp_") as td:
                     try:
                         row = one_run(a.engine, sc, Path(td) / "run")

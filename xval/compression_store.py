@@ -3,12 +3,12 @@ settings and engine physics, shared by every run that would compress alike.
 
 A run's compression depends on the sample (seed, particles, walls, geometry),
 the compaction load and its cap, the settle rule and the engine's physics during
-compression, never on the inertial number (the settle rule's KE scale is taken
-at a fixed reference inertial number, :data:`xval.settle.SETTLE_INERTIAL_NUMBER`),
-the run length or the output schedule of the shear. So the inertial numbers of
-a sweep, its replica runs of one seed across sweep points and reruns share one
-compression: the first run compresses and stores its end state; the others
-start their shear from it. A stored compression is the engine's state at the
+compression, not on the run length or the output schedule of the shear, and
+on the inertial number only through the settle rule's KE scale (the shear
+flow's at the run's I_e), which ``compression.settle_inertial_number`` fixes:
+with it the inertial numbers of a sweep share one compression, as reruns and
+the engine-setting points of one seed always do. The first run compresses and
+stores its end state; the others start their shear from it. A stored compression is the engine's state at the
 end of compression *plus the trajectory written up to then* (its compression
 series, solver record and frames), so a run started from it writes the same
 trajectory, bit for bit, as a run that compressed itself (timings aside).
@@ -136,7 +136,9 @@ def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, 
         "geometry": d["geometry"], "compression": d["compression"],
         "loading": {"pressure": load["pressure"], "gravity": load["gravity"]},
         "series_every": d["run"]["series_every"],
-        "settle_inertial_number": _settle_inertial_number(),
+        # the settle rule's velocity scale: the run's I_e unless
+        # compression.settle_inertial_number fixes it (then shared across I_e)
+        "settle_speed_coefficient": _settle_speed_coefficient(scene),
         "physics": physics, "versions": versions,
     }
 
@@ -157,9 +159,9 @@ def compression_group(scene, engine: str, mpi: int = 1) -> str:
     return compression_key(key_inputs(scene, engine, phys, {}))
 
 
-def _settle_inertial_number() -> float:
-    from . import settle
-    return settle.SETTLE_INERTIAL_NUMBER
+def _settle_speed_coefficient(scene) -> float:
+    from .settle import settle_speed_coefficient
+    return settle_speed_coefficient(scene)
 
 
 def compression_key(inputs: dict) -> str:

@@ -11,23 +11,14 @@ the criterion is the same number compared with the same scale.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from .units import disk_mass
 
-__all__ = ["SETTLE_INERTIAL_NUMBER", "settle_speed_coefficient", "settle_ke_scale",
+__all__ = ["settle_speed_coefficient", "settle_ke_scale",
            "JAMMED_PACKING_FRACTION", "jammed_gap", "compression_time_estimate",
            "unsettled_message"]
-
-#: the inertial number at which the settle rule takes its velocity scale: fixed, so
-#: that the compressed state does not depend on the run's own I_e (every inertial
-#: number of a sweep shares one compression, xval.compression_store); 0.01 is the
-#: default scene's I_e, whose compression is therefore unchanged bit for bit
-SETTLE_INERTIAL_NUMBER = float(os.environ.get("XVAL_SETTLE_INERTIAL_NUMBER", "0.01"))
-#: (the environment variable is a measurement hook, benchmarks/bench_compression.py:
-#: the reference I is part of every compression store key)
 
 #: packing fraction of the settled sample assumed by :func:`jammed_gap` (the default
 #: scene settles at phi 0.80-0.82 between its rough walls, every engine)
@@ -35,19 +26,23 @@ JAMMED_PACKING_FRACTION = 0.82
 
 
 def settle_speed_coefficient(scene) -> float:
-    """v_s(h) / h [1/s]: the wall speed the shear stage would have at gap h if run at
-    I = :data:`SETTLE_INERTIAL_NUMBER` (gamma_s h / 2 with a counter-moving bottom
-    wall, gamma_s h with a fixed one; gamma_s = I_s / (d sqrt(rho_s / Sigma)))."""
+    """v(h) / h [1/s] of the settle rule: the shear stage's wall speed at gap h over h
+    (scene.wall_speed(1.0)), at the run's own I_e unless
+    compression.settle_inertial_number = I_s is given: then gamma_s h / 2 with a
+    counter-moving bottom wall, gamma_s h with a fixed one, gamma_s = I_s / (d
+    sqrt(rho_s / Sigma)), the same for every I_e."""
+    i_s = scene.compression.settle_inertial_number
+    if i_s is None:
+        return scene.wall_speed(1.0)
     from .scene import shear_rate_from_inertial
-    g = shear_rate_from_inertial(SETTLE_INERTIAL_NUMBER, scene.d, scene.particles.density,
-                                 scene.pressure)
+    g = shear_rate_from_inertial(float(i_s), scene.d, scene.particles.density, scene.pressure)
     return 0.5 * g if scene.walls.bottom == "counter" else g
 
 
 def settle_ke_scale(scene, sample, density: float, h: float) -> float:
-    """Kinetic-energy scale of the settle rule: 1/2 M v_s(h)^2 [J/m], M the grains'
-    mass, v_s(h) the wall speed of a shear at I = :data:`SETTLE_INERTIAL_NUMBER`
-    (0.01) started at gap h (:func:`settle_speed_coefficient`).
+    """Kinetic-energy scale of the settle rule: 1/2 M v(h)^2 [J/m], M the grains'
+    mass, v(h) the shear stage's wall speed at gap h (at
+    compression.settle_inertial_number when given; :func:`settle_speed_coefficient`).
 
     The rule compares the grains' *translational* kinetic energy with it
     (rotation is left out: a rattler without contacts keeps its spin for ever,
@@ -55,17 +50,19 @@ def settle_ke_scale(scene, sample, density: float, h: float) -> float:
     the ratio above 1e-3 up to compression.max_time). The former scale, N
     Sigma_c d^2, is kappa times the packing's elastic energy (930 x this one on
     the default scene), so a KE criterion on it never decided anything. Against
-    1/2 M v_s^2 the rule asks that the grains' residual motion carry at most
-    ``settle_tolerance`` of the kinetic energy of a shear flow at I = 0.01. It
-    decides: the default scene's compression used to end (by the h rate alone)
-    with a translational KE of 6.4e-3 of this scale; the KE rule ends it at
-    500000 steps in LAMMPS (was 455000; last window 8.9e-4) and 480000 in
-    LIGGGHTS (was 460000; 9.2e-4). A rigid-body engine has the same scale (no
-    elastic energy needed). The scale used to be taken at the run's own I_e;
-    at a fixed I it is the same for every inertial number, so the compressed
-    packing depends on the sample and the load only and one compression serves
-    a whole sweep (xval.compression_store); at I_e = 0.01 nothing changed.
-    v_s is proportional to h, so the scale at h is
+    1/2 M v^2 the rule asks that the grains' residual motion carry at most
+    ``settle_tolerance`` of the kinetic energy of the coming shear flow: a quiet
+    start at any I_e. It decides: the default scene's compression used to end
+    (by the h rate alone) with a translational KE of 6.4e-3 of this scale; now
+    the KE rule ends it, at 500000 steps in LAMMPS (was 455000; last window
+    8.9e-4) and 480000 in LIGGGHTS (was 460000; 9.2e-4). A rigid-body engine
+    has the same scale (no elastic energy needed). Taken at the run's own I_e
+    the compressed packing depends on I_e wherever the KE part decides (LAMMPS
+    on the default scene: 500000 steps at 0.01, 455000 at 0.05, h0 11.15 d
+    either way; NSCD: never, 17695 steps from I 0.004 to 0.05,
+    benchmarks/results/bench_compression_*.json); compression.settle_inertial_number
+    fixes it for a sweep, whose inertial numbers then share one compression.
+    v is proportional to h, so the scale at h is
     ``settle_ke_scale(scene, sample, density, 1.0) * h**2`` (NSCD passes that
     coefficient to its kernel, which knows h at every step).
 

@@ -32,10 +32,19 @@ def test_every_compression_input_changes_the_key(make_scene, override):
 
 
 @pytest.mark.parametrize("override", [
-    "loading.inertial_number=0.05", "run.strain=0.5", "run.output_every=0.02", "scene.name=other",
-    "run.z_window=0.01", "run.unsettled=\"shear\""])
+    "run.strain=0.5", "run.output_every=0.02", "scene.name=other", "run.z_window=0.01",
+    "run.unsettled=\"shear\""])
 def test_shear_only_settings_share_the_key(make_scene, override):
     assert _key(make_scene(override)) == _key(make_scene())
+
+
+def test_inertial_numbers_share_the_key_when_the_settle_rule_fixes_its_own(make_scene):
+    """The settle rule's KE scale follows the run's I_e unless
+    compression.settle_inertial_number fixes it: only then do I_e share a key."""
+    fix = "compression.settle_inertial_number=0.01"
+    assert _key(make_scene("loading.inertial_number=0.05")) != _key(make_scene())
+    assert _key(make_scene("loading.inertial_number=0.05", fix)) == _key(make_scene(fix))
+    assert _key(make_scene(fix)) != _key(make_scene("compression.settle_inertial_number=0.02"))
 
 
 def test_engine_physics_and_versions_change_the_key(make_scene):
@@ -46,15 +55,27 @@ def test_engine_physics_and_versions_change_the_key(make_scene):
     assert CS.compression_key(CS.key_inputs(s, "lammps", {"dt": 1e-4}, {"xval": "1"})) != k
 
 
-def test_settle_scale_does_not_follow_the_inertial_number(make_scene):
-    """The settle rule's KE scale is taken at a fixed I (so the compression is shared),
-    and equals the run's own 1/2 M v(h)^2 at I_e = 0.01 (the default scene unchanged)."""
+def test_settle_scale_follows_the_settle_inertial_number(make_scene):
+    """By default the run's own 1/2 M v(h)^2 (bit for bit); with
+    compression.settle_inertial_number the same for every I_e, and equal to the
+    default at that I_e."""
+    fix = "compression.settle_inertial_number=0.01"
     a, b = make_scene("loading.inertial_number=0.01"), make_scene("loading.inertial_number=0.05")
     smp = make_sample(a)
     rho = a.particles.density
-    assert settle_ke_scale(a, smp, rho, 0.2) == settle_ke_scale(b, smp, rho, 0.2)
     m = float(np.sum(rho * np.pi * smp.radius ** 2))
-    assert settle_ke_scale(a, smp, rho, 0.2) == 0.5 * m * a.wall_speed(0.2) ** 2
+    for s in (a, b):
+        assert settle_ke_scale(s, smp, rho, 0.2) == pytest.approx(0.5 * m * s.wall_speed(0.2) ** 2,
+                                                                  rel=1e-14)
+    fa = make_scene("loading.inertial_number=0.01", fix)
+    fb = make_scene("loading.inertial_number=0.05", fix)
+    assert settle_ke_scale(fa, smp, rho, 0.2) == settle_ke_scale(fb, smp, rho, 0.2) \
+        == settle_ke_scale(a, smp, rho, 0.2)
+    for bottom in ("fixed", "counter"):
+        s = make_scene(f'walls.bottom="{bottom}"', "loading.inertial_number=0.02",
+                       "compression.settle_inertial_number=0.02")
+        assert settle_ke_scale(s, smp, rho, 0.2) == pytest.approx(0.5 * m * s.wall_speed(0.2) ** 2,
+                                                                  rel=1e-14)
 
 
 def _payload(tmp_path, text=b"state"):
@@ -161,11 +182,16 @@ def test_restamp_gives_the_copy_this_runs_header(tmp_path, make_scene):
 
 
 def test_compression_group_follows_the_key(make_scene):
-    """The engine-free stand-in groups runs as the key does: I_e and run length
-    share, compression settings, [nscd] physics and the engine split."""
+    """The engine-free stand-in groups runs as the key does: run length (and I_e
+    under a fixed settle inertial number) share, compression settings, [nscd]
+    physics and the engine split."""
     s = make_scene()
     g = CS.compression_group(s, "nscd")
-    assert CS.compression_group(make_scene("loading.inertial_number=0.05", "run.strain=1"), "nscd") == g
+    assert CS.compression_group(make_scene("run.strain=1"), "nscd") == g
+    fix = "compression.settle_inertial_number=0.01"
+    assert CS.compression_group(make_scene("loading.inertial_number=0.05", fix), "nscd") == \
+        CS.compression_group(make_scene(fix), "nscd")
+    assert CS.compression_group(make_scene("loading.inertial_number=0.05"), "nscd") != g
     assert CS.compression_group(make_scene("nscd.checkpoint_every=0.5"), "nscd") == g
     for o in ("compression.max_wall_speed=0.3", "nscd.dt=2e-4", "scene.seed=9"):
         assert CS.compression_group(make_scene(o), "nscd") != g
