@@ -328,6 +328,15 @@ def trial_sweep_signal(root: Path, refs, rng: random.Random, sig: int, t_max: fl
         note["counts_after_fault"] = {k: v for k, v in idx["counts"].items() if v}
         on_disk = sum((out / r["dir"] / "summary.json").exists() for r in idx["runs"])
         note["done_on_disk"] = on_disk
+        # the index tells the truth: a run whose job started is not 'pending', one marked
+        # 'done' has its summary
+        for r in idx["runs"]:
+            log = out / r["log"]
+            started = log.exists() and "# xval sweep" in log.read_text(errors="replace")
+            if (started and r["status"] == "pending") or (r["status"] == "done"
+                                                          and not (out / r["dir"] / "summary.json").exists()):
+                note["why"] = f"index after the fault: {r['id']} {r['status']} (started {started})"
+                return "lost", note
     rc, err = finish(_sweep(out, root))
     note["rerun_rc"] = rc
     logs = sorted((out / "jobs").glob("*/*/*.log"))
@@ -356,6 +365,40 @@ def trial_two_sweeps(root: Path, refs, rng: random.Random, force: bool) -> tuple
     return _classify_sweep(out, refs, 0, "", note), note
 
 
+def trial_dask_worker_kill(root: Path, refs, rng: random.Random, t_max: float) -> tuple[str, dict]:
+    """A Dask sweep (a LocalCluster of one worker process under a nanny, 2 threads); the
+    worker process killed (SIGKILL) at a random moment; the nanny restarts it and the
+    scheduler reruns its tasks: they must resume (or verify a finished result), the sweep
+    exit 0 with every run bit for bit."""
+    from distributed import Client, LocalCluster
+    out = root / f"dask-{rng.getrandbits(32):08x}"
+    t = rng.uniform(1.0, t_max)
+    note = {"moment_s": round(t, 2)}
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None,
+                      env={"XVAL_COMPRESSION_CACHE": "off"}) as cluster, Client(cluster) as client:
+        p = xval(["sweep", "sweep.toml", "--out", out.name, "--dask", cluster.scheduler_address,
+                  "--quiet"], root)
+        time.sleep(t)
+        pids = list(client.run(os.getpid).values())
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        rc, err = finish(p)
+    note["rc"] = rc
+    if rc != 0 and "Traceback" not in err and (out / "sweep.partial.json").exists():
+        note["first_rc"] = rc  # a task that hit Dask's allowed-failures: the rerun finishes it
+        rc, err = finish(_sweep(out, root))
+    try:
+        idx = json.loads((out / "sweep.json").read_text())
+        note["attempts"] = [r["attempts"] for r in idx["runs"]]
+        note["workers"] = sorted({str(r.get("worker")) for r in idx["runs"]})
+    except (OSError, ValueError):
+        pass
+    return _classify_sweep(out, refs, rc, err, note), note
+
+
 @dataclass(frozen=True)
 class Row:
     id: str
@@ -382,6 +425,8 @@ class Row:
             return trial_two_sweeps(root, refs, rng, force=False)
         if self.id == "pool-two-force":
             return trial_two_sweeps(root, refs, rng, force=True)
+        if self.id == "dask-worker-kill":
+            return trial_dask_worker_kill(root, refs, rng, t_run + 3)
         raise KeyError(self.id)
 
 
@@ -396,6 +441,8 @@ ROWS = [
     Row("pool-sigint", "pool", "pool sweep, SIGINT at a random moment, rerun", 0, 15),
     Row("pool-two", "pool", "two sweeps at once on one folder", 0, 10),
     Row("pool-two-force", "pool", "two --force sweeps at once on a complete sweep", 1, 10),
+    Row("dask-worker-kill", "dask", "Dask sweep (LocalCluster, 1 worker process, 2 threads), the "
+        "worker killed -9 at a random moment (the nanny restarts it)", 0, 8),
 ]
 
 
