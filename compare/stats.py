@@ -367,19 +367,20 @@ def drift_test(x: np.ndarray, batches: int = DRIFT_BATCHES) -> float:
 
     What it can and cannot see (tests/validation/test_verdict_errors.py, AR(1),
     2000 pairs per cell, tau 10, TOST at a true difference of a margin of 4
-    standard errors of the difference): stationary series are flagged 0.8 %
-    (100 tau) and 3.2 % (300 tau) of the time; half a period of a 0.3 sigma
-    sinusoid over 300 tau is flagged 58 % and the false pass falls from 24 % to
-    4.8 %; over 100 tau (where it moves the mean by about two standard errors
-    but changes across the window by as little) from 11.9 % to 10.9 %; a random
-    walk of 0.2 sigma from 20.8 % to 14.8 % (300 tau) and 11.1 % to 10.9 %
-    (100 tau). A drift that changes across the window by less than a few
-    standard errors of the mean cannot be told from the noise inside one
-    window; replicas can (compare.judge: with >= 3 samples the scatter of the
-    paired differences checks the runs' own errors): with 4 sample pairs of
-    such runs the false pass at the margin is 4.1 % (random walk, 100 tau),
-    2.9 % (sinusoid, 100 tau), 1.3 % (random walk, 300 tau), against 8.9, 6.1
-    and 6.2 % on the runs' own errors.
+    standard errors of the difference): stationary series are flagged 4.1 %
+    (100 tau) and 5.0 % (300 tau) of the time; half a period of a 0.3 sigma
+    sinusoid over 300 tau is flagged 65 % and the false pass falls from 24 % to
+    3.5 %; over 100 tau (where it moves the mean by about two standard errors
+    but changes across the window by as little) from 11.9 % to 8.4 %; a random
+    walk of 0.2 sigma from 20.8 % to 13.5 % (300 tau) and 11.1 % to 9.6 %
+    (100 tau); a line of 0.3 sigma across 300 tau from 4.2 % to 2.3 %. A drift
+    that changes across the window by less than a few standard errors of the
+    mean cannot be told from the noise inside one window; replicas can
+    (compare.judge: with >= 3 samples the scatter of the paired differences
+    checks the runs' own errors): with 4 sample pairs of such runs the false
+    pass at the margin is 2.8 % (random walk, 100 tau), 0.5 % (sinusoid, 100
+    tau), 1.1 % (random walk, 300 tau), against 5.5, 1.0 and 4.6 % on the runs'
+    own errors.
 
     Args:
         x ((n,) float64): the series (finite samples, time order).
