@@ -212,9 +212,10 @@ def next_step(v: Verdict, design: Design, fractions: Sequence[float]) -> Step:
         return Step("stop", 1.0, False, f"inconclusive with the planned statistics spent "
                                         f"({design.max_factor:g}x the first look's)")
     f = v.scale_to_decide
-    if not math.isfinite(v.diff_err) and math.isfinite(v.diff):
+    if math.isfinite(v.diff) and (not math.isfinite(v.diff_err) or v.cause == "not stationary"):
         f = min(2.0, room)
-        return Step("extend", f, True, f"too short for an honest error: extend {f:.3g}x")
+        why = "not stationary" if v.cause == "not stationary" else "too short for an honest error"
+        return Step("extend", f, True, f"{why}: extend {f:.3g}x")
     if not math.isfinite(f) or f > room * (1 + 1e-9):
         why = (f"not reachable: deciding needs about {f:.3g}x the statistics, "
                f"{room:.3g}x are left in the plan ({design.max_factor:g}x the first look's)")

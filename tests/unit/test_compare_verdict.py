@@ -311,3 +311,14 @@ def test_sequential_boundaries_and_steps():
     assert v.status == "inconclusive" and st.action == "extend" and 1.5 <= st.factor <= 8
     v = sequential_verdict(Estimate(0.0499, 0.01, 200), Estimate(0.0, 0.01, 200), 0.05, d, [1 / 8])
     assert next_step(v, d, [1 / 8]).action == "stop"
+
+
+def test_sequential_extends_a_drifting_or_short_run():
+    from compare.sequential import Design, next_step, sequential_verdict
+    d = Design()
+    drifting = Estimate(0.01, 0.005, 200, stationary=False)
+    v = sequential_verdict(drifting, Estimate(0.0, 0.005, 200), 0.05, d, [1 / 8])
+    st = next_step(v, d, [1 / 8])
+    assert v.cause == "not stationary" and st.action == "extend" and st.factor == 2.0
+    v = sequential_verdict(Estimate(0.01, math.nan, 5), Estimate(0.0, 0.005, 200), 0.05, d, [0.5])
+    assert next_step(v, d, [0.5]).action == "extend"
