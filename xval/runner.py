@@ -78,7 +78,8 @@ def available_engines(names, what: str, strict: bool = False) -> list[str]:
 def prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None:
     """Check the run directory against --resume/--force; with ``dry`` only check.
 
-    A directory holding nothing but the run lock (:data:`RUN_LOCK`) counts as absent.
+    A directory holding nothing (or nothing but the run lock, :data:`RUN_LOCK`) takes a
+    fresh run, with or without --resume.
     ``force`` (not ``dry``) empties DIR but keeps the lock file: the caller holds the
     lock on it (:func:`lock_run`), and removing it would let a second writer lock a new one.
     """
@@ -87,9 +88,7 @@ def prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None
     if out.exists():
         if not out.is_dir():
             raise BadInput(f"--out {out}: exists and is not a directory")
-        if not run_dir_used(out):
-            if resume:
-                raise BadInput(f"--out {out}: nothing to resume (directory holds no run)")
+        if not run_dir_used(out):  # empty (or only locked): a fresh run; --resume starts it
             return
         if (out / "summary.json").exists() and resume:
             raise BadInput(f"--out {out}: the run is already complete (summary.json exists); "
@@ -207,7 +206,7 @@ def watch_parent() -> None:
     (the run checkpoints: resumable), then SIGKILL after the sweep's grace time. A
     parent that died before this runs is seen at once (getppid differs).
     """
-    want = os.environ.get("XVAL_PARENT_PID")
+    want = os.environ.pop("XVAL_PARENT_PID", None)  # not for this run's own children
     if not want or not want.isdigit():
         return
     import signal
@@ -313,11 +312,13 @@ def _cmd_run(args, held: list) -> int:
     opts = RunOptions(resume=args.resume, mpi=args.mpi, export_fclib=fclib, quiet=args.quiet,
                       compression_cache=resolve_cache_dir(getattr(args, "compression_cache", None)))
     watch_parent()  # a job of a sweep: stopped when the sweep dies
-    # the run lock first where DIR exists (an orphan writing it: refuse or wait), so the
-    # resume check reads a run no one else is writing; a missing DIR is made and locked
-    # after the input checks (bad input never touches DIR)
+    # --resume: the run lock first (an orphan writing DIR: refuse or wait), so the resume
+    # check reads a run no one else writes; otherwise DIR is locked (made where missing)
+    # after the input checks: bad input never touches DIR
     lock = None
-    if out.is_dir():
+    if not args.resume:
+        prepare_out(out, args.resume, args.force, dry=True)
+    elif out.is_dir():
         lock = lock_run(out, wait=getattr(args, "wait", False))
         held.append(lock)
     # --resume: the run's scene, or the run extended (run.strain grows; xval.extend)

@@ -119,10 +119,22 @@ def references(root: Path) -> dict[int, Path]:
         if not (d / "summary.json").exists():
             ps.append(xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet",
                             "--set", f"scene.seed={seed}"] + (["--force"] if d.exists() else []), root))
+    t0 = time.time()
     for p in ps:
         rc, err = finish(p)
         assert rc == 0, err
+    if ps:
+        (root / "ref_wall_s").write_text(f"{time.time() - t0:.2f}\n")
     return refs
+
+
+def ref_wall_s(refs) -> float:
+    """The wall time of an uninterrupted run here, startup included [s] (the faults' moments
+    are drawn over it)."""
+    try:
+        return max(2.0, float((refs[3].parent / "ref_wall_s").read_text()))
+    except (OSError, ValueError):
+        return 8.0
 
 
 def _datasets(path: Path) -> dict:
@@ -408,7 +420,7 @@ class Row:
     slow: int  # trials in the slow tier
 
     def trial(self, root: Path, refs, rng: random.Random):
-        t_run = 9.0  # a tiny run's life on the loaded machine, startup included [s]
+        t_run = 0.95 * ref_wall_s(refs)  # a tiny run's life here, startup included [s]
         if self.id == "run-kill9":
             return trial_run_signal(root, refs, rng, signal.SIGKILL, t_run)
         if self.id == "run-sigint":
@@ -418,15 +430,15 @@ class Row:
         if self.id == "run-damaged":
             return trial_run_damaged(root, refs, rng, t_run)
         if self.id == "pool-kill9":
-            return trial_sweep_signal(root, refs, rng, signal.SIGKILL, t_run + 3)
+            return trial_sweep_signal(root, refs, rng, signal.SIGKILL, 1.3 * t_run)
         if self.id == "pool-sigint":
-            return trial_sweep_signal(root, refs, rng, signal.SIGINT, t_run + 3)
+            return trial_sweep_signal(root, refs, rng, signal.SIGINT, 1.3 * t_run)
         if self.id == "pool-two":
             return trial_two_sweeps(root, refs, rng, force=False)
         if self.id == "pool-two-force":
             return trial_two_sweeps(root, refs, rng, force=True)
         if self.id == "dask-worker-kill":
-            return trial_dask_worker_kill(root, refs, rng, t_run + 3)
+            return trial_dask_worker_kill(root, refs, rng, 1.5 * t_run)
         raise KeyError(self.id)
 
 

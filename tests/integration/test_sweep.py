@@ -469,3 +469,50 @@ def test_nscd_and_lammps_on_pool_and_dask(tmp_path):
     for rid, s in a.items():
         by.setdefault(rid.split("/", 1)[1], set()).add(s["sample_hash"])
     assert all(len(v) == 1 for v in by.values())
+
+
+def test_the_index_records_each_run_when_it_starts_and_counts_attempts(tmp_path, monkeypatch):
+    """While a job runs, sweep.partial.json says it runs (attempts counted, host recorded);
+    a job the sweep finds complete on disk is verified, not rerun; a second sweep counts
+    the attempts on (issue 26 item 4)."""
+    f = sweep_file(tmp_path, "idx", 'engines = ["nscd"]\nreplicas = 2', "")
+    out = tmp_path / "out"
+    seen = {}
+
+    def fake(job, stop_event=None, kill_event=None):
+        idx = json.loads((out / sw.PARTIAL_INDEX).read_text())
+        seen[job["id"]] = {r["id"]: (r["status"], r["attempts"]) for r in idx["runs"]}
+        d = Path(job["run_dir"])
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "summary.json").write_text(json.dumps({"engine": "nscd", **job["hashes"]}))
+        return {"id": job["id"], "status": "done", "rc": 0, "wall_s": 0.1, "started": None, "ended": None,
+                "diagnostic": None, "host": "h", "worker": "w", "mode": job["mode"], "tries": 2}
+
+    monkeypatch.setattr(execution, "run_job", fake)
+    assert main(["sweep", str(f), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    first, second = seen["nscd/p000/seed3"], seen["nscd/p000/seed4"]
+    assert first["nscd/p000/seed3"] == ("running", 1) and first["nscd/p000/seed4"] == ("pending", 0)
+    assert second["nscd/p000/seed3"][0] == "done" and second["nscd/p000/seed4"] == ("running", 1)
+    idx = json.loads((out / sw.INDEX).read_text())
+    assert [(r["attempts"], r["host"], r["worker"]) for r in idx["runs"]] == [(2, "h", "w")] * 2  # 'tries' 2
+    assert not list((out / ".sweep").glob("stop-*"))
+    # a stale stop file of a killed session is removed by the next one
+    (out / ".sweep" / "stop-deadbeef").write_text("stop\n")
+    assert main(["sweep", str(f), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert not list((out / ".sweep").glob("stop-*"))
+
+
+def test_a_job_finds_its_run_complete_and_reports_it_done_without_running(tmp_path, make_scene):
+    """A Dask retry (or a rerun after an orphan finished the run) verifies the result."""
+    sc = make_scene()
+    d = tmp_path / "run"
+    d.mkdir()
+    h = {"scene_hash": sc.scene_hash(), "sample_hash": sc.sample_hash(), "physics_hash": sc.physics_hash(),
+         "engine_hash": sc.engine_hash("nscd")}
+    (d / "summary.json").write_text(json.dumps({"engine": "nscd", **h}))
+    job = {"id": "x", "engine": "nscd", "run_dir": str(d), "scene_file": "/nonexistent.toml",
+           "log_file": str(tmp_path / "x.log"), "mode": "fresh", "mpi": 1, "cores": 1,
+           "stop_file": str(tmp_path / "stop"), "session": "s1", "attempt": 1, "hashes": h}
+    res = execution.run_job(job)
+    assert res["status"] == "done" and res.get("verified") and res["mode"] == "verified"
+    assert "verified" in (tmp_path / "x.log").read_text()
