@@ -524,6 +524,7 @@ class Protocol:
         if self.root:
             from xval.compression_store import restamp_trajectory
             import shutil
+            shutil.rmtree(out / FINAL_CHECKPOINT_DIR, ignore_errors=True)   # as begin() does
             tmp = out / "trajectory.h5.tmp"
             shutil.copyfile(entry.file(STORE_TRAJECTORY), tmp)
             restamp_trajectory(tmp, self.scene, self.sample, self.engine.key, self.versions)
