@@ -26,11 +26,11 @@ Measured (tests/validation/test_sequential.py; benchmarks/results/sequential_pow
 AR(1) runs of both engines starting at 40 tau (margin 2.2 standard errors of
 the difference at the first look), extended up to three times within 8x, 2000
 trials per cell. False pass over all looks at a true difference of +-1 margin:
-1.5 % / 1.6 % stopping when unreachable (the default), 3.9 % / 4.0 % extending
+1.6 % / 1.5 % stopping when unreachable (the default), 3.9 % / 3.9 % extending
 to the plan's end, 8.6 % for the old loop (90 % at every look). Pass rate at a
-true difference of 0 / 0.5 / 0.75 margins: 80 / 45 / 13 % (stopping; 3.1x the
-first look's statistics on average), 95 / 85 % (to the plan's end; 4.4x and
-6.3x); fail at 1.5 margins 46 % (stopping).
+true difference of 0 / 0.5 / 0.75 margins: 82 / 46 / 14 % (stopping; 3.2x the
+first look's statistics on average), 95 / 84 % (to the plan's end; 4.5x and
+6.3x); fail at 1.5 margins 47 % (stopping).
 """
 from __future__ import annotations
 
