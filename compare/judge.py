@@ -647,11 +647,13 @@ def _families(groups, vary: str):
 
 
 def _family_data(members, q: str, vary: str):
-    """Per parameter value the varying side's mean (over replicas) and the fixed side's mean."""
+    """Per parameter value the varying side's mean (over replicas) and the fixed side's mean;
+    a run in several pairs counts once on either side."""
     xs, val, err, neff = [], [], [], []
     fixed: dict[str, Estimate] = {}
     for x, ps in members:
-        e = _mean_estimate([(p.b if vary == "b" else p.a).estimate(q) for p in ps])
+        e = _mean_estimate(list({(p.b if vary == "b" else p.a).label:
+                                 (p.b if vary == "b" else p.a).estimate(q) for p in ps}.values()))
         xs.append(x)
         val.append(e.value)
         err.append(e.err)
