@@ -294,9 +294,20 @@ def cmd_run(args) -> int:
 
     DIR is locked (:func:`lock_run`) for the whole run; the lock goes with this process
     (or at the end of this call, for callers in-process)."""
+    import zipfile
+    import zlib
+    from .trajectory import TrajectoryError
     held: list[int] = []
     try:
         return _cmd_run(args, held)
+    except TrajectoryError as e:  # a trajectory cut short or damaged (a crash, a full disk)
+        msg = str(e) if "--force" in str(e) else f"{e}; the run cannot continue: --force starts over"
+        raise BadInput(msg) from None
+    except (zipfile.BadZipFile, zlib.error, EOFError) as e:  # a checkpoint cut short or damaged
+        if not args.resume:
+            raise
+        raise BadInput(f"--out {args.out}: its checkpoint is damaged ({type(e).__name__}: {e}); "
+                       "the run cannot continue: --force starts over") from None
     finally:
         for fd in held:
             os.close(fd)

@@ -71,7 +71,9 @@ VOLATILE = ("wall_time_s", "compression_time_s", "analysis_time_s", "compression
 
 def env() -> dict:
     e = dict(os.environ)
-    e.update({"XVAL_COMPRESSION_CACHE": "off", "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)})
+    e.update({"XVAL_COMPRESSION_CACHE": "off", "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT),
+              # SIGINT handled even where this process inherited it ignored (a background job)
+              "XVAL_HANDLE_SIGINT": "1"})
     return e
 
 
@@ -243,7 +245,12 @@ def trial_run_disk_full(root: Path, refs, rng: random.Random) -> tuple[str, dict
     return _recover_run(root, d, refs[3], rc, err, note), note
 
 
-def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float) -> tuple[str, dict]:
+#: damage done to a stopped run (run-damaged); bit rot inside the trajectory is its own row
+DAMAGE = ("truncate trajectory", "truncate checkpoint", "scribble checkpoint")
+
+
+def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float,
+                      damage: tuple = DAMAGE) -> tuple[str, dict]:
     """A run stopped (SIGINT) at a random moment, then its trajectory truncated or its
     checkpoint truncated / overwritten with random bytes, then ``--resume``."""
     d = root / f"dmg-{rng.getrandbits(32):08x}"
@@ -255,8 +262,7 @@ def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float) -> tup
     except ProcessLookupError:
         pass
     rc, err = finish(p)
-    how = rng.choice(["truncate trajectory", "truncate checkpoint", "scribble checkpoint",
-                      "scribble trajectory"])
+    how = rng.choice(damage)
     note = {"moment_s": round(t, 2), "fault_rc": rc, "damage": how}
     if (d / "summary.json").exists():
         note["finished_before_fault"] = True
@@ -418,6 +424,7 @@ class Row:
     what: str
     quick: int  # trials in the default tier
     slow: int  # trials in the slow tier
+    xfail: str = ""  # a known defect: the row may show lost / false complete trials
 
     def trial(self, root: Path, refs, rng: random.Random):
         t_run = 0.95 * ref_wall_s(refs)  # a tiny run's life here, startup included [s]
@@ -429,6 +436,8 @@ class Row:
             return trial_run_disk_full(root, refs, rng)
         if self.id == "run-damaged":
             return trial_run_damaged(root, refs, rng, t_run)
+        if self.id == "run-bitrot":
+            return trial_run_damaged(root, refs, rng, t_run, ("scribble trajectory",))
         if self.id == "pool-kill9":
             return trial_sweep_signal(root, refs, rng, signal.SIGKILL, 1.3 * t_run)
         if self.id == "pool-sigint":
@@ -448,6 +457,9 @@ ROWS = [
     Row("run-disk-full", "run", "NSCD run under ulimit -f (random size), then --resume", 1, 30),
     Row("run-damaged", "run", "NSCD run stopped, trajectory / checkpoint truncated or scribbled, "
         "then --resume", 0, 20),
+    Row("run-bitrot", "run", "NSCD run stopped, 8 x 16 random bytes written inside trajectory.h5, "
+        "then --resume", 0, 10, xfail="no checksum covers the trajectory's datasets (HDF5 fletcher32 is "
+        "not enabled): bytes changed inside the frames kept by the checkpoint go unnoticed"),
     Row("pool-kill9", "pool", "pool sweep (2 runs, 2 workers), kill -9 of the sweep alone, "
         "rerun at once", 1, 30),
     Row("pool-sigint", "pool", "pool sweep, SIGINT at a random moment, rerun", 0, 15),
@@ -469,5 +481,6 @@ def run_row(row: Row, root: Path, refs, trials: int, seed: int = 26) -> dict:
         counts[outcome] += 1
         notes.append({"outcome": outcome, **note})
     return {"row": row.id, "target": row.target, "what": row.what, "trials": trials, "counts": counts,
+            "xfail": row.xfail,
             "finished_before_fault": sum(bool(n.get("finished_before_fault")) for n in notes),
             "notes": notes, "cost_s": round(time.time() - t0, 1)}

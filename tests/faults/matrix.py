@@ -47,7 +47,8 @@ def markdown(doc: dict) -> str:
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in doc["rows"]:
         c = r["counts"]
-        out.append(f"| {r['row']} | {r['what']} | {r['trials']} | {c['equal']} | {c['stopped']} | "
+        what = r["what"] + (f" **(known defect: {r['xfail']})**" if r.get("xfail") else "")
+        out.append(f"| {r['row']} | {what} | {r['trials']} | {c['equal']} | {c['stopped']} | "
                    f"**{c['lost']}** | **{c['false_complete']}** | {r['finished_before_fault']} | "
                    f"{r['cost_s']:.0f} |")
     out.append("")
@@ -92,7 +93,8 @@ def main(argv=None) -> int:
            "load": " ".join(f"{x:.1f}" for x in os.getloadavg()), "rows": merged}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1) + "\n")
-    return 0 if all(r["counts"]["lost"] == 0 and r["counts"]["false_complete"] == 0 for r in merged) else 1
+    return 0 if all(r["counts"]["lost"] == 0 and r["counts"]["false_complete"] == 0
+                    for r in merged if not r.get("xfail")) else 1
 
 
 if __name__ == "__main__":

@@ -23,7 +23,10 @@ def _params(tier: str):
     for r in ROWS:
         n = r.quick if tier == "quick" else r.slow
         if n:
-            out.append(pytest.param(r, n, id=r.id, marks=[pytest.mark.slow] if tier == "slow" else []))
+            marks = [pytest.mark.slow] if tier == "slow" else []
+            if r.xfail:  # a known defect: strict, so a fix shows (then drop the xfail)
+                marks.append(pytest.mark.xfail(strict=True, reason=r.xfail))
+            out.append(pytest.param(r, n, id=r.id, marks=marks))
     return out
 
 

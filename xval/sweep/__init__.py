@@ -41,7 +41,20 @@ Layout of DIR::
     DIR/sweep.json                    the index, written last (atomic) once every run was tried
     DIR/summaries.csv                 one row per run: settings, status, the summary's scalars
     DIR/sweep.toml                    the sweep file as given
-    DIR/.sweep/                       lock and stop files
+    DIR/.sweep/                       lock and stop files (a session's stop file goes when it ends)
+
+Faults (issue 26): DIR/.sweep/lock (flock, pid inside) admits one sweep at a time and is
+taken before ``--force`` removes anything (everything but the lock file goes); each run
+directory has its own lock, DIR/<run>/.xval-run.lock, held by the ``xval run`` writing it
+(:func:`xval.runner.lock_run`), so a directory never has two writers. A job's ``xval run``
+stops itself (SIGINT to its session, SIGKILL after STOP_GRACE_S) when the process that
+started it dies (:func:`xval.runner.watch_parent`): a sweep killed with SIGKILL leaves no
+job running on the local pool; on Dask the job's parent is the worker, so the jobs of a
+killed sweep run on and are adopted: the rerun's job waits for the run's lock, then
+verifies the finished result (reported done, not rerun) or resumes. A task Dask retries
+after losing a worker resumes too (:func:`.execution.run_job` picks the mode from what
+the directory holds). The index records a run when it starts (status, attempts, host,
+worker, scheduler).
 
 ``sweep.json`` exists only after a sweep invocation tried every run:
 ``complete`` is true when every run is done, false when some failed (listed

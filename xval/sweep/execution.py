@@ -145,6 +145,13 @@ def _dask_worker() -> str | None:
         return None
 
 
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
+
+
 def _session_attempts(log: Path, session: str) -> int:
     """How many times this session started the job before (its headers in the log)."""
     try:
@@ -312,7 +319,8 @@ def _dask_pool(jobs: list[tuple[RunSpec, dict]], client, on_start, on_done, prog
             kw = {"resources": {"cores": r.cores}} if use_res else {}
             f = client.submit(run_job, job, key=f"xval-sweep-{job['session']}-{r.id}", pure=False, **kw)
             futs[f] = (r, job)
-            waiting[r.id] = (r, job, _session_attempts(Path(job["log_file"]), job["session"]))
+            waiting[r.id] = [r, job, _session_attempts(Path(job["log_file"]), job["session"]),
+                             _size(Path(job["log_file"]))]
         left = set(futs)
         stopped = False
         while left:
@@ -321,8 +329,9 @@ def _dask_pool(jobs: list[tuple[RunSpec, dict]], client, on_start, on_done, prog
             except TimeoutError:  # nothing finished in this second
                 done = set()
             left = set(left)
-            for rid, (r, job, n0) in list(waiting.items()):
-                if _session_attempts(Path(job["log_file"]), job["session"]) > n0:
+            for rid, (r, job, n0, size0) in list(waiting.items()):
+                log = Path(job["log_file"])
+                if _size(log) != size0 and _session_attempts(log, job["session"]) > n0:
                     del waiting[rid]
                     on_start(r, job)
             for f in done:
