@@ -38,6 +38,7 @@ report (shown, not tested).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -381,8 +382,9 @@ def l2_verdict(q: Estimate, margin: float, level: float = 0.90,
     # the interval's half-width on the L2 scale in units of its t quantile: an "error" of L2
     t = (v.ci[1] - v.ci[0]) / (2.0 * q.err) if q.err > 0 and math.isfinite(v.ci[0]) else math.nan
     se = 0.5 * (hi - lo) / t if math.isfinite(t) and t > 0 else math.nan
-    return Verdict(quantity, v.status, _ssqrt(q.value), se, v.df, (lo, hi), margin, level,
-                   v.scale_to_decide, why + " (test on the debiased L2^2, block bootstrap)")
+    # every other field (p_pass, p_fail for Holm, reachable, cause) stays the test's on Q
+    return dataclasses.replace(v, diff=_ssqrt(q.value), diff_err=se, ci=(lo, hi), margin=margin,
+                               reason=why + " (test on the debiased L2^2, block bootstrap)")
 
 
 def scatter_l2(results: list[dict[str, Any]], min_samples: int = 3) -> tuple[Estimate, dict[str, Any]]:
