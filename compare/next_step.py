@@ -144,6 +144,17 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
                                            "fit parameter the profiles do not identify)")
         return out
     k = _num(verdict, "scale_to_decide")
+    if verdict.get("cause") == "not stationary":
+        # the steady window drifts: a longer window (the drift averages out or the detector
+        # moves the start) or more samples (their scatter bounds a slow drift) decide it
+        strain, secs = extend_cost(runs, 2.0, cores)
+        add, rsecs = replica_cost(samples, max(MIN_SCATTER_SAMPLES, n + 1), cores)
+        out.update(action="extend" if secs <= rsecs else "replicas", extend_to_strain=strain,
+                   extend_s=secs, add_samples=add, replicas_s=rsecs,
+                   text=f"not stationary (its steady window drifts): extend to strain {_strain(strain)} "
+                        f"({_minutes(secs)} on {cores} cores), or add {add} sample pair"
+                        f"{'s' * (add > 1)} ({_minutes(rsecs)}: their scatter bounds a slow drift)")
+        return out
     if not math.isfinite(k) or not math.isfinite(_num(verdict, "diff_err")):
         # a value without an honest error: windows too short for their correlation time
         k = short_factor(runs, verdict.get("quantity", ""))

@@ -52,3 +52,10 @@ def test_unsteady_run_is_extended_to_twice_its_strain():
     nx = next_step(v, [(run(steady=False, steady_from=None), run())], cores=2)
     assert nx["action"] == "extend" and nx["extend_to_strain"] == pytest.approx(8.0)
     assert nx["text"].startswith("not steady at strain 4")
+
+
+def test_a_drifting_window_is_named_as_such():
+    v = {**verdict(err=0.004, k=math.inf), "cause": "not stationary"}
+    nx = next_step(v, [(run(), run())], cores=2)
+    assert nx["text"].startswith("not stationary (its steady window drifts): extend to strain 7")
+    assert nx["add_samples"] == 2
