@@ -325,6 +325,24 @@ class TrajectoryWriter:
                 f = h5py.File(path, "r+")
             except OSError as e2:
                 raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e2}); --force starts over") from None
+        try:
+            cls._cut_to(f, path, n_frames, n_series, tables)
+        except TrajectoryError:
+            raise
+        except (OSError, KeyError, ValueError, RuntimeError) as e:  # h5py: damaged structures
+            try:
+                f.close()
+            except Exception:
+                pass
+            raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e}); --force starts over") from None
+        w = cls(f)
+        names = [k for k in f["observables"].keys() if k not in ("step", "time")]
+        w._series_names = names or None
+        return w
+
+    @staticmethod
+    def _cut_to(f, path, n_frames: int, n_series: int, tables) -> None:
+        """Keep the first ``n_frames`` frames, ``n_series`` series rows and table rows."""
         x = f["xval"]
         if n_frames > x.attrs["n_frames"] or n_series > x.attrs["n_series"]:
             f.close()
@@ -362,10 +380,6 @@ class TrajectoryWriter:
         _set_attr(x, "n_frames", n_frames)
         _set_attr(x, "n_series", n_series)
         f.flush()
-        w = cls(f)
-        names = [k for k in f["observables"].keys() if k not in ("step", "time")]
-        w._series_names = names or None
-        return w
 
     # ---- counters -----------------------------------------------------
     @property

@@ -337,6 +337,8 @@ def trial_sweep_signal(root: Path, refs, rng: random.Random, sig: int, t_max: fl
         pass
     rc0, err0 = finish(p)
     note = {"moment_s": round(t, 2), "fault_rc": rc0}
+    if (out / "sweep.json").exists():
+        note["finished_before_fault"] = True
     if "Traceback" in err0:
         note["why"] = err0.strip()[-300:]
         return "lost", note
@@ -427,7 +429,9 @@ class Row:
     xfail: str = ""  # a known defect: the row may show lost / false complete trials
 
     def trial(self, root: Path, refs, rng: random.Random):
-        t_run = 0.95 * ref_wall_s(refs)  # a tiny run's life here, startup included [s]
+        # a tiny run's life here, startup included (the references ran two at once, as the
+        # pool sweep's two runs do) [s]
+        t_run = 0.95 * ref_wall_s(refs)
         if self.id == "run-kill9":
             return trial_run_signal(root, refs, rng, signal.SIGKILL, t_run)
         if self.id == "run-sigint":
@@ -439,9 +443,9 @@ class Row:
         if self.id == "run-bitrot":
             return trial_run_damaged(root, refs, rng, t_run, ("scribble trajectory",))
         if self.id == "pool-kill9":
-            return trial_sweep_signal(root, refs, rng, signal.SIGKILL, 1.3 * t_run)
+            return trial_sweep_signal(root, refs, rng, signal.SIGKILL, t_run)
         if self.id == "pool-sigint":
-            return trial_sweep_signal(root, refs, rng, signal.SIGINT, 1.3 * t_run)
+            return trial_sweep_signal(root, refs, rng, signal.SIGINT, t_run)
         if self.id == "pool-two":
             return trial_two_sweeps(root, refs, rng, force=False)
         if self.id == "pool-two-force":
@@ -455,8 +459,8 @@ ROWS = [
     Row("run-kill9", "run", "NSCD run, kill -9 at a random moment, then --resume", 1, 30),
     Row("run-sigint", "run", "NSCD run, SIGINT at a random moment, then --resume", 0, 30),
     Row("run-disk-full", "run", "NSCD run under ulimit -f (random size), then --resume", 1, 30),
-    Row("run-damaged", "run", "NSCD run stopped, trajectory / checkpoint truncated or scribbled, "
-        "then --resume", 0, 20),
+    Row("run-damaged", "run", "NSCD run stopped (SIGINT), then its trajectory truncated or its "
+        "checkpoint truncated / scribbled, then --resume", 0, 20),
     Row("run-bitrot", "run", "NSCD run stopped, 8 x 16 random bytes written inside trajectory.h5, "
         "then --resume", 0, 10, xfail="no checksum covers the trajectory's datasets (HDF5 fletcher32 is "
         "not enabled): bytes changed inside the frames kept by the checkpoint go unnoticed"),
