@@ -364,8 +364,13 @@ def _cmd_run(args, held: list) -> int:
             raise BadInput(str(e)) from None
         if not disk_full(e):
             raise
-        msg = (f"--out {out}: the disk is full ({getattr(e, 'strerror', None) or e}); the run "
-               "stopped, what it wrote is kept: free space, then continue with --resume")
+        if "profiles" in str(e):  # the analysis writing into a finished trajectory: HDF5 damages it
+            msg = (f"--out {out}: the disk is full ({getattr(e, 'strerror', None) or e}); the run "
+                   "stopped at its analysis, trajectory.h5 is likely damaged: free space, then --resume "
+                   "(which says so if it is) or --force")
+        else:
+            msg = (f"--out {out}: the disk is full ({getattr(e, 'strerror', None) or e}); the run "
+                   "stopped, what it wrote is kept: free space, then continue with --resume")
         from . import trajectory
         if trajectory._FAILED_FILES:  # HDF5 tearing down a file whose writes failed can crash
             print(f"xval: error: {msg}", file=sys.stderr, flush=True)

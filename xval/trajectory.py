@@ -723,23 +723,25 @@ def write_profiles(path: str | Path, profiles: dict[str, np.ndarray],
     """Store steady-state profiles under /profiles (replacing any there); a full disk
     raises :class:`DiskFull` (the file is left alone afterwards)."""
     f = h5py.File(path, "r+")
+    keep: list = [f]  # every h5py object made: kept alive if a write fails (no teardown writes)
     try:
-        _write_profiles(f, profiles, attrs)
+        _write_profiles(f, profiles, attrs, keep)
     except (OSError, RuntimeError) as e:
         if isinstance(e, DiskFull) or not is_disk_full(e):
             f.close()
             raise
-        _FAILED_FILES.append(f)
+        _FAILED_FILES.append(keep)
         raise DiskFull(errno.ENOSPC, f"{path}: write failed (profiles; disk full)") from None
     f.close()
 
 
-def _write_profiles(f, profiles, attrs) -> None:
+def _write_profiles(f, profiles, attrs, keep: list) -> None:
     p = f["profiles"]
+    keep.append(p)
     for k in list(p.keys()):
         del p[k]
     for k, v in profiles.items():
-        p.create_dataset(k, data=np.asarray(v, np.float64))
+        keep.append(p.create_dataset(k, data=np.asarray(v, np.float64)))
     for k, v in (attrs or {}).items():
         p.attrs[k] = json.dumps(v)
     f.flush()
