@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="xval-demo", help="output directory [xval-demo]")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the default scene")
     d.add_argument("--samples", type=int, help="sample pairs (the design's: 4; fewer decide less)")
-    d.add_argument("--strain", type=float, help="shear strain of every run (the design's: 6)")
+    d.add_argument("--strain", type=float, help="shear strain of every run (the design's: 9)")
     d.add_argument("--resume", action="store_true")
     d.add_argument("--force", action="store_true")
     d.add_argument("--quiet", action="store_true")

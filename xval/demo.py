@@ -42,7 +42,7 @@ DEMO_KEYS = ("mu", "mu_wall", "phi", "z_window", "I_center", "z", "z_raw", "ratt
 DEMO_ENGINES = ("nscd", "lammps")
 DEMO_INERTIAL_NUMBERS = (0.02,)
 DEMO_REPLICAS = 4
-DEMO_STRAIN = 6.0
+DEMO_STRAIN = 9.0
 
 DEMO_SWEEP = """# xval demo: the embedded default scene in NSCD and LAMMPS on {replicas} samples per inertial number
 [sweep]
