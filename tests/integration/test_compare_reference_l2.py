@@ -15,19 +15,19 @@ REF = Path(__file__).resolve().parents[2] / "compare" / "data" / "reference" / "
 
 def test_reference_has_per_frame_layer_profiles_and_z_window():
     doc = json.loads((REF / "reference.json").read_text())
-    assert (REF / "reference.json").stat().st_size < 3e6
-    frames = {}
-    for r in load_runs([REF]):
-        lf, why = load_layer_frames(r.path)
-        assert lf is not None, why
-        # the steady window of a strain-2 run at output_every 0.01
-        assert lf.n_frames >= 100 and lf.mass.shape == (lf.n_frames, len(lf.y_scaled))
-        assert lf.v_wall == r.summary["wall_speed"]
-        assert math.isfinite(r.summary["z_window"]) and r.summary["z_window_status"].startswith("ok")
-        frames[r.summary["I_nominal"]] = lf
-    assert len(frames) == len(doc["runs"]) == 3
-    # two stored runs at different I_e: their profiles are comparable on the common coordinate
-    lo, hi = sorted(frames)[0], sorted(frames)[-1]
-    r = profile_l2(frames[lo], frames[hi])
-    assert r["n_bins"] >= 15 and math.isfinite(r["L2_raw"]) and r["L2_raw"] > 0
-    assert np.all(np.isfinite(r["diff"]))
+    assert (REF / "reference.json").stat().st_size < 8e6
+    (r,) = load_runs([REF])
+    lf, why = load_layer_frames(r.path)
+    assert lf is not None, why
+    # the steady window of a long run at output_every 0.01
+    assert lf.n_frames >= 1000 and lf.mass.shape == (lf.n_frames, len(lf.y_scaled))
+    assert lf.v_wall == r.summary["wall_speed"]
+    assert math.isfinite(r.summary["z_window"]) and r.summary["z_window_status"].startswith("ok")
+    assert len(doc["runs"]) == 1
+    # the stored run's two halves are comparable on the common coordinate
+    half = lf.n_frames // 2
+    first, second = (type(lf)(lf.y_scaled, lf.mass[s], lf.momentum[s], lf.v_wall, lf.strain[s])
+                     for s in (slice(0, half), slice(half, None)))
+    res = profile_l2(first, second)
+    assert res["n_bins"] >= 15 and math.isfinite(res["L2_raw"]) and res["L2_raw"] > 0
+    assert np.all(np.isfinite(res["diff"]))

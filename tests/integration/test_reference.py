@@ -1,4 +1,13 @@
-"""Regression against stored MD: an NSCD run judged against the shipped LAMMPS reference."""
+"""Regression against stored MD: an NSCD run judged against the shipped LAMMPS reference.
+
+The reference (compare/data/reference/default_lammps, scripts/make_reference.py) is
+one long LAMMPS run of the embedded default scene (like for like: e = 0.1, disc
+inertia) at I_e = REF_I; an NSCD run of at most a minute on the same sample must
+**pass** on mu, phi and z_window, and the same check must **fail** when the NSCD
+physics is broken on purpose (mutants below, patched into the engine in-process).
+
+Run it on your own NSCD change with ``make regression``.
+"""
 from __future__ import annotations
 
 import json
@@ -8,44 +17,135 @@ import pytest
 
 from compare.judge import load_runs
 from tests.schema_check import assert_valid
-from xval.demo import DEMO_INERTIAL_NUMBERS
 from xval.scene import DEFAULT_SCENE_PATH, load_scene
 
 REF = Path(__file__).resolve().parents[2] / "compare" / "data" / "reference" / "default_lammps"
+
+#: the NSCD run of the check: the reference's inertial number, this strain (about 60 s on the
+#: 2-core VM, compression included: 54 s of CPU at load 8)
+NSCD_STRAIN = 20.0
+#: quantities the check must decide. Measured at strain 20 against the strain-30 reference:
+#: mu -0.0012 +- 0.0045, z_window -0.016 +- 0.008, I* -0.0019 +- 0.0010 (margin 0.005) pass;
+#: phi -0.0020 +- 0.0010 sits too near its margin 0.003 (2.2x the strain to decide) and the
+#: profile L2 needs ~25 correlation times of 0.4-1.2 strain: both judged, not required
+MUST_PASS = ("mu", "z_window", "I_center")
+
+
+def _ref_runs():
+    return load_runs([REF])
+
+
+def _ref_I() -> float:
+    """The reference's inertial number as its scene gives it (I_nominal is recomputed, and
+    0.019999999999999997 is another sample hash than 0.02)."""
+    (r,) = _ref_runs()
+    return float(r.scene["loading"]["inertial_number"])
 
 
 def test_reference_matches_the_current_default_scene():
     """If the scene model or the default scene changes, the reference no longer pairs:
     regenerate it (scripts/make_reference.py)."""
-    runs = load_runs([REF])
-    assert sorted(r.summary["I_nominal"] for r in runs) == pytest.approx(sorted(DEMO_INERTIAL_NUMBERS))
-    hashes = {r.sample_hash for r in runs}
-    for I in DEMO_INERTIAL_NUMBERS:
-        sc = load_scene(DEFAULT_SCENE_PATH, [f"loading.inertial_number={I!r}"])
-        assert sc.sample_hash() in hashes, "stale reference: run scripts/make_reference.py"
-    for r in runs:
-        assert r.engine == "lammps"
-        for k in ("mu", "phi", "z", "mu_err", "phi_neff", "version", "engine_physics"):
-            assert k in r.summary, k
+    runs = _ref_runs()
+    assert len(runs) == 1 and runs[0].engine == "lammps"
+    sc = load_scene(DEFAULT_SCENE_PATH, [f"loading.inertial_number={_ref_I()!r}"])
+    assert runs[0].sample_hash == sc.sample_hash(), "stale reference: run scripts/make_reference.py"
+    s = runs[0].summary
+    for k in ("mu", "phi", "z_window", "mu_err", "phi_err", "z_window_err", "version", "engine_physics"):
+        assert s.get(k) is not None, k
+    assert s["engine_physics"]["e_target"] == pytest.approx(0.1)
+    assert s["engine_physics"]["inertia_factor"] == pytest.approx(0.5)
     doc = json.loads((REF / "reference.json").read_text())
     assert doc["command"].startswith("scripts/make_reference.py")
-    assert (REF / "reference.json").stat().st_size < 3e6
+    assert (REF / "reference.json").stat().st_size < 8e6
     assert all(r["profiles"].get("v_x_scaled") for r in doc["runs"])
 
 
-def test_nscd_run_is_judged_against_the_stored_reference(tmp_path, capsys):
+def _check(tmp_path, name="nscd"):
+    """Run NSCD on the reference's sample and judge it: (exit code, report)."""
     from xval.cli import main
-    I = DEMO_INERTIAL_NUMBERS[1]
-    run = tmp_path / "nscd"
+    run = tmp_path / name
     assert main(["run", str(DEFAULT_SCENE_PATH), "--engine", "nscd", "--out", str(run), "--quiet",
-                 "--set", f"loading.inertial_number={I!r}"]) == 0
-    rc = main(["compare", str(run), str(REF), "--out", str(tmp_path / "rep"), "--quiet"])
-    assert rc in (0, 1)  # a verdict either way; bad input would be 2
-    assert_valid(run / "summary.json", "summary")  # docs/spec/*.schema.json
-    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+                 "--set", f"loading.inertial_number={_ref_I()!r}",
+                 "--set", f"run.strain={NSCD_STRAIN!r}"]) == 0
+    rc = main(["compare", str(run), str(REF), "--out", str(tmp_path / f"rep_{name}"), "--quiet"])
+    rep = json.loads((tmp_path / f"rep_{name}" / "report.json").read_text())
+    return rc, rep, {r["quantity"]: r for r in rep["table"]}
+
+
+def test_nscd_passes_against_the_stored_reference(tmp_path):
+    rc, rep, rows = _check(tmp_path)
+    assert_valid(tmp_path / "nscd" / "summary.json", "summary")  # docs/spec/*.schema.json
     assert_valid(rep, "report")
     assert len(rep["pairs"]) == 1 and rep["pairs"][0]["b"].startswith("default_lammps:")
-    assert {r["quantity"] for r in rep["table"]} >= {"mu", "phi", "z", "I_center"}
-    assert rep["points"][0]["engines"] == "nscd vs lammps"
-    page = (tmp_path / "rep" / "report.html").read_text()
+    assert rep["points"][0]["like_for_like"], rep["points"][0]["unlike"]
+    for q in MUST_PASS:
+        assert rows[q]["status"] == "pass", (q, rows[q]["worst"]["reason"])
+    assert all(r["status"] != "fail" for r in rows.values() if r["in_verdict"]), \
+        {q: r["worst"]["reason"] for q, r in rows.items() if r["status"] == "fail"}
+    assert rc in (0, 3) and rep["verdict"] in ("pass", "inconclusive")
+    page = (tmp_path / "rep_nscd" / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 3  # the referenced run's profile is drawn too
+
+
+# --------------------------------------------------------------------------
+# mutants: the NSCD physics broken on purpose, the same check must fail
+# --------------------------------------------------------------------------
+
+def _friction_up(monkeypatch):
+    import nscd.simulation as sim
+    orig = sim.scene_params
+
+    def patched(scene, sample):
+        p = orig(scene, sample)
+        p.mu_gg *= 1.2
+        p.mu_gw *= 1.2
+        return p
+    monkeypatch.setattr(sim, "scene_params", patched)
+
+
+def _inertia(factor):
+    def mutate(monkeypatch):
+        """The R^2 / I terms of the Delassus block W_tt scaled by 1 / factor (the grains'
+        inertia times factor; 1e9: the rotational terms dropped, grains that cannot roll)."""
+        import nscd.solver as solver
+        orig = solver.disk_mass
+
+        def patched(radius, density):
+            m, inertia = orig(radius, density)
+            return m, factor * inertia
+        monkeypatch.setattr(solver, "disk_mass", patched)
+    return mutate
+
+
+def _restitution_dropped(monkeypatch):
+    import nscd.simulation as sim
+    orig = sim.scene_params
+
+    def patched(scene, sample):
+        p = orig(scene, sample)
+        p.e = 0.0
+        return p
+    monkeypatch.setattr(sim, "scene_params", patched)
+
+
+MUTANTS = {"friction_x1.2": _friction_up, "inertia_x2": _inertia(2.0),
+           "rotation_dropped": _inertia(1e9), "restitution_dropped": _restitution_dropped}
+
+
+def _assert_fails(tmp_path, monkeypatch, mutant):
+    MUTANTS[mutant](monkeypatch)
+    rc, rep, rows = _check(tmp_path, mutant)
+    failed = sorted(q for q, r in rows.items() if r["in_verdict"] and r["status"] == "fail")
+    assert rc == 1 and rep["verdict"] == "fail" and failed, \
+        {q: (r["status"], r["worst"]["reason"]) for q, r in rows.items() if r["in_verdict"]}
+    return failed
+
+
+def test_a_broken_delassus_term_fails_the_check(tmp_path, monkeypatch):
+    _assert_fails(tmp_path, monkeypatch, "rotation_dropped")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mutant", ["friction_x1.2"])
+def test_other_mutants_fail_the_check(tmp_path, monkeypatch, mutant):
+    _assert_fails(tmp_path, monkeypatch, mutant)
