@@ -169,10 +169,12 @@ def next_step(verdict: dict[str, Any], samples: Sequence[Sequence[dict]],
         return out
     k = max(k, MIN_STEP)  # an interval that barely misses (k near or below 1) still needs a real step
     if k > MAX_SCALE:
+        why = (f"the difference {diff:.3g} sits near the margin +-{margin:.3g}"
+               if abs(abs(diff) - margin) < 0.25 * margin else
+               f"the error {_num(verdict, 'diff_err'):.2g} is large against the margin +-{margin:.3g} "
+               "(larger systems, or many more samples)")
         out.update(action="unreachable",
-                   text=f"not reachable: the difference {diff:.3g} sits on the margin +-{margin:.3g} "
-                        f"(it would take {k:.0f}x the statistics); the methods differ by about "
-                        "the margin")
+                   text=f"not reachable: deciding needs about {k:.0f}x these runs' statistics: {why}")
         return out
     strain, secs = extend_cost(runs, k, cores)
     add, rsecs = replica_cost(samples, math.ceil(n * k), cores)

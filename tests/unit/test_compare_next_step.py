@@ -37,6 +37,9 @@ def test_straddling_interval_extends_the_window_by_the_factor():
 def test_difference_on_the_margin_is_unreachable():
     nx = next_step(verdict(diff=0.0199, err=0.005, k=MAX_SCALE * 4), [(run(), run())], cores=2)
     assert nx["action"] == "unreachable" and nx["text"].startswith("not reachable")
+    assert "sits near the margin" in nx["text"]
+    wide = next_step(verdict(diff=0.006, err=0.1, k=MAX_SCALE * 2), [(run(), run())], cores=2)
+    assert wide["action"] == "unreachable" and "is large against the margin" in wide["text"]
 
 
 def test_too_short_for_an_error_names_the_strain_and_the_replica_alternative():
