@@ -7,7 +7,7 @@ after every run. The driver follows MDAnalysis' ``AnalysisBase``:
 shear frame (pure functions of ``compare.observables`` / ``compare.coarse``),
 and :meth:`ShearAnalysis._conclude` finds the steady window and averages.
 
-Choices (README-ready):
+Choices:
 
 * Frames (stage 1) give mu, phi, z, the stresses and the profiles; the time
   series (stage 1 rows) give mu_wall, h_mean and, with the frames'
@@ -16,12 +16,17 @@ Choices (README-ready):
 * Whole-sample stress: every contact (wall contacts included) over V = L h,
   plus the kinetic part about the coarse-grained velocity profile of the
   frame; mu = -<sigma_xy> / <sigma_yy>, the ratio of window means, its error
-  by the delta method with block averaging.
+  by the delta method on the joint series (``compare.stats.ratio_mean``).
 * Central band: between the wall rows' centre lines, minus ``band_margin`` d
   (2 d) next to each. phi, z, z_raw, rattler fraction, fabric and T are
   computed there.
 * gammadot*: per frame, slope of the grains' v_x against y over the central
-  half of the gap; its window mean and block error.
+  half of the gap; its window mean and its error.
+* Errors of window means (``compare.stats.mean_error``): from the integrated
+  autocorrelation time of the series, with its effective sample count
+  (``*_neff``); NaN, and the key listed in ``too_short``, when the series is
+  shorter than 20 tau. Block averaging is kept as a diagnostic only
+  (``blocking_plateau``, ``blocking_curves``).
 * Steady start "auto": the latest MSER start of mu (the series' contact
   stress; the frames' total stress when the file has no series), gammadot*
   (frames), h and the kinetic energy (series). ``steady = False`` (averages
@@ -68,7 +73,7 @@ from typing import Any
 
 import numpy as np
 
-from xval.trajectory import STAGE_SHEAR, TrajectoryError, open_trajectory, write_profiles
+from xval.trajectory import ENERGY_TABLE, STAGE_SHEAR, TrajectoryError, open_trajectory, write_profiles
 
 from . import coarse, energy, fits, observables as obs, stats
 
@@ -98,7 +103,8 @@ class AnalysisSettings:
         band_margin (float): excluded width next to each wall row [d].
         force_fraction (float): force-bearing threshold (observables.FORCE_BEARING_FRACTION) [-].
         min_frames (int): fewest frames in the steady window [-].
-        min_blocks (int): fewest blocks of a blocking level [-].
+        min_blocks (int): fewest blocks of a blocking level of the block-averaging
+            diagnostics (``blocking_plateau``, ``blocking_curves``) [-].
         fit_margin (float): layer bins whose mean height lies within this distance of
             a wall row's centre line are left out of the cosh / sinh wall-perturbation
             fits [d] (grain centres are at least (d + d_w) / 2 from it).
@@ -362,7 +368,7 @@ class ShearAnalysis:
     def _energy_samples(self) -> dict[str, np.ndarray] | None:
         """The MD engines' per-frame energy table (None where the file has none)."""
         try:
-            return self.traj.table("energy_samples")
+            return self.traj.table(ENERGY_TABLE)
         except TrajectoryError:  # NSCD, or a file from before the table
             return None
 
