@@ -245,9 +245,11 @@ def _decide(quantity: str, diff: float, se: float, df: float, margin: float, lev
     k = _scale(diff, se, margin, level)
     side = "pass" if ad < margin else "fail"
     reach = k <= SCALE_CAP
-    tail = (f"about {k:.2g}x the strain or replicas would decide it ({side} at this difference)"
-            if reach else f"not reachable within {SCALE_CAP:g}x the statistics: the difference "
-                          f"sits on the margin ({side} side)")
+    # k < 1 happens where the t quantile of few dof is wider than the normal one k assumes:
+    # a little more statistics (the dof grow too) decides it
+    tail = (f"about {max(k, 1.5):.2g}x the strain or replicas would decide it ({side} at this difference)"
+            if reach else f"not reachable within {SCALE_CAP:g}x the statistics ({k:.0f}x needed; "
+                          f"{side} side at this difference)")
     return Verdict(quantity, INCONCLUSIVE, diff, se, df, ci, margin, level, k,
                    f"{ci_txt} straddles +-{margin:.3g}; {tail}", p_pass, p_fail, reach,
                    cause="straddles")
