@@ -459,7 +459,10 @@ class ShearAnalysis:
         for k in keys_err:
             out[k + "_err"] = _NAN
             out[k + "_neff"] = _NAN
+            out[k + "_dof"] = out[k + "_sd"] = _NAN
         out["too_short"] = []
+        out["not_stationary"] = []
+        out["drift_p"] = {}
         out["error_method"] = (f"integrated autocorrelation time, window M >= {stats.WINDOW_C:g} tau, "
                                f"too short when n < {stats.MIN_RATIO:g} tau (compare.stats.mean_error)")
         out["blocking_plateau"] = {}
@@ -478,8 +481,11 @@ class ShearAnalysis:
 
         def put(key, mean, e: stats.MeanError):
             out[key], out[key + "_err"], out[key + "_neff"] = mean, e.se, e.n_eff
+            out[key + "_dof"], out[key + "_sd"], out["drift_p"][key] = e.dof_window, e.sd, e.drift_p
             if e.too_short:
                 out["too_short"].append(key)
+            if e.drift_p < stats.DRIFT_ALPHA:
+                out["not_stationary"].append(key)
 
         def put_mean(key, x):
             e = stats.mean_error(x)
@@ -521,6 +527,10 @@ class ShearAnalysis:
         out["I_center"] = out["gamma_dot_center"] * fac
         out["I_center_err"] = out["gamma_dot_center_err"] * fac
         out["I_center_neff"] = out["gamma_dot_center_neff"]
+        out["I_center_dof"] = out.get("gamma_dot_center_dof", _NAN)
+        out["I_center_sd"] = out.get("gamma_dot_center_sd", _NAN) * fac
+        if "gamma_dot_center" in out["not_stationary"]:
+            out["not_stationary"].append("I_center")
         if "gamma_dot_center" in out["too_short"]:
             out["too_short"].append("I_center")
         r, _, e = stats.ratio_mean(-w["bxy"], w["byy"])
