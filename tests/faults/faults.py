@@ -221,8 +221,13 @@ def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: floa
     rc, err = finish(p)
     note = {"moment_s": round(t, 2), "fault_rc": rc}
     if sig == signal.SIGINT and rc not in (0, 130):
-        note["why"] = f"SIGINT gave rc {rc}: {err.strip()[-200:]}"
-        return "lost", note
+        # not the clean 130: a traceback is a failure; an exit by the signal itself (-2) is
+        # noted (the table's notes) and judged by what the recovery finds
+        note["sigint_rc"] = rc
+        note["sigint_err"] = err.strip()[-200:]
+        if "Traceback" in err:
+            note["why"] = f"SIGINT gave rc {rc}: {err.strip()[-200:]}"
+            return "lost", note
     return _recover_run(root, d, refs[3], rc, err, note), note
 
 
@@ -254,7 +259,7 @@ def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float,
     """A run stopped (SIGINT) at a random moment, then its trajectory truncated or its
     checkpoint truncated / overwritten with random bytes, then ``--resume``."""
     d = root / f"dmg-{rng.getrandbits(32):08x}"
-    t = rng.uniform(2.0, t_max)
+    t = rng.uniform(0.3 * t_max, 0.75 * t_max)  # after startup, before the end: files to damage
     p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root)
     time.sleep(t)
     try:

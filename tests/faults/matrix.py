@@ -58,6 +58,12 @@ def markdown(doc: dict) -> str:
         for n in odd[:5]:
             why = " ".join(str(n.get("why", "")).split())  # one line: a traceback's last 240 characters
             notes.append(f"- {r['row']}: {n['outcome']}: " + why[-240:].replace("|", "/"))
+    odd_rc = [(r["row"], n["sigint_rc"], n.get("sigint_err", "")) for r in doc["rows"] for n in r["notes"]
+              if "sigint_rc" in n]
+    if odd_rc:
+        notes.append(f"- SIGINT trials that did not exit 130 (judged by their recovery): {len(odd_rc)}: "
+                     + "; ".join(f"{row} rc {rc} ({' '.join(e.split())[-80:] or 'no output'})"
+                                 for row, rc, e in odd_rc[:5]))
     if notes:
         out += ["Trials not `equal` (first five per row):", ""] + notes + [""]
     return "\n".join(out)
