@@ -354,10 +354,16 @@ def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, An
                      math.sqrt(sum(g[lab] ** 2 * (est[lab].err if math.isfinite(est[lab].err)
                                                   else est[lab].err_bound) ** 2 for lab in est)))
     cov = float(sum(c[lab] * g[lab] * est[lab].err ** 2 for lab in est))
-    stationary = all(e.stationary for e in est.values())
+    flagged = sum(not e.stationary for e in est.values())
+    # one run's drift flag makes the point "not stationary" only while its own errors are
+    # all there is: from MIN_SCATTER_SAMPLES samples on, the scatter of the paired
+    # differences checks those errors (the larger is used), which bounds a slow drift
+    # (tests/validation: 4 sample pairs, false pass 0.5-2.8 %), and with 2 x S runs each
+    # flagged 5 % of the time when stationary, "any run flagged" would flag most points
+    stationary = flagged == 0 or S >= MIN_SCATTER_SAMPLES
     scatter = float(d_s.std(ddof=1) / math.sqrt(S)) if S >= 2 else math.nan
     info = {**base, "n_samples": S, "diff_scatter_err": scatter, "level": level,
-            "level_cov": cov, "shared_runs": shared,
+            "level_cov": cov, "shared_runs": shared, "drift_flagged_runs": flagged,
             "error_from": "the runs' own errors" + (
                 f" ({shared} run{'s' * (shared > 1)} shared by several pairs, counted once)"
                 if shared else "")}

@@ -536,3 +536,24 @@ def test_a_family_fails_only_after_holm_over_its_points(tmp_path):
     assert r["counts"]["fail"] == 1 and r["status"] == "inconclusive"
     assert "Holm" in r["worst"]["reason"]
     assert rows(0.04)["status"] == "fail"
+
+
+def test_one_drifting_run_among_enough_samples_does_not_block_the_verdict(tmp_path):
+    """A run whose steady window the drift test flags makes its point 'not stationary' with
+    one or two samples; from three on the samples' scatter checks the errors and decides."""
+    def runs(n, root):
+        paths = []
+        for k in range(n):
+            sa = summary("nscd", f"s{k}", "P", mu=(0.280 + 0.001 * k, 0.003, 60))
+            sb = summary("lammps", f"s{k}", "P", mu=(0.281 + 0.001 * k, 0.003, 60))
+            if k == 0:
+                sa["not_stationary"] = ["mu"]
+            paths += [write_run(root, f"n{k}", sa), write_run(root, f"l{k}", sb)]
+        return judge(pair_runs(load_runs(paths)), {"mu": TOL["mu"]})
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    two, four = runs(2, tmp_path / "a"), runs(4, tmp_path / "b")
+    assert two["table"][0]["status"] == "inconclusive"
+    assert "not stationary" in two["table"][0]["worst"]["reason"]
+    assert four["table"][0]["status"] == "pass"
+    assert four["points"][0]["quantities"]["mu"]["drift_flagged_runs"] == 1
