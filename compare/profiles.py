@@ -377,7 +377,7 @@ def l2_verdict(q: Estimate, margin: float, level: float = 0.90,
            "fail": f"L2 CI{level:.0%} [{lo:.3g}, {hi:.3g}] above {margin:.3g}"}.get(v.status)
     if why is None:
         why = (f"L2 CI{level:.0%} [{lo:.3g}, {hi:.3g}] straddles {margin:.3g}"
-               + (f"; about {v.scale_to_decide:.2g}x the strain would decide it"
+               + (f"; about {max(v.scale_to_decide, 1.5):.2g}x the strain would decide it"
                   if math.isfinite(v.scale_to_decide) else "; no honest error"))
     # the interval's half-width on the L2 scale in units of its t quantile: an "error" of L2
     t = (v.ci[1] - v.ci[0]) / (2.0 * q.err) if q.err > 0 and math.isfinite(v.ci[0]) else math.nan
