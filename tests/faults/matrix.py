@@ -35,7 +35,7 @@ different result, a complete result gone, a traceback or a crash (must be 0);
 uninterrupted one (must be 0). "done first" counts the trials where the run had finished
 before the fault hit (they are in "equal").
 
-Measured {when}, load average {load}.
+Rows measured in several merged invocations (`--merge`); the last {when}, load average {load}.
 
 """
 
