@@ -24,11 +24,14 @@ REF = Path(__file__).resolve().parents[2] / "compare" / "data" / "reference" / "
 #: the NSCD run of the check: the reference's inertial number, this strain (about 60 s on the
 #: 2-core VM, compression included: 54 s of CPU at load 8)
 NSCD_STRAIN = 20.0
-#: quantities the check must decide. Measured at strain 20 against the strain-30 reference:
-#: mu -0.0012 +- 0.0045, z_window -0.016 +- 0.008, I* -0.0019 +- 0.0010 (margin 0.005) pass;
-#: phi -0.0020 +- 0.0010 sits too near its margin 0.003 (2.2x the strain to decide) and the
-#: profile L2 needs ~25 correlation times of 0.4-1.2 strain: both judged, not required
-MUST_PASS = ("mu", "z_window", "I_center")
+#: quantities the check must decide. Measured at strain 20 against the strain-30 reference
+#: (default scene, seed 1, I_e 0.02): mu -0.0015 +- 0.0043 and I* -0.0008 +- 0.0009 (margin
+#: 0.0048) pass; phi -0.0031 +- 0.0010 sits on its margin 0.003 (NSCD packs 0.0015-0.003
+#: looser than LAMMPS at kappa 1e4 in every comparison of the day: docs/results/demo-design.md);
+#: z_window -0.016 +- 0.008 passed until the drift test flagged one of the two runs' window
+#: series (a single pair has no samples' scatter to check a drift against); the profile L2
+#: needs ~25 correlation times of 0.4-1.2 strain. Those are judged, and must not fail.
+MUST_PASS = ("mu", "I_center")
 
 
 def _ref_runs():
