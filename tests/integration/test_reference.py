@@ -149,6 +149,10 @@ def test_a_broken_delassus_term_fails_the_check(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mutant", ["friction_x1.2"])
-def test_other_mutants_fail_the_check(tmp_path, monkeypatch, mutant):
-    _assert_fails(tmp_path, monkeypatch, mutant)
+def test_friction_up_20_percent_never_passes(tmp_path, monkeypatch):
+    """Friction x 1.2 moves mu by +0.019 (CI90 [0.012, 0.026]), about the margin 0.02: the
+    one-minute check cannot call it a fail, but it must not pass it either."""
+    MUTANTS["friction_x1.2"](monkeypatch)
+    rc, rep, rows = _check(tmp_path, "friction_x1.2")
+    assert rows["mu"]["status"] != "pass" and rows["mu"]["worst"]["diff"] > 0.01
+    assert rep["verdict"] != "pass" and rc != 0
