@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
+from xval.units import disk_mass
+
 __all__ = [
     "FORCE_BEARING_FRACTION", "grain_mass", "force_bearing", "contact_stress",
     "branch_fraction_in_band", "internal_moments", "moment_stress", "kinetic_stress",
@@ -42,17 +44,8 @@ __all__ = [
 FORCE_BEARING_FRACTION = 1e-3
 
 
-def grain_mass(radius: np.ndarray, density: float) -> np.ndarray:
-    """Disk masses m = rho pi r^2.
-
-    Args:
-        radius ((N,) float64): radii [m].
-        density (float): material density [kg/m^3].
-
-    Returns:
-        (N,) float64: masses [kg/m].
-    """
-    return density * math.pi * np.asarray(radius, np.float64) ** 2
+#: disk masses m = rho pi r^2 [kg/m] (the core's one definition, xval.units.disk_mass)
+grain_mass = disk_mass
 
 
 def force_bearing(normal_force: np.ndarray, active: np.ndarray,

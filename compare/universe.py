@@ -56,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xval.units import disk_mass
 from xval.trajectory import (KIND_BOTTOM, KIND_GRAIN, KIND_TOP, STAGE_COMPRESSION, STAGE_SHEAR,
                              open_trajectory)
 
@@ -142,7 +143,7 @@ def to_universe(path: str | Path, include_walls: bool = True, stage: str = "shea
         n_bodies = n + nb + nt
         kind = np.asarray(t.kind, np.int64)
         radius = np.asarray(t.radius, np.float64)
-        mass = scene.particles.density * math.pi * radius ** 2
+        mass = disk_mass(radius, scene.particles.density)
         if nt:
             mass[kind == KIND_TOP] = scene.top_mass / nt
         body = np.arange(n_bodies) if include_walls else np.arange(n)
