@@ -374,6 +374,9 @@ def test_the_example_sweeps_plan_engine_only_axes_zips_and_mpi():
     assert sorted({r.seed for r in ro.runs}) == [10, 11, 12]
     mi = sw.load_sweep(sweeps / "mu_of_I_quick.toml")
     assert len(mi.runs) == 2 * 3 * 2 and all(r.scene.run.strain == 1.0 for r in mi.runs)
+    for sweep in (mi, rl):  # the NSCD-MD example sweeps pair like for like (compare.likeness)
+        assert all(r.scene.particles.restitution == 0.1 and r.scene.nscd.activation == "closed"
+                   for r in sweep.runs)
 
 
 BAD = [
