@@ -3,7 +3,7 @@
 Reads one ``benchmarks/results/nscd_tiled_*.json``; writes a PNG beside it
 (cost per disk per unit strain serial and threaded, the serial sweep per
 update, sweeps per step, memory per disk, all against N) and prints the
-Markdown table the README quotes.
+Markdown table docs/results/bench.md quotes.
 
 Usage: .venv/bin/python benchmarks/plot_nscd_scale.py benchmarks/results/nscd_tiled_<stamp>.json
 """

@@ -81,7 +81,7 @@ __all__ = ["Estimate", "Verdict", "Tolerance", "ToleranceError", "welch_df", "eq
            "relative_equivalence", "combine", "holm", "SCALE_CAP", "Extrapolation", "extrapolate", "best_extrapolation", "load_tolerances",
            "DEFAULT_TOLERANCES_PATH", "estimate_from_summary"]
 
-#: the shipped tolerances (justified in the README)
+#: the shipped tolerances (justified in docs/guide/tolerances.md)
 DEFAULT_TOLERANCES_PATH = Path(__file__).with_name("data") / "tolerances.toml"
 
 PASS, FAIL, INCONCLUSIVE = "pass", "fail", "inconclusive"

@@ -30,7 +30,7 @@ engines:
   two Ctrl-C checks. A blow-up is named at the first overlap sample past the
   bound, inside the chunk too (:attr:`OverlapSample.per_sample`), also when the
   engine stopped on its own before the chunk ended (LIGGGHTS: "Lost atoms";
-  :meth:`Protocol.post_mortem`). End to end: benchmarks/bench_md_native.py (README,
+  :meth:`Protocol.post_mortem`). End to end: benchmarks/bench_md_native.py (docs/results/bench.md,
   "MD at its native speed").
 * Compression: windows of ``settle_window`` steps; the settle rule
   (:func:`md_reference.common.settle_check` against

@@ -4,7 +4,7 @@
 #     report's browser test, headless), without their recommends
 #   - a project venv .venv with the pinned Python packages of requirements.txt
 #     (numpy, numba, h5py, scipy, matplotlib, pytest, MDAnalysis, PyPI lammps + mpich,
-#     odrpack, selenium, dask + distributed)
+#     odrpack, selenium, dask + distributed, jsonschema)
 #   - xval itself, editable
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -39,7 +39,7 @@ def _fmt(v, nd=3):
 
 
 def markdown(rows: list[dict]) -> str:
-    """README-ready table: case, engine, outcome, key numbers, cost."""
+    """Markdown table (docs/results/stress-matrix.md): case, engine, outcome, key numbers, cost."""
     out = ["| case | engine | what | outcome | key numbers | cost [s] |",
            "| --- | --- | --- | --- | --- | --- |"]
     for r in rows:
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--engine", default="")
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "stress_matrix.json"))
     ap.add_argument("--merge", action="store_true")
-    ap.add_argument("--markdown", default="", help="write the README table here")
+    ap.add_argument("--markdown", default="", help="write the markdown table here (docs/results/stress-matrix.md)")
     ap.add_argument("--render", action="store_true", help="no runs: the table of --json to --markdown")
     a = ap.parse_args(argv)
     only = set(filter(None, a.only.split(",")))
