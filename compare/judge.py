@@ -259,8 +259,9 @@ def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None,
         if len(engines) < 2:
             names = ", ".join(r.label for r in rs)
             raise CompareInputError(
-                f"compare: no run of another engine on the sample of {names} (sample_hash {h}); "
-                "runs on different samples or physics are compared only with --pairs")
+                f"compare: no run of another engine on the sample of {names} (sample_hash {h})"
+                f"{_nearest(rs[0], runs)}; runs on different samples or physics are compared "
+                "only with --pairs")
         for i, x in enumerate(rs):
             for y in rs[i + 1:]:
                 if x.engine != y.engine:
@@ -269,6 +270,22 @@ def pair_runs(runs: list[Run], pairs: list[tuple[str, str]] | None = None,
     if not out:
         raise CompareInputError("compare: no two runs of different engines on one sample")
     return out
+
+
+def _nearest(r: Run, runs: list[Run]) -> str:
+    """", nearest: LABEL (engine) differs in key (a vs b), ..." for the other-engine run whose
+    sample settings differ from r's in the fewest keys (xval.scene.sample_differences)."""
+    from xval.scene import sample_differences
+    others = [o for o in runs if o.engine != r.engine and o.scene and r.scene]
+    if not others:
+        return ""
+    best = min(((o, sample_differences(r.scene, o.scene)) for o in others), key=lambda t: len(t[1]))
+    o, diffs = best
+    if not diffs:
+        return f"; nearest: {o.label} ({o.engine}), same sample settings but another sample_hash"
+    what = ", ".join(f"{k} ({a!r} vs {b!r})" for k, a, b in diffs[:4])
+    more = f" and {len(diffs) - 4} more" if len(diffs) > 4 else ""
+    return f"; nearest: {o.label} ({o.engine}) differs in {what}{more}"
 
 
 def _paired(pairs: list[Pair], q: str) -> tuple[Estimate, Estimate, dict[str, Any]]:

@@ -557,3 +557,17 @@ def test_one_drifting_run_among_enough_samples_does_not_block_the_verdict(tmp_pa
     assert "not stationary" in two["table"][0]["worst"]["reason"]
     assert four["table"][0]["status"] == "pass"
     assert four["points"][0]["quantities"]["mu"]["drift_flagged_runs"] == 1
+
+
+def test_refusal_of_unpaired_runs_names_the_setting_that_differs(tmp_path):
+    """Runs of two engines on different samples: the refusal names the nearest other-engine
+    run and the sample settings in which they differ (seed, n, ...)."""
+    from xval.scene import DEFAULT_SCENE_PATH, load_scene
+    a = write_run(tmp_path, "n", summary("nscd", "s1", "P", mu=(0.28, 0.002, 50)))
+    b = write_run(tmp_path, "l", summary("lammps", "s2", "P", mu=(0.285, 0.002, 50)))
+    (a / "scene.toml").write_text(load_scene(DEFAULT_SCENE_PATH).to_toml())
+    (b / "scene.toml").write_text(load_scene(DEFAULT_SCENE_PATH, ["scene.seed=3", "particles.n=280"]).to_toml())
+    with pytest.raises(CompareInputError) as e:
+        pair_runs(load_runs([a, b]))
+    msg = str(e.value)
+    assert "nearest: l (lammps) differs in scene.seed (1 vs 3), particles.n (300 vs 280)" in msg
