@@ -65,6 +65,12 @@ def main(argv=None) -> int:
                                "predicted_decision": predicted(rows[q]["worst"])}
                            for q in HEADLINE if q in rows}})
         print(f"bench_demo: seed {seed}: verdict {rep['verdict']} in {wall / 60:.1f} min", file=sys.stderr)
+        _write(out)  # after every repeat: an interrupted benchmark keeps what it measured
+    _write(out)
+    return 0
+
+
+def _write(out: dict) -> None:
     rates = {}
     for q in HEADLINE:
         st = [r["quantities"][q]["status"] for r in out["repeats"] if q in r["quantities"]]
@@ -76,7 +82,6 @@ def main(argv=None) -> int:
     res = ROOT / "benchmarks" / "results" / f"demo_decisions_{datetime.now():%Y%m%d}.json"
     res.write_text(json.dumps(out, indent=1) + "\n")
     print(f"bench_demo: wrote {res}", file=sys.stderr)
-    return 0
 
 
 if __name__ == "__main__":
