@@ -180,8 +180,7 @@ def _factor(entry: dict, pairs, design, fractions) -> tuple[float, str]:
         return 0.0, "no value in these runs"
     if not math.isfinite(_num(entry.get("diff_err"))):
         runs = [s for p in pairs for s in (p.a.summary, p.b.summary)]
-        room = design.max_factor / (fractions[-1] * design.max_factor)
-        return min(short_factor(runs, entry.get("quantity", "")), room), ""
+        return min(short_factor(runs, entry.get("quantity", "")), 1.0 / fractions[-1]), ""
     w = entry
     v = Verdict(quantity=w.get("quantity", ""), status="inconclusive", diff=_num(w["diff"]),
                 diff_err=_num(w["diff_err"]), df=math.nan, ci=(math.nan, math.nan),
