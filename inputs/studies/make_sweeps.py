@@ -188,7 +188,7 @@ psweep("full", None, None, [3.5e3, 1e4, 2e4, 4e4, 6e4, 9e4], 10.0, 3.0, 0.01, ["
 psweep("reduced", 400, 20, [3.5e3, 1e4, 3e4, 9e4], 10.0, 1.5, 0.02, ["nscd", "lammps"])
 psweep("tiny", 60, 10, [1e4, 4e4], 0.3, 0.1, 0.01, ["nscd", "lammps"])
 
-def thick(scale, L, hs, strain, steady, every, engines):
+def thick(scale, L, hs, strain, steady, every, engines, replicas=1, note=""):
     ns = [n_for(h, L) for h in hs]
     heights = [min_height("thickness.toml", n, L) for n in ns]
     hdr = f"""Study thickness, scale {scale} (docs/spec/method.md par. 7): gammadot*/gamma_e against h at fixed I_e = 0.01
@@ -196,13 +196,24 @@ def thick(scale, L, hs, strain, steady, every, engines):
 (N = {ns}); strain {strain}, statistics from {steady}. xval study adds the wall-speed readjustment:
 a pilot sweep (NSCD, the first part of the run) measures the gap after the transient, and the
 production runs shear at gamma_e h_transient / h0 so that 2 v / h = gamma_e once the gap has dilated."""
+    if note:
+        hdr = note.strip() + "\n" + hdr
     write("thickness", scale, hdr, "thickness.toml", engines,
           [f"run.strain={strain}", f"run.steady_from={steady}", f"run.output_every={every}"],
           [{"key": "particles.n", "values": ns, "zip": "h"},
            {"key": "geometry.height", "values": heights, "zip": "h"}],
-          inline={"particles.n": min(ns), "geometry.length": L, "geometry.height": max(heights)})
+          inline={"particles.n": min(ns), "geometry.length": L, "geometry.height": max(heights)},
+          replicas=replicas)
 
 thick("full", 40, [50, 75, 100, 150], 10.0, 3.0, 0.01, ["nscd", "lammps"])
 thick("reduced", 10, [12, 24, 48], 5.0, 1.5, 0.02, ["nscd", "lammps"])
 thick("tiny", 8, [6, 12], 0.3, 0.1, 0.01, ["nscd"])
+# the thickness discrepancy of issue 28 (item 1): the reduced scene in paired samples, for xval decide
+thick("decide", 10, [12, 24, 48], 5.0, 1.5, 0.02, ["nscd", "lammps"], replicas=2, note="""
+NOT a scale of xval study: the thickness discrepancy of issue 28 (item 1), decided. The reduced scene like for like
+(restitution 0.1 in NSCD with activation "closed" and in LAMMPS; disc inertia in both) at h = 12, 24, 46 d in paired
+samples (seeds 1, 2, ...: the same initial placement in both engines), for xval decide:
+  nice -n 10 .venv/bin/xval decide inputs/studies/thickness_decide.toml --out DIR --budget 45 --workers 1
+Unlike xval study there is no pilot: both engines shear at the target gamma_e set from h0 (the study's
+readjustment moves it by 0.3-1 %), the same in both, so the pairs stay like for like.""")
 print(sorted(p.name for p in OUT.iterdir()))
