@@ -75,6 +75,17 @@ def _ci(c) -> str:
     return f"CI90 [{lo:.3g}, {hi:.3g}]" if math.isfinite(lo) and math.isfinite(hi) else "no interval (no honest error)"
 
 
+def _cost(runs: list[dict]) -> dict[str, dict]:
+    """Per engine: runs, core_s (the runs' wall times, one core each), shear_s, compression_s [s]."""
+    out = {}
+    for eng, rs in sorted(by(runs, "engine").items()):
+        out[eng[0]] = {"runs": len(rs),
+                       "core_s": float(np.nansum([num(r["wall_s"]) for r in rs])),
+                       "shear_s": float(np.nansum([num(r["summary"].get("wall_time_s")) for r in rs])),
+                       "compression_s": float(np.nansum([num(r["summary"].get("compression_time_s")) for r in rs]))}
+    return out
+
+
 def _cost_lines(runs: list[dict]) -> list[str]:
     out = []
     for eng, rs in sorted(by(runs, "engine").items()):
@@ -147,7 +158,8 @@ def write_study_report(info: dict[str, Any], runs_dir: Path, out: Path) -> dict[
         clines = [f"no comparison: only {', '.join(engines) or 'no engine'} ran at this scale ({info.get('engines_why')})."]
     findings += clines
     findings += _cost_lines(runs)
-    rec.update({"findings": findings, "figures": [str(p.relative_to(out)) for p in paths],
+    rec.update({"findings": findings, "cost": {"engines": _cost(runs)},
+                "figures": [str(p.relative_to(out)) for p in paths],
                 "figure_errors": fig_errors,
                 "points": [{k: v for k, v in r.items() if k not in ("scene", "summary")} for r in rows],
                 "comparison": None if comp is None else {"verdict": comp["verdict"], "table": comp["table"],

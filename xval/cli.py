@@ -107,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--list", action="store_true", help="list the studies")
     st.add_argument("--workers", type=int, default=None, help="cores of the local pool [all]")
     st.add_argument("--force", action="store_true", help="start the study directory over")
+    st.add_argument("--dry-run", action="store_true",
+                    help="list the study's runs priced at its measured rates (inputs/studies/costs.json); run nothing")
     st.add_argument("--quiet", action="store_true", help="no progress output")
     st.set_defaults(func="xval.study:cmd_study")
 

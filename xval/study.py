@@ -7,9 +7,21 @@ App layer, like :mod:`xval.sweep` and :mod:`xval.bench`: :func:`run_study` runs
 the sweeps and takes the report writer as an argument (:func:`cmd_study`, the
 ``xval study`` command, hands it ``compare.study_report.write_study_report``).
 
-Sweep files: ``inputs/studies/<name>_<scale>.toml``, ordinary sweep files
-(``xval sweep FILE --out DIR --dry-run`` lists their runs and estimated cost).
-Scales: ``reduced`` (each study within about an hour on 2 cores: fewer disks,
+Sweep files: ``inputs/studies/<name>_<scale>.toml``, ordinary sweep files.
+
+Cost: one figure per study and scale, measured once and stored in
+``inputs/studies/costs.json`` (:data:`COSTS`; written by
+``inputs/studies/record_costs.py`` from a study's ``study.json``): core time (the
+sum of the runs' wall times, each run on one core), wall time, ``--workers``, the
+load and the date, and per engine the rates (start, compression per disk, shear
+per disk per second of shear) fitted to that record. ``xval study --list``,
+``xval study NAME --dry-run`` (the runs priced at those rates: on the measured
+sweep they add up to the measured core time), ``study.json`` (``cost_note``) and
+docs/results/studies.md all read it (:func:`cost_text`, :func:`dry_run_text`,
+:func:`cost_table_md`); a test checks that they agree.
+Scales: ``classroom`` (each study in <= 5 min on 2 cores, at least one finding with an
+honest error; :attr:`Study.cannot` says which findings it cannot give), ``reduced``
+(each study within about an hour on 2 cores: fewer disks,
 shorter strains, fewer points; :data:`STUDIES` says what that costs in
 precision), ``full`` (the source's sizes: a cluster's job, ``xval sweep FILE
 --dask ...``), and ``tiny`` (for the tests only: minutes of core time, numbers
@@ -45,6 +57,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import sys
 import time
@@ -57,7 +70,8 @@ from .runner import EXIT_OK, BadInput
 from .scene import SceneError, _toml_value, read_toml_file
 
 __all__ = ["Study", "StudyError", "STUDIES", "SCALES", "STUDY_DIR", "sweep_file", "list_text",
-           "run_study", "ENGINE_READJUST", "readjusted_sweep_text"]
+           "run_study", "ENGINE_READJUST", "readjusted_sweep_text", "COSTS", "load_costs", "study_cost",
+           "cost_text", "cost_entry", "cost_table_md", "dry_run_text", "fit_rates"]
 
 #: where the studies' sweep files are
 STUDY_DIR = Path(__file__).resolve().parents[1] / "inputs" / "studies"
@@ -93,7 +107,6 @@ class Study:
         varies (str): the axes, in words.
         engines (dict[str, str]): per scale, which engines run and why.
         precision (dict[str, str]): per scale, what the scale costs in precision.
-        cost (dict[str, str]): per scale, the measured or estimated cost.
         pilot_strain (dict[str, float]): thickness only: strain of the pilot per scale.
     """
     name: str
@@ -102,7 +115,6 @@ class Study:
     varies: str
     engines: dict[str, str]
     precision: dict[str, str]
-    cost: dict[str, str] = field(default_factory=dict)
     pilot_strain: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -135,18 +147,14 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "instead of 60 / 25: at I_e ~ 2e-3 the flow is intermittent, correlated over about "
                       "one strain, so errors are about 2x the source's and phi is often too short for an "
                       "honest error; h/d = 4, 6, 8, 12 instead of 4 ... 14",
-           "full": "the source's sizes (N = 1000, strain 60, statistics over 25)", "tiny": _TINY},
-          {"reduced": "measured: 10.4 core-min (8 NSCD runs, 625 s of CPU with --workers 1 beside one "
-                      "other job, load 2; estimated 40 min before)"}),
+           "full": "the source's sizes (N = 1000, strain 60, statistics over 25)", "tiny": _TINY}),
     Study("tiny_periodic", "the 40-disk periodic cell: blocking events and their period against 1/gamma_e",
           "tiny_periodic.toml", "loading.shear_rate (reduced 0.5, 1, 2, 4 1/s)",
           {"reduced": "NSCD only: 112 s of shear in all; LAMMPS (dt ~ 1.1e-6 s at Sigma = 3.5e4 Pa, "
                       "kappa = 1e4) would need ~1e8 steps", "full": "NSCD and LAMMPS", "tiny": "NSCD only"},
           {"reduced": "strain 30 (statistics over 25) instead of 60: about half as many blocking events "
                       "per rate, so the period's error is about 1.4x larger; four rates instead of five",
-           "full": "the source's cell and strain", "tiny": _TINY},
-          {"reduced": "measured: 21.7 core-min (1304 s with --workers 1 at load 9-10 on this 2-core "
-                      "machine; 1.1M NSCD steps of 40 disks)"}),
+           "full": "the source's cell and strain", "tiny": _TINY}),
     Study("roughness_transition", "the start of shear from rest: velocity profiles and gammadot*/gamma_e "
           "against the wall roughness", "roughness_transition.toml",
           "walls.roughness_ratio R = 0.25 ... 0.65 at k = 1.7",
@@ -157,9 +165,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "layers are a larger share of the gap, the central half-gap for gammadot* is 10 d "
                       "wide instead of 25 d; frames every 0.006 strain instead of every 10 steps"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
-           "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "measured: 14.5 core-min (5 NSCD + 5 LAMMPS runs, 869 s of CPU with --workers 1 "
-                      "beside other jobs; LAMMPS 89 %)"}),
+           "full": "the source's sizes", "tiny": _TINY}),
     Study("roughness_sweep", "steady shear against roughness: velocity profiles, gammadot*/gamma_e against R "
           "and delta_w for two spacings k, z profiles, xi, wall-contact orientations",
           "roughness_sweep.toml", "walls.roughness_ratio R = 0.25 ... 0.65 x walls.spacing_factor k = 1.7, 1.85",
@@ -169,8 +175,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           {"reduced": "N = 500 (h ~ 20 d) instead of 6000 (h ~ 50 d): xi of a few d is resolved over "
                       "fewer layers and the two wall zones overlap more; strain 8 with profiles from 2 "
                       "instead of 33 / 30",
-           "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "measured: 16.3 core-min (10 NSCD runs, --workers 1 beside one other job, load 2)"}),
+           "full": "the source's sizes", "tiny": _TINY}),
     Study("shear_rate_sweep", "the shear-rate sweep at Sigma = 6e4 Pa: mu(I*), phi(I*), z(I*), xi against I*, "
           "local viscosity against z", "shear_rate_sweep.toml",
           "loading.inertial_number I_e = 0.002 ... 0.02 (gamma_e = 0.6 ... 6 1/s)",
@@ -178,8 +183,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
            "full": "NSCD and LAMMPS", "tiny": "NSCD only"},
           {"reduced": "N = 500 instead of 6000; strain 6 (statistics over 4.5) instead of 10; at "
                       "I_e = 0.002 the flow is intermittent and its errors are the largest",
-           "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "measured: 4.1 core-min (4 NSCD runs, 248 s of CPU with --workers 1 beside other jobs)"}),
+           "full": "the source's sizes", "tiny": _TINY}),
     Study("pressure_sweep", "the pressure sweep at gamma_e = 3 1/s: mu(I*), phi(I*), z(I*), xi against I*",
           "pressure_sweep.toml", "loading.pressure Sigma = 3.5e3 ... 9e4 Pa (I_e ~ 0.008 ... 0.04)",
           {"reduced": "NSCD and LAMMPS: 3.3 s of shear per point, 1-5M LAMMPS steps of 400 disks",
@@ -188,9 +192,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "measured, I*, phi and gammadot* were too short for an honest error at every point, so "
                       "no curve could be fitted); four pressures instead of six"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
-           "full": "the source's sizes", "tiny": _TINY},
-          {"reduced": "measured: 25.6 core-min (4 NSCD + 4 LAMMPS runs at strain 10, 1534 s of CPU with "
-                      "--workers 1 beside other jobs; LAMMPS 78 %)"}),
+           "full": "the source's sizes", "tiny": _TINY}),
     Study("thickness", "gammadot*/gamma_e against the gap h at fixed I_e = 0.01, the wall speed readjusted "
           "to the gap after the transient", "thickness.toml",
           "the thickness h (particles.n with the loose box) at L fixed; plus the readjusted "
@@ -201,8 +203,6 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "correlates the flow across x; strain 5 (statistics over 3.5) instead of 10"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes (up to ~7000 disks)", "tiny": _TINY},
-          {"reduced": "measured: 13.7 core-min (3 NSCD pilots, 3 NSCD + 3 LAMMPS runs, 824 s of CPU "
-                      "with --workers 1 beside other jobs; LAMMPS 81 %)"},
           pilot_strain={"tiny": 0.15, "reduced": 1.0, "full": 2.0}),
 )}
 
@@ -231,10 +231,219 @@ def list_text() -> str:
     for s in STUDIES.values():
         lines.append(f"{s.name}: {s.title}")
         lines.append(f"    varies: {s.varies}")
-        for sc in ("reduced", "full"):
-            lines.append(f"    {sc}: {s.engines[sc]}" + (f"; {s.cost[sc]}" if sc in s.cost else ""))
-        lines.append(f"    sweep files: {STUDY_DIR.relative_to(STUDY_DIR.parents[1])}/{s.name}_{{reduced,full,tiny}}.toml")
+        for sc in LIST_SCALES:
+            if sc in s.engines:
+                lines.append(f"    {sc}: {s.engines[sc]}; {cost_text(s.name, sc)}")
+        lines.append(f"    sweep files: {STUDY_DIR.relative_to(STUDY_DIR.parents[1])}/{s.name}_"
+                     "{" + ",".join(sc for sc in SCALES if sweep_file(s.name, sc).exists()) + "}.toml")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------
+# the cost record: measured once per study and scale (inputs/studies/costs.json)
+# --------------------------------------------------------------------------
+
+#: the scales ``--list`` shows (tiny is for the tests)
+LIST_SCALES = ("classroom", "reduced", "full")
+#: the cost record (one entry per study and scale; inputs/studies/record_costs.py writes it)
+COSTS = STUDY_DIR / "costs.json"
+_ENGINE_NAME = {"nscd": "NSCD", "lammps": "LAMMPS", "liggghts": "LIGGGHTS"}
+
+
+def load_costs(path: Path | None = None) -> dict:
+    """The cost record: ``{study: {scale: entry}}`` (empty when the file is absent)."""
+    p = Path(path) if path is not None else COSTS
+    if not p.exists():
+        return {}
+    return {k: v for k, v in json.loads(p.read_text()).items() if not k.startswith("_")}
+
+
+def study_cost(name: str, scale: str, costs: dict | None = None) -> dict | None:
+    """The measured cost entry of a study at a scale, or None (not measured)."""
+    return ((load_costs() if costs is None else costs).get(name) or {}).get(scale)
+
+
+def core_min(entry: dict) -> float:
+    """The entry's core time in minutes, rounded as every place quotes it (0.1 min)."""
+    return round(entry["core_s"] / 60.0, 1)
+
+
+def cost_text(name: str, scale: str, costs: dict | None = None) -> str:
+    """The one cost sentence of a study at a scale (``--list``, ``--dry-run``, study.json)."""
+    c = study_cost(name, scale, costs)
+    if c is None:
+        return ("cost not measured at this scale (xval study NAME --scale SCALE --dry-run estimates it "
+                "from the sweep's default rates)")
+    eng = ", ".join(f"{_ENGINE_NAME.get(e, e)} {v['runs']} runs {v['core_s'] / 60:.1f}"
+                    for e, v in c["engines"].items())
+    pilot = f", pilot {c['pilot_s'] / 60:.1f}" if c.get("pilot_s") else ""
+    return (f"measured {c['date']}: {core_min(c):.1f} core-min ({eng}{pilot}), wall {c['wall_s'] / 60:.1f} "
+            f"min with --workers {c['workers']} at load {c['load']}")
+
+
+def fit_rates(plan, engines: dict[str, dict]) -> dict[str, dict[str, float]]:
+    """Per-engine cost rates that reproduce a measured study on its plan.
+
+    The rates of :mod:`xval.sweep.cost` (start [s], compression [s per disk], shear
+    [s per disk per second of shear]) solved from the engine's measured totals: the
+    compression total over the disks of the runs that compress (one per compression
+    group), the shear total over sum n T, and the rest (core - shear - compression)
+    over the runs. Priced at these rates the plan costs the measured core time.
+
+    Args:
+        plan: the study's sweep plan (:func:`xval.sweep.load_sweep`).
+        engines: per engine ``runs, core_s, shear_s, compression_s`` (measured).
+    """
+    from .compression_store import compression_group
+    out = {}
+    for e, m in engines.items():
+        runs = [r for r in plan.runs if r.engine == e]
+        seen, n_comp, nt = set(), 0.0, 0.0
+        for r in runs:
+            g = compression_group(r.scene, r.engine, r.cores if r.engine != "nscd" else 1)
+            if g not in seen:
+                n_comp += r.scene.particles.n
+            seen.add(g)
+            nt += r.scene.particles.n * r.scene.run.strain / r.scene.shear_rate
+        if not runs or n_comp == 0 or nt == 0:
+            continue
+        rest = max(0.0, m["core_s"] - m["shear_s"] - m["compression_s"])
+        out[e] = {"start_s": rest / max(1, m["runs"]), "compression_s_per_disk": m["compression_s"] / n_comp,
+                  "shear_s_per_disk_per_s": m["shear_s"] / nt}
+    return out
+
+
+def _plans(study: Study, scale: str, tmp: Path):
+    """The plans a study runs at a scale: [(label, plan)], the thickness pilot first."""
+    from . import sweep as sw
+    src = sweep_file(study.name, scale)
+    plans = []
+    if study.readjust:
+        pf = tmp / "pilot_sweep.toml"
+        pf.write_text(pilot_sweep_text(src, study.pilot_strain[scale]))
+        plans.append(("pilot", sw.load_sweep(pf, [])))
+    plans.append(("runs", sw.load_sweep(src, [])))
+    return plans
+
+
+def dry_run_text(name: str | None, scale: str, workers: int | None = None) -> str:
+    """``xval study NAME --dry-run``: the study's runs priced at its measured rates; runs nothing.
+
+    The rates are the cost record's (:data:`COSTS`) for this study and scale; where the
+    scale was not measured, another measured scale's of the same study, else the sweep's
+    default rates (said). On the measured sweep the total is the measured core time.
+    """
+    import os
+    import tempfile
+    from .compression_store import compression_group
+    from .sweep.cost import DEFAULT_RATES, estimate_split, fmt_s
+    study = check_args(name, scale)
+    workers = workers or len(os.sched_getaffinity(0))
+    costs = load_costs()
+    entry = study_cost(study.name, scale, costs)
+    src_scale = scale if entry else next((sc for sc in ("reduced", "classroom", "full", "tiny")
+                                          if study_cost(study.name, sc, costs)), None)
+    rates = {e: dict(v) for e, v in DEFAULT_RATES.items()}
+    if src_scale:
+        rates.update(study_cost(study.name, src_scale, costs).get("rates", {}))
+        said = (f"rates measured at scale {src_scale} ({cost_text(study.name, src_scale, costs)})"
+                + ("" if src_scale == scale else "; this scale itself is not measured"))
+    else:
+        said = "default rates of xval.sweep.cost (this study has no measured cost)"
+    with tempfile.TemporaryDirectory() as tmp:
+        plans = _plans(study, scale, Path(tmp))
+    w = max([3] + [len(f"{lab}/{r.id}") for lab, p in plans for r in p.runs])
+    lines = [f"study {study.name}, scale {scale}: the runs priced at the {said}",
+             f"{'run':{w}s} {'n':>6s} {'strain':>7s} {'comp':>7s} {'shear':>7s} {'est':>8s}"]
+    total = 0.0
+    part = {}
+    for lab, plan in plans:
+        groups: set[str] = set()
+        for r in plan.runs:
+            start, comp, shear = estimate_split(r, rates)
+            g = compression_group(r.scene, r.engine, r.cores if r.engine != "nscd" else 1)
+            if g in groups:
+                comp = 0.0
+            groups.add(g)
+            est = start + comp + shear
+            total += est * r.cores
+            part[lab] = part.get(lab, 0.0) + est * r.cores
+            lines.append(f"{lab + '/' + r.id:{w}s} {r.scene.particles.n:6d} {r.scene.run.strain:7.3g} "
+                         f"{fmt_s(comp):>7s} {fmt_s(shear):>7s} {fmt_s(est):>8s}")
+    nrun = sum(len(p.runs) for _, p in plans)
+    pil = f" (the pilot {part['pilot'] / 60:.1f}, the study's runs {part['runs'] / 60:.1f})" if "pilot" in part else ""
+    lines.append(f"{nrun} runs: about {total / 60:.1f} core-min{pil}, {fmt_s(total / workers)} on {workers} cores"
+                 + (f"; {cost_text(study.name, scale, costs)}" if entry else ""))
+    return "\n".join(lines)
+
+
+def _parse_cost_findings(findings: list[str]) -> dict[str, dict]:
+    """Per-engine totals from an older record's ``cost, ENGINE: R runs, X core-min in all
+    (shear S, compression C).`` lines (minutes to 0.1)."""
+    import re
+    out = {}
+    for f in findings:
+        m = re.match(r"cost, (\w+): (\d+) runs, ([\d.]+) core-min in all \(shear ([\d.]+), "
+                     r"compression ([\d.]+)\)", f)
+        if m:
+            out[m.group(1)] = {"runs": int(m.group(2)), "core_s": 60 * float(m.group(3)),
+                               "shear_s": 60 * float(m.group(4)), "compression_s": 60 * float(m.group(5))}
+    return out
+
+
+def cost_entry(rec: dict, load: str | None = None, date: str | None = None, note: str = "") -> dict:
+    """The cost record entry of one study run, from its ``study.json``.
+
+    Args:
+        rec: the study record (``study``, ``scale``, ``cost`` or the ``cost, ...`` findings,
+            ``study_wall_s``, ``workers``, ``load``, ``date``).
+        load: the machine's load while it ran (overrides the record's).
+        date: the day it was measured (overrides the record's).
+        note: what else to say (e.g. the scene it ran before a change).
+    """
+    import tempfile
+    study = check_args(rec["study"], rec["scale"])
+    cost = rec.get("cost") or {}
+    engines = cost.get("engines") or _parse_cost_findings(rec.get("findings", []))
+    if not engines:
+        raise StudyError(f"study {study.name}: the record has no cost of its runs")
+    with tempfile.TemporaryDirectory() as tmp:
+        plan = _plans(study, rec["scale"], Path(tmp))[-1][1]
+    core = sum(v["core_s"] for v in engines.values()) + float(cost.get("pilot_s") or 0.0)
+    ld = load or rec.get("load")
+    if isinstance(ld, dict):
+        ld = f"{ld['start']:.1f}-{ld['end']:.1f}" if ld["start"] <= ld["end"] else f"{ld['end']:.1f}-{ld['start']:.1f}"
+    e = {"date": date or rec.get("date") or "?", "core_s": round(core, 1),
+         "wall_s": round(float(rec.get("study_wall_s") or rec.get("sweep_wall_s") or math.nan), 1),
+         "workers": rec.get("workers"), "load": ld or "?",
+         "engines": {k: {kk: (round(vv, 1) if isinstance(vv, float) else vv) for kk, vv in v.items()}
+                     for k, v in sorted(engines.items())},
+         "rates": {k: {kk: float(f"{vv:.4g}") for kk, vv in v.items()}
+                   for k, v in fit_rates(plan, engines).items()}}
+    if cost.get("pilot_s"):
+        e["pilot_s"] = round(float(cost["pilot_s"]), 1)
+    if note:
+        e["note"] = note
+    return e
+
+
+def cost_table_md(costs: dict | None = None) -> str:
+    """The cost table of docs/results/studies.md, from the record (a test checks the page has it)."""
+    costs = load_costs() if costs is None else costs
+    rows = ["| study | scale | runs, core-min per engine | core-min in all | wall time | workers, load | measured |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name in STUDIES:
+        for sc in LIST_SCALES + ("tiny",):
+            c = study_cost(name, sc, costs)
+            if c is None:
+                continue
+            eng = "; ".join(f"{_ENGINE_NAME.get(e, e)} {v['runs']} runs {v['core_s'] / 60:.1f}"
+                            for e, v in c["engines"].items())
+            if c.get("pilot_s"):
+                eng += f"; pilot {c['pilot_s'] / 60:.1f}"
+            rows.append(f"| {name} | {sc} | {eng} | **{core_min(c):.1f}** | {c['wall_s'] / 60:.1f} min | "
+                        f"{c['workers']}, {c['load']} | {c['date']} |")
+    return "\n".join(rows)
 
 
 # --------------------------------------------------------------------------
@@ -377,6 +586,13 @@ def _readjust(study: Study, scale: str, out: Path, workers: int, quiet: bool, sw
 # the study
 # --------------------------------------------------------------------------
 
+def _read_json(p: Path) -> dict:
+    try:
+        return json.loads(Path(p).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def _prepare(out: Path, study: Study, scale: str, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise StudyError(f"--out {out}: exists and is not a directory")
@@ -433,6 +649,8 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
     atomic_write_text(out / STUDY_MARK, json.dumps({"name": study.name, "scale": scale}))
     (out / RECORD).unlink(missing_ok=True)  # never a stale record beside a new run
     t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    date = time.strftime("%Y-%m-%d", time.gmtime())
     pilot = None
     rc_pilot = 0
     if study.readjust:
@@ -445,15 +663,19 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
     info = {"study": study.name, "title": study.title, "scale": scale, "scene": study.scene,
             "varies": study.varies, "engines": plan.engines,
             "engines_why": study.engines[scale] + "; " + LIGGGHTS_WHY,
-            "precision": study.precision[scale], "cost_note": study.cost.get(scale, ""),
+            "precision": study.precision[scale], "cost_note": cost_text(study.name, scale),
             "sweep_file": str(src), "sweep_rc": rc, "pilot_rc": rc_pilot, "readjust": pilot,
             "engine_readjust_needed": ENGINE_READJUST if study.readjust else None,
-            "workers": workers, "sweep_wall_s": wall, "command": command}
+            "workers": workers, "sweep_wall_s": wall, "command": command, "date": date,
+            "load": {"start": load0, "end": os.getloadavg()[0]}}
     if report is None:
         rec = info
     else:
         rec = report(info, out / "runs", out)
     rec = {**info, **rec, "study_wall_s": time.perf_counter() - t0}
+    if pilot is not None and isinstance(rec.get("cost"), dict):  # the pilot's runs (one core each)
+        idx = _read_json(out / "pilot" / "sweep.json")
+        rec["cost"]["pilot_s"] = sum(float(r.get("wall_s") or 0.0) for r in idx.get("runs", []))
     atomic_write_text(out / RECORD, json_text(rec))
     if not quiet:
         for line in rec.get("findings", []):
@@ -473,6 +695,9 @@ def cmd_study(args) -> int:
     from compare.study_report import write_study_report
     if args.list:
         print(list_text())
+        return EXIT_OK
+    if getattr(args, "dry_run", False):
+        print(dry_run_text(args.name, args.scale, args.workers))
         return EXIT_OK
     if not args.out:
         check_args(args.name, args.scale)  # a bad NAME or scale is named first
