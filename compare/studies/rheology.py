@@ -24,13 +24,12 @@ from ..report import _fig_curves
 from .common import by, read_json, run_profiles, try_figure
 from .figures import profiles_fig, vs_panels
 
-__all__ = ["analyse_rheology", "viscosity_fig"]
+__all__ = ["analyse_rheology", "curve_findings", "viscosity_fig"]
 
 
 def analyse_rheology(rows, figs, rec, label_of):
     """The shared figures and findings (module docstring); ``label_of(row)`` names a point.
     Returns (figures, findings)."""
-    from ..curves import fit_curve
     F, out = [], []
     runs_by_engine: dict[str, list[dict]] = {}
     for r in rows:
@@ -40,20 +39,7 @@ def analyse_rheology(rows, figs, rec, label_of):
             if s is not None:
                 runs_by_engine.setdefault(r["engine"], []).append(s)
     out.append(try_figure(rec, _fig_curves, runs_by_engine, figs / "curves.png"))
-    fits = {}
-    for eng, ss in runs_by_engine.items():
-        I = [num(s.get("I_center")) for s in ss]
-        sI = [num(s.get("I_center_err")) for s in ss]
-        for q in ("mu", "phi", "z"):
-            f = fit_curve(I, [num(s.get(q)) for s in ss], sI, [num(s.get(q + "_err")) for s in ss])
-            fits[f"{eng} {q}"] = f.to_dict()
-            if f.success and np.all(np.isfinite(f.beta)):
-                e = np.sqrt(np.diag(f.cov))
-                F.append(f"{eng}: {q}(I*) = {pm(f.beta[0], e[0], 4)} + ({pm(f.beta[1], e[1])}) I* "
-                         f"(ODR, {f.n} points, chi2 {f.chi2:.2g} on {f.dof} dof).")
-            else:
-                F.append(f"{eng}: {q}(I*) not fitted ({f.reason or 'ODR failed'}).")
-    rec["curve_fits"] = fits
+    F += curve_findings(runs_by_engine, rec)
     for eng, rs in sorted(by(rows, "engine").items()):
         rs = sorted(rs, key=lambda r: num(r["I_center"]))
         F.append(f"{eng[0]}: I* from {pm(rs[0]['I_center'], rs[0]['I_center_err'])} ({rs[0]['label']}) to "
@@ -78,6 +64,30 @@ def analyse_rheology(rows, figs, rec, label_of):
         F.append(f"local viscosity against z: z_0 identified in none of {len(fv)} fitted points "
                  "(eta nearly flat in z over the central band, or too few profile points).")
     return out, F
+
+
+def curve_findings(runs_by_engine: dict[str, list[dict]], rec: dict) -> list[str]:
+    """mu(I*), phi(I*), z(I*) = c0 + c1 I* per engine over its runs' summaries (ODR with the
+    errors of I* and of the quantity, :func:`compare.curves.fit_curve`); the fits with their
+    covariances go to ``rec["curve_fits"]``, the findings are returned."""
+    from ..curves import fit_curve
+    F, fits = [], {}
+    for eng, ss in runs_by_engine.items():
+        I = [num(s.get("I_center")) for s in ss]
+        sI = [num(s.get("I_center_err")) for s in ss]
+        for q in ("mu", "phi", "z"):
+            f = fit_curve(I, [num(s.get(q)) for s in ss], sI, [num(s.get(q + "_err")) for s in ss])
+            fits[f"{eng} {q}"] = f.to_dict()
+            if f.success and np.all(np.isfinite(f.beta)):
+                e = np.sqrt(np.diag(f.cov))
+                rho = f.cov[0, 1] / (e[0] * e[1]) if e[0] > 0 and e[1] > 0 else math.nan
+                F.append(f"{eng}: {q}(I*) = {pm(f.beta[0], e[0], 4)} + ({pm(f.beta[1], e[1])}) I* "
+                         f"(ODR, {f.n} points, chi2 {f.chi2:.2g} on {f.dof} dof, correlation of the "
+                         f"two parameters {rho:.2f}).")
+            else:
+                F.append(f"{eng}: {q}(I*) not fitted ({f.reason or 'ODR failed'}).")
+    rec["curve_fits"] = fits
+    return F
 
 
 def viscosity_fig(rows, png):

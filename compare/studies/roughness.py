@@ -26,11 +26,18 @@ from ..plotting import finish, pyplot
 from .common import LABELS, by, first_engine, run_profiles, try_figure
 from .figures import profiles_fig, vs_panels
 
-__all__ = ["hinge_fit", "analyse_common", "wall_orientation_fig"]
+__all__ = ["hinge_fit", "analyse_common", "critical_roughness", "collapse", "wall_orientation_fig"]
 
 
 def hinge_fit(x, y, e) -> dict[str, Any]:
-    """Breakpoint of ``y = a + b min(x - x_c, 0)`` by weighted least squares (module docstring)."""
+    """Breakpoint of ``y = a + b min(x - x_c, 0)`` by weighted least squares (module docstring).
+
+    Returns:
+        dict: ``x_c`` and its delta chi2 = 1 interval ``x_c_lo``, ``x_c_hi``; the plateau
+        ``a`` and the slope ``b`` below x_c with errors (conditional on x_c); ``chi2``,
+        ``dof``; ``status`` "ok" or "not identified: ..." (fewer than 4 points with errors,
+        or the breakpoint at an end of the range).
+    """
     x, y, e = (np.asarray(v, np.float64) for v in (x, y, e))
     ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(e) & (e > 0)
     x, y, e = x[ok], y[ok], e[ok]
@@ -48,8 +55,18 @@ def hinge_fit(x, y, e) -> dict[str, Any]:
     chi = np.array(chi)
     i = int(np.argmin(chi))
     inside = grid[chi <= chi[i] + 1.0]
+    # the plateau a and the slope b at the best breakpoint (errors conditional on x_c,
+    # scaled by chi2/dof when it exceeds 1)
+    A = np.column_stack([np.ones_like(x), np.minimum(x - grid[i], 0.0)]) * np.sqrt(w)[:, None]
+    c, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
+    dof = int(len(x) - 3)
+    try:
+        cov = np.linalg.inv(A.T @ A) * (max(1.0, chi[i] / dof) if dof > 0 else 1.0)
+    except np.linalg.LinAlgError:
+        cov = np.full((2, 2), np.nan)
     res = {"x_c": float(grid[i]), "x_c_lo": float(inside.min()), "x_c_hi": float(inside.max()),
-           "chi2": float(chi[i]), "dof": int(len(x) - 3)}
+           "a": float(c[0]), "a_err": float(math.sqrt(cov[0, 0])), "b": float(c[1]),
+           "b_err": float(math.sqrt(cov[1, 1])), "chi2": float(chi[i]), "dof": dof}
     if i in (0, len(grid) - 1) or inside.min() <= grid[0] or inside.max() >= grid[-1]:
         res["status"] = "not identified: the breakpoint is not inside the range (within delta chi2 = 1)"
     else:
@@ -71,7 +88,16 @@ def analyse_common(rows, figs, rec, profile_title):
         out.append(try_figure(rec, profiles_fig, rs, figs / f"rough_profiles_k{k[0]:.3g}.png",
                               lambda r: f"R = {r['R']:.3g}", profile_title(k[0])))
     eng = first_engine(rows)
-    crit = {}
+    F += critical_roughness(rows, rec)
+    F += collapse(rows, rec, eng)
+    return out, F
+
+
+def critical_roughness(rows, rec) -> list[str]:
+    """Per engine and spacing k: gammadot*/gamma_e at the smoothest and roughest walls and
+    the critical roughness angle (:func:`hinge_fit` on gammadot*/gamma_e against delta_w);
+    the fits go to ``rec["critical_roughness"]``, the findings are returned."""
+    F, crit = [], {}
     for (e, k), rs in sorted(by(rows, "engine", "k").items()):
         h = hinge_fit([r["delta_w"] for r in rs], [r["gd_ratio"] for r in rs], [r["gd_ratio_err"] for r in rs])
         crit[f"{e} k={k:.3g}"] = h
@@ -85,7 +111,13 @@ def analyse_common(rows, figs, rec, profile_title):
         else:
             F.append(f"{e}, k = {k:.3g}: critical roughness {h['status']}.")
     rec["critical_roughness"] = crit
-    # collapse on delta_w (two spacings)
+    return F
+
+
+def collapse(rows, rec, eng) -> list[str]:
+    """The k = k_2 points of ``eng`` against its k = k_1 curve, on R and on delta_w (module
+    docstring); ``rec["collapse"]``, the findings returned."""
+    F = []
     ks = sorted({r["k"] for r in rows if r["engine"] == eng})
     if len(ks) >= 2:
         col = {}
@@ -114,7 +146,7 @@ def analyse_common(rows, figs, rec, profile_title):
         else:
             F.append(f"{eng}: collapse on delta_w not tested: no k = {ks[1]:.3g} point inside the k = {ks[0]:.3g} "
                      "range with errors on both.")
-    return out, F
+    return F
 
 
 def wall_orientation_fig(rows, png):

@@ -1,8 +1,12 @@
 """Study ``thin_films``: mu, phi and z against the film thickness h per wall roughness R,
 and what the thinnest films do in time (maps, distributions, principal directions).
 
-Findings: per R, mu, phi and z at the thinnest and the thickest film; the share of
-steady frames in which the thinnest film's sigma_xy has the reverse sign (mu < 0).
+Findings: per R, mu, phi and z at the thinnest and the thickest film; the rise and
+plateau of mu(h): the hinge ``mu = mu_p + b min(h - h_c, 0)`` by weighted least squares
+(:func:`compare.studies.roughness.hinge_fit`: the plateau mu_p and the slope b with
+errors, the onset h_c with its delta chi2 = 1 interval; "not identified" when the best
+onset is an end of the range: no plateau, or no rise, within the films run); the share
+of steady frames in which the thinnest film's sigma_xy has the reverse sign (mu < 0).
 """
 from __future__ import annotations
 
@@ -13,8 +17,21 @@ import numpy as np
 from ..html import num, pm
 from .common import by, first_engine, run_profiles, try_figure
 from .figures import directions_fig, distributions_fig, maps_fig, vs_panels
+from .roughness import hinge_fit
 
 NAME = "thin_films"
+
+
+def rise_plateau_finding(eng, R, rs, rec) -> str:
+    """mu(h) = mu_p + b min(h - h_c, 0) over one roughness's films (module docstring); the
+    fit goes to ``rec["mu_of_h"]``, the finding is returned."""
+    f = hinge_fit([r["h_d"] for r in rs], [r["mu"] for r in rs], [r["mu_err"] for r in rs])
+    rec.setdefault("mu_of_h", {})[f"{eng} R={R:.3g}"] = f
+    if f["status"] != "ok":
+        return f"{eng}, R = {R:.3g}: rise and plateau of mu(h) {f['status']}."
+    return (f"{eng}, R = {R:.3g}: mu(h) rises by {pm(f['b'], f['b_err'])} per d (error given h_c: a lower bound) up to h_c = {f['x_c']:.3g} d "
+            f"(delta chi2 = 1 interval [{f['x_c_lo']:.3g}, {f['x_c_hi']:.3g}] d), then a plateau "
+            f"mu_p = {pm(f['a'], f['a_err'])} (chi2 {f['chi2']:.2g} on {f['dof']} dof).")
 
 
 def analyse(rows, figs, rec):
@@ -31,6 +48,7 @@ def analyse(rows, figs, rec):
         F.append(f"{eng}, R = {R[0]:.3g}: mu = {pm(a['mu'], a['mu_err'])} at h = {a['h_d']:.3g} d and "
                  f"{pm(b['mu'], b['mu_err'])} at h = {b['h_d']:.3g} d; phi {pm(a['phi'], a['phi_err'])} -> "
                  f"{pm(b['phi'], b['phi_err'])}; z {pm(a['z'], a['z_err'])} -> {pm(b['z'], b['z_err'])}.")
+        F.append(rise_plateau_finding(eng, R[0], rs, rec))
         p = run_profiles(a["runs"][0])
         if p is not None and "frame_sxy" in p:
             sf = num(a["summary"].get("steady_from"))
