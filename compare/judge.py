@@ -168,6 +168,18 @@ def _scene_of(d: Path) -> dict:
     return {}
 
 
+def _verified(d: Path, unverified: list) -> None:
+    """The run's trajectory checksums (:func:`xval.runner.verify_run`, issue 26): a run whose
+    trajectory changed since it completed is refused, never judged; one written before the
+    checksums is noted in ``unverified``."""
+    from xval.runner import BadInput, verify_run
+    try:
+        if verify_run(d, then="rerun it (xval run --force, or the sweep again)") == "unverified":
+            unverified.append(d)
+    except BadInput as e:
+        raise CompareInputError(str(e)) from None
+
+
 def load_runs(paths: Iterable[str | Path]) -> list[Run]:
     """Every completed run under the given paths (module docstring).
 
@@ -176,12 +188,14 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
             completed run.
     """
     runs: list[Run] = []
+    unverified: list[Path] = []
     for p in map(Path, paths):
         if p.is_file() and p.name == "reference.json":
             p = p.parent
         if not p.exists():
             raise CompareInputError(f"{p}: no such file or directory")
         if (p / "summary.json").exists():
+            _verified(p, unverified)
             runs.append(Run(p.name, str(p), _read_json(p / "summary.json"), _scene_of(p)))
         elif (p / "sweep.json").exists():
             idx = _read_json(p / "sweep.json")
@@ -192,6 +206,7 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
                     continue
                 sp = p / sp if not Path(sp).is_absolute() else Path(sp)
                 if sp.exists():
+                    _verified(sp.parent, unverified)
                     runs.append(Run(f"{p.name}/{sp.parent.relative_to(p)}", str(sp.parent),
                                     _read_json(sp), _scene_of(sp.parent)))
                     found += 1
@@ -207,6 +222,10 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
         else:
             raise CompareInputError(f"{p}: not a run directory (no summary.json), a sweep "
                                     "(no sweep.json) or a stored reference (no reference.json)")
+    if unverified:
+        import sys
+        print(f"compare: {len(unverified)} run(s) written before trajectory checksums (e.g. "
+              f"{unverified[0]}): unverified", file=sys.stderr)
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):  # two sources with the same names: qualify by path
         for r in runs:

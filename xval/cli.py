@@ -11,14 +11,31 @@ physically failed run; 2 bad input; 3 a verdict of inconclusive; 4 not available
 """
 from __future__ import annotations
 
-import argparse
-import importlib
+import os
+import signal
 import sys
 
-from . import __version__
-from .engine_api import EngineError, PhysicalFailure
-from .runner import EXIT_BAD_INPUT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_NOT_AVAILABLE, BadInput, NotAvailable
-from .scene import SceneError
+
+def _early_sigint(signum, frame):  # a Ctrl-C while the imports below run: main() stops cleanly
+    _EARLY_SIGINT.append(signum)
+
+
+#: SIGINTs that arrived before main() installed its handler (during the imports, ~1 s on a
+#: loaded machine): without this a Ctrl-C there printed an import traceback and the process
+#: died by the signal (rc -2; issue 26, fault matrix run-sigint)
+_EARLY_SIGINT: list = []
+if (signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        or (signal.getsignal(signal.SIGINT) is signal.SIG_IGN and os.environ.get("XVAL_HANDLE_SIGINT") == "1")):
+    signal.signal(signal.SIGINT, _early_sigint)
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+
+from . import __version__  # noqa: E402
+from .engine_api import EngineError, PhysicalFailure  # noqa: E402
+from .runner import (EXIT_BAD_INPUT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_NOT_AVAILABLE, BadInput,  # noqa: E402
+                     NotAvailable)
+from .scene import SceneError  # noqa: E402
 
 __all__ = ["build_parser", "main"]
 
@@ -103,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="one of the source's reference studies (docs/spec/method.md §7)")
     st.add_argument("name", nargs="?", help="study name (see --list)")
     st.add_argument("--out", help="study directory")
-    st.add_argument("--scale", default="reduced", help="reduced (about an hour on 2 cores) | full (a cluster's)")
+    st.add_argument("--scale", default="reduced",
+                    help="classroom (<= 5 min on 2 cores) | reduced (about an hour on 2 cores) | full (a cluster's)")
     st.add_argument("--list", action="store_true", help="list the studies")
     st.add_argument("--workers", type=int, default=None, help="cores of the local pool [all]")
     st.add_argument("--force", action="store_true", help="start the study directory over")
@@ -141,10 +159,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The program; as the program itself (``argv`` None: the console script, ``python -m
+    xval.cli``) a SIGINT after the command ended is ignored, so the exit code stays what
+    happened (a late Ctrl-C during the interpreter's teardown killed it: rc -2)."""
+    rc = _main(argv)
+    if argv is None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     from .engine_api import install_interrupt_flag
-    install_interrupt_flag()  # Ctrl-C reaches the engines even if an exception swallowed it
-    parser = build_parser()
     try:
+        install_interrupt_flag()  # Ctrl-C reaches the engines even if an exception swallowed it
+        if _EARLY_SIGINT:  # a Ctrl-C while the program started: stopped before doing anything
+            del _EARLY_SIGINT[:]
+            raise KeyboardInterrupt
+        parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             parser.print_help()

@@ -27,7 +27,7 @@ from .scene import SceneError, check_plausible, did_you_mean, load_scene, locate
 __all__ = ["EXIT_OK", "EXIT_FAIL", "EXIT_BAD_INPUT", "EXIT_INCONCLUSIVE", "EXIT_NOT_AVAILABLE",
            "EXIT_INTERRUPTED", "VERDICT_EXIT",
            "BadInput", "NotAvailable", "load_engine", "available_engines", "check_engine",
-           "prepare_out", "lock_run", "run_dir_used", "disk_full", "RUN_LOCK", "run_scene", "cmd_run", "fmt_value", "summary_line"]
+           "prepare_out", "verify_run", "lock_run", "run_dir_used", "disk_full", "RUN_LOCK", "run_scene", "cmd_run", "fmt_value", "summary_line"]
 
 #: exit codes (docs/spec/interfaces.md): a verdict is 0 pass, 1 fail, 3 inconclusive; 1 is also
 #: a physically failed run; 2 bad input; 4 a subcommand or engine not available; 130 interrupted
@@ -90,6 +90,8 @@ def prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None
             raise BadInput(f"--out {out}: exists and is not a directory")
         if not run_dir_used(out):  # empty (or only locked): a fresh run; --resume starts it
             return
+        if (out / "summary.json").exists() and not force:
+            verify_run(out)  # a complete run whose trajectory changed: said so, never "complete"
         if (out / "summary.json").exists() and resume:
             raise BadInput(f"--out {out}: the run is already complete (summary.json exists); "
                            "use --force to start over")
@@ -99,6 +101,25 @@ def prepare_out(out: Path, resume: bool, force: bool, dry: bool = False) -> None
             empty_dir(out, keep=(RUN_LOCK,))
     elif resume:
         raise BadInput(f"--out {out}: nothing to resume (directory does not exist)")
+
+
+def verify_run(out: Path, then: str = "--force reruns it") -> str:
+    """Verify a complete run's ``trajectory.h5`` whole (every chunk's and metadata block's
+    checksum, :func:`xval.trajectory.verify_trajectory`): "verified", "unverified" for a
+    trajectory written before the checksums (it loads as before), "absent" without one.
+
+    Raises:
+        BadInput: the trajectory is missing, cannot be opened or fails a checksum (one
+            line naming where, ending in ``then``).
+    """
+    from .trajectory import TrajectoryError, verify_trajectory
+    path = out / "trajectory.h5"
+    if not path.exists():  # nothing to verify (the caller's refusal, if any, stands)
+        return "absent"
+    try:
+        return verify_trajectory(path, then)
+    except TrajectoryError as e:
+        raise BadInput(f"--out {out}: the run is complete but {e}") from None
 
 
 #: the run lock: DIR/.xval-run.lock, flock-ed by the ``xval run`` writing DIR (its pid inside)

@@ -46,6 +46,14 @@ counters ``n_frames`` / ``n_series`` are bumped and the file flushed, so an
 interrupted run keeps every complete frame. ``complete`` is set only by
 :meth:`TrajectoryWriter.finish`; :func:`open_trajectory` refuses a file that
 is not complete unless ``allow_incomplete=True``.
+
+Integrity (issue 26): every chunked dataset carries HDF5's fletcher32 checksum per
+chunk, and files are written in the v1.10 format (superblock v3, object headers v2,
+chunk indexes with checksums), so changed bytes in data or metadata fail on reading.
+:func:`verify_trajectory` reads everything (``"verified"``; ``"unverified"`` for a file
+written before the checksums, which still loads); :meth:`TrajectoryWriter.reopen`
+(every resume) verifies the frames it keeps. A file that fails raises
+:class:`TrajectoryError` naming it corrupted.
 """
 from __future__ import annotations
 
@@ -95,6 +103,36 @@ ENERGY_COLUMNS = tuple(ENERGY_UNITS)
 
 class TrajectoryError(RuntimeError):
     """A trajectory file that cannot be read as asked."""
+
+
+#: the HDF5 format bounds of a new trajectory: v1.10 (superblock v3, object headers v2,
+#: extensible-array chunk indexes: their metadata has checksums); HDF5 >= 1.10 reads it
+LIBVER = ("v110", "v110")
+#: every chunked dataset's per-chunk checksum (HDF5's fletcher32 filter)
+FLETCHER32 = True
+
+
+def _libver_of(path) -> tuple[str, str] | None:
+    """The format bounds to reopen ``path`` with: :data:`LIBVER` for a file written with
+    them (superblock version >= 2), None (HDF5's default) for an older one, so objects
+    added on resume get the file's own kind of metadata."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(9)
+    except OSError:
+        return None
+    return LIBVER if head[:8] == b"\x89HDF\r\n\x1a\n" and head[8] >= 2 else None
+
+
+def _fixed(group: h5py.Group, name: str, data, unit: str | None = None) -> h5py.Dataset:
+    """A dataset of fixed ``data``, stored as one checksummed chunk (contiguous when empty
+    or a scalar: HDF5 cannot chunk those)."""
+    a = np.asarray(data)
+    kw = {"chunks": a.shape, "fletcher32": True} if FLETCHER32 and a.ndim and a.size else {}
+    ds = group.create_dataset(name, data=a, **kw)
+    if unit is not None:
+        ds.attrs["unit"] = unit
+    return ds
 
 
 class _Column:
@@ -154,7 +192,8 @@ def _set_attr(obj, name: str, value) -> None:
 def _extendable(group: h5py.Group, name: str, tail: tuple[int, ...], dtype=np.float64,
                 unit: str | None = None, chunk_rows: int = 64) -> h5py.Dataset:
     ds = group.create_dataset(name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
-                              chunks=(chunk_rows, *tail) if tail else (max(chunk_rows, 1024),))
+                              chunks=(chunk_rows, *tail) if tail else (max(chunk_rows, 1024),),
+                              fletcher32=FLETCHER32)
     if unit is not None:
         ds.attrs["unit"] = unit
     return ds
@@ -214,6 +253,8 @@ class TrajectoryWriter:
         self._failed = False
         self._series_names: list[str] | None = None
         self._cols: dict[str, _Column] = {}
+        #: what reopen found of the kept data: "verified", "unverified" (no checksums)
+        self.integrity = "new"
 
     def _col(self, path: str) -> _Column:
         c = self._cols.get(path)
@@ -226,7 +267,7 @@ class TrajectoryWriter:
     def create(cls, path: str | Path, scene, sample, *, engine: str,
                versions: dict[str, Any]) -> "TrajectoryWriter":
         """New file for ``scene`` run by ``engine``, with the sample geometry."""
-        f = h5py.File(path, "w")
+        f = h5py.File(path, "w", libver=LIBVER)
         h = f.create_group("h5md")
         h.attrs["version"] = np.array([1, 1])
         c = h.create_group("creator")
@@ -253,19 +294,18 @@ class TrajectoryWriter:
         s.attrs["n_grains"], s.attrs["n_bottom"], s.attrs["n_top"] = n, nb, nt
         s.attrs["body_index"] = "grains 0..N-1, bottom wall disks N..N+n_bottom-1, top wall disks after"
         radius = np.concatenate([sample.radius, np.full(nb + nt, sample.wall_radius)])
-        s.create_dataset("radius", data=radius).attrs["unit"] = "m"
+        _fixed(s, "radius", radius, "m")
         kind = np.concatenate([np.full(n, KIND_GRAIN), np.full(nb, KIND_BOTTOM), np.full(nt, KIND_TOP)])
-        s.create_dataset("kind", data=kind.astype(np.int8))
-        s.create_dataset("wall_reference", data=np.vstack([sample.bottom_wall, sample.top_wall])
-                         ).attrs["unit"] = "m"
-        s.create_dataset("initial_position", data=sample.position).attrs["unit"] = "m"
+        _fixed(s, "kind", kind.astype(np.int8))
+        _fixed(s, "wall_reference", np.vstack([sample.bottom_wall, sample.top_wall]), "m")
+        _fixed(s, "initial_position", sample.position, "m")
 
         g = f.create_group("particles/grains")
         box = g.create_group("box")
         box.attrs["dimension"] = 2
         box.attrs["boundary"] = np.array([b"periodic", b"none"])
         box.attrs["edges"] = np.array([sample.length, np.nan])
-        g.create_dataset("radius", data=sample.radius).attrs["unit"] = "m"
+        _fixed(g, "radius", sample.radius, "m")
         for name, tail, unit in (("position", (n, 2), "m"), ("velocity", (n, 2), "m/s"),
                                  ("angular_velocity", (n,), "rad/s")):
             e = g.create_group(name)
@@ -283,7 +323,8 @@ class TrajectoryWriter:
                            ("bottom_velocity", "m/s"), ("top_velocity", "m/s")):
             _extendable(w, name, (2,), unit=unit)
         ct = f.create_group("contacts")
-        ct.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        ct.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,),
+                          fletcher32=FLETCHER32)
         _extendable(ct, "i", (), np.int64)
         _extendable(ct, "j", (), np.int64)
         _extendable(ct, "force", (2,), unit="N/m", chunk_rows=4096)
@@ -293,7 +334,8 @@ class TrajectoryWriter:
         _extendable(ct, "active", (), np.int8)
         wc = f.create_group("window_contacts")
         wc.attrs["window_strain"] = float(scene.run.z_window)
-        wc.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        wc.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,),
+                          fletcher32=FLETCHER32)
         _extendable(wc, "i", (), np.int64)
         _extendable(wc, "j", (), np.int64)
         ob = f.create_group("observables")
@@ -314,28 +356,42 @@ class TrajectoryWriter:
         A file cut short by a write that failed (a full disk: HDF5 says ``truncated
         file: eof = A ... stored_eof = B``) is padded back to its stored end first; what
         the checkpoint kept lies before the failed write."""
+        libver = _libver_of(path)
         try:
-            f = h5py.File(path, "r+")
+            f = h5py.File(path, "r+", libver=libver)
         except OSError as e:
             m = re.search(r"truncated file: eof = (\d+),.*stored_eof = (\d+)", str(e))
             if not m or int(m.group(2)) <= int(m.group(1)):
-                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e}); --force starts over") from None
+                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({_short(e)}); --force starts over") from None
             os.truncate(path, int(m.group(2)))
             try:
-                f = h5py.File(path, "r+")
+                f = h5py.File(path, "r+", libver=libver)
             except OSError as e2:
-                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e2}); --force starts over") from None
+                raise TrajectoryError(f"{path}: damaged, cannot be resumed ({_short(e2)}); --force starts over") from None
         try:
             cls._cut_to(f, path, n_frames, n_series, tables)
+            # the kept frames, rows and header, read back whole: HDF5 checks every chunk's
+            # checksum and every metadata block's (a resume never builds on changed bytes)
+            integrity = _verify_open(f, path, "cannot be resumed; --force starts over")
         except TrajectoryError:
+            try:
+                f.close()
+            except Exception:
+                pass
             raise
         except (OSError, KeyError, ValueError, RuntimeError) as e:  # h5py: damaged structures
             try:
                 f.close()
             except Exception:
                 pass
-            raise TrajectoryError(f"{path}: damaged, cannot be resumed ({e}); --force starts over") from None
+            raise TrajectoryError(f"{path}: {_damage(e)}, cannot be resumed ({_short(e)}); "
+                                  "--force starts over") from None
+        if integrity == "unverified":
+            import sys
+            print(f"xval: warning: {path} was written without checksums (before xval had them): "
+                  "the frames this resume keeps are unverified", file=sys.stderr, flush=True)
         w = cls(f)
+        w.integrity = integrity
         names = [k for k in f["observables"].keys() if k not in ("step", "time")]
         w._series_names = names or None
         return w
@@ -713,6 +769,85 @@ class Trajectory:
         return {k: g[k][:n] for k in g.keys()}
 
 
+def _short(e: BaseException) -> str:
+    """h5py's error text without HDF5's error stack (its first line)."""
+    return " ".join(str(e).split("\n")[0].split())[:300]
+
+
+def _damage(e: BaseException) -> str:
+    """'corrupted' when HDF5 says a checksum failed, else 'damaged'."""
+    t = str(e).lower()
+    return "corrupted" if ("checksum" in t or "filter returned failure" in t
+                           or "fletcher" in t) else "damaged"
+
+
+#: rows read at a time when verifying a large dataset (bounded memory) [bytes]
+_VERIFY_BLOCK = 1 << 26
+
+
+def _verify_open(f: h5py.File, path, then: str) -> str:
+    """Read every object, attribute and (checksummed) dataset of the open file ``f``;
+    HDF5 checks the checksums on the way. Returns "verified" when every dataset with data
+    carries fletcher32 (a file of this format), "unverified" when some do not (a file
+    written before the checksums: nothing to check them against).
+
+    Raises:
+        TrajectoryError: ``PATH: corrupted (where: why); THEN`` where a read fails.
+    """
+    where = ["/"]
+    plain = []
+
+    def visit(name, obj):
+        where[0] = "/" + name
+        for _ in obj.attrs.items():
+            pass
+        if not isinstance(obj, h5py.Dataset) or obj.size == 0:
+            return
+        if not obj.fletcher32:
+            plain.append(name)
+            return
+        if obj.ndim == 0:
+            obj[()]
+            return
+        row = max(1, obj.dtype.itemsize * int(np.prod(obj.shape[1:], dtype=np.int64)))
+        step = max(1, _VERIFY_BLOCK // row)
+        if obj.chunks:  # whole chunks per read
+            step = max(obj.chunks[0], step - step % obj.chunks[0])
+        for a in range(0, obj.shape[0], step):
+            obj[a:a + step]
+
+    try:
+        visit("", f)
+        f.visititems(visit)
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError, UnicodeDecodeError) as e:
+        raise TrajectoryError(f"{path}: {_damage(e)} (reading {where[0]}: {_short(e)}); {then}") from None
+    return "unverified" if plain else "verified"
+
+
+def verify_trajectory(path: str | Path, then: str = "--force reruns it") -> str:
+    """Verify a trajectory file whole (every chunk's checksum and every metadata block's).
+
+    Returns:
+        str: "verified", or "unverified" for a file written before the checksums (it
+        loads as before; nothing to check it against).
+
+    Raises:
+        TrajectoryError: the file cannot be opened, or a read fails (``corrupted`` when a
+            checksum does): one line ending in ``then``.
+    """
+    try:
+        f = h5py.File(path, "r")
+    except (OSError, FileNotFoundError) as e:
+        raise TrajectoryError(f"{path}: cannot open as HDF5 ({_short(e)}); {then}") from None
+    try:
+        return _verify_open(f, path, then)
+    finally:
+        try:
+            f.close()
+        except Exception:
+            pass
+
+
 def open_trajectory(path: str | Path, allow_incomplete: bool = False) -> Trajectory:
     """Open a trajectory for reading; refuses an incomplete file unless asked."""
     return Trajectory(path, allow_incomplete=allow_incomplete)
@@ -722,7 +857,7 @@ def write_profiles(path: str | Path, profiles: dict[str, np.ndarray],
                    attrs: dict[str, Any] | None = None) -> None:
     """Store steady-state profiles under /profiles (replacing any there); a full disk
     raises :class:`DiskFull` (the file is left alone afterwards)."""
-    f = h5py.File(path, "r+")
+    f = h5py.File(path, "r+", libver=_libver_of(path))
     keep: list = [f]  # every h5py object made: kept alive if a write fails (no teardown writes)
     try:
         _write_profiles(f, profiles, attrs, keep)
@@ -741,7 +876,7 @@ def _write_profiles(f, profiles, attrs, keep: list) -> None:
     for k in list(p.keys()):
         del p[k]
     for k, v in profiles.items():
-        keep.append(p.create_dataset(k, data=np.asarray(v, np.float64)))
+        keep.append(_fixed(p, k, np.asarray(v, np.float64)))
     for k, v in (attrs or {}).items():
         p.attrs[k] = json.dumps(v)
     f.flush()

@@ -18,7 +18,7 @@ from collections import deque
 from pathlib import Path
 
 from ..engine_api import atomic_write_text
-from ..runner import RUN_LOCK, NotAvailable, lock_holder, run_dir_used, warn
+from ..runner import RUN_LOCK, BadInput, NotAvailable, lock_holder, run_dir_used, verify_run, warn
 from ..scene import SceneError, load_scene
 from .index import INDEX, PARTIAL_INDEX, TABLE, _iso, build_index, plan_modes, prepare_dir, write_table
 from .plan import RunSpec, Sweep, _bad
@@ -81,6 +81,12 @@ def run_job(job: dict, stop_event: threading.Event | None = None,
         if holder is not None and stopping():
             return {**res, "status": "not_started"}
         mode = _mode_now(job, retry=tries > 1 or holder is not None)
+        if mode == "verified":
+            try:
+                verify_run(Path(job["run_dir"]))  # its trajectory's checksums (issue 26: bit rot)
+            except BadInput as e:
+                fh.write(f"# xval sweep {job['session']}: {e}: run again\n")
+                mode = "force"
         res["mode"] = mode
         if mode == "verified":
             t1 = time.time()

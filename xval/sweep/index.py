@@ -11,6 +11,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from ..engine_api import atomic_write_text
+from ..runner import BadInput, verify_run
 from ..scene import SceneError, load_scene
 from .plan import FORMAT, RunSpec, Sweep, SweepError, _bad, _scalar
 
@@ -135,6 +136,12 @@ def plan_modes(sweep: Sweep, out: Path, prev: dict | None) -> None:
                 s = {}
             got = {k: s.get(k) for k in want}
             if s.get("engine") == r.engine and got == want:
+                try:
+                    verify_run(d)  # its trajectory's checksums (issue 26: bit rot)
+                except BadInput as e:
+                    r.state["mode"] = "force"
+                    r.state["note"] = f"complete but corrupted: run again ({e})"
+                    continue
                 r.state.update(status="done", mode="skip")
                 r.state["_summary"] = s
                 continue
