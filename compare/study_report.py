@@ -187,6 +187,7 @@ def _page(info, rec, paths, rows, out: Path) -> Path:
 <p>{escape(info['title'])}. Varies: {escape(info['varies'])}.</p>
 <p><b>Engines:</b> {escape(', '.join(info['engines']))} &mdash; {escape(info['engines_why'])}.</p>
 <p><b>What this scale costs in precision:</b> {escape(info['precision'])}.</p>
+{f"<p><b>What this scale cannot give:</b> {escape(info['cannot'])}.</p>" if info.get('cannot') else ""}
 <h2>Findings</h2><ul id="findings">{items(rec["findings"])}</ul>
 {comp}
 <h2>Figures</h2>{figs}

@@ -76,7 +76,7 @@ __all__ = ["Study", "StudyError", "STUDIES", "SCALES", "STUDY_DIR", "sweep_file"
 #: where the studies' sweep files are
 STUDY_DIR = Path(__file__).resolve().parents[1] / "inputs" / "studies"
 #: the scales of ``--scale`` (tiny: for the tests only)
-SCALES = ("reduced", "full", "tiny")
+SCALES = ("reduced", "full", "classroom", "tiny")
 STUDY_MARK = ".study"
 RECORD = "study.json"
 
@@ -108,6 +108,7 @@ class Study:
         engines (dict[str, str]): per scale, which engines run and why.
         precision (dict[str, str]): per scale, what the scale costs in precision.
         pilot_strain (dict[str, float]): thickness only: strain of the pilot per scale.
+        cannot (dict[str, str]): per scale, the findings it cannot give (classroom).
     """
     name: str
     title: str
@@ -116,6 +117,7 @@ class Study:
     engines: dict[str, str]
     precision: dict[str, str]
     pilot_strain: dict[str, float] = field(default_factory=dict)
+    cannot: dict[str, str] = field(default_factory=dict)
 
     @property
     def readjust(self) -> bool:
@@ -203,8 +205,38 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
                       "correlates the flow across x; strain 5 (statistics over 3.5) instead of 10"
                       "; the compression approach speed is capped at 1 m/s instead of the scene's 0.2 m/s (the same sample in both engines, but not the scene file's: an MD compression from the loose box is otherwise most of the cost)",
            "full": "the source's sizes (up to ~7000 disks)", "tiny": _TINY},
-          pilot_strain={"tiny": 0.15, "reduced": 1.0, "full": 2.0}),
+          pilot_strain={"tiny": 0.15, "classroom": 0.5, "reduced": 1.0, "full": 2.0}),
 )}
+
+#: the classroom scale (<= 5 min on 2 cores, NSCD only): what it runs, what that costs in precision,
+#: and which findings it cannot give (study.json's ``cannot``, the page and --list say it)
+CLASSROOM: dict[str, tuple[str, str, str]] = {
+    "thin_films": ("NSCD only", "R = 2/3 only, h/d = 4, 8, 12 at L = 20 d, strain 6 (statistics from 2)",
+                   "the rise and plateau of mu(h) (3 films: the hinge needs 4 with errors), the R = 1/3 walls, "
+                   "MD; phi often without an honest error"),
+    "tiny_periodic": ("NSCD only", "gamma_e = 2 and 4 1/s, strain 20 (statistics from 4)",
+                      "the law T = a + b / gamma_e with a chi2 (2 rates: no degree of freedom left), MD"),
+    "roughness_transition": ("NSCD only", "N = 200 in L = 15 d (h ~ 12 d), R = 0.25, 0.45, 0.65, strain 1.5",
+                             "gammadot*/gamma_e with an honest error (1.5 strain from rest), the critical "
+                             "roughness, the NSCD-LAMMPS comparison"),
+    "roughness_sweep": ("NSCD only", "N = 200 in L = 15 d (h ~ 12 d), k = 1.7 only, R = 0.25, 0.45, 0.65, "
+                        "strain 6 (statistics from 2)",
+                        "the critical roughness (3 points: the hinge needs 4 with errors), the collapse on "
+                        "delta_w (one spacing k), MD"),
+    "shear_rate_sweep": ("NSCD only", "N = 300 in L = 15 d (h ~ 17 d), I_e = 0.005 ... 0.02 (not the "
+                         "intermittent 0.002), strain 6 (statistics from 1.5)",
+                         "the intermittent regime at I_e = 0.002, MD; phi(I*) often without honest errors"),
+    "pressure_sweep": ("NSCD only", "N = 300 in L = 15 d, Sigma = 1e4, 3e4, 9e4 Pa, strain 6 (statistics "
+                       "from 1.5)", "the NSCD-LAMMPS comparison (LAMMPS costs 10-15x NSCD here), "
+                       "phi(I*) often without honest errors"),
+    "thickness": ("NSCD only (the pilot too)", "h/d = 12 and 24 at L = 10 d, strain 5 (statistics from 1.5)",
+                  "the r_inf + s d/h fit (2 gaps: no degree of freedom), the NSCD-LAMMPS comparison; "
+                  "gammadot*/gamma_e often without an honest error"),
+}
+for _n, (_e, _p, _c) in CLASSROOM.items():
+    STUDIES[_n].engines["classroom"] = _e + " (the classroom scale: <= 5 min on 2 cores)"
+    STUDIES[_n].precision["classroom"] = _p
+    STUDIES[_n].cannot["classroom"] = _c
 
 
 def sweep_file(name: str, scale: str) -> Path:
@@ -219,7 +251,7 @@ def check_args(name: str | None, scale: str) -> Study:
     if name not in STUDIES:
         raise StudyError(f"study: unknown study {name!r} (known: {', '.join(STUDIES)})")
     if scale not in SCALES:
-        raise StudyError(f"--scale: unknown scale {scale!r} (known: reduced, full; tiny for tests)")
+        raise StudyError(f"--scale: unknown scale {scale!r} (known: classroom, reduced, full; tiny for tests)")
     if not sweep_file(name, scale).exists():
         raise StudyError(f"study {name}: no sweep file {sweep_file(name, scale)}")
     return STUDIES[name]
@@ -233,7 +265,8 @@ def list_text() -> str:
         lines.append(f"    varies: {s.varies}")
         for sc in LIST_SCALES:
             if sc in s.engines:
-                lines.append(f"    {sc}: {s.engines[sc]}; {cost_text(s.name, sc)}")
+                lines.append(f"    {sc}: {s.engines[sc]}; {cost_text(s.name, sc)}"
+                             + (f"; cannot give: {s.cannot[sc]}" if sc in s.cannot else ""))
         lines.append(f"    sweep files: {STUDY_DIR.relative_to(STUDY_DIR.parents[1])}/{s.name}_"
                      "{" + ",".join(sc for sc in SCALES if sweep_file(s.name, sc).exists()) + "}.toml")
     return "\n".join(lines)
@@ -664,6 +697,7 @@ def run_study(name: str | None, out: str | Path, scale: str = "reduced", workers
             "varies": study.varies, "engines": plan.engines,
             "engines_why": study.engines[scale] + "; " + LIGGGHTS_WHY,
             "precision": study.precision[scale], "cost_note": cost_text(study.name, scale),
+            "cannot": study.cannot.get(scale, ""),
             "sweep_file": str(src), "sweep_rc": rc, "pilot_rc": rc_pilot, "readjust": pilot,
             "engine_readjust_needed": ENGINE_READJUST if study.readjust else None,
             "workers": workers, "sweep_wall_s": wall, "command": command, "date": date,

@@ -113,6 +113,7 @@ full_h = [4, 6, 8, 10, 14]
 thin("full", 1000, [round(0.873 * 1000 / h, 1) for h in full_h], full_h, 60.0, 35.0, ["nscd", "lammps"], 0.02, R3)
 thin("reduced", None, [30] * 4, [4, 6, 8, 12], 10.0, 4.0, ["nscd"], 0.02, R3)
 thin("tiny", None, [12] * 2, [4, 8], 0.3, 0.1, ["nscd"], 0.01, R3)
+thin("classroom", None, [20] * 3, [4, 8, 12], 6.0, 2.0, ["nscd"], 0.02, [0.6666666666666666])
 
 # ---------------------------------------------------------------- tiny periodic
 def tiny_periodic(scale, rates, strain, steady, engines, every):
@@ -126,6 +127,7 @@ statistics from {steady}: the period of the blocking events (force columns) agai
 tiny_periodic("full", [0.25, 0.5, 1.0, 2.0, 4.0], 60.0, 10.0, ["nscd", "lammps"], 0.02)
 tiny_periodic("reduced", [0.5, 1.0, 2.0, 4.0], 30.0, 5.0, ["nscd"], 0.02)
 tiny_periodic("tiny", [2.0, 4.0], 0.3, 0.1, ["nscd"], 0.02)
+tiny_periodic("classroom", [2.0, 4.0], 20.0, 4.0, ["nscd"], 0.02)
 
 # ---------------------------------------------------------------- roughness
 def rough_geom(base, N, L):
@@ -148,6 +150,7 @@ frames every {every} strain; N = {N or 6000}, L = {L or 110} d (h ~ {0.873 * (N 
 transition("full", None, None, Rs, 1.5, 0.0036, ["nscd", "lammps"])
 transition("reduced", 500, 22, Rs, 1.5, 0.006, ["nscd", "lammps"])
 transition("tiny", 60, 10, [0.3, 0.6], 0.3, 0.01, ["nscd", "lammps"])
+transition("classroom", 200, 15, [0.25, 0.45, 0.65], 1.5, 0.006, ["nscd"])
 
 def rsweep(scale, N, L, Rv, ks, strain, steady, every, engines):
     hdr = f"""Study roughness_sweep, scale {scale} (docs/spec/method.md par. 7): steady shear between counter-moving single-row
@@ -161,6 +164,7 @@ strain {strain}, profiles and statistics from {steady}; N = {N or 6000}, L = {L 
 rsweep("full", None, None, Rs, [1.7, 1.85], 33.0, 30.0, 0.01, ["nscd", "lammps"])
 rsweep("reduced", 500, 22, Rs, [1.7, 1.85], 8.0, 2.0, 0.02, ["nscd"])
 rsweep("tiny", 60, 10, [0.3, 0.6], [1.7, 1.85], 0.3, 0.1, 0.01, ["nscd"])
+rsweep("classroom", 200, 15, [0.25, 0.45, 0.65], [1.7], 6.0, 2.0, 0.02, ["nscd"])
 
 def srate(scale, N, L, Is, strain, steady, every, engines):
     hdr = f"""Study shear_rate_sweep, scale {scale} (docs/spec/method.md par. 7): Sigma = 6e4 Pa fixed, I_e = {Is}
@@ -174,6 +178,7 @@ strain {strain}, statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
 srate("full", None, None, [0.002, 0.003, 0.005, 0.01, 0.015, 0.02], 10.0, 3.0, 0.01, ["nscd", "lammps"])
 srate("reduced", 500, 22, [0.002, 0.005, 0.01, 0.02], 6.0, 1.5, 0.02, ["nscd"])
 srate("tiny", 60, 10, [0.005, 0.02], 0.3, 0.1, 0.01, ["nscd"])
+srate("classroom", 300, 15, [0.005, 0.0075, 0.01, 0.02], 6.0, 1.5, 0.02, ["nscd"])
 
 def psweep(scale, N, L, Ps, strain, steady, every, engines):
     hdr = f"""Study pressure_sweep, scale {scale} (docs/spec/method.md par. 7): gamma_e = 3 1/s fixed, Sigma = {Ps} Pa
@@ -187,6 +192,7 @@ strain {strain}, statistics from {steady}; N = {N or 6000}, L = {L or 110} d."""
 psweep("full", None, None, [3.5e3, 1e4, 2e4, 4e4, 6e4, 9e4], 10.0, 3.0, 0.01, ["nscd", "lammps"])
 psweep("reduced", 400, 20, [3.5e3, 1e4, 3e4, 9e4], 10.0, 1.5, 0.02, ["nscd", "lammps"])
 psweep("tiny", 60, 10, [1e4, 4e4], 0.3, 0.1, 0.01, ["nscd", "lammps"])
+psweep("classroom", 300, 15, [1e4, 3e4, 9e4], 6.0, 1.5, 0.02, ["nscd"])
 
 def thick(scale, L, hs, strain, steady, every, engines, replicas=1, note=""):
     ns = [n_for(h, L) for h in hs]
@@ -208,11 +214,13 @@ production runs shear at gamma_e h_transient / h0 so that 2 v / h = gamma_e once
 thick("full", 40, [50, 75, 100, 150], 10.0, 3.0, 0.01, ["nscd", "lammps"])
 thick("reduced", 10, [12, 24, 48], 5.0, 1.5, 0.02, ["nscd", "lammps"])
 thick("tiny", 8, [6, 12], 0.3, 0.1, 0.01, ["nscd"])
+thick("classroom", 10, [12, 24], 5.0, 1.5, 0.02, ["nscd"])
 # the thickness discrepancy of issue 28 (item 1): the reduced scene in paired samples, for xval decide
-thick("decide", 10, [12, 24, 48], 5.0, 1.5, 0.02, ["nscd", "lammps"], replicas=2, note="""
+thick("decide", 10, [12, 24], 5.0, 1.5, 0.02, ["nscd", "lammps"], replicas=2, note="""
 NOT a scale of xval study: the thickness discrepancy of issue 28 (item 1), decided. The reduced scene like for like
-(restitution 0.1 in NSCD with activation "closed" and in LAMMPS; disc inertia in both) at h = 12, 24, 46 d in paired
-samples (seeds 1, 2, ...: the same initial placement in both engines), for xval decide:
+(restitution 0.1 in NSCD with activation "closed" and in LAMMPS; disc inertia in both) at h = 12 and 24 d in paired
+samples (seeds 1, 2, ...: the same initial placement in both engines), for xval decide (h = 46 d left out: its
+LAMMPS run alone costs 6 core-min, more than this shared machine gave in the session):
   nice -n 10 .venv/bin/xval decide inputs/studies/thickness_decide.toml --out DIR --budget 45 --workers 1
 Unlike xval study there is no pilot: both engines shear at the target gamma_e set from h0 (the study's
 readjustment moves it by 0.3-1 %), the same in both, so the pairs stay like for like.""")

@@ -189,11 +189,15 @@ def test_every_study_at_tiny_scale(tmp_path, name):
 def test_every_sweep_file_validates():
     from xval.sweep import load_sweep
     for name in study.STUDIES:
-        for scale in ("tiny", "reduced", "full"):
+        for scale in ("tiny", "classroom", "reduced", "full"):
             plan = load_sweep(study.sweep_file(name, scale), [], workers=None)
             assert plan.runs
             if scale == "reduced":
                 assert max(r.scene.particles.n for r in plan.runs) <= 600
+            if scale == "classroom":  # <= 5 min on 2 cores at the measured rates, and it says what it cannot give
+                assert study.STUDIES[name].cannot["classroom"]
+                last = study.dry_run_text(name, "classroom", 2).splitlines()[-1]
+                assert float(last.split("about ")[1].split(" core-min")[0]) <= 10.0, last
 
 
 def test_the_committed_study_sweeps_are_what_make_sweeps_writes(tmp_path):
