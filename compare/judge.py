@@ -479,10 +479,21 @@ def _why_missing(ps: list[Pair], q: str) -> str:
     return "; ".join(out)
 
 
+def symmetric_cell(scene: dict[str, Any]) -> bool:
+    """Whether a run's cell is symmetric under (x, y) -> (-x, -y) about its centre: the
+    bottom wall moves against the top one and nothing pulls along y (no gravity). Its
+    expected velocity profile is then odd, and profiles are compared on their odd parts
+    (compare.profiles, "Folding")."""
+    walls, loading = scene.get("walls", {}) or {}, scene.get("loading", {}) or {}
+    return walls.get("bottom", "counter") == "counter" and float(loading.get("gravity", 0.0) or 0.0) == 0.0
+
+
 def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[str, Any]]:
-    """The profile L2 distance over the samples of one point (compare.profiles)."""
+    """The profile L2 distance over the samples of one point (compare.profiles); on the
+    profiles' odd parts where both cells are symmetric (:func:`symmetric_cell`)."""
     from .profiles import l2_verdict, mean_l2, profile_l2, scatter_l2
     res, per = [], []
+    folded = all(symmetric_cell(p.a.scene) and symmetric_cell(p.b.scene) for p in ps)
     for p in ps:
         fa, wa = frames_of(p.a)
         fb, wb = frames_of(p.b)
@@ -490,7 +501,7 @@ def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[
             r = {"Q": math.nan, "Q_err": math.nan, "L2": math.nan, "L2_raw": math.nan,
                  "status": f"{p.a.label if fa is None else p.b.label}: {wa or wb}"}
         else:
-            r = profile_l2(fa, fb)
+            r = profile_l2(fa, fb, fold=folded)
         res.append(r)
         per.append({"a": r.get("L2"), "a_err": math.nan, "b": None, "b_err": None,
                     "sample_hash": p.a.sample_hash})
@@ -511,11 +522,14 @@ def _l2_point(ps: list[Pair], tol: Tolerance, frames_of) -> tuple[Verdict, dict[
     if error_from.startswith("the scatter"):
         v = Verdict(**{**v.to_dict(), "ci": v.ci,
                        "reason": v.reason.replace("block bootstrap", "scatter of the samples")})
+    if folded:
+        v = Verdict(**{**v.to_dict(), "ci": v.ci,
+                       "reason": v.reason.replace("(test on", "(odd parts of the profiles: a symmetric cell; test on")})
     keep = ("L2", "L2_raw", "noise_floor", "Q", "Q_err", "Q_neff", "y_scaled", "diff", "diff_err",
-            "n_bins", "n_frames", "tau_frames", "block_frames", "status")
+            "n_bins", "n_frames", "tau_frames", "block_frames", "folded", "even_rms", "status")
     return v, {"samples": per, "n_samples": info["n_samples"],
                "dropped_samples": info["dropped_samples"], "diff_scatter_err": math.nan,
-               "error_from": error_from,
+               "error_from": error_from, "folded": folded,
                "profiles": [{k: r.get(k) for k in keep} | {"a": p.a.label, "b": p.b.label}
                             for r, p in zip(res, ps)]}
 

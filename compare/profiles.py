@@ -17,6 +17,16 @@ unbiased estimate of the true squared distance; ``L2 = sqrt(max(Q, 0))`` is
 reported, ``L2_raw`` and the noise floor ``sqrt(mean_k (var_a,k +
 var_b,k))`` beside it.
 
+**Folding** (``fold=True``, for a symmetric cell: counter-moving walls, no
+gravity): the expected profile of such a cell is odd about its centre,
+``v(-y) = -v(y)``, in every method, so the expected difference is odd too and
+its L2 equals the L2 of its odd part. The distance is then computed on the odd
+parts ``(v(y) - v(-y)) / 2`` of both profiles (bins whose mirror lies inside
+the range): the even part of a run's profile (a plug drift of the bulk when one
+wall slips more than the other, 0.15 v_wall RMS between samples at strain 9,
+zero mean) is noise that cannot bias the distance but dominates its error. The
+removed even part of the difference is kept (``even_rms``) for the report.
+
 **Error**: a moving-block bootstrap over frames (Kuensch 1989), each run on
 its own (the runs are independent): blocks of ``BLOCK_TAU_FACTOR`` (5) times
 the run's profile correlation time (the median over bins of the integrated
@@ -251,7 +261,24 @@ def _used_bins(lf: LayerFrames) -> np.ndarray:
     return tm >= MIN_BIN_MASS * float(np.median(pos))
 
 
-def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int = 0) -> dict[str, Any]:
+def _fold_matrix(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(keep, F): the bins of ``y`` whose mirror -y lies in y's range, and the matrix F
+    (keep.sum(), len(y)) giving the odd part ``(v(y) - v(-y)) / 2`` there (v(-y) by linear
+    interpolation on y, which must be increasing)."""
+    keep = (-y >= y[0]) & (-y <= y[-1])
+    yk = y[keep]
+    pos = np.clip(np.searchsorted(y, -yk, side="right") - 1, 0, len(y) - 2)
+    t = (-yk - y[pos]) / (y[pos + 1] - y[pos])
+    R = np.zeros((len(yk), len(y)))
+    R[np.arange(len(yk)), pos] = 1.0 - t
+    R[np.arange(len(yk)), pos + 1] = t
+    eye = np.zeros((len(yk), len(y)))
+    eye[np.arange(len(yk)), np.nonzero(keep)[0]] = 1.0
+    return keep, 0.5 * (eye - R)
+
+
+def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int = 0,
+               fold: bool = False) -> dict[str, Any]:
     """L2 distance of two runs' v_x / v_wall profiles with its block-bootstrap error (module docstring).
 
     Args:
@@ -259,6 +286,7 @@ def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int =
         b (LayerFrames): the reference run.
         n_boot (int): bootstrap replicates.
         seed (int): random seed of the resampling (results are reproducible).
+        fold (bool): compare the odd parts about the centre (a symmetric cell: module docstring).
 
     Returns:
         dict: ``L2``, ``L2_raw``, ``noise_floor``, ``Q`` (debiased squared
@@ -273,7 +301,7 @@ def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int =
                            "Q": math.nan, "Q_err": math.nan, "Q_neff": math.nan, "y_scaled": [],
                            "diff": [], "diff_err": [], "n_bins": 0, "n_frames": [a.n_frames, b.n_frames],
                            "tau_frames": [math.nan, math.nan], "block_frames": [0, 0],
-                           "n_boot": n_boot, "status": ""}
+                           "n_boot": n_boot, "folded": bool(fold), "even_rms": math.nan, "status": ""}
     okA = ua & np.isfinite(ya)
     if okA.sum() < 2 or not ub.any():
         out["status"] = "too few bins with grains"
@@ -300,7 +328,21 @@ def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int =
     va = interp(a.profile()[order])
     vb = b.profile()[np.nonzero(sel)[0]]
     d = va - vb
-    out.update(y_scaled=yq.tolist(), n_bins=int(sel.sum()), diff=d.tolist(),
+    F = None
+    if fold:
+        ord_q = np.argsort(yq)
+        keep, F0 = _fold_matrix(yq[ord_q])
+        if keep.sum() < 3:
+            out["status"] = "fewer than 3 bins have their mirror inside the profile (no fold possible)"
+            return out
+        # F acts on values in yq's own order
+        F = np.zeros((F0.shape[0], len(yq)))
+        F[:, ord_q] = F0
+        ev = d[ord_q][keep] - F @ d  # the even part of the difference, removed
+        out["even_rms"] = float(np.sqrt(np.mean(ev ** 2)))
+        d = F @ d
+        yq = yq[ord_q][keep]
+    out.update(y_scaled=yq.tolist(), n_bins=len(d), diff=d.tolist(),
                L2_raw=float(np.sqrt(np.mean(d ** 2))))
     taus, blens, nblk = [], [], []
     for lf, bins in ((a, order), (b, np.nonzero(sel)[0])):
@@ -320,6 +362,8 @@ def profile_l2(a: LayerFrames, b: LayerFrames, n_boot: int = N_BOOT, seed: int =
     rng = np.random.default_rng(seed)
     ba = interp(_boot_profiles(rng, a, order, blens[0], n_boot))
     bb = _boot_profiles(rng, b, np.nonzero(sel)[0], blens[1], n_boot)
+    if F is not None:
+        ba, bb = ba @ F.T, bb @ F.T
     with np.errstate(invalid="ignore"):
         var = np.nanvar(ba, axis=0, ddof=1) + np.nanvar(bb, axis=0, ddof=1)
         d2 = np.nanmean((ba - bb) ** 2, axis=1)

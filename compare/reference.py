@@ -54,39 +54,48 @@ def _profiles(run_dir: Path) -> dict[str, Any]:
     return out
 
 
-def pack_reference(sweep_dir: str | Path, out_dir: str | Path, command: str,
-                   description: str = "") -> Path:
-    """Pack every completed run of a sweep directory into ``out_dir/reference.json``.
+def pack_reference(sweep_dir: str | Path | list, out_dir: str | Path, command: str,
+                   description: str = "", engine: str | None = None) -> Path:
+    """Pack every completed run of one or more sweep directories into ``out_dir/reference.json``.
 
     Args:
-        sweep_dir: a finished ``xval sweep`` directory (``sweep.json``).
+        sweep_dir: a finished ``xval sweep`` directory (``sweep.json``), or a list of them
+            (their runs are kept in order; a label seen twice is an error).
         out_dir: where the reference goes (created).
         command (str): the command that regenerates it (recorded).
         description (str): one paragraph for the report.
+        engine (str | None): keep only this engine's runs (a sweep of several engines).
 
     Returns:
         Path: the written ``reference.json``.
     """
-    sweep_dir, out_dir = Path(sweep_dir), Path(out_dir)
-    idx = json.loads((sweep_dir / "sweep.json").read_text())
-    runs = []
-    for r in idx.get("runs", []):
-        if r.get("status") != "done" or not r.get("summary"):
-            continue
-        sp = Path(r["summary"])
-        sp = sp if sp.is_absolute() else sweep_dir / sp
-        rd = sp.parent
-        summary = json.loads(sp.read_text())
-        scene = tomllib.loads((rd / "scene.toml").read_text()) if (rd / "scene.toml").exists() else {}
-        label = str(rd.relative_to(sweep_dir)).replace("/", ":")
-        runs.append({"label": label, "summary": summary, "scene": scene,
-                     "profiles": _profiles(rd)})
+    dirs = [Path(d) for d in (sweep_dir if isinstance(sweep_dir, (list, tuple)) else [sweep_dir])]
+    out_dir = Path(out_dir)
+    runs, sweep_files = [], []
+    for sd in dirs:
+        idx = json.loads((sd / "sweep.json").read_text())
+        for r in idx.get("runs", []):
+            if r.get("status") != "done" or not r.get("summary"):
+                continue
+            if engine is not None and r.get("engine", engine) != engine:
+                continue
+            sp = Path(r["summary"])
+            sp = sp if sp.is_absolute() else sd / sp
+            rd = sp.parent
+            summary = json.loads(sp.read_text())
+            scene = tomllib.loads((rd / "scene.toml").read_text()) if (rd / "scene.toml").exists() else {}
+            label = str(rd.relative_to(sd)).replace("/", ":")
+            if any(x["label"] == label for x in runs):
+                raise ValueError(f"{sd}: run {label!r} is already packed from another sweep directory")
+            runs.append({"label": label, "summary": summary, "scene": scene,
+                         "profiles": _profiles(rd)})
+        if (sd / "sweep.toml").exists():
+            sweep_files.append((sd / "sweep.toml").read_text())
     if not runs:
-        raise ValueError(f"{sweep_dir}: no completed run to pack")
+        raise ValueError(f"{', '.join(map(str, dirs))}: no completed run to pack")
     doc = {"kind": "xval-reference", "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
            "command": command, "description": description,
-           "sweep_file": (sweep_dir / "sweep.toml").read_text() if (sweep_dir / "sweep.toml").exists() else "",
-           "runs": runs}
+           "sweep_file": "\n".join(sweep_files), "runs": runs}
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "reference.json"
     atomic_write_text(path, json_text(doc, indent=1))

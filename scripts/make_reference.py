@@ -37,13 +37,25 @@ SWEEP = """[sweep]
 name = "reference_default_{engine}"
 base = "{base}"
 engines = ["{engine}"]
-replicas = 1
+seeds = [{seeds}]
 set = [{sets}]
 
 [[axis]]
 key = "loading.inertial_number"
 values = [{values}]
 """
+
+
+def sample_seeds(text: str) -> list[int]:
+    """'101-104,111-114' -> [101, 102, 103, 104, 111, 112, 113, 114]."""
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        a, b = int(lo), int(hi or lo)
+        if b < a:
+            raise ValueError(f"--samples: {part!r} runs backwards")
+        out.extend(range(a, b + 1))
+    return out
 
 
 def main(argv=None) -> int:
@@ -53,28 +65,56 @@ def main(argv=None) -> int:
     ap.add_argument("--values", default=demo, help=f"inertial numbers [the demo's: {demo}]")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the default scene (e.g. run.strain=4)")
+    ap.add_argument("--samples", default="1",
+                    help="sample seeds, ranges allowed (e.g. 101-104,111-114) [1]")
+    ap.add_argument("--from", dest="src", nargs="+", metavar="SWEEP_DIR",
+                    help="pack these finished sweep directories instead of running (they must be "
+                         "what the other options describe: the command recorded is the one that "
+                         "regenerates them)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--work", help="sweep directory to keep [a temporary one]")
     ap.add_argument("--out", default=str(ROOT / "compare" / "data" / "reference" / "default_lammps"))
     a = ap.parse_args(argv)
+    try:
+        seeds = sample_seeds(a.samples)
+    except ValueError as e:
+        print(f"make_reference: {e}", file=sys.stderr)
+        return 2
     values = ", ".join(repr(float(v)) for v in a.values.split(","))
-    sets = ", ".join(f'"{s}"' for s in a.set)
-    text = SWEEP.format(engine=a.engine, base=DEFAULT_SCENE_PATH, sets=sets, values=values)
+    me = "scripts/make_reference.py " + shlex.join(
+        [x for x in (argv if argv is not None else sys.argv[1:])])
+    if a.src:  # the recorded command is the one that regenerates them: drop --from and its dirs
+        words, skip = [], False
+        for w in shlex.split(me)[1:]:
+            if w == "--from":
+                skip = True
+                continue
+            if skip and not w.startswith("--"):
+                continue
+            skip = False
+            words.append(w)
+        me = "scripts/make_reference.py " + shlex.join(words)
+    desc = (f"{a.engine} on the embedded default scene at I_e = {a.values}, samples {a.samples} "
+            f"({', '.join(a.set) or 'defaults'})")
     with tempfile.TemporaryDirectory() as tmp:
-        work = Path(a.work) if a.work else Path(tmp) / "sweep"
-        sf = Path(tmp) / "reference_sweep.toml"
-        sf.write_text(text)
-        cmd = [sys.executable, "-m", "xval.cli", "sweep", str(sf), "--out", str(work)]
-        if a.workers:
-            cmd += ["--workers", str(a.workers)]
-        rc = subprocess.call(cmd, cwd=ROOT)
-        if rc != 0:
-            print(f"make_reference: the sweep failed (exit {rc}); nothing packed", file=sys.stderr)
-            return rc
-        me = "scripts/make_reference.py " + shlex.join(argv if argv is not None else sys.argv[1:])
-        path = pack_reference(work, a.out, command=me.strip(),
-                              description=f"{a.engine} on the embedded default scene at I_e = "
-                                          f"{a.values} ({', '.join(a.set) or 'defaults'})")
+        if a.src:
+            works = [Path(d) for d in a.src]
+        else:
+            sets = ", ".join(f'"{x}"' for x in a.set)
+            text = SWEEP.format(engine=a.engine, base=DEFAULT_SCENE_PATH, sets=sets, values=values,
+                                seeds=", ".join(map(str, seeds)))
+            work = Path(a.work) if a.work else Path(tmp) / "sweep"
+            sf = Path(tmp) / "reference_sweep.toml"
+            sf.write_text(text)
+            cmd = [sys.executable, "-m", "xval.cli", "sweep", str(sf), "--out", str(work)]
+            if a.workers:
+                cmd += ["--workers", str(a.workers)]
+            rc = subprocess.call(cmd, cwd=ROOT)
+            if rc != 0:
+                print(f"make_reference: the sweep failed (exit {rc}); nothing packed", file=sys.stderr)
+                return rc
+            works = [work]
+        path = pack_reference(works, a.out, command=me.strip(), description=desc, engine=a.engine)
     print(f"make_reference: wrote {path} ({path.stat().st_size / 1024:.0f} kB)")
     return 0
 

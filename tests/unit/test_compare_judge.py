@@ -426,7 +426,7 @@ def test_profile_l2_is_judged_from_the_runs_trajectories(tmp_path, make_scene):
     q = rep["points"][0]["quantities"]["v_x_profile_L2"]
     assert rep["table"][0]["status"] == "pass", q["method"]["reason"]
     pr = q["profiles"][0]
-    assert pr["status"] == "ok" and pr["n_bins"] >= 16 and len(pr["diff"]) == pr["n_bins"]
+    assert pr["status"] == "ok" and pr["n_bins"] >= 14 and pr["folded"] and len(pr["diff"]) == pr["n_bins"]
     assert pr["L2_raw"] == 0.0
     rep = judge(pair_runs(load_runs([n, steep])), tol)
     q = rep["points"][0]["quantities"]["v_x_profile_L2"]

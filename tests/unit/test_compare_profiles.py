@@ -144,3 +144,43 @@ def test_scatter_l2_is_unbiased_and_its_jackknife_error_covers():
     assert 0.85 <= cover / trials <= 0.97
     q, info = scatter_l2(res[:2])
     assert not np.isfinite(q.value) and "3 needed" in info["reasons"][0]
+
+
+def _plug(rng, v_true, shift, y=Y, n=240, noise=0.02, tau=4.0, v_wall=2.0):
+    """Frames of a symmetric cell's run whose bulk drifts as a plug by ``shift`` (v_x / v_wall,
+    an even part with zero mean over samples) on top of the odd profile v_true."""
+    m = np.full((n, len(y)), 3.0)
+    v = v_true(y)[None, :] + shift + noise * _ar1(rng, (n, len(y)), tau)
+    return LayerFrames(y, m, m * v * v_wall, v_wall, np.linspace(0, 3, n))
+
+
+def test_folding_removes_a_plug_drift_and_keeps_an_odd_difference():
+    """A symmetric cell's profile is odd in expectation: the fold (odd parts) removes each
+    sample's even plug drift (noise, zero mean) and keeps a true odd difference exactly."""
+    from compare.profiles import scatter_l2
+    rng = np.random.default_rng(7)
+    odd = lambda y: 0.05 * np.sin(y * np.pi / 20)  # noqa: E731 - an odd difference, L2 0.05/sqrt(2)
+    res_f, res_u = [], []
+    for _ in range(8):
+        a = _plug(rng, lambda y: tanh(y) + odd(y), rng.normal(0, 0.15))
+        b = _plug(rng, tanh, rng.normal(0, 0.15))
+        res_f.append(profile_l2(a, b, n_boot=60, fold=True))
+        res_u.append(profile_l2(a, b, n_boot=60))
+    rf = res_f[0]
+    assert rf["folded"] and rf["status"] == "ok" and rf["n_bins"] == len(Y)
+    assert np.allclose(np.asarray(rf["y_scaled"]), Y)
+    # the odd part of a - b is the odd difference (up to the frames' noise): the plug is gone
+    assert rf["even_rms"] > 0.05 and np.max(np.abs(np.asarray(rf["diff"]) - odd(Y))) < 0.02
+    qf, _ = scatter_l2(res_f)
+    qu, _ = scatter_l2(res_u)
+    true = float(np.mean(odd(Y) ** 2))
+    assert abs(qf.value - true) < 3 * qf.err  # unbiased for the true (odd) squared distance
+    assert qu.err > 5 * qf.err  # the plug drift dominates the unfolded error
+    assert l2_verdict(qf, 0.10).status == "pass" and l2_verdict(qu, 0.10).status != "pass"
+
+
+def test_judge_folds_only_symmetric_cells():
+    from compare.judge import symmetric_cell
+    assert symmetric_cell({}) and symmetric_cell({"walls": {"bottom": "counter"}, "loading": {"gravity": 0.0}})
+    assert not symmetric_cell({"walls": {"bottom": "fixed"}})
+    assert not symmetric_cell({"loading": {"gravity": 9.81}})
