@@ -198,3 +198,139 @@ def _page(info, rec, paths, rows, out: Path) -> Path:
     atomic_write_text(out / "study.html", page(f"xval study {escape(info['study'])} ({info['scale']})", body,
                                                cell_css="font-size:12px"))
     return out / "study.html"
+
+
+# --------------------------------------------------------------------------
+# the results page of a study (docs/results/study-NAME.md), from its committed record
+# --------------------------------------------------------------------------
+
+#: what the source reports, per study (docs/spec/method.md §5-§7; qualitative where it gives no number)
+SOURCE_TRENDS: dict[str, list[tuple[str, str]]] = {
+    "thin_films": [("force columns", "films thinner than about 10 d are dominated by wall-to-wall force "
+                                     "columns: one extreme localisation at a time, sigma_xy changing sign"),
+                   ("mu, phi, z against h", "studied for R = 2/3 and 1/3 (no number in the spec)")],
+    "tiny_periodic": [("blocking events", "a period of the blocking events, studied against 1/gamma_e "
+                                          "(no number in the spec)")],
+    "roughness_transition": [("gammadot*/gamma_e against delta_w", "rises with the roughness angle up to a "
+                                                                  "critical roughness, 0.73 rad")],
+    "roughness_sweep": [("critical roughness", "delta_c = 0.73 rad"),
+                        ("collapse", "the curves of the two spacings k collapse on delta_w")],
+    "shear_rate_sweep": [("mu(I)", "mu_0 + b I at small I (docs/spec/method.md §6)"),
+                         ("phi(I), z(I)", "phi_max - a I; z_0 - alpha_z I"),
+                         ("regime", "below I_e ~ 0.003 the flow is intermittent (shear localises at either "
+                                    "wall in turn)")],
+    "pressure_sweep": [("mu(I), phi(I), z(I)", "the same laws as the shear-rate sweep, over Sigma = 3.5e3 ... "
+                                               "9e4 Pa")],
+    "thickness": [("gammadot*/gamma_e against h", "at fixed I_e ~ 0.01 over h = 50 ... 150 d (no number in "
+                                                  "the spec)")],
+}
+
+
+def _md_cell(s: str) -> str:
+    return str(s).replace("|", "\\|").replace("\n", " ")
+
+
+def results_page_md(rec: dict, fig_rel: str, cost: str, extra: str = "") -> str:
+    """The Markdown results page of one study from its ``study.json`` record.
+
+    Args:
+        rec: the record (``study``, ``scale``, ``findings``, ``comparison``, ``figures``, ...).
+        fig_rel: the figures' folder relative to the page (e.g. ``../studies/thickness_reduced``).
+        cost: the study's cost sentence (:func:`xval.study.cost_text`).
+        extra: Markdown appended (e.g. what was measured since the record).
+    """
+    name, scale = rec["study"], rec["scale"]
+    date = cost.split(":")[0].replace("measured ", "") if cost.startswith("measured") else "?"
+    out = [f"# Study {name} at `--scale {scale}`", "",
+           f"{rec.get('title', '')}. Varies: {rec.get('varies', '')}.", "",
+           f"- **Command**: `xval study {name} --scale {scale} --out DIR --workers 1` "
+           f"(sweep file `inputs/studies/{name}_{scale}.toml`)",
+           f"- **Run**: {date}; cost: {cost}",
+           f"- **Engines**: {', '.join(rec.get('engines', []))} — {rec.get('engines_why', '')}",
+           f"- **What this scale costs in precision**: {rec.get('precision', '')}", ""]
+    if rec.get("cannot"):
+        out += [f"- **What this scale cannot give**: {rec['cannot']}", ""]
+    if date < "2026-12-25":
+        out += ["**Not like for like**: recorded with the study scenes of that day, NSCD at restitution 0 "
+                "(activation \"gap\") against MD at 0.1; the scenes run restitution 0.1 in every engine "
+                "(NSCD activation \"closed\") since 2026-12-25 (commit c01cd0c), and the verdicts below "
+                "predate that.", ""]
+    out += ["## Findings", "", "| # | finding (every number with its standard error, or \"no honest error\") |",
+            "| --- | --- |"]
+    out += [f"| {i} | {_md_cell(f)} |" for i, f in enumerate(rec.get("findings", []), 1)]
+    comp = rec.get("comparison")
+    out += ["", "## Verdicts (NSCD against MD)", ""]
+    if comp:
+        out += [f"Overall: **{comp['verdict']}**.", "",
+                "| quantity | engines | status | worst point: difference | CI90 | margin | points |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in comp["table"]:
+            w = r.get("worst") or {}
+            ci = w.get("ci") or [None, None]
+            cis = (f"[{num(ci[0]):.3g}, {num(ci[1]):.3g}]" if all(math.isfinite(num(c)) for c in ci)
+                   else "no interval")
+            out.append(f"| {r['quantity']} | {r['engines']} | {r['status']} | {num(w.get('diff')):.3g} | {cis} | "
+                       f"+-{num(r.get('margin')):.3g} | {r.get('points')} |")
+    else:
+        out.append("No MD engine ran at this scale (see Engines above): no verdict.")
+    trends = SOURCE_TRENDS.get(name, [])
+    out += ["", "## Against the source", "", "| what | the source | here |", "| --- | --- | --- |"]
+    for what, src in trends:
+        here = [f for f in rec.get("findings", []) if any(w in f for w in _KEYWORDS.get((name, what), ()))]
+        out.append(f"| {what} | {_md_cell(src)} | {_md_cell('; '.join(here[:2]) or 'not measured at this scale')} |")
+    out += ["", "## Figures", ""]
+    out += [f"![{Path(f).stem.replace('_', ' ')}]({fig_rel}/{Path(f).name})" for f in rec.get("figures", [])]
+    if extra:
+        out += ["", extra.strip()]
+    return "\n".join(out) + "\n"
+
+
+#: which findings answer which source trend (words they contain)
+_KEYWORDS = {("thin_films", "force columns"): ("reverse sign",), ("thin_films", "mu, phi, z against h"): ("mu = ", "mu(h)"),
+             ("tiny_periodic", "blocking events"): ("blocking period",),
+             ("roughness_transition", "gammadot*/gamma_e against delta_w"): ("critical roughness", "gammadot*/gamma_e = "),
+             ("roughness_sweep", "critical roughness"): ("critical roughness",),
+             ("roughness_sweep", "collapse"): ("collapse",),
+             ("shear_rate_sweep", "mu(I)"): ("mu(I*)",), ("shear_rate_sweep", "phi(I), z(I)"): ("phi(I*)", "z(I*)"),
+             ("shear_rate_sweep", "regime"): ("I* from",),
+             ("pressure_sweep", "mu(I), phi(I), z(I)"): ("mu(I*)", "z(I*)"),
+             ("thickness", "gammadot*/gamma_e against h"): ("gammadot*/gamma_e = ",)}
+
+
+def trends_table_md(root: Path, scale: str = "reduced") -> str:
+    """One table: every study's findings against the source's reported trends (docs/results/studies.md)."""
+    from xval.study import STUDIES
+    rows = ["| study | what | the source | here (`--scale " + scale + "`, docs/studies records) |",
+            "| --- | --- | --- | --- |"]
+    for name in STUDIES:
+        p = Path(root) / "docs" / "studies" / f"{name}_{scale}" / "study.json"
+        rec = json.loads(p.read_text()) if p.exists() else {"findings": []}
+        for what, src in SOURCE_TRENDS.get(name, []):
+            here = [f for f in rec["findings"] if any(w in f for w in _KEYWORDS.get((name, what), ()))]
+            rows.append(f"| [{name}](study-{name}.md) | {what} | {_md_cell(src)} | "
+                        f"{_md_cell('; '.join(here[:2]) or 'not measured at this scale')} |")
+    return "\n".join(rows)
+
+
+def write_results_pages(root: Path, names=None, scale: str = "reduced", out_dir: Path | None = None) -> list[Path]:
+    """docs/results/study-NAME.md (or in ``out_dir``) for every study with a record in
+    docs/studies/NAME_SCALE/ (and its ``since.md``: what was measured since, appended)."""
+    from xval.study import STUDIES, cost_text
+    root = Path(root)
+    out = []
+    for name in names or STUDIES:
+        d = root / "docs" / "studies" / f"{name}_{scale}"
+        if not (d / "study.json").exists():
+            continue
+        rec = json.loads((d / "study.json").read_text())
+        extra_p = root / "docs" / "studies" / f"{name}_{scale}" / "since.md"
+        extra = extra_p.read_text() if extra_p.exists() else ""
+        page_p = Path(out_dir or root / "docs" / "results") / f"study-{name}.md"
+        atomic_write_text(page_p, results_page_md(rec, f"../studies/{name}_{scale}", cost_text(name, scale), extra))
+        out.append(page_p)
+    return out
+
+
+if __name__ == "__main__":  # python -m compare.study_report: rewrite docs/results/study-*.md from the records
+    for p in write_results_pages(Path(__file__).resolve().parents[1]):
+        print(f"wrote {p}")

@@ -176,3 +176,22 @@ def test_thickness_ratio_against_inverse_gap_known():
         hits += abs(f["c0"] - 0.3) <= f["c0_err"]
     assert 0.58 <= hits / 300 <= 0.78, hits / 300
     assert abs(f["c0"] - 0.3) < 4 * f["c0_err"] and abs(f["c1"] - 4.0) < 4 * f["c1_err"]
+
+
+def test_the_results_pages_are_the_records(tmp_path):
+    """docs/results/study-NAME.md are what compare.study_report writes from docs/studies/NAME_reduced
+    (python -m compare.study_report), byte for byte: findings, verdicts and cost from the record."""
+    from pathlib import Path
+    from compare.study_report import write_results_pages
+    root = Path(__file__).resolve().parents[2]
+    got = write_results_pages(root, out_dir=tmp_path)
+    assert len(got) == 7
+    for p in got:
+        assert p.read_text() == (root / "docs" / "results" / p.name).read_text(), p.name
+
+
+def test_the_trends_table_of_the_results_index_is_the_records():
+    from pathlib import Path
+    from compare.study_report import trends_table_md
+    root = Path(__file__).resolve().parents[2]
+    assert trends_table_md(root) in (root / "docs" / "results" / "studies.md").read_text()
