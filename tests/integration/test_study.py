@@ -217,3 +217,19 @@ def test_the_committed_study_sweeps_are_what_make_sweeps_writes(tmp_path):
     for name in want:
         assert ((tmp_path / "inputs" / "studies" / name).read_text()
                 == (ROOT / "inputs" / "studies" / name).read_text()), name
+
+
+@pytest.mark.slow
+def test_classroom_shear_rate_sweep_fits_mu_of_I_with_errors(tmp_path):
+    """The classroom scale gives a real finding with an honest error (issue 28 item 3): the shear-rate
+    sweep's mu(I*) fitted with errors on both parameters, and the record says what it cannot give.
+    (The student's `--scale tiny` gave 'mu(I*) not fitted (0 usable points for 2 parameters)'.)"""
+    d = tmp_path / "srs"
+    r = _xval("study", "shear_rate_sweep", "--scale", "classroom", "--out", str(d), "--workers", "2", "--quiet",
+              timeout=1800)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rec = json.loads((d / "study.json").read_text())
+    assert rec["cannot"] == study.STUDIES["shear_rate_sweep"].cannot["classroom"]
+    f = rec["curve_fits"]["nscd mu"]
+    assert f["success"] and all(math.isfinite(f["errors"][k]) and f["errors"][k] > 0 for k in ("c0", "c1"))
+    assert any(x.startswith("nscd: mu(I*) = ") for x in rec["findings"])
