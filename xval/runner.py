@@ -182,6 +182,7 @@ def lock_run(out: Path, wait: bool = False) -> int:
             raise BadInput(f"run {out} is being written by pid {pid}") from None
         print(f"xval: run {out} is being written by pid {pid}; waiting for it", file=sys.stderr, flush=True)
         fcntl.flock(fd, fcntl.LOCK_EX)
+    stop_orphans(out)  # engine processes of an earlier run of DIR whose xval run was killed
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()} {os.uname().nodename}\n".encode(), 0)
@@ -197,6 +198,78 @@ def lock_run(out: Path, wait: bool = False) -> int:
         os.close(fd)
         raise BadInput(f"--out {out}: cannot write ({e.strerror}); nothing run") from None
     return fd
+
+
+#: command-line words of the MD engines' processes (the LAMMPS driver, LIGGGHTS, mpiexec's ranks)
+_ENGINE_WORDS = ("md_reference", "liggghts", "lmp")
+
+
+def engine_orphans(out: Path) -> list[int]:
+    """Pids of engine processes working in DIR ``out`` (cwd DIR, an MD engine's command line:
+    the LAMMPS driver, LIGGGHTS, their MPI ranks), this process's children excepted.
+
+    Called under DIR's run lock: whatever is found belongs to an earlier ``xval run`` of DIR
+    that was killed (kill -9 of the run alone leaves its engine subprocess running, parent 1,
+    still writing DIR). Linux (/proc); elsewhere none are found."""
+    try:
+        real = os.path.realpath(out)
+        pids = [int(p) for p in os.listdir("/proc") if p.isdigit()]
+    except OSError:
+        return []
+    me, found = os.getpid(), []
+    for pid in pids:
+        if pid == me:
+            continue
+        try:
+            if os.path.realpath(f"/proc/{pid}/cwd") != real:
+                continue
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                words = fh.read().decode(errors="replace").lower().split("\0")
+            with open(f"/proc/{pid}/stat", "rb") as fh:
+                ppid = int(fh.read().rsplit(b")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid != me and any(w in a for a in words for w in _ENGINE_WORDS):
+            found.append(pid)
+    return found
+
+
+def stop_orphans(out: Path, grace_s: float = 60.0) -> None:
+    """Stop the :func:`engine_orphans` of DIR cleanly before this run writes it: SIGINT (the
+    LAMMPS driver checkpoints and exits), then SIGKILL after ``grace_s``; one line each on
+    stderr. A run directory has one writer: never this run beside an orphan."""
+    import signal
+    import time
+    pids = engine_orphans(out)
+    if not pids:
+        return
+    print(f"xval: run {out}: stopping pid {', '.join(map(str, pids))}, engine process(es) of an "
+          "earlier run of it whose xval run is gone", file=sys.stderr, flush=True)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGINT)
+        except OSError:
+            pass
+    t0 = time.time()
+    while time.time() - t0 < grace_s:
+        left = [p for p in pids if os.path.exists(f"/proc/{p}") and not _zombie(p)]
+        if not left:
+            return
+        time.sleep(0.1)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    time.sleep(0.2)
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] == b"Z"
+    except OSError:
+        return True
 
 
 def disk_full(e: BaseException) -> bool:

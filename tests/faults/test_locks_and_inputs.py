@@ -204,3 +204,44 @@ def test_a_disk_that_fills_mid_run_stops_with_one_line_and_resumes_bit_for_bit(t
                           tmpfs.parent))
     assert rc == 0, err
     assert same_result(tmpfs / "run", refs[3]) is None
+
+
+def test_an_orphaned_engine_process_is_stopped_before_a_run_writes_its_dir(tmp_path, capsys):
+    """kill -9 of an MD ``xval run`` alone leaves its engine subprocess (the LAMMPS driver,
+    parent 1) writing DIR; the next run of DIR stops it (SIGINT, then SIGKILL) under the run
+    lock before writing (mutant: lock_run without stop_orphans leaves it running)."""
+    import sys
+    import time
+
+    from xval.runner import engine_orphans, lock_run
+    d = tmp_path / "run"
+    d.mkdir()
+    other = tmp_path / "other"
+    other.mkdir()
+    sleeper = [sys.executable, "-c", "import time; time.sleep(120)", "md_reference.lammps.driver"]
+    # two grandchildren of this test (parent 1 once their starter exits), SIGINT not ignored
+    # (as the driver subprocess of an xval run): one in DIR, one elsewhere
+    starter = ("import subprocess, sys\n"
+               f"for c in {[str(d), str(other)]!r}:\n"
+               f"    print(subprocess.Popen({sleeper!r}, cwd=c, stdout=subprocess.DEVNULL, "
+               "stderr=subprocess.DEVNULL).pid)\n")
+    out = subprocess.run([sys.executable, "-c", starter], capture_output=True, text=True,
+                         check=True).stdout.split()
+    pid, pid_other = int(out[0]), int(out[1])
+    try:
+        time.sleep(0.3)
+        assert engine_orphans(d) == [pid]
+        fd = lock_run(d)
+        os.close(fd)
+        t0 = time.time()
+        while os.path.exists(f"/proc/{pid}") and time.time() - t0 < 5:
+            time.sleep(0.05)
+        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+        assert os.path.exists(f"/proc/{pid_other}")  # another directory's: left alone
+        assert f"stopping pid {pid}" in capsys.readouterr().err
+    finally:
+        for p in (pid, pid_other):
+            try:
+                os.kill(p, 9)
+            except OSError:
+                pass
