@@ -62,7 +62,7 @@ import numpy as np
 from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions, base_versions,
                              raise_if_interrupted)
 from xval.sample import make_sample
-from xval.scene import SceneError
+from xval.scene import STABILISATIONS, SceneError
 from xval.settle import settle_ke_scale, unsettled_message
 from xval.trajectory import (NSCD_SERIES_COLUMNS, SERIES_COLUMNS, STAGE_COMPRESSION, STAGE_SHEAR,
                              TrajectoryWriter)
@@ -186,7 +186,8 @@ def scene_params(scene, sample) -> Params:
         max_time=scene.compression.max_time, series_every=scene.run.series_every,
         relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,
         threaded=scene.nscd.threads > 1, threads=scene.nscd.threads,
-        warm_start=scene.nscd.warm_start)
+        warm_start=scene.nscd.warm_start,
+        stabilisation=STABILISATIONS[scene.nscd.stabilisation])
 
 
 def build_system(scene, sample=None) -> System:
@@ -215,6 +216,9 @@ def compression_physics(scene, sample) -> dict:
     par = dataclasses.asdict(scene_params(scene, sample))
     par.pop("vel_limit", None)
     ns = {k: v for k, v in scene.to_dict()["nscd"].items() if k not in SHEAR_ONLY_KEYS}
+    if scene.nscd.stabilisation == "none":  # the keys of the runs stored before the option
+        par.pop("stabilisation", None)
+        ns.pop("stabilisation", None)
     return {"nscd": ns, "params": par, "settle_window_s": SETTLE_WINDOW_S,
             "overlap_limit_d": OVERLAP_LIMIT_D}
 
@@ -634,6 +638,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             s.FS[K.FS_STAGE_TIME] = 0.0
             s.IS[K.IS_STAGE_STEPS] = 0
             s.ACC[:] = 0.0
+            s.FS[K.FS_W_PROJ] = 0.0   # the projection's work: the shear's (0 without it)
             writer.set_attrs(h0=h0, wall_speed=meta["wall_speed"], nscd_compression_steps=s.step,
                              compression_settled=settled)
             _write_frame(writer, s, STAGE_SHEAR)
@@ -747,9 +752,25 @@ def _result(s: System, meta: dict, scene, versions: dict, compression: dict | No
         compression_time_s=float(meta["compression_time_s"]), h0=float(meta["h0"]),
         wall_speed=float(meta["wall_speed"]), max_overlap=st.max_overlap / d,
         mean_overlap=float(st.mean_overlap / d), overlap_sampling="every step",
-        solver=_solver_dict(st, scene, int(meta["shear_start_step"])), versions=versions,
+        solver={**_solver_dict(st, scene, int(meta["shear_start_step"])), **_stabilisation(s, scene)},
+        versions=versions,
         engine_physics=engine_physics(scene), not_honoured=not_honoured(scene),
         compression=dict(compression or {}))
+
+
+def _stabilisation(s: System, scene) -> dict:
+    """The position projection's record (summary solver keys; none without it): its
+    work against the external forces in the shear [J/m] (the energy it put into
+    the load's potential, which the balance of the velocities does not see), the
+    same per unit of the walls' drive work, its sweeps per step and its largest
+    displacement of a body [d]."""
+    if scene.nscd.stabilisation == "none":
+        return {}
+    n = max(float(s.ACC[K.A_STEPS]), 1.0)
+    return {"stabilisation": scene.nscd.stabilisation,
+            "projection_work": float(s.FS[K.FS_W_PROJ]),
+            "projection_sweeps_mean": float(s.ACC[K.A_PROJ_SWEEPS]) / n,
+            "projection_max_displacement": float(s.ACC[K.A_PROJ_MAX]) / scene.d}
 
 
 def engine_physics(scene) -> dict:
@@ -775,6 +796,12 @@ def engine_physics(scene) -> dict:
         "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
         "warm_start": ns.warm_start,
         "list_rebuild": ns.list_rebuild, "verlet_distance_d": ns.verlet_distance,
+        **({} if ns.stabilisation == "none" else {
+            "stabilisation": ns.stabilisation,
+            "stabilisation_rule": "positions projected after every step onto g >= 0 (normal "
+                                  "Delassus blocks, no friction, velocities untouched) at "
+                                  + ("the next mid-step configuration" if ns.stabilisation
+                                     == "projection" else "x(t+dt)")}),
     }
 
 

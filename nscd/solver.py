@@ -91,6 +91,8 @@ class Params:
             sweep cost more than it saved below about 4000 disks) [-].
         warm_start (bool): start each step's NLGS from the previous step's impulses
             (False: from zero, every step).
+        stabilisation (str): position projection after each step (kernels/project.py):
+            "none", "end" (x(t+dt)) or "mid" (the next step's mid-step configuration).
         threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
             instead of the serial reference (not bitwise reproducible across
             thread counts).
@@ -131,6 +133,7 @@ class Params:
     threads: int = 0
     threaded_min_contacts: int = 8000
     warm_start: bool = True
+    stabilisation: str = "none"
 
     def to_arrays(self, stage: int, strain_stop: float = math.inf,
                   track_from: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
@@ -174,6 +177,7 @@ class Params:
         IP[K.IP_SWEEP_ORDER] = self.sweep_order
         IP[K.IP_EXTRAP_EVERY] = self.extrap_every
         IP[K.IP_WARM_START] = 1 if self.warm_start else 0
+        IP[K.IP_STABILISE] = {"none": 0, "end": 1, "mid": 2}[self.stabilisation]
         # threaded: the number of parts of the block sweep (numba's thread count unless set)
         if self.threaded:
             use_threads(self.threads)

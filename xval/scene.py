@@ -300,6 +300,10 @@ class RunSettings:
             raise SceneError('run.unsettled: must be "stop" or "shear"')
 
 
+#: nscd.stabilisation values -> nscd.solver.Params.stabilisation
+STABILISATIONS = {"none": "none", "projection": "mid", "projection_end": "end"}
+
+
 @dataclass(frozen=True)
 class NSCDSettings:
     """``[nscd]``: contact-dynamics engine settings.
@@ -341,6 +345,12 @@ class NSCDSettings:
             0.25: runs at the defaults end 0-2 % of their steps at the cap; a
             cap of 1-5 sweeps ends every step there (mu 0.21-0.23 against 0.28
             converged on the stress scene). 1 shears on whatever the cap does.
+        stabilisation (str): a position projection after every step
+            (nscd/kernels/project.py; the velocities and impulses are the solve's):
+            "none" (default); "projection": the next step's mid-step
+            configuration made free of overlap; "projection_end": x(t+dt) made free
+            of overlap (Cline & Pai). Its work against the load is reported
+            (summary solver.projection_work).
     """
     dt: float = _opt(1e-4, "time step [s]")
     tolerance: float = _opt(1e-3, "relative impulse change [-]")
@@ -359,8 +369,11 @@ class NSCDSettings:
     threads: int = _opt(1, "1: the serial sweep (reference); k >= 2: the threaded block sweep in k x-slabs [-]")
     warm_start: bool = _opt(True, "start each step's NLGS from the last step's impulses (false: from zero)")
     cap_fraction_limit: float = _opt(0.25, "share of shear steps that may end at iter_max unconverged, in (0, 1] [-]")
+    stabilisation: str = _opt("none", '"none", "projection" (mid-step configuration) or "projection_end" (x(t+dt))')
 
     def validate(self):
+        if self.stabilisation not in STABILISATIONS:
+            raise SceneError('nscd.stabilisation: must be "none", "projection" or "projection_end"')
         if not 0.0 < self.cap_fraction_limit <= 1.0:
             raise SceneError("nscd.cap_fraction_limit: must be in (0, 1]")
         if not isinstance(self.warm_start, bool):
@@ -601,8 +614,13 @@ class Scene:
 
     # ---- serialisation ------------------------------------------------
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Every key, defaults resolved as given (None where a default is derived)."""
-        return {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
+        """Every key, defaults resolved as given (None where a default is derived);
+        nscd.stabilisation is left out at its default "none" (a key added after the
+        hashes were fixed: an existing scene keeps its hashes)."""
+        d = {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
+        if d["nscd"].get("stabilisation") == "none":
+            del d["nscd"]["stabilisation"]
+        return d
 
     def to_toml(self) -> str:
         """The scene as TOML text (None-valued keys omitted); round-trips."""

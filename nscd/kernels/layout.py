@@ -171,3 +171,12 @@ S_W_EXT = N_S + 1     # FS_W_EXT at the row [J/m]
 S_DISS = N_S + 2      # FS_DISS at the row [J/m]
 S_KE_TOT = N_S + 3    # grains' KE + the top wall's 1/2 M_w v_y^2 [J/m]
 N_S = S_KE_TOT + 1
+
+# ---- appended: position projection after the step (nscd.stabilisation, kernels/project.py) ----
+IP_STABILISE = N_IP   # 0 none, 1 project x(t+dt), 2 project the next mid-step configuration
+N_IP = IP_STABILISE + 1
+FS_W_PROJ = N_FS      # the projection's work against the external forces, cumulative [J/m]
+N_FS = FS_W_PROJ + 1
+A_PROJ_SWEEPS = N_ACC  # projected Gauss-Seidel sweeps summed over steps
+A_PROJ_MAX = N_ACC + 1  # largest displacement of one body by the projection [m]
+N_ACC = A_PROJ_MAX + 1

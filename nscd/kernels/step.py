@@ -112,6 +112,9 @@ from .layout import (
     SS_ADDED, SS_CAND, SS_CONVERGED, SS_CRIT, SS_NACTIVE, SS_NITER, SS_OV_MAX, SS_RES, SS_STEP,
     SS_SWEEPS, SS_TIME,
 )
+# position-level post-stabilisation after the step (nscd.stabilisation, issue 24 item 1)
+from .layout import IP_STABILISE
+from .project import project_positions
 
 # contact types (ctype)
 T_GRAIN, T_BOTTOM, T_TOP = 0, 1, 2
@@ -730,6 +733,8 @@ def theta_step(g, wl, cl, geo, ctl, nc):
     step_statistics(g, wl, cl, geo, nc, niter, qn, qt, ubn, ubt, st)
     energy_balance(g, wl, cl, geo, nc, v0, w0, wv0, vy_free, P, ctl.FS)
     integrate_positions(g, wl, geo.xh, sh, P)
+    if IP[IP_STABILISE] != 0:  # the positions projected (kernels/project.py); v untouched
+        project_positions(g, wl, cl, nc, P, IP, ctl.FS, ctl.ACC)
     st[ST_SWEEPS] = sweeps
     st[ST_CONVERGED] = 1.0 if converged else 0.0
     st[ST_CRIT] = crit
