@@ -1,2 +1,2 @@
-"""Runnable teaching examples (docs/teaching.md): each ``exN_*.py`` has ``run(out, quick)``
-returning its measured numbers and writing its figures into ``out``."""
+"""Helpers of the teaching notebooks (docs/teaching/): :mod:`examples.teaching` (the lessons'
+computations on the real engines) and :mod:`examples.notebooks` (build, run, render)."""
