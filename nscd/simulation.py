@@ -63,6 +63,7 @@ from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions
                              raise_if_interrupted)
 from xval.sample import make_sample
 from xval.scene import STABILISATIONS, SceneError
+from xval.scene import ACCELERATIONS, CONTACT_ORDERS  # nscd.acceleration, nscd.contact_order
 from xval.settle import settle_ke_scale, unsettled_message
 from xval.trajectory import (NSCD_SERIES_COLUMNS, SERIES_COLUMNS, STAGE_COMPRESSION, STAGE_SHEAR,
                              TrajectoryWriter)
@@ -187,6 +188,8 @@ def scene_params(scene, sample) -> Params:
         relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,
         threaded=scene.nscd.threads > 1, threads=scene.nscd.threads,
         warm_start=scene.nscd.warm_start,
+        accel=ACCELERATIONS[scene.nscd.acceleration], accel_mem=scene.nscd.anderson_memory,
+        contact_order=CONTACT_ORDERS[scene.nscd.contact_order],
         stabilisation=STABILISATIONS[scene.nscd.stabilisation])
 
 
@@ -219,6 +222,9 @@ def compression_physics(scene, sample) -> dict:
     if scene.nscd.stabilisation == "none":  # the keys of the runs stored before the option
         par.pop("stabilisation", None)
         ns.pop("stabilisation", None)
+    if par.get("accel") == 0 and par.get("contact_order") == 0:  # (nscd.acceleration, contact_order)
+        for k in ("accel", "accel_mem", "accel_every", "contact_order"):
+            par.pop(k, None)
     return {"nscd": ns, "params": par, "settle_window_s": SETTLE_WINDOW_S,
             "overlap_limit_d": OVERLAP_LIMIT_D}
 
@@ -796,6 +802,9 @@ def engine_physics(scene) -> dict:
         "relax": ns.relax, "extrapolate_every": ns.extrapolate_every, "threads": ns.threads,
         "warm_start": ns.warm_start,
         "list_rebuild": ns.list_rebuild, "verlet_distance_d": ns.verlet_distance,
+        **({} if ns.acceleration == "aitken" and ns.contact_order == "list" else {
+            "acceleration": ns.acceleration, "anderson_memory": ns.anderson_memory,
+            "contact_order": ns.contact_order}),
         **({} if ns.stabilisation == "none" else {
             "stabilisation": ns.stabilisation,
             "stabilisation_rule": "positions projected after every step onto g >= 0 (normal "

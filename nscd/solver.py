@@ -93,6 +93,13 @@ class Params:
             (False: from zero, every step).
         stabilisation (str): position projection after each step (kernels/project.py):
             "none", "end" (x(t+dt)) or "mid" (the next step's mid-step configuration).
+        accel (int): acceleration of the NLGS fixed point in place of the Aitken
+            extrapolation (kernels/accel.py; serial sweep only): 0 none (Aitken when
+            extrap_every > 0), 1 Anderson, 2 Nesterov momentum with restart [-].
+        accel_mem (int): Anderson's memory (secant pairs kept), >= 1 [-].
+        accel_every (int): Anderson / Nesterov move every k >= 1 sweeps [-].
+        contact_order (int): the sweeps' contact order (layout.ORDER_*): 0 list order,
+            1 by the warm-start normal impulse (largest first), 2 bottom-up, 3 top-down [-].
         threaded (bool): the threaded block sweep (x-slabs, one per numba thread)
             instead of the serial reference (not bitwise reproducible across
             thread counts).
@@ -134,6 +141,10 @@ class Params:
     threaded_min_contacts: int = 8000
     warm_start: bool = True
     stabilisation: str = "none"
+    accel: int = 0
+    accel_mem: int = 5
+    accel_every: int = 1
+    contact_order: int = 0
 
     def to_arrays(self, stage: int, strain_stop: float = math.inf,
                   track_from: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
@@ -178,6 +189,10 @@ class Params:
         IP[K.IP_EXTRAP_EVERY] = self.extrap_every
         IP[K.IP_WARM_START] = 1 if self.warm_start else 0
         IP[K.IP_STABILISE] = {"none": 0, "end": 1, "mid": 2}[self.stabilisation]
+        IP[K.IP_ACCEL] = self.accel
+        IP[K.IP_ACCEL_MEM] = self.accel_mem
+        IP[K.IP_ACCEL_EVERY] = self.accel_every
+        IP[K.IP_CONTACT_ORDER] = self.contact_order
         # threaded: the number of parts of the block sweep (numba's thread count unless set)
         if self.threaded:
             use_threads(self.threads)

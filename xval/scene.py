@@ -304,6 +304,12 @@ class RunSettings:
 STABILISATIONS = {"none": "none", "projection": "mid", "projection_end": "end"}
 
 
+#: nscd.acceleration values -> nscd.solver.Params.accel (nscd/kernels/accel.py)
+ACCELERATIONS = {"aitken": 0, "anderson": 1, "nesterov": 2}
+#: nscd.contact_order values -> nscd.solver.Params.contact_order (nscd.kernels.sweep.order_contacts)
+CONTACT_ORDERS = {"list": 0, "impulse": 1, "bottom_up": 2, "top_down": 3}
+
+
 @dataclass(frozen=True)
 class NSCDSettings:
     """``[nscd]``: contact-dynamics engine settings.
@@ -345,6 +351,20 @@ class NSCDSettings:
             0.25: runs at the defaults end 0-2 % of their steps at the cap; a
             cap of 1-5 sweeps ends every step there (mu 0.21-0.23 against 0.28
             converged on the stress scene). 1 shears on whatever the cap does.
+        acceleration (str): acceleration of the NLGS fixed point (the criterion and
+            the exact local solves unchanged): "aitken" (default: the Aitken
+            extrapolation every extrapolate_every sweeps, none at 0), "anderson"
+            (Anderson mixing of the last anderson_memory sweeps after every sweep;
+            extrapolate_every ignored) or "nesterov" (momentum with restart);
+            the last two need threads = 1. On the 600-disk headline scene at tol
+            1e-3: 52 sweeps per step (aitken), 42 (anderson), 44 (nesterov); at tol
+            1e-4: 171 with 41 % of the steps at the cap of 200 (aitken), 105 and
+            1.5 % (anderson); benchmarks/results/nlgs_accel_headline_20261225.json.
+        anderson_memory (int): Anderson's memory (secant pairs kept), >= 1 [-].
+        contact_order (str): the sweeps' contact order: "list" (default, the
+            candidate list's), "impulse" (by the warm-start normal impulse,
+            largest first), "bottom_up" or "top_down" (by the contact point's
+            height); measured within 10 % of "list" in sweeps per step.
         stabilisation (str): a position projection after every step
             (nscd/kernels/project.py; the velocities and impulses are the solve's):
             "none" (default); "projection": the next step's mid-step
@@ -369,11 +389,25 @@ class NSCDSettings:
     threads: int = _opt(1, "1: the serial sweep (reference); k >= 2: the threaded block sweep in k x-slabs [-]")
     warm_start: bool = _opt(True, "start each step's NLGS from the last step's impulses (false: from zero)")
     cap_fraction_limit: float = _opt(0.25, "share of shear steps that may end at iter_max unconverged, in (0, 1] [-]")
+    acceleration: str = _opt("aitken", '"aitken" (every extrapolate_every sweeps), "anderson" or "nesterov"')
+    anderson_memory: int = _opt(5, "Anderson acceleration: secant pairs kept (>= 1) [-]")
+    contact_order: str = _opt("list", '"list", "impulse" (largest first), "bottom_up" or "top_down"')
     stabilisation: str = _opt("none", '"none", "projection" (mid-step configuration) or "projection_end" (x(t+dt))')
 
     def validate(self):
         if self.stabilisation not in STABILISATIONS:
             raise SceneError('nscd.stabilisation: must be "none", "projection" or "projection_end"')
+        if self.acceleration not in ACCELERATIONS:
+            raise SceneError('nscd.acceleration: must be "aitken", "anderson" or "nesterov"'
+                             + did_you_mean(str(self.acceleration), ACCELERATIONS))
+        if self.acceleration != "aitken" and self.threads != 1:
+            raise SceneError(f"nscd.acceleration: {self.acceleration} needs nscd.threads = 1")
+        if isinstance(self.anderson_memory, bool) or not isinstance(self.anderson_memory, int) \
+                or self.anderson_memory < 1:
+            raise SceneError("nscd.anderson_memory: must be an integer >= 1")
+        if self.contact_order not in CONTACT_ORDERS:
+            raise SceneError('nscd.contact_order: must be "list", "impulse", "bottom_up" or "top_down"'
+                             + did_you_mean(str(self.contact_order), CONTACT_ORDERS))
         if not 0.0 < self.cap_fraction_limit <= 1.0:
             raise SceneError("nscd.cap_fraction_limit: must be in (0, 1]")
         if not isinstance(self.warm_start, bool):
@@ -620,6 +654,10 @@ class Scene:
         d = {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
         if d["nscd"].get("stabilisation") == "none":
             del d["nscd"]["stabilisation"]
+        for k, default in (("acceleration", "aitken"), ("anderson_memory", 5),
+                           ("contact_order", "list")):  # added later too: out at the default
+            if d["nscd"].get(k) == default:
+                del d["nscd"][k]
         return d
 
     def to_toml(self) -> str:

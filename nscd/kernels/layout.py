@@ -180,3 +180,15 @@ N_FS = FS_W_PROJ + 1
 A_PROJ_SWEEPS = N_ACC  # projected Gauss-Seidel sweeps summed over steps
 A_PROJ_MAX = N_ACC + 1  # largest displacement of one body by the projection [m]
 N_ACC = A_PROJ_MAX + 1
+
+# ---- appended: NLGS acceleration and contact order (issue 24 item 2; kernels/accel.py) ----
+IP_ACCEL = N_IP       # 0 Aitken (IP_EXTRAP_EVERY) / none, 1 Anderson, 2 Nesterov momentum with restart
+N_IP = IP_ACCEL + 1
+IP_ACCEL_MEM = N_IP   # Anderson: the number of secant pairs kept (memory m >= 1)
+N_IP = IP_ACCEL_MEM + 1
+IP_CONTACT_ORDER = N_IP  # 0 list order, 1 by the warm-start impulse (largest first),
+N_IP = IP_CONTACT_ORDER + 1  # 2 bottom-up (contact point y ascending), 3 top-down
+ACCEL_NONE, ACCEL_ANDERSON, ACCEL_NESTEROV = 0, 1, 2
+ORDER_LIST, ORDER_IMPULSE, ORDER_BOTTOM_UP, ORDER_TOP_DOWN = 0, 1, 2, 3
+IP_ACCEL_EVERY = N_IP  # Anderson / Nesterov: move the impulses every k sweeps (k >= 1)
+N_IP = IP_ACCEL_EVERY + 1

@@ -106,6 +106,10 @@ from .sweep import sweep_blocks_record, sweep_serial_record
 from .detection import filter_list
 from .layout import A_EXTRAP, IP_EXTRAP_EVERY, IP_PAR_MIN, IP_WARM_START, SS_EXTRAP, ST_EXTRAP
 from .layout import P_TRACK_FROM, RC_GROW_WINDOW
+# NLGS acceleration (Anderson, Nesterov) and the contact order of the sweeps (issue 24 item 2)
+from .accel import accel_after_sweep, accel_reset
+from .layout import IP_ACCEL, IP_ACCEL_EVERY, IP_ACCEL_MEM, IP_CONTACT_ORDER
+from .sweep import order_contacts
 from .layout import FS_DISS, FS_W_DRIVE, FS_W_EXT, S_DISS, S_KE_TOT, S_W_DRIVE, S_W_EXT
 from .layout import (
     IP_N_SUPER, IS_NEED_SUPER, IS_NS, IS_SINCE_SUPER, IS_SUPER_BUILDS, P_DSUPER, RC_GROW_SUPER,
@@ -477,11 +481,23 @@ def nlgs_solve(g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P,
     # (recorded by the sweep itself) and the bodies at their free velocities
     m_ex = IP[IP_EXTRAP_EVERY]
     n_extrap = 0
-    ne = max(nc, 1) if m_ex > 0 else 1
+    # Anderson / Nesterov (kernels/accel.py; serial sweep only): every sweep records its
+    # corrections, the history rings G, F hold the last pairs (impulses, corrections)
+    accel = IP[IP_ACCEL] if not threaded else 0
+    if IP[IP_CONTACT_ORDER] != 0:
+        order_contacts(order, niter, IP[IP_CONTACT_ORDER], ci, rad, xh, cny, rn)
+    ne = max(nc, 1) if m_ex > 0 or accel > 0 else 1
     dn = np.empty(ne)
     dt_ = np.empty(ne)
     d00 = 0.0
     bfree = np.empty((n + 2 + nparts, NB) if m_ex > 0 else (1, NB))
+    amem = IP[IP_ACCEL_MEM] if accel == 1 else 1
+    ha = (amem + 1, 2 * max(nc, 1)) if accel > 0 else (1, 1)
+    hG = np.empty(ha)
+    hF = np.empty(ha)
+    hu = np.empty(ha[1])
+    ast = np.zeros(3, np.int64)
+    afs = np.zeros(2 + (amem + 1) ** 2)
     # rounds of sweeps: after each, the verification pass adds the skipped candidates
     # that would violate their law, and the next round sweeps them with the others;
     # the rounds end when it adds none (so every contact of the list obeys its law
@@ -492,6 +508,8 @@ def nlgs_solve(g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P,
         k = 0
         converged = False
         pack_bodies(v, w, rad, inv_m, inv_I, wvel, top_inv, nparts, body)
+        if accel > 0:
+            accel_reset(ast, afs)
         if m_ex > 0 and rounds == 0:
             pack_bodies(vf, wf, rad, inv_m, inv_I, wvf, top_inv, nparts, bfree)
         if threaded:
@@ -512,8 +530,8 @@ def nlgs_solve(g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P,
                           cshift, cmu, rn, rt, n, n, cf, cij, 0)
         while k < it_max:
             # recording sweeps: the last two before an extrapolation
-            mode = 0
-            if m_ex > 0:
+            mode = 1 if accel > 0 else 0
+            if m_ex > 0 and accel == 0:
                 if k % m_ex == m_ex - 2:
                     mode = 1
                 elif k % m_ex == m_ex - 1:
@@ -541,7 +559,11 @@ def nlgs_solve(g, wl, cl, geo, nc, niter, skip, nskip, vf, wf, wvf, ubn, ubt, P,
             if k >= it_min and crit <= P[P_TOL]:
                 converged = True
                 break
-            if mode == 1:
+            if accel > 0:
+                if k < it_max:
+                    n_extrap += accel_after_sweep(accel, amem, IP[IP_ACCEL_EVERY], cf, cij, niter,
+                                                  dn, dt_, num, hG, hF, hu, ast, afs, body)
+            elif mode == 1:
                 d00 = num
             elif mode == 2 and k < it_max:
                 g = aitken_gain(d00, d01, num)

@@ -246,3 +246,26 @@ def sweep_packed_blocks(poff, nparts, m, cf, cij, body, relax):
     lo = poff[nparts]
     x, y = sweep_packed(cf[lo:m], cij[lo:m], body, relax)
     return nums.sum() + x, dens.sum() + y
+
+
+@njit(cache=True)
+def order_contacts(order, niter, key, ci, rad, xh, cny, rn):
+    """Reorder the iterated contacts order[:niter] for the sweeps (issue 24 item 2;
+    layout.ORDER_*): 1 by the warm-start normal impulse, largest first (the force
+    network before the rattlers); 2 bottom-up and 3 top-down by the y of the contact
+    point at the mid-step configuration (grain i's centre minus R_i n_y, n from body
+    2 to body 1). Stable sorts (ties keep list order); 0 leaves the list order."""
+    if key == 0 or niter < 2:
+        return
+    kv = np.empty(niter)
+    for a in range(niter):
+        c = order[a]
+        if key == 1:
+            kv[a] = -rn[c]
+        else:
+            y = xh[ci[c], 1] - rad[ci[c]] * cny[c]
+            kv[a] = y if key == 2 else -y
+    p = np.argsort(kv, kind="mergesort")
+    tmp = order[:niter].copy()
+    for a in range(niter):
+        order[a] = tmp[p[a]]
