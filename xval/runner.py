@@ -426,6 +426,8 @@ def _cmd_run(args, held: list) -> int:
     elif out.is_dir():
         lock = lock_run(out, wait=getattr(args, "wait", False))
         held.append(lock)
+    if args.resume and not args.force and (out / "summary.json").exists():
+        verify_run(out)  # a complete run whose trajectory changed: said so, never "complete"
     # --resume: the run's scene, or the run extended (run.strain grows; xval.extend)
     extend = (args.resume and not args.force and out.is_dir() and run_dir_used(out)
               and _resume_plan(out, scene, args.engine) == "extend")

@@ -1,6 +1,7 @@
-"""Fault cases (issue 26, item 6): single NSCD runs and pool sweeps under kill -9 and SIGINT
-at random moments, a full disk (``ulimit -f`` in the child), a damaged trajectory or
-checkpoint, two sweeps at once with and without ``--force``; each trial is classified.
+"""Fault cases (issue 26, item 6): single NSCD, LAMMPS and LIGGGHTS runs and pool sweeps
+under kill -9 and SIGINT at random moments, a full disk (``ulimit -f`` in the child), a
+damaged trajectory or checkpoint, bit rot inside the trajectory of a stopped or a complete
+run, two sweeps at once with and without ``--force``; each trial is classified.
 
 Every trial works on the tiniest scene (40 disks, strain 0.1) in its own folder and ends
 with the recovery a user would do (``xval run --resume``, or the same ``xval sweep``
@@ -123,11 +124,68 @@ def references(root: Path) -> dict[int, Path]:
                             "--set", f"scene.seed={seed}"] + (["--force"] if d.exists() else []), root))
     t0 = time.time()
     for p in ps:
-        rc, err = finish(p)
+        rc, err = finish(p, timeout=900)
         assert rc == 0, err
     if ps:
-        (root / "ref_wall_s").write_text(f"{time.time() - t0:.2f}\n")
+        wall = time.time() - t0
+        inner = max(_inner_s(d) for d in refs.values())
+        if wall > 2 * inner + 10:  # a cold start (numba compiled the kernels): time warm runs
+            t0 = time.time()
+            for p in [xval(["run", "scene.toml", "--engine", "nscd", "--out", f"timing{seed}",
+                            "--quiet", "--set", f"scene.seed={seed}"]
+                           + (["--force"] if (root / f"timing{seed}").exists() else []), root)
+                      for seed in refs]:
+                finish(p)
+            wall = time.time() - t0
+        (root / "ref_wall_s").write_text(f"{wall:.2f}\n")
     return refs
+
+
+def _inner_s(d: Path) -> float:
+    """The run's own times from its summary (compression, shear, analysis) [s]."""
+    try:
+        s = json.loads((d / "summary.json").read_text())
+        return sum(float(s.get(k) or 0) for k in ("compression_time_s", "wall_time_s", "analysis_time_s"))
+    except (OSError, ValueError):
+        return 0.0
+
+
+#: the MD rows' scene: SCENE with a looser settle and fewer thermo round trips (a tiny
+#: LAMMPS run is ~40 s on a loaded machine, most of it the compression's Python loop)
+SCENE_MD = SCENE + """[compression]
+settle_tolerance = 0.02
+[md]
+thermo_every = 1000
+"""
+MD_ENGINES = ("lammps", "liggghts")
+
+
+def md_reference(root: Path, engine: str) -> Path:
+    """An uninterrupted run of SCENE_MD with ``engine`` (made once; its wall time, startup
+    included, in ``ref_wall_<engine>_s``)."""
+    work(root)
+    (root / "scene_md.toml").write_text(SCENE_MD)
+    d = root / f"ref-{engine}"
+    if not (d / "summary.json").exists():
+        t0 = time.time()
+        rc, err = finish(xval(["run", "scene_md.toml", "--engine", engine, "--out", d.name, "--quiet"]
+                              + (["--force"] if d.exists() else []), root), timeout=900)
+        assert rc == 0, err
+        wall = time.time() - t0
+        if wall > 2 * _inner_s(d) + 20:  # a cold start (numba compiled the kernels): a warm run
+            t0 = time.time()
+            finish(xval(["run", "scene_md.toml", "--engine", engine, "--out", f"timing-{engine}",
+                         "--quiet", "--force"], root), timeout=900)
+            wall = time.time() - t0
+        (root / f"ref_wall_{engine}_s").write_text(f"{wall:.2f}\n")
+    return d
+
+
+def md_wall_s(root: Path, engine: str) -> float:
+    try:
+        return max(5.0, float((root / f"ref_wall_{engine}_s").read_text()))
+    except (OSError, ValueError):
+        return 40.0
 
 
 def ref_wall_s(refs) -> float:
@@ -185,7 +243,8 @@ def used(d: Path) -> bool:
 # single runs
 # --------------------------------------------------------------------------
 
-def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, note: dict) -> str:
+def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, note: dict,
+                 engine: str = "nscd") -> str:
     """Rerun as a user would (``--resume``; fresh where nothing is there) and classify."""
     if (d / "summary.json").exists():  # finished before (or despite) the fault
         note["finished_before_fault"] = True
@@ -193,9 +252,9 @@ def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, 
     if "Traceback" in fault_err or fault_rc not in (0, 2, 130, -9, -2):
         note["why"] = f"fault step rc {fault_rc}: {fault_err.strip().splitlines()[-1:]}"
         return "lost"
-    args = ["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"]
+    args = ["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"]
     p = xval(args + (["--resume"] if used(d) else []), root)
-    rc, err = finish(p)
+    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
     note["recover_rc"] = rc
     if rc == 0:
         why = same_result(d, ref)
@@ -208,17 +267,32 @@ def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, 
     return "lost"
 
 
-def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: float) -> tuple[str, dict]:
-    """One run, ``sig`` at a random moment of its life, then ``--resume``."""
-    d = root / f"run-{rng.getrandbits(32):08x}"
-    t = rng.uniform(0.3, t_max)
-    p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root)
-    time.sleep(t)
+def _scene_file(engine: str) -> str:
+    return "scene.toml" if engine == "nscd" else "scene_md.toml"
+
+
+def _signal(p: subprocess.Popen, sig: int, engine: str) -> None:
+    """``sig`` to the run: kill -9 to its pid alone (an MD run's engine subprocess is left
+    running, parent 1); SIGINT to an MD run's process group, as Ctrl-C in its terminal (the
+    engine subprocess checkpoints too); NSCD is one process."""
     try:
-        os.kill(p.pid, sig)
+        if sig == signal.SIGINT and engine != "nscd":
+            os.killpg(p.pid, sig)
+        else:
+            os.kill(p.pid, sig)
     except ProcessLookupError:
         pass
-    rc, err = finish(p)
+
+
+def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: float,
+                     engine: str = "nscd") -> tuple[str, dict]:
+    """One run, ``sig`` at a random moment of its life, then ``--resume``."""
+    d = root / f"run-{engine[:3]}-{rng.getrandbits(32):08x}"
+    t = rng.uniform(0.3, t_max)
+    p = xval(["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"], root)
+    time.sleep(t)
+    _signal(p, sig, engine)
+    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
     note = {"moment_s": round(t, 2), "fault_rc": rc}
     if sig == signal.SIGINT and rc not in (0, 130):
         # not the clean 130: a traceback is a failure; an exit by the signal itself (-2) is
@@ -228,7 +302,8 @@ def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: floa
         if "Traceback" in err:
             note["why"] = f"SIGINT gave rc {rc}: {err.strip()[-200:]}"
             return "lost", note
-    return _recover_run(root, d, refs[3], rc, err, note), note
+    return _recover_run(root, d, refs[3] if engine == "nscd" else refs[engine], rc, err, note,
+                        engine), note
 
 
 def trial_run_disk_full(root: Path, refs, rng: random.Random) -> tuple[str, dict]:
@@ -255,23 +330,21 @@ DAMAGE = ("truncate trajectory", "truncate checkpoint", "scribble checkpoint")
 
 
 def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float,
-                      damage: tuple = DAMAGE) -> tuple[str, dict]:
+                      damage: tuple = DAMAGE, engine: str = "nscd") -> tuple[str, dict]:
     """A run stopped (SIGINT) at a random moment, then its trajectory truncated or its
     checkpoint truncated / overwritten with random bytes, then ``--resume``."""
-    d = root / f"dmg-{rng.getrandbits(32):08x}"
+    d = root / f"dmg-{engine[:3]}-{rng.getrandbits(32):08x}"
+    ref = refs[3] if engine == "nscd" else refs[engine]
     t = rng.uniform(0.3 * t_max, 0.75 * t_max)  # after startup, before the end: files to damage
-    p = xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet"], root)
+    p = xval(["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"], root)
     time.sleep(t)
-    try:
-        os.kill(p.pid, signal.SIGINT)
-    except ProcessLookupError:
-        pass
-    rc, err = finish(p)
+    _signal(p, signal.SIGINT, engine)
+    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
     how = rng.choice(damage)
     note = {"moment_s": round(t, 2), "fault_rc": rc, "damage": how}
     if (d / "summary.json").exists():
         note["finished_before_fault"] = True
-        return ("equal" if same_result(d, refs[3]) is None else "false_complete"), note
+        return ("equal" if same_result(d, ref) is None else "false_complete"), note
     f = d / ("trajectory.h5" if "trajectory" in how else "nscd_checkpoint.npz")
     if not f.exists():
         note["damage"] += " (file absent)"
@@ -284,7 +357,34 @@ def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float,
                 for _ in range(8):
                     fh.seek(rng.randrange(size))
                     fh.write(os.urandom(16))
-    return _recover_run(root, d, refs[3], rc, err, note), note
+    return _recover_run(root, d, ref, rc, err, note, engine), note
+
+
+def trial_complete_bitrot(root: Path, refs, rng: random.Random) -> tuple[str, dict]:
+    """A complete run (a copy of the reference) with 8 x 16 random bytes written inside its
+    trajectory.h5, then ``xval run --resume`` on it, as a user checking it would: a changed
+    trajectory must be reported corrupted (exit 2, one line), never complete; where the
+    bytes changed nothing read (free space) it is "already complete" and must be bit for bit."""
+    import shutil
+    d = root / f"rot-{rng.getrandbits(32):08x}"
+    shutil.copytree(refs[3], d)
+    f = d / "trajectory.h5"
+    size = f.stat().st_size
+    with open(f, "r+b") as fh:
+        for _ in range(8):
+            fh.seek(rng.randrange(size))
+            fh.write(rng.randbytes(16))
+    rc, err = finish(xval(["run", "scene.toml", "--engine", "nscd", "--out", d.name, "--quiet",
+                           "--resume"], root))
+    note = {"fault_rc": rc}
+    if one_line(rc, err) and "already complete" in err:
+        why = same_result(d, refs[3])
+        note["why"] = why or "verified: the bytes changed nothing read"
+        return ("equal" if why is None else "false_complete"), note
+    note["why"] = err.strip()[-300:]
+    if one_line(rc, err) and "complete but" in err:
+        return "stopped", note
+    return "lost", note
 
 
 # --------------------------------------------------------------------------
@@ -434,6 +534,18 @@ class Row:
     xfail: str = ""  # a known defect: the row may show lost / false complete trials
 
     def trial(self, root: Path, refs, rng: random.Random):
+        engine = self.id.split("-")[0]
+        if engine in MD_ENGINES:
+            refs = {**refs, engine: md_reference(root, engine)}
+            t_md = 0.95 * md_wall_s(root, engine)
+            how = self.id.split("-", 1)[1]
+            if how == "kill9":
+                return trial_run_signal(root, refs, rng, signal.SIGKILL, t_md, engine)
+            if how == "sigint":
+                return trial_run_signal(root, refs, rng, signal.SIGINT, t_md, engine)
+            if how == "bitrot":
+                return trial_run_damaged(root, refs, rng, t_md, ("scribble trajectory",), engine)
+            raise KeyError(self.id)
         # a tiny run's life here, startup included (the references ran two at once, as the
         # pool sweep's two runs do) [s]
         t_run = 0.95 * ref_wall_s(refs)
@@ -447,6 +559,8 @@ class Row:
             return trial_run_damaged(root, refs, rng, t_run)
         if self.id == "run-bitrot":
             return trial_run_damaged(root, refs, rng, t_run, ("scribble trajectory",))
+        if self.id == "run-bitrot-complete":
+            return trial_complete_bitrot(root, refs, rng)
         if self.id == "pool-kill9":
             return trial_sweep_signal(root, refs, rng, signal.SIGKILL, t_run)
         if self.id == "pool-sigint":
@@ -467,8 +581,21 @@ ROWS = [
     Row("run-damaged", "run", "NSCD run stopped (SIGINT), then its trajectory truncated or its "
         "checkpoint truncated / scribbled, then --resume", 0, 20),
     Row("run-bitrot", "run", "NSCD run stopped, 8 x 16 random bytes written inside trajectory.h5, "
-        "then --resume", 0, 10, xfail="no checksum covers the trajectory's datasets (HDF5 fletcher32 is "
-        "not enabled): bytes changed inside the frames kept by the checkpoint go unnoticed"),
+        "then --resume", 1, 30),
+    Row("run-bitrot-complete", "run", "complete NSCD run, 8 x 16 random bytes written inside "
+        "trajectory.h5, then xval run --resume on it", 1, 30),
+    Row("lammps-kill9", "run", "LAMMPS run, kill -9 of xval run alone at a random moment (its "
+        "driver subprocess left running), then --resume", 1, 30),
+    Row("lammps-sigint", "run", "LAMMPS run, SIGINT to its process group at a random moment, "
+        "then --resume", 0, 30),
+    Row("lammps-bitrot", "run", "LAMMPS run stopped (SIGINT), 8 x 16 random bytes written inside "
+        "trajectory.h5, then --resume", 0, 30),
+    Row("liggghts-kill9", "run", "LIGGGHTS run, kill -9 of xval run alone at a random moment, "
+        "then --resume", 0, 30),
+    Row("liggghts-sigint", "run", "LIGGGHTS run, SIGINT to its process group at a random moment, "
+        "then --resume", 0, 30),
+    Row("liggghts-bitrot", "run", "LIGGGHTS run stopped (SIGINT), 8 x 16 random bytes written "
+        "inside trajectory.h5, then --resume", 0, 30),
     Row("pool-kill9", "pool", "pool sweep (2 runs, 2 workers), kill -9 of the sweep alone, "
         "rerun at once", 1, 30),
     Row("pool-sigint", "pool", "pool sweep, SIGINT at a random moment, rerun", 0, 15),

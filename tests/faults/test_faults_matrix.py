@@ -2,14 +2,15 @@
 to be complete; each trial either resumes bit for bit or stops with one line.
 
 Rows and trials: :mod:`tests.faults.faults`; the default tier runs each row's ``quick``
-trials (one kill -9 of a run, one full disk, one kill -9 of a pool sweep with its
-immediate rerun, two --force sweeps at once), the slow tier the full counts.
+trials (one kill -9 of an NSCD run and of a LAMMPS run, one full disk, one bit-rot of a
+stopped and of a complete run, one kill -9 of a pool sweep with its immediate rerun, two
+--force sweeps at once), the slow tier the full counts.
 """
 from __future__ import annotations
 
 import pytest
 
-from .faults import ROWS, Row, references, run_row
+from .faults import MD_ENGINES, ROWS, Row, references, run_row
 
 
 @pytest.fixture(scope="module")
@@ -18,12 +19,21 @@ def refs(tmp_path_factory):
     return root, references(root)
 
 
+def _available(engine: str) -> bool:
+    from xval.runner import load_engine
+    mod = load_engine(engine)
+    return mod is not None and (not hasattr(mod, "available") or mod.available())
+
+
 def _params(tier: str):
     out = []
     for r in ROWS:
         n = r.quick if tier == "quick" else r.slow
         if n:
             marks = [pytest.mark.slow] if tier == "slow" else []
+            engine = r.id.split("-")[0]
+            if engine in MD_ENGINES and not _available(engine):
+                marks.append(pytest.mark.skip(reason=f"engine {engine} not available"))
             if r.xfail:  # a known defect: strict, so a fix shows (then drop the xfail)
                 marks.append(pytest.mark.xfail(strict=True, reason=r.xfail))
             out.append(pytest.param(r, n, id=r.id, marks=marks))

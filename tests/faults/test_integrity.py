@@ -137,3 +137,20 @@ def test_sigint_while_the_program_starts_exits_130_with_one_line(tmp_path):
     assert p.returncode == 130, (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr and "xval: interrupted" in p.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_xval_run_resume_on_a_corrupted_complete_run_says_so(tmp_path, make_scene, capsys):
+    """Through the command line: --resume on a complete run is checked before the extension
+    plan ('already complete at strain ...' was said of a corrupted run)."""
+    from xval.cli import main
+    scene = make_scene()
+    (tmp_path / "s.toml").write_text(scene.to_toml())
+    d = tmp_path / "run"
+    d.mkdir()
+    _write(d / "trajectory.h5", scene)
+    (d / "scene.toml").write_text(scene.to_toml())
+    (d / "summary.json").write_text(json.dumps({"engine": "nscd"}))
+    _flip(d / "trajectory.h5", _chunk_offset(d / "trajectory.h5", "observables/h") + 8)
+    rc = main(["run", str(tmp_path / "s.toml"), "--engine", "nscd", "--out", str(d), "--resume", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "complete but" in err and "corrupted" in err and "Traceback" not in err, err
