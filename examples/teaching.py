@@ -58,6 +58,16 @@ def mpl():
     return plt
 
 
+def show(fig):
+    """Display a figure in the notebook and close it (independent of the pyplot backend, which
+    ``xval compare`` / ``xval sweep`` set to Agg when they draw their own figures)."""
+    import matplotlib.pyplot as plt
+    if "ipykernel" in sys.modules:
+        from IPython.display import display
+        display(fig)
+    plt.close(fig)
+
+
 # --------------------------------------------------------------------------- answers
 _ANSWERS: list[dict] = []
 
@@ -393,13 +403,17 @@ def shear_sweep(quick_set: bool, out: Path | None = None) -> Path:
     (base / "sweep.toml").write_text(SHEAR_SWEEP.format(replicas=des["replicas"], kappas=des["kappas"],
                                                         dts=des["dts"]))
     sweep = base / "sweep"
-    if not (sweep / "sweep.json").exists() or json.loads((sweep / "sweep.json").read_text()).get("failed"):
-        for _attempt in range(2):   # rerunning continues; a failed run starts over once
-            rc = main(["sweep", str(base / "sweep.toml"), "--out", str(sweep), "--quiet"])
-            if rc == 0:
-                break
-        if rc != 0:
-            raise RuntimeError(f"xval sweep exited {rc} (see {sweep}/sweep.json)")
+    idx = sweep / "sweep.json"
+    if idx.exists() and not json.loads(idx.read_text()).get("failed"):
+        return sweep                      # complete: reused
+    rc = main(["sweep", str(base / "sweep.toml"), "--out", str(sweep), "--quiet"])
+    if rc == 1 and idx.exists():          # rerunning continues: a failed run starts over once
+        rc = main(["sweep", str(base / "sweep.toml"), "--out", str(sweep), "--quiet"])
+    if rc != 0:
+        if not idx.exists():
+            raise RuntimeError(f"xval sweep exited {rc} (see {sweep})")
+        failed = json.loads(idx.read_text()).get("failed") or []
+        print(f"note: xval sweep exited {rc}; {len(failed)} run(s) of {sweep} are left out: {', '.join(failed)}")
     return sweep
 
 
@@ -409,6 +423,8 @@ def sweep_table(sweep: Path) -> list[dict]:
     idx = json.loads((Path(sweep) / "sweep.json").read_text())
     rows = []
     for r in idx["runs"]:
+        if r.get("status") != "done":
+            continue
         d = Path(sweep) / r["dir"]
         s = json.loads((d / "summary.json").read_text())
         rows.append({"engine": r["engine"], "settings": r.get("settings") or {}, "seed": r.get("seed"),
@@ -461,8 +477,9 @@ def run_profiles(d: Path, grid: np.ndarray) -> dict:
     with open_trajectory(Path(d) / "trajectory.h5") as t:
         pr = t.profiles()
     y = np.asarray(pr["y_cg_scaled"], float)
-    out = {k: np.interp(grid, y, np.asarray(pr[k], float), left=np.nan, right=np.nan) for k in ("mu", "phi", "z")}
-    out["v_x"] = np.interp(grid, y, np.asarray(pr["v_x_cg_scaled"], float), left=np.nan, right=np.nan)
+    inside = (grid >= y.min() + 0.5) & (grid <= y.max() - 0.5)   # the coarse-graining width off the walls
+    out = {k: np.where(inside, np.interp(grid, y, np.asarray(pr[k], float)), np.nan) for k in ("mu", "phi", "z")}
+    out["v_x"] = np.where(inside, np.interp(grid, y, np.asarray(pr["v_x_cg_scaled"], float)), np.nan)
     return out
 
 
@@ -472,8 +489,7 @@ def profile_band(dirs, grid) -> dict:
     out = {}
     for k in ps[0]:
         a = np.array([p[k] for p in ps])
-        n = np.sum(np.isfinite(a), axis=0)
-        m = np.nanmean(a, axis=0)
-        se = np.nanstd(a, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)) if len(ps) > 1 else np.full_like(m, np.nan)
+        m = a.mean(axis=0)               # NaN where a run does not reach: only the common range is drawn
+        se = a.std(axis=0, ddof=1) / np.sqrt(len(ps)) if len(ps) > 1 else np.full_like(m, np.nan)
         out[k] = (m, se)
     return out

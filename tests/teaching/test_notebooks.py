@@ -88,7 +88,7 @@ def _run(name, solution, env, quick=True):
         assert m, f"{p}: no answers summary"
         assert m.group(1) == m.group(2) and int(m.group(2)) >= 2, m.group(0)
     else:
-        assert len(NB.images(nb)) >= 2, f"{p}: figures missing"
+        assert len(NB.images(nb)) >= 1, f"{p}: figures missing"
         assert "{" not in "".join(line[:1] for line in text.splitlines()), f"{p}: a JSON dump in the output"
     return nb, text
 

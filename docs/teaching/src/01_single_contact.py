@@ -69,11 +69,12 @@ ax[1].loglog(KAPPAS, m * T.G * tc / J_ns, "k--", label="m g t_c / J (gravity dur
 ax[1].set(xlabel="kappa = k_n / Sigma", ylabel="relative impulse difference", title="(b) the rigid limit of the impulse")
 ax[1].legend()
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
-# The dashpot's force starts at a finite value at first touch (`eta v`), and MD's impulse exceeds
-# the rigid one by gravity's impulse during the contact: the rigid limit is reached as `kappa^-1/2`.
+# The dashpot's force starts at a finite value at first touch (`eta v`). MD's impulse exceeds the
+# rigid one by a part of gravity's impulse during the contact (the dashed line: the same slope), so
+# the rigid limit is reached as `t_c ~ kappa^-1/2`.
 #
 # ## 2. Restitution: an input in NSCD, a calibrated output in MD
 #
@@ -106,7 +107,7 @@ ax.set_xticks(np.arange(len(pairs)), labels)
 ax.set(ylabel="measured e", title="(c) how e is set")
 ax.legend()
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## 3. The MD time step comes from t_c
@@ -150,7 +151,7 @@ ax[1].loglog(dts, [max(r["overlap_over_vdt"]) * T.SPEED * r["dt"] / 0.01 for r i
 ax[1].set(xlabel="NSCD dt [s]", ylabel="[-]", title="(e) NSCD: outcome exact, overlap ~ V dt")
 ax[1].legend()
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## Exercises (predict first, then run; answers in `solutions/01_single_contact.ipynb`)

@@ -65,7 +65,7 @@ ax.set(xlabel="T1 / W (tangential force of the left support)", ylabel="N1 / W",
        title="(a) NSCD anywhere on the admissible set, MD where k_t/k_n puts it")
 ax.legend(loc="upper left")
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## 2. A pile: per contact the force sets differ, the resultant does not
@@ -97,7 +97,7 @@ for k, (r, title, c) in enumerate([(nsp[0], "NSCD, zero warm start", T.NSCD_C),
                                    (mdp[-1], f"MD kappa = {mdp[-1].params.kappa:.0e}", T.MD_C)]):
     T.draw_pile(fig.add_subplot(gs[1, k]), geom, r, title + " (width: f_n)", c)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## 3. What NLGS costs, and what a warm start saves
@@ -125,7 +125,7 @@ ax.invert_xaxis()
 ax.set(xlabel="NLGS tolerance (tighter to the right)", ylabel="sweeps", title="(c) the cost of a tolerance")
 ax.legend(ncol=2)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## Exercises (answers in `solutions/02_pile_under_load.ipynb`)

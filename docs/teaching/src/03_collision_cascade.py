@@ -50,6 +50,21 @@ for k, r in md_touch.items():
 spread = max(np.abs(r["v"] - md_touch[KAPPAS[0]]["v"]).max() for r in md_touch.values()) / V
 print(f"MD's outcome changes by {spread:.1e} V over kappa {KAPPAS[0]:.0e} ... {KAPPAS[-1]:.0e}: no rigid limit here")
 
+# %%
+fig, ax = plt.subplots(figsize=(7, 3.4))
+series = [("sequential (closed form)", seq, "0.6", "//"), ("simultaneous (closed form)", sim, "0.85", ".."),
+          ("NSCD, touching", ns_touch["v"], T.NSCD_C, None)]
+series += [(f"MD kappa {k:.0e}, touching", r["v"], T.MD_C if i == 0 else "#ff9896", None) for i, (k, r) in enumerate(md_touch.items())]
+w = 0.8 / len(series)
+for j, (lab, v, c, h) in enumerate(series):
+    ax.bar(np.arange(N) + (j - (len(series) - 1) / 2) * w, v / V, w, color=c, hatch=h, edgecolor="0.3", lw=0.5, label=lab)
+ax.axhline(0, color="k", lw=0.8)
+ax.set_xticks(range(N), ["striker"] + [f"disk {k}" for k in range(1, N)])
+ax.set(ylabel="velocity after / V", title="(a) a touching chain: three answers")
+ax.legend(fontsize=7, ncol=2)
+fig.tight_layout()
+T.show(fig)
+
 # %% [markdown]
 # ## 2. Separate the disks: event order decided by the stiffness (MD) or by the gaps (NSCD)
 
@@ -89,7 +104,7 @@ ax[2].axhline(ns_gap[-1]["steps"], color=T.NSCD_C, label=f"NSCD at dt = {DTS[-1]
 ax[2].set(xlabel="kappa", ylabel="steps for one cascade (gap 1 mm)", title="(d) cost of one cascade")
 ax[2].legend(fontsize=7)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # NSCD's steps are limited by what must not be missed — here the order in which gaps close, and

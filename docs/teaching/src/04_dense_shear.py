@@ -69,7 +69,7 @@ for a, (q, lab) in zip(ax, QS):
 ax[0].legend(loc="lower left", fontsize=7)
 fig.suptitle("(a) dots: replicas; bars: mean +- standard error; band: the margin of xval compare", fontsize=9)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## 2. Profiles across the gap (mean over replicas, band: +- standard error)
@@ -89,7 +89,7 @@ ax[0].set_ylabel("(y - centre) / d")
 ax[0].legend(fontsize=7)
 fig.suptitle("(b) steady profiles (compare.analysis), band: +- standard error over replicas", fontsize=9)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## 3. The verdict
@@ -127,7 +127,7 @@ for a, (name, rep) in zip(ax, (("like for like", rep_like), ("stiffness off (MD 
     a.set_xscale("symlog", linthresh=2)
 fig.suptitle("(c) what decides it: the interval against the margin (green band)", fontsize=9)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # What decides a verdict is the interval against the margin, not the mean difference alone: the
@@ -143,4 +143,4 @@ plt.show()
 # 2. **How much do soft contacts overlap?** The contact force scales as `Sigma d` and `k_n = kappa Sigma`:
 #    predict MD's mean overlap / d at kappa 100 (`summary["mean_overlap"]`, in units of d).
 # 3. **Both answers.** Which verdict can the like-for-like pair *not* get on any quantity, and which
-#    quantity must the stiffness-off pair fail?
+#    quantities must the stiffness-off pair fail?

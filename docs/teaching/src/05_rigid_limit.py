@@ -68,7 +68,7 @@ for a, q in zip(ax, QS):
 ax[0].legend(fontsize=6)
 fig.suptitle("MD against 1/kappa, extrapolated to rigid grains, against NSCD", fontsize=9)
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # ## The verdict of the limit (`xval compare` on NSCD and every MD stiffness)
@@ -89,7 +89,7 @@ for r in rep["rigid_limit"]:
 #
 # ## Exercises (answers in `solutions/05_rigid_limit.ipynb`)
 #
-# 1. **Which quantity moves most with kappa?** Measured in its own margin, predict whether phi or mu
-#    changes more from the softest to the stiffest MD.
+# 1. **Which quantity moves most with kappa?** Measured in its own margin, predict whether the
+#    coordination z_window or mu changes more from the softest to the stiffest MD.
 # 2. **Drop the softest point.** Refit with the stiffer kappas only. Does the limit's error grow or
 #    shrink, and why?

@@ -64,7 +64,7 @@ for a, q in zip(ax, QS):
     a.set_ylim(bottom=max(1e-5, 0.2 * floor))
     a.legend(fontsize=7, loc="lower right")
 fig.tight_layout()
-plt.show()
+T.show(fig)
 
 # %% [markdown]
 # A point inside the grey band has no error these runs can see; a point above the dashed line has

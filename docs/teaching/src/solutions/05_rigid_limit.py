@@ -20,20 +20,22 @@ TOL = load_tolerances()
 val = {q: [T.mean_err([r["summary"][q] for r in MD[k]]) for k in KAPPAS] for q in ("mu", "phi")}
 
 # %% [markdown]
-# **1. phi.** Soft contacts overlap, and phi counts the overlapping area: from kappa 100 to the stiffest
-# run phi moves by several of its margins (0.003), mu by about one of its (0.02) or less. Stated: the
-# change of phi in margins exceeds that of mu, and is more than 2 of its standard errors.
+# **1. z_window.** Soft contacts overlap: a disk touches more neighbours at kappa 100, so the
+# coordination moves by many of its margins (0.05), mu by about one of its (0.02) or less. Stated: the
+# change of z_window in margins exceeds that of mu, and it is resolved: more than 2 standard errors of
+# the paired (same sample) difference.
 
 # %%
+soft, stiff = MD[KAPPAS[0]], MD[KAPPAS[-1]]
 chg = {}
-for q in ("mu", "phi"):
-    (m0, e0), (m1, e1) = val[q][0], val[q][-1]
-    chg[q] = (abs(m1 - m0) / TOL[q].margin(m1), abs(m1 - m0) / math.hypot(e0, e1))
-    print(f"{q}: softest -> stiffest moves by {chg[q][0]:.2f} margins ({chg[q][1]:.1f} standard errors)")
-print(T.check_true("phi moves more than mu, in margins", chg["phi"][0] > chg["mu"][0], "phi's change / margin > mu's"))
-print(T.check_true("phi's change is resolved", chg["phi"][1] > 2, "phi's change > 2 standard errors"))
+for q in ("mu", "z_window"):
+    m, se = T.paired_error(soft, stiff, q)
+    chg[q] = (abs(m) / TOL[q].margin(0.0), abs(m) / se)
+    print(f"{q}: softest -> stiffest moves by {chg[q][0]:.2f} margins ({chg[q][1]:.1f} paired standard errors)")
+print(T.check_true("z_window moves more than mu, in margins", chg["z_window"][0] > chg["mu"][0],
+                   "z_window's change / margin > mu's"))
+print(T.check_true("z_window's change is resolved", chg["z_window"][1] > 2, "z_window's change > 2 standard errors"))
 
-# %% [markdown]
 # **2. Fewer points.** The error of the limit grows: the fit loses its lever arm and (with only two
 # points left) its residual degrees of freedom. Stated: the limit's error with the stiffer points only
 # is larger than with all. (With two points in the quick set the refit has one point: no limit, shown
