@@ -5,10 +5,12 @@ NSCD and LAMMPS on :data:`DEMO_REPLICAS` samples at each of
 :data:`DEMO_INERTIAL_NUMBERS`, sheared to :data:`DEMO_STRAIN` (one sweep into
 ``DIR/runs``), then the comparison (``DIR/report``) and a side-by-side table of
 both engines' replica means (``DIR/demo.txt``, also printed). The design is
-chosen from measured costs and errors (docs/results/demo.md): paired samples let
+chosen from measured costs and errors (docs/results/demo-design.md): paired samples let
 the scatter of the NSCD - MD differences give honest errors where single runs
-this short cannot (phi, I*, the profile); I_e = 0.02 is the densest inertial
-number whose MD runs fit the 10-minute budget (MD costs ~1/I_e per unit strain). LIGGGHTS integrates sphere inertia, so it is not paired
+this short cannot (phi, I*, the profile); 8 samples at strain 9 decide phi (it drifts
+slowly: a run holds few independent values of it); I_e = 0.02 is the densest inertial
+number whose MD runs fit the 10-minute budget (MD costs ~1/I_e per unit strain), with
+LAMMPS at dt = 0.05 t_c (:data:`DEMO_SETTINGS`). LIGGGHTS integrates sphere inertia, so it is not paired
 with these disc-inertia runs (``xval compare`` pairs it with LAMMPS runs of
 ``md.inertia = "sphere"``). Exit with the verdict: 0 pass, 1 fail, 3 inconclusive.
 """
@@ -30,19 +32,23 @@ from .runner import (EXIT_FAIL, EXIT_INTERRUPTED, VERDICT_EXIT, BadInput, NotAva
                      available_engines, fmt_value)
 from .scene import DEFAULT_SCENE_PATH, load_scene
 
-__all__ = ["DEMO_ENGINES", "DEMO_INERTIAL_NUMBERS", "DEMO_REPLICAS", "DEMO_STRAIN", "DEMO_KEYS",
+__all__ = ["DEMO_ENGINES", "DEMO_INERTIAL_NUMBERS", "DEMO_REPLICAS", "DEMO_STRAIN", "DEMO_SETTINGS", "DEMO_KEYS",
            "cmd_demo"]
 
 #: the summary values of the side-by-side table
 DEMO_KEYS = ("mu", "mu_wall", "phi", "z_window", "I_center", "z", "z_raw", "rattler_fraction",
              "h_mean", "sigma_yy", "max_overlap", "wall_time_s", "compression_time_s")
 
-#: the demo's design (docs/results/demo.md): engines paired like for like, inertial numbers,
-#: samples (replica pairs) per point, shear strain of every run
+#: the demo's design (docs/results/demo-design.md): engines paired like for like, inertial numbers,
+#: samples (replica pairs) per point, shear strain of every run, and the settings it adds to the
+#: default scene: LAMMPS at dt = 0.05 t_c (2.5x fewer steps than the default 0.02; on 8 paired
+#: samples it moved mu by +0.003 +- 0.002, phi by +0.0001 +- 0.0005, z_window by -0.002 +- 0.004,
+#: all within a sixth of their margins)
 DEMO_ENGINES = ("nscd", "lammps")
 DEMO_INERTIAL_NUMBERS = (0.02,)
-DEMO_REPLICAS = 4
+DEMO_REPLICAS = 8
 DEMO_STRAIN = 9.0
+DEMO_SETTINGS = ("md.dt_fraction=0.05",)
 
 DEMO_SWEEP = """# xval demo: the embedded default scene in NSCD and LAMMPS on {replicas} samples per inertial number
 [sweep]
@@ -82,7 +88,7 @@ def cmd_demo(args) -> int:
     strain = getattr(args, "strain", None) or DEMO_STRAIN
     if samples < 1 or not strain > 0:
         raise BadInput("demo: --samples must be >= 1 and --strain > 0")
-    sets = [f"run.strain={strain!r}"] + list(args.set or [])
+    sets = [f"run.strain={strain!r}", *DEMO_SETTINGS] + list(args.set or [])
     text = DEMO_SWEEP.format(base=json.dumps(str(DEFAULT_SCENE_PATH)), engines=json.dumps(engines),
                              sets=json.dumps(sets), replicas=samples,
                              values=json.dumps(list(DEMO_INERTIAL_NUMBERS)))
@@ -106,7 +112,8 @@ def cmd_demo(args) -> int:
     head = (f"xval demo: the default scene ({scene.particles.n} disks, e = {scene.particles.restitution:g}, "
             f"disc inertia) in {' and '.join(engines)} "
             f"on {samples} samples at I_e = {', '.join(f'{v:g}' for v in DEMO_INERTIAL_NUMBERS)}, "
-            f"strain {strain:g}; {len(pairs)} sample pairs, runs {secs / 60:.1f} min")
+            f"strain {strain:g}{''.join(f', {x}' for x in DEMO_SETTINGS)}; {len(pairs)} sample pairs, "
+            f"runs {secs / 60:.1f} min")
     table = head + "\n\n" + _demo_tables(pairs) + "\n\n" + verdict_text(rep) + "\n\nreport: " + str(page)
     print(table)
     atomic_write_text(out / "demo.txt", table + "\n")
