@@ -331,7 +331,7 @@ class ProtocolTimings:
             rounded up to a multiple of series_every [-].
         settle_window (int): steps of one compression settling window (a
             multiple of series_every, about SETTLE_WINDOW_TC contact times) [-].
-        compression_max_steps (int): ceil(compression.max_time / dt) [-].
+        compression_max_steps (int): ceil(scene.compression_max_time / dt) [-].
         compression_force_per_atom (float): -y load on each top wall disk in
             compression, compression_pressure L / n_t [N/m].
         shear_force_per_atom (float): the same with Sigma [N/m].
@@ -377,7 +377,7 @@ def protocol_timings(scene, params: SoftContactParameters) -> ProtocolTimings:
     Fs = scene.pressure * scene.length / n_top
     return ProtocolTimings(
         dt=params.dt, series_every=s, sample_every=sample, settle_window=win,
-        compression_max_steps=int(math.ceil(scene.compression.max_time / params.dt)),
+        compression_max_steps=int(math.ceil(scene.compression_max_time / params.dt)),
         compression_force_per_atom=Fc, shear_force_per_atom=Fs,
         top_drag_per_atom=Fc / scene.max_wall_speed, max_wall_speed=scene.max_wall_speed,
         overlap_bound=max(0.1 * scene.d, 50.0 * scene.d / params.kappa),

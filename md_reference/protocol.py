@@ -649,7 +649,7 @@ class Protocol:
                 st.settle_rate, st.settle_ke = chk.rate, chk.ke
                 st.settled_windows = chk.ok_windows
                 st.window_h0, st.window_ke_max = h_now, 0.0
-                self.progress.update("compression", st.step * self.params.dt, sc.compression.max_time,
+                self.progress.update("compression", st.step * self.params.dt, sc.compression_max_time,
                                      st.step, extra=f"h = {h_now / sc.d:.4g} d, "
                                      f"dh/dt/h = {chk.rate:.2e}/s, KE* = {chk.ke:.2e}")
                 if chk.settled or st.step >= t.compression_max_steps:
@@ -1100,15 +1100,17 @@ class Protocol:
 
 
 def compression_plan(scene, engine: str, params, timings, options, versions: dict,
-                     resume: bool = False) -> dict | None:
+                     resume: bool = False, shared: dict | None = None) -> dict | None:
     """The compression store plan of an MD run (made by the launching process,
     passed to :class:`Protocol`): None without a store (``options.compression_cache``
     unset), for a resumed run, or when a test hook stops the compression; else
     ``{store, key, inputs, reuse, refused}``. The key's physics: the contact
     mapping (kappa, restitution and damping, inertia, dt), the protocol timings,
     the MPI ranks and the compression checkpoint interval (a checkpoint's full
-    setup reorders LAMMPS's force sums); ``versions`` those of the engine. A
-    run of this key compressing elsewhere is waited for (its lock).
+    setup reorders LAMMPS's force sums); ``versions`` those of the engine;
+    with a shared start (compression.shared, ``shared``: its record) the digest
+    of the packing it starts from. A run of this key compressing elsewhere is
+    waited for (its lock).
     """
     from xval.compression_store import CompressionStore, compression_key, key_inputs
     hooks = Hooks.from_env()
@@ -1116,6 +1118,8 @@ def compression_plan(scene, engine: str, params, timings, options, versions: dic
         return None
     physics = {"params": asdict(params), "timings": asdict(timings), "ranks": int(options.mpi),
                "checkpoint_steps": hooks.checkpoint_steps}
+    if shared is not None:
+        physics["shared_start"] = shared["digest"]
     keep = {k: versions.get(k) for k in sorted(versions) if k not in ("platform", "h5py")}
     inputs = key_inputs(scene, engine, physics, keep)
     key = compression_key(inputs)

@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xval.compression_store import max_time_record
 from xval.engine_api import (EngineResult, PhysicalFailure, Progress, RunOptions, base_versions,
                              raise_if_interrupted)
 from xval.sample import make_sample
@@ -184,7 +185,7 @@ def scene_params(scene, sample) -> Params:
         # v proportional to h, so the kernel takes the scale at h = 1 m times h^2
         settle_scale=settle_ke_scale(scene, sample, rho, 1.0),
         settle_steps=max(1, int(round(SETTLE_WINDOW_S / ns.dt))),
-        max_time=scene.compression.max_time, series_every=scene.run.series_every,
+        max_time=scene.compression_max_time, series_every=scene.run.series_every,
         relax=scene.nscd.relax, extrap_every=scene.nscd.extrapolate_every,
         threaded=scene.nscd.threads > 1, threads=scene.nscd.threads,
         warm_start=scene.nscd.warm_start,
@@ -609,7 +610,7 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
                     res = advance(int(k_left), stage=K.STAGE_COMPRESSION)
                     meta["compression_time_s"] = time.perf_counter() - t0
                     h = s.params.h_ref + s.wshift[1, 1] - s.wshift[0, 1]
-                    prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression.max_time,
+                    prog.update("compress", s.FS[K.FS_STAGE_TIME], scene.compression_max_time,
                                 s.step, f"h {h / d:.2f} d  vy {s.wvel[1, 1]:+.2e} m/s")
                     if res.code == K.RC_SETTLED:
                         break
@@ -761,7 +762,7 @@ def _result(s: System, meta: dict, scene, versions: dict, compression: dict | No
         solver={**_solver_dict(st, scene, int(meta["shear_start_step"])), **_stabilisation(s, scene)},
         versions=versions,
         engine_physics=engine_physics(scene), not_honoured=not_honoured(scene),
-        compression=dict(compression or {}))
+        compression={**max_time_record(scene), **(compression or {})})
 
 
 def _stabilisation(s: System, scene) -> dict:

@@ -61,7 +61,8 @@ from typing import Any, Iterator
 
 __all__ = ["STORE_FORMAT", "ENV_CACHE", "OFF", "default_cache_dir", "resolve_cache_dir",
            "key_inputs", "compression_key", "compression_group", "Entry", "CompressionStore", "open_store",
-           "restamp_trajectory", "StoreError"]
+           "restamp_trajectory", "StoreError", "SHARED_FILE", "shared_packing", "load_shared_sample",
+           "max_time_record"]
 
 #: the payload layout's version (part of every key)
 STORE_FORMAT = 1
@@ -129,6 +130,8 @@ def key_inputs(scene, engine: str, physics: dict[str, Any], versions: dict[str, 
     """
     d = scene.to_dict()
     load = d["loading"]
+    if engine == "nscd":       # NSCD compresses its sample whatever compression.shared says
+        d["compression"].pop("shared", None)
     return {
         "format": STORE_FORMAT, "engine": engine,
         "source": source_hash("nscd" if engine == "nscd" else "md_reference"),
@@ -287,6 +290,8 @@ class CompressionStore:
             for name, src in files.items():
                 dst = tmp / name
                 shutil.copyfile(src, dst)
+                if name.endswith(".h5"):
+                    clear_hdf5_open_flags(dst)
                 digests[name] = _sha256(dst)
             man = {"format": STORE_FORMAT, "key": key, "engine": engine, "inputs": inputs,
                    "facts": facts, "files": digests, "created": time.strftime(
@@ -307,6 +312,74 @@ class CompressionStore:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return self.verify(key)
+
+
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle`` (HDF5's metadata checksum, H5_checksum_lookup3)."""
+    M = 0xFFFFFFFF
+
+    def rot(x, k):
+        return ((x << k) | (x >> (32 - k))) & M
+
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & M
+    i = 0
+    while n > 12:
+        a = (a + int.from_bytes(data[i:i + 4], "little")) & M
+        b = (b + int.from_bytes(data[i + 4:i + 8], "little")) & M
+        c = (c + int.from_bytes(data[i + 8:i + 12], "little")) & M
+        a = (a - c) & M; a ^= rot(c, 4); c = (c + b) & M      # noqa: E702
+        b = (b - a) & M; b ^= rot(a, 6); a = (a + c) & M      # noqa: E702
+        c = (c - b) & M; c ^= rot(b, 8); b = (b + a) & M      # noqa: E702
+        a = (a - c) & M; a ^= rot(c, 16); c = (c + b) & M     # noqa: E702
+        b = (b - a) & M; b ^= rot(a, 19); a = (a + c) & M     # noqa: E702
+        c = (c - b) & M; c ^= rot(b, 4); b = (b + a) & M      # noqa: E702
+        n -= 12
+        i += 12
+    if n == 0:
+        return c
+    tail = data[i:] + bytes(12 - n)
+    a = (a + int.from_bytes(tail[0:4], "little")) & M
+    b = (b + int.from_bytes(tail[4:8], "little")) & M
+    c = (c + int.from_bytes(tail[8:12], "little")) & M
+    c ^= b; c = (c - rot(b, 14)) & M      # noqa: E702
+    a ^= c; a = (a - rot(c, 11)) & M      # noqa: E702
+    b ^= a; b = (b - rot(a, 25)) & M      # noqa: E702
+    c ^= b; c = (c - rot(b, 16)) & M      # noqa: E702
+    a ^= c; a = (a - rot(c, 4)) & M       # noqa: E702
+    b ^= a; b = (b - rot(a, 14)) & M      # noqa: E702
+    c ^= b; c = (c - rot(b, 24)) & M      # noqa: E702
+    return c
+
+
+def clear_hdf5_open_flags(path: Path) -> None:
+    """Clear the "open for write" consistency flags of a copied HDF5 file.
+
+    A trajectory in the v1.10 format (superblock version 2 or 3, xval.trajectory
+    since a82bd43) copied while its writer holds it open carries the writer's
+    status flags, and HDF5 refuses to open the copy for writing ("file is
+    already open for write ... h5clear"). The store copies the running writer's
+    file, so its copy gets the flags of a closed file: the flags byte zeroed and
+    the superblock's lookup3 checksum recomputed (checked against the stored one
+    first; any other layout is left alone). Superblocks 0-1 have no such flags."""
+    with open(path, "r+b") as fh:
+        for base in (0, 512, 1024, 2048, 4096):
+            fh.seek(base)
+            head = fh.read(12)
+            if head[:8] != b"\x89HDF\r\n\x1a\n":
+                continue
+            version, size_off, flags = head[8], head[9], head[11]
+            if version < 2 or flags == 0:
+                return
+            n = 12 + 4 * size_off
+            fh.seek(base)
+            block = fh.read(n + 4)
+            if _lookup3(block[:n]) != int.from_bytes(block[n:n + 4], "little"):
+                raise StoreError(f"{path.name}: HDF5 superblock checksum not understood")
+            new = block[:11] + b"\x00" + block[12:n]
+            fh.seek(base)
+            fh.write(new + _lookup3(new).to_bytes(4, "little"))
+            return
 
 
 def open_store(root: str | None) -> CompressionStore | None:
@@ -338,3 +411,93 @@ def restamp_trajectory(path: Path, scene, sample, engine: str, versions: dict) -
             dst.flush()
     finally:
         hdr.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------
+# the run record of compression.max_time
+# --------------------------------------------------------------------------
+
+def max_time_record(scene) -> dict:
+    """What a run records of its compression limit (summary.json's compression
+    block): the value used, whether it was derived (compression.max_time not
+    given) and what it was derived from."""
+    c = scene.compression
+    rec = {"max_time_s": scene.compression_max_time, "max_time_derived": c.max_time is None}
+    if c.max_time is None:
+        rec["max_time_travel_s"] = scene.compression_travel_time()
+    return rec
+
+
+# --------------------------------------------------------------------------
+# a shared start across engines (compression.shared = "nscd")
+# --------------------------------------------------------------------------
+
+#: the run directory's file holding the shared start (the sample an MD run starts from)
+SHARED_FILE = "shared_start.npz"
+#: the NSCD run that gives the packing: shear this short after the compression [-]
+_SHARED_SHEAR = ("run.strain=0.005", "run.output_every=0.005", "run.z_window=0.005",
+                 "run.z_window_every=1")
+
+
+def shared_packing(scene, sample, cache: str | None, out_dir: str | Path) -> dict:
+    """NSCD's compressed packing of ``scene`` as the start of another engine's run
+    (compression.shared = "nscd"), written to ``out_dir/SHARED_FILE``; returns the
+    run record (summary.json's compression block gets it as ``shared``).
+
+    The packing is the NSCD run's own: NSCD runs the scene (its compression,
+    reused from the store ``cache`` when stored there, as an NSCD run of this
+    sample would; then a shear of 0.005 to write the shear's first frame) in a
+    temporary directory; its first shear frame (strain 0, the state at the end
+    of compression) gives the grains' positions and the walls' shifts. The
+    other engine starts from it at rest: the grains at NSCD's positions, the
+    wall rows where NSCD's compression left them (h0), and relaxes it to its own
+    contact law by its ordinary compression stage (the load, the speed cap and
+    the settle rule), whose steps are the relaxation's length.
+    """
+    import tempfile
+    import numpy as np
+    from nscd import simulation as sim
+    from .engine_api import RunOptions
+    from .trajectory import STAGE_SHEAR, open_trajectory
+    t0 = time.perf_counter()
+    sc = scene.replace(**{k: _literal(v) for k, v in (o.split("=", 1) for o in _SHARED_SHEAR)})
+    with tempfile.TemporaryDirectory(prefix="xval-shared-") as tmp:
+        res = sim.run(sc, Path(tmp), RunOptions(quiet=True, compression_cache=cache))
+        with open_trajectory(Path(tmp) / "trajectory.h5") as tr:
+            f = tr.frame(0)
+            settled = bool(tr.attr("compression_settled", True))
+    if f.stage != STAGE_SHEAR or f.strain != 0.0:
+        raise StoreError("shared start: the NSCD run's first frame is not the shear's start")
+    pos = np.array(f.position, np.float64)
+    pos[:, 0] = np.mod(pos[:, 0], sample.length)
+    bottom = np.asarray(sample.bottom_wall, np.float64) + np.asarray(f.bottom_shift, np.float64)
+    top = np.asarray(sample.top_wall, np.float64) + np.asarray(f.top_shift, np.float64)
+    height = float(sample.height + f.top_shift[1] - f.bottom_shift[1])
+    out = Path(out_dir) / SHARED_FILE
+    tmp_out = out.with_name(out.name + ".tmp.npz")
+    np.savez(tmp_out, position=pos, bottom_wall=bottom, top_wall=top, height=np.float64(height))
+    os.replace(tmp_out, out)
+    h = hashlib.sha256()
+    for a in (pos, bottom, top, np.float64(height)):
+        h.update(np.ascontiguousarray(a).tobytes())
+    comp = dict(res.compression or {})
+    return {"from": "nscd", "digest": h.hexdigest()[:24], "h0": height,
+            "nscd_compression_steps": int(res.solver.get("compression_steps", -1)),
+            "nscd_settled": settled,
+            "nscd_key": comp.get("key"), "nscd_reused": comp.get("reused"),
+            "nscd_wall_s": time.perf_counter() - t0}
+
+
+def _literal(v: str):
+    import tomllib
+    return tomllib.loads(f"v = {v}")["v"]
+
+
+def load_shared_sample(sample, path: str | Path):
+    """``sample`` with the shared start of ``path`` (:data:`SHARED_FILE`): the
+    grains' positions, the wall rows and the gap of the packing."""
+    import dataclasses
+    import numpy as np
+    with np.load(path) as z:
+        return dataclasses.replace(sample, position=z["position"], bottom_wall=z["bottom_wall"],
+                                   top_wall=z["top_wall"], height=float(z["height"]))

@@ -177,6 +177,22 @@ class Geometry:
             raise SceneError("geometry.height: must be > 0")
 
 
+#: compression.shared: where an engine's shear starts from
+SHARED_STARTS = ("own", "nscd")
+#: the derived compression.max_time (Scene.compression_max_time): at least this [s]
+#: (the former fixed default, so a scene that settled within it runs as before) ...
+MAX_TIME_FLOOR = 5.0
+#: ... else this many times the capped wall's travel time plus MAX_TIME_SLACK [s]
+#: (measured compressions took 1.0-1.6 x the travel time: benchmarks/results/bench_compression_*.json)
+MAX_TIME_MARGIN = 2.0
+MAX_TIME_SLACK = 1.0
+#: keys added after the hashes were fixed, left out of Scene.to_dict (hence of every
+#: hash and scene TOML) at these defaults, so that an existing scene keeps its hashes
+_OMITTED_AT_DEFAULT = {"compression": {"shared": "own"},
+                       "nscd": {"stabilisation": "none", "acceleration": "aitken",
+                                "anderson_memory": 5, "contact_order": "list"}}
+
+
 @dataclass(frozen=True)
 class Compression:
     """``[compression]``: uniaxial compaction before shear.
@@ -191,19 +207,29 @@ class Compression:
             :func:`xval.settle.settle_ke_scale`, every engine) both stay below
             it: MD over consecutive windows of steps, NSCD at every step of
             0.01 s [1/s, -].
-        max_time (float): longest compression [s].
+        max_time (float | None): longest compression; default derived from the
+            distance the wall must travel (Scene.compression_max_time: the larger
+            of 5 s and twice the capped wall's travel time from the loose height
+            to the expected packed height, plus 1 s; summary.json's compression
+            block records the value used) [s].
         settle_inertial_number (float | None): the inertial number whose shear
             flow sets the settle rule's kinetic-energy scale, v(h) the wall speed
             at it (:func:`xval.settle.settle_speed_coefficient`); default the
             run's own I_e. Given, the compressed packing no longer depends on
             the run's I_e, so the inertial numbers of a sweep share one stored
             compression (xval.compression_store) [-].
+        shared (str): ``"own"`` (default): every engine compresses the sample
+            itself; ``"nscd"``: NSCD compresses it (the cheapest settled
+            packing) and an MD engine starts from that packing, relaxed to its
+            own contact law under the load by its ordinary compression stage
+            (:func:`xval.compression_store.shared_packing`; LAMMPS only).
     """
     pressure: float | None = _opt(None, "compaction stress [Pa]")
     max_wall_speed: float | None = _opt(None, "cap on the top wall speed [m/s]")
     settle_tolerance: float = _opt(1e-3, "relative change of h per unit time [1/s] and translational KE / (M v(h)^2 / 2) [-]")
-    max_time: float = _opt(5.0, "longest compression [s]")
+    max_time: float | None = _opt(None, "longest compression; default max(5 s, 2 x the capped wall's travel time to the packed height + 1 s) [s]")
     settle_inertial_number: float | None = _opt(None, "I of the settle rule's KE scale [-]; default the run's I_e")
+    shared: str = _opt("own", '"own": each engine compresses the sample; "nscd": the MD engines start from NSCD\'s compressed packing, relaxed under the load')
 
     def validate(self):
         if self.pressure is not None and self.pressure <= 0:
@@ -212,8 +238,10 @@ class Compression:
             raise SceneError("compression.max_wall_speed: must be > 0")
         if self.settle_tolerance <= 0:
             raise SceneError("compression.settle_tolerance: must be > 0")
-        if self.max_time <= 0:
+        if self.max_time is not None and self.max_time <= 0:
             raise SceneError("compression.max_time: must be > 0")
+        if self.shared not in SHARED_STARTS:
+            raise SceneError('compression.shared: must be "own" or "nscd"')
         if self.settle_inertial_number is not None and self.settle_inertial_number <= 0:
             raise SceneError("compression.settle_inertial_number: must be > 0")
 
@@ -619,6 +647,28 @@ class Scene:
             return float(v)
         return 0.05 * math.sqrt(self.compression_pressure / self.particles.density)
 
+    def compression_travel_time(self) -> float:
+        """Time [s] the capped wall needs to close the gap from the loose height to
+        the expected packed height: (H - h_p) / max_wall_speed, h_p = A / (phi_j L)
+        + d_w with A = N pi d_min d_max / 4 the grains' expected area (E[d^2] =
+        d_min d_max for sizes uniform by area) and phi_j
+        :data:`xval.settle.JAMMED_PACKING_FRACTION` (0 when the box is packed)."""
+        from .settle import JAMMED_PACKING_FRACTION
+        p = self.particles
+        area = p.n * math.pi * p.d_min * p.d_max / 4.0
+        h_p = area / (JAMMED_PACKING_FRACTION * self.length) + self.d_wall
+        return max(0.0, self.height0 - h_p) / self.max_wall_speed
+
+    @property
+    def compression_max_time(self) -> float:
+        """Longest compression [s]: compression.max_time, else max(5 s, 2 x the travel time + 1 s).
+
+        Derived when not given: max(MAX_TIME_FLOOR, MAX_TIME_MARGIN x
+        :meth:`compression_travel_time` + MAX_TIME_SLACK)."""
+        if self.compression.max_time is not None:
+            return float(self.compression.max_time)
+        return max(MAX_TIME_FLOOR, MAX_TIME_MARGIN * self.compression_travel_time() + MAX_TIME_SLACK)
+
     @property
     def shear_rate(self) -> float:
         """Nominal shear rate gamma_e [1/s]."""
@@ -648,22 +698,33 @@ class Scene:
 
     # ---- serialisation ------------------------------------------------
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Every key, defaults resolved as given (None where a default is derived);
-        nscd.stabilisation is left out at its default "none" (a key added after the
-        hashes were fixed: an existing scene keeps its hashes)."""
+        """Every key, defaults resolved as given (None where a default is derived),
+        except: compression.max_time is the value the run uses (derived when not
+        given, :attr:`compression_max_time`: a scene states its limit, and one
+        whose derived limit is the former default 5 s keeps its hashes), and the
+        keys of ``_OMITTED_AT_DEFAULT`` (added after the hashes were fixed) are
+        left out at their default."""
+        d = self._raw_dict(omit_defaults=True)
+        d["compression"]["max_time"] = self.compression_max_time
+        return d
+
+    def _raw_dict(self, omit_defaults: bool = False) -> dict[str, dict[str, Any]]:
+        """Every key as given (None where a default is derived); with
+        ``omit_defaults`` without the keys of ``_OMITTED_AT_DEFAULT`` at their default."""
         d = {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
-        if d["nscd"].get("stabilisation") == "none":
-            del d["nscd"]["stabilisation"]
-        for k, default in (("acceleration", "aitken"), ("anderson_memory", 5),
-                           ("contact_order", "list")):  # added later too: out at the default
-            if d["nscd"].get(k) == default:
-                del d["nscd"][k]
+        if omit_defaults:
+            for sec, keys in _OMITTED_AT_DEFAULT.items():
+                for k, default in keys.items():
+                    if k in d[sec] and d[sec][k] == default and type(d[sec][k]) is type(default):
+                        del d[sec][k]
         return d
 
     def to_toml(self) -> str:
-        """The scene as TOML text (None-valued keys omitted); round-trips."""
+        """The scene as TOML text (None-valued keys omitted: a derived default,
+        compression.max_time included, stays derived; the keys of
+        ``_OMITTED_AT_DEFAULT`` left out at their default); round-trips."""
         lines = []
-        for sec, values in self.to_dict().items():
+        for sec, values in self._raw_dict(omit_defaults=True).items():
             lines.append(f"[{sec}]")
             for k, v in values.items():
                 if v is None:
@@ -934,7 +995,7 @@ def locate_error(msg: str, path: Path, text: str, overrides=()) -> str:
 
 def apply_overrides(scene: Scene, overrides: list[str]) -> Scene:
     data = {sec: {k: v for k, v in vals.items() if v is not None}
-            for sec, vals in scene.to_dict().items()}
+            for sec, vals in scene._raw_dict().items()}    # a derived default stays derived
     return scene_from_dict(_merge_overrides(data, list(overrides)))
 
 

@@ -106,7 +106,7 @@ def unsettled_message(engine: str, scene, h: float, rate: float, ke: float,
     c = scene.compression
     need = ""
     if sample is not None:
-        t = c.max_time if elapsed is None else float(elapsed)
+        t = scene.compression_max_time if elapsed is None else float(elapsed)
         left = h - jammed_gap(scene, sample)
         if left > 0.0:
             more = compression_time_estimate(scene, sample, h)
@@ -115,7 +115,8 @@ def unsettled_message(engine: str, scene, h: float, rate: float, ke: float,
                     f"{t + more:.3g} s is needed")
         else:
             need = "; the packing is dense, its motion had not died down"
-    return (f"{engine}: compression did not settle within compression.max_time = {c.max_time:g} s "
+    return (f"{engine}: compression did not settle within compression.max_time = {scene.compression_max_time:g} s"
+            f"{'' if c.max_time is not None else ' (derived)'} "
             f"(h = {h / scene.d:.4g} d, |dh/dt|/h = {rate:.2e} 1/s, KE/(M v(h)^2/2) = {ke:.2e}; "
             f"tolerance {c.settle_tolerance:g}{need}): raise compression.max_time or "
             f"compression.max_wall_speed, or set run.unsettled = \"shear\"")

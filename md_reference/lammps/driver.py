@@ -61,6 +61,9 @@ def make_protocol(out: Path, job: dict, engine_cls=LammpsEngine) -> Protocol:
     """The protocol with the LAMMPS adapter for the run in ``out`` (job.json's scene)."""
     scene = scene_from_toml(job["scene_toml"])
     sample = make_sample(scene)
+    if job.get("shared_start"):     # compression.shared: the start written by the pipeline
+        from xval.compression_store import load_shared_sample
+        sample = load_shared_sample(sample, out / job["shared_start"])
     params = soft_contact_parameters(scene, ENGINE)
     timings = protocol_timings(scene, params)
     eng = engine_cls(out, scene, sample, params, timings)

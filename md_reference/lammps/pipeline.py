@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from xval.compression_store import max_time_record
 from xval.engine_api import EngineError, EngineResult, PhysicalFailure, RunOptions, base_versions
 from xval.sample import make_sample
 from xval.scene import MD_MAX_DT_FRACTION, SceneError
@@ -119,6 +120,16 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     # without a usable checkpoint a --resume starts over
     resume = bool(options.resume) and resume_checkpoint(
         out, scene, ENGINE, "restart_file", CHECKPOINT_FILE) is not None
+    shared = None       # compression.shared = "nscd": start from NSCD's packing
+    if scene.compression.shared == "nscd":
+        from xval.compression_store import SHARED_FILE, load_shared_sample, shared_packing
+        rec_path = out / (SHARED_FILE + ".json")
+        if resume and (out / SHARED_FILE).exists() and rec_path.exists():
+            shared = json.loads(rec_path.read_text())
+        else:
+            shared = shared_packing(scene, sample, options.compression_cache, out)
+            rec_path.write_text(json.dumps(shared))
+        sample = load_shared_sample(sample, out / SHARED_FILE)
     if not resume:
         (out / DATA_FILE).write_text(data_file_text(scene, sample, params))
         (out / INPUT_FILE).write_text(input_script(scene, sample, params, timings))
@@ -127,7 +138,9 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
     job = {"scene_toml": scene.to_toml(), "resume": resume, "quiet": bool(options.quiet),
            "mpi": int(options.mpi), "versions": versions,
            "compression": compression_plan(scene, ENGINE, params, timings, options, versions,
-                                           resume=resume)}
+                                           resume=resume, shared=shared)}
+    if shared is not None:
+        job["shared_start"] = SHARED_FILE
     (out / JOB_FILE).write_text(json.dumps(job, indent=1))
     cmd = driver_command(out, options.mpi)
     env = dict(os.environ)
@@ -177,4 +190,5 @@ def run(scene, out_dir, options: RunOptions = RunOptions()) -> EngineResult:
                         overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
                         solver=solver, versions=versions,
                         engine_physics=engine_physics(params, e_check), not_honoured=[],
-                        compression=dict(res.get("compression") or {}))
+                        compression={**max_time_record(scene), **(res.get("compression") or {}),
+                                     **({"shared": shared} if shared is not None else {})})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from xval.compression_store import max_time_record
 from xval.engine_api import EngineResult, PhysicalFailure, RunOptions, base_versions
 from xval.sample import make_sample
 from xval.scene import SceneError
@@ -27,6 +28,9 @@ def check(scene, options: RunOptions = RunOptions()) -> None:
             or ``--mpi`` without ``mpirun``.
     """
     check_top_wall_time_step(scene, soft_contact_parameters(scene, ENGINE))
+    if scene.compression.shared != "own":
+        raise SceneError(f'compression.shared = "{scene.compression.shared}": not implemented for '
+                         'LIGGGHTS (its restart reorders the atoms; only "own" runs here)')
     if options.mpi > 1:
         import shutil
         if shutil.which("mpirun") is None:
@@ -146,4 +150,4 @@ def _result(sc, p, timings, tb, st: State, versions: dict, e_check: list[dict], 
         **overlap_facts(st.ov_max, st.ov_sum, st.ov_count, sc.d),
         overlap_sampling=OVERLAP_SAMPLING.format(every=timings.sample_every),
         solver=solver, versions=versions, engine_physics=physics,
-        not_honoured=not_honoured)
+        not_honoured=not_honoured, compression=max_time_record(sc))

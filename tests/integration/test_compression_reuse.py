@@ -55,7 +55,7 @@ def nscd_runs(tmp_path_factory):
 
 def test_nscd_shear_from_the_store_is_the_fresh_shear_bit_for_bit(nscd_runs):
     sc, root, r = nscd_runs
-    assert r["fresh"].compression["reused"] is False and r["plain"].compression == {}
+    assert r["fresh"].compression["reused"] is False and "reused" not in r["plain"].compression
     assert r["reused"].compression["reused"] is True and r["other_I"].compression["reused"] is True
     assert r["reused"].compression["key"] == r["fresh"].compression["key"] == r["other_I"].compression["key"]
     assert r["reused"].compression["stored_time_s"] == r["fresh"].compression_time_s
@@ -120,7 +120,8 @@ def test_lammps_shear_from_the_store_is_the_fresh_shear_bit_for_bit(tmp_path):
     plain = L.run(sc, tmp_path / "plain", RunOptions(quiet=True))
     a = L.run(sc, tmp_path / "fresh", RunOptions(quiet=True, compression_cache=store))
     b = L.run(sc, tmp_path / "reused", RunOptions(quiet=True, compression_cache=store))
-    assert plain.compression == {} and a.compression["reused"] is False
+    assert "reused" not in plain.compression and plain.compression["max_time_s"] == 0.5
+    assert a.compression["reused"] is False
     assert b.compression["reused"] is True
     assert a.compression["key"] == b.compression["key"] and a.h0 == b.h0 == plain.h0
     assert b.compression_time_s < 0.5 * a.compression_time_s
@@ -200,3 +201,131 @@ def test_concurrent_runs_of_one_key_compress_once(tmp_path):
         sa, sb = a.series(), b.series()
         c0 = sa["stage"] == 0
         assert np.array_equal(sa["h"][c0], sb["h"][sb["stage"] == 0])
+
+
+# ---- compression.max_time derived (issue 29 item 3) -----------------------------
+
+#: a loose start whose capped wall needs 9 s (more than the former fixed 5 s): 40
+#: disks from 40 d at 0.06 m/s (the stand-in of the 600-disk 60 d start, below)
+LOOSE = ["particles.n=40", "geometry.length=10", "geometry.height=40", "compression.max_wall_speed=0.06",
+         "nscd.dt=5e-4", "compression.settle_tolerance=1e-2", "run.strain=0.02", "run.output_every=0.02"]
+
+
+def test_a_loose_start_settles_within_the_derived_max_time(tmp_path):
+    """Without compression.max_time the run settles (9.5 s of compression; the
+    former default of 5 s stopped it) and records the limit it ran with; given
+    too short, the stop message still names the time needed, which the derived
+    limit covers."""
+    import re
+
+    import nscd.simulation as sim
+    from xval.engine_api import PhysicalFailure
+    sc = scene_from_toml(BASE_SCENE, LOOSE)
+    assert sc.compression.max_time is None and sc.compression_max_time > 2 * 9.0
+    res = sim.run(sc, tmp_path / "derived", RunOptions(quiet=True))
+    t_comp = res.solver["compression_steps"] * sc.nscd.dt
+    assert 5.0 < t_comp < sc.compression_max_time
+    assert res.compression["max_time_derived"] is True
+    assert res.compression["max_time_s"] == sc.compression_max_time
+    with open_trajectory(tmp_path / "derived" / "trajectory.h5") as t:
+        assert t.attr("compression_settled") is True
+    with pytest.raises(PhysicalFailure) as err:
+        sim.run(sc.replace(**{"compression.max_time": 5.0}), tmp_path / "given", RunOptions(quiet=True))
+    msg = str(err.value)
+    assert "within compression.max_time = 5 s (h" in msg and "\n" not in msg
+    need = float(re.search(r"compression.max_time >= ([0-9.e+-]+) s is needed", msg)[1])
+    assert 5.0 < need < sc.compression_max_time
+
+
+@pytest.mark.slow
+def test_the_loose_600_disk_start_settles_without_raising_max_time(tmp_path):
+    """Issue 29's case: 600 disks from a box 60 d high at the default cap
+    0.05 sqrt(Sigma / rho_s) need about 6.5 s of compression (NSCD; the
+    former default of 5 s stopped them): the derived limit lets it settle
+    (about 60 s of NSCD)."""
+    import nscd.simulation as sim
+    from xval.scene import DEFAULT_SCENE_PATH, load_scene
+    sc = load_scene(DEFAULT_SCENE_PATH, ["particles.n=600", "geometry.height=60", "run.strain=0.005",
+                                         "run.output_every=0.005", "run.z_window=0.005",
+                                         "run.z_window_every=1", "compression.max_wall_speed=0.0928"])
+    res = sim.run(sc, tmp_path / "run", RunOptions(quiet=True))
+    t_comp = res.solver["compression_steps"] * sc.nscd.dt
+    assert 5.0 < t_comp < sc.compression_max_time and res.compression["max_time_derived"]
+
+
+# ---- a shared start across engines (compression.shared, issue 29 item 2) --------
+
+#: the tiny NSCD scene in NSCD's like-for-like setting
+SHARED_TINY = NSCD_TINY + ['compression.shared="nscd"', "particles.restitution=0.1",
+                           'nscd.activation="closed"']
+
+
+def test_shared_packing_is_nscds_compressed_state(tmp_path):
+    """The shared start is the NSCD run's state at the end of its compression:
+    the positions and walls of its first shear frame, its h0; taken from the
+    store when NSCD stored it (same key as an NSCD run of the sample)."""
+    import nscd.simulation as sim
+    from xval.compression_store import SHARED_FILE, load_shared_sample, shared_packing
+    from xval.sample import make_sample
+    sc = scene_from_toml(BASE_SCENE, SHARED_TINY)
+    store = str(tmp_path / "store")
+    ref = sim.run(sc, tmp_path / "nscd", RunOptions(quiet=True, compression_cache=store))
+    sample = make_sample(sc)
+    (tmp_path / "md").mkdir()
+    rec = shared_packing(sc, sample, store, tmp_path / "md")
+    assert rec["nscd_reused"] is True and rec["nscd_key"] == ref.compression["key"]
+    assert rec["h0"] == ref.h0
+    sh = load_shared_sample(sample, tmp_path / "md" / SHARED_FILE)
+    with open_trajectory(tmp_path / "nscd" / "trajectory.h5") as t:
+        f = t.frame(0)
+    assert np.array_equal(sh.position[:, 1], f.position[:, 1])
+    assert np.allclose(sh.position[:, 0], np.mod(f.position[:, 0], sample.length), rtol=0, atol=1e-15)
+    assert np.array_equal(sh.top_wall[:, 1], sample.top_wall[:, 1] + f.top_shift[1])
+    assert sh.height == pytest.approx(ref.h0, rel=1e-14) and np.array_equal(sh.radius, sample.radius)
+    # rigid contacts within the solver's tolerance: interpenetrations of at most
+    # 1.3e-3 d here (an MD spring under the load overlaps by about d / kappa = 1e-4 d)
+    walls = np.vstack([sh.bottom_wall, sh.top_wall])
+    allx = np.vstack([sh.position, walls])
+    allr = np.concatenate([sh.radius, np.full(len(walls), sh.wall_radius)])
+    worst = 0.0
+    for i in range(sh.n):
+        dx = allx[i + 1:] - sh.position[i]
+        dx[:, 0] -= sample.length * np.round(dx[:, 0] / sample.length)
+        worst = max(worst, float(np.max(sh.radius[i] + allr[i + 1:] - np.hypot(dx[:, 0], dx[:, 1]))))
+    assert 0.0 < worst < 5e-3 * sc.d
+
+
+def test_liggghts_refuses_a_shared_start():
+    from md_reference.liggghts import pipeline as LP
+    from xval.scene import SceneError
+    sc = scene_from_toml(BASE_SCENE, SHARED_TINY)
+    with pytest.raises(SceneError, match=r'^compression\.shared = "nscd": not implemented for LIGGGHTS'):
+        LP.check(sc)
+
+
+@pytest.mark.slow
+@pytest.mark.needs_lammps
+def test_lammps_from_the_shared_start_relaxes_and_shears(tmp_path):
+    """LAMMPS started from NSCD's packing: the first compression frame's grains
+    are NSCD's, the relaxation under the load is shorter than LAMMPS's own
+    compression and leaves the gap within 1 % of NSCD's h0 (the springs'
+    overlaps), the record names the start; a second run reuses the stored
+    relaxed state (key with the start's digest)."""
+    from md_reference import lammps as L
+    if not L.available():
+        pytest.skip("PyPI lammps (with mpich) not importable")
+    from tests.integration.test_lammps_pipeline import TINY
+    sc_own = scene_from_toml(TINY, ["run.strain=0.1", "particles.restitution=0.1",
+                                    'nscd.activation="closed"'])
+    sc = sc_own.replace(**{"compression.shared": "nscd"})
+    store = str(tmp_path / "store")
+    own = L.run(sc_own, tmp_path / "own", RunOptions(quiet=True))
+    a = L.run(sc, tmp_path / "shared", RunOptions(quiet=True, compression_cache=store))
+    b = L.run(sc, tmp_path / "again", RunOptions(quiet=True, compression_cache=store))
+    rec = a.compression["shared"]
+    assert rec["from"] == "nscd" and rec["nscd_settled"]
+    assert a.solver["compression_steps"] < own.solver["compression_steps"]
+    assert abs(a.h0 - rec["h0"]) < 0.01 * rec["h0"]
+    assert b.compression["reused"] is True and b.h0 == a.h0
+    with open_trajectory(tmp_path / "shared" / "trajectory.h5") as t:
+        assert t.attr("compression_settled") is True

@@ -206,3 +206,71 @@ def test_the_key_follows_the_source(make_scene, monkeypatch):
     k = _key(s)
     monkeypatch.setattr(CS, "source_hash", lambda *pkgs: "changed")
     assert _key(s) != k
+
+
+# ---- compression.max_time derived, compression.shared (issue 29 items 2-3) ----------
+
+#: the loose start of issue 29: 600 disks from a box 60 d high at the default cap
+LOOSE600 = ["particles.n=600", "geometry.height=60", "geometry.length=25"]
+
+
+def test_max_time_is_derived_from_the_wall_travel(make_scene):
+    """Not given: max(5 s, 2 x the capped wall's travel time + 1 s); given: as given.
+    The loose 600-disk start needs 6.5 s of compression at the default cap (NSCD,
+    benchmarks/results/bench_compression_nscd.json: the capped travel 6.3 s):
+    the derived limit covers it, the former fixed 5 s did not."""
+    from xval.scene import DEFAULT_SCENE_PATH, load_scene
+    s = load_scene(DEFAULT_SCENE_PATH, LOOSE600)
+    s_cap = s.replace(**{"compression.max_wall_speed": 0.05 * (1e4 / 2900) ** 0.5})
+    t = s_cap.compression_travel_time()
+    assert t == pytest.approx(6.3, abs=0.15)
+    assert s_cap.compression.max_time is None
+    assert s_cap.compression_max_time == pytest.approx(2 * t + 1.0) and s_cap.compression_max_time > 6.5 * 1.5
+    assert s_cap.replace(**{"compression.max_time": 3.0}).compression_max_time == 3.0
+    # a packed start keeps the former default
+    d = load_scene(DEFAULT_SCENE_PATH)
+    assert d.compression_max_time == 5.0
+    # an override of the sample re-derives it (the derived default stays derived)
+    assert s_cap.replace(**{"particles.n": 300}).compression_max_time > s_cap.compression_max_time
+    rec = CS.max_time_record(s_cap)
+    assert rec["max_time_derived"] is True and rec["max_time_s"] == s_cap.compression_max_time
+    assert CS.max_time_record(d.replace(**{"compression.max_time": 5.0}))["max_time_derived"] is False
+
+
+def test_new_keys_keep_existing_hashes(make_scene):
+    """A scene that gives neither key hashes (and writes its TOML) as before: the
+    derived max_time is the former 5 s where that sufficed, compression.shared at
+    "own" is left out of to_dict; "nscd" is another sample."""
+    s = make_scene()
+    given = make_scene("compression.max_time=5.0", 'compression.shared="own"')
+    assert s.compression_max_time == 5.0
+    assert s.to_dict() == given.to_dict() and s.sample_hash() == given.sample_hash()
+    assert "shared" not in s.to_dict()["compression"]
+    sh = make_scene('compression.shared="nscd"')
+    assert sh.sample_hash() != s.sample_hash() and sh.to_dict()["compression"]["shared"] == "nscd"
+    # the default scene still pairs with the shipped reference (its sample hash)
+    from xval.scene import DEFAULT_SCENE_PATH, load_scene
+    assert load_scene(DEFAULT_SCENE_PATH, ["loading.inertial_number=0.02"]).sample_hash() == "cebeba86155bce1e"
+
+
+@pytest.mark.parametrize("value", ['"NSCD"', '"lammps"', "1", '""'])
+def test_bad_shared_value_is_one_line(make_scene, value):
+    from xval.scene import SceneError
+    with pytest.raises(SceneError, match=r"^compression\.shared: ") as e:
+        make_scene(f"compression.shared={value}")
+    assert "\n" not in str(e.value)
+
+
+def test_bad_max_time_is_one_line(make_scene):
+    from xval.scene import SceneError
+    with pytest.raises(SceneError, match=r"^compression\.max_time: must be > 0$"):
+        make_scene("compression.max_time=0")
+
+
+def test_shared_start_keys(make_scene):
+    """NSCD compresses its sample whatever compression.shared says (one key); an MD
+    run from the shared start is another compression (another key)."""
+    own, sh = make_scene(), make_scene('compression.shared="nscd"')
+    assert _key(own) == _key(sh)
+    md = lambda s: CS.compression_key(CS.key_inputs(s, "lammps", {"dt": 1e-6}, {"xval": "1"}))  # noqa: E731
+    assert md(own) != md(sh)

@@ -154,7 +154,7 @@ def test_protocol_timings_values():
     n_top = len(make_sample(s).top_wall)
     assert t.dt == p.dt and t.series_every == 7
     assert t.settle_window == 7 * max(1, round(100.0 * p.t_c / p.dt / 7))
-    assert t.compression_max_steps == math.ceil(s.compression.max_time / p.dt)
+    assert t.compression_max_steps == math.ceil(s.compression_max_time / p.dt)
     assert t.shear_force_per_atom * n_top == pytest.approx(s.pressure * s.length, rel=1e-14)
     assert t.compression_force_per_atom * n_top == pytest.approx(s.compression_pressure * s.length,
                                                                  rel=1e-14)
