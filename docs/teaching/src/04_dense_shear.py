@@ -113,18 +113,22 @@ for name, rep in (("like for like", rep_like), ("stiffness off", rep_soft)):
 
 # %%
 fig, ax = plt.subplots(1, 2, figsize=(12, 3.8), sharey=True)
+LIM = 5.0   # x range in margins; intervals beyond are clipped, their value written
 for a, (name, rep) in zip(ax, (("like for like", rep_like), ("stiffness off (MD kappa 100)", rep_soft))):
     rr = [r for r in rep["table"] if r["in_verdict"] and r.get("worst") and r["worst"].get("ci")]
     for k, r in enumerate(rr):
         w = r["worst"]
         c = {"pass": "tab:green", "fail": "tab:red"}.get(r["status"], "0.5")
-        a.plot([w["ci"][0] / w["margin"], w["ci"][1] / w["margin"]], [k, k], "-", color=c, lw=5, alpha=0.7)
-        a.plot([w["diff"] / w["margin"]], [k], "o", color="k", ms=4)
-        a.annotate(r["status"], (max(w["ci"][1] / w["margin"], -1) + 0.1, k), va="center", fontsize=7, color=c)
+        lo, hi, d = (np.clip(v / w["margin"], -LIM, LIM) for v in (w["ci"][0], w["ci"][1], w["diff"]))
+        a.plot([lo, hi], [k, k], "-", color=c, lw=5, alpha=0.7)
+        a.plot([d], [k], "o", color="k", ms=4)
+        txt = r["status"] + ("" if abs(w["diff"] / w["margin"]) <= LIM else f" ({w['diff'] / w['margin']:+.0f} margins)")
+        a.annotate(txt, (hi + 0.15 if hi < LIM - 1.5 else lo - 0.15, k), va="center", ha="left" if hi < LIM - 1.5 else "right",
+                   fontsize=7, color=c)
     a.axvspan(-1, 1, color="tab:green", alpha=0.1)
     a.set_yticks(range(len(rr)), [r["quantity"] for r in rr])
-    a.set(xlabel="paired difference / margin (bar: CI90)", title=f"{name}: {rep['verdict']}")
-    a.set_xscale("symlog", linthresh=2)
+    a.set(xlabel="paired difference / margin (bar: CI90; green band: the margin)", xlim=(-LIM, LIM),
+          title=f"{name}: {rep['verdict']}")
 fig.suptitle("(c) what decides it: the interval against the margin (green band)", fontsize=9)
 fig.tight_layout()
 T.show(fig)
@@ -132,9 +136,10 @@ T.show(fig)
 # %% [markdown]
 # What decides a verdict is the interval against the margin, not the mean difference alone: the
 # like-for-like pair's intervals lie inside the band where the runs are long enough and straddle
-# it where they are not (the report's "next step" says how much longer); the soft-contact pair's
-# intervals on phi and the coordination lie outside it — MD at kappa 100 packs denser, its contacts
-# overlap.
+# it where they are not — then the overall verdict stays inconclusive, and the report's "next step"
+# says how much longer or how many more samples would decide (`xval decide` does it within a budget).
+# The soft-contact pair's intervals on phi and the coordination lie outside it — MD at kappa 100
+# packs denser, its contacts overlap — and one fail is enough for the overall verdict.
 #
 # ## Exercises (answers in `solutions/04_dense_shear.ipynb`)
 #

@@ -62,7 +62,7 @@ for a, q in zip(ax, QS):
     a.set(xscale="log", yscale="log", xlabel="cost: wall s per unit strain (this machine)", ylabel=f"|{q} - reference|",
           title=f"{q}: work against precision")
     a.set_ylim(bottom=max(1e-5, 0.2 * floor))
-    a.legend(fontsize=7, loc="lower right")
+    a.legend(fontsize=7, loc="best")
 fig.tight_layout()
 T.show(fig)
 
