@@ -48,8 +48,9 @@ interrupted run keeps every complete frame. ``complete`` is set only by
 is not complete unless ``allow_incomplete=True``.
 
 Integrity (issue 26): every chunked dataset carries HDF5's fletcher32 checksum per
-chunk, and files are written in the v1.10 format (superblock v3, object headers v2,
-chunk indexes with checksums), so changed bytes in data or metadata fail on reading.
+chunk, and files are written in the v1.8 format (superblock v2 and object headers v2,
+with checksums), so changed bytes in data or metadata fail on reading (chunk indexes and
+the global heap of variable-length strings have none).
 :func:`verify_trajectory` reads everything (``"verified"``; ``"unverified"`` for a file
 written before the checksums, which still loads); :meth:`TrajectoryWriter.reopen`
 (every resume) verifies the frames it keeps. A file that fails raises
@@ -105,9 +106,11 @@ class TrajectoryError(RuntimeError):
     """A trajectory file that cannot be read as asked."""
 
 
-#: the HDF5 format bounds of a new trajectory: v1.10 (superblock v3, object headers v2,
-#: extensible-array chunk indexes: their metadata has checksums); HDF5 >= 1.10 reads it
-LIBVER = ("v110", "v110")
+#: the HDF5 format bounds of a new trajectory: v1.8 (superblock v2 and object headers v2,
+#: both with checksums; HDF5 >= 1.8 reads it). Not v1.10: its superblock v3 keeps an
+#: "open for write" flag that a killed writer leaves set, and HDF5 then refuses to open the
+#: file at all ("file is already open for write ... h5clear"): no resume after kill -9
+LIBVER = ("v108", "v108")
 #: every chunked dataset's per-chunk checksum (HDF5's fletcher32 filter)
 FLETCHER32 = True
 
@@ -121,7 +124,9 @@ def _libver_of(path) -> tuple[str, str] | None:
             head = fh.read(9)
     except OSError:
         return None
-    return LIBVER if head[:8] == b"\x89HDF\r\n\x1a\n" and head[8] >= 2 else None
+    if head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] < 2:
+        return None
+    return ("v110", "v110") if head[8] >= 3 else LIBVER  # v3: written in the v1.10 format
 
 
 def _fixed(group: h5py.Group, name: str, data, unit: str | None = None) -> h5py.Dataset:
@@ -358,7 +363,16 @@ class TrajectoryWriter:
         the checkpoint kept lies before the failed write."""
         libver = _libver_of(path)
         try:
-            f = h5py.File(path, "r+", libver=libver)
+            try:
+                f = h5py.File(path, "r+", libver=libver)
+            except OSError as e:
+                if "already open for write" not in str(e):
+                    raise
+                # a v1.10-format file (superblock v3) whose writer was killed: its flags
+                # cleared (the caller, a run, holds the run's lock: there is no live writer)
+                from .compression_store import clear_hdf5_open_flags
+                clear_hdf5_open_flags(Path(path))
+                f = h5py.File(path, "r+", libver=libver)
         except OSError as e:
             m = re.search(r"truncated file: eof = (\d+),.*stored_eof = (\d+)", str(e))
             if not m or int(m.group(2)) <= int(m.group(1)):

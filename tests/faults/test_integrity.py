@@ -154,3 +154,28 @@ def test_xval_run_resume_on_a_corrupted_complete_run_says_so(tmp_path, make_scen
     rc = main(["run", str(tmp_path / "s.toml"), "--engine", "nscd", "--out", str(d), "--resume", "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "complete but" in err and "corrupted" in err and "Traceback" not in err, err
+
+
+def test_a_file_whose_writer_was_killed_opens_and_resumes(tmp_path):
+    """kill -9 of the writer: the file opens for reading and reopens for a resume. (The v1.10
+    format's superblock v3 can keep a killed writer's 'open for write' flag, after which HDF5
+    refuses every open: seen with a small file, not reliably with this one; hence v1.8.)"""
+    import subprocess
+    import sys
+    path = tmp_path / "k.h5"
+    code = ("import os, sys\n"
+            "sys.path.insert(0, os.getcwd())\n"
+            "from tests.conftest import BASE_SCENE\n"
+            "from tests.unit.test_trajectory import _write\n"
+            "from xval.scene import scene_from_toml\n"
+            "import xval.trajectory as T\n"
+            f"T.LIBVER = {T.LIBVER!r}\n"
+            "T.TrajectoryWriter.close = lambda self: self.f.flush()  # left open, as killed\n"
+            f"_write({str(path)!r}, scene_from_toml(BASE_SCENE), nframes=3, finish=False)\n"
+            "os.kill(os.getpid(), 9)\n")
+    subprocess.run([sys.executable, "-c", code], cwd=str(T.Path(__file__).resolve().parents[2]), check=False)
+    with open_trajectory(path, allow_incomplete=True) as t:
+        assert len(t) == 3
+    w = TrajectoryWriter.reopen(path, n_frames=2, n_series=4)
+    assert w.integrity == "verified"
+    w.finish()
