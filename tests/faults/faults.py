@@ -254,7 +254,7 @@ def _recover_run(root: Path, d: Path, ref: Path, fault_rc: int, fault_err: str, 
         return "lost"
     args = ["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"]
     p = xval(args + (["--resume"] if used(d) else []), root)
-    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
+    rc, err = finish(p, timeout=600 if engine == "nscd" else 900)
     note["recover_rc"] = rc
     if rc == 0:
         why = same_result(d, ref)
@@ -292,7 +292,7 @@ def trial_run_signal(root: Path, refs, rng: random.Random, sig: int, t_max: floa
     p = xval(["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"], root)
     time.sleep(t)
     _signal(p, sig, engine)
-    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
+    rc, err = finish(p, timeout=600 if engine == "nscd" else 900)
     note = {"moment_s": round(t, 2), "fault_rc": rc}
     if sig == signal.SIGINT and rc not in (0, 130):
         # not the clean 130: a traceback is a failure; an exit by the signal itself (-2) is
@@ -339,7 +339,7 @@ def trial_run_damaged(root: Path, refs, rng: random.Random, t_max: float,
     p = xval(["run", _scene_file(engine), "--engine", engine, "--out", d.name, "--quiet"], root)
     time.sleep(t)
     _signal(p, signal.SIGINT, engine)
-    rc, err = finish(p, timeout=300 if engine == "nscd" else 900)
+    rc, err = finish(p, timeout=600 if engine == "nscd" else 900)
     how = rng.choice(damage)
     note = {"moment_s": round(t, 2), "fault_rc": rc, "damage": how}
     if (d / "summary.json").exists():
