@@ -66,7 +66,7 @@ def start_state(name: str, pre: float, dt: float | None):
     s = build_system(sc)
     if dt is not None:
         s.params.dt = dt
-    tag = f"{name}_{sc.scene_hash()[:12]}_{pre}_{dt}"
+    tag = f"{name}_{sc.scene_hash()[:12]}_{pre}_{dt}_{K.N_IS}_{K.N_FS}_{K.N_ACC}"  # the state layout
     cache = Path(f"/tmp/xval_h2_nlgs_{tag}.pkl")
     if cache.exists():
         d = pickle.loads(cache.read_bytes())
