@@ -1,20 +1,25 @@
 #!/usr/bin/env python3
 """Regenerate a stored MD reference for `xval compare` (compare/reference.py).
 
-Runs the embedded default scene in one MD engine at several inertial numbers
-through `xval sweep`, then packs the summaries and steady profiles into
-OUT/reference.json (a few hundred kB, versioned in the repository):
+Runs the embedded default scene in one MD engine at the given inertial numbers
+and samples through `xval sweep`, then packs the summaries and steady profiles
+(with the per-frame layer sums the profile L2 needs) into OUT/reference.json:
 
-    .venv/bin/python scripts/make_reference.py                      # the shipped one
+    .venv/bin/python scripts/make_reference.py --values 0.02 --set run.strain=9.0 \
+        --samples 101-104,111-114                                   # the shipped one
     .venv/bin/python scripts/make_reference.py --engine liggghts --out /tmp/ref_lgt
 
 The shipped reference: compare/data/reference/default_lammps (LAMMPS, kappa 1e4,
-the demo's I_e = 0.004, 0.012, 0.036, strain 2: a few minutes on 2 cores). An
-NSCD run of the default scene at one of those I_e (same seed) pairs with it on
-sample_hash:
+dt 0.02 t_c, 8 samples at I_e = 0.02, strain 9: about 20 CPU-minutes; 5.9 MB).
+NSCD runs of the default scene on those samples pair with it on sample_hash
+(`make regression` runs them and judges them):
 
-    .venv/bin/xval run xval/data/default.toml --engine nscd --out runs/n012 --set loading.inertial_number=0.012
-    .venv/bin/xval compare runs/n012 compare/data/reference/default_lammps --out runs/rep
+    .venv/bin/xval run xval/data/default.toml --engine nscd --out runs/s101 \
+        --set loading.inertial_number=0.02 --set run.strain=9.0 --set scene.seed=101
+    .venv/bin/xval compare runs/s1* compare/data/reference/default_lammps --out runs/rep
+
+`--from DIR ...` packs finished sweep directories (of these settings) instead of
+running them; the recorded command is still the one that regenerates them.
 """
 from __future__ import annotations
 
