@@ -67,8 +67,10 @@ def test_fit_rates_reproduce_a_known_cost_model():
 
 
 def test_the_records_and_the_results_page_quote_the_record():
-    for d in sorted((ROOT / "docs" / "studies").iterdir()):
-        rec = json.loads((d / "study.json").read_text())
+    recs = sorted((ROOT / "docs" / "studies").glob("*/study.json"))
+    assert len(recs) >= 7
+    for p in recs:
+        d, rec = p.parent, json.loads(p.read_text())
         assert rec["cost_note"] == study.cost_text(rec["study"], rec["scale"]), d.name
     page = (ROOT / "docs" / "results" / "studies.md").read_text()
     assert study.cost_table_md() in page
