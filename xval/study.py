@@ -305,8 +305,8 @@ def cost_text(name: str, scale: str, costs: dict | None = None) -> str:
     """The one cost sentence of a study at a scale (``--list``, ``--dry-run``, study.json)."""
     c = study_cost(name, scale, costs)
     if c is None:
-        return ("cost not measured at this scale (xval study NAME --scale SCALE --dry-run estimates it "
-                "from the sweep's default rates)")
+        return (f"cost not measured at this scale (xval study {name} --scale {scale} --dry-run estimates it "
+                "at the rates measured at another scale of the study)")
     eng = ", ".join(f"{_ENGINE_NAME.get(e, e)} {v['runs']} runs {v['core_s'] / 60:.1f}"
                     for e, v in c["engines"].items())
     pilot = f", pilot {c['pilot_s'] / 60:.1f}" if c.get("pilot_s") else ""
