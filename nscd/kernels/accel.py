@@ -206,6 +206,9 @@ def accel_after_sweep(method, mem, every, cf, cij, m, dn, dt, fnorm2, G, F, u, a
     if m == 0:
         return 0
     nslot = G.shape[0]
+    if not math.isfinite(fnorm2):  # a diverged sweep: no move (the step ends on its own checks)
+        accel_reset(ast, afs)
+        return 0
     if fnorm2 > ACCEL_RESTART * afs[AF_FPREV]:  # the correction grew: restart (keep this pair)
         ast[AS_COUNT] = 0
         afs[AF_T] = 1.0
@@ -267,6 +270,9 @@ def accel_after_sweep(method, mem, every, cf, cij, m, dn, dt, fnorm2, G, F, u, a
         A[p, p] += ANDERSON_REG * dmax
     if not _solve_small(A, b, k):
         return 0
+    for p in range(k):
+        if not math.isfinite(b[p]):
+            return 0
     # u = g_head - sum_p gamma_p (G[s_{p+1}] - G[s_p]) = sum_j c_j G[s_j]
     cw = np.zeros(cnt)
     cw[cnt - 1] = 1.0
