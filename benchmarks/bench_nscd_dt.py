@@ -98,6 +98,8 @@ def one_run(name: str, out: Path, strain: float) -> dict:
         "cost": summ["wall_time_s"] / (summ["n_particles"] * summ["strain"]),
         "max_overlap_d": summ["max_overlap"], "mean_overlap_d": summ["mean_overlap"],
         "sweeps_mean": sol["sweeps_mean"], "cap_fraction": sol["cap_fraction"],
+        "contacts_mean": sol["contacts_mean"], "updates_per_strain": sol["updates"] / summ["strain"],
+        "first_step_max_overlap_d": first_step_overlap(run_dir, summ["d_nominal"]),
         "values": {q: {"value": summ.get(q), "err": summ.get(q + "_err")} for q in QUANTITIES},
         "energy": {k: summ["energy_balance"].get(k) for k in
                    ("closure", "work_drive", "work_external", "dissipated", "kinetic_change",
@@ -109,6 +111,16 @@ def one_run(name: str, out: Path, strain: float) -> dict:
     if "projection_work" in sol and summ["energy_balance"].get("work_drive"):
         rec["projection_work_over_drive"] = sol["projection_work"] / summ["energy_balance"]["work_drive"]
     return rec
+
+
+def first_step_overlap(run_dir: Path, d: float) -> list:
+    """The largest overlap of the first shear step and of every later one [d]."""
+    import h5py
+    import numpy as np
+    with h5py.File(run_dir / "trajectory.h5", "r") as f:
+        t = f["solver_steps"]
+        ov = t["max_overlap"][:][t["stage"][:] == 1] / d
+    return [float(ov[0]), float(ov[1:].max())] if len(ov) > 1 else [float(ov.max())]
 
 
 def biases(rec: dict, refs: dict) -> None:

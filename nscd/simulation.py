@@ -646,6 +646,8 @@ def run(scene, out_dir: Path, options: RunOptions | None = None) -> EngineResult
             s.IS[K.IS_STAGE_STEPS] = 0
             s.ACC[:] = 0.0
             s.FS[K.FS_W_PROJ] = 0.0   # the projection's work: the shear's (0 without it)
+            if ns.stabilisation != "none":  # the walls move now: project for their velocities
+                _project_now(s)
             writer.set_attrs(h0=h0, wall_speed=meta["wall_speed"], nscd_compression_steps=s.step,
                              compression_settled=settled)
             _write_frame(writer, s, STAGE_SHEAR)
@@ -763,6 +765,18 @@ def _result(s: System, meta: dict, scene, versions: dict, compression: dict | No
         versions=versions,
         engine_physics=engine_physics(scene), not_honoured=not_honoured(scene),
         compression={**max_time_record(scene), **(compression or {})})
+
+
+def _project_now(s: System) -> None:
+    """The position projection of the end of a step, run once outside a step: at the
+    start of the shear, whose wall velocities the last compression step's projection
+    of the next mid-step configuration did not know (without it the first shear
+    step's overlap was 0.005-0.01 d on the headline scene at dt 1e-3-2e-3 s, every
+    later one below 0.0012 d)."""
+    from .kernels.project import project_positions
+    P, IP = s.params.to_arrays(K.STAGE_SHEAR)
+    g, wl, cl, _, _ = s.kernel_state(P, IP)
+    project_positions(g, wl, cl, s.nc, P, IP, s.FS, s.ACC)
 
 
 def _stabilisation(s: System, scene) -> dict:
