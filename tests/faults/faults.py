@@ -208,6 +208,13 @@ def _datasets(path: Path) -> dict:
     return out
 
 
+def _steady(s: dict) -> dict:
+    """The summary without timings at any depth (keys ending in ``_time_s``: the MD solver
+    block's driver and LAMMPS run times), as scripts/check_unchanged.py filters them."""
+    return {k: (_steady(v) if isinstance(v, dict) else v) for k, v in s.items()
+            if not k.endswith("_time_s")}
+
+
 def same_result(d: Path, ref: Path) -> str | None:
     """None when run ``d`` is complete and bit for bit ``ref``; else what differs."""
     try:
@@ -215,6 +222,7 @@ def same_result(d: Path, ref: Path) -> str | None:
     except (OSError, ValueError) as e:
         return f"no summary ({e})"
     b = json.loads((ref / "summary.json").read_text())
+    a, b = _steady(a), _steady(b)
     diff = [k for k in set(a) | set(b) if k not in VOLATILE and a.get(k) != b.get(k)
             and not (isinstance(a.get(k), float) and isinstance(b.get(k), float)
                      and np.isnan(a[k]) and np.isnan(b[k]))]
