@@ -596,6 +596,7 @@ class Protocol:
             self.compression_record = dict(st.compression_record)
             st.launches += 1
             eng.setup(st, resumed=True)
+            self.versions.update(eng.versions())  # as a fresh run records them (the summary's)
             self.restore_window()
             if self.root:
                 self.writer = TrajectoryWriter.reopen(out / "trajectory.h5", st.n_frames, st.n_series,
