@@ -20,7 +20,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from .engine_api import PhysicalFailure, RunOptions, atomic_write_text, json_text
+from .engine_api import EngineError, PhysicalFailure, RunOptions, atomic_write_text, json_text
 from .engines import NAMES, engine_module
 from .scene import SceneError, check_plausible, did_you_mean, load_scene, locate_error
 
@@ -397,6 +397,12 @@ def cmd_run(args) -> int:
     except TrajectoryError as e:  # a trajectory cut short or damaged (a crash, a full disk)
         msg = str(e) if "--force" in str(e) else f"{e}; the run cannot continue: --force starts over"
         raise BadInput(msg) from None
+    except EngineError as e:  # an MD driver subprocess refusing a damaged / corrupted trajectory
+        text = str(e)
+        if "trajectory.h5: " in text and "--force starts over" in text and (
+                "corrupted (" in text or "damaged" in text):
+            raise BadInput(text) from None
+        raise
     except (zipfile.BadZipFile, zlib.error, EOFError) as e:  # a checkpoint cut short or damaged
         if not args.resume:
             raise

@@ -179,3 +179,22 @@ def test_a_file_whose_writer_was_killed_opens_and_resumes(tmp_path):
     w = TrajectoryWriter.reopen(path, n_frames=2, n_series=4)
     assert w.integrity == "verified"
     w.finish()
+
+
+def test_an_md_driver_refusing_a_corrupted_trajectory_is_one_line_exit_2(tmp_path, make_scene,
+                                                                       monkeypatch, capsys):
+    """The LAMMPS driver subprocess reports TrajectoryError through its error file; the
+    pipeline raises EngineError (exit 1 'engine error', seen in the fault matrix's
+    lammps-bitrot row): xval run makes it the one-line refusal, exit 2."""
+    import xval.runner as R
+    from xval.cli import main
+    from xval.engine_api import EngineError
+    (tmp_path / "s.toml").write_text(make_scene().to_toml())
+
+    def refuse(scene, engine, out, options):
+        raise EngineError(f"LAMMPS: {out}/trajectory.h5: corrupted (reading /observables/h: "
+                          "filter returned failure during read); cannot be resumed; --force starts over")
+    monkeypatch.setattr(R, "run_scene", refuse)
+    rc = main(["run", str(tmp_path / "s.toml"), "--engine", "nscd", "--out", str(tmp_path / "o"), "--quiet"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(err) == 1 and err[0].startswith("xval: error:") and "corrupted" in err[0], err
