@@ -192,7 +192,8 @@ def _fig_profiles(rep, png):
             c = COLOURS.get(r["engine"])
             ls, label = _profile_style(r)
             unsteady = unsteady or ls != "-"
-            ax.plot(v, y, color=c, lw=1, ls=ls, label=label)
+            seen = {t for t in ax.get_legend_handles_labels()[1]}
+            ax.plot(v, y, color=c, lw=1, ls=ls, label=None if label in seen else label)
             if e is not None:
                 ax.fill_betweenx(y, v - e, v + e, color=c, alpha=0.2)
             drawn = True
@@ -204,15 +205,27 @@ def _fig_profiles(rep, png):
     axes[0][0].set_ylabel("(y - y_c) / d")
     if rows == 2:
         for ax, key in zip(axes[1], keys):
-            for k, pr in enumerate(resid.get(key, [])):
+            prs = resid.get(key, [])
+            many = len(prs) > 3  # many samples: each thin, their mean with its error bold
+            for k, pr in enumerate(prs):
                 y = np.asarray(pr["y_scaled"], np.float64)
                 d = np.asarray([num(x) for x in pr["diff"]])
                 e = np.asarray([num(x) for x in pr.get("diff_err") or [None] * len(d)])
                 c = f"C{k}"
-                ax.plot(d, y, color=c, lw=1,
-                        label=f"{pr['engines']}: L2 {fmt(num(pr.get('L2')), 2)} (raw {fmt(num(pr.get('L2_raw')), 2)})")
-                if np.isfinite(e).any():
+                ax.plot(d, y, color=c, lw=0.6 if many else 1, alpha=0.5 if many else 1,
+                        label=None if many else
+                        f"{pr['engines']}: L2 {fmt(num(pr.get('L2')), 2)} (raw {fmt(num(pr.get('L2_raw')), 2)})")
+                if np.isfinite(e).any() and not many:
                     ax.fill_betweenx(y, d - e, d + e, color=c, alpha=0.2)
+            if many:
+                y0 = np.asarray(prs[0]["y_scaled"], np.float64)
+                lo = max(min(pr["y_scaled"]) for pr in prs)
+                hi = min(max(pr["y_scaled"]) for pr in prs)
+                g = y0[(y0 >= lo) & (y0 <= hi)]
+                D = np.array([np.interp(g, pr["y_scaled"], [num(x) for x in pr["diff"]]) for pr in prs])
+                m, se = D.mean(axis=0), D.std(axis=0, ddof=1) / np.sqrt(len(D))
+                ax.plot(m, g, color="k", lw=1.6, label=f"mean over {len(D)} samples, +- its error")
+                ax.fill_betweenx(g, m - se, m + se, color="k", alpha=0.2)
             ax.axvline(0, color="0.5", lw=0.8)
             ax.set_xlabel("a - b of v_x / v_wall per bin")
             ax.grid(alpha=0.3)
@@ -225,7 +238,8 @@ def _fig_profiles(rep, png):
     fig.suptitle(("velocity profiles: solid = steady window, dashed = run NOT steady (mean over "
                   "every shear frame)\n" if unsteady else "steady velocity profiles ")
                  + "(bands: per-bin standard errors)"
-                 + ("\nbelow: bin-by-bin differences a - b,\nbootstrap errors (not tested)" if rows == 2 else ""),
+                 + ("\nbelow: bin-by-bin differences a - b (odd parts in a\nsymmetric cell; shown, the L2 is tested)"
+                    if rows == 2 else ""),
                  fontsize=9)
     fig.tight_layout()
     return save(fig, png, dpi=100)
