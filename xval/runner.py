@@ -356,9 +356,12 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     try:
         summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
     except (KeyError, OSError) as e:  # h5py: a trajectory damaged by an earlier failed write
+        from .trajectory import TrajectoryError, _damage, _short
+        if _damage(e) == "corrupted":  # a checksum failed (bytes changed where no read looked before)
+            raise TrajectoryError(f"{out / 'trajectory.h5'}: corrupted, cannot be analysed ({_short(e)}); "
+                                  "--force starts over") from None
         if isinstance(e, OSError) and disk_full(e) or "Unable to" not in str(e):
             raise
-        from .trajectory import TrajectoryError
         raise TrajectoryError(f"{out / 'trajectory.h5'}: damaged, cannot be analysed ({e}); "
                               "--force starts over") from None
     # the cost split: compression_time_s, wall_time_s (shear) and this (analysis) [s]

@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     ap.add_argument("--merge", action="store_true", help="keep the rows of --json not run now")
     ap.add_argument("--markdown", default=str(MARKDOWN))
     ap.add_argument("--render", action="store_true", help="no runs: the table of --json to --markdown")
+    ap.add_argument("--seed", type=int, default=26, help="the trials' random seed (another one "
+                    "for each invocation merged into one row)")
     ap.add_argument("--root", help="work in this folder (kept: its references are reused) "
                     "instead of a temporary one")
     a = ap.parse_args(argv)
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
         refs = references(Path(tmp))
         done = {}
         for row in rows:
-            res = run_row(row, Path(tmp), refs, a.trials or row.slow)
+            res = run_row(row, Path(tmp), refs, a.trials or row.slow, seed=a.seed)
             done[row.id] = res
             print(f"{row.id}: {res['counts']} (done first {res['finished_before_fault']}) {res['cost_s']} s",
                   flush=True)
