@@ -1,5 +1,5 @@
 """What the trajectory checksums cost (issue 26, bit rot): HDF5 fletcher32 on every
-dataset and the v1.10 format (metadata checksums) against the old layout, A/B paired.
+dataset and the v1.8 format (metadata checksums) against the old layout, A/B paired.
 
 Writes the same synthetic run (``--grains`` grains, ``--contacts`` contacts per frame,
 ``--frames`` frames with a flush each, series rows between frames) with and without the
@@ -61,7 +61,8 @@ def _sample(n: int, nw: int):
 
 
 def write(path: Path, scene, n: int, nc: int, frames: int, rows: int, checksums: bool) -> float:
-    T.FLETCHER32, T.LIBVER = (True, ("v110", "v110")) if checksums else (False, None)
+    keep = T.FLETCHER32, T.LIBVER
+    T.FLETCHER32, T.LIBVER = keep if checksums else (False, None)
     try:
         sample = _sample(n, 64)
         rng = np.random.default_rng(1)
@@ -86,7 +87,7 @@ def write(path: Path, scene, n: int, nc: int, frames: int, rows: int, checksums:
         w.finish()
         return time.perf_counter() - t0
     finally:
-        T.FLETCHER32, T.LIBVER = True, ("v110", "v110")
+        T.FLETCHER32, T.LIBVER = keep
 
 
 def read_all(path: Path) -> float:
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--grains", type=int, default=10000)
     ap.add_argument("--contacts", type=int, default=25000)
-    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--rows", type=int, default=100, help="series rows between frames")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true")
