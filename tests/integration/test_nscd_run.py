@@ -294,3 +294,14 @@ def test_gap_aware_activation_halves_overlaps_without_false_contacts(tmp_path):
             tot[act][1] = max(tot[act][1], r.max_overlap)
     assert tot["gap"][0] < 0.7 * tot["closed"][0], tot
     assert tot["gap"][1] < tot["closed"][1], tot
+
+
+def test_the_engine_takes_the_scenes_restitution_and_friction():
+    """The dense-flow regression (tests/integration/test_reference.py) cannot see NSCD's
+    restitution dropped (e = 0 against MD's 0.1 passes every quantity at I_e = 0.02:
+    docs/results/regression.md), so the hand-over from the scene to the kernels is checked
+    here; the restitution law itself is the collision tests' (tests/unit/test_nscd_collisions.py)."""
+    from xval.sample import make_sample
+    sc = quick_scene("particles.restitution=0.3", "nscd.activation=\"closed\"", "particles.friction=0.4")
+    p = sim.scene_params(sc, make_sample(sc))
+    assert p.e == 0.3 and p.mu_gg == 0.4
