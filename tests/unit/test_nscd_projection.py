@@ -8,14 +8,11 @@ at rest; put on the record the work it does against the external forces, so
 that (gravity work along the actual displacements) - dKE + W_proj is the
 contacts' dissipation, >= 0; and converge in dt like the scheme.
 
-Mutants seen failing (each by editing nscd/kernels/project.py and running this
-file): the top-wall term left out of the work record (``wproj -= ... * dwy``
-removed): the loaded-column work test; the correction applied with the wrong
-sign (``ddx[i] -= ...``): the collision and column tests; the verification pass
-disabled (``new = 0`` forced): the crystal test's neighbour overlap; the
-convergence bound PROJ_TOL_D raised to 1e-1: the collision overlap test; the
-projection applied to the velocities as well (``v[i] += ddx[i] / dt``): the
-collision velocities and the energy closure.
+Mutants seen failing (each on a copy of the committed tree with a fresh numba
+cache, editing nscd/kernels/project.py): the top-wall term left out of the work
+record (``wproj -= ... * dwy`` removed): the loaded-column tests (2); the
+correction applied with the wrong sign (``ddx[i] -= ...``): the collision, the
+loaded-column and the crystal tests (5 of the 5 run).
 """
 import numpy as np
 import pytest
