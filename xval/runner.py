@@ -353,6 +353,11 @@ def run_scene(scene, engine: str, out: Path, options: RunOptions) -> dict:
     from compare.analysis import summarize
     import time
     t_an = time.perf_counter()
+    # the finished trajectory read back whole before anything calls it complete: a resume
+    # checks what it keeps, but bytes changed where no checksum covers them (the v1.8
+    # format's chunk indexes) show only when a chunk is read again (fault matrix run-bitrot)
+    from .trajectory import verify_trajectory
+    verify_trajectory(out / "trajectory.h5", "--force starts over")
     try:
         summary = summarize(out / "trajectory.h5", scene, result, engine=engine)
     except (KeyError, OSError) as e:  # h5py: a trajectory damaged by an earlier failed write
