@@ -12,7 +12,11 @@ Mutants seen failing (each on a copy of the committed tree with a fresh numba
 cache, editing nscd/kernels/project.py): the top-wall term left out of the work
 record (``wproj -= ... * dwy`` removed): the loaded-column tests (2); the
 correction applied with the wrong sign (``ddx[i] -= ...``): the collision, the
-loaded-column and the crystal tests (5 of the 5 run).
+loaded-column and the crystal tests (5 of the 5 run); the correction applied to
+the velocities as well (``v += dx / dt``): 8 of 10 (collision, column, crystal,
+energy closure, oblique collision); no slop (PROJ_SLOP_D = 0, target g = 0): 6
+of 10 (among them the crystal at rest, whose grains then gain speed from the
+gap-aware shift of the gaps the projection opens).
 """
 import numpy as np
 import pytest
