@@ -169,15 +169,18 @@ def _scene_of(d: Path) -> dict:
 
 
 def _verified(d: Path, unverified: list) -> None:
-    """The run's trajectory checksums (:func:`xval.runner.verify_run`, issue 26): a run whose
-    trajectory changed since it completed is refused, never judged; one written before the
-    checksums is noted in ``unverified``."""
-    from xval.runner import BadInput, verify_run
+    """The run's trajectory checksums (:func:`xval.trajectory.verify_trajectory`, issue 26): a
+    run whose trajectory changed since it completed is refused, never judged; one written before
+    the checksums is noted in ``unverified``."""
+    from xval.trajectory import TrajectoryError, verify_trajectory
+    path = Path(d) / "trajectory.h5"
+    if not path.exists():
+        return
     try:
-        if verify_run(d, then="rerun it (xval run --force, or the sweep again)") == "unverified":
+        if verify_trajectory(path, "rerun it (xval run --force, or the sweep again)") == "unverified":
             unverified.append(d)
-    except BadInput as e:
-        raise CompareInputError(str(e)) from None
+    except TrajectoryError as e:
+        raise CompareInputError(f"{d}: the run is complete but {e}") from None
 
 
 def load_runs(paths: Iterable[str | Path]) -> list[Run]:

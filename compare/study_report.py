@@ -297,12 +297,12 @@ _KEYWORDS = {("thin_films", "force columns"): ("reverse sign",), ("thin_films", 
              ("thickness", "gammadot*/gamma_e against h"): ("gammadot*/gamma_e = ",)}
 
 
-def trends_table_md(root: Path, scale: str = "reduced") -> str:
-    """One table: every study's findings against the source's reported trends (docs/results/studies.md)."""
-    from xval.study import STUDIES
+def trends_table_md(root: Path, names, scale: str = "reduced") -> str:
+    """One table: every study's (``names``, xval.study.STUDIES) findings against the source's
+    reported trends (docs/results/studies.md)."""
     rows = ["| study | what | the source | here (`--scale " + scale + "`, docs/studies records) |",
             "| --- | --- | --- | --- |"]
-    for name in STUDIES:
+    for name in names:
         p = Path(root) / "docs" / "studies" / f"{name}_{scale}" / "study.json"
         rec = json.loads(p.read_text()) if p.exists() else {"findings": []}
         for what, src in SOURCE_TRENDS.get(name, []):
@@ -312,13 +312,15 @@ def trends_table_md(root: Path, scale: str = "reduced") -> str:
     return "\n".join(rows)
 
 
-def write_results_pages(root: Path, names=None, scale: str = "reduced", out_dir: Path | None = None) -> list[Path]:
-    """docs/results/study-NAME.md (or in ``out_dir``) for every study with a record in
-    docs/studies/NAME_SCALE/ (and its ``since.md``: what was measured since, appended)."""
-    from xval.study import STUDIES, cost_text
+def write_results_pages(root: Path, names, cost_text, scale: str = "reduced",
+                        out_dir: Path | None = None) -> list[Path]:
+    """docs/results/study-NAME.md (or in ``out_dir``) for every study of ``names`` with a record
+    in docs/studies/NAME_SCALE/ (and its ``since.md``: what was measured since, appended);
+    ``cost_text(name, scale)`` gives its cost sentence (xval.study.cost_text). ``python -m
+    xval.study`` rewrites them."""
     root = Path(root)
     out = []
-    for name in names or STUDIES:
+    for name in names:
         d = root / "docs" / "studies" / f"{name}_{scale}"
         if not (d / "study.json").exists():
             continue
@@ -329,8 +331,3 @@ def write_results_pages(root: Path, names=None, scale: str = "reduced", out_dir:
         atomic_write_text(page_p, results_page_md(rec, f"../studies/{name}_{scale}", cost_text(name, scale), extra))
         out.append(page_p)
     return out
-
-
-if __name__ == "__main__":  # python -m compare.study_report: rewrite docs/results/study-*.md from the records
-    for p in write_results_pages(Path(__file__).resolve().parents[1]):
-        print(f"wrote {p}")

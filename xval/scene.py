@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from .units import disk_mass
+from .units import disk_mass, shear_rate_from_inertial  # noqa: F401 (re-exported)
 
 __all__ = [
     "SceneError", "Scene", "load_scene", "scene_from_dict", "scene_from_toml",
@@ -777,11 +777,6 @@ class Scene:
 def inertial_number(gamma_dot: float, d: float, rho: float, pressure: float) -> float:
     """I = gamma_dot d sqrt(rho / P) [-]."""
     return gamma_dot * d * math.sqrt(rho / pressure)
-
-
-def shear_rate_from_inertial(I: float, d: float, rho: float, pressure: float) -> float:
-    """gamma_dot = I / (d sqrt(rho / P)) [1/s]."""
-    return I / (d * math.sqrt(rho / pressure))
 
 
 def _hash(obj: Any) -> str:

@@ -34,7 +34,7 @@ def settle_speed_coefficient(scene) -> float:
     i_s = scene.compression.settle_inertial_number
     if i_s is None:
         return scene.wall_speed(1.0)
-    from .scene import shear_rate_from_inertial
+    from .units import shear_rate_from_inertial
     g = shear_rate_from_inertial(float(i_s), scene.d, scene.particles.density, scene.pressure)
     return 0.5 * g if scene.walls.bottom == "counter" else g
 

@@ -65,6 +65,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from .engines import NAMES
+
 from .engine_api import atomic_write_text, json_text
 from .runner import EXIT_OK, BadInput
 from .scene import SceneError, _toml_value, read_toml_file
@@ -280,7 +282,7 @@ def list_text() -> str:
 LIST_SCALES = ("classroom", "reduced", "full")
 #: the cost record (one entry per study and scale; inputs/studies/record_costs.py writes it)
 COSTS = STUDY_DIR / "costs.json"
-_ENGINE_NAME = {"nscd": "NSCD", "lammps": "LAMMPS", "liggghts": "LIGGGHTS"}
+_ENGINE_NAME = {e: e.upper() for e in NAMES}  # NSCD, LAMMPS, LIGGGHTS
 
 
 def load_costs(path: Path | None = None) -> dict:
@@ -740,3 +742,9 @@ def cmd_study(args) -> int:
     # bad input is a SceneError (exit 2), nothing written
     return run_study(args.name, args.out, args.scale, args.workers, args.quiet, args.force,
                      report=write_study_report, command=cmd)
+
+
+if __name__ == "__main__":  # python -m xval.study: rewrite docs/results/study-*.md from the records
+    from compare.study_report import write_results_pages
+    for _p in write_results_pages(Path(__file__).resolve().parents[1], STUDIES, cost_text):
+        print(f"wrote {_p}")

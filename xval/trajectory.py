@@ -370,7 +370,7 @@ class TrajectoryWriter:
                     raise
                 # a v1.10-format file (superblock v3) whose writer was killed: its flags
                 # cleared (the caller, a run, holds the run's lock: there is no live writer)
-                from .compression_store import clear_hdf5_open_flags
+                from .hdf5_flags import clear_hdf5_open_flags
                 clear_hdf5_open_flags(Path(path))
                 f = h5py.File(path, "r+", libver=libver)
         except OSError as e:

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["disk_mass", "minimum_image"]
+__all__ = ["disk_mass", "minimum_image", "shear_rate_from_inertial"]
 
 
 def disk_mass(radius, density):
@@ -26,3 +26,8 @@ def minimum_image(dx, length):
     """Minimum-image x displacement in a cell periodic in x of ``length``: ``dx -
     L round(dx / L)``, in (-L/2, L/2] up to the rounding of ties."""
     return dx - length * np.round(dx / length)
+
+
+def shear_rate_from_inertial(I: float, d: float, rho: float, pressure: float) -> float:
+    """gamma_dot = I / (d sqrt(rho / P)) [1/s]."""
+    return I / (d * math.sqrt(rho / pressure))

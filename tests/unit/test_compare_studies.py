@@ -180,11 +180,12 @@ def test_thickness_ratio_against_inverse_gap_known():
 
 def test_the_results_pages_are_the_records(tmp_path):
     """docs/results/study-NAME.md are what compare.study_report writes from docs/studies/NAME_reduced
-    (python -m compare.study_report), byte for byte: findings, verdicts and cost from the record."""
+    (python -m xval.study), byte for byte: findings, verdicts and cost from the record."""
     from pathlib import Path
     from compare.study_report import write_results_pages
     root = Path(__file__).resolve().parents[2]
-    got = write_results_pages(root, out_dir=tmp_path)
+    from xval.study import STUDIES, cost_text
+    got = write_results_pages(root, STUDIES, cost_text, out_dir=tmp_path)
     assert len(got) == 7
     for p in got:
         assert p.read_text() == (root / "docs" / "results" / p.name).read_text(), p.name
@@ -194,4 +195,5 @@ def test_the_trends_table_of_the_results_index_is_the_records():
     from pathlib import Path
     from compare.study_report import trends_table_md
     root = Path(__file__).resolve().parents[2]
-    assert trends_table_md(root) in (root / "docs" / "results" / "studies.md").read_text()
+    from xval.study import STUDIES
+    assert trends_table_md(root, STUDIES) in (root / "docs" / "results" / "studies.md").read_text()

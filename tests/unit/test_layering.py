@@ -23,7 +23,7 @@ PACKAGES = ("xval", "nscd", "md_reference", "compare")
 LOWER = ("nscd", "md_reference", "compare")
 
 #: the core: modules of xval that nscd, md_reference and compare may import
-CORE = {"xval", "xval.scene", "xval.units", "xval.sample", "xval.trajectory", "xval.engines",
+CORE = {"xval", "xval.scene", "xval.units", "xval.hdf5_flags", "xval.sample", "xval.trajectory", "xval.engines",
         "xval.engine_api", "xval.settle", "xval.compression_store"}
 #: the app layer (a subpackage counts with its modules)
 APP = {"xval.cli", "xval.runner", "xval.demo", "xval.comparison", "xval.sweep", "xval.study",
