@@ -38,6 +38,8 @@ from xval.demo import DEMO_INERTIAL_NUMBERS  # noqa: E402
 from xval.engines import MD_ENGINES  # noqa: E402
 from xval.scene import DEFAULT_SCENE_PATH  # noqa: E402
 
+DEFAULT_OUT = ROOT / "compare" / "data" / "reference" / "default_lammps"
+
 SWEEP = """[sweep]
 name = "reference_default_{engine}"
 base = "{base}"
@@ -78,7 +80,7 @@ def main(argv=None) -> int:
                          "regenerates them)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--work", help="sweep directory to keep [a temporary one]")
-    ap.add_argument("--out", default=str(ROOT / "compare" / "data" / "reference" / "default_lammps"))
+    ap.add_argument("--out", default=str(DEFAULT_OUT))
     a = ap.parse_args(argv)
     try:
         seeds = sample_seeds(a.samples)
@@ -86,19 +88,12 @@ def main(argv=None) -> int:
         print(f"make_reference: {e}", file=sys.stderr)
         return 2
     values = ", ".join(repr(float(v)) for v in a.values.split(","))
-    me = "scripts/make_reference.py " + shlex.join(
-        [x for x in (argv if argv is not None else sys.argv[1:])])
-    if a.src:  # the recorded command is the one that regenerates them: drop --from and its dirs
-        words, skip = [], False
-        for w in shlex.split(me)[1:]:
-            if w == "--from":
-                skip = True
-                continue
-            if skip and not w.startswith("--"):
-                continue
-            skip = False
-            words.append(w)
-        me = "scripts/make_reference.py " + shlex.join(words)
+    # the command that regenerates the reference (what it holds, not where it was made)
+    words = ["--engine", a.engine, "--values", a.values, "--samples", a.samples]
+    words += [w for x in a.set for w in ("--set", x)]
+    if Path(a.out).resolve() != DEFAULT_OUT.resolve():
+        words += ["--out", a.out]
+    me = "scripts/make_reference.py " + shlex.join(words)
     desc = (f"{a.engine} on the embedded default scene at I_e = {a.values}, samples {a.samples} "
             f"({', '.join(a.set) or 'defaults'})")
     with tempfile.TemporaryDirectory() as tmp:
@@ -119,7 +114,7 @@ def main(argv=None) -> int:
                 print(f"make_reference: the sweep failed (exit {rc}); nothing packed", file=sys.stderr)
                 return rc
             works = [work]
-        path = pack_reference(works, a.out, command=me.strip(), description=desc, engine=a.engine)
+        path = pack_reference(works, a.out, command=me, description=desc, engine=a.engine)
     print(f"make_reference: wrote {path} ({path.stat().st_size / 1024:.0f} kB)")
     return 0
 
